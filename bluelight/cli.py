@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import click
 
@@ -22,6 +23,9 @@ ATTRIBUTION = (
     "right, with TfL speed limits (2011), Open Government Licence; via the shp2graph R package. Stations: "
     "(c) OpenStreetMap contributors, ODbL 1.0."
 )
+
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 class _Group(click.Group):
@@ -130,7 +134,9 @@ _data_option = click.option(
     "data_dir",
     type=click.Path(path_type=Path, file_okay=False),
     default=None,
-    help="Data set folder (generated or a validated export). Default: the bundled synthetic demo week.",
+    envvar="BLUELIGHT_DATA",
+    help="Data set folder (generated or a validated export; env BLUELIGHT_DATA). Default: the bundled synthetic "
+    "demo week.",
 )
 
 
@@ -401,6 +407,24 @@ def _redis_url(url: str | None) -> str | None:
     return url or os.environ.get("REDIS_URL")
 
 
+_embedded_url_option = click.option(
+    "--url", default=None, help="Redis URL (default: REDIS_URL; neither: an embedded Redis and workers)."
+)
+
+
+def _workers_option(default: int | None) -> Callable[[F], F]:
+    """``--workers N``: the worker processes started with the embedded Redis."""
+    return click.option(
+        "--workers",
+        "n_workers",
+        type=click.IntRange(min=1 if default else 0),
+        default=default,
+        show_default=default is not None,
+        help="Worker processes to start with the embedded Redis"
+        + ("." if default else " (default: the number of cores)."),
+    )
+
+
 @main.command()
 @click.option("--url", default=None, help="Redis URL (default: REDIS_URL).")
 @click.option("--queue", "queues", multiple=True, help="Queue to work (repeatable; default: dispatch).")
@@ -421,17 +445,8 @@ def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path
 @main.command()
 @click.option("--date", "day", type=click.DateTime(["%Y-%m-%d"]), required=True, help="The day to replay.")
 @click.option("--ccg", default=None, help="Only calls in this CCG (e.g. haringey).")
-@click.option(
-    "--url", default=None, help="Redis URL (default: REDIS_URL; neither: an embedded Redis and workers)."
-)
-@click.option(
-    "--workers",
-    "n_workers",
-    type=click.IntRange(min=1),
-    default=2,
-    show_default=True,
-    help="Worker processes to start with the embedded Redis.",
-)
+@_embedded_url_option
+@_workers_option(2)
 @click.option(
     "--wait/--no-wait", default=True, show_default=True, help="Wait for the results and print a summary."
 )
@@ -456,8 +471,7 @@ def replay(
 
     ds = _dataset(data_dir)
     ds.require_days(day.date(), day.date(), what="replay")
-    local = ds.incidents["call_time"].dt.tz_convert(LONDON_TZ).dt.date
-    calls = ds.incidents[(local == day.date()) & ((ds.incidents["ccg"] == ccg) if ccg else True)]
+    calls = ds.calls_on(day.date(), ccgs=[ccg] if ccg else None)
     if calls.empty:
         raise click.ClickException(f"no calls on {day.date()}" + (f" in {ccg}" if ccg else ""))
     with ExitStack() as stack:
@@ -527,6 +541,61 @@ def _print_day_summary(results: Any, ds: Any) -> None:
     )
     share = float(bid["different"].mean()) if len(bid) else float("nan")
     click.echo(f"auction chose a different vehicle: {share:.1%}")
+
+
+@main.command()
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address to listen on (127.0.0.1: this machine only).",
+)
+@click.option("--port", type=click.IntRange(1, 65535), default=8050, show_default=True)
+@_embedded_url_option
+@_workers_option(None)
+@click.option("--tiles", default=None, help="Map tile URL template, or 'off' (default: OpenStreetMap).")
+@_data_option
+def serve(
+    host: str, port: int, url: str | None, n_workers: int | None, tiles: str | None, data_dir: Path | None
+) -> None:
+    """Run the dashboard (replay, experiments, training); Ctrl-C stops it with its Redis and workers."""
+    import dataclasses
+    import os
+    import signal
+    from contextlib import ExitStack
+
+    from dashboard.app import create_app
+    from dashboard.settings import DashboardSettings
+    from workers.embedded import private_redis, spawn_workers
+    from workers.queue import connect
+
+    def stop(_signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt  # SIGTERM too unwinds the embedded Redis and workers
+
+    if not logging.getLogger().isEnabledFor(logging.INFO):
+        logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request unless -v
+    settings = DashboardSettings.from_env()
+    if tiles is not None:
+        settings = dataclasses.replace(
+            settings, tile_url=None if tiles.lower() in ("", "off", "none") else tiles
+        )
+    ds = _dataset(data_dir)
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with ExitStack() as stack:
+            redis_url = _redis_url(url)
+            if redis_url is None:
+                redis_url = stack.enter_context(private_redis())
+                n = (os.cpu_count() or 1) if n_workers is None else n_workers
+                stack.enter_context(spawn_workers(redis_url, n, data_dir=data_dir))
+                click.echo(f"embedded Redis at {redis_url} with {n} worker(s)", err=True)
+            app = create_app(settings, conn=connect(redis_url), redis_url=redis_url, ds=ds)
+            click.echo(f"Bluelight on http://{host}:{port}/ serving {ds.meta.label}; Ctrl-C stops", err=True)
+            app.run(host=host, port=port, debug=False)
+    except KeyboardInterrupt:
+        click.echo("stopped", err=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @main.command("network")

@@ -24,8 +24,8 @@ from core.auctions import (
     compute_bids,
     read_weights,
 )
-from core.idle import DEFAULT_AREA_KM2, IdleFleet
-from core.incidents import Dataset
+from core.idle import DEFAULT_AREA_KM2, IdleFleet, IdlePositions
+from core.incidents import Dataset, epoch_ns
 from core.routing import RoutingEngine
 
 __all__ = ["CallEvaluation", "CallEvaluator"]
@@ -50,11 +50,23 @@ class CallEvaluation:
     winner_travel_s: float
     n_bidders: int
     bids: BidTable | None
+    idle: IdlePositions | None = None
+    """The bidders' estimated positions at the call time, in the order of ``bids``."""
 
     @property
     def different(self) -> bool:
         """Whether the auction chose another vehicle than the dispatcher."""
         return self.winner_vehicle != self.historical_vehicle
+
+    def record(self) -> dict[str, object]:
+        """The call's fields as one flat row (bids and positions left out)."""
+        return {
+            "incident_id": self.incident_id, "call_time": self.call_time, "category": self.category,
+            "ccg": self.ccg, "historical_vehicle": self.historical_vehicle,
+            "historical_travel_s": self.historical_travel_s, "historical_observed_s": self.historical_observed_s,
+            "winner_vehicle": self.winner_vehicle, "winner_travel_s": self.winner_travel_s,
+            "n_bidders": self.n_bidders, "different": self.different,
+        }  # fmt: skip
 
 
 class CallEvaluator:
@@ -95,9 +107,8 @@ class CallEvaluator:
         stations = ds.stations.set_index("station_id")["ccg"]
         vehicles = ds.vehicles.set_index("vehicle_id")
         self.home_ccg = vehicles["home_station_id"].map(stations).to_dict()
-        self.dispatches = {
-            v: g["dispatch_time"].astype("int64").to_numpy() for v, g in r.groupby("vehicle_id")
-        }
+        self.vehicle_type: dict[str, str] = {str(k): str(v) for k, v in vehicles["vehicle_type"].items()}
+        self.dispatches = {v: epoch_ns(g["dispatch_time"]) for v, g in r.groupby("vehicle_id")}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
         attended = r.drop_duplicates("incident_id")["incident_id"]
         conveyed = set(r.loc[r["conveyed"].astype(bool), "incident_id"])
@@ -153,17 +164,9 @@ class CallEvaluator:
             winner_travel_s=float("inf") if pick is None else float(travel[pick]),
             n_bidders=len(idle),
             bids=table,
+            idle=idle,
         )
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
-        """One row per call (the :class:`CallEvaluation` fields, bids left out)."""
-        rows = []
-        for iid in incident_ids:
-            e = self.evaluate(iid)
-            rows.append({
-                "incident_id": e.incident_id, "call_time": e.call_time, "category": e.category, "ccg": e.ccg,
-                "historical_vehicle": e.historical_vehicle, "historical_travel_s": e.historical_travel_s,
-                "historical_observed_s": e.historical_observed_s, "winner_vehicle": e.winner_vehicle,
-                "winner_travel_s": e.winner_travel_s, "n_bidders": e.n_bidders, "different": e.different,
-            })  # fmt: skip
-        return pd.DataFrame(rows)
+        """One row per call (:meth:`CallEvaluation.record`)."""
+        return pd.DataFrame([self.evaluate(iid).record() for iid in incident_ids])

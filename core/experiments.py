@@ -30,6 +30,8 @@ __all__ = [
     "ExperimentResult",
     "benchmark_engines",
     "calls_in",
+    "experiment_calls",
+    "experiment_result",
     "run_experiment",
 ]
 
@@ -120,6 +122,27 @@ class ExperimentResult:
         ])  # fmt: skip
 
 
+def experiment_calls(
+    ds: Dataset, condition: Condition, *, sample: int | None = 100, seed: int = 0
+) -> list[str]:
+    """The condition's Category A calls: a seeded sample of ``sample`` (or all when None), in time order."""
+    ids = calls_in(ds, condition)["incident_id"].tolist()
+    if sample is not None and sample < len(ids):
+        rng = np.random.default_rng(seed)
+        position = {iid: k for k, iid in enumerate(ids)}  # the pool is in time order
+        ids = sorted(rng.choice(ids, size=sample, replace=False).tolist(), key=position.__getitem__)
+    return ids
+
+
+def experiment_result(
+    calls: pd.DataFrame, condition: str, *, engine: str, mechanism: str, seed: int
+) -> ExperimentResult:
+    """Compare the two travel times of evaluated calls (wherever they were evaluated: here or in workers)."""
+    with_bidder = calls[calls["n_bidders"] > 0]
+    comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"])
+    return ExperimentResult(condition, engine, mechanism, seed, calls, comparison)
+
+
 def run_experiment(
     evaluator: CallEvaluator,
     condition: Condition,
@@ -129,16 +152,9 @@ def run_experiment(
     engine: str = "blue-light",
 ) -> ExperimentResult:
     """Evaluate the condition's Category A calls (a seeded sample, or all) and compare the two travel times."""
-    pool = calls_in(evaluator.ds, condition)
-    ids = pool["incident_id"].tolist()
-    if sample is not None and sample < len(ids):
-        rng = np.random.default_rng(seed)
-        position = {iid: k for k, iid in enumerate(ids)}  # the pool is in time order
-        ids = sorted(rng.choice(ids, size=sample, replace=False).tolist(), key=position.__getitem__)
-    calls = evaluator.evaluate_many(ids)
-    with_bidder = calls[calls["n_bidders"] > 0]
-    comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"])
-    return ExperimentResult(condition.name, engine, evaluator.mechanism, seed, calls, comparison)
+    ids = experiment_calls(evaluator.ds, condition, sample=sample, seed=seed)
+    return experiment_result(evaluator.evaluate_many(ids), condition.name, engine=engine,
+                             mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
 
 
 @dataclass(frozen=True)

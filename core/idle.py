@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from core.coords import haversine_m
-from core.incidents import Dataset
+from core.incidents import Dataset, epoch_ns
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
 
@@ -76,8 +76,8 @@ class IdleFleet:
             ["v", "dispatch_time"], kind="stable"
         )
         v = r["v"].to_numpy(np.int64)
-        disp = r["dispatch_time"].astype("int64").to_numpy() / 1e9
-        clear = r["clear_time"].astype("int64").to_numpy() / 1e9
+        disp = epoch_ns(r["dispatch_time"]) / 1e9
+        clear = epoch_ns(r["clear_time"]) / 1e9
         change = v[1:] != v[:-1]
         first = np.r_[True, change] if len(v) else np.zeros(0, dtype=bool)
         last = np.r_[change, True] if len(v) else np.zeros(0, dtype=bool)
@@ -133,6 +133,20 @@ class IdleFleet:
         order = np.argsort(hours, kind="stable")
         self._bucket_ids = ids[order]
         self._bucket_ptr = np.searchsorted(hours[order], np.arange(n_hours + 1))
+
+    def prepare(self, start: datetime | pd.Timestamp, end: datetime | pd.Timestamp) -> int:
+        """Route now every interval that overlaps ``[start, end)`` and needs a route; return how many were routed.
+
+        Queries route lazily, so the first query of each hour pays for its routes; a view that is about to play a
+        day (the dashboard) prepares it in the background instead.
+        """
+        t0, t1 = pd.Timestamp(start).timestamp(), pd.Timestamp(end).timestamp()
+        iv = self.iv
+        need = (iv["start"] < t1) & (iv["end"] > t0) & np.isin(iv["kind"], (_BETWEEN, _AFTER))
+        todo = [int(i) for i in np.flatnonzero(need) if int(i) not in self._routes]
+        for i in todo:
+            self._route(i)
+        return len(todo)
 
     def _candidates(self, t: float) -> npt.NDArray[np.int64]:
         h = int(np.clip((t - self._t0) // 3600, 0, len(self._bucket_ptr) - 2))

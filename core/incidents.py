@@ -11,18 +11,30 @@ dispatch and clear locations), flags are booleans, missing optional values are N
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from datetime import date, timedelta
 from enum import StrEnum
 from typing import Literal
 
+import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.categories import Category
 from core.errors import DataError
 from core.profiles import LONDON_TZ
 
-__all__ = ["TABLES", "Column", "Dataset", "DatasetMeta", "VehicleType"]
+__all__ = ["TABLES", "Column", "Dataset", "DatasetMeta", "VehicleType", "epoch_ns"]
+
+
+def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
+    """Nanoseconds since the epoch of a tz-aware time column, whatever its stored unit.
+
+    pandas 3 reads Parquet times as microseconds, so a plain ``astype("int64")`` would change scale with the file
+    format; a missing time becomes the smallest int64.
+    """
+    return np.asarray(times.dt.as_unit("ns").astype("int64").to_numpy(), dtype=np.int64)
 
 
 class VehicleType(StrEnum):
@@ -151,6 +163,18 @@ class Dataset:
         """The London-local dates that have incidents, in order."""
         local = self.incidents["call_time"].dt.tz_convert(LONDON_TZ)
         return sorted(set(local.dt.date))
+
+    def calls_on(
+        self, day: date, *, ccgs: Collection[str] | None = None, categories: Collection[str] | None = None
+    ) -> pd.DataFrame:
+        """The incidents of one London-local day (optionally only these CCGs and categories), in call order."""
+        inc = self.incidents
+        keep = inc["call_time"].dt.tz_convert(LONDON_TZ).dt.date == day
+        if ccgs:
+            keep &= inc["ccg"].isin(list(ccgs))
+        if categories:
+            keep &= inc["category"].isin(list(categories))
+        return pd.DataFrame(inc[keep].sort_values("call_time", kind="stable"))
 
     def require_days(self, first: date, last: date, *, what: str) -> None:
         """Raise unless every date from ``first`` to ``last`` has incidents, saying how to generate them.

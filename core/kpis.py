@@ -14,7 +14,7 @@ import pandas as pd
 from core.categories import CATEGORY_A, TARGET_S, Category, clock_start
 from core.incidents import Dataset
 
-__all__ = ["ResponseSummary", "response_times", "summarise"]
+__all__ = ["AuctionKPIs", "ResponseSummary", "auction_kpis", "response_times", "summarise"]
 
 
 def response_times(ds: Dataset) -> pd.DataFrame:
@@ -72,3 +72,35 @@ def summarise(times: pd.DataFrame) -> dict[str, ResponseSummary]:
             times.loc[times["category"] == cat, "response_s"], TARGET_S[Category(cat)]
         )
     return out
+
+
+@dataclass(frozen=True)
+class AuctionKPIs:
+    """Historical vs auction over evaluated calls: Category A calls with at least one idle bidder, as in the study.
+
+    Response times here are the *simulated* travel times of both vehicles (:mod:`core.evaluation`).
+    """
+
+    calls: int
+    category_a: int
+    with_bidder: int
+    historical: ResponseSummary
+    auction: ResponseSummary
+    share_different: float
+
+
+def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:
+    """KPIs of evaluated calls (rows of :meth:`core.evaluation.CallEvaluation.record`)."""
+    if results.empty:
+        empty = ResponseSummary.of(np.zeros(0), 480)
+        return AuctionKPIs(0, 0, 0, empty, empty, float("nan"))
+    cat_a = results[results["category"].isin(list(CATEGORY_A))]
+    bid = cat_a[cat_a["n_bidders"] > 0]
+    return AuctionKPIs(
+        calls=len(results),
+        category_a=len(cat_a),
+        with_bidder=len(bid),
+        historical=ResponseSummary.of(bid["historical_travel_s"], 480),
+        auction=ResponseSummary.of(bid["winner_travel_s"], 480),
+        share_different=float(bid["different"].astype(bool).mean()) if len(bid) else float("nan"),
+    )

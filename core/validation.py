@@ -20,7 +20,7 @@ import pandas as pd
 
 from core.errors import DataError
 from core.geography import Geography
-from core.incidents import TABLES
+from core.incidents import TABLES, epoch_ns
 
 __all__ = ["MAX_PER_CHECK", "Problem", "ProblemLog", "check_dataset"]
 
@@ -170,8 +170,8 @@ def _check_inside(
 
 def _check_overlaps(log: ProblemLog, responses: pd.DataFrame) -> None:
     r = responses.reset_index(drop=True)
-    dispatch_ns = r["dispatch_time"].astype("int64").to_numpy()  # tz-aware to_numpy() would box every value
-    clear_ns = r["clear_time"].astype("int64").to_numpy()
+    dispatch_ns = epoch_ns(r["dispatch_time"])  # tz-aware to_numpy() would box every value
+    clear_ns = epoch_ns(r["clear_time"])
     vehicle_codes = pd.factorize(r["vehicle_id"])[0]
     order = np.lexsort((dispatch_ns, vehicle_codes))
     same = vehicle_codes[order][1:] == vehicle_codes[order][:-1]

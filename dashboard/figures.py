@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-__all__ = ["engine_benchmark_figure", "experiment_figure"]
+__all__ = ["bid_breakdown_figure", "engine_benchmark_figure", "experiment_figure"]
 
 HISTORICAL_COLOUR = "#1f77b4"
 """Blue: the vehicle the dispatcher sent (the dashboard draws its route in the same colour)."""
 AUCTION_COLOUR = "#2ca02c"
 """Green: the auction's winner."""
+
+
+def _titled(title: str, synthetic: bool) -> str:
+    return title + (" (SYNTHETIC DATA)" if synthetic else "")
 
 
 def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go.Figure:
@@ -25,12 +31,32 @@ def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go
     )
     fig.add_trace(go.Box(y=auct, name="auction", marker_color=AUCTION_COLOUR, boxmean=True), row=1, col=1)
     bins = {"start": 0, "end": float(max(hist.max(), auct.max(), 60)), "size": 30}
-    fig.add_trace(go.Histogram(x=hist, name="historical", marker_color=HISTORICAL_COLOUR, opacity=0.6, xbins=bins,
-                               showlegend=False), row=1, col=2)  # fmt: skip
-    fig.add_trace(go.Histogram(x=auct, name="auction", marker_color=AUCTION_COLOUR, opacity=0.6, xbins=bins,
-                               showlegend=False), row=1, col=2)  # fmt: skip
-    fig.update_layout(barmode="overlay", title=title + (" (SYNTHETIC DATA)" if synthetic else ""), height=480,
-                      width=1000, template="plotly_white")  # fmt: skip
+    fig.add_trace(
+        go.Histogram(
+            x=hist,
+            name="historical",
+            marker_color=HISTORICAL_COLOUR,
+            opacity=0.6,
+            xbins=bins,
+            showlegend=False,
+        ),
+        row=1,
+        col=2,
+    )
+    fig.add_trace(
+        go.Histogram(
+            x=auct, name="auction", marker_color=AUCTION_COLOUR, opacity=0.6, xbins=bins, showlegend=False
+        ),
+        row=1,
+        col=2,
+    )
+    fig.update_layout(
+        barmode="overlay",
+        title=_titled(title, synthetic),
+        height=480,
+        width=1000,
+        template="plotly_white",
+    )
     fig.update_yaxes(title_text="simulated travel time (s)", row=1, col=1)
     fig.update_xaxes(title_text="simulated travel time (s)", row=1, col=2)
     fig.update_yaxes(title_text="calls", row=1, col=2)
@@ -44,10 +70,64 @@ def engine_benchmark_figure(journeys: pd.DataFrame, *, title: str, synthetic: bo
     for col in journeys.columns:
         if col.endswith("_s"):
             name = col.removesuffix("_s")
-            fig.add_trace(go.Histogram(x=journeys[col], name=name, opacity=0.55, marker_color=colours.get(name),
-                                       xbins={"start": 0, "size": 30}))  # fmt: skip
-    fig.update_layout(barmode="overlay", title=title + (" (SYNTHETIC DATA)" if synthetic else ""), height=480,
-                      width=900, template="plotly_white")  # fmt: skip
+            fig.add_trace(
+                go.Histogram(
+                    x=journeys[col],
+                    name=name,
+                    opacity=0.55,
+                    marker_color=colours.get(name),
+                    xbins={"start": 0, "size": 30},
+                )
+            )
+    fig.update_layout(
+        barmode="overlay",
+        title=_titled(title, synthetic),
+        height=480,
+        width=900,
+        template="plotly_white",
+    )
     fig.update_xaxes(title_text="travel time (s)")
     fig.update_yaxes(title_text="journeys")
     return fig
+
+
+FACTOR_COLOURS = {
+    "travel_time": "#2ca02c",
+    "coverage_loss": "#ff7f0e",
+    "workload": "#9467bd",
+    "capability": "#8c564b",
+    "leaving_home_ccg": "#e377c2",
+}
+
+
+def bid_breakdown_figure(detail: dict[str, Any]) -> dict[str, Any]:
+    """One bar per bidder (lowest bid first), stacked by each factor's weighted contribution (seconds-equivalent).
+
+    ``detail`` is a call's explanation (:func:`core.call_detail.explain`). The winner's label is starred and the
+    historical vehicle's is marked "(sent)" when it was among the bidders. A plain figure dict: building a
+    ``go.Figure`` (with its validation and template) costs 20 ms, a seventh of the budget for showing a call; a
+    fixed size and left margin spare plotly.js a measuring pass.
+    """
+    bidders = detail["bidders"]
+    winner = (detail.get("winner") or {}).get("vehicle_id")
+    sent = (detail.get("historical") or {}).get("vehicle_id")
+    labels = [
+        ("★ " if b["vehicle_id"] == winner else "")
+        + b["vehicle_id"]
+        + (" (sent)" if b["vehicle_id"] == sent else "")
+        for b in bidders
+    ]
+    data = [
+        {"type": "bar", "orientation": "h", "y": labels, "x": [b["contributions"][k] for b in bidders],
+         "name": factor.replace("_", " "), "marker": {"color": FACTOR_COLOURS.get(factor, "#999")},
+         "hovertemplate": "%{y}<br>" + factor + ": %{x:.0f}<extra></extra>"}
+        for k, factor in enumerate(detail["factors"])
+    ]  # fmt: skip
+    layout = {
+        "barmode": "relative", "autosize": False, "width": 480, "height": 150 + 26 * len(bidders),
+        "margin": {"l": 175, "r": 10, "t": 40, "b": 40},
+        "title": {"text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins", "font": {"size": 13}},
+        "legend": {"orientation": "h", "y": -0.25}, "yaxis": {"autorange": "reversed", "tickfont": {"size": 11}},
+        "xaxis": {"gridcolor": "#eee", "zerolinecolor": "#ccc"}, "plot_bgcolor": "#fff", "paper_bgcolor": "#fff",
+    }  # fmt: skip
+    return {"data": data, "layout": layout}

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io import load_london, open_network
+from core.incidents import Dataset
+from core.io import bundled_demo_path, load_london, open_network, read_dataset
 from core.network import RoadNetwork
 from core.routing import RoutingEngine
 
@@ -25,6 +26,12 @@ def london() -> RoadNetwork:
 @pytest.fixture(scope="session")
 def engine(london: RoadNetwork) -> RoutingEngine:
     return RoutingEngine(london)
+
+
+@pytest.fixture(scope="session")
+def demo() -> Dataset:
+    """The bundled synthetic demo week (Parquet: its times load as microseconds)."""
+    return read_dataset(bundled_demo_path())
 
 
 @pytest.fixture(scope="session")

@@ -17,15 +17,17 @@ from typing import Any
 
 from rq import get_current_job
 
+from core import experiments
+from core.call_detail import explain
 from core.errors import DataError
 from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.io import load_london, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.routing import RoutingEngine
-from workers.results import lease_key, record_failure, renew_lease, store_results
+from workers.results import BENCHMARK_KEY, lease_key, record_failure, renew_lease, store_results
 
-__all__ = ["LEASE_EVERY", "dataset_fingerprint", "evaluate_calls", "serve"]
+__all__ = ["LEASE_EVERY", "benchmark_engines", "dataset_fingerprint", "evaluate_calls", "serve"]
 
 LEASE_EVERY = 10
 """Calls between renewals of a running job's lease (:data:`workers.results.LEASE_S`)."""
@@ -73,6 +75,30 @@ def _warm() -> _Warm:
     return _WARM
 
 
+def _warm_for(run_id: str, dataset: str) -> _Warm:
+    """The process's warm state, if it serves ``dataset``; otherwise the job fails (for good) saying so."""
+    warm = _warm()
+    if dataset != warm.fingerprint:
+        msg = f"this worker serves data set {warm.fingerprint} ({warm.ds.meta.label}), the job asks for {dataset}"
+        _fail(run_id, msg)
+        raise DataError(msg)
+    return warm
+
+
+def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """The engine benchmark on this worker's data set, stored as the run's one result."""
+    warm = _warm_for(run_id, dataset)
+    started = time.perf_counter()
+    result = experiments.benchmark_engines(warm.ds, warm.engine, n=journeys, seed=seed)
+    job = get_current_job()
+    if job is not None:
+        table = result.journeys.astype({"incident_id": str}).to_dict(orient="list")
+        store_results(
+            job.connection, run_id, [{"incident_id": BENCHMARK_KEY, "call_time": "", "journeys": table}]
+        )
+    return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
+
+
 def evaluate_calls(
     run_id: str,
     dataset: str,
@@ -81,13 +107,14 @@ def evaluate_calls(
     mechanism: str = "ssi",
     weights: dict[str, float] | None = None,
     area_km2: float = 20.0,
+    detail: bool = False,
 ) -> dict[str, Any]:
-    """Evaluate calls the study's way and store one result per call under the run; return a small summary."""
-    warm = _warm()
-    if dataset != warm.fingerprint:
-        msg = f"this worker serves data set {warm.fingerprint} ({warm.ds.meta.label}), the job asks for {dataset}"
-        _fail(run_id, msg)
-        raise DataError(msg)
+    """Evaluate calls the study's way and store one result per call under the run; return a small summary.
+
+    ``detail`` also stores each call's explanation (:func:`core.call_detail.explain`: routes, bidders, bid
+    breakdown) for the dashboard; experiments over a year leave it out.
+    """
+    warm = _warm_for(run_id, dataset)
     params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}"
     evaluator = warm.evaluators.get(params)
     if evaluator is None:
@@ -104,17 +131,15 @@ def evaluate_calls(
             renew_lease(job.connection, job.id)
         batch = incident_ids[k : k + LEASE_EVERY]
         try:
-            frame = evaluator.evaluate_many(batch)
+            evaluations = [evaluator.evaluate(iid) for iid in batch]
         except KeyError as err:
             msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
             _fail(run_id, msg)
             raise DataError(msg) from err
-        rows = [
-            {str(k): v for k, v in r.items()}
-            for r in frame.assign(call_time=frame["call_time"].astype(str)).to_dict(orient="records")
-        ]
+        rows = [{**e.record(), "call_time": str(e.call_time)} for e in evaluations]
+        details = [explain(evaluator, e) for e in evaluations] if detail else None
         if job is not None:
-            written += store_results(job.connection, run_id, rows)
+            written += store_results(job.connection, run_id, rows, details)
     if job is not None:
         job.connection.delete(lease_key(job.id))
     warm.jobs_done += 1

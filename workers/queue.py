@@ -27,7 +27,7 @@ from rq.serializers import JSONSerializer
 
 from core.auctions import read_weights
 from core.errors import BluelightError
-from workers.results import LEASE_S, Progress, key, lease_key, read_meta, read_progress
+from workers.results import BENCHMARK_KEY, LEASE_S, Progress, key, lease_key, read_meta, read_progress
 
 __all__ = [
     "CHUNK_SIZE",
@@ -38,6 +38,7 @@ __all__ = [
     "RunLost",
     "connect",
     "reconcile",
+    "submit_benchmark",
     "submit_calls",
     "wait",
 ]
@@ -110,33 +111,62 @@ def submit_calls(
     area_km2: float = 20.0,
     chunk_size: int = CHUNK_SIZE,
     queue: str = DEFAULT_QUEUE,
+    detail: bool = False,
 ) -> Run:
-    """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs."""
+    """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs.
+
+    ``detail`` also stores each call's routes and bid breakdown (:func:`workers.results.read_detail`).
+    """
     weights = (
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with
     params = {"dataset": dataset, "incidents": incident_ids, "engine": engine, "mechanism": mechanism,
-              "weights": weights, "area_km2": area_km2, "chunk_size": chunk_size}  # fmt: skip
-    run_id = _run_id(params)
+              "weights": weights, "area_km2": area_km2, "chunk_size": chunk_size, "detail": detail}  # fmt: skip
     chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
-    meta: dict[str, Any] = {"label": label, "total": len(incident_ids), "created": time.time(), "queue": queue,
-            "job_ids": [f"{run_id}-c{k:05d}" for k in range(len(chunks))], **{k: v for k, v in params.items()
-            if k != "incidents"}}  # fmt: skip
+    return _submit(conn, params, chunks, label, queue)
+
+
+def submit_benchmark(
+    conn: Redis, *, dataset: str, journeys: int = 2000, seed: int = 0, queue: str = DEFAULT_QUEUE
+) -> Run:
+    """Submit the engine benchmark (:func:`core.experiments.benchmark_engines`) as one job; idempotent."""
+    params = {"dataset": dataset, "job": "benchmark_engines", "journeys": journeys, "seed": seed}
+    return _submit(conn, params, [[BENCHMARK_KEY]], f"engine benchmark ({journeys} journeys)", queue)
+
+
+def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label: str, queue: str) -> Run:
+    """Record a run (meta and chunks, first writer wins) and enqueue its chunks; see :func:`reconcile`."""
+    run_id = _run_id(params)
+    meta: dict[str, Any] = {"label": label, "total": sum(len(c) for c in chunks), "created": time.time(),
+            "queue": queue, "job_ids": [f"{run_id}-c{k:05d}" for k in range(len(chunks))],
+            **{k: v for k, v in params.items() if k != "incidents"}}  # fmt: skip
     conn.hsetnx(key(run_id, "meta"), "json", json.dumps(meta))
     for k, chunk in enumerate(chunks):
         conn.hsetnx(key(run_id, "chunks"), str(k), json.dumps(chunk))
     return Run(run_id, list(meta["job_ids"]), reconcile(conn, run_id))
 
 
+def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict[str, Any]]:
+    """The job function and its keyword arguments (plain JSON) for one chunk of a run."""
+    if meta.get("job") == "benchmark_engines":
+        return "workers.jobs.benchmark_engines", {"run_id": run_id, "dataset": meta["dataset"],
+                                                  "journeys": meta["journeys"], "seed": meta["seed"]}  # fmt: skip
+    return "workers.jobs.evaluate_calls", {
+        "run_id": run_id, "dataset": meta["dataset"], "incident_ids": chunk, "engine": meta["engine"],
+        "mechanism": meta["mechanism"], "weights": meta["weights"], "area_km2": meta["area_km2"],
+        "detail": meta.get("detail", False),
+    }  # fmt: skip
+
+
 def _enqueue(conn: Redis, run_id: str, k: int, meta: dict[str, Any], chunk: list[str]) -> bool:
     job_id = f"{run_id}-c{k:05d}"
     try:
+        function, kwargs = _job(run_id, meta, chunk)
         _queue(conn, meta["queue"]).enqueue_call(
-            "workers.jobs.evaluate_calls",
-            kwargs={"run_id": run_id, "dataset": meta["dataset"], "incident_ids": chunk, "engine": meta["engine"],
-                    "mechanism": meta["mechanism"], "weights": meta["weights"], "area_km2": meta["area_km2"]},
+            function,
+            kwargs=kwargs,
             job_id=job_id, unique=True, retry=RETRY, timeout=JOB_TIMEOUT_S, result_ttl=RESULT_TTL_S,
-            failure_ttl=RESULT_TTL_S, description=f"{meta['label']}: calls {k * meta['chunk_size'] + 1}-",
+            failure_ttl=RESULT_TTL_S, description=f"{meta['label']}: part {k + 1} of {len(meta['job_ids'])}",
         )  # fmt: skip
     except DuplicateJobError:
         return False

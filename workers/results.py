@@ -1,7 +1,8 @@
 """The results store in Redis: one hash per run, one field per call, so a result written twice is still one.
 
 Keys (``bluelight:run:<run_id>:…``): ``meta`` (hash: total calls, parameters, data set, created), ``results``
-(hash: incident id -> JSON of the call's evaluation), ``failures`` (hash: job id -> reason), ``chunks`` (hash:
+(hash: incident id -> JSON of the call's evaluation), ``details`` (hash: incident id -> JSON of its
+explanation, for runs submitted with ``detail``), ``failures`` (hash: job id -> reason), ``chunks`` (hash:
 chunk number -> its incident ids); ``bluelight:lease:<job id>`` exists while a worker is running that job.
 """
 
@@ -15,10 +16,13 @@ import pandas as pd
 from redis import Redis
 
 __all__ = [
+    "BENCHMARK_KEY",
     "LEASE_S",
     "Progress",
     "key",
     "lease_key",
+    "read_benchmark",
+    "read_detail",
     "read_meta",
     "read_progress",
     "read_results",
@@ -27,6 +31,8 @@ __all__ = [
     "store_results",
 ]
 
+BENCHMARK_KEY = "benchmark"
+"""The one "call" of an engine-benchmark run: its result is the whole journeys table."""
 LEASE_S = 30
 """A running job renews its lease at least this often; a started job without one has lost its worker, seconds."""
 
@@ -60,13 +66,28 @@ class Progress:
         return self.total > 0 and self.done >= self.total
 
 
-def store_results(conn: Redis, run_id: str, rows: list[dict[str, Any]]) -> int:
-    """Write one result per call (idempotent: the field is the incident id); return how many were written."""
+def store_results(
+    conn: Redis, run_id: str, rows: list[dict[str, Any]], details: list[dict[str, Any]] | None = None
+) -> int:
+    """Write one result per call (idempotent: the field is the incident id); return how many were written.
+
+    A call's detail is written in the same transaction as its result, so a call with a result always has it.
+    """
     if rows:
-        conn.hset(
+        pipe = conn.pipeline(transaction=True)
+        if details:
+            pipe.hset(key(run_id, "details"), mapping={d["incident_id"]: json.dumps(d) for d in details})
+        pipe.hset(
             key(run_id, "results"), mapping={r["incident_id"]: json.dumps(r, default=str) for r in rows}
         )
+        pipe.execute()
     return len(rows)
+
+
+def read_detail(conn: Redis, run_id: str, incident_id: str) -> dict[str, Any] | None:
+    """One call's explanation (routes, bidders, bids), or None while it is pending or if the run has none."""
+    raw = conn.hget(key(run_id, "details"), incident_id)
+    return dict(json.loads(raw)) if raw else None
 
 
 def record_failure(conn: Redis, run_id: str, job_id: str, reason: str) -> None:
@@ -96,3 +117,9 @@ def read_results(conn: Redis, run_id: str) -> pd.DataFrame:
     rows = [json.loads(v) for v in conn.hgetall(key(run_id, "results")).values()]
     frame = pd.DataFrame(rows)
     return frame.sort_values("call_time", ignore_index=True) if len(frame) else frame
+
+
+def read_benchmark(conn: Redis, run_id: str) -> pd.DataFrame | None:
+    """An engine-benchmark run's journeys (observed and each engine's seconds), or None until it is done."""
+    raw = conn.hget(key(run_id, "results"), BENCHMARK_KEY)
+    return pd.DataFrame(json.loads(raw)["journeys"]) if raw else None

@@ -9,13 +9,7 @@ from core.errors import DataError
 from core.evaluation import CallEvaluator
 from core.experiments import CONDITIONS, benchmark_engines, calls_in, run_experiment
 from core.incidents import Dataset
-from core.io import bundled_demo_path, read_dataset
 from core.routing import RoutingEngine
-
-
-@pytest.fixture(scope="module")
-def demo() -> Dataset:
-    return read_dataset(bundled_demo_path())
 
 
 @pytest.fixture(scope="module")

@@ -103,3 +103,28 @@ def test_a_data_set_without_responses_has_every_vehicle_at_its_station(engine: R
         found.lat[1],
         found.lon[1],
     ) == pytest.approx(BANK)
+
+
+def test_time_units_do_not_change_the_estimate(engine: RoutingEngine) -> None:
+    # pandas reads Parquet times as microseconds and CSV times as nanoseconds: the fleet must not care
+    ds = read_dataset(DATA / "datasets" / "tiny")
+    as_us = {c: ds.responses[c].dt.as_unit("us") for c in ("dispatch_time", "arrival_time", "clear_time")}
+    micro = IdleFleet(type(ds)(**{**ds.__dict__, "responses": ds.responses.assign(**as_us)}), engine)
+    nano = IdleFleet(ds, engine)
+    for when in (utc(9, 20), utc(12, 0), utc(23, 0)):
+        a, b = nano.at(when, *HORNSEY, area_km2=2000), micro.at(when, *HORNSEY, area_km2=2000)
+        assert a.vehicle_id == b.vehicle_id
+        np.testing.assert_allclose(a.lat, b.lat)
+        np.testing.assert_allclose(a.lon, b.lon)
+
+
+def test_prepared_intervals_answer_the_same(engine: RoutingEngine) -> None:
+    ds = read_dataset(DATA / "datasets" / "tiny")
+    prepared, lazy = IdleFleet(ds, engine), IdleFleet(ds, engine)
+    routed = prepared.prepare(utc(0, 0), utc(23, 59))
+    assert routed > 0 and prepared.prepare(utc(0, 0), utc(23, 59)) == 0  # once only
+    for when in (utc(9, 20), utc(12, 0), utc(23, 0)):
+        a, b = prepared.at(when, *HORNSEY, area_km2=2000), lazy.at(when, *HORNSEY, area_km2=2000)
+        assert a.vehicle_id == b.vehicle_id
+        np.testing.assert_allclose(a.lat, b.lat)
+        np.testing.assert_allclose(a.lon, b.lon)

@@ -31,3 +31,23 @@ def test_wasserstein_matches_scipy_and_a_hand_case() -> None:
     assert wasserstein(A, B) == pytest.approx(sps.wasserstein_distance(A, B))
     assert wasserstein([0.0, 10.0], [5.0, 15.0]) == pytest.approx(5.0)  # every unit of mass moves 5
     assert wasserstein([1.0, np.nan], [1.0]) == 0.0
+
+
+def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
+    import pandas as pd
+
+    from core.kpis import auction_kpis
+
+    results = pd.DataFrame({
+        "category": ["red1", "red2", "red2", "green3"],
+        "historical_travel_s": [600.0, 300.0, 900.0, 100.0],
+        "winner_travel_s": [200.0, 400.0, float("inf"), 50.0],
+        "n_bidders": [3, 2, 0, 4],
+        "different": [True, False, True, True],
+    })  # fmt: skip
+    k = auction_kpis(results)
+    assert (k.calls, k.category_a, k.with_bidder) == (4, 3, 2)
+    assert k.historical.mean_s == 450.0 and k.auction.mean_s == 300.0
+    assert k.historical.within_target == 0.5 and k.auction.within_target == 1.0
+    assert k.share_different == 0.5
+    assert auction_kpis(results.iloc[:0]).calls == 0

@@ -8,7 +8,6 @@ import pytest
 from redis import Redis
 
 from core.incidents import Dataset
-from core.io import bundled_demo_path, read_dataset
 from workers.embedded import private_redis
 from workers.jobs import dataset_fingerprint
 from workers.queue import connect
@@ -26,11 +25,6 @@ def conn(redis_url: str) -> Iterator[Redis]:
     c.flushdb()
     yield c
     c.flushdb()
-
-
-@pytest.fixture(scope="session")
-def demo() -> Dataset:
-    return read_dataset(bundled_demo_path())
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,121 @@
+/* Bluelight dashboard: the replay clock and the map's markers, run in the browser (no server round trip). */
+(function () {
+  "use strict";
+  var SPEEDS = [1, 10, 60, 600, 3600];
+  var noUpdate = function () { return window.dash_clientside.no_update; };
+
+  /* First index whose time is > t (times in call order). */
+  function upperBound(times, t) {
+    var lo = 0, hi = times.length;
+    while (lo < hi) {
+      var mid = (lo + hi) >> 1;
+      if (times[mid] <= t) { lo = mid + 1; } else { hi = mid; }
+    }
+    return lo;
+  }
+
+  /* The day's calls (columns, from the server) as GeoJSON points, made once per day and kept. */
+  var made = { day: null, features: [] };
+  function features(day, ready) {
+    if (made.day !== day) {
+      made = { day: day, features: day.id.map(function (id, k) {
+        return { type: "Feature", geometry: { type: "Point", coordinates: [day.lon[k], day.lat[k]] },
+                 properties: { id: id, t: day.t[k], cat: day.cat[k], colour: day.colour[day.cat[k]] || "#555",
+                               ready: false, tooltip: "" } };
+      }) };
+    }
+    made.features.forEach(function (f, k) {
+      var p = f.properties;
+      p.ready = !!(ready && ready[k]);
+      p.tooltip = p.id + " · " + p.cat + " · " + day.local[k] + (p.ready ? "" : " · pending");
+    });
+    return made.features;
+  }
+
+  function london(t) {
+    return new Date(t * 1000).toLocaleTimeString("en-GB", { timeZone: "Europe/London", hour12: false });
+  }
+
+  var shown = { day: null, count: -1, ready: null };
+
+  window.dash_clientside = Object.assign({}, window.dash_clientside, {
+    bluelight: {
+      /* The simulated clock: {t (epoch s), playing, speed, wall (ms of the last tick)}. */
+      clock: function (_tick, _play, _step, speedIndex, run, clock, dayCalls) {
+        var trigger = (window.dash_clientside.callback_context.triggered[0] || {}).prop_id || "";
+        var c = Object.assign({ t: null, playing: false, speed: 600, wall: null }, clock || {});
+        var label = function (x) { return x.playing ? "❚❚ Pause" : "▶ Play"; };
+        var now = Date.now();
+        if (!run) { return [noUpdate(), noUpdate()]; }
+        if (trigger.indexOf("replay-run") === 0 || c.t === null || c.day !== run.day) {
+          c = { t: run.start, playing: false, speed: SPEEDS[speedIndex] || 600, wall: null, day: run.day };
+          return [c, label(c)];
+        }
+        if (trigger.indexOf("replay-speed") === 0) { c.speed = SPEEDS[speedIndex] || c.speed; return [c, noUpdate()]; }
+        if (trigger.indexOf("replay-play") === 0) { c.playing = !c.playing; c.wall = now; return [c, label(c)]; }
+        if (trigger.indexOf("replay-step") === 0) {
+          var times = (dayCalls && dayCalls.t) || [];
+          var k = upperBound(times, c.t);
+          if (k < times.length) { c.t = times[k]; }
+          return [c, noUpdate()];
+        }
+        if (!c.playing) { return [noUpdate(), noUpdate()]; }
+        c.t = Math.min(run.end, c.t + c.speed * (now - (c.wall || now)) / 1000);
+        c.wall = now;
+        if (c.t >= run.end) { c.playing = false; return [c, label(c)]; }
+        return [c, noUpdate()];
+      },
+      /* A call clicked on the map (a point: a cluster zooms in instead) or in the list (not a redraw of it). */
+      selectCall: function (feature) {
+        var t = window.dash_clientside.callback_context.triggered[0];
+        if (!t) { return noUpdate(); }
+        var cut = t.prop_id.lastIndexOf(".");
+        var source = t.prop_id.slice(0, cut);
+        if (source === "replay-calls-layer") {
+          var p = (feature && feature.properties) || {};
+          return (p.id && !p.cluster) ? p.id : noUpdate();
+        }
+        return t.value ? JSON.parse(source).index : noUpdate();
+      },
+      /* The calls the clock has passed; the layer is redrawn only when that set or their readiness changes. */
+      visibleCalls: function (clock, dayCalls, ready) {
+        if (!dayCalls || !clock || clock.t === null) {
+          shown = { day: null, count: -1, ready: null };
+          return [{ type: "FeatureCollection", features: [] }, "--:--:--"];
+        }
+        var count = upperBound(dayCalls.t, clock.t);
+        var text = london(clock.t) + " · " + count.toLocaleString("en-GB") + " calls";
+        if (shown.day === dayCalls && shown.count === count && shown.ready === ready) { return [noUpdate(), text]; }
+        var all = (shown.day === dayCalls && shown.ready === ready) ? made.features : features(dayCalls, ready);
+        shown = { day: dayCalls, count: count, ready: ready };
+        return [{ type: "FeatureCollection", features: all.slice(0, count) }, text];
+      }
+    }
+  });
+
+  /* Markers: functions dash-leaflet finds by name ({"variable": "bluelight.callMarker"}). */
+  window.bluelight = {
+    callMarker: function (feature, latlng) {
+      var p = feature.properties;
+      return L.circleMarker(latlng, {
+        radius: 6, color: p.ready ? "#222" : p.colour, weight: p.ready ? 1 : 2, fillColor: p.colour,
+        fillOpacity: p.ready ? 0.9 : 0.2, dashArray: p.ready ? null : "2 2", className: p.ready ? "call ready" : "call pending"
+      });
+    },
+    vehicleMarker: function (feature, latlng) {
+      var p = feature.properties;
+      var big = p.status === "winner" || p.status === "bidder" || p.status === "chosen";
+      return L.circleMarker(latlng, {
+        radius: big ? 7 : 4, color: p.colour, weight: big ? 3 : 1, fillColor: p.colour, fillOpacity: big ? 0.5 : 0.7,
+        className: "vehicle " + p.status
+      });
+    },
+    stationMarker: function (feature, latlng) {
+      return L.circleMarker(latlng, { radius: 3, color: "#08306b", weight: 1, fillColor: "#08306b", fillOpacity: 0.8,
+                                      interactive: true });
+    },
+    hospitalMarker: function (feature, latlng) {
+      return L.circleMarker(latlng, { radius: 5, color: "#c2185b", weight: 2, fillColor: "#fff", fillOpacity: 1 });
+    }
+  };
+})();

@@ -1,0 +1,122 @@
+"""Dispatcher training: a trainee picks a vehicle for a call, then sees the auction's and the historical choice.
+
+A session is plain data (it lives in the trainee's browser tab, so trainees never see each other's): the calls
+drawn for it, the answers so far and the call being revealed. Calls come from a day's Category A calls, drawn
+with a seed; a call with fewer than :data:`MIN_CHOICES` idle vehicles nearby offers no choice and is skipped. The
+score is the time lost against the auction: the trainee's vehicle's simulated travel time minus the winner's.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import date
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from core.categories import CATEGORY_A
+from core.incidents import Dataset
+
+__all__ = ["MIN_CHOICES", "answer", "current_call", "draw_calls", "new_session", "score", "usable"]
+
+MIN_CHOICES = 2
+"""Idle vehicles a call needs to be worth asking about."""
+
+Session = dict[str, Any]
+Detail = dict[str, Any]
+
+
+def draw_calls(ds: Dataset, day: date, n: int, seed: int) -> list[str]:
+    """``n`` Category A calls of ``day`` drawn with ``seed``, in call order."""
+    calls = ds.calls_on(day, categories=[c.value for c in CATEGORY_A])
+    ids = calls["incident_id"].tolist()
+    if len(ids) > n:
+        picked = set(np.random.default_rng(seed).choice(len(ids), size=n, replace=False).tolist())
+        ids = [iid for k, iid in enumerate(ids) if k in picked]
+    return ids
+
+
+def new_session(session_id: str, day: date, calls: list[str], run_id: str, length: int) -> Session:
+    """A fresh session of ``length`` questions over ``calls`` (more than ``length``, for the ones skipped)."""
+    return {
+        "id": session_id,
+        "day": str(day),
+        "run_id": run_id,
+        "calls": calls,
+        "length": length,
+        "answers": [],
+        "skipped": [],
+        "revealed": None,
+    }
+
+
+def usable(detail: Detail) -> bool:
+    """Whether a call offers a real choice (and a winner to compare with)."""
+    return len(detail["bidders"]) >= MIN_CHOICES and detail["winner"] is not None
+
+
+def current_call(session: Session, details: dict[str, Detail | None]) -> tuple[str | None, list[str]]:
+    """The next unanswered call (None when the session is over or its call is still pending) and newly skipped ones.
+
+    ``details`` maps incident ids to their evaluations (None while pending).
+    """
+    if len(session["answers"]) >= session["length"]:
+        return None, []
+    done = {a["incident_id"] for a in session["answers"]} | set(session["skipped"])
+    skipped: list[str] = []
+    for iid in session["calls"]:
+        if iid in done:
+            continue
+        detail = details.get(iid)
+        if detail is None:
+            return None, skipped
+        if usable(detail):
+            return iid, skipped
+        skipped.append(iid)
+    return None, skipped
+
+
+def _travel(detail: Detail, vehicle_id: str) -> float:
+    k = detail["factors"].index("travel_time")
+    for b in detail["bidders"]:
+        if b["vehicle_id"] == vehicle_id:
+            v = b["values"][k]
+            return float("inf") if v is None else float(v)
+    msg = f"vehicle {vehicle_id!r} was not idle near call {detail['incident_id']}"
+    raise ValueError(msg)
+
+
+def answer(session: Session, detail: Detail, chosen: str) -> Session:
+    """The session with the trainee's choice for ``detail``'s call recorded and revealed."""
+    winner = detail["winner"]
+    hist = detail["historical"] or {}
+    chosen_s = _travel(detail, chosen)
+    row = {
+        "incident_id": detail["incident_id"],
+        "call_time": detail["call_time"],
+        "category": detail["category"],
+        "chosen_vehicle": chosen,
+        "chosen_s": chosen_s,
+        "auction_vehicle": winner["vehicle_id"],
+        "auction_s": winner["travel_s"],
+        "historical_vehicle": hist.get("vehicle_id"),
+        "historical_s": hist.get("travel_s"),
+        "lost_s": chosen_s - float(winner["travel_s"]),
+        "matched_auction": chosen == winner["vehicle_id"],
+    }
+    return {**session, "answers": [*session["answers"], row], "revealed": detail["incident_id"]}
+
+
+def score(session: Session) -> dict[str, float]:
+    """Questions answered, total and mean time lost against the auction (s), share matching the auction."""
+    answers = pd.DataFrame(session["answers"])
+    if answers.empty:
+        return {"answered": 0, "lost_s": 0.0, "mean_lost_s": math.nan, "matched": math.nan}
+    lost = answers["lost_s"].astype(float)
+    return {
+        "answered": len(answers),
+        "lost_s": float(lost.sum()),
+        "mean_lost_s": float(lost.mean()),
+        "matched": float(answers["matched_auction"].mean()),
+    }

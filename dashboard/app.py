@@ -1,0 +1,74 @@
+"""The app factory: ``create_app(settings, conn=…, redis_url=…, ds=…)``, and ``server_from_env()`` for gunicorn.
+
+The factory is given its Redis connection and data set, so tests and ``bluelight serve`` choose them; nothing is
+loaded or connected at import time.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+
+from dash import Dash
+from flask import Flask, Response
+from redis import Redis
+
+from core.incidents import Dataset
+from core.io.geography import ccg_outlines
+from dashboard.layout.map import CCG_URL
+from dashboard.layout.shell import shell
+from dashboard.registry import attach
+from dashboard.services import EXTENSION, Services
+from dashboard.settings import DashboardSettings
+from workers.jobs import dataset_fingerprint
+
+__all__ = ["ASSETS", "create_app", "server_from_env"]
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+"""The top-level ``assets/`` folder: the browser-side clock and markers, and the stylesheet."""
+
+logger = logging.getLogger(__name__)
+
+
+def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: Dataset) -> Dash:
+    """A Dash app for one data set, submitting work through ``conn`` (its URL is shown in messages)."""
+    import dashboard.callbacks  # noqa: F401  (records every page's callbacks)
+
+    app = Dash(
+        __name__,
+        title="Bluelight",
+        assets_folder=str(ASSETS),
+        suppress_callback_exceptions=True,
+        update_title="",
+    )
+    services = Services(
+        conn=conn, redis_url=redis_url, ds=ds, fingerprint=dataset_fingerprint(ds), settings=settings
+    )
+    app.server.extensions[EXTENSION] = services
+    app.layout = shell(services)
+    attach(app)
+    outlines = json.dumps(ccg_outlines(), separators=(",", ":"))
+
+    def ccgs() -> Response:
+        return Response(outlines, mimetype="application/geo+json", headers={"Cache-Control": "max-age=86400"})
+
+    app.server.add_url_rule(CCG_URL, "bluelight_ccgs", ccgs)
+
+    logger.info("dashboard for %s, Redis %s, tiles %s", ds.meta.label, redis_url, settings.tile_url or "off")
+    return app
+
+
+def server_from_env() -> Flask:
+    """The Flask server for gunicorn (Procfile ``web:``): ``REDIS_URL`` and ``BLUELIGHT_DATA`` from the environment."""
+    from core.io import bundled_demo_path, read_dataset
+    from workers.queue import connect
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    url = os.environ.get("REDIS_URL", "redis://127.0.0.1:6379/0")
+    data = os.environ.get("BLUELIGHT_DATA")
+    ds = read_dataset(Path(data) if data else bundled_demo_path())
+    app = create_app(DashboardSettings.from_env(), conn=connect(url), redis_url=url, ds=ds)
+    server: Flask = app.server
+    return server

@@ -1,0 +1,199 @@
+"""Experiments page callbacks: submit conditions × engines (and the engine benchmark), follow them, show results."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pandas as pd
+from dash import Input, Output, State, ctx, dcc, html, no_update
+from redis.exceptions import RedisError
+
+from core.errors import BluelightError
+from core.experiments import CONDITIONS, EngineBenchmark, experiment_calls, experiment_result
+from dashboard import ids
+from dashboard.figures import engine_benchmark_figure, experiment_figure
+from dashboard.registry import callback
+from dashboard.services import services, user_message
+
+__all__ = ["download_results", "poll_experiments", "results_table", "submit_experiments"]
+
+SEED = 0
+"""The sampling seed of runs started from the page (the CLI's ``--seed`` default)."""
+
+
+@callback(
+    Output(ids.EXP_RUNS, "data"),
+    Output(ids.EXP_MESSAGE, "children"),
+    Input(ids.EXP_RUN_BUTTON, "n_clicks"),
+    Input(ids.EXP_BENCH_BUTTON, "n_clicks"),
+    State(ids.EXP_CONDITIONS, "value"),
+    State(ids.EXP_ENGINES, "value"),
+    State(ids.EXP_MECHANISM, "value"),
+    State(ids.EXP_SAMPLE, "value"),
+    State(ids.EXP_RUNS, "data"),
+    prevent_initial_call=True,
+)
+def submit_experiments(
+    _run: int,
+    _bench: int,
+    conditions: list[str],
+    engines: list[str],
+    mechanism: str,
+    sample: int | None,
+    runs: dict[str, Any] | None,
+) -> tuple[Any, str]:
+    """Enqueue each chosen condition × engine (or the benchmark); a condition the data cannot serve says why."""
+    s = services()
+    runs = dict(runs or {"experiments": [], "benchmark": None})
+    problems: list[str] = []
+    try:
+        if ctx.triggered_id == ids.EXP_BENCH_BUTTON:
+            runs["benchmark"] = s.submit_benchmark().run_id
+            return runs, ""
+        runs["experiments"] = []
+        for name in conditions or []:
+            try:
+                calls = experiment_calls(s.ds, CONDITIONS[name], sample=sample or None, seed=SEED)
+            except BluelightError as err:
+                problems.append(f"{name}: {err}")
+                continue
+            for engine in engines or []:
+                run = s.submit(
+                    calls, f"experiment {name} {engine}", detail=False, engine=engine, mechanism=mechanism
+                )
+                runs["experiments"].append(
+                    {"condition": name, "engine": engine, "mechanism": mechanism, "run_id": run.run_id}
+                )
+    except RedisError as err:
+        return no_update, user_message(err, s.redis_url)
+    return runs, "\n".join(problems)
+
+
+def _share(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{x:.1%}"
+
+
+def results_table(results: list[Any]) -> html.Table:
+    """One row per finished experiment, in the study's terms."""
+    head = [
+        "Condition",
+        "Engine",
+        "Mechanism",
+        "Calls",
+        "With bidder",
+        "Historical mean",
+        "Auction mean",
+        "Paired t",
+        "Paired p",
+        "Welch t",
+        "Welch p",
+        "Different vehicle",
+        "No bidder",
+    ]
+    rows = [
+        [
+            r.condition,
+            r.engine,
+            r.mechanism,
+            f"{len(r.calls):,}",
+            f"{r.comparison.n:,}",
+            f"{r.comparison.mean_a_s:,.0f} s",
+            f"{r.comparison.mean_b_s:,.0f} s",
+            f"{r.comparison.paired_t:.2f}",
+            f"{r.comparison.paired_p:.3g}",
+            f"{r.comparison.welch_t:.2f}",
+            f"{r.comparison.welch_p:.3g}",
+            _share(r.share_different),
+            _share(r.share_without_bidders),
+        ]
+        for r in results
+    ]
+    return html.Table(
+        [html.Tr([html.Th(h) for h in head]), *[html.Tr([html.Td(c) for c in row]) for row in rows]],
+        className="kpi-table",
+    )
+
+
+def _benchmark_view(journeys: pd.DataFrame, synthetic: bool) -> html.Div:
+    rows = EngineBenchmark(journeys).rows()
+    table = html.Table(
+        [
+            html.Tr([html.Th("Times"), html.Th("Mean"), html.Th("Wasserstein from observed")]),
+            *[html.Tr([html.Td(n), html.Td(f"{m:,.0f} s"), html.Td(f"{w:,.1f} s")]) for n, m, w in rows],
+        ],
+        className="kpi-table",
+    )
+    figure = engine_benchmark_figure(
+        journeys, title=f"Engine benchmark: {len(journeys):,} journeys", synthetic=synthetic
+    )
+    return html.Div([html.H3("Engine benchmark"), table, dcc.Graph(figure=figure)])
+
+
+@callback(
+    Output(ids.EXP_PROGRESS, "value"),
+    Output(ids.EXP_PROGRESS, "max"),
+    Output(ids.EXP_TABLE, "children"),
+    Output(ids.EXP_FIGURES, "children"),
+    Output(ids.EXP_MESSAGE, "children", allow_duplicate=True),
+    Input(ids.EXP_POLL, "n_intervals"),
+    State(ids.EXP_RUNS, "data"),
+    State(ids.EXP_PROGRESS, "value"),
+    prevent_initial_call=True,
+)
+def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) -> tuple[Any, ...]:
+    """Progress over all submitted runs; each finished run's row, figure (and the benchmark) as they complete."""
+    if not runs:
+        return (no_update,) * 5
+    s = services()
+    run_ids = [e["run_id"] for e in runs["experiments"]] + (
+        [runs["benchmark"]] if runs.get("benchmark") else []
+    )
+    try:
+        progress = {r: s.progress(r) for r in run_ids}
+        done = sum(p.done for p in progress.values())
+        if str(done) == str(shown):
+            return (no_update,) * 5
+        finished = [
+            experiment_result(
+                s.results(e["run_id"]),
+                e["condition"],
+                engine=e["engine"],
+                mechanism=e["mechanism"],
+                seed=SEED,
+            )
+            for e in runs["experiments"]
+            if progress[e["run_id"]].complete
+        ]
+        journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
+    except RedisError as err:
+        return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
+    synthetic = s.ds.meta.synthetic
+    figures: list[Any] = [
+        dcc.Graph(figure=experiment_figure(r.calls, title=f"{r.condition}, {r.engine}", synthetic=synthetic))
+        for r in finished
+    ]
+    if journeys is not None:
+        figures.append(_benchmark_view(journeys, synthetic))
+    failures = "; ".join(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())
+    total = sum(p.total for p in progress.values())
+    return str(done), str(max(total, 1)), results_table(finished), figures, failures
+
+
+@callback(
+    Output(ids.EXP_DOWNLOAD, "data"),
+    Input(ids.EXP_DOWNLOAD_BUTTON, "n_clicks"),
+    State(ids.EXP_RUNS, "data"),
+    prevent_initial_call=True,
+)
+def download_results(_n: int, runs: dict[str, Any] | None) -> Any:
+    """Every evaluated call of the page's experiments, one row each, with its condition and engine."""
+    if not runs or not runs["experiments"]:
+        return no_update
+    s = services()
+    frames = [
+        s.results(e["run_id"]).assign(condition=e["condition"], engine=e["engine"], mechanism=e["mechanism"])
+        for e in runs["experiments"]
+    ]
+    csv = pd.concat(frames, ignore_index=True).to_csv(index=False)
+    return {"content": csv, "filename": "bluelight-experiments.csv", "type": "text/csv"}

@@ -1,0 +1,38 @@
+"""Which page the URL shows (the app routes itself: no auto-discovered ``pages`` package)."""
+
+from __future__ import annotations
+
+from typing import Any
+from urllib.parse import parse_qs
+
+from dash import Input, Output, State, html
+
+from dashboard import ids
+from dashboard.layout.experiments import experiments_page
+from dashboard.layout.replay import replay_page
+from dashboard.layout.training import training_page
+from dashboard.registry import callback
+from dashboard.services import services
+
+__all__ = ["display_page"]
+
+
+@callback(Output(ids.PAGE, "children"), Input(ids.URL, "pathname"), State(ids.URL, "search"))
+def display_page(pathname: str | None, search: str | None) -> Any:
+    """``/`` the replay (``?date=YYYY-MM-DD`` opens that day), ``/experiments``, ``/training``."""
+    query = parse_qs((search or "").lstrip("?"))
+    day = query.get("date", [None])[0]
+    s = services()
+    if pathname in (None, "", "/"):
+        return replay_page(s, day if day and _known_day(day) else None)
+    if pathname == "/experiments":
+        return experiments_page(s)
+    if pathname == "/training":
+        return training_page(s)
+    return html.Div(
+        [html.H2("Page not found"), html.P(f"There is no page {pathname}.")], className="experiments"
+    )
+
+
+def _known_day(day: str) -> bool:
+    return day in {str(d) for d in services().ds.days()}

@@ -1,0 +1,242 @@
+"""Replay page callbacks: start a day in the workers, follow its progress, and review the selected call.
+
+The clock runs in the browser (``bluelight.clock`` and ``bluelight.visibleCalls`` in assets/bluelight.js): it
+advances the simulated time and shows the calls it has passed without a round trip. Selecting a call (a point on
+the map, not a cluster; or a row of the list) is also decided there (``bluelight.selectCall``). The server
+answers once per poll with progress, the KPIs and list up to the clock, and the fleet at the clock.
+"""
+
+from __future__ import annotations
+
+from datetime import date, datetime, time, timedelta
+from typing import Any
+
+import pandas as pd
+from dash import ALL, Input, Output, State, no_update
+from redis.exceptions import RedisError
+
+from core.errors import BluelightError
+from core.fleet_status import fleet_at
+from core.kpis import auction_kpis
+from core.profiles import LONDON_TZ
+from dashboard import ids
+from dashboard.figures import bid_breakdown_figure
+from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags
+from dashboard.layout.review import (
+    bid_table,
+    call_list,
+    detail_viewport,
+    kpi_panel,
+    review_cards,
+    route_lines,
+)
+from dashboard.registry import callback, clientside
+from dashboard.services import services, user_message
+
+__all__ = ["LIST_LENGTH", "day_so_far", "poll_progress", "show_call", "start_day"]
+
+LIST_LENGTH = 15
+"""Calls in the "latest calls" list."""
+
+NO_WORKER = (
+    "No worker is running, so nothing is being evaluated: start one with "
+    "`bluelight worker --url {url}` (or run `bluelight serve` without REDIS_URL, which starts its own)."
+)
+EMPTY = {"type": "FeatureCollection", "features": []}
+
+
+def _day_bounds(day: date) -> tuple[int, int]:
+    """London midnight to midnight of ``day``, in epoch seconds (23 or 25 hours on the clock-change days)."""
+    start = datetime.combine(day, time(), LONDON_TZ)
+    end = datetime.combine(day + timedelta(days=1), time(), LONDON_TZ)
+    return int(start.timestamp()), int(end.timestamp())
+
+
+@callback(
+    Output(ids.RUN, "data"),
+    Output(ids.DAY_CALLS, "data"),
+    Output(ids.MESSAGE, "children"),
+    Input(ids.DATE, "date"),
+    Input(ids.CCG, "value"),
+    Input(ids.CATEGORIES, "value"),
+)
+def start_day(day: str | None, area: str | None, categories: list[str] | None) -> tuple[Any, Any, str]:
+    """Submit the chosen day (area, categories) to the workers and send its calls to the page."""
+    if not day:
+        return None, None, ""
+    s = services()
+    try:
+        the_day = date.fromisoformat(day[:10])
+        run, calls = s.submit_day(the_day, area or None, categories or None)
+        warning = "" if s.workers_running() else NO_WORKER.format(url=s.redis_url)
+    except (RedisError, BluelightError) as err:
+        return None, None, user_message(err, s.redis_url)
+    start, end = _day_bounds(the_day)
+    s.prepare_day(start, end)
+    meta = {"run_id": run.run_id, "day": str(the_day), "area": area or "", "categories": categories or [],
+            "total": len(calls), "start": start, "end": end}  # fmt: skip
+    return meta, day_calls(calls), warning
+
+
+@callback(
+    Output(ids.PROGRESS, "value"),
+    Output(ids.PROGRESS, "max"),
+    Output(ids.PROGRESS_TEXT, "children"),
+    Output(ids.READY, "data"),
+    Output(ids.MESSAGE, "children", allow_duplicate=True),
+    Input(ids.POLL, "n_intervals"),
+    Input(ids.RUN, "data"),
+    State(ids.READY, "data"),
+    State(ids.PROGRESS_TEXT, "children"),
+    prevent_initial_call=True,
+)
+def poll_progress(
+    _n: int, run: dict[str, Any] | None, ready: list[int] | None, shown: str | None
+) -> tuple[Any, ...]:
+    """Progress of the day's evaluation, at once and then each poll; newly evaluated calls stop being pending."""
+    if not run:
+        return "0", "1", "Choose a day to start.", None, no_update
+    s = services()
+    try:
+        p = s.progress(run["run_id"])
+        text = f"{p.done:,} of {p.total:,} calls evaluated" + (" ✓" if p.complete else "")
+        message = "; ".join(f"A job failed ({job}): {why}" for job, why in p.failures.items())
+        if not p.complete and not message and not s.workers_running():
+            message = NO_WORKER.format(url=s.redis_url)
+        if text == shown and ready is not None and len(ready) == p.total and not message:
+            return (no_update,) * 5  # nothing new: send nothing
+        flags: Any = no_update
+        if ready is None or len(ready) != p.total or sum(ready) != p.done:
+            done: list[str] = s.results(run["run_id"])["incident_id"].tolist() if p.done else []
+            flags = ready_flags(_run_calls(run)["incident_id"].tolist(), done)
+    except RedisError as err:
+        return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
+    return str(p.done), str(max(p.total, 1)), text, flags, message
+
+
+def _run_calls(run: dict[str, Any]) -> pd.DataFrame:
+    s = services()
+    day = date.fromisoformat(run["day"])
+    return s.ds.calls_on(day, ccgs=s.area_ccgs(run["area"] or None), categories=run["categories"] or None)
+
+
+def _clock_time(clock: dict[str, Any] | None, run: dict[str, Any]) -> pd.Timestamp:
+    t = (clock or {}).get("t") or run["start"]
+    return pd.Timestamp(float(t), unit="s", tz="UTC")
+
+
+@callback(
+    Output(ids.KPIS, "children"),
+    Output(ids.CALL_LIST, "children"),
+    Output(ids.FLEET_LAYER, "data"),
+    Output(ids.VIEW_KEY, "data"),
+    Input(ids.POLL, "n_intervals"),
+    Input(ids.RUN, "data"),
+    State(ids.CLOCK, "data"),
+    State(ids.SELECTED, "data"),
+    State(ids.VIEW_KEY, "data"),
+    prevent_initial_call=True,
+)
+def day_so_far(
+    _n: int,
+    run: dict[str, Any] | None,
+    clock: dict[str, Any] | None,
+    selected: str | None,
+    drawn: dict[str, Any] | None,
+) -> tuple[Any, ...]:
+    """KPIs of the calls the clock has passed, the latest of them as a list, and the fleet at the clock.
+
+    Each is sent only when what it shows has changed since the last poll (``drawn``), so a paused page costs
+    nothing and a list being clicked is not redrawn under the pointer.
+    """
+    if not run:
+        return "", "", EMPTY, None
+    s = services()
+    now = _clock_time(clock, run)
+    try:
+        results = s.results(run["run_id"])
+    except RedisError:
+        return (no_update,) * 4  # poll_progress says what is wrong
+    key = {"run": run["run_id"], "t": now.value, "done": len(results), "selected": selected}
+    last = drawn or {}
+    if key == last:
+        return (no_update,) * 4
+    calls = _run_calls(run)
+    latest = calls[calls["call_time"] <= now].iloc[::-1].head(LIST_LENGTH)
+    so_far = results[results["call_time"] <= now] if len(results) else results
+    moved = (last.get("run"), last.get("t")) != (key["run"], key["t"])
+    fleet = fleet_collection(fleet_at(s.ds, s.idle(), now)) if moved else no_update
+    return kpi_panel(auction_kpis(so_far)), call_list(latest, results, selected), fleet, key
+
+
+@callback(
+    Output(ids.DETAIL, "children"),
+    Output(ids.ROUTES_LAYER, "children"),
+    Output(ids.BIDDERS_LAYER, "data"),
+    Output(ids.BID_CHART, "figure"),
+    Output(ids.BID_CHART, "style"),
+    Output(ids.BID_TABLE, "children"),
+    Output(ids.MAP, "viewport"),
+    Input(ids.SELECTED, "data"),
+    Input(ids.PROGRESS, "value"),
+    State(ids.RUN, "data"),
+    prevent_initial_call=True,
+)
+def show_call(incident_id: str | None, _progress: str | None, run: dict[str, Any] | None) -> tuple[Any, ...]:
+    """The selected call side by side, its routes and bidders on the map, its bid chart and table."""
+    hidden = {"display": "none"}
+    if not incident_id or not run:
+        return "Select a call on the map or in the list.", [], EMPTY, no_update, hidden, "", no_update
+    s = services()
+    try:
+        detail = s.detail(run["run_id"], incident_id)
+    except RedisError as err:
+        return user_message(err, s.redis_url), [], EMPTY, no_update, hidden, "", no_update
+    if detail is None:
+        return (
+            f"{incident_id}: pending (its evaluation is not ready yet).",
+            [],
+            EMPTY,
+            no_update,
+            hidden,
+            "",
+            no_update,
+        )
+    return (
+        review_cards(detail),
+        route_lines(detail),
+        bidders_collection(detail),
+        bid_breakdown_figure(detail),
+        {"display": "block"},
+        bid_table(detail),
+        detail_viewport(detail),
+    )
+
+
+clientside(
+    "clock",
+    Output(ids.CLOCK, "data"),
+    Output(ids.PLAY, "children"),
+    Input(ids.TICK, "n_intervals"),
+    Input(ids.PLAY, "n_clicks"),
+    Input(ids.STEP, "n_clicks"),
+    Input(ids.SPEED, "value"),
+    Input(ids.RUN, "data"),
+    State(ids.CLOCK, "data"),
+    State(ids.DAY_CALLS, "data"),
+)
+clientside(  # in the browser: a selection costs no round trip before the one that fetches the call
+    "selectCall",
+    Output(ids.SELECTED, "data"),
+    Input(ids.CALLS_LAYER, "clickData"),
+    Input({"type": ids.CALL_ITEM, "index": ALL}, "n_clicks"),
+    prevent_initial_call=True,
+)
+clientside(
+    "visibleCalls",
+    Output(ids.CALLS_LAYER, "data"),
+    Output(ids.CLOCK_TEXT, "children"),
+    Input(ids.CLOCK, "data"),
+    Input(ids.DAY_CALLS, "data"),
+    Input(ids.READY, "data"),
+)

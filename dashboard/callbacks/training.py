@@ -1,0 +1,256 @@
+"""Training page callbacks: a session per browser tab (a session-storage ``dcc.Store``), scored against the auction.
+
+The session's calls are evaluated by the workers like any replay (one run, with details); the logic of a session
+(drawing calls, skipping those without a choice, scoring) is :mod:`core.training`.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from datetime import date
+from typing import Any
+
+import pandas as pd
+from dash import Input, Output, State, ctx, html, no_update
+from redis.exceptions import RedisError
+
+from core import training
+from core.errors import BluelightError
+from dashboard import ids
+from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
+from dashboard.geojson import bidders_collection
+from dashboard.layout.review import detail_viewport, route_lines, seconds
+from dashboard.registry import callback
+from dashboard.services import services, user_message
+
+__all__ = ["export_session", "pick_on_map", "show_question", "update_session"]
+
+
+@callback(
+    Output(ids.TRAIN_SESSION, "data"),
+    Output(ids.TRAIN_PROMPT, "children", allow_duplicate=True),
+    Input(ids.TRAIN_START, "n_clicks"),
+    Input(ids.TRAIN_DISPATCH, "n_clicks"),
+    Input(ids.TRAIN_NEXT, "n_clicks"),
+    State(ids.TRAIN_DATE, "date"),
+    State(ids.TRAIN_CHOICE, "value"),
+    State(ids.TRAIN_SESSION, "data"),
+    prevent_initial_call=True,
+)
+def update_session(
+    _start: int,
+    _dispatch: int,
+    _next: int,
+    day: str | None,
+    choice: str | None,
+    session: dict[str, Any] | None,
+) -> tuple[Any, Any]:
+    """New session (restart), dispatch the chosen vehicle (reveal), or go on to the next call."""
+    s = services()
+    try:
+        if ctx.triggered_id == ids.TRAIN_START and day:
+            seed = uuid.uuid4().int % 2**32
+            the_day = date.fromisoformat(day[:10])
+            n = s.settings.training_calls
+            calls = training.draw_calls(s.ds, the_day, 2 * n, seed)
+            run = s.submit(calls, f"training {the_day}", detail=True)
+            return training.new_session(f"{seed:08x}", the_day, calls, run.run_id, n), "Preparing the calls…"
+        if not session:
+            return no_update, no_update
+        if ctx.triggered_id == ids.TRAIN_DISPATCH and choice and not session["revealed"]:
+            current, _ = training.current_call(session, s.details(session["run_id"], session["calls"]))
+            detail = s.detail(session["run_id"], current) if current else None
+            return (training.answer(session, detail, choice), no_update) if detail else (no_update, no_update)
+        if ctx.triggered_id == ids.TRAIN_NEXT:
+            return {**session, "revealed": None}, no_update
+    except (RedisError, BluelightError) as err:
+        return no_update, user_message(err, s.redis_url)
+    return no_update, no_update
+
+
+@callback(
+    Output(ids.TRAIN_CHOICE, "value"), Input(ids.TRAIN_VEHICLES_LAYER, "clickData"), prevent_initial_call=True
+)
+def pick_on_map(feature: dict[str, Any] | None) -> Any:
+    """Clicking a vehicle on the map picks it."""
+    return ((feature or {}).get("properties") or {}).get("id", no_update)
+
+
+def _score_text(session: dict[str, Any]) -> html.Div:
+    sc = training.score(session)
+    if not sc["answered"]:
+        return html.Div(f"Session {session['id']}: no call answered yet.")
+    mean = sc["mean_lost_s"]
+    return html.Div(
+        [
+            html.P(f"Session {session['id']}: {sc['answered']} of {session['length']} calls answered."),
+            html.P(f"Time lost against the auction: {sc['lost_s']:,.0f} s in all, {mean:,.0f} s per call."),
+            html.P(f"Same vehicle as the auction: {sc['matched']:.0%}."),
+        ]
+    )
+
+
+def _reveal(detail: dict[str, Any], row: dict[str, Any]) -> html.Div:
+    def line(who: str, vehicle: str | None, t: float | None, colour: str) -> html.Tr:
+        return html.Tr([html.Th(who, style={"color": colour}), html.Td(vehicle or "–"), html.Td(seconds(t))])
+
+    lost = row["lost_s"]
+    verdict = (
+        "You chose the auction's vehicle."
+        if row["matched_auction"]
+        else (
+            f"You lost {lost:,.0f} s against the auction."
+            if math.isfinite(lost)
+            else "Your vehicle cannot reach the call."
+        )
+    )
+    return html.Div(
+        [
+            html.H4(verdict),
+            html.Table(
+                [
+                    html.Tr([html.Th(""), html.Th("Vehicle"), html.Th("Simulated travel")]),
+                    line("You", row["chosen_vehicle"], row["chosen_s"], "#9467bd"),
+                    line("Auction", row["auction_vehicle"], row["auction_s"], AUCTION_COLOUR),
+                    line("Historical", row["historical_vehicle"], row["historical_s"], HISTORICAL_COLOUR),
+                ],
+                className="reveal-table",
+            ),
+            html.P(
+                "The historical vehicle may have been further away: it was sent from where it was at its dispatch "
+                "time, not from among the idle vehicles shown.",
+                className="muted",
+            ),
+        ]
+    )
+
+
+@callback(
+    Output(ids.TRAIN_PROMPT, "children"),
+    Output(ids.TRAIN_CHOICE, "options"),
+    Output(ids.TRAIN_CHOICE, "value", allow_duplicate=True),
+    Output(ids.TRAIN_CALL_LAYER, "children"),
+    Output(ids.TRAIN_VEHICLES_LAYER, "data"),
+    Output(ids.TRAIN_ROUTES_LAYER, "children"),
+    Output(ids.TRAIN_REVEAL, "children"),
+    Output(ids.TRAIN_SCORE, "children"),
+    Output(ids.TRAIN_DISPATCH, "disabled"),
+    Output(ids.TRAIN_NEXT, "disabled"),
+    Output(ids.TRAIN_MAP, "viewport"),
+    Output(ids.TRAIN_POLL, "disabled"),
+    Input(ids.TRAIN_SESSION, "data"),
+    Input(ids.TRAIN_POLL, "n_intervals"),
+    prevent_initial_call="initial_duplicate",
+)
+def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, ...]:
+    """The current question (no answers shown), or the revealed answer, or why there is nothing to answer yet."""
+    empty = {"type": "FeatureCollection", "features": []}
+    if not session:
+        return (
+            "Choose a day and start a session.",
+            [],
+            None,
+            [],
+            empty,
+            [],
+            "",
+            "No session yet.",
+            True,
+            True,
+            no_update,
+            True,
+        )
+    s = services()
+    try:
+        details = s.details(session["run_id"], session["calls"])
+    except RedisError as err:
+        return (
+            user_message(err, s.redis_url),
+            [],
+            None,
+            [],
+            empty,
+            [],
+            "",
+            no_update,
+            True,
+            True,
+            no_update,
+            False,
+        )
+    score = _score_text(session)
+    if session["revealed"]:
+        detail = details[session["revealed"]]
+        assert detail is not None
+        row = session["answers"][-1]
+        return (
+            f"{detail['incident_id']} · {detail['category']}",
+            no_update,
+            no_update,
+            route_lines(detail)[:1],
+            bidders_collection(detail, chosen=row["chosen_vehicle"]),
+            route_lines(detail)[1:],
+            _reveal(detail, row),
+            score,
+            True,
+            False,
+            detail_viewport(detail),
+            True,
+        )
+    current, skipped = training.current_call(session, details)
+    if current is None:
+        over = len(session["answers"]) >= session["length"] or all(d is not None for d in details.values())
+        text = (
+            "Session complete: export it, or start a new one."
+            if over
+            else "Preparing the calls in the workers…"
+        )
+        return (text, [], None, [], empty, [], "", score, True, True, no_update, over)
+    detail = details[current]
+    assert detail is not None
+    when = pd.Timestamp(detail["call_time"]).tz_convert("Europe/London").strftime("%H:%M:%S")
+    options = [
+        {"label": f"{b['vehicle_id']} ({b['vehicle_type']})", "value": b["vehicle_id"]}
+        for b in sorted(detail["bidders"], key=lambda b: b["vehicle_id"])
+    ]
+    prompt = html.Div(
+        [
+            html.H4(
+                f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
+                f"{(detail['ccg'] or '').replace('-', ' ').title()}"
+            ),
+            html.P(
+                f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."
+                + (f" ({len(skipped)} call(s) without a choice skipped.)" if skipped else "")
+            ),
+        ]
+    )
+    return (
+        prompt,
+        options,
+        None,
+        route_lines(detail)[:1],
+        bidders_collection(detail, reveal=False),
+        [],
+        "",
+        score,
+        False,
+        True,
+        detail_viewport({**detail, "historical": None, "winner": None}),
+        True,
+    )
+
+
+@callback(
+    Output(ids.TRAIN_DOWNLOAD, "data"),
+    Input(ids.TRAIN_EXPORT, "n_clicks"),
+    State(ids.TRAIN_SESSION, "data"),
+    prevent_initial_call=True,
+)
+def export_session(_n: int, session: dict[str, Any] | None) -> Any:
+    """The session's answers as CSV, one row per call."""
+    if not session or not session["answers"]:
+        return no_update
+    csv = pd.DataFrame(session["answers"]).to_csv(index=False)
+    return {"content": csv, "filename": f"bluelight-training-{session['id']}.csv", "type": "text/csv"}

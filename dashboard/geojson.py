@@ -1,0 +1,142 @@
+"""Pure builders of the map's data: the day's calls, the fleet, bidders, stations and hospitals (no Dash here).
+
+Every layer is one FeatureCollection drawn by one dash-leaflet ``GeoJSON`` component; the marker for each point
+comes from ``window.bluelight`` (``assets/bluelight.js``), which reads the ``colour``, ``ready`` and ``status``
+properties set here. The day's calls travel as columns (:func:`day_calls`) and become points in the browser as
+the clock passes them. Coordinates are ``[lon, lat]`` (GeoJSON order); times are seconds since the epoch (UTC).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import pandas as pd
+
+from core.incidents import epoch_ns
+from core.profiles import LONDON_TZ
+
+__all__ = [
+    "CATEGORY_COLOUR",
+    "bidders_collection",
+    "day_calls",
+    "fleet_collection",
+    "places_collection",
+    "ready_flags",
+]
+
+CATEGORY_COLOUR = {
+    "red1": "#7f0000",
+    "red2": "#d7301f",
+    "green1": "#fc8d59",
+    "green2": "#fdbb84",
+    "green3": "#74a9cf",
+    "green4": "#2b8cbe",
+    "C1": "#7f0000",
+    "C2": "#d7301f",
+    "C3": "#fc8d59",
+    "C4": "#2b8cbe",
+}
+"""Marker colour by category: dark red for the most urgent, blues for the least."""
+VEHICLE_COLOUR = {"idle": "#2ca02c", "busy": "#7f7f7f"}
+
+Feature = dict[str, Any]
+
+
+def _collection(features: list[Feature]) -> dict[str, Any]:
+    return {"type": "FeatureCollection", "features": features}
+
+
+def _point(lat: float, lon: float, **props: Any) -> Feature:
+    return {
+        "type": "Feature",
+        "geometry": {"type": "Point", "coordinates": [round(lon, 5), round(lat, 5)]},
+        "properties": props,
+    }
+
+
+def day_calls(calls: pd.DataFrame) -> dict[str, Any]:
+    """A day's calls in call order as columns (the browser makes the map's points from them: a third of the bytes).
+
+    ``t`` is seconds since the epoch, ``local`` the London clock time for tooltips, ``colour`` the category colours.
+    """
+    return {
+        "id": calls["incident_id"].astype(str).tolist(),
+        "lat": calls["lat"].round(5).tolist(),
+        "lon": calls["lon"].round(5).tolist(),
+        "t": (epoch_ns(calls["call_time"]) // 10**9).tolist(),
+        "cat": calls["category"].astype(str).tolist(),
+        "local": calls["call_time"].dt.tz_convert(LONDON_TZ).dt.strftime("%H:%M:%S").tolist(),
+        "colour": CATEGORY_COLOUR,
+    }
+
+
+def ready_flags(incident_ids: list[str], ready: Iterable[str]) -> list[int]:
+    """1 for each call whose evaluation is stored, 0 for the pending ones (in the order of ``incident_ids``)."""
+    done = set(ready)
+    return [int(i in done) for i in incident_ids]
+
+
+def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
+    """Vehicles at one moment (:func:`core.fleet_status.fleet_at`), idle green, busy grey."""
+    return _collection(
+        [
+            _point(
+                float(la),
+                float(lo),
+                id=str(v),
+                status=str(s),
+                colour=VEHICLE_COLOUR[str(s)],
+                tooltip=f"{v} ({t}) · {s}" + (f" at {j}" if s == "busy" else ""),
+            )
+            for v, t, s, la, lo, j in zip(
+                fleet["vehicle_id"],
+                fleet["vehicle_type"],
+                fleet["status"],
+                fleet["lat"],
+                fleet["lon"],
+                fleet["incident_id"],
+                strict=True,
+            )
+        ]
+    )
+
+
+ROLE_COLOUR = {"winner": "#2ca02c", "chosen": "#6a1b9a", "bidder": "#9e9ac8"}
+"""Bidders on the map: the auction's winner green, the trainee's pick dark purple, the others light purple."""
+
+
+def bidders_collection(
+    detail: dict[str, Any], *, reveal: bool = True, chosen: str | None = None
+) -> dict[str, Any]:
+    """The idle vehicles that bid for a call.
+
+    ``reveal=False`` (a training question) leaves the bids and the winner out; ``chosen`` marks a trainee's pick.
+    """
+    winner = (detail.get("winner") or {}).get("vehicle_id")
+    features = []
+    for b in detail["bidders"]:
+        tip = f"{b['vehicle_id']} ({b['vehicle_type']})"
+        role = (
+            "winner"
+            if reveal and b["vehicle_id"] == winner
+            else "chosen"
+            if b["vehicle_id"] == chosen
+            else "bidder"
+        )
+        if reveal:
+            tip += f" · bid {b['bid']:.0f}" if b["bid"] is not None else " · cannot reach"
+        features.append(
+            _point(b["lat"], b["lon"], id=b["vehicle_id"], status=role, tooltip=tip, colour=ROLE_COLOUR[role])
+        )
+    return _collection(features)
+
+
+def places_collection(table: pd.DataFrame, kind: str) -> dict[str, Any]:
+    """Stations (``kind="station"``) or hospitals (``"hospital"``) with their names as tooltips."""
+    return _collection(
+        [
+            _point(float(la), float(lo), kind=kind, tooltip=str(n))
+            for n, la, lo in zip(table["name"], table["lat"], table["lon"], strict=True)
+        ]
+    )

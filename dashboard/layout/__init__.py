@@ -1,0 +1,1 @@
+"""Functions that return components, one module per page; no callbacks here."""

@@ -1,0 +1,84 @@
+"""The experiments page: the study's conditions and the engine benchmark, run in the workers."""
+
+from __future__ import annotations
+
+from dash import dcc, html
+
+from core.auctions.mechanisms import Mechanism
+from core.experiments import CONDITIONS
+from dashboard import ids
+from dashboard.services import Services
+
+__all__ = ["experiments_page"]
+
+
+def experiments_page(services: Services) -> html.Div:
+    """Choices, progress, the results table, the figures and the CSV download."""
+    mechanisms = [m.value for m in Mechanism if m.value != "historical"]
+    return html.Div(
+        [
+            dcc.Store(id=ids.EXP_RUNS),
+            dcc.Interval(id=ids.EXP_POLL, interval=services.settings.poll_ms),
+            dcc.Download(id=ids.EXP_DOWNLOAD),
+            html.H2("Experiments"),
+            html.P(
+                "The study's conditions: a period (1M January, 12M the year, 1W the data set's first week) × a place "
+                "(1C Haringey CCG, nC all London). Category A calls, historical vehicle vs auction winner, both timed "
+                "by the same engine.",
+                className="muted",
+            ),
+            html.Div(
+                [
+                    html.Div(
+                        [
+                            html.Label("Conditions"),
+                            dcc.Checklist(
+                                id=ids.EXP_CONDITIONS,
+                                options=list(CONDITIONS),
+                                value=["1W-1C", "1W-nC"],
+                                inline=True,
+                            ),
+                        ]
+                    ),
+                    html.Div(
+                        [
+                            html.Label("Engines"),
+                            dcc.Checklist(
+                                id=ids.EXP_ENGINES, options=["blue-light", "civilian"], value=["blue-light"]
+                            ),
+                        ]
+                    ),
+                    html.Div(
+                        [
+                            html.Label("Mechanism"),
+                            dcc.Dropdown(
+                                id=ids.EXP_MECHANISM, options=mechanisms, value="ssi", clearable=False
+                            ),
+                        ]
+                    ),
+                    html.Div(
+                        [
+                            html.Label("Calls per condition (0 = all)"),
+                            dcc.Input(id=ids.EXP_SAMPLE, type="number", min=0, step=1, value=100),
+                        ]
+                    ),
+                ],
+                className="exp-controls",
+            ),
+            html.Div(
+                [
+                    html.Button("Run experiments", id=ids.EXP_RUN_BUTTON, n_clicks=0, className="button"),
+                    html.Button(
+                        "Run engine benchmark", id=ids.EXP_BENCH_BUTTON, n_clicks=0, className="button"
+                    ),
+                    html.Button("Download CSV", id=ids.EXP_DOWNLOAD_BUTTON, n_clicks=0, className="button"),
+                ],
+                className="buttons",
+            ),
+            html.Progress(id=ids.EXP_PROGRESS, value="0", max="1", className="progress"),
+            html.Div(id=ids.EXP_MESSAGE, className="message", role="alert"),
+            html.Div(id=ids.EXP_TABLE),
+            html.Div(id=ids.EXP_FIGURES),
+        ],
+        className="experiments",
+    )

@@ -1,0 +1,61 @@
+"""The London base map shared by the replay and training pages: tiles (if configured), CCGs, stations, hospitals."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import dash_leaflet as dl
+
+from dashboard.geojson import places_collection
+from dashboard.services import Services
+
+__all__ = ["CCG_URL", "DATA_ATTRIBUTION", "base_map", "point_layer", "review_pane"]
+
+CCG_URL = "/bluelight/ccgs.geojson"
+"""Where the app serves the CCG outlines (the browser caches them, so a page load does not carry 177 kB)."""
+
+DATA_ATTRIBUTION = (
+    "Roads: contains OS data &copy; Crown copyright and database right, TfL (OGL v3) · CCGs: London Datastore "
+    "(OGL v2) · Stations: &copy; OpenStreetMap contributors (ODbL) · EDs: NHS Choices (OGL v3)"
+)
+LONDON_VIEW = {"center": [51.5074, -0.1278], "zoom": 10}
+
+
+def point_layer(layer_id: str, marker: str, **kwargs: Any) -> dl.GeoJSON:
+    """A GeoJSON layer whose points are drawn by ``window.bluelight[marker]`` (assets/bluelight.js)."""
+    return dl.GeoJSON(
+        id=layer_id,
+        data=kwargs.pop("data", None) or {"type": "FeatureCollection", "features": []},
+        pointToLayer={"variable": f"bluelight.{marker}"},
+        **kwargs,
+    )
+
+
+def review_pane(children: list[Any]) -> dl.Pane:
+    """A pane above the calls and the fleet, for the selected call's routes and bidders (never hidden under them)."""
+    return dl.Pane(children, name="review", style={"zIndex": 450})
+
+
+def base_map(map_id: str, services: Services, overlays: list[Any]) -> dl.Map:
+    """London with its CCG outlines, LAS stations and type-1 emergency departments, under ``overlays``."""
+    settings, ds = services.settings, services.ds
+    layers: list[Any] = []
+    if settings.tile_url:
+        layers.append(dl.TileLayer(url=settings.tile_url, attribution=settings.tile_attribution, maxZoom=18))
+    layers += [
+        dl.GeoJSON(
+            url=CCG_URL,
+            id=f"{map_id}-ccgs",
+            interactive=False,
+            attribution=DATA_ATTRIBUTION,
+            style={"color": "#555", "weight": 1, "fill": False, "opacity": 0.6},
+        ),
+        point_layer(f"{map_id}-stations", "stationMarker", data=places_collection(ds.stations, "station")),
+        point_layer(
+            f"{map_id}-hospitals", "hospitalMarker", data=places_collection(ds.hospitals, "hospital")
+        ),
+        *overlays,
+    ]
+    return dl.Map(
+        layers, id=map_id, preferCanvas=False, style={"height": "100%", "minHeight": "520px"}, **LONDON_VIEW
+    )

@@ -1,0 +1,131 @@
+"""The replay page: pick a day, play it on the map, and review any call's historical and auction choice."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+import dash_leaflet as dl
+from dash import dcc, html
+
+from core.geography import CCG_SECTOR, SECTORS
+from dashboard import ids
+from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.services import Services
+
+__all__ = ["SPEEDS", "area_options", "date_picker", "replay_page"]
+
+SPEEDS = [1, 10, 60, 600, 3600]
+"""Replay speeds offered (simulated seconds per real second); the slider's value is an index into this."""
+
+
+def area_options() -> list[dict[str, str]]:
+    """All London, each LAS sector, then each CCG."""
+    sectors = [{"label": f"{name} sector", "value": f"sector:{code}"} for code, name in SECTORS.items()]
+    ccgs = [{"label": c.replace("-", " ").title() + " CCG", "value": c} for c in sorted(CCG_SECTOR)]
+    return [{"label": "All London", "value": ""}, *sectors, *ccgs]
+
+
+def date_picker(component_id: str, services: Services, day: str | None) -> dcc.DatePickerSingle:
+    """A date picker that offers only the days present in the data set."""
+    days = services.ds.days()
+    have = set(days)
+    span = (days[-1] - days[0]).days + 1
+    gaps = [str(d) for d in (days[0] + timedelta(days=k) for k in range(span)) if d not in have]
+    return dcc.DatePickerSingle(
+        id=component_id,
+        min_date_allowed=str(days[0]),
+        max_date_allowed=str(days[-1]),
+        disabled_days=gaps,
+        date=day,
+        initial_visible_month=str(days[0]),
+        placeholder="Choose a day",
+        display_format="D MMM YYYY",
+        first_day_of_week=1,
+    )
+
+
+def _controls(services: Services, day: str | None) -> html.Div:
+    categories = sorted(services.ds.incidents["category"].dropna().unique())
+    return html.Div(
+        [
+            html.Label("Day"),
+            date_picker(ids.DATE, services, day),
+            html.Label("Area"),
+            dcc.Dropdown(id=ids.CCG, options=area_options(), value="", clearable=False),
+            html.Label("Categories"),
+            dcc.Checklist(id=ids.CATEGORIES, options=categories, value=categories, inline=True),
+            html.Div(
+                [
+                    html.Button("▶ Play", id=ids.PLAY, n_clicks=0, className="button"),
+                    html.Button("Next call ›", id=ids.STEP, n_clicks=0, className="button"),
+                ],
+                className="buttons",
+            ),
+            html.Label("Speed"),
+            dcc.Slider(
+                id=ids.SPEED,
+                min=0,
+                max=len(SPEEDS) - 1,
+                step=1,
+                value=3,
+                marks={k: f"{s}×" for k, s in enumerate(SPEEDS)},
+                allow_direct_input=False,
+            ),
+            html.Div("--:--:--", id=ids.CLOCK_TEXT, className="clock"),
+            html.Progress(id=ids.PROGRESS, value="0", max="1", className="progress"),
+            html.Div("Choose a day to start.", id=ids.PROGRESS_TEXT, className="muted"),
+            html.Div(id=ids.MESSAGE, className="message", role="alert"),
+            html.H3("The day so far"),
+            html.Div(id=ids.KPIS, className="kpis"),
+            html.H3("Latest calls"),
+            html.Div(id=ids.CALL_LIST, className="call-list"),
+        ],
+        className="controls",
+    )
+
+
+def _detail() -> html.Div:
+    return html.Div(
+        [
+            html.Div("Select a call on the map or in the list.", id=ids.DETAIL, className="detail"),
+            dcc.Graph(
+                id=ids.BID_CHART,
+                figure={"data": [], "layout": {"height": 300}},
+                config={"displaylogo": False},
+                style={"display": "none"},
+            ),
+            html.Div(id=ids.BID_TABLE),
+        ],
+        className="review",
+    )
+
+
+def replay_page(services: Services, day: str | None = None) -> html.Div:
+    """Controls on the left, the map in the middle, the selected call's review on the right."""
+    overlays = [
+        point_layer(ids.FLEET_LAYER, "vehicleMarker"),
+        point_layer(
+            ids.CALLS_LAYER,
+            "callMarker",
+            cluster=True,
+            zoomToBoundsOnClick=True,
+            superClusterOptions={"radius": 60, "maxZoom": 14},
+        ),
+        review_pane([dl.LayerGroup(id=ids.ROUTES_LAYER), point_layer(ids.BIDDERS_LAYER, "vehicleMarker")]),
+    ]
+    return html.Div(
+        [
+            dcc.Store(id=ids.RUN),
+            dcc.Store(id=ids.DAY_CALLS),
+            dcc.Store(id=ids.READY),
+            dcc.Store(id=ids.SELECTED),
+            dcc.Store(id=ids.VIEW_KEY),
+            dcc.Store(id=ids.CLOCK, data={"t": None, "playing": False, "speed": SPEEDS[3], "wall": None}),
+            dcc.Interval(id=ids.TICK, interval=250),
+            dcc.Interval(id=ids.POLL, interval=services.settings.poll_ms),
+            _controls(services, day),
+            html.Div(base_map(ids.MAP, services, overlays), className="map"),
+            _detail(),
+        ],
+        className="replay",
+    )

@@ -1,0 +1,184 @@
+"""Components that present evaluated calls: the side-by-side review, the bid table, the KPIs and the call list."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import dash_leaflet as dl
+import pandas as pd
+from dash import dcc, html
+
+from core.kpis import AuctionKPIs
+from core.profiles import LONDON_TZ
+from dashboard import ids
+from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
+
+__all__ = ["bid_table", "call_list", "detail_viewport", "kpi_panel", "review_cards", "route_lines", "seconds"]
+
+
+def seconds(value: float | None) -> str:
+    """``412 s (6:52)``, or ``–`` for a missing or unreachable time."""
+    if value is None or not math.isfinite(value):
+        return "–"
+    return f"{value:,.0f} s ({int(value // 60)}:{int(value % 60):02d})"
+
+
+def _km(metres: float | None) -> str:
+    return "–" if metres is None else f"{metres / 1000:.1f} km"
+
+
+def _md(text: object) -> str:
+    """Text safe inside a Markdown table cell."""
+    return str(text).replace("\\", "\\\\").replace("|", "\\|").replace("*", "\\*").replace("_", "\\_")
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table, which one ``dcc.Markdown`` draws: not a component per cell.
+
+    The Dash renderer's work on every update grows with the number of components on the page.
+    """
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _card(title: str, journey: dict[str, Any] | None, css: str, extra: list[tuple[str, str]]) -> html.Div:
+    if journey is None:
+        return html.Div([html.H4(title), html.P("none")], className=f"card {css}")
+    rows = [
+        ("Vehicle", f"{journey['vehicle_id']} ({journey['vehicle_type']})"),
+        ("Travel time", seconds(journey["travel_s"])),
+        ("Distance", _km(journey["distance_m"])),
+        ("Came from", journey["origin"]),
+        *extra,
+    ]
+    return html.Div(
+        [html.H4(title), dcc.Markdown(_table(["", ""], [[f"**{k}**", _md(v)] for k, v in rows]))],
+        className=f"card {css}",
+    )
+
+
+def review_cards(detail: dict[str, Any]) -> html.Div:
+    """The call, then the historical vehicle (blue) beside the auction's winner (green)."""
+    when = pd.Timestamp(detail["call_time"]).tz_convert(LONDON_TZ).strftime("%a %d %b %Y %H:%M:%S")
+    hist = detail["historical"]
+    hist_extra = [] if hist is None else [("Recorded travel", seconds(hist.get("observed_s")))]
+    n = len(detail["bidders"])
+    if not n:
+        verdict = "No idle vehicle in the neighbourhood."
+    elif detail["different"]:
+        verdict = "The auction chose a different vehicle."
+    else:
+        verdict = "The auction chose the vehicle that was sent."
+    return html.Div([
+        html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+        html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
+        html.Div([_card("Historical (sent)", hist, "historical", hist_extra),
+                  _card("Auction's choice", detail["winner"], "auction", [])], className="cards"),
+    ])  # fmt: skip
+
+
+def route_lines(detail: dict[str, Any]) -> list[Any]:
+    """The incident, and the historical (blue) and the winner's (green) routes for the map."""
+    out: list[Any] = [
+        dl.CircleMarker(
+            center=[detail["lat"], detail["lon"]],
+            radius=9,
+            color="#000",
+            weight=2,
+            fillColor="#ffeb3b",
+            fillOpacity=0.9,
+            children=dl.Tooltip(detail["incident_id"]),
+        )
+    ]
+    for key, colour, line_id, dash in (
+        ("historical", HISTORICAL_COLOUR, ids.HISTORICAL_ROUTE, "6 4"),
+        ("winner", AUCTION_COLOUR, ids.WINNER_ROUTE, None),
+    ):
+        journey = detail[key]
+        if journey is not None and len(journey["route"]) > 1:
+            out.append(
+                dl.Polyline(
+                    id=line_id,
+                    positions=journey["route"],
+                    color=colour,
+                    weight=5,
+                    opacity=0.85,
+                    dashArray=dash,
+                    className=f"route-{key}",
+                )
+            )
+    return out
+
+
+def detail_viewport(detail: dict[str, Any], *, width_px: int = 700, height_px: int = 650) -> dict[str, Any]:
+    """Centre and whole zoom level at which the call, both routes and every bidder fit a map of about this size.
+
+    A whole zoom level, not ``fitBounds``: consecutive calls then mostly share one, and the map only pans (a zoom
+    re-projects every marker on the page).
+    """
+    points = [[detail["lat"], detail["lon"]], *([b["lat"], b["lon"]] for b in detail["bidders"])]
+    for key in ("historical", "winner"):
+        if detail[key] is not None:
+            points += detail[key]["route"]
+    lats, lons = [p[0] for p in points], [p[1] for p in points]
+    y = [math.log(math.tan(math.pi / 4 + math.radians(la) / 2)) for la in (min(lats), max(lats))]
+    fit_x = math.log2(width_px * 360 / (256 * max(max(lons) - min(lons), 1e-6)))
+    fit_y = math.log2(height_px * 2 * math.pi / (256 * max(y[1] - y[0], 1e-9)))
+    zoom = int(min(max(math.floor(min(fit_x, fit_y) - 0.25), 10), 15))
+    centre = [(min(lats) + max(lats)) / 2, (min(lons) + max(lons)) / 2]
+    return {"center": centre, "zoom": zoom, "transition": "setView"}
+
+
+def bid_table(detail: dict[str, Any]) -> dcc.Markdown:
+    """Every bidder with each factor's value (its own unit) and the bid, lowest first; the weights on top."""
+    if not detail["bidders"]:
+        return dcc.Markdown("No bids: no idle vehicle within the neighbourhood.")
+    winner = (detail["winner"] or {}).get("vehicle_id")
+    head = ["Vehicle", "Type", *[f.replace("_", " ") for f in detail["factors"]], "Bid"]
+    rows = [["*weight*", "", *[f"*{w:g}*" for w in detail["weights"]], ""]]
+    for b in detail["bidders"]:
+        cells = [_md(b["vehicle_id"]), b["vehicle_type"], *["–" if v is None else f"{v:,.1f}" for v in b["values"]],
+                 "cannot reach" if b["bid"] is None else f"{b['bid']:,.0f}"]  # fmt: skip
+        rows.append([f"**{c}**" if c else c for c in cells] if b["vehicle_id"] == winner else cells)
+    return dcc.Markdown(_table(head, rows), className="bid-table")
+
+
+def kpi_panel(kpis: AuctionKPIs) -> dcc.Markdown:
+    """Category A (calls with a bidder), historical vs auction: mean, share within 8 minutes; share different."""
+
+    def share(x: float) -> str:
+        return "–" if not math.isfinite(x) else f"{x:.0%}"
+
+    h, a = kpis.historical, kpis.auction
+    table = _table(["", "Historical", "Auction"], [
+        ["**Cat A mean**", seconds(h.mean_s), seconds(a.mean_s)],
+        ["**within 8 min**", share(h.within_target), share(a.within_target)],
+        ["**different vehicle**", share(kpis.share_different), ""],
+    ])  # fmt: skip
+    note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A with a bidder"
+    return dcc.Markdown(f"{table}\n\n{note}", className="kpi-table")
+
+
+def call_list(calls: pd.DataFrame, results: pd.DataFrame, selected: str | None) -> html.Div:
+    """The latest calls (newest first), one button each (one component: the page stays light); pending say so."""
+    by_id = results.set_index("incident_id") if len(results) else None
+    items = []
+    for iid, t, cat in zip(calls["incident_id"], calls["call_time"], calls["category"], strict=True):
+        status = "pending"
+        if by_id is not None and iid in by_id.index:
+            r = by_id.loc[iid]
+            status = (
+                f"{r['historical_travel_s']:.0f} s → {r['winner_travel_s']:.0f} s"
+                if r["n_bidders"]
+                else "no bidder"
+            )
+        css = (
+            f"call-item cat-{cat}"
+            + (" selected" if iid == selected else "")
+            + (" pending" if status == "pending" else "")
+        )
+        label = f"{t.tz_convert(LONDON_TZ):%H:%M:%S}  {cat}  {iid}\n{status}"
+        items.append(html.Button(label, id={"type": ids.CALL_ITEM, "index": iid}, n_clicks=0, className=css,
+                                 **{"data-incident": iid}))  # fmt: skip
+    return html.Div(items)

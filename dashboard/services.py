@@ -1,0 +1,157 @@
+"""What the callbacks work with: the Redis connection, the data set, and a few cached views of both.
+
+The app factory builds one :class:`Services` and keeps it in the Flask app (``app.server.extensions``), so
+callbacks need no globals and tests give the app their own Redis and data. Work goes to the workers through
+:mod:`workers.queue` only; the web process itself routes nothing but the fleet positions of the map.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import dataclass, field
+from datetime import date
+from typing import Any
+
+import pandas as pd
+from flask import current_app
+from redis import Redis
+from redis.exceptions import ConnectionError as RedisConnectionError
+from redis.exceptions import RedisError
+from redis.exceptions import TimeoutError as RedisTimeoutError
+from rq import Worker
+
+from core.errors import BluelightError
+from core.geography import CCG_SECTOR
+from core.idle import IdleFleet
+from core.incidents import Dataset
+from core.io import load_london
+from core.routing import RoutingEngine
+from dashboard.settings import DashboardSettings
+from workers.queue import Run, submit_benchmark, submit_calls
+from workers.results import Progress, key, read_benchmark, read_detail, read_progress, read_results
+
+__all__ = ["EXTENSION", "Services", "services", "user_message"]
+
+EXTENSION = "bluelight"
+"""Key of the :class:`Services` in ``flask.Flask.extensions``."""
+
+
+def user_message(err: Exception, redis_url: str) -> str:
+    """What to tell the user about a failure, in one sentence and without a traceback."""
+    if isinstance(err, RedisConnectionError | RedisTimeoutError):
+        return (
+            f"Redis at {redis_url} cannot be reached ({err}). Start it (redis-server --bind 127.0.0.1) or run "
+            "`bluelight serve` without REDIS_URL to use the embedded one."
+        )
+    if isinstance(err, RedisError):
+        return f"Redis at {redis_url} answered with an error: {err}"
+    if isinstance(err, BluelightError):
+        return str(err)
+    raise err
+
+
+@dataclass
+class Services:
+    """The Redis connection, the data set and its fingerprint (what jobs name it by), and the settings."""
+
+    conn: Redis
+    redis_url: str
+    ds: Dataset
+    fingerprint: str
+    settings: DashboardSettings
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _idle: IdleFleet | None = field(default=None, repr=False)
+    _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
+
+    def area_ccgs(self, area: str | None) -> list[str] | None:
+        """A CCG slug, or ``sector:NE`` for all CCGs of a sector, as a list of CCGs (None: all London)."""
+        if not area:
+            return None
+        if area.startswith("sector:"):
+            return sorted(c for c, s in CCG_SECTOR.items() if s == area.removeprefix("sector:"))
+        return [area]
+
+    def submit(self, incident_ids: list[str], label: str, *, detail: bool, **params: Any) -> Run:
+        """Enqueue the evaluation of these calls (idempotent: the same calls and parameters are one run)."""
+        return submit_calls(
+            self.conn,
+            dataset=self.fingerprint,
+            incident_ids=incident_ids,
+            label=label,
+            detail=detail,
+            queue=self.settings.queue,
+            **params,
+        )
+
+    def submit_day(
+        self, day: date, area: str | None, categories: list[str] | None
+    ) -> tuple[Run, pd.DataFrame]:
+        """Enqueue a day's replay (with details for the map); return the run and the day's calls."""
+        calls = self.ds.calls_on(day, ccgs=self.area_ccgs(area), categories=categories)
+        if calls.empty:
+            msg = f"no calls on {day}" + (f" in {area}" if area else "") + f" in {self.ds.meta.label}"
+            raise BluelightError(msg)
+        return self.submit(calls["incident_id"].tolist(), f"replay {day}", detail=True), calls
+
+    def submit_benchmark(self, journeys: int = 2000) -> Run:
+        """Enqueue the engine benchmark (one job)."""
+        return submit_benchmark(
+            self.conn, dataset=self.fingerprint, journeys=journeys, queue=self.settings.queue
+        )
+
+    def benchmark(self, run_id: str) -> pd.DataFrame | None:
+        """The engine benchmark's journeys, or None until done."""
+        return read_benchmark(self.conn, run_id)
+
+    def workers_running(self) -> int:
+        """How many rq workers are registered with this Redis."""
+        return int(Worker.count(connection=self.conn))
+
+    def progress(self, run_id: str) -> Progress:
+        """Calls done and total, and failures with their reasons."""
+        return read_progress(self.conn, run_id)
+
+    def results(self, run_id: str) -> pd.DataFrame:
+        """The run's results so far, parsed once per change (a day is a few thousand rows)."""
+        done = int(self.conn.hlen(key(run_id, "results")))
+        cached = self._results.get(run_id)
+        if cached is None or cached[0] != done:
+            frame = read_results(self.conn, run_id)
+            if len(frame):
+                frame["call_time"] = pd.to_datetime(frame["call_time"], utc=True)
+            with self._lock:
+                if len(self._results) > 16:
+                    self._results.clear()
+                self._results[run_id] = (done, frame)
+            return frame
+        return cached[1]
+
+    def detail(self, run_id: str, incident_id: str) -> dict[str, Any] | None:
+        """One call's routes and bids, or None while pending."""
+        return read_detail(self.conn, run_id, incident_id)
+
+    def details(self, run_id: str, incident_ids: list[str]) -> dict[str, dict[str, Any] | None]:
+        """Several calls' details at once (None for each one still pending)."""
+        raw = self.conn.hmget(key(run_id, "details"), incident_ids) if incident_ids else []
+        return {i: (dict(json.loads(r)) if r else None) for i, r in zip(incident_ids, raw, strict=True)}
+
+    def prepare_day(self, start_s: float, end_s: float) -> None:
+        """Route the day's idle intervals in a background thread, so that playing the day never waits for them."""
+        start, end = (pd.Timestamp(t, unit="s", tz="UTC") for t in (start_s, end_s))
+        threading.Thread(
+            target=lambda: self.idle().prepare(start, end), name="prepare-day", daemon=True
+        ).start()
+
+    def idle(self) -> IdleFleet:
+        """The idle-fleet estimate for the map's vehicles, built on first use (it loads the road network)."""
+        with self._lock:
+            if self._idle is None:
+                self._idle = IdleFleet(self.ds, RoutingEngine(load_london()))
+            return self._idle
+
+
+def services() -> Services:
+    """The running app's services (inside a request or an app context)."""
+    found: Services = current_app.extensions[EXTENSION]
+    return found

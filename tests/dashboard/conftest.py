@@ -1,0 +1,101 @@
+"""Dashboard tests: the app built by its factory on a real Redis with real workers; callbacks called directly.
+
+A callback that reads ``dash.ctx`` gets its trigger through Dash's own context variable (:func:`triggered`), and
+:func:`serving` gives a callback the Flask app context it finds its services in. No tiles: nothing leaves the
+machine.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import pytest
+from dash import Dash
+from dash._callback_context import context_value
+from dash._utils import AttributeDict
+from rq import Worker
+
+from core.incidents import Dataset
+from dashboard.app import create_app
+from dashboard.settings import DashboardSettings
+from workers.embedded import private_redis, spawn_workers
+from workers.queue import connect, wait
+
+SETTINGS = DashboardSettings(tile_url=None, training_calls=3, poll_ms=200)
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> Iterator[str]:
+    with private_redis() as url:
+        yield url
+
+
+@pytest.fixture(scope="session")
+def workers(redis_url: str) -> Iterator[None]:
+    """Two real worker processes serving the demo week, for every dashboard test that needs results."""
+    with spawn_workers(redis_url, 2):
+        conn, deadline = connect(redis_url), time.monotonic() + 90
+        while Worker.count(connection=conn) < 2:  # registered once their data set is loaded
+            assert time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.1)
+        yield
+
+
+@pytest.fixture(scope="session")
+def app(redis_url: str, demo: Dataset) -> Dash:
+    return create_app(SETTINGS, conn=connect(redis_url), redis_url=redis_url, ds=demo)
+
+
+@contextmanager
+def serving(app: Dash) -> Iterator[None]:
+    """Inside a request of ``app``, as a callback runs."""
+    with app.server.test_request_context():
+        yield
+
+
+@contextmanager
+def triggered(component: str | dict[str, Any], prop: str, value: Any = 1) -> Iterator[None]:
+    """As if ``component.prop`` (now ``value``) had triggered the callback."""
+    cid = (
+        component
+        if isinstance(component, str)
+        else json.dumps(component, sort_keys=True, separators=(",", ":"))
+    )
+    token = context_value.set(AttributeDict(triggered_inputs=[{"prop_id": f"{cid}.{prop}", "value": value}]))
+    try:
+        yield
+    finally:
+        context_value.reset(token)
+
+
+def finish(app: Dash, run_id: str) -> None:
+    """Wait for the workers to complete a run."""
+    services = app.server.extensions["bluelight"]
+    assert wait(services.conn, run_id, timeout_s=180, poll_s=0.1), f"run {run_id} did not finish"
+
+
+def text(component: Any) -> str:
+    """All the text a component tree shows, space-joined."""
+    if component is None:
+        return ""
+    if isinstance(component, str | int | float):
+        return str(component)
+    if isinstance(component, list | tuple):
+        return " ".join(text(c) for c in component)
+    return text(getattr(component, "children", None))
+
+
+def find(component: Any, cls: type) -> list[Any]:
+    """Every component of type ``cls`` in a tree."""
+    found = [component] if isinstance(component, cls) else []
+    children = component if isinstance(component, list | tuple) else getattr(component, "children", None)
+    if isinstance(children, list | tuple):
+        for c in children:
+            found += find(c, cls)
+    elif children is not None and not isinstance(children, str | int | float):
+        found += find(children, cls)
+    return found

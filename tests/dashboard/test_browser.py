@@ -1,0 +1,72 @@
+"""One real browser: headless Chromium opens the replay page, starts a day, selects a call, sees both routes and
+the bid chart, and saves a screenshot (``$BLUELIGHT_ARTIFACTS/replay.png``, else pytest's temporary folder).
+
+CI installs Chromium and sets ``BLUELIGHT_REQUIRE_BROWSER=1``, so there this test cannot be skipped.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+from dash import Dash
+
+from dashboard import ids
+from dashboard.headless import browser, chromium_paths, serve_in_thread
+from tests.dashboard.conftest import SETTINGS
+
+if chromium_paths() is None and not os.environ.get("BLUELIGHT_REQUIRE_BROWSER"):
+    pytest.skip("Chromium and chromedriver are not installed", allow_module_level=True)
+
+
+def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path) -> None:
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    with serve_in_thread(app) as url, browser() as driver:
+        wait = WebDriverWait(driver, 300)
+        driver.get(url + "/")
+        day = wait.until(ec.element_to_be_clickable((By.ID, ids.DATE)))
+        day.click()
+        day.send_keys("5 Jan 2016", Keys.ENTER, Keys.ESCAPE)
+        wait.until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))  # the day is evaluated
+        driver.find_element(By.ID, ids.PLAY).click()
+        wait.until(
+            lambda d: "→" in d.find_element(By.ID, ids.CALL_LIST).text
+        )  # calls arrive as the clock runs
+        driver.find_element(By.ID, ids.PLAY).click()  # pause: the list stops changing after the next poll
+        time.sleep(3 * SETTINGS.poll_ms / 1000)
+        item = next(b for b in driver.find_elements(By.CSS_SELECTOR, ".call-item") if "→" in b.text)
+        incident = item.get_attribute("data-incident")
+        item.click()
+        wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), incident))
+        wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-historical"))
+        wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-winner"))
+        wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, f"#{ids.BID_CHART} .bars path"))
+        assert incident in driver.find_element(By.ID, ids.BID_CHART).text  # the chart's title names the call
+        assert "Historical (sent)" in driver.find_element(By.ID, ids.DETAIL).text
+        assert "SYNTHETIC DATA" in driver.find_element(By.TAG_NAME, "header").text
+        folder = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path)
+        folder.mkdir(parents=True, exist_ok=True)
+        shot = folder / "replay.png"
+        assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
+        # a call clicked on the map (a single point, not a cluster, not under another marker) is selected too
+        for _ in range(150):
+            driver.find_element(By.ID, ids.STEP).click()  # more calls of the day on the map
+        for _ in range(2):
+            driver.find_element(By.CSS_SELECTOR, ".leaflet-control-zoom-out").click()
+        time.sleep(1)
+        point = driver.execute_script(
+            "return [...document.querySelectorAll('path.call.ready')].find(p => { const r = p.getBoundingClientRect();"
+            " return r.width > 0 && document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2) === p; });"
+        )
+        assert point is not None, "no single call on the map"
+        ActionChains(driver).move_to_element(point).click().perform()
+        wait.until(lambda d: incident not in d.find_element(By.ID, ids.DETAIL).text)
+        severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not severe, severe

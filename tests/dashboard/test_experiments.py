@@ -1,0 +1,57 @@
+"""Experiments page: conditions and the engine benchmark through the workers, tables, figures and CSV."""
+
+from __future__ import annotations
+
+import io
+
+import pandas as pd
+from dash import Dash, dcc, html
+
+from core.evaluation import CallEvaluator
+from core.experiments import CONDITIONS, run_experiment
+from core.routing import RoutingEngine
+from dashboard import ids
+from dashboard.callbacks.experiments import download_results, poll_experiments, submit_experiments
+from tests.dashboard.conftest import find, finish, serving, text, triggered
+
+
+def test_conditions_run_in_the_workers_and_match_the_core(
+    app: Dash, workers: None, engine: RoutingEngine
+) -> None:
+    with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
+        runs, message = submit_experiments(
+            1, 0, ["1W-1C", "1M-nC"], ["blue-light", "civilian"], "ssi", 30, None
+        )
+    assert "1M-nC: condition 1M-nC needs 31 days" in message and "bluelight generate" in message
+    assert [(e["condition"], e["engine"]) for e in runs["experiments"]] == [
+        ("1W-1C", "blue-light"),
+        ("1W-1C", "civilian"),
+    ]
+    for e in runs["experiments"]:
+        finish(app, e["run_id"])
+    with serving(app):
+        value, maximum, table, figures, failures = poll_experiments(1, runs, None)
+    assert (value, maximum, failures) == ("60", "60", "")
+    rows = find(table, html.Tr)
+    assert len(rows) == 3 and len(find(figures, dcc.Graph)) == 2
+    services = app.server.extensions["bluelight"]
+    direct = run_experiment(CallEvaluator(services.ds, engine), CONDITIONS["1W-1C"], sample=30, seed=0)
+    assert f"{direct.comparison.mean_a_s:,.0f} s" in text(
+        rows[1]
+    ) and f"{direct.comparison.paired_t:.2f}" in text(rows[1])
+    with serving(app):
+        csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
+    assert len(csv) == 60 and set(csv["engine"]) == {"blue-light", "civilian"}
+
+
+def test_the_engine_benchmark_runs_as_a_job(app: Dash, workers: None) -> None:
+    with serving(app), triggered(ids.EXP_BENCH_BUTTON, "n_clicks"):
+        runs, message = submit_experiments(0, 1, [], [], "ssi", 0, None)
+    assert message == "" and runs["benchmark"]
+    finish(app, runs["benchmark"])
+    with serving(app):
+        _, _, _, figures, _ = poll_experiments(1, runs, None)
+    shown = text(figures)
+    assert (
+        "Engine benchmark" in shown and "observed" in shown and "blue-light" in shown and "civilian" in shown
+    )

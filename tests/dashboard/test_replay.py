@@ -1,0 +1,192 @@
+"""Replay page callbacks, called as plain functions against a real Redis and real workers."""
+
+from __future__ import annotations
+
+from datetime import date
+
+import dash_leaflet as dl
+import pytest
+from dash import Dash, dcc, html, no_update
+from redis import Redis
+
+from core.incidents import epoch_ns
+from core.io.geography import ccg_outlines
+from core.kpis import auction_kpis
+from dashboard import ids
+from dashboard.app import create_app
+from dashboard.callbacks.pages import display_page
+from dashboard.callbacks.replay import (
+    LIST_LENGTH,
+    day_so_far,
+    poll_progress,
+    show_call,
+    start_day,
+)
+from dashboard.services import Services
+from tests.dashboard.conftest import SETTINGS, find, finish, serving, text
+from workers.embedded import free_port, private_redis
+from workers.queue import connect, wait
+
+DAY, AREA = "2016-01-05", "haringey"
+
+
+def test_the_frame_names_the_data_and_credits_its_sources(app: Dash) -> None:
+    shown = text(app.layout)
+    assert "SYNTHETIC DATA" in shown and "OpenStreetMap contributors" in shown and "Crown copyright" in shown
+    with serving(app):
+        assert len(find(display_page("/", ""), dl.Map)) == 1
+        assert "Experiments" in text(display_page("/experiments", ""))
+        assert find(display_page("/training", ""), dl.Map)
+        assert "no page /nope" in text(display_page("/nope", ""))
+        (picker,) = find(display_page("/", "?date=2016-01-05"), dcc.DatePickerSingle)
+        assert (
+            picker.date == DAY
+            and picker.min_date_allowed == "2016-01-04"
+            and picker.max_date_allowed == "2016-01-10"
+        )
+        assert (
+            find(display_page("/", "?date=2019-01-01"), dcc.DatePickerSingle)[0].date is None
+        )  # not in the data
+
+
+def test_no_tiles_when_switched_off_and_the_ccgs_served_locally(app: Dash) -> None:
+    with serving(app):
+        page = display_page("/", "")
+        assert not find(page, dl.TileLayer)
+        (outlines,) = [g for g in find(page, dl.GeoJSON) if getattr(g, "url", None)]
+    answer = app.server.test_client().get(outlines.url)  # the map still has London without tiles
+    assert answer.status_code == 200 and "max-age" in answer.headers["Cache-Control"]
+    assert len(answer.get_json()["features"]) == len(ccg_outlines()["features"]) == 32
+
+
+@pytest.fixture(scope="module")
+def day_run(app: Dash, workers: None) -> dict:  # type: ignore[type-arg]
+    with serving(app):
+        run, day_calls, message = start_day(DAY, AREA, None)
+    assert message == ""
+    finish(app, run["run_id"])
+    return {"run": run, "day_calls": day_calls}
+
+
+def test_a_day_starts_pending_and_becomes_ready(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
+    s: Services = app.server.extensions["bluelight"]
+    calls = s.ds.calls_on(date(2016, 1, 5), ccgs=[AREA])
+    run, day = day_run["run"], day_run["day_calls"]
+    assert run["total"] == len(calls) > 50 and day["id"] == calls["incident_id"].tolist()
+    assert len(day["lat"]) == len(day["lon"]) == len(day["cat"]) == len(day["t"]) == len(calls)
+    times = day["t"]
+    assert (
+        times == sorted(times) and run["start"] <= times[0] and times[-1] < run["end"] == run["start"] + 86400
+    )
+    with serving(app):
+        value, maximum, progress, ready, message = poll_progress(1, run, None, None)
+        assert (value, maximum, message) == (str(len(calls)), str(len(calls)), "")
+        assert progress == f"{len(calls)} of {len(calls)} calls evaluated ✓"
+        assert ready == [1] * len(calls)
+        assert poll_progress(2, run, ready, progress) == (no_update,) * 5  # nothing new: nothing sent
+
+
+def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
+    run = day_run["run"]
+    s: Services = app.server.extensions["bluelight"]
+    with serving(app):
+        kpis, listing, fleet, drawn = day_so_far(1, run, {"t": run["end"]}, None, None)
+        assert (
+            day_so_far(2, run, {"t": run["end"]}, None, drawn) == (no_update,) * 4
+        )  # unchanged: nothing sent
+        assert day_so_far(2, run, {"t": run["end"]}, "I1", drawn)[2] is no_update  # the fleet has not moved
+        results = s.results(run["run_id"])
+        expected = auction_kpis(results)
+        assert f"{expected.historical.mean_s:,.0f} s" in text(
+            kpis
+        ) and f"{expected.auction.mean_s:,.0f} s" in text(kpis)
+        assert f"{expected.calls:,} calls evaluated" in text(kpis)
+        items = find(listing, html.Button)
+        assert len(items) == LIST_LENGTH
+        listed = [b.id["index"] for b in items]
+        assert listed == results.sort_values("call_time")["incident_id"].tolist()[::-1][:LIST_LENGTH]
+        statuses = {f["properties"]["status"] for f in fleet["features"]}
+        assert statuses == {"busy", "idle"}
+        noon = run["start"] + 12 * 3600
+        kpis, listing, _, _ = day_so_far(3, run, {"t": noon}, None, drawn)
+        shown = [b.id["index"] for b in find(listing, html.Button)]
+        before_noon = results[epoch_ns(results["call_time"]) // 10**9 <= noon]
+        assert shown[0] == before_noon.sort_values("call_time")["incident_id"].iloc[-1]
+        assert f"{len(before_noon):,} calls evaluated" in text(kpis)
+
+
+def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
+    run = day_run["run"]
+    s: Services = app.server.extensions["bluelight"]
+    results = s.results(run["run_id"])
+    chosen = results[(results["n_bidders"] >= 2) & results["different"]]["incident_id"].iloc[0]
+    with serving(app):
+        review, routes, bidders, figure, style, table, viewport = show_call(chosen, "1", run)
+    detail = s.detail(run["run_id"], chosen)
+    assert detail is not None
+    shown = text(review)
+    assert detail["historical"]["vehicle_id"] in shown and detail["winner"]["vehicle_id"] in shown
+    assert "different vehicle" in shown
+    lines = {r.id: r for r in routes if isinstance(r, dl.Polyline)}
+    assert set(lines) == {ids.HISTORICAL_ROUTE, ids.WINNER_ROUTE}
+    assert lines[ids.WINNER_ROUTE].positions == detail["winner"]["route"]
+    assert len(bidders["features"]) == len(detail["bidders"])
+    assert [f["properties"]["status"] for f in bidders["features"]].count("winner") == 1
+    assert len(figure["data"]) == len(detail["factors"]) and chosen in figure["layout"]["title"]["text"]
+    assert [sum(x) for x in zip(*(t["x"] for t in figure["data"]), strict=True)] == pytest.approx(
+        [b["bid"] for b in detail["bidders"]], abs=0.5
+    )  # the stacked bars add up to the bids
+    assert style == {"display": "block"}
+    lines = (
+        table.children.splitlines()
+    )  # header, rule, weights, then one row per bidder, the winner first in bold
+    assert len(lines) == 3 + len(detail["bidders"]) and lines[3].startswith(
+        f"| **{detail['winner']['vehicle_id']}**"
+    )
+    lats = [p[0] for p in detail["winner"]["route"] + detail["historical"]["route"]]
+    half_height = 650 / 2 * 360 / (256 * 2 ** viewport["zoom"]) * 0.6  # degrees of latitude shown, roughly
+    assert 10 <= viewport["zoom"] <= 15
+    assert all(abs(la - viewport["center"][0]) < half_height for la in lats)  # both routes fit the view
+
+
+def test_a_call_not_yet_evaluated_is_pending(app: Dash) -> None:
+    with serving(app):
+        review, routes, *_ = show_call("I20160105-00001", "0", {"run_id": "rnotthere"})
+    assert "pending" in review and routes == []
+
+
+def test_an_area_without_calls_says_so(app: Dash) -> None:
+    with serving(app):
+        run, calls, message = start_day(DAY, AREA, ["C1"])  # ARP categories: none in 2016 data
+    assert run is None and calls is None and message.startswith("no calls on 2016-01-05 in haringey")
+
+
+def test_no_worker_running_says_how_to_start_one(demo) -> None:  # type: ignore[no-untyped-def]
+    with private_redis() as url:
+        lonely = create_app(SETTINGS, conn=connect(url), redis_url=url, ds=demo)
+        with serving(lonely):
+            run, day, message = start_day(DAY, AREA, None)
+            assert f"bluelight worker --url {url}" in message
+            _, _, progress, ready, again = poll_progress(1, run, None, None)
+            assert ready == [0] * len(day["id"]) and progress.startswith("0 of")  # pending, never missing
+            assert f"bluelight worker --url {url}" in again
+
+
+def test_unreachable_redis_is_a_message_not_a_traceback(demo) -> None:  # type: ignore[no-untyped-def]
+    url = f"redis://127.0.0.1:{free_port()}/0"
+    down = create_app(SETTINGS, conn=Redis.from_url(url, socket_connect_timeout=0.5), redis_url=url, ds=demo)
+    with serving(down):
+        run, _, message = start_day(DAY, AREA, None)
+        assert run is None and f"Redis at {url} cannot be reached" in message
+        assert "cannot be reached" in show_call("I1", "0", {"run_id": "r1"})[0]
+
+
+def test_a_failed_job_shows_its_reason(demo, redis_url: str, workers: None) -> None:  # type: ignore[no-untyped-def]
+    wrong = create_app(SETTINGS, conn=connect(redis_url), redis_url=redis_url, ds=demo)
+    services: Services = wrong.server.extensions["bluelight"]
+    services.fingerprint = "0123456789abcdef"  # a data set no worker serves
+    with serving(wrong):
+        run, _, _ = start_day(DAY, AREA, None)
+        assert not wait(services.conn, run["run_id"], timeout_s=3, poll_s=0.1)
+        message = poll_progress(1, run, None, None)[4]
+    assert "A job failed" in message and "the job asks for 0123456789abcdef" in message

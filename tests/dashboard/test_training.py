@@ -1,0 +1,77 @@
+"""Training mode: a session per browser tab, questions without answers, reveal, score and CSV export."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import pandas as pd
+from dash import Dash, no_update
+
+from dashboard import ids
+from dashboard.callbacks.training import export_session, pick_on_map, show_question, update_session
+from tests.dashboard.conftest import finish, serving, text, triggered
+
+DAY = "2016-01-05"
+
+
+def start(app: Dash) -> dict[str, Any]:
+    with serving(app), triggered(ids.TRAIN_START, "n_clicks"):
+        session, prompt = update_session(1, 0, 0, DAY, None, None)
+    assert prompt == "Preparing the calls…"
+    finish(app, session["run_id"])
+    return session
+
+
+def test_a_session_from_question_to_score_and_csv(app: Dash, workers: None) -> None:
+    session = start(app)
+    assert (
+        len(session["calls"]) == 6 and session["length"] == 3
+    )  # twice the questions, for calls without a choice
+    with serving(app):
+        for k in range(3):
+            prompt, options, value, call, vehicles, routes, reveal, _, no_dispatch, no_next, _, _ = (
+                show_question(session, None)
+            )
+            assert f"Call {k + 1} of 3" in text(prompt) and value is None and routes == [] and reveal == ""
+            assert not no_dispatch and no_next and len(options) >= 2 and len(call) == 1
+            tips = " ".join(f["properties"]["tooltip"] for f in vehicles["features"])
+            assert "bid" not in tips and {f["properties"]["status"] for f in vehicles["features"]} == {
+                "bidder"
+            }
+            chosen = options[-1]["value"]  # not necessarily the best
+            with triggered(ids.TRAIN_VEHICLES_LAYER, "clickData"):
+                assert pick_on_map({"properties": {"id": chosen}}) == chosen
+            with triggered(ids.TRAIN_DISPATCH, "n_clicks"):
+                session, _ = update_session(1, 1, 0, DAY, chosen, session)
+            *_, reveal, score, no_dispatch, no_next, _, _ = show_question(session, None)
+            row = session["answers"][-1]
+            assert row["chosen_vehicle"] == chosen and row["lost_s"] >= 0  # the auction picks the fastest
+            assert row["auction_vehicle"] in text(reveal) and f"{k + 1} of 3 calls answered" in text(score)
+            assert no_dispatch and not no_next
+            with triggered(ids.TRAIN_DISPATCH, "n_clicks"):  # a second click on Dispatch changes nothing
+                assert update_session(1, 2, 0, DAY, chosen, session) == (no_update, no_update)
+            with triggered(ids.TRAIN_NEXT, "n_clicks"):
+                session, _ = update_session(1, 1, 1, DAY, None, session)
+        assert "Session complete" in text(show_question(session, None)[0])
+    csv = pd.read_csv(io.StringIO(export_session(1, session)["content"]))
+    assert len(csv) == 3 and csv["lost_s"].sum() == sum(a["lost_s"] for a in session["answers"])
+    assert {
+        "chosen_vehicle",
+        "auction_vehicle",
+        "historical_vehicle",
+        "chosen_s",
+        "auction_s",
+        "historical_s",
+    } <= set(csv)
+
+
+def test_trainees_get_their_own_sessions(app: Dash, workers: None) -> None:
+    a, b = start(app), start(app)
+    assert a["id"] != b["id"]  # seeded apart: each tab draws its own calls
+    with serving(app):
+        first = show_question(a, None)[1][0]["value"]
+        with triggered(ids.TRAIN_DISPATCH, "n_clicks"):
+            answered, _ = update_session(1, 1, 0, DAY, first, a)
+    assert answered["answers"] and not b["answers"] and not a["answers"]  # sessions are values, never shared
+    assert export_session(1, b) is no_update  # nothing to export yet
