@@ -23,6 +23,7 @@ from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Queue, Retry
 from rq.exceptions import DuplicateJobError, NoSuchJobError
 from rq.job import Job, JobStatus
+from rq.registry import ScheduledJobRegistry
 from rq.serializers import JSONSerializer
 
 from core.auctions import read_weights
@@ -178,13 +179,16 @@ def reconcile(conn: Redis, run_id: str) -> int:
 
     A failed job (retries used up) is enqueued again only by calling this, so a job that raises is not retried
     forever. A started job whose lease has lapsed lost its worker (rq itself would notice only after the job's
-    timeout) and is run again. Returns how many chunks were enqueued.
+    timeout) and is run again; so is a scheduled retry long overdue (no scheduler runs it: its worker was killed).
+    Returns how many chunks were enqueued.
     """
     meta = read_meta(conn, run_id)
     if not meta:
         msg = f"no run {run_id} in this Redis"
         raise BluelightError(msg)
     done = {k.decode() if isinstance(k, bytes) else k for k in conn.hkeys(key(run_id, "results"))}
+    queue = _queue(conn, meta["queue"])
+    scheduled = ScheduledJobRegistry(queue=queue)  # type: ignore[no-untyped-call]
     enqueued = 0
     for raw_k, raw_chunk in sorted(conn.hgetall(key(run_id, "chunks")).items(), key=lambda kv: int(kv[0])):
         k, chunk = int(raw_k), json.loads(raw_chunk)
@@ -196,8 +200,10 @@ def reconcile(conn: Redis, run_id: str) -> int:
             status = job.get_status()
         except NoSuchJobError:
             status = None
-        if status in (JobStatus.QUEUED, JobStatus.SCHEDULED, JobStatus.DEFERRED):
+        if status in (JobStatus.QUEUED, JobStatus.DEFERRED):
             continue
+        if status == JobStatus.SCHEDULED and not _overdue(scheduled, job):
+            continue  # a retry waiting for its time (a scheduler enqueues it)
         if status == JobStatus.STARTED and (conn.exists(lease_key(job_id)) or _just_started(job)):
             continue  # its worker is alive (or has not had the time to take a lease yet)
         if status is not None:
@@ -206,6 +212,15 @@ def reconcile(conn: Redis, run_id: str) -> int:
     if enqueued:
         logger.info("run %s: enqueued %d chunk(s)", run_id, enqueued)
     return enqueued
+
+
+def _overdue(scheduled: ScheduledJobRegistry, job: Job) -> bool:
+    """A scheduled retry still not enqueued :data:`LEASE_S` after its time: no scheduler is running."""
+    try:
+        due = scheduled.get_scheduled_time(job)
+    except NoSuchJobError:
+        return True  # "scheduled" but in no registry: nothing will ever enqueue it
+    return time.time() - due.timestamp() > LEASE_S
 
 
 def _just_started(job: Job) -> bool:

@@ -118,7 +118,9 @@ def test_a_killed_worker_loses_no_result_and_duplicates_none(
         procs[0].wait()
     assert not read_progress(conn, run.run_id).complete
     with spawn_workers(redis_url, 1):
-        assert wait(conn, run.run_id, timeout_s=150)
+        finished = wait(conn, run.run_id, timeout_s=150)
+    statuses = {j: Job.fetch(j, connection=conn, serializer=JSONSerializer).get_status() for j in run.job_ids}
+    assert finished, f"not finished: {read_progress(conn, run.run_id)}; jobs: {statuses}"
     results = read_results(conn, run.run_id)
     assert (
         len(results) == 1500 and results["incident_id"].is_unique and set(results["incident_id"]) == set(ids)
