@@ -16,8 +16,10 @@ AUCTION_COLOUR = "#2ca02c"
 """Green: the auction's winner."""
 
 
-def _titled(title: str, synthetic: bool) -> str:
-    return title + (" (SYNTHETIC DATA)" if synthetic else "")
+def _overlay_layout(fig: go.Figure, title: str, synthetic: bool, *, width: int) -> None:
+    """Overlaid distributions, titled SYNTHETIC DATA when they are."""
+    title += " (SYNTHETIC DATA)" if synthetic else ""
+    fig.update_layout(barmode="overlay", title=title, height=480, width=width, template="plotly_white")
 
 
 def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go.Figure:
@@ -50,13 +52,7 @@ def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go
         row=1,
         col=2,
     )
-    fig.update_layout(
-        barmode="overlay",
-        title=_titled(title, synthetic),
-        height=480,
-        width=1000,
-        template="plotly_white",
-    )
+    _overlay_layout(fig, title, synthetic, width=1000)
     fig.update_yaxes(title_text="simulated travel time (s)", row=1, col=1)
     fig.update_xaxes(title_text="simulated travel time (s)", row=1, col=2)
     fig.update_yaxes(title_text="calls", row=1, col=2)
@@ -79,13 +75,7 @@ def engine_benchmark_figure(journeys: pd.DataFrame, *, title: str, synthetic: bo
                     xbins={"start": 0, "size": 30},
                 )
             )
-    fig.update_layout(
-        barmode="overlay",
-        title=_titled(title, synthetic),
-        height=480,
-        width=900,
-        template="plotly_white",
-    )
+    _overlay_layout(fig, title, synthetic, width=900)
     fig.update_xaxes(title_text="travel time (s)")
     fig.update_yaxes(title_text="journeys")
     return fig

@@ -91,7 +91,7 @@ def _detail() -> html.Div:
             dcc.Graph(
                 id=ids.BID_CHART,
                 figure={"data": [], "layout": {"height": 300}},
-                config={"displaylogo": False},
+                config={"displayModeBar": False},
                 style={"display": "none"},
             ),
             html.Div(id=ids.BID_TABLE),
