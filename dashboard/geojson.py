@@ -78,7 +78,7 @@ def ready_flags(incident_ids: list[str], ready: Iterable[str]) -> list[int]:
 
 
 def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
-    """Vehicles at one moment (:func:`core.fleet_status.fleet_at`), idle green, busy grey."""
+    """Vehicles at one moment (:meth:`core.fleet_status.FleetStatus.at`), idle green, busy grey."""
     return _collection(
         [
             _point(

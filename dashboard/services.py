@@ -22,6 +22,7 @@ from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Worker
 
 from core.errors import BluelightError
+from core.fleet_status import FleetStatus
 from core.geography import CCG_SECTOR
 from core.idle import IdleFleet
 from core.incidents import Dataset
@@ -61,8 +62,9 @@ class Services:
     fingerprint: str
     settings: DashboardSettings
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-    _idle: IdleFleet | None = field(default=None, repr=False)
+    _fleet: FleetStatus | None = field(default=None, repr=False)
     _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
+    _calls: dict[tuple[date, str, tuple[str, ...]], pd.DataFrame] = field(default_factory=dict, repr=False)
 
     def area_ccgs(self, area: str | None) -> list[str] | None:
         """A CCG slug, or ``sector:NE`` for all CCGs of a sector, as a list of CCGs (None: all London)."""
@@ -71,6 +73,21 @@ class Services:
         if area.startswith("sector:"):
             return sorted(c for c, s in CCG_SECTOR.items() if s == area.removeprefix("sector:"))
         return [area]
+
+    def calls(self, day: date, area: str | None, categories: list[str] | None) -> pd.DataFrame:
+        """A day's calls in an area and categories, kept: every poll of a replay asks again.
+
+        Filtering a year of incidents takes a noticeable fraction of a second.
+        """
+        wanted = (day, area or "", tuple(sorted(categories or [])))
+        found = self._calls.get(wanted)
+        if found is None:
+            found = self.ds.calls_on(day, ccgs=self.area_ccgs(area), categories=categories)
+            with self._lock:
+                if len(self._calls) > 16:
+                    self._calls.clear()
+                self._calls[wanted] = found
+        return found
 
     def submit(self, incident_ids: list[str], label: str, *, detail: bool, **params: Any) -> Run:
         """Enqueue the evaluation of these calls (idempotent: the same calls and parameters are one run)."""
@@ -88,7 +105,7 @@ class Services:
         self, day: date, area: str | None, categories: list[str] | None
     ) -> tuple[Run, pd.DataFrame]:
         """Enqueue a day's replay (with details for the map); return the run and the day's calls."""
-        calls = self.ds.calls_on(day, ccgs=self.area_ccgs(area), categories=categories)
+        calls = self.calls(day, area, categories)
         if calls.empty:
             msg = f"no calls on {day}" + (f" in {area}" if area else "") + f" in {self.ds.meta.label}"
             raise BluelightError(msg)
@@ -140,15 +157,18 @@ class Services:
         """Route the day's idle intervals in a background thread, so that playing the day never waits for them."""
         start, end = (pd.Timestamp(t, unit="s", tz="UTC") for t in (start_s, end_s))
         threading.Thread(
-            target=lambda: self.idle().prepare(start, end), name="prepare-day", daemon=True
+            target=lambda: self.fleet().idle.prepare(start, end), name="prepare-day", daemon=True
         ).start()
 
-    def idle(self) -> IdleFleet:
-        """The idle-fleet estimate for the map's vehicles, built on first use (it loads the road network)."""
+    def fleet(self) -> FleetStatus:
+        """The fleet for the map (busy jobs and the idle-fleet estimate), built on first use.
+
+        Building it loads the road network.
+        """
         with self._lock:
-            if self._idle is None:
-                self._idle = IdleFleet(self.ds, RoutingEngine(load_london()))
-            return self._idle
+            if self._fleet is None:
+                self._fleet = FleetStatus(self.ds, IdleFleet(self.ds, RoutingEngine(load_london())))
+            return self._fleet
 
 
 def services() -> Services:

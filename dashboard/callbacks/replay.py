@@ -16,7 +16,6 @@ from dash import ALL, Input, Output, State, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
-from core.fleet_status import fleet_at
 from core.kpis import auction_kpis
 from core.profiles import LONDON_TZ
 from dashboard import ids
@@ -117,7 +116,7 @@ def poll_progress(
 def _run_calls(run: dict[str, Any]) -> pd.DataFrame:
     s = services()
     day = date.fromisoformat(run["day"])
-    return s.ds.calls_on(day, ccgs=s.area_ccgs(run["area"] or None), categories=run["categories"] or None)
+    return s.calls(day, run["area"] or None, run["categories"] or None)
 
 
 def _clock_time(clock: dict[str, Any] | None, run: dict[str, Any]) -> pd.Timestamp:
@@ -165,7 +164,7 @@ def day_so_far(
     latest = calls[calls["call_time"] <= now].iloc[::-1].head(LIST_LENGTH)
     so_far = results[results["call_time"] <= now] if len(results) else results
     moved = (last.get("run"), last.get("t")) != (key["run"], key["t"])
-    fleet = fleet_collection(fleet_at(s.ds, s.idle(), now)) if moved else no_update
+    fleet = fleet_collection(s.fleet().at(now)) if moved else no_update
     return kpi_panel(auction_kpis(so_far)), call_list(latest, results, selected), fleet, key
 
 

@@ -59,8 +59,9 @@ def update_session(
         if not session:
             return no_update, no_update
         if ctx.triggered_id == ids.TRAIN_DISPATCH and choice and not session["revealed"]:
-            current, _ = training.current_call(session, s.details(session["run_id"], session["calls"]))
-            detail = s.detail(session["run_id"], current) if current else None
+            details = s.details(session["run_id"], session["calls"])
+            current, _ = training.current_call(session, details)
+            detail = details[current] if current else None
             return (training.answer(session, detail, choice), no_update) if detail else (no_update, no_update)
         if ctx.triggered_id == ids.TRAIN_NEXT:
             return {**session, "revealed": None}, no_update
