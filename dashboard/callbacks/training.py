@@ -26,6 +26,8 @@ from dashboard.services import services, user_message
 
 __all__ = ["export_session", "pick_on_map", "show_question", "update_session"]
 
+EMPTY = {"type": "FeatureCollection", "features": []}
+
 
 @callback(
     Output(ids.TRAIN_SESSION, "data"),
@@ -127,6 +129,15 @@ def _reveal(detail: dict[str, Any], row: dict[str, Any]) -> html.Div:
     )
 
 
+def _screen(prompt: Any, **parts: Any) -> tuple[Any, ...]:
+    """:func:`show_question`'s outputs in order; by default nothing to answer: no map, both buttons off, polling."""
+    view = {"options": [], "choice": None, "call": [], "vehicles": EMPTY, "routes": [], "reveal": "",
+            "score": no_update, "no_dispatch": True, "no_next": True, "viewport": no_update, "no_poll": False,
+            **parts}  # fmt: skip
+    assert len(view) == 11, f"unknown part in {sorted(parts)}"
+    return (prompt, *view.values())
+
+
 @callback(
     Output(ids.TRAIN_PROMPT, "children"),
     Output(ids.TRAIN_CHOICE, "options"),
@@ -146,59 +157,24 @@ def _reveal(detail: dict[str, Any], row: dict[str, Any]) -> html.Div:
 )
 def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, ...]:
     """The current question (no answers shown), or the revealed answer, or why there is nothing to answer yet."""
-    empty = {"type": "FeatureCollection", "features": []}
     if not session:
-        return (
-            "Choose a day and start a session.",
-            [],
-            None,
-            [],
-            empty,
-            [],
-            "",
-            "No session yet.",
-            True,
-            True,
-            no_update,
-            True,
-        )
+        return _screen("Choose a day and start a session.", score="No session yet.", no_poll=True)
     s = services()
     try:
         details = s.details(session["run_id"], session["calls"])
     except RedisError as err:
-        return (
-            user_message(err, s.redis_url),
-            [],
-            None,
-            [],
-            empty,
-            [],
-            "",
-            no_update,
-            True,
-            True,
-            no_update,
-            False,
-        )
+        return _screen(user_message(err, s.redis_url))
     score = _score_text(session)
     if session["revealed"]:
         detail = details[session["revealed"]]
         assert detail is not None
         row = session["answers"][-1]
-        return (
-            f"{detail['incident_id']} · {detail['category']}",
-            no_update,
-            no_update,
-            route_lines(detail)[:1],
-            bidders_collection(detail, chosen=row["chosen_vehicle"]),
-            route_lines(detail)[1:],
-            _reveal(detail, row),
-            score,
-            True,
-            False,
-            detail_viewport(detail),
-            True,
-        )
+        incident, *routes = route_lines(detail)
+        return _screen(
+            f"{detail['incident_id']} · {detail['category']}", options=no_update, choice=no_update, call=[incident],
+            vehicles=bidders_collection(detail, chosen=row["chosen_vehicle"]), routes=routes,
+            reveal=_reveal(detail, row), score=score, no_next=False, viewport=detail_viewport(detail), no_poll=True,
+        )  # fmt: skip
     current, skipped = training.current_call(session, details)
     if current is None:
         over = len(session["answers"]) >= session["length"] or all(d is not None for d in details.values())
@@ -207,7 +183,7 @@ def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, 
             if over
             else "Preparing the calls in the workers…"
         )
-        return (text, [], None, [], empty, [], "", score, True, True, no_update, over)
+        return _screen(text, score=score, no_poll=over)
     detail = details[current]
     assert detail is not None
     when = pd.Timestamp(detail["call_time"]).tz_convert("Europe/London").strftime("%H:%M:%S")
@@ -215,32 +191,17 @@ def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, 
         {"label": f"{b['vehicle_id']} ({b['vehicle_type']})", "value": b["vehicle_id"]}
         for b in sorted(detail["bidders"], key=lambda b: b["vehicle_id"])
     ]
-    prompt = html.Div(
-        [
-            html.H4(
-                f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
-                f"{(detail['ccg'] or '').replace('-', ' ').title()}"
-            ),
-            html.P(
-                f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."
-                + (f" ({len(skipped)} call(s) without a choice skipped.)" if skipped else "")
-            ),
-        ]
-    )
-    return (
-        prompt,
-        options,
-        None,
-        route_lines(detail)[:1],
-        bidders_collection(detail, reveal=False),
-        [],
-        "",
-        score,
-        False,
-        True,
-        detail_viewport({**detail, "historical": None, "winner": None}),
-        True,
-    )
+    prompt = html.Div([
+        html.H4(f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
+                f"{(detail['ccg'] or '').replace('-', ' ').title()}"),
+        html.P(f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."
+               + (f" ({len(skipped)} call(s) without a choice skipped.)" if skipped else "")),
+    ])  # fmt: skip
+    return _screen(
+        prompt, options=options, call=route_lines(detail)[:1], vehicles=bidders_collection(detail, reveal=False),
+        score=score, no_dispatch=False, viewport=detail_viewport({**detail, "historical": None, "winner": None}),
+        no_poll=True,
+    )  # fmt: skip
 
 
 @callback(
