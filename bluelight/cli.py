@@ -218,7 +218,7 @@ def calibrate_report(data_dir: Path | None) -> None:
         )
 
 
-_engine_choice = click.Choice(["blue-light", "civilian"])
+_engine_choice = click.Choice(["blue-light", "blue-light-literature", "civilian"])
 
 
 def _weights(spec: str) -> dict[str, float]:
@@ -232,8 +232,25 @@ def _weights(spec: str) -> dict[str, float]:
 @click.option(
     "--condition",
     type=click.Choice(["1M-1C", "12M-1C", "1M-nC", "12M-nC", "1W-1C", "1W-nC"]),
-    required=True,
+    default=None,
     help="Period x place: one month / twelve months / the first week x Haringey / all CCGs.",
+)
+@click.option(
+    "--observed-lfb",
+    "observed_lfb",
+    is_flag=False,
+    flag_value="",
+    default=None,
+    type=str,
+    metavar="[RECORDS]",
+    help="Instead of a condition, REAL DATA: was each fire's first pump sent from the station with the fastest "
+    "engine ETA? LFB records (default: the bundled dwelling fires of 2009); every station assumed available.",
+)
+@click.option(
+    "--stations",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="With --observed-lfb: the stations file (default: the bundled LFB stations of 2009).",
 )
 @click.option(
     "--sample",
@@ -272,7 +289,9 @@ def _weights(spec: str) -> dict[str, float]:
 )
 @_data_option
 def experiment(
-    condition: str,
+    condition: str | None,
+    observed_lfb: str | None,
+    stations: Path | None,
     sample: int,
     all_calls: bool,
     engine: str,
@@ -292,6 +311,15 @@ def experiment(
     from core.experiments import CONDITIONS, run_experiment
     from dashboard.figures import experiment_figure
 
+    if (condition is None) == (observed_lfb is None):
+        raise click.UsageError("give --condition or --observed-lfb (one of them)")
+    if observed_lfb is not None:
+        from bluelight.cli_journeys import lfb_experiment
+
+        lfb_experiment(Path(observed_lfb) if observed_lfb else None, stations, engine, mechanism, _weights(weights),
+                       out)  # fmt: skip
+        return
+    assert condition is not None
     ds = _dataset(data_dir)
     w = _weights(weights)
     evaluator = CallEvaluator(
@@ -316,6 +344,30 @@ def experiment(
 
 
 @main.command("benchmark-engines")
+@click.option(
+    "--observed",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="Observed journeys CSV (real data, e.g. from `bluelight journeys lfb`): cross-validated accuracy of "
+    "each profile. Without it: the study's benchmark on the data set's own (synthetic) journeys.",
+)
+@click.option(
+    "--profile",
+    "profiles",
+    multiple=True,
+    help="Profile to score (repeatable; name or JSON). Default with --observed: blue-light, "
+    "blue-light-literature, civilian, straight-line; without: blue-light, civilian.",
+)
+@click.option(
+    "--folds", type=click.IntRange(min=2), default=5, show_default=True, help="Date-block folds (--observed)."
+)
+@click.option(
+    "--delay",
+    type=click.Choice(["band", "constant"]),
+    default="band",
+    show_default=True,
+    help="--observed: the fixed delay (call handling + turnout) fitted per time-of-day band, or one for all hours.",
+)
 @click.option("--journeys", type=click.IntRange(min=2), default=2000, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
@@ -325,26 +377,46 @@ def experiment(
     show_default=True,
 )
 @_data_option
-def benchmark_engines_command(journeys: int, seed: int, out: Path, data_dir: Path | None) -> None:
-    """Observed Category A travel times vs each engine's estimate: means and Wasserstein distances."""
+def benchmark_engines_command(
+    observed: Path | None,
+    profiles: tuple[str, ...],
+    folds: int,
+    delay: str,
+    journeys: int,
+    seed: int,
+    out: Path,
+    data_dir: Path | None,
+) -> None:
+    """Observed travel times vs each engine's estimate: real journeys (--observed) or the data set's own."""
+    if observed is not None:
+        from bluelight.cli_journeys import observed_benchmark
+
+        observed_benchmark(observed, profiles or OBSERVED_PROFILES, folds, out, delay=delay)
+        return
     from bluelight.export import write_figure
     from core.experiments import benchmark_engines
     from dashboard.figures import engine_benchmark_figure
 
     ds = _dataset(data_dir)
-    bench = benchmark_engines(ds, _engine(None), n=journeys, seed=seed)
+    bench = benchmark_engines(
+        ds, _engine(None), n=journeys, seed=seed, profiles=profiles or ("blue-light", "civilian")
+    )
     out.mkdir(parents=True, exist_ok=True)
     bench.journeys.to_parquet(out / "journeys.parquet", index=False)
     click.echo(f"data: {ds.meta.label}; {len(bench.journeys):,} random Category A journeys (seed {seed})")
-    click.echo(f"{'':12s} {'mean (s)':>9s} {'Wasserstein (s)':>16s}")
+    click.echo(f"{'':24s} {'mean (s)':>9s} {'Wasserstein (s)':>16s}")
     for name, mean, dist in bench.rows():
-        click.echo(f"{name:12s} {mean:9.0f} {dist:16.1f}")
+        click.echo(f"{name:24s} {mean:9.0f} {dist:16.1f}")
     click.echo(
         "study (LAS 2016): observed 426 s; emergency engine 441 s (40.9); civilian engine 768 s (336.4)"
     )
     files = write_figure(engine_benchmark_figure(bench.journeys, title="Observed vs estimated travel times",
                                                  synthetic=ds.meta.synthetic), out / "figure")  # fmt: skip
     click.echo(f"wrote {out / 'journeys.parquet'}, " + ", ".join(str(f) for f in files))
+
+
+OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
+"""The profiles ``benchmark-engines --observed`` scores by default."""
 
 
 @main.command("closed-loop")
@@ -622,3 +694,6 @@ def demo(network: Path | None) -> None:
     table = nearest_stations(engine, DEMO_CALLS)
     click.echo(table.to_string(index=False))
     click.echo(f"\n{ATTRIBUTION}")
+
+
+from bluelight import cli_journeys  # noqa: E402,F401  (attaches the observed-journeys commands to main)

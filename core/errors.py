@@ -7,7 +7,14 @@ the file, the row and the field when the input came from a file.
 
 from __future__ import annotations
 
-__all__ = ["BluelightError", "ConfigError", "DataError", "NoRouteError", "OutsideNetworkError"]
+__all__ = [
+    "BluelightError",
+    "CalibrationError",
+    "ConfigError",
+    "DataError",
+    "NoRouteError",
+    "OutsideNetworkError",
+]
 
 
 class BluelightError(Exception):
@@ -20,6 +27,10 @@ class DataError(BluelightError, ValueError):
 
 class ConfigError(BluelightError, ValueError):
     """A settings value or a profile file is invalid."""
+
+
+class CalibrationError(BluelightError, RuntimeError):
+    """A fit to observed data cannot be made: too few observations for its parameters, or no convergence."""
 
 
 class NoRouteError(BluelightError, LookupError):

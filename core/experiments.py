@@ -16,6 +16,7 @@ from datetime import date, timedelta
 import numpy as np
 import pandas as pd
 
+from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids, read_weights
 from core.categories import CATEGORY_A
 from core.evaluation import CallEvaluator
 from core.incidents import Dataset
@@ -25,6 +26,8 @@ from core.stats import Comparison, compare, wasserstein
 
 __all__ = [
     "CONDITIONS",
+    "LFB_CONDITION",
+    "LFB_WHAT",
     "Condition",
     "EngineBenchmark",
     "ExperimentResult",
@@ -32,8 +35,16 @@ __all__ = [
     "calls_in",
     "experiment_calls",
     "experiment_result",
+    "fastest_station_calls",
+    "own_ground_split",
     "run_experiment",
 ]
+
+LFB_CONDITION = "LFB-2009"
+"""The condition name of the study's question asked of real LFB dispatches (:func:`fastest_station_calls`)."""
+
+LFB_WHAT = "dwelling fires (REAL DATA, LFB 2009)"
+"""How results on the bundled LFB records describe their calls."""
 
 STUDY_CCG = "haringey"
 """The one CCG of the study's 1C conditions."""
@@ -96,6 +107,8 @@ class ExperimentResult:
     """One row per evaluated call (:meth:`CallEvaluator.evaluate_many` columns)."""
     comparison: Comparison
     """Historical vs auction travel times, over calls where the auction had a bidder."""
+    what: str = "Category A"
+    """What the calls are, for the summary ("dwelling fires (REAL DATA, LFB 2009)")."""
 
     @property
     def share_different(self) -> float:
@@ -113,10 +126,11 @@ class ExperimentResult:
         c = self.comparison
         return "\n".join([
             f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
-            f"calls evaluated: {len(self.calls):,} Category A; with at least one idle bidder: {c.n:,} "
+            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one idle bidder: {c.n:,} "
             f"({self.share_without_bidders:.0%} had none in the neighbourhood)",
             f"mean simulated response (travel) time: historical {c.mean_a_s:,.0f} s, auction {c.mean_b_s:,.0f} s",
-            f"paired two-tailed t-test: t = {c.paired_t:.2f}, p = {c.paired_p:.3g}; "
+            f"paired two-tailed t-test: t = {c.paired_t:.2f}, p = {c.paired_p:.3g}, mean difference "
+            f"{c.mean_a_s - c.mean_b_s:,.1f} s (95% CI {c.paired_ci95_s[0]:,.1f} to {c.paired_ci95_s[1]:,.1f}); "
             f"Welch two-tailed t-test: t = {c.welch_t:.2f}, p = {c.welch_p:.3g}",
             f"auction chose a different vehicle: {self.share_different:.1%}",
         ])  # fmt: skip
@@ -135,12 +149,12 @@ def experiment_calls(
 
 
 def experiment_result(
-    calls: pd.DataFrame, condition: str, *, engine: str, mechanism: str, seed: int
+    calls: pd.DataFrame, condition: str, *, engine: str, mechanism: str, seed: int, what: str = "Category A"
 ) -> ExperimentResult:
     """Compare the two travel times of evaluated calls (wherever they were evaluated: here or in workers)."""
     with_bidder = calls[calls["n_bidders"] > 0]
     comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"])
-    return ExperimentResult(condition, engine, mechanism, seed, calls, comparison)
+    return ExperimentResult(condition, engine, mechanism, seed, calls, comparison, what)
 
 
 def run_experiment(
@@ -200,3 +214,70 @@ def benchmark_engines(
         out[f"{name}_s"] = np.array([router.one_to_one(starts[i], targets[i], depart=when[i].to_pydatetime())
                                      for i in range(len(pick))])  # fmt: skip
     return EngineBenchmark(pd.DataFrame(out))
+
+
+def fastest_station_calls(
+    engine: RoutingEngine,
+    fires: pd.DataFrame,
+    stations: pd.DataFrame,
+    *,
+    profile: str = "blue-light",
+    mechanism: str = "ssi",
+    weights: dict[str, float] | None = None,
+) -> pd.DataFrame:
+    """The study's question asked of real dispatches: was each first pump sent from the fastest station.
+
+    Every station bids for every fire (**all stations are assumed available**: the records say nothing of pump
+    availability, so a "different" station may simply have been busy), with the same bids and mechanism as the
+    ambulance experiments; the historical station is the one the first pump to arrive was deployed from. Both
+    are timed by the same engine from the station to the fire at the call time. ``fires`` and ``stations`` are
+    :class:`core.io.lfb.LfbRecords` tables.
+
+    Returns the columns of :meth:`core.evaluation.CallEvaluator.evaluate_many` (vehicles are stations) plus
+    ``own_ground`` (the first pump came from the station whose ground the fire is in) and ``observed_s``.
+    """
+    router = engine.router(profile)
+    weights = weights if weights is not None else read_weights("study")
+    names = stations["name"].tolist()
+    position = engine.net.on_road(stations["lat"].to_numpy(float), stations["lon"].to_numpy(float))
+    bidders = Bidders(vehicle_id=names, vehicle_type=["pump"] * len(names), position=position,
+                      home_ccg=[None] * len(names), jobs_done=np.zeros(len(names), dtype=np.int64))  # fmt: skip
+    targets = engine.snap(fires["lat"].to_numpy(float), fires["lon"].to_numpy(float))
+    index = {n: k for k, n in enumerate(names)}
+    ctx = BidContext(router=router)
+    when = [t.to_pydatetime() for t in pd.DatetimeIndex(fires["call_time"])]
+    first = fires["first_pump_station"].astype(str).tolist()
+    hist_travel, winner, winner_travel = [], [], []
+    for i, incident in enumerate(fires["incident_id"].astype(str)):
+        table = compute_bids(bidders, CallInfo(incident, targets[i], when[i], None, 0.0), ctx, weights)
+        hist = index[first[i]]
+        pick = allocate(mechanism, TaskCosts(start=table.bids[:, None], historical=[hist])).winner[0]
+        travel = table.values[:, table.factors.index("travel_time")]
+        hist_travel.append(float(travel[hist]))
+        winner.append(None if pick is None else names[pick])
+        winner_travel.append(float("inf") if pick is None else float(travel[pick]))
+    observed = fires["attendance_s"].to_numpy(float)
+    return pd.DataFrame({
+        "incident_id": fires["incident_id"].astype(str).to_numpy(), "call_time": fires["call_time"].to_numpy(),
+        "category": "dwelling fire", "ccg": None, "historical_vehicle": first, "historical_travel_s": hist_travel,
+        "historical_observed_s": observed, "winner_vehicle": winner, "winner_travel_s": winner_travel,
+        "n_bidders": len(names), "different": [w != h for w, h in zip(winner, first, strict=True)],
+        "own_ground": (fires["station_ground"].to_numpy() == fires["first_pump_station"].to_numpy()),
+        "observed_s": observed,
+    })  # fmt: skip
+
+
+def own_ground_split(result: ExperimentResult) -> dict[str, ExperimentResult]:
+    """The same comparison over fires whose first pump came from their own station's ground, and the others."""
+    own = result.calls["own_ground"].astype(bool)
+    return {
+        part: experiment_result(
+            result.calls[mask],
+            f"{result.condition} {part}",
+            engine=result.engine,
+            mechanism=result.mechanism,
+            seed=result.seed,
+            what=result.what,
+        )
+        for part, mask in (("own ground", own), ("outside own ground", ~own))
+    }

@@ -44,7 +44,7 @@ class VehicleType(StrEnum):
     FRU = "FRU"
 
 
-Kind = Literal["id", "text", "time", "location", "category", "vehicle_type", "bool"]
+Kind = Literal["id", "text", "time", "location", "category", "vehicle_type", "bool", "number"]
 
 
 @dataclass(frozen=True)

@@ -151,6 +151,13 @@ class RoadNetwork:
         return len(self.arc_tail)
 
     @cached_property
+    def node_is_junction(self) -> npt.NDArray[np.bool_]:
+        """Whether each node joins three or more neighbouring nodes (a junction, not a bend or a dead end)."""
+        pairs = np.unique(np.sort(np.c_[self.arc_tail, self.arc_head], axis=1), axis=0)
+        degree = np.bincount(pairs.ravel(), minlength=self.n_nodes)
+        return np.asarray(degree >= 3)
+
+    @cached_property
     def _origin(self) -> tuple[float, float, float]:
         lat0 = float(np.mean(self.node_lat))
         return lat0, float(np.mean(self.node_lon)), float(EARTH_RADIUS_M * np.cos(np.radians(lat0)))

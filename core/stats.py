@@ -28,6 +28,8 @@ class Comparison:
     paired_p: float
     welch_t: float
     welch_p: float
+    paired_ci95_s: tuple[float, float] = (float("nan"), float("nan"))
+    """95% confidence interval of the mean of ``a - b`` (Student's t on the paired differences)."""
 
 
 def compare(a: npt.ArrayLike, b: npt.ArrayLike) -> Comparison:
@@ -46,6 +48,7 @@ def compare(a: npt.ArrayLike, b: npt.ArrayLike) -> Comparison:
                           nan, nan, nan, nan)  # fmt: skip
     paired = stats.ttest_rel(x, y)
     welch = stats.ttest_ind(x, y, equal_var=False)
+    ci = paired.confidence_interval(0.95)
     return Comparison(
         n=len(x),
         mean_a_s=float(x.mean()),
@@ -54,6 +57,7 @@ def compare(a: npt.ArrayLike, b: npt.ArrayLike) -> Comparison:
         paired_p=float(paired.pvalue),
         welch_t=float(welch.statistic),
         welch_p=float(welch.pvalue),
+        paired_ci95_s=(float(ci.low), float(ci.high)),
     )
 
 

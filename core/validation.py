@@ -22,7 +22,7 @@ from core.errors import DataError
 from core.geography import Geography
 from core.incidents import TABLES, epoch_ns
 
-__all__ = ["MAX_PER_CHECK", "Problem", "ProblemLog", "check_dataset"]
+__all__ = ["MAX_PER_CHECK", "Problem", "ProblemLog", "check_dataset", "check_unique"]
 
 MAX_PER_CHECK = 200
 """Rows listed per check and field; beyond this a problem is counted, not listed."""
@@ -101,7 +101,8 @@ def _ids(frame: pd.DataFrame, column: str) -> pd.Series:
     return frame[column].astype(object)
 
 
-def _check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) -> None:
+def check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) -> None:
+    """Log every row whose ``column`` value already appeared in an earlier row."""
     ids = _ids(frame, column)
     dup = ids.duplicated(keep="first") & ids.notna()
     if dup.any():
@@ -194,7 +195,7 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
     """Run every cross-row and cross-table check (module docstring) on parsed tables, logging problems."""
     for table, columns in TABLES.items():
         if table != "responses":  # a response has no id of its own
-            _check_unique(log, table, tables[table], columns[0].name)
+            check_unique(log, table, tables[table], columns[0].name)
     _check_refs(log, tables)
     incidents, responses, vehicles = tables["incidents"], tables["responses"], tables["vehicles"]
     vtype = responses["vehicle_id"].map(

@@ -8,7 +8,12 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-__all__ = ["bid_breakdown_figure", "engine_benchmark_figure", "experiment_figure"]
+__all__ = [
+    "bid_breakdown_figure",
+    "engine_benchmark_figure",
+    "experiment_figure",
+    "observed_benchmark_figure",
+]
 
 HISTORICAL_COLOUR = "#1f77b4"
 """Blue: the vehicle the dispatcher sent (the dashboard draws its route in the same colour)."""
@@ -78,6 +83,35 @@ def engine_benchmark_figure(journeys: pd.DataFrame, *, title: str, synthetic: bo
     _overlay_layout(fig, title, synthetic, width=900)
     fig.update_xaxes(title_text="travel time (s)")
     fig.update_yaxes(title_text="journeys")
+    return fig
+
+
+_PROFILE_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+
+
+def observed_benchmark_figure(
+    observed_s: pd.Series, predicted: dict[str, pd.Series], distance_km: pd.Series, *, title: str
+) -> go.Figure:
+    """Observed vs held-out predicted times per profile, and the residuals by straight-line distance."""
+    fig = make_subplots(
+        rows=1,
+        cols=2,
+        subplot_titles=("Observed vs predicted", "Residual (predicted - observed) by distance"),
+    )
+    top = float(observed_s.quantile(0.995))
+    for k, (name, pred) in enumerate(predicted.items()):
+        colour = _PROFILE_COLOURS[k % len(_PROFILE_COLOURS)]
+        fig.add_trace(go.Scattergl(x=pred, y=observed_s, mode="markers", name=name, legendgroup=name,
+                                   marker={"size": 3, "opacity": 0.35, "color": colour}), row=1, col=1)  # fmt: skip
+        fig.add_trace(go.Box(x=distance_km.round().clip(upper=6), y=pred - observed_s, name=name, legendgroup=name,
+                             showlegend=False, marker_color=colour, boxpoints=False), row=1, col=2)  # fmt: skip
+    fig.add_trace(go.Scatter(x=[0, top], y=[0, top], mode="lines", name="observed = predicted",
+                             line={"color": "#444444", "dash": "dash"}), row=1, col=1)  # fmt: skip
+    fig.update_layout(title=title, height=520, width=1200, template="plotly_white", boxmode="group")
+    fig.update_xaxes(title_text="predicted (s, held-out fold)", range=[0, top], row=1, col=1)
+    fig.update_yaxes(title_text="observed (s)", range=[0, top], row=1, col=1)
+    fig.update_xaxes(title_text="straight-line distance (km, rounded; 6 = 6 or more)", row=1, col=2)
+    fig.update_yaxes(title_text="residual (s)", range=[-400, 400], row=1, col=2)
     return fig
 
 

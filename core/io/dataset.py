@@ -29,7 +29,7 @@ from core.io.geography import load_geography
 from core.profiles import LONDON_TZ
 from core.validation import ProblemLog, check_dataset
 
-__all__ = ["bundled_demo_path", "find_table", "read_dataset", "write_dataset"]
+__all__ = ["bundled_demo_path", "find_table", "parse_table", "read_dataset", "read_raw", "write_dataset"]
 
 _SUFFIXES = (".parquet", ".csv", ".csv.gz")
 _TRUE = {"1", "true", "yes", "y", "t"}
@@ -50,7 +50,8 @@ def find_table(folder: Path, table: str) -> Path | None:
     return None
 
 
-def _raw(path: Path) -> pd.DataFrame:
+def read_raw(path: Path) -> pd.DataFrame:
+    """A table file as read: CSV cells as text (blank as ""), Parquet columns as typed."""
     if path.suffix == ".parquet":
         return pd.read_parquet(path)
     return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
@@ -60,6 +61,12 @@ def _text(series: pd.Series) -> pd.Series:
     """Values as stripped strings, None where blank (whatever the file's types)."""
     text = series.astype("string").str.strip()
     return text.where(text.notna() & (text != "") & (text.str.lower() != "nan"), None).astype(object)
+
+
+def _plausible(times: pd.Series) -> pd.Series:
+    """Times of years 1900-2199 (others, such as year 0 read from "-0.1", are errors: NaT), in nanoseconds."""
+    ok = times.dt.year.between(1900, 2199)
+    return times.where(ok).dt.as_unit("ns")
 
 
 def _parse_time(series: pd.Series) -> pd.Series:
@@ -72,11 +79,13 @@ def _parse_time(series: pd.Series) -> pd.Series:
         has_tz = text.str.contains(r"(?:Z|[+-]\d\d:?\d\d)$", regex=True).fillna(False)
         out = pd.Series(pd.NaT, index=series.index, dtype="datetime64[ns, UTC]")
         if has_tz.any():
-            out[has_tz] = pd.to_datetime(text[has_tz], format="ISO8601", utc=True, errors="coerce")
+            out[has_tz] = _plausible(
+                pd.to_datetime(text[has_tz], format="ISO8601", utc=True, errors="coerce")
+            )
         naive_text = text[~has_tz]
         if not naive_text.notna().any():
             return out
-        naive = pd.to_datetime(naive_text, format="ISO8601", errors="coerce")
+        naive = _plausible(pd.to_datetime(naive_text, format="ISO8601", errors="coerce"))
         local = naive.dt.tz_localize(
             LONDON_TZ, ambiguous=np.zeros(len(naive), bool), nonexistent="shift_forward"
         )
@@ -139,6 +148,7 @@ _PARSERS: dict[str, tuple[Callable[[pd.Series, pd.Series], pd.Series], str]] = {
     "category": (_as_category, f"is not a category ({', '.join(sorted(CATEGORY_VALUES))})"),
     "vehicle_type": (_as_vehicle_type, "is not AEU or FRU"),
     "bool": (_as_bool, "is not 0 or 1"),
+    "number": (lambda _raw, text: pd.to_numeric(text, errors="coerce").astype(float), "is not a number"),
 }
 """Column kind -> (raw and stripped text -> values, NaN/None where unparseable; what an unparseable value is)."""
 
@@ -193,9 +203,12 @@ def _parse_column(
     out[col.name] = values
 
 
-def _parse_table(log: ProblemLog, table: str, raw: pd.DataFrame) -> pd.DataFrame:
+def parse_table(
+    log: ProblemLog, table: str, raw: pd.DataFrame, columns: tuple[Column, ...] | None = None
+) -> pd.DataFrame:
+    """Parse ``raw`` into canonical columns (default: the data set table's), logging every unparseable value."""
     out: dict[str, pd.Series] = {}
-    for col in TABLES[table]:
+    for col in TABLES[table] if columns is None else columns:
         _parse_column(log, table, raw, col, out)
     return pd.DataFrame(out, index=raw.index).reset_index(drop=True)
 
@@ -261,11 +274,11 @@ def read_dataset(folder: Path, *, geography: Geography | None = None) -> Dataset
             log.file_problem(table, f"missing: no {' or '.join(table + s for s in _SUFFIXES)} in {folder}")
             continue
         try:
-            raws[table] = _raw(path)
+            raws[table] = read_raw(path)
         except (ValueError, OSError, pd.errors.ParserError) as err:
             log.file_problem(table, f"cannot be read: {err}")
     log.raise_if_any(str(folder))
-    tables = {table: _parse_table(log, table, raw) for table, raw in raws.items()}
+    tables = {table: parse_table(log, table, raw) for table, raw in raws.items()}
     if any(p.row is None for p in log.problems):  # a missing column: the checks below cannot run
         log.raise_if_any(str(folder))
     _fill_ccg(log, geo, "incidents", tables["incidents"])

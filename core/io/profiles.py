@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -13,7 +15,7 @@ from core.errors import ConfigError
 from core.network import ROAD_CLASSES
 from core.profiles import HOURS_PER_WEEK, PROFILE_NAMES, NetworkProfile, Profile, StraightLineProfile
 
-__all__ = ["bundled_profile_path", "read_profile"]
+__all__ = ["bundled_profile_path", "profile_document", "read_profile", "write_profile"]
 
 
 def bundled_profile_path(name: str) -> Path:
@@ -23,7 +25,12 @@ def bundled_profile_path(name: str) -> Path:
 
 def _number(path: Path, doc: dict[str, Any], key: str, *, positive: bool = True) -> float:
     value = doc.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float) or (positive and value <= 0):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or (positive and value <= 0)
+    ):
         msg = f"{path.name}, field '{key}': {value!r} is not a {'positive ' if positive else ''}number"
         raise ConfigError(msg)
     return float(value)
@@ -74,7 +81,6 @@ def read_profile(name_or_path: str | Path) -> Profile:
     if kind != "network":
         msg = f"{path.name}, field 'kind': {kind!r} is not 'network' or 'straight-line'"
         raise ConfigError(msg)
-    fractions = _per_class(path, doc, "speed_fraction_of_limit")
     factors = _per_class(path, doc, "hour_of_week_factor")
     hour_factor = np.empty((len(ROAD_CLASSES), HOURS_PER_WEEK))
     for i, cls in enumerate(ROAD_CLASSES):
@@ -90,16 +96,68 @@ def read_profile(name_or_path: str | Path) -> Profile:
             )
             raise ConfigError(msg)
         hour_factor[i] = week.reshape(HOURS_PER_WEEK)
-    frac = np.array([fractions[c] for c in ROAD_CLASSES], dtype=float)
-    if not (frac > 0).all():
-        msg = f"{path.name}, field 'speed_fraction_of_limit': every fraction must be positive"
+    if ("speed_fraction_of_limit" in doc) == ("speed_kph" in doc):
+        msg = f"{path.name}: give exactly one of 'speed_fraction_of_limit' and 'speed_kph'"
         raise ConfigError(msg)
+    base_key = "speed_kph" if "speed_kph" in doc else "speed_fraction_of_limit"
+    base = _per_class(path, doc, base_key)
+    values = [base[c] for c in ROAD_CLASSES]
+    if any(isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf") for v in values):
+        msg = f"{path.name}, field '{base_key}': every value must be a positive number"
+        raise ConfigError(msg)
+    per_class = np.array(values, dtype=float)
     return NetworkProfile(
-        speed_fraction_of_limit=frac,
-        limit_factor=_number(path, doc, "limit_factor"),
+        speed_fraction_of_limit=per_class if base_key == "speed_fraction_of_limit" else None,
+        speed_kph=per_class if base_key == "speed_kph" else None,
+        limit_factor=None if doc.get("limit_factor", 0) is None else _number(path, doc, "limit_factor"),
+        junction_delay_s=_number(path, doc, "junction_delay_s", positive=False)
+        if "junction_delay_s" in doc
+        else 0.0,
         hour_factor=hour_factor,
         offroad_speed_kph=_number(path, doc, "offroad_speed_kph"),
         name=name,
         description=description,
         sources=sources,
+        fitted_to=_fitted_to(doc),
     )
+
+
+def _fitted_to(doc: dict[str, Any]) -> str | None:
+    provenance = doc.get("provenance")
+    value = provenance.get("journeys_fingerprint") if isinstance(provenance, dict) else None
+    return str(value) if value is not None else None
+
+
+def profile_document(profile: NetworkProfile, **extra: Any) -> dict[str, Any]:
+    """A network profile as the JSON object :func:`read_profile` reads back (``extra`` keys appended).
+
+    Hour factors are written as 7 rows of 24 (Monday first), rounded to 4 decimals, speeds to 0.01 km/h.
+    """
+    base_key, base = (
+        ("speed_kph", profile.speed_kph)
+        if profile.speed_kph is not None
+        else ("speed_fraction_of_limit", profile.speed_fraction_of_limit)
+    )
+    assert base is not None
+    doc: dict[str, Any] = {
+        "name": profile.name,
+        "kind": "network",
+        "description": profile.description,
+        base_key: {c: round(float(v), 4) for c, v in zip(ROAD_CLASSES, base, strict=True)},
+        "limit_factor": profile.limit_factor,
+        "junction_delay_s": round(profile.junction_delay_s, 3),
+        "offroad_speed_kph": round(profile.offroad_speed_kph, 3),
+        "hour_of_week_factor": {
+            c: np.round(profile.hour_factor[i].reshape(7, 24), 4).tolist() for i, c in enumerate(ROAD_CLASSES)
+        },
+        "sources": list(profile.sources),
+    }
+    doc.update(extra)
+    return doc
+
+
+def write_profile(profile: NetworkProfile, path: Path, **extra: Any) -> None:
+    """Write a network profile (and ``extra`` keys such as its provenance) as JSON, one week row per line."""
+    text = json.dumps(profile_document(profile, **extra), indent=2)
+    text = re.sub(r"\[\s+([^\[\]]*?)\s+\]", lambda m: "[" + re.sub(r"\s+", " ", m.group(1)) + "]", text)
+    path.write_text(text + "\n")

@@ -8,7 +8,9 @@ import pytest
 
 from core.errors import ConfigError
 from core.io import bundled_profile_path, read_profile
-from core.profiles import NetworkProfile, StraightLineProfile, hour_of_week
+from core.io.profiles import write_profile
+from core.network import ROAD_CLASSES, RoadNetwork
+from core.profiles import TIME_BANDS, NetworkProfile, StraightLineProfile, hour_of_week
 
 
 def test_bundled_profiles_load_with_their_sources() -> None:
@@ -22,14 +24,69 @@ def test_bundled_profiles_load_with_their_sources() -> None:
     assert civ.band_of_hour[8] == civ.band_of_hour[24 + 8] != civ.band_of_hour[5 * 24 + 8]
 
 
-def test_blue_light_gains_most_in_rush_hour() -> None:
-    blue, civ = read_profile("blue-light"), read_profile("civilian")
+def test_literature_blue_light_gains_most_in_rush_hour() -> None:
+    blue, civ = read_profile("blue-light-literature"), read_profile("civilian")
     assert isinstance(blue, NetworkProfile) and isinstance(civ, NetworkProfile)
     a_road = 1
     ratio = (blue.speed_fraction_of_limit[a_road] * blue.hour_factor[a_road]) / (
         civ.speed_fraction_of_limit[a_road] * civ.hour_factor[a_road]
     )
     assert ratio[8] > ratio[13] > ratio[3] > 1  # peak > off-peak > night > no gain
+
+
+def test_the_bundled_blue_light_profile_is_the_one_fitted_to_lfb_journeys() -> None:
+    doc = json.loads(bundled_profile_path("blue-light").read_text())
+    blue = read_profile("blue-light")
+    assert isinstance(blue, NetworkProfile) and blue.speed_kph is not None and blue.limit_factor is None
+    provenance = doc["provenance"]
+    assert "London Fire Brigade" in provenance["data"] and provenance["journeys"] == 6708
+    assert blue.fitted_to == provenance["journeys_fingerprint"]
+    cv = provenance["cross_validated"]
+    assert cv["blue-light (fitted)"]["mae_s"] < cv["blue-light-literature"]["mae_s"]
+    assert len(np.unique(blue.band_of_hour)) == len(TIME_BANDS)  # one prepared metric per time band
+
+
+def test_speed_kph_junction_delay_and_no_cap(london: RoadNetwork, tmp_path: Path) -> None:
+    base = json.loads(bundled_profile_path("civilian").read_text())
+    del base["speed_fraction_of_limit"]
+    doc = {
+        **base,
+        "speed_kph": {"motorway": 90, "a_road": 60, "b_road": 50, "minor": 40},
+        "limit_factor": None,
+    }
+    (tmp_path / "p.json").write_text(
+        json.dumps({**doc, "hour_of_week_factor": {c: [[1.0] * 24] * 7 for c in ROAD_CLASSES}})
+    )
+    flat = read_profile(tmp_path / "p.json")
+    (tmp_path / "j.json").write_text(
+        json.dumps({**json.loads((tmp_path / "p.json").read_text()), "junction_delay_s": 3})
+    )
+    slowed = read_profile(tmp_path / "j.json")
+    assert isinstance(flat, NetworkProfile) and isinstance(slowed, NetworkProfile)
+    speed = flat.arc_speed_kph(london, 8)
+    np.testing.assert_allclose(
+        speed, np.array([90, 60, 50, 40.0])[london.arc_class]
+    )  # the limit plays no part
+    extra = slowed.arc_travel_time_s(london, 8) - flat.arc_travel_time_s(london, 8)
+    np.testing.assert_allclose(extra, 3.0 * london.node_is_junction[london.arc_head])
+    assert 0.5 < london.node_is_junction.mean() < 0.95
+
+
+def test_written_profiles_read_back_the_same(tmp_path: Path) -> None:
+    for name in ("blue-light", "blue-light-literature", "civilian"):
+        prof = read_profile(name)
+        assert isinstance(prof, NetworkProfile)
+        write_profile(prof, tmp_path / f"{name}.json", provenance={"note": "test"})
+        back = read_profile(tmp_path / f"{name}.json")
+        assert isinstance(back, NetworkProfile)
+        for field in ("speed_kph", "speed_fraction_of_limit"):
+            a, b = getattr(prof, field), getattr(back, field)
+            assert (a is None and b is None) or np.allclose(a, b, rtol=1e-4)
+        np.testing.assert_allclose(back.hour_factor, prof.hour_factor, rtol=1e-3)
+        assert (back.limit_factor, back.junction_delay_s) == (
+            prof.limit_factor,
+            pytest.approx(prof.junction_delay_s),
+        )
 
 
 def test_hour_of_week() -> None:
@@ -55,6 +112,17 @@ def _profile(tmp_path: Path, **changes: object) -> Path:
     [
         ({"kind": "teleport"}, r"mine.json, field 'kind': 'teleport' is not"),
         ({"limit_factor": -1}, r"mine.json, field 'limit_factor': -1 is not a positive number"),
+        ({"limit_factor": float("nan")}, r"mine.json, field 'limit_factor': nan is not a positive number"),
+        ({"offroad_speed_kph": 1e309}, r"mine.json, field 'offroad_speed_kph': inf is not a positive number"),
+        ({"junction_delay_s": "slow"}, r"mine.json, field 'junction_delay_s': 'slow' is not a number"),
+        (
+            {"speed_kph": {"a_road": 50}},
+            r"mine.json: give exactly one of 'speed_fraction_of_limit' and 'speed_kph'",
+        ),
+        (
+            {"speed_fraction_of_limit": {"motorway": 1, "a_road": "fast", "b_road": 1, "minor": 1}},
+            r"field 'speed_fraction_of_limit': every value must be a positive number",
+        ),
         (
             {"speed_fraction_of_limit": {"a_road": 0.5}},
             r"field 'speed_fraction_of_limit': needs exactly the road",

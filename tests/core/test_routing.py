@@ -171,7 +171,8 @@ def test_offroad_leg_is_costed(london: RoadNetwork, engine: RoutingEngine) -> No
     extra = router.one_to_one(moved, other, depart=MONDAY_0830) - router.one_to_one(
         node, other, depart=MONDAY_0830
     )
-    assert extra == pytest.approx(100 / (10 / 3.6))
+    assert extra == pytest.approx(100 / (router.profile.offroad_speed_kph / 3.6))
+    assert extra > 0
 
 
 def test_straight_line_profile(engine: RoutingEngine) -> None:

@@ -1,0 +1,280 @@
+"""Commands on observed (real) journeys: converting LFB records, benchmarking and calibrating profiles.
+
+Attached to the ``bluelight`` group by :mod:`bluelight.cli`. The numbers these print rest on real data: say so
+wherever they are quoted, and that they are fire engines of 2009, not ambulances.
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from bluelight.cli import _engine, main
+
+REAL_LABEL = "REAL DATA"
+"""Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
+
+_records_option = click.option(
+    "--records",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="LFB incident records (CSV, optionally gzipped): the bundled extract's columns or the London "
+    "Datastore's. Default: the bundled LFB dwelling fires of 2009.",
+)
+_stations_option = click.option(
+    "--stations",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="Stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
+)
+
+
+def read_records(records: Path | None, stations: Path | None) -> Any:
+    """LFB records and stations, the bundled ones where not given; prints what was skipped."""
+    from core.io.lfb import bundled_lfb_paths, read_lfb_records
+
+    default_records, default_stations = bundled_lfb_paths()
+    recs = read_lfb_records(records or default_records, stations or default_stations)
+    click.echo(
+        f"{recs.source}: {recs.rows_read:,} rows, {len(recs.fires):,} usable, {len(recs.skipped):,} skipped",
+        err=True,
+    )
+    for line in recs.skipped[:20]:
+        click.echo(f"  skipped {line}", err=True)
+    if len(recs.skipped) > 20:
+        click.echo(f"  ... and {len(recs.skipped) - 20:,} more skipped rows", err=True)
+    return recs
+
+
+@main.group()
+def journeys() -> None:
+    """Observed journeys (real vehicle journeys) for benchmarking and calibrating the routing engine."""
+
+
+@journeys.command("lfb")
+@_records_option
+@_stations_option
+@click.option(
+    "--out", type=click.Path(path_type=Path, dir_okay=False), required=True, help="Journeys CSV to write."
+)
+def journeys_lfb(records: Path | None, stations: Path | None, out: Path) -> None:
+    """Convert LFB incident records into observed journeys (station of the first pump -> fire, attendance time)."""
+    from core.io.journeys import write_journeys
+
+    recs = read_records(records, stations)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_journeys(recs.journeys(), out)
+    click.echo(f"wrote {len(recs.fires):,} journeys ({REAL_LABEL}, includes=attendance) to {out}")
+
+
+def _table(reports: list[Any]) -> str:
+    cols = ("n", "delay", "bias", "MAE", "RMSE", "medAE", "rho", "W1")
+    head = f"{'profile':24s} " + " ".join(f"{c:>7s}" for c in cols)
+    rows = [
+        f"{(r.name + (' *' if r.in_sample else '')):24s} {r.n:7,d} {r.fixed_delay_s:7.1f} {r.bias_s:7.1f} "
+        f"{r.mae_s:7.1f} {r.rmse_s:7.1f} {r.median_abs_s:7.1f} {r.spearman:7.3f} {r.wasserstein_s:7.1f}"
+        for r in reports
+    ]
+    notes = [
+        "* fitted to these journeys: in-sample, not a validation (its file holds its cross-validated figures)"
+    ]
+    return "\n".join([head, *rows, *(notes if any(r.in_sample for r in reports) else [])])
+
+
+def observed_benchmark(
+    observed: Path, profiles: tuple[str, ...], folds: int, out: Path, *, delay: str = "band"
+) -> None:
+    """``benchmark-engines --observed``: every profile cross-validated on real journeys, with the noise floor."""
+    import pandas as pd
+
+    from bluelight.export import write_figure
+    from core.engine_accuracy import (
+        benchmark_document,
+        noise_floor,
+        prepare_journeys,
+        score_profile,
+        travel_times,
+    )
+    from core.io.journeys import read_journeys
+    from dashboard.figures import observed_benchmark_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    engine = _engine(None)
+    prepared = prepare_journeys(engine, read_journeys(observed), folds=folds)
+    reports = [score_profile(engine, p, prepared, delay=delay) for p in profiles]
+    base = "blue-light" if "blue-light" in profiles else profiles[0]
+    floor = noise_floor(travel_times(engine.router(base), prepared), prepared.journeys.observed_s)
+    doc = benchmark_document(prepared, reports, floor)
+    (out / "summary.json").write_text(
+        json.dumps({"label": REAL_LABEL, "delay_model": delay, **doc}, indent=2) + "\n"
+    )
+    table = prepared.journeys.table.assign(distance_km=prepared.crow_m / 1000, fold=prepared.folds)
+    for r in reports:
+        table[f"{r.name}_s"] = r.predicted_s
+    table.to_parquet(out / "journeys.parquet", index=False)
+    click.echo(
+        f"{REAL_LABEL}: {len(prepared):,} observed journeys from {observed}; {folds} folds of consecutive dates"
+    )
+    click.echo(
+        f"held-out figures (s; delay = fixed delay fitted on the training folds ({delay}), mean over journeys):"
+    )
+    click.echo(_table(reports))
+    click.echo(
+        f"noise floor: {floor[1]:.1f} s (mean absolute deviation of the {floor[0]:,} journeys {base} puts under 60 s)"
+    )
+    for r in reports:
+        bands = ", ".join(f"{b.band} {b.mae_s:.0f}" for b in r.by_distance.itertuples())
+        click.echo(f"MAE by distance, {r.name}: {bands}")
+    fig = observed_benchmark_figure(
+        prepared.journeys.table["observed_s"],
+        {r.name: pd.Series(r.predicted_s) for r in reports},
+        pd.Series(prepared.crow_m / 1000),
+        title=f"{REAL_LABEL}: observed journeys ({observed.name}) vs held-out predictions",
+    )
+    files = write_figure(fig, out / "figure")
+    click.echo(
+        f"wrote {out / 'summary.json'}, {out / 'journeys.parquet'}, " + ", ".join(str(f) for f in files)
+    )
+
+
+@main.command("calibrate-profile")
+@click.option(
+    "--observed",
+    type=click.Path(path_type=Path, dir_okay=False),
+    required=True,
+    help="Observed journeys CSV.",
+)
+@click.option(
+    "--base", default="blue-light", show_default=True, help="Network profile to start from (name or JSON)."
+)
+@click.option(
+    "--out", type=click.Path(path_type=Path, dir_okay=False), required=True, help="Profile JSON to write."
+)
+@click.option("--folds", type=click.IntRange(min=2), default=5, show_default=True, help="Date-block folds.")
+@click.option("--name", default=None, help="Name of the fitted profile (default: the file's stem).")
+@click.option("--description", default=None, help="What the profile is for (written into the file).")
+@click.option(
+    "--source",
+    "data_source",
+    default=None,
+    help="Where the journeys come from and their licence (written as the profile's source; default: the file name).",
+)
+def calibrate_profile(
+    observed: Path,
+    base: str,
+    out: Path,
+    folds: int,
+    name: str | None,
+    description: str | None,
+    data_source: str | None,
+) -> None:
+    """Fit a profile's speeds, time-of-day factors, junction delay and fixed delay to real journeys."""
+    from dataclasses import replace
+
+    from core.engine_accuracy import cross_validate, prepare_journeys, score_profile
+    from core.errors import ConfigError
+    from core.io.journeys import read_journeys
+    from core.io.profiles import write_profile
+    from core.profile_fit import derivation, fit_profile, profile_fit_model
+    from core.profiles import NetworkProfile
+
+    engine = _engine(None)
+    base_profile = engine.router(base).profile
+    if not isinstance(base_profile, NetworkProfile):
+        raise ConfigError(f"--base {base}: a calibration needs a network profile, not {base_profile.name}")
+    name = name or out.stem
+    if not out.parent.is_dir():
+        raise click.BadParameter(f"{out.parent} is not a folder", param_hint="--out")
+    prepared = prepare_journeys(engine, read_journeys(observed), folds=folds)
+    before = score_profile(engine, base_profile, prepared)
+    after = cross_validate(name, prepared, profile_fit_model(engine, base_profile, prepared, name=name))
+    fitted = fit_profile(engine, base_profile, prepared, np.arange(len(prepared)), name=name)
+    click.echo(
+        f"{REAL_LABEL}: {len(prepared):,} observed journeys from {observed}; {folds} folds of consecutive dates"
+    )
+    click.echo(
+        "cross-validated (held-out folds, s; fixed delays per time band, fitted on the training folds):"
+    )
+    click.echo(_table([before, after]))
+    provenance = {
+        "data": data_source or observed.name,
+        "journeys": len(prepared),
+        "journeys_fingerprint": prepared.journeys.fingerprint,
+        "folds": folds,
+        "date": datetime.now(UTC).strftime("%Y-%m-%d"),
+        "method": "core.profile_fit (route, decompose, robust least squares, repeat); scored on held-out date blocks",
+        "base": base_profile.name,
+        "cross_validated": {before.name: before.summary(), f"{name} (fitted)": after.summary()},
+        "parameters": fitted.parameters,
+        "fold_parameters": after.details,
+        "rounds": fitted.rounds,
+        "fit_seconds": round(fitted.seconds, 2),
+    }
+    profile = replace(
+        fitted.profile,
+        description=description or fitted.profile.description,
+        sources=(data_source or f"observed journeys: {observed.name}",),
+    )
+    write_profile(profile, out, derivation=derivation(fitted), provenance=provenance)
+    click.echo(f"wrote {out} (fitted in {fitted.seconds:.1f} s on all {len(prepared):,} journeys)")
+
+
+def lfb_experiment(
+    records: Path | None,
+    stations: Path | None,
+    profile: str,
+    mechanism: str,
+    weights: dict[str, float],
+    out: Path | None,
+) -> None:
+    """``experiment --observed-lfb``: the study's question on real dispatches (``fastest_station_calls``)."""
+    from dataclasses import asdict
+
+    from bluelight.export import write_figure
+    from core.experiments import (
+        LFB_CONDITION,
+        LFB_WHAT,
+        experiment_result,
+        fastest_station_calls,
+        own_ground_split,
+    )
+    from dashboard.figures import experiment_figure
+
+    recs = read_records(records, stations)
+    calls = fastest_station_calls(_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
+                                  weights=weights)  # fmt: skip
+    what = LFB_WHAT if records is None else f"fires (REAL DATA, {recs.source})"
+    result = experiment_result(calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what)
+    parts = own_ground_split(result)
+    out = out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
+    out.mkdir(parents=True, exist_ok=True)
+    calls.to_parquet(out / "calls.parquet", index=False)
+
+    def figures(r: Any) -> dict[str, Any]:
+        return {"calls": len(r.calls), "share_different": r.share_different, **asdict(r.comparison)}
+
+    summary = {"label": REAL_LABEL, "data": recs.source, "condition": LFB_CONDITION, "engine": profile,
+               "mechanism": mechanism, "weights": weights, "skipped_rows": len(recs.skipped),
+               "assumption": "every station available at every call (the records hold no pump availability)",
+               **figures(result), "split": {k: figures(v) for k, v in parts.items()}}  # fmt: skip
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    fig = experiment_figure(calls, title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station "
+                            f"({profile})", synthetic=False)  # fmt: skip
+    files = write_figure(fig, out / "figure")
+    click.echo(result.summary().replace("idle bidder", "bidding station").replace("vehicle", "station"))
+    click.echo(
+        "assumed: every station available at every call (the records say nothing of pump availability)"
+    )
+    for part, r in parts.items():
+        c = r.comparison
+        click.echo(
+            f"  {part}: {len(r.calls):,} fires, a different station for {r.share_different:.1%}; historical "
+            f"{c.mean_a_s:,.0f} s vs fastest {c.mean_b_s:,.0f} s, paired t = {c.paired_t:.2f}, "
+            f"p = {c.paired_p:.3g}, 95% CI of the difference {c.paired_ci95_s[0]:,.1f} to {c.paired_ci95_s[1]:,.1f} s"
+        )
+    click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
