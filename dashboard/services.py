@@ -29,8 +29,17 @@ from core.incidents import Dataset
 from core.io import load_london
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
-from workers.queue import Run, submit_benchmark, submit_calls
-from workers.results import Progress, key, read_benchmark, read_detail, read_progress, read_results
+from workers.queue import Run, submit_benchmark, submit_calls, submit_lfb_experiment
+from workers.results import (
+    BENCHMARK_KEY,
+    LFB_KEY,
+    Progress,
+    key,
+    read_detail,
+    read_progress,
+    read_results,
+    read_table_result,
+)
 
 __all__ = ["EXTENSION", "Services", "services", "user_message"]
 
@@ -119,7 +128,17 @@ class Services:
 
     def benchmark(self, run_id: str) -> pd.DataFrame | None:
         """The engine benchmark's journeys, or None until done."""
-        return read_benchmark(self.conn, run_id)
+        return read_table_result(self.conn, run_id, BENCHMARK_KEY)
+
+    def submit_lfb(self, engine: str, mechanism: str) -> Run:
+        """Enqueue the study's question on the bundled LFB 2009 records (REAL DATA; one job)."""
+        return submit_lfb_experiment(
+            self.conn, dataset=self.fingerprint, engine=engine, mechanism=mechanism, queue=self.settings.queue
+        )
+
+    def lfb_calls(self, run_id: str) -> pd.DataFrame | None:
+        """The LFB run's fires (historical vs fastest station), or None until done."""
+        return read_table_result(self.conn, run_id, LFB_KEY)
 
     def workers_running(self) -> int:
         """How many rq workers are registered with this Redis."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 from rq import get_current_job
 
 from core import experiments
@@ -24,10 +25,18 @@ from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.io import load_london, read_dataset
 from core.io.dataset import bundled_demo_path
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.routing import RoutingEngine
-from workers.results import BENCHMARK_KEY, lease_key, record_failure, renew_lease, store_results
+from workers.results import BENCHMARK_KEY, LFB_KEY, lease_key, record_failure, renew_lease, store_results
 
-__all__ = ["LEASE_EVERY", "benchmark_engines", "dataset_fingerprint", "evaluate_calls", "serve"]
+__all__ = [
+    "LEASE_EVERY",
+    "benchmark_engines",
+    "dataset_fingerprint",
+    "evaluate_calls",
+    "lfb_experiment",
+    "serve",
+]
 
 LEASE_EVERY = 10
 """Calls between renewals of a running job's lease (:data:`workers.results.LEASE_S`)."""
@@ -90,13 +99,35 @@ def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int
     warm = _warm_for(run_id, dataset)
     started = time.perf_counter()
     result = experiments.benchmark_engines(warm.ds, warm.engine, n=journeys, seed=seed)
+    _store_table(run_id, BENCHMARK_KEY, result.journeys.astype({"incident_id": str}))
+    return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
+
+
+def lfb_experiment(
+    run_id: str, dataset: str, engine: str = "blue-light", mechanism: str = "ssi"
+) -> dict[str, Any]:
+    """The study's question on the bundled LFB records (REAL DATA), stored as the run's one result.
+
+    Only the bundled records are read: a job names no file (payloads carry ids and plain data).
+    """
+    warm = _warm_for(run_id, dataset)
+    started = time.perf_counter()
+    records = read_lfb_records(*bundled_lfb_paths())
+    calls = experiments.fastest_station_calls(
+        warm.engine, records.fires, records.stations, profile=engine, mechanism=mechanism
+    )
+    _store_table(run_id, LFB_KEY, calls.assign(call_time=calls["call_time"].astype(str)))
+    return {"fires": len(calls), "seconds": round(time.perf_counter() - started, 3)}
+
+
+def _store_table(run_id: str, result_key: str, table: pd.DataFrame) -> None:
+    """Store a whole table as the one result of a one-job run (:func:`workers.results.read_table_result`)."""
     job = get_current_job()
     if job is not None:
-        table = result.journeys.astype({"incident_id": str}).to_dict(orient="list")
+        columns = table.to_dict(orient="list")
         store_results(
-            job.connection, run_id, [{"incident_id": BENCHMARK_KEY, "call_time": "", "journeys": table}]
+            job.connection, run_id, [{"incident_id": result_key, "call_time": "", "table": columns}]
         )
-    return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
 
 
 def evaluate_calls(

@@ -28,7 +28,16 @@ from rq.serializers import JSONSerializer
 
 from core.auctions import read_weights
 from core.errors import BluelightError
-from workers.results import BENCHMARK_KEY, LEASE_S, Progress, key, lease_key, read_meta, read_progress
+from workers.results import (
+    BENCHMARK_KEY,
+    LEASE_S,
+    LFB_KEY,
+    Progress,
+    key,
+    lease_key,
+    read_meta,
+    read_progress,
+)
 
 __all__ = [
     "CHUNK_SIZE",
@@ -41,6 +50,7 @@ __all__ = [
     "reconcile",
     "submit_benchmark",
     "submit_calls",
+    "submit_lfb_experiment",
     "wait",
 ]
 
@@ -135,6 +145,19 @@ def submit_benchmark(
     return _submit(conn, params, [[BENCHMARK_KEY]], f"engine benchmark ({journeys} journeys)", queue)
 
 
+def submit_lfb_experiment(
+    conn: Redis,
+    *,
+    dataset: str,
+    engine: str = "blue-light",
+    mechanism: str = "ssi",
+    queue: str = DEFAULT_QUEUE,
+) -> Run:
+    """Submit the study's question on the bundled LFB records (REAL DATA) as one job; idempotent."""
+    params = {"dataset": dataset, "job": "lfb_experiment", "engine": engine, "mechanism": mechanism}
+    return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
+
+
 def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label: str, queue: str) -> Run:
     """Record a run (meta and chunks, first writer wins) and enqueue its chunks; see :func:`reconcile`."""
     run_id = _run_id(params)
@@ -152,6 +175,9 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
     if meta.get("job") == "benchmark_engines":
         return "workers.jobs.benchmark_engines", {"run_id": run_id, "dataset": meta["dataset"],
                                                   "journeys": meta["journeys"], "seed": meta["seed"]}  # fmt: skip
+    if meta.get("job") == "lfb_experiment":
+        return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
+                                               "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip
     return "workers.jobs.evaluate_calls", {
         "run_id": run_id, "dataset": meta["dataset"], "incident_ids": chunk, "engine": meta["engine"],
         "mechanism": meta["mechanism"], "weights": meta["weights"], "area_km2": meta["area_km2"],

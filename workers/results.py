@@ -18,14 +18,15 @@ from redis import Redis
 __all__ = [
     "BENCHMARK_KEY",
     "LEASE_S",
+    "LFB_KEY",
     "Progress",
     "key",
     "lease_key",
-    "read_benchmark",
     "read_detail",
     "read_meta",
     "read_progress",
     "read_results",
+    "read_table_result",
     "record_failure",
     "renew_lease",
     "store_results",
@@ -33,6 +34,8 @@ __all__ = [
 
 BENCHMARK_KEY = "benchmark"
 """The one "call" of an engine-benchmark run: its result is the whole journeys table."""
+LFB_KEY = "lfb-2009"
+"""The one "call" of a run on the bundled LFB records (REAL DATA): its result is the whole table of fires."""
 LEASE_S = 30
 """A running job renews its lease at least this often; a started job without one has lost its worker, seconds."""
 
@@ -119,7 +122,10 @@ def read_results(conn: Redis, run_id: str) -> pd.DataFrame:
     return frame.sort_values("call_time", ignore_index=True) if len(frame) else frame
 
 
-def read_benchmark(conn: Redis, run_id: str) -> pd.DataFrame | None:
-    """An engine-benchmark run's journeys (observed and each engine's seconds), or None until it is done."""
-    raw = conn.hget(key(run_id, "results"), BENCHMARK_KEY)
-    return pd.DataFrame(json.loads(raw)["journeys"]) if raw else None
+def read_table_result(conn: Redis, run_id: str, result_key: str) -> pd.DataFrame | None:
+    """The table a one-job run stored as its one result, or None until it is done.
+
+    ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY` or :data:`LFB_KEY`.
+    """
+    raw = conn.hget(key(run_id, "results"), result_key)
+    return pd.DataFrame(json.loads(raw)["table"]) if raw else None

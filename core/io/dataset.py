@@ -66,7 +66,7 @@ def _text(series: pd.Series) -> pd.Series:
 def _plausible(times: pd.Series) -> pd.Series:
     """Times of years 1900-2199 (others, such as year 0 read from "-0.1", are errors: NaT), in nanoseconds."""
     ok = times.dt.year.between(1900, 2199)
-    return times.where(ok).dt.as_unit("ns")
+    return pd.Series(times.where(ok).dt.as_unit("ns"))
 
 
 def _parse_time(series: pd.Series) -> pd.Series:

@@ -10,7 +10,15 @@ from dash import Input, Output, State, ctx, dcc, html, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
-from core.experiments import CONDITIONS, EngineBenchmark, experiment_calls, experiment_result
+from core.experiments import (
+    CONDITIONS,
+    LFB_CONDITION,
+    LFB_WHAT,
+    EngineBenchmark,
+    ExperimentResult,
+    experiment_calls,
+    experiment_result,
+)
 from dashboard import ids
 from dashboard.figures import engine_benchmark_figure, experiment_figure
 from dashboard.registry import callback
@@ -53,6 +61,13 @@ def submit_experiments(
             return runs, ""
         runs["experiments"] = []
         for name in conditions or []:
+            if name == LFB_CONDITION:  # REAL DATA: the bundled LFB records, one job per engine
+                for engine in engines or []:
+                    run = s.submit_lfb(engine, mechanism)
+                    runs["experiments"].append(
+                        {"condition": name, "engine": engine, "mechanism": mechanism, "run_id": run.run_id}
+                    )
+                continue
             try:
                 calls = experiment_calls(s.ds, CONDITIONS[name], sample=sample or None, seed=SEED)
             except BluelightError as err:
@@ -74,8 +89,28 @@ def _share(x: float) -> str:
     return "–" if not math.isfinite(x) else f"{x:.1%}"
 
 
+def _calls(s: Any, run: dict[str, Any]) -> pd.DataFrame:
+    """A finished run's evaluated calls (for the LFB run: its fires, stations as vehicles)."""
+    if run["condition"] == LFB_CONDITION:
+        calls = s.lfb_calls(run["run_id"])
+        return pd.DataFrame() if calls is None else calls
+    return pd.DataFrame(s.results(run["run_id"]))
+
+
+def _result(s: Any, run: dict[str, Any]) -> ExperimentResult:
+    real = run["condition"] == LFB_CONDITION
+    return experiment_result(_calls(s, run), run["condition"], engine=run["engine"], mechanism=run["mechanism"],
+                             seed=SEED, **({"what": LFB_WHAT} if real else {}))  # fmt: skip
+
+
+def _condition_label(result: ExperimentResult) -> str:
+    return (
+        f"{result.condition} REAL DATA (LFB 2009)" if result.condition == LFB_CONDITION else result.condition
+    )
+
+
 def results_table(results: list[Any]) -> html.Table:
-    """One row per finished experiment, in the study's terms."""
+    """One row per finished experiment, in the study's terms (the LFB row labelled REAL DATA)."""
     head = [
         "Condition",
         "Engine",
@@ -93,7 +128,7 @@ def results_table(results: list[Any]) -> html.Table:
     ]
     rows = [
         [
-            r.condition,
+            _condition_label(r),
             r.engine,
             r.mechanism,
             f"{len(r.calls):,}",
@@ -154,23 +189,19 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         done = sum(p.done for p in progress.values())
         if str(done) == str(shown):
             return (no_update,) * 5
-        finished = [
-            experiment_result(
-                s.results(e["run_id"]),
-                e["condition"],
-                engine=e["engine"],
-                mechanism=e["mechanism"],
-                seed=SEED,
-            )
-            for e in runs["experiments"]
-            if progress[e["run_id"]].complete
-        ]
+        finished = [_result(s, e) for e in runs["experiments"] if progress[e["run_id"]].complete]
         journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
     synthetic = s.ds.meta.synthetic
     figures: list[Any] = [
-        dcc.Graph(figure=experiment_figure(r.calls, title=f"{r.condition}, {r.engine}", synthetic=synthetic))
+        dcc.Graph(
+            figure=experiment_figure(
+                r.calls,
+                title=f"{_condition_label(r)}, {r.engine}",
+                synthetic=synthetic and r.condition != LFB_CONDITION,
+            )
+        )
         for r in finished
     ]
     if journeys is not None:
@@ -192,7 +223,7 @@ def download_results(_n: int, runs: dict[str, Any] | None) -> Any:
         return no_update
     s = services()
     frames = [
-        s.results(e["run_id"]).assign(condition=e["condition"], engine=e["engine"], mechanism=e["mechanism"])
+        _calls(s, e).assign(condition=e["condition"], engine=e["engine"], mechanism=e["mechanism"])
         for e in runs["experiments"]
     ]
     csv = pd.concat(frames, ignore_index=True).to_csv(index=False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dash import dcc, html
 
 from core.auctions.mechanisms import Mechanism
-from core.experiments import CONDITIONS
+from core.experiments import CONDITIONS, LFB_CONDITION
 from dashboard import ids
 from dashboard.services import Services
 
@@ -24,7 +24,9 @@ def experiments_page(services: Services) -> html.Div:
             html.P(
                 "The study's conditions: a period (1M January, 12M the year, 1W the data set's first week) × a place "
                 "(1C Haringey CCG, nC all London). Category A calls, historical vehicle vs auction winner, both timed "
-                "by the same engine.",
+                "by the same engine. LFB-2009 asks the study's question of REAL dispatches: was each of 6,708 London "
+                "Fire Brigade dwelling fires of 2009 served by the station with the fastest engine time (every station "
+                "assumed available)?",
                 className="muted",
             ),
             html.Div(
@@ -34,7 +36,13 @@ def experiments_page(services: Services) -> html.Div:
                             html.Label("Conditions"),
                             dcc.Checklist(
                                 id=ids.EXP_CONDITIONS,
-                                options=list(CONDITIONS),
+                                options=[
+                                    *CONDITIONS,
+                                    {
+                                        "label": f"{LFB_CONDITION} (REAL DATA: LFB fires, fastest station)",
+                                        "value": LFB_CONDITION,
+                                    },
+                                ],
                                 value=["1W-1C", "1W-nC"],
                                 inline=True,
                             ),
@@ -44,7 +52,9 @@ def experiments_page(services: Services) -> html.Div:
                         [
                             html.Label("Engines"),
                             dcc.Checklist(
-                                id=ids.EXP_ENGINES, options=["blue-light", "civilian"], value=["blue-light"]
+                                id=ids.EXP_ENGINES,
+                                options=["blue-light", "blue-light-literature", "civilian"],
+                                value=["blue-light"],
                             ),
                         ]
                     ),

@@ -16,7 +16,8 @@ CCG_URL = "/bluelight/ccgs.geojson"
 
 DATA_ATTRIBUTION = (
     "Roads: contains OS data &copy; Crown copyright and database right, TfL (OGL v3) · CCGs: London Datastore "
-    "(OGL v2) · Stations: &copy; OpenStreetMap contributors (ODbL) · EDs: NHS Choices (OGL v3)"
+    "(OGL v2) · Stations: &copy; OpenStreetMap contributors (ODbL) · EDs: NHS Choices (OGL v3) · Real journeys "
+    "(blue-light profile, LFB-2009 experiment): London Fire Brigade Incident Records, London Datastore (OGL v3)"
 )
 LONDON_VIEW = {"center": [51.5074, -0.1278], "zoom": 10}
 

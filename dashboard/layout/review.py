@@ -168,11 +168,8 @@ def call_list(calls: pd.DataFrame, results: pd.DataFrame, selected: str | None) 
         status = "pending"
         if by_id is not None and iid in by_id.index:
             r = by_id.loc[iid]
-            status = (
-                f"{r['historical_travel_s']:.0f} s → {r['winner_travel_s']:.0f} s"
-                if r["n_bidders"]
-                else "no bidder"
-            )
+            sent = "none sent" if pd.isna(r["historical_travel_s"]) else f"{r['historical_travel_s']:.0f} s"
+            status = f"{sent} → {r['winner_travel_s']:.0f} s" if r["n_bidders"] else "no bidder"
         css = (
             f"call-item cat-{cat}"
             + (" selected" if iid == selected else "")

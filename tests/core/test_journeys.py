@@ -48,17 +48,20 @@ def test_easting_northing_are_accepted_for_either_end(tmp_path: Path) -> None:
     assert j.table["origin_lon"].iloc[0] == pytest.approx(-0.1246, abs=0.001)
 
 
+ROW = "row 4 \\(line 5\\), field"
+
+
 @pytest.mark.parametrize(
     ("row", "message"),
     [
-        (",51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,", r"row 4 \(line 5\), field 'journey_id': is empty"),
-        ("a,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,", r"row 4 \(line 5\), field 'journey_id': 'a' already appears in row 1"),
-        ("d,51.5,-0.1,51.51,-0.09,yesterday,300,", r"row 4 \(line 5\), field 'depart_time': 'yesterday' is not an ISO"),
-        ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,0,", r"row 4 \(line 5\), field 'observed_s': 0 is not in \(0, 7200\]"),
+        (",51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,", ROW + r" 'journey_id': is empty"),
+        ("a,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,", ROW + r" 'journey_id': 'a' already appears in row 1"),
+        ("d,51.5,-0.1,51.51,-0.09,yesterday,300,", ROW + r" 'depart_time': 'yesterday' is not an ISO"),
+        ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,0,", ROW + r" 'observed_s': 0 is not in \(0, 7200\]"),
         ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,9000,", r"field 'observed_s': 9000 is not in \(0, 7200\]"),
         ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,fast,", r"field 'observed_s': 'fast' is not a number"),
-        ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,teleport", r"field 'includes': 'teleport' is not travel or attendance"),
-        ("d,52.2053,0.1218,51.51,-0.09,2009-01-05T08:30,300,", r"row 4 \(line 5\), field 'origin': \(52.205300, 0.121800\) is outside London"),
+        ("d,51.5,-0.1,51.51,-0.09,2009-01-05T08:30,300,teleport", r"'includes': 'teleport' is not travel or"),
+        ("d,52.2053,0.1218,51.51,-0.09,2009-01-05T08:30,300,", ROW + r" 'origin': \(52.205300, 0.121800\) is outside"),
         ("d,51.5,-0.1,,-0.09,2009-01-05T08:30,300,", r"field 'dest_lat': is empty"),
     ],
 )  # fmt: skip
@@ -142,7 +145,7 @@ _CELLS = st.one_of(
     st.text(max_size=8),
     st.floats(allow_nan=True, allow_infinity=True).map(str),
 )  # fmt: skip
-_COLUMNS = HEADER.split(",") + ["origin_easting", "origin_northing", "extra"]
+_COLUMNS = [*HEADER.split(","), "origin_easting", "origin_northing", "extra"]
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -35,13 +35,21 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         day.click()
         day.send_keys("5 Jan 2016", Keys.ENTER, Keys.ESCAPE)
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))  # the day is evaluated
+
+        def both_vehicles(
+            text: str,
+        ) -> bool:  # a call with a historical vehicle and a winner: both routes drawn
+            return "→" in text and "none sent" not in text
+
         driver.find_element(By.ID, ids.PLAY).click()
-        wait.until(
-            lambda d: "→" in d.find_element(By.ID, ids.CALL_LIST).text
-        )  # calls arrive as the clock runs
+        wait.until(  # calls arrive as the clock runs
+            lambda d: any(
+                both_vehicles(line) for line in d.find_element(By.ID, ids.CALL_LIST).text.splitlines()
+            )
+        )
         driver.find_element(By.ID, ids.PLAY).click()  # pause: the list stops changing after the next poll
         time.sleep(3 * SETTINGS.poll_ms / 1000)
-        item = next(b for b in driver.find_elements(By.CSS_SELECTOR, ".call-item") if "→" in b.text)
+        item = next(b for b in driver.find_elements(By.CSS_SELECTOR, ".call-item") if both_vehicles(b.text))
         incident = item.get_attribute("data-incident")
         item.click()
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), incident))

@@ -8,7 +8,14 @@ import pandas as pd
 from dash import Dash, dcc, html
 
 from core.evaluation import CallEvaluator
-from core.experiments import CONDITIONS, run_experiment
+from core.experiments import (
+    CONDITIONS,
+    LFB_CONDITION,
+    experiment_result,
+    fastest_station_calls,
+    run_experiment,
+)
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.routing import RoutingEngine
 from dashboard import ids
 from dashboard.callbacks.experiments import download_results, poll_experiments, submit_experiments
@@ -55,3 +62,26 @@ def test_the_engine_benchmark_runs_as_a_job(app: Dash, workers: None) -> None:
     assert (
         "Engine benchmark" in shown and "observed" in shown and "blue-light" in shown and "civilian" in shown
     )
+
+
+def test_the_real_lfb_row_runs_in_the_workers_and_is_labelled(
+    app: Dash, workers: None, engine: RoutingEngine
+) -> None:
+    with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
+        runs, message = submit_experiments(1, 0, [LFB_CONDITION], ["blue-light"], "ssi", 30, None)
+    assert message == "" and [e["condition"] for e in runs["experiments"]] == [LFB_CONDITION]
+    finish(app, runs["experiments"][0]["run_id"])
+    with serving(app):
+        _, _, table, figures, failures = poll_experiments(1, runs, None)
+    assert failures == ""
+    rows = find(table, html.Tr)
+    assert len(rows) == 2 and "LFB-2009 REAL DATA (LFB 2009)" in text(rows[1])
+    records = read_lfb_records(*bundled_lfb_paths())
+    direct = experiment_result(fastest_station_calls(engine, records.fires, records.stations), LFB_CONDITION,
+                               engine="blue-light", mechanism="ssi", seed=0)  # fmt: skip
+    assert f"{direct.share_different:.1%}" in text(rows[1]) and "6,708" in text(rows[1])
+    assert "REAL DATA" in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])
+    assert "SYNTHETIC" not in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])
+    with serving(app):
+        csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
+    assert len(csv) == 6708 and set(csv["condition"]) == {LFB_CONDITION}

@@ -1,4 +1,5 @@
-"""Runs for the dashboard: each call's explanation stored with its result; the engine benchmark as a job."""
+"""Runs for the dashboard: each call's explanation stored with its result; the engine benchmark and the LFB
+experiment as jobs."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ from redis import Redis
 
 from core.call_detail import explain
 from core.evaluation import CallEvaluator
-from core.experiments import benchmark_engines
+from core.experiments import benchmark_engines, fastest_station_calls
 from core.incidents import Dataset
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.routing import RoutingEngine
 from workers.embedded import spawn_workers
-from workers.queue import submit_benchmark, submit_calls, wait
-from workers.results import key, read_benchmark, read_detail, read_progress
+from workers.queue import submit_benchmark, submit_calls, submit_lfb_experiment, wait
+from workers.results import BENCHMARK_KEY, LFB_KEY, key, read_detail, read_progress, read_table_result
 
 
 def test_details_are_stored_with_their_results(
@@ -28,9 +30,13 @@ def test_details_are_stored_with_their_results(
     assert plain.run_id != detailed.run_id  # different work, different runs
     bench = submit_benchmark(conn, dataset=fingerprint, journeys=50, seed=3)
     assert submit_benchmark(conn, dataset=fingerprint, journeys=50, seed=3).enqueued == 0  # idempotent
-    assert read_benchmark(conn, bench.run_id) is None
+    assert read_table_result(conn, bench.run_id, BENCHMARK_KEY) is None
+    lfb = submit_lfb_experiment(conn, dataset=fingerprint, engine="blue-light", mechanism="ssi")
+    assert (
+        submit_lfb_experiment(conn, dataset=fingerprint, engine="blue-light", mechanism="ssi").enqueued == 0
+    )
     with spawn_workers(redis_url, 2):
-        for run in (plain, detailed, bench):
+        for run in (plain, detailed, bench, lfb):
             assert wait(conn, run.run_id, timeout_s=120)
     assert conn.hlen(key(plain.run_id, "details")) == 0
     assert conn.hlen(key(detailed.run_id, "details")) == len(ids) == read_progress(conn, detailed.run_id).done
@@ -39,9 +45,17 @@ def test_details_are_stored_with_their_results(
         stored = read_detail(conn, detailed.run_id, iid)
         assert stored is not None
         assert stored == json.loads(json.dumps(explain(evaluator, evaluator.evaluate(iid))))
-    journeys = read_benchmark(conn, bench.run_id)
+    journeys = read_table_result(conn, bench.run_id, BENCHMARK_KEY)
     direct = benchmark_engines(demo, engine, n=50, seed=3).journeys
     assert journeys is not None and list(journeys["incident_id"]) == list(direct["incident_id"])
     assert journeys["blue-light_s"].to_numpy() == pytest.approx(
         direct["blue-light_s"].to_numpy(), nan_ok=True
+    )
+    fires = read_table_result(conn, lfb.run_id, LFB_KEY)
+    records = read_lfb_records(*bundled_lfb_paths())
+    expected = fastest_station_calls(engine, records.fires, records.stations)
+    assert fires is not None and len(fires) == len(expected) == 6708
+    assert fires["winner_vehicle"].tolist() == expected["winner_vehicle"].tolist()
+    assert fires["historical_travel_s"].to_numpy() == pytest.approx(
+        expected["historical_travel_s"].to_numpy()
     )

@@ -1,0 +1,115 @@
+"""The routing engine against REAL journeys: the bundled LFB dwelling fires of 2009 (6,708 first pumps).
+
+Prints, for each profile, the held-out figures of 5 date-block folds (the fixed delay fitted per fold, both with
+one delay per time-of-day band and with one constant delay), the noise floor, the cross-validated calibration
+(the procedure that made the bundled ``blue-light`` profile, run again from ``blue-light-literature``) with its
+time, and the issue's targets beside what was measured.
+
+    python bench/bench_engine_observed.py [--folds 5]
+
+Fire engines are not ambulances and these are records of 2009: the only public London-wide records of blue-light
+journeys with a known origin. The bundled ``blue-light`` profile was fitted to these same journeys, so its row in
+the first two tables is in-sample; its out-of-sample figures are the calibration's cross-validated ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from core.engine_accuracy import (
+    AccuracyReport,
+    cross_validate,
+    noise_floor,
+    prepare_journeys,
+    score_profile,
+    travel_times,
+)
+from core.io import load_london, read_profile
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.profile_fit import fit_profile, profile_fit_model
+from core.profiles import NetworkProfile
+from core.routing import RoutingEngine
+
+PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
+
+
+def _table(title: str, reports: list[AccuracyReport]) -> None:
+    print(f"\n{title}")
+    cols = ("n", "delay", "bias", "MAE", "RMSE", "medAE", "rho", "W1")
+    print(f"{'profile':28s} " + " ".join(f"{c:>6s}" for c in cols))
+    for r in reports:
+        name = r.name + (" (in-sample)" if r.in_sample else "")
+        print(f"{name:28s} {r.n:6d} {r.fixed_delay_s:6.1f} {r.bias_s:6.1f} {r.mae_s:6.1f} {r.rmse_s:6.1f} "
+              f"{r.median_abs_s:6.1f} {r.spearman:6.3f} {r.wasserstein_s:6.1f}")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--folds", type=int, default=5)
+    args = ap.parse_args()
+    engine = RoutingEngine(load_london())
+    t0 = time.perf_counter()
+    journeys = read_lfb_records(*bundled_lfb_paths()).journeys()
+    prepared = prepare_journeys(engine, journeys, folds=args.folds)
+    sizes = np.bincount(prepared.folds).tolist()
+    print(f"REAL DATA: {len(prepared):,} LFB first-pump journeys of 2009, {args.folds} folds of consecutive dates "
+          f"(sizes {sizes}); read and snapped in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+    by_delay = {
+        d: [score_profile(engine, p, prepared, delay=d) for p in PROFILES] for d in ("band", "constant")
+    }
+    _table("held-out, fixed delay per time-of-day band (the benchmark command's default):", by_delay["band"])
+    _table("held-out, one constant fixed delay (the issue's original measurement):", by_delay["constant"])
+    for name in ("blue-light", "blue-light-literature"):
+        n, spread = noise_floor(travel_times(engine.router(name), prepared), journeys.observed_s)
+        print(f"noise floor ({name} travel < 60 s): {spread:.1f} s over {n:,} journeys")
+
+    base = read_profile("blue-light-literature")
+    assert isinstance(base, NetworkProfile)
+    t1 = time.perf_counter()
+    fitted_cv = cross_validate("blue-light (refitted per fold)", prepared,
+                               profile_fit_model(engine, base, prepared, name="cv"))  # fmt: skip
+    t2 = time.perf_counter()
+    final = fit_profile(engine, base, prepared, np.arange(len(prepared)), name="blue-light")
+    t3 = time.perf_counter()
+    _table(
+        "calibration cross-validated (fitted on 4 folds, scored on the 5th; per-band delays):", [fitted_cv]
+    )
+    print(
+        f"calibration time: cross-validation {t2 - t1:.1f} s + final fit {t3 - t2:.1f} s = {t3 - t1:.1f} s "
+        "(target <= 300 s)"
+    )
+    bundled = read_profile("blue-light")
+    assert (
+        isinstance(bundled, NetworkProfile)
+        and bundled.speed_kph is not None
+        and final.profile.speed_kph is not None
+    )
+    drift = float(np.max(np.abs(final.profile.speed_kph / bundled.speed_kph - 1)))
+    print(f"refit vs bundled blue-light speeds: largest relative difference {drift:.2%}")
+
+    line = {d: next(r for r in by_delay[d] if r.name == "straight-line") for d in by_delay}
+    mae = fitted_cv.mae_s
+    checks = [
+        ("MAE ahead of straight-line (band delays)", mae, line["band"].mae_s, mae < line["band"].mae_s),
+        ("rho ahead of straight-line (band delays)", fitted_cv.spearman, line["band"].spearman,
+         fitted_cv.spearman > line["band"].spearman),
+        ("MAE ahead of straight-line (constant delay)", fitted_cv.mae_s, line["constant"].mae_s,
+         fitted_cv.mae_s < line["constant"].mae_s),
+        ("rho ahead of straight-line (constant delay)", fitted_cv.spearman, line["constant"].spearman,
+         fitted_cv.spearman > line["constant"].spearman),
+        ("cross-validated MAE <= 69 s", fitted_cv.mae_s, 69.0, fitted_cv.mae_s <= 69),
+        ("cross-validated rho >= 0.65", fitted_cv.spearman, 0.65, fitted_cv.spearman >= 0.65),
+        ("stretch: MAE <= 66 s", fitted_cv.mae_s, 66.0, fitted_cv.mae_s <= 66),
+        ("stretch: rho >= 0.68", fitted_cv.spearman, 0.68, fitted_cv.spearman >= 0.68),
+        ("calibration on the whole set <= 300 s", t3 - t1, 300.0, t3 - t1 <= 300),
+    ]  # fmt: skip
+    print(f"\n{'target':46s} {'measured':>9s} {'against':>9s}")
+    for what, measured, against, ok in checks:
+        print(f"{what:46s} {measured:9.3f} {against:9.3f}  {'met' if ok else 'NOT MET'}")
+
+
+if __name__ == "__main__":
+    main()
