@@ -250,7 +250,7 @@ def _weights(spec: str) -> dict[str, float]:
     "--stations",
     type=click.Path(path_type=Path, dir_okay=False),
     default=None,
-    help="With --observed-lfb: the stations file (default: the bundled LFB stations of 2009).",
+    help="LFB stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
 )
 @click.option(
     "--sample",

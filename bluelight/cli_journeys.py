@@ -19,6 +19,12 @@ from bluelight.cli import _engine, main
 REAL_LABEL = "REAL DATA"
 """Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
 
+LFB_CAVEAT = (
+    "London Fire Brigade records: fire engines, not ambulances; the first pump's station is the origin even when "
+    "the pump was already on the road"
+)
+"""Said wherever numbers from LFB records are printed."""
+
 _records_option = click.option(
     "--records",
     type=click.Path(path_type=Path, dir_okay=False),
@@ -70,6 +76,7 @@ def journeys_lfb(records: Path | None, stations: Path | None, out: Path) -> None
     out.parent.mkdir(parents=True, exist_ok=True)
     write_journeys(recs.journeys(), out)
     click.echo(f"wrote {len(recs.fires):,} journeys ({REAL_LABEL}, includes=attendance) to {out}")
+    click.echo(LFB_CAVEAT)
 
 
 def _table(reports: list[Any]) -> str:
@@ -270,6 +277,7 @@ def lfb_experiment(
     click.echo(
         "assumed: every station available at every call (the records say nothing of pump availability)"
     )
+    click.echo(LFB_CAVEAT)
     for part, r in parts.items():
         c = r.comparison
         click.echo(

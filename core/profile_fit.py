@@ -176,7 +176,7 @@ def fit_profile(
     profile: NetworkProfile = base
     rounds = 0
     for rounds in range(1, MAX_ROUNDS + 1):
-        router = engine.router(profile)
+        router = engine.router(profile, keep=profile is base)
         assert isinstance(router, NetworkRouter)
         routes = _decompose(router, prepared, rows)
 
@@ -224,7 +224,7 @@ def profile_fit_model(
 
     def fit(train: IntArray) -> FittedModel:
         fitted = fit_profile(engine, base, prepared, train, name=name)
-        router = engine.router(fitted.profile)
+        router = engine.router(fitted.profile, keep=False)
 
         def predict(rows: IntArray) -> FloatArray:
             delay = fitted.band_delay_s[prepared.band[rows]] * attendance[rows]

@@ -331,15 +331,22 @@ class RoutingEngine:
         """Snap points to this network within the engine's ``max_snap_m`` (see :meth:`RoadNetwork.snap`)."""
         return self.net.snap(lat, lon, max_snap_m=self.max_snap_m)
 
-    def router(self, profile: str | Profile) -> Router:
-        """The router for a profile: a bundled name, a JSON path, or a :class:`Profile` object."""
+    def router(self, profile: str | Profile, *, keep: bool = True) -> Router:
+        """The router for a profile: a bundled name, a JSON path, or a :class:`Profile` object.
+
+        Routers are kept for the engine's life (each prepared band costs about 3 MB); ``keep=False`` builds one
+        that is not, for short-lived profiles such as a calibration's trial speeds.
+        """
         key = profile if isinstance(profile, str) else f"{profile.name}@{id(profile)}"
         with self._lock:
-            if key not in self._routers:
-                prof = read_profile(profile) if isinstance(profile, str) else profile
-                self._routers[key] = (
-                    NetworkRouter(self.net, self.cch, prof)
-                    if isinstance(prof, NetworkProfile)
-                    else StraightLineRouter(prof)
-                )
-            return self._routers[key]
+            if key in self._routers:
+                return self._routers[key]
+            prof = read_profile(profile) if isinstance(profile, str) else profile
+            router: Router = (
+                NetworkRouter(self.net, self.cch, prof)
+                if isinstance(prof, NetworkProfile)
+                else StraightLineRouter(prof)
+            )
+            if keep:
+                self._routers[key] = router
+            return router

@@ -6,9 +6,12 @@ returned unless the whole file is valid.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.errors import DataError
@@ -23,28 +26,29 @@ __all__ = ["check_journeys", "read_journeys", "write_journeys"]
 _TABLE = "journeys"
 
 
+def _outside_message(points: npt.NDArray[np.float64], row: int) -> str:
+    return f"({points[row, 0]:.6f}, {points[row, 1]:.6f}) is outside London"
+
+
 def check_journeys(log: ProblemLog, frame: pd.DataFrame, geo: Geography) -> None:
     """Log duplicate ids, durations out of range, unknown ``includes`` values and points outside London."""
+
+    def flag(field: str, mask: pd.Series | np.ndarray, message: Callable[[int], str]) -> None:
+        rows = np.flatnonzero(np.asarray(mask, dtype=bool))
+        log.add(_TABLE, field, rows, [message(int(r)) for r in rows])
+
     check_unique(log, _TABLE, frame, "journey_id")
-    obs = frame["observed_s"]
-    bad = obs.notna() & ~((obs > 0) & (obs <= MAX_OBSERVED_S))
-    rows = np.flatnonzero(bad.to_numpy())
-    log.add(
-        _TABLE,
-        "observed_s",
-        rows,
-        [f"{obs.iloc[r]:g} is not in (0, {MAX_OBSERVED_S:g}] seconds" for r in rows],
-    )
-    includes = frame["includes"]
-    bad = includes.notna() & ~includes.isin(INCLUDES)
-    rows = np.flatnonzero(bad.to_numpy())
-    log.add(_TABLE, "includes", rows, [f"{includes.iloc[r]!r} is not {' or '.join(INCLUDES)}" for r in rows])
+    obs, includes = frame["observed_s"], frame["includes"]
+    flag("observed_s", obs.notna() & ~((obs > 0) & (obs <= MAX_OBSERVED_S)),
+         lambda r: f"{obs.iloc[r]:g} is not in (0, {MAX_OBSERVED_S:g}] seconds")  # fmt: skip
+    flag("includes", includes.notna() & ~includes.isin(INCLUDES),
+         lambda r: f"{includes.iloc[r]!r} is not {' or '.join(INCLUDES)}")  # fmt: skip
     for end in ("origin", "dest"):
-        lat, lon = frame[f"{end}_lat"], frame[f"{end}_lon"]
-        known = np.flatnonzero((lat.notna() & lon.notna()).to_numpy())
-        outside = known[geo.ccg_index(lat.to_numpy()[known], lon.to_numpy()[known]) < 0]
-        log.add(_TABLE, end, outside,
-                [f"({lat.iloc[r]:.6f}, {lon.iloc[r]:.6f}) is outside London" for r in outside])  # fmt: skip
+        lat, lon = frame[f"{end}_lat"].to_numpy(float), frame[f"{end}_lon"].to_numpy(float)
+        outside = np.zeros(len(frame), dtype=bool)
+        known = np.isfinite(lat) & np.isfinite(lon)
+        outside[known] = geo.ccg_index(lat[known], lon[known]) < 0
+        flag(end, outside, partial(_outside_message, np.column_stack([lat, lon])))
 
 
 def read_journeys(
