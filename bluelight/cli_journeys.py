@@ -256,7 +256,9 @@ def lfb_experiment(
     calls = fastest_station_calls(_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
                                   weights=weights)  # fmt: skip
     what = LFB_WHAT if records is None else f"fires (REAL DATA, {recs.source})"
-    result = experiment_result(calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what)
+    result = experiment_result(
+        calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what, unit="station"
+    )
     parts = own_ground_split(result)
     out = out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
     out.mkdir(parents=True, exist_ok=True)
@@ -273,7 +275,7 @@ def lfb_experiment(
     fig = experiment_figure(calls, title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station "
                             f"({profile})", synthetic=False)  # fmt: skip
     files = write_figure(fig, out / "figure")
-    click.echo(result.summary().replace("idle bidder", "bidding station").replace("vehicle", "station"))
+    click.echo(result.summary())
     click.echo(
         "assumed: every station available at every call (the records say nothing of pump availability)"
     )

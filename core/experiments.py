@@ -109,6 +109,8 @@ class ExperimentResult:
     """Historical vs auction travel times, over calls where the auction had a bidder."""
     what: str = "Category A"
     """What the calls are, for the summary ("dwelling fires (REAL DATA, LFB 2009)")."""
+    unit: str = "vehicle"
+    """What bids for a call, for the summary ("station" when stations bid for fires)."""
 
     @property
     def share_different(self) -> float:
@@ -126,13 +128,13 @@ class ExperimentResult:
         c = self.comparison
         return "\n".join([
             f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
-            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one idle bidder: {c.n:,} "
+            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: {c.n:,} "
             f"({self.share_without_bidders:.0%} had none in the neighbourhood)",
             f"mean simulated response (travel) time: historical {c.mean_a_s:,.0f} s, auction {c.mean_b_s:,.0f} s",
             f"paired two-tailed t-test: t = {c.paired_t:.2f}, p = {c.paired_p:.3g}, mean difference "
             f"{c.mean_a_s - c.mean_b_s:,.1f} s (95% CI {c.paired_ci95_s[0]:,.1f} to {c.paired_ci95_s[1]:,.1f}); "
             f"Welch two-tailed t-test: t = {c.welch_t:.2f}, p = {c.welch_p:.3g}",
-            f"auction chose a different vehicle: {self.share_different:.1%}",
+            f"auction chose a different {self.unit}: {self.share_different:.1%}",
         ])  # fmt: skip
 
 
@@ -149,12 +151,19 @@ def experiment_calls(
 
 
 def experiment_result(
-    calls: pd.DataFrame, condition: str, *, engine: str, mechanism: str, seed: int, what: str = "Category A"
+    calls: pd.DataFrame,
+    condition: str,
+    *,
+    engine: str,
+    mechanism: str,
+    seed: int,
+    what: str = "Category A",
+    unit: str = "vehicle",
 ) -> ExperimentResult:
     """Compare the two travel times of evaluated calls (wherever they were evaluated: here or in workers)."""
     with_bidder = calls[calls["n_bidders"] > 0]
     comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"])
-    return ExperimentResult(condition, engine, mechanism, seed, calls, comparison, what)
+    return ExperimentResult(condition, engine, mechanism, seed, calls, comparison, what, unit)
 
 
 def run_experiment(
@@ -278,6 +287,7 @@ def own_ground_split(result: ExperimentResult) -> dict[str, ExperimentResult]:
             mechanism=result.mechanism,
             seed=result.seed,
             what=result.what,
+            unit=result.unit,
         )
         for part, mask in (("own ground", own), ("outside own ground", ~own))
     }

@@ -100,7 +100,7 @@ def _calls(s: Any, run: dict[str, Any]) -> pd.DataFrame:
 def _result(s: Any, run: dict[str, Any]) -> ExperimentResult:
     real = run["condition"] == LFB_CONDITION
     return experiment_result(_calls(s, run), run["condition"], engine=run["engine"], mechanism=run["mechanism"],
-                             seed=SEED, **({"what": LFB_WHAT} if real else {}))  # fmt: skip
+                             seed=SEED, **({"what": LFB_WHAT, "unit": "station"} if real else {}))  # fmt: skip
 
 
 def _condition_label(result: ExperimentResult) -> str:
