@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 
 from bluelight.cli import _engine, main
 
@@ -182,6 +181,8 @@ def calibrate_profile(
 ) -> None:
     """Fit a profile's speeds, time-of-day factors, junction delay and fixed delay to real journeys."""
     from dataclasses import replace
+
+    import numpy as np
 
     from core.engine_accuracy import cross_validate, prepare_journeys, score_profile
     from core.errors import ConfigError

@@ -160,7 +160,7 @@ def fixed_delay_model(router: Router, prepared: PreparedJourneys, *, delay: str 
         return FittedModel(
             mean,
             lambda rows: times[rows] + applied[rows],
-            {"travel_s": times, "delay_s": dict(zip(TIME_BANDS, d.round(1).tolist(), strict=True))},
+            {"delay_s": dict(zip(TIME_BANDS, d.round(1).tolist(), strict=True))},
         )
 
     return fit
@@ -246,7 +246,7 @@ def cross_validate(name: str, prepared: PreparedJourneys, fit: Fit) -> AccuracyR
         by_hour=_breakdown(local[ok].dt.hour, error, "hour"),
         predicted_s=predicted,
         n_unroutable=int((~ok).sum()),
-        details=[{k: v for k, v in d.items() if k != "travel_s"} for d in details],
+        details=details,
     )
 
 
@@ -285,6 +285,7 @@ def benchmark_document(
         },
         "profiles": {r.name: r.summary() for r in reports},
         "fold_delays_s": {r.name: list(r.fold_delays_s) for r in reports},
+        "fold_details": {r.name: r.details for r in reports},
         "by_distance": {r.name: r.by_distance.to_dict(orient="records") for r in reports},
         "by_hour": {r.name: r.by_hour.to_dict(orient="records") for r in reports},
     }
