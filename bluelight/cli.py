@@ -221,6 +221,14 @@ def calibrate_report(data_dir: Path | None) -> None:
 _engine_choice = click.Choice(["blue-light", "blue-light-literature", "civilian"])
 
 
+_stations_option = click.option(
+    "--stations",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="LFB stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
+)
+
+
 def _weights(spec: str) -> dict[str, float]:
     """``--weights``: a preset of the bundled weights file, or a JSON file of the same shape (preset ``study``)."""
     from core.auctions import read_weights
@@ -246,12 +254,7 @@ def _weights(spec: str) -> dict[str, float]:
     help="Instead of a condition, REAL DATA: was each fire's first pump sent from the station with the fastest "
     "engine ETA? LFB records (default: the bundled dwelling fires of 2009); every station assumed available.",
 )
-@click.option(
-    "--stations",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="LFB stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
-)
+@_stations_option
 @click.option(
     "--sample",
     type=click.IntRange(min=1),

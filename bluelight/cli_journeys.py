@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from bluelight.cli import _engine, main
+from bluelight.cli import _engine, _stations_option, main
 
 REAL_LABEL = "REAL DATA"
 """Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
@@ -30,12 +30,6 @@ _records_option = click.option(
     default=None,
     help="LFB incident records (CSV, optionally gzipped): the bundled extract's columns or the London "
     "Datastore's. Default: the bundled LFB dwelling fires of 2009.",
-)
-_stations_option = click.option(
-    "--stations",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
 )
 
 
