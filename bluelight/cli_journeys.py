@@ -240,6 +240,7 @@ def lfb_experiment(
     from bluelight.export import write_figure
     from core.experiments import (
         LFB_CONDITION,
+        LFB_NAMES,
         LFB_WHAT,
         experiment_result,
         fastest_station_calls,
@@ -268,7 +269,7 @@ def lfb_experiment(
                **figures(result), "split": {k: figures(v) for k, v in parts.items()}}  # fmt: skip
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     fig = experiment_figure(calls, title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station "
-                            f"({profile})", synthetic=False)  # fmt: skip
+                            f"({profile})", synthetic=False, names=LFB_NAMES)  # fmt: skip
     files = write_figure(fig, out / "figure")
     click.echo(result.summary())
     click.echo(

@@ -27,6 +27,7 @@ from core.stats import Comparison, compare, wasserstein
 __all__ = [
     "CONDITIONS",
     "LFB_CONDITION",
+    "LFB_NAMES",
     "LFB_WHAT",
     "Condition",
     "EngineBenchmark",
@@ -45,6 +46,9 @@ LFB_CONDITION = "LFB-2009"
 
 LFB_WHAT = "dwelling fires (REAL DATA, LFB 2009)"
 """How results on the bundled LFB records describe their calls."""
+
+LFB_NAMES = ("first pump's station", "fastest station")
+"""What the historical and the auction's choice are, for fires (figure legends)."""
 
 STUDY_CCG = "haringey"
 """The one CCG of the study's 1C conditions."""

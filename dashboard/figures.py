@@ -27,21 +27,25 @@ def _overlay_layout(fig: go.Figure, title: str, synthetic: bool, *, width: int) 
     fig.update_layout(barmode="overlay", title=title, height=480, width=width, template="plotly_white")
 
 
-def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go.Figure:
-    """Box plots and distributions of historical vs auction simulated travel times (calls with a bidder)."""
+def experiment_figure(
+    calls: pd.DataFrame, *, title: str, synthetic: bool, names: tuple[str, str] = ("historical", "auction")
+) -> go.Figure:
+    """Box plots and distributions of historical vs auction simulated travel times (calls with a bidder).
+
+    ``names`` label the two (for LFB fires: the first pump's station and the fastest one).
+    """
+    historical, auction = names
     with_bidder = calls[calls["n_bidders"] > 0]
     hist = with_bidder["historical_travel_s"]
     auct = with_bidder["winner_travel_s"]
     fig = make_subplots(rows=1, cols=2, subplot_titles=("Box plot", "Distribution"), column_widths=[0.4, 0.6])
-    fig.add_trace(
-        go.Box(y=hist, name="historical", marker_color=HISTORICAL_COLOUR, boxmean=True), row=1, col=1
-    )
-    fig.add_trace(go.Box(y=auct, name="auction", marker_color=AUCTION_COLOUR, boxmean=True), row=1, col=1)
+    fig.add_trace(go.Box(y=hist, name=historical, marker_color=HISTORICAL_COLOUR, boxmean=True), row=1, col=1)
+    fig.add_trace(go.Box(y=auct, name=auction, marker_color=AUCTION_COLOUR, boxmean=True), row=1, col=1)
     bins = {"start": 0, "end": float(max(hist.max(), auct.max(), 60)), "size": 30}
     fig.add_trace(
         go.Histogram(
             x=hist,
-            name="historical",
+            name=historical,
             marker_color=HISTORICAL_COLOUR,
             opacity=0.6,
             xbins=bins,
@@ -52,7 +56,7 @@ def experiment_figure(calls: pd.DataFrame, *, title: str, synthetic: bool) -> go
     )
     fig.add_trace(
         go.Histogram(
-            x=auct, name="auction", marker_color=AUCTION_COLOUR, opacity=0.6, xbins=bins, showlegend=False
+            x=auct, name=auction, marker_color=AUCTION_COLOUR, opacity=0.6, xbins=bins, showlegend=False
         ),
         row=1,
         col=2,

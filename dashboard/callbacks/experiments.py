@@ -13,6 +13,7 @@ from core.errors import BluelightError
 from core.experiments import (
     CONDITIONS,
     LFB_CONDITION,
+    LFB_NAMES,
     LFB_WHAT,
     EngineBenchmark,
     ExperimentResult,
@@ -200,6 +201,7 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
                 r.calls,
                 title=f"{_condition_label(r)}, {r.engine}",
                 synthetic=synthetic and r.condition != LFB_CONDITION,
+                **({"names": LFB_NAMES} if r.condition == LFB_CONDITION else {}),
             )
         )
         for r in finished

@@ -162,3 +162,18 @@ def test_band_delays_and_the_noise_floor(engine: RoutingEngine) -> None:
     n, spread = noise_floor(travel, moved.journeys.observed_s)
     short = moved.journeys.observed_s[travel < 60]
     assert n == len(short) and spread == pytest.approx(np.mean(np.abs(short - np.median(short))))
+
+
+def test_a_fit_that_does_not_converge_says_so(engine: RoutingEngine, monkeypatch: pytest.MonkeyPatch) -> None:
+    prepared = _synthetic_journeys(engine, 300, noise_s=5.0, seed=6)
+    base = read_profile("blue-light-literature")
+    assert isinstance(base, NetworkProfile)
+
+    class Stalled:  # what scipy returns when it runs out of evaluations
+        success = False
+        message = "The maximum number of function evaluations is exceeded."
+        x = np.zeros(1)
+
+    monkeypatch.setattr("core.profile_fit.optimize.least_squares", lambda *a, **k: Stalled())
+    with pytest.raises(CalibrationError, match=r"did not converge .*maximum number.*nothing was fitted"):
+        fit_profile(engine, base, prepared, np.arange(len(prepared)))

@@ -82,6 +82,7 @@ def test_the_real_lfb_row_runs_in_the_workers_and_is_labelled(
     assert f"{direct.share_different:.1%}" in text(rows[1]) and "6,708" in text(rows[1])
     assert "REAL DATA" in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])
     assert "SYNTHETIC" not in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])
+    assert find(figures, dcc.Graph)[0].figure["data"][0]["name"] == "first pump's station"
     with serving(app):
         csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
     assert len(csv) == 6708 and set(csv["condition"]) == {LFB_CONDITION}
