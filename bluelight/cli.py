@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 
 import click
 
+from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.errors import BluelightError
 from core.profiles import LONDON_TZ, PROFILE_NAMES
 
@@ -266,9 +267,11 @@ def _weights(spec: str) -> dict[str, float]:
 @click.option("--engine", type=_engine_choice, default="blue-light", show_default=True)
 @click.option(
     "--mechanism",
-    type=click.Choice(["ssi", "osi", "psi", "rr", "closest", "historical"]),
+    type=click.Choice(list(ONE_CALL_MECHANISMS)),
     default="ssi",
     show_default=True,
+    help="ssi: the auction; closest: the nearest idle vehicle by straight line; historical: the dispatcher's. "
+    + ONE_CALL_NOTE,
 )
 @click.option(
     "--weights",
@@ -306,10 +309,7 @@ def experiment(
     data_dir: Path | None,
 ) -> None:
     """Run one of the study's conditions: historical vs auction, t-tests, share of different vehicles, figures."""
-    import json
-    from dataclasses import asdict
-
-    from bluelight.export import write_figure
+    from bluelight.export import write_figure, write_json
     from core.evaluation import CallEvaluator
     from core.experiments import CONDITIONS, run_experiment
     from dashboard.figures import experiment_figure
@@ -334,10 +334,9 @@ def experiment(
     out.mkdir(parents=True, exist_ok=True)
     result.calls.to_parquet(out / "calls.parquet", index=False)
     summary = {"data": ds.meta.label, "synthetic": ds.meta.synthetic, "condition": condition, "engine": engine,
-               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "seed": seed, "calls": len(result.calls),
-               "share_different": result.share_different, "share_without_bidders": result.share_without_bidders,
-               **asdict(result.comparison)}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "seed": seed,
+               **result.figures()}  # fmt: skip
+    write_json(out / "summary.json", summary)
     fig = experiment_figure(result.calls, title=f"{condition}, {engine}, {mechanism}: historical vs auction",
                             synthetic=ds.meta.synthetic)  # fmt: skip
     files = write_figure(fig, out / "figure")
@@ -427,7 +426,11 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 @click.option("--days", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--seed", type=int, default=2016, show_default=True)
 @click.option(
-    "--mechanism", type=click.Choice(["ssi", "osi", "psi", "rr", "closest"]), default="ssi", show_default=True
+    "--mechanism",
+    type=click.Choice([m for m in ONE_CALL_MECHANISMS if m != "historical"]),
+    default="ssi",
+    show_default=True,
+    help=ONE_CALL_NOTE,
 )
 @click.option("--weights", default="study", show_default=True, help="Bid weights preset or JSON file.")
 @click.option(

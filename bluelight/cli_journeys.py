@@ -6,7 +6,6 @@ wherever they are quoted, and that they are fire engines of 2009, not ambulances
 
 from __future__ import annotations
 
-import json
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -92,7 +91,7 @@ def observed_benchmark(
     """``benchmark-engines --observed``: every profile cross-validated on real journeys, with the noise floor."""
     import pandas as pd
 
-    from bluelight.export import write_figure
+    from bluelight.export import write_figure, write_json
     from core.engine_accuracy import (
         benchmark_document,
         noise_floor,
@@ -110,9 +109,7 @@ def observed_benchmark(
     base = "blue-light" if "blue-light" in profiles else profiles[0]
     floor = noise_floor(travel_times(engine.router(base), prepared), prepared.journeys.observed_s)
     doc = benchmark_document(prepared, reports, floor)
-    (out / "summary.json").write_text(
-        json.dumps({"label": REAL_LABEL, "delay_model": delay, **doc}, indent=2) + "\n"
-    )
+    write_json(out / "summary.json", {"label": REAL_LABEL, "delay_model": delay, **doc})
     table = prepared.journeys.table.assign(distance_km=prepared.crow_m / 1000, fold=prepared.folds)
     for r in reports:
         table[f"{r.name}_s"] = r.predicted_s
@@ -235,9 +232,7 @@ def lfb_experiment(
     out: Path | None,
 ) -> None:
     """``experiment --observed-lfb``: the study's question on real dispatches (``fastest_station_calls``)."""
-    from dataclasses import asdict
-
-    from bluelight.export import write_figure
+    from bluelight.export import write_figure, write_json
     from core.experiments import (
         LFB_CONDITION,
         LFB_NAMES,
@@ -259,15 +254,11 @@ def lfb_experiment(
     out = out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
     out.mkdir(parents=True, exist_ok=True)
     calls.to_parquet(out / "calls.parquet", index=False)
-
-    def figures(r: Any) -> dict[str, Any]:
-        return {"calls": len(r.calls), "share_different": r.share_different, **asdict(r.comparison)}
-
     summary = {"label": REAL_LABEL, "data": recs.source, "condition": LFB_CONDITION, "engine": profile,
                "mechanism": mechanism, "weights": weights, "skipped_rows": len(recs.skipped),
                "assumption": "every station available at every call (the records hold no pump availability)",
-               **figures(result), "split": {k: figures(v) for k, v in parts.items()}}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+               **result.figures(), "split": {k: v.figures() for k, v in parts.items()}}  # fmt: skip
+    write_json(out / "summary.json", summary)
     fig = experiment_figure(calls, title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station "
                             f"({profile})", synthetic=False, names=LFB_NAMES)  # fmt: skip
     files = write_figure(fig, out / "figure")

@@ -2,14 +2,33 @@
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 from pathlib import Path
+from typing import Any
 
 import plotly.graph_objects as go
 
-__all__ = ["write_figure"]
+__all__ = ["write_figure", "write_json"]
 
 logger = logging.getLogger(__name__)
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every NaN or infinite float replaced by None (JSON has neither)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def write_json(path: Path, doc: dict[str, Any]) -> None:
+    """Write ``doc`` as indented, valid JSON: an undefined figure (NaN, inf) becomes ``null``, never ``NaN``."""
+    path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False) + "\n")
 
 
 def write_figure(fig: go.Figure, stem: Path) -> list[Path]:

@@ -52,6 +52,8 @@ class CallEvaluation:
     bids: BidTable | None
     idle: IdlePositions | None = None
     """The bidders' estimated positions at the call time, in the order of ``bids``."""
+    historical_bidder: bool = False
+    """Whether the historical vehicle was among the bidders (idle in the neighbourhood by the estimate)."""
 
     @property
     def different(self) -> bool:
@@ -66,6 +68,7 @@ class CallEvaluation:
             "historical_travel_s": self.historical_travel_s, "historical_observed_s": self.historical_observed_s,
             "winner_vehicle": self.winner_vehicle, "winner_travel_s": self.winner_travel_s,
             "n_bidders": self.n_bidders, "different": self.different,
+            "historical_bidder": self.historical_bidder,
         }  # fmt: skip
 
 
@@ -165,6 +168,7 @@ class CallEvaluator:
             n_bidders=len(idle),
             bids=table,
             idle=idle,
+            historical_bidder=hist_idx >= 0,
         )
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:

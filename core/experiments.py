@@ -10,14 +10,16 @@ recorded dispatch location and time to the incident), the observed travel time b
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import date, timedelta
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids, read_weights
 from core.categories import CATEGORY_A
+from core.errors import DataError
 from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.profiles import LONDON_TZ
@@ -127,19 +129,77 @@ class ExperimentResult:
         """Share of calls with no idle vehicle in the neighbourhood."""
         return float((self.calls["n_bidders"] == 0).mean()) if len(self.calls) else float("nan")
 
+    def figures(self) -> dict[str, Any]:
+        """Every figure of the result, as ``summary.json``, the experiments page and scripts read them.
+
+        Calls without a bidder keep their historical vehicle, so ``all_calls_mean_difference_s`` counts them with
+        zero gain; the gain is also split between calls where the historical vehicle was itself a bidder (a
+        better choice among the same vehicles) and calls where it was not (the estimate put it elsewhere).
+        """
+        calls, c = self.calls, self.comparison
+        bid = calls["n_bidders"] > 0
+        gain = (calls["historical_travel_s"] - calls["winner_travel_s"]).where(bid, 0.0)
+        known = np.isfinite(gain.to_numpy(float))
+        among = (
+            calls["historical_bidder"].astype(bool)
+            if "historical_bidder" in calls
+            else pd.Series(False, index=calls.index)
+        )
+        total = float(gain[bid & known].sum())
+
+        def part(mask: pd.Series) -> dict[str, float | int]:
+            g = gain[mask & bid & known]
+            return {"n": len(g), "mean_difference_s": float(g.mean()) if len(g) else _NAN,
+                    "share_of_gain": float(g.sum() / total) if total else _NAN}  # fmt: skip
+
+        return {
+            "calls": len(calls),
+            "n_with_bidders": int(bid.sum()),
+            "n_without_bidders": int((~bid).sum()),
+            "without_bidders_historical_mean_s": _mean(calls.loc[~bid, "historical_travel_s"]),
+            "share_without_bidders": self.share_without_bidders,
+            "share_different": self.share_different,
+            "all_calls_mean_difference_s": float(gain[known].mean()) if known.any() else _NAN,
+            "historical_among_bidders_share": float(among[bid].mean()) if bid.any() else _NAN,
+            "gain_historical_bidder": part(among),
+            "gain_historical_not_bidder": part(~among),
+            **asdict(c),
+            "mean_difference_s": c.mean_difference_s,
+        }
+
     def summary(self) -> str:
-        """The result as text, in the study's terms."""
-        c = self.comparison
+        """The result as text, in the study's terms, with every call counted."""
+        c, f = self.comparison, self.figures()
+        among, other = f["gain_historical_bidder"], f["gain_historical_not_bidder"]
         return "\n".join([
             f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
-            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: {c.n:,} "
-            f"({self.share_without_bidders:.0%} had none in the neighbourhood)",
-            f"mean simulated response (travel) time: historical {c.mean_a_s:,.0f} s, auction {c.mean_b_s:,.0f} s",
-            f"paired two-tailed t-test: t = {c.paired_t:.2f}, p = {c.paired_p:.3g}, mean difference "
-            f"{c.mean_a_s - c.mean_b_s:,.1f} s (95% CI {c.paired_ci95_s[0]:,.1f} to {c.paired_ci95_s[1]:,.1f}); "
-            f"Welch two-tailed t-test: t = {c.welch_t:.2f}, p = {c.welch_p:.3g}",
+            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: "
+            f"{f['n_with_bidders']:,}; without: {f['n_without_bidders']:,} ({self.share_without_bidders:.0%}, "
+            f"historical mean {f['without_bidders_historical_mean_s']:,.0f} s; they keep their vehicle, no gain)",
+            f"mean simulated response (travel) time over the {c.n:,} compared calls: historical {c.mean_a_s:,.0f} s, "
+            f"auction {c.mean_b_s:,.0f} s; mean difference {c.mean_difference_s:,.1f} s (bootstrap 95% CI "
+            f"{c.mean_difference_ci95_s[0]:,.1f} to {c.mean_difference_ci95_s[1]:,.1f}); over all "
+            f"{len(self.calls):,} calls {f['all_calls_mean_difference_s']:,.1f} s",
+            f"paired two-tailed t-test (primary): t = {c.paired_t:.2f}, p = {c.paired_p:.3g}; Student's pooled "
+            f"(the study's): t = {c.student_t:.2f}, p = {c.student_p:.3g}; Welch: t = {c.welch_t:.2f}, "
+            f"p = {c.welch_p:.3g}; Wilcoxon signed rank: p = {c.wilcoxon_p:.3g}",
             f"auction chose a different {self.unit}: {self.share_different:.1%}",
+            f"historical {self.unit} among the bidders: {f['historical_among_bidders_share']:.0%} of compared calls, "
+            f"{_share(among['share_of_gain'])} of the gain; not among them: {_share(other['share_of_gain'])}",
         ])  # fmt: skip
+
+
+_NAN = float("nan")
+
+
+def _mean(values: pd.Series) -> float:
+    x = values.to_numpy(float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if len(x) else _NAN
+
+
+def _share(x: float) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.0%}"
 
 
 def experiment_calls(
@@ -166,7 +226,7 @@ def experiment_result(
 ) -> ExperimentResult:
     """Compare the two travel times of evaluated calls (wherever they were evaluated: here or in workers)."""
     with_bidder = calls[calls["n_bidders"] > 0]
-    comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"])
+    comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"], seed=seed)
     return ExperimentResult(condition, engine, mechanism, seed, calls, comparison, what, unit)
 
 
@@ -178,10 +238,26 @@ def run_experiment(
     seed: int = 0,
     engine: str = "blue-light",
 ) -> ExperimentResult:
-    """Evaluate the condition's Category A calls (a seeded sample, or all) and compare the two travel times."""
-    ids = experiment_calls(evaluator.ds, condition, sample=sample, seed=seed)
-    return experiment_result(evaluator.evaluate_many(ids), condition.name, engine=engine,
-                             mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
+    """Evaluate the condition's Category A calls (a seeded sample, or all) and compare the two travel times.
+
+    Raises
+    ------
+    DataError
+        If the data set has no responses (no historical vehicle to compare with), or no call had a bidder: never a
+        result computed from nothing.
+    """
+    ds = evaluator.ds
+    if ds.responses.empty:
+        msg = f"{ds.meta.label}: the data set has no responses, so no call has a historical vehicle to compare with"
+        raise DataError(msg)
+    ids = experiment_calls(ds, condition, sample=sample, seed=seed)
+    result = experiment_result(evaluator.evaluate_many(ids), condition.name, engine=engine,
+                               mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
+    if result.comparison.n == 0:
+        msg = (f"condition {condition.name}: none of the {len(ids):,} calls had an idle vehicle within "
+               f"{evaluator.area_km2:g} km² (or a historical vehicle); there is nothing to compare")  # fmt: skip
+        raise DataError(msg)
+    return result
 
 
 @dataclass(frozen=True)
@@ -275,6 +351,7 @@ def fastest_station_calls(
         "category": "dwelling fire", "ccg": None, "historical_vehicle": first, "historical_travel_s": hist_travel,
         "historical_observed_s": observed, "winner_vehicle": winner, "winner_travel_s": winner_travel,
         "n_bidders": len(names), "different": [w != h for w, h in zip(winner, first, strict=True)],
+        "historical_bidder": True,
         "own_ground": (fires["station_ground"].to_numpy() == fires["first_pump_station"].to_numpy()),
         "observed_s": observed,
     })  # fmt: skip

@@ -1,9 +1,15 @@
-"""Statistics for comparing response times: two-tailed t-tests and the Wasserstein distance.
+"""Statistics for comparing response times: t-tests, the signed-rank test, a bootstrap CI, Wasserstein distance.
 
-Which t-test: the historical and the auction time of an experiment belong to the same calls, so the primary test
-is the *paired* two-tailed t-test (``scipy.stats.ttest_rel``); Welch's unequal-variance test
-(``ttest_ind(equal_var=False)``) is reported beside it because it is what comparing two samples of means, as the
-study's tables do, amounts to. Both use only pairs where both times are finite.
+Which test: the historical and the auction time of an experiment belong to the same calls, so the primary test
+is the *paired* two-tailed t-test (``scipy.stats.ttest_rel``). Beside it:
+
+- Student's pooled two-sample t-test (``ttest_ind``, equal variances): the study's. Its t and p pairs back-solve
+  to about 198 degrees of freedom, i.e. 100 + 100 calls compared as two independent samples;
+- Welch's unequal-variance two-sample test (``ttest_ind(equal_var=False)``);
+- the Wilcoxon signed-rank test (``wilcoxon``) on the paired differences, which assumes no normality;
+- a bootstrap 95% CI of the mean difference (percentile method, resampling calls, seeded) and the t-based one.
+
+All use only pairs where both times are finite.
 """
 
 from __future__ import annotations
@@ -14,12 +20,17 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats
 
-__all__ = ["Comparison", "compare", "wasserstein"]
+__all__ = ["BOOTSTRAP_RESAMPLES", "Comparison", "bootstrap_mean_ci", "compare", "wasserstein"]
+
+BOOTSTRAP_RESAMPLES = 2000
+"""Resamples of a bootstrap confidence interval."""
+
+_NAN = float("nan")
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """Historical vs auction response times over the same calls."""
+    """Historical (a) vs auction (b) response times over the same calls, seconds."""
 
     n: int
     mean_a_s: float
@@ -28,27 +39,62 @@ class Comparison:
     paired_p: float
     welch_t: float
     welch_p: float
-    paired_ci95_s: tuple[float, float] = (float("nan"), float("nan"))
+    paired_ci95_s: tuple[float, float] = (_NAN, _NAN)
     """95% confidence interval of the mean of ``a - b`` (Student's t on the paired differences)."""
+    student_t: float = _NAN
+    student_p: float = _NAN
+    wilcoxon_p: float = _NAN
+    mean_difference_ci95_s: tuple[float, float] = (_NAN, _NAN)
+    """Bootstrap (percentile) 95% confidence interval of the mean of ``a - b``."""
+
+    @property
+    def mean_difference_s(self) -> float:
+        """Mean of ``a - b``: the auction's mean gain."""
+        return self.mean_a_s - self.mean_b_s
 
 
-def compare(a: npt.ArrayLike, b: npt.ArrayLike) -> Comparison:
-    """Two-tailed paired and Welch t-tests of ``a`` against ``b`` (module docstring).
+def bootstrap_mean_ci(
+    values: npt.ArrayLike, *, seed: int = 0, resamples: int = BOOTSTRAP_RESAMPLES
+) -> tuple[float, float]:
+    """Percentile bootstrap 95% CI of the mean of ``values`` (NaN, NaN with fewer than 2 values).
+
+    Resampled in batches, so that a year of calls (440,000) needs about 100 MB, not gigabytes.
+
+    >>> lo, hi = bootstrap_mean_ci(np.arange(100.0), seed=1)
+    >>> 43 < lo < 49.5 < hi < 56
+    True
+    """
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return _NAN, _NAN
+    rng = np.random.default_rng(seed)
+    batch = max(1, min(resamples, 30_000_000 // len(x)))
+    means = np.empty(resamples)
+    for start in range(0, resamples, batch):
+        k = min(batch, resamples - start)
+        means[start : start + k] = x[rng.integers(0, len(x), size=(k, len(x)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(low), float(high)
+
+
+def compare(a: npt.ArrayLike, b: npt.ArrayLike, *, seed: int = 0) -> Comparison:
+    """Paired, Student and Welch two-tailed t-tests, the signed-rank test and CIs of ``a`` against ``b``.
 
     >>> c = compare([400, 420, 380, 410], [200, 190, 230, 180])
-    >>> c.n, round(c.mean_a_s), round(c.mean_b_s), c.paired_p < 0.01
-    (4, 402, 200, True)
+    >>> c.n, round(c.mean_a_s), round(c.mean_b_s), c.paired_p < 0.01, c.student_p < 0.01
+    (4, 402, 200, True, True)
     """
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
     if len(x) < 2:
-        nan = float("nan")
-        return Comparison(len(x), float(np.mean(x)) if len(x) else nan, float(np.mean(y)) if len(y) else nan,
-                          nan, nan, nan, nan)  # fmt: skip
+        return Comparison(len(x), float(np.mean(x)) if len(x) else _NAN, float(np.mean(y)) if len(y) else _NAN,
+                          _NAN, _NAN, _NAN, _NAN)  # fmt: skip
     paired = stats.ttest_rel(x, y)
     welch = stats.ttest_ind(x, y, equal_var=False)
+    student = stats.ttest_ind(x, y)
     ci = paired.confidence_interval(0.95)
+    d = x - y
     return Comparison(
         n=len(x),
         mean_a_s=float(x.mean()),
@@ -58,6 +104,10 @@ def compare(a: npt.ArrayLike, b: npt.ArrayLike) -> Comparison:
         welch_t=float(welch.statistic),
         welch_p=float(welch.pvalue),
         paired_ci95_s=(float(ci.low), float(ci.high)),
+        student_t=float(student.statistic),
+        student_p=float(student.pvalue),
+        wilcoxon_p=float(stats.wilcoxon(d).pvalue) if np.any(d != 0) else 1.0,
+        mean_difference_ci95_s=bootstrap_mean_ci(d, seed=seed),
     )
 
 

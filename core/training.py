@@ -18,10 +18,23 @@ import pandas as pd
 from core.categories import CATEGORY_A
 from core.incidents import Dataset
 
-__all__ = ["MIN_CHOICES", "answer", "current_call", "draw_calls", "new_session", "score", "usable"]
+__all__ = [
+    "DRAW_PER_QUESTION",
+    "MIN_CHOICES",
+    "answer",
+    "current_call",
+    "draw_calls",
+    "new_session",
+    "score",
+    "usable",
+]
 
 MIN_CHOICES = 2
 """Idle vehicles a call needs to be worth asking about."""
+
+DRAW_PER_QUESTION = 10
+"""Calls drawn per question of a session, for the ones without a choice: in the synthetic demo week only about a
+quarter of Category A calls have two idle vehicles within 20 km² (26%), so a session draws ten per question."""
 
 Session = dict[str, Any]
 Detail = dict[str, Any]

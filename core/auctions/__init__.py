@@ -5,11 +5,21 @@ interface, chosen by name.
 """
 
 from core.auctions.bids import FACTORS, BidContext, Bidders, BidTable, CallInfo, compute_bids, read_weights
-from core.auctions.mechanisms import MECHANISMS, Allocation, Mechanism, TaskCosts, allocate
+from core.auctions.mechanisms import (
+    MECHANISMS,
+    ONE_CALL_MECHANISMS,
+    ONE_CALL_NOTE,
+    Allocation,
+    Mechanism,
+    TaskCosts,
+    allocate,
+)
 
 __all__ = [
     "FACTORS",
     "MECHANISMS",
+    "ONE_CALL_MECHANISMS",
+    "ONE_CALL_NOTE",
     "Allocation",
     "BidContext",
     "BidTable",

@@ -30,7 +30,15 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["MECHANISMS", "Allocation", "Mechanism", "TaskCosts", "allocate"]
+__all__ = [
+    "MECHANISMS",
+    "ONE_CALL_MECHANISMS",
+    "ONE_CALL_NOTE",
+    "Allocation",
+    "Mechanism",
+    "TaskCosts",
+    "allocate",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,6 +52,17 @@ class Mechanism(StrEnum):
     RR = "rr"
     CLOSEST = "closest"
     HISTORICAL = "historical"
+
+
+ONE_CALL_MECHANISMS: tuple[str, ...] = ("ssi", "closest", "historical")
+"""The mechanisms that can differ when every auction sells one call (the study's experiments, today's closed loop)."""
+
+ONE_CALL_NOTE = (
+    "Each auction here sells one call, so SSI, OSI and PSI all award the lowest bid, and RR gives the call to the "
+    "first bidder, who is the nearest by straight line (as closest does): only ssi, closest and historical can "
+    "differ, and only they are offered."
+)
+"""Said wherever a mechanism is chosen for one-call auctions."""
 
 
 @dataclass(frozen=True)

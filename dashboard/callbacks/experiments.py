@@ -110,45 +110,38 @@ def _condition_label(result: ExperimentResult) -> str:
     )
 
 
+def _ci(low_high: tuple[float, float] | list[float]) -> str:
+    low, high = low_high
+    return "–" if not (math.isfinite(low) and math.isfinite(high)) else f"{low:,.0f}–{high:,.0f}"
+
+
 def results_table(results: list[Any]) -> html.Table:
-    """One row per finished experiment, in the study's terms (the LFB row labelled REAL DATA)."""
-    head = [
-        "Condition",
-        "Engine",
-        "Mechanism",
-        "Calls",
-        "With bidder",
-        "Historical mean",
-        "Auction mean",
-        "Paired t",
-        "Paired p",
-        "Welch t",
-        "Welch p",
-        "Different vehicle",
-        "No bidder",
-    ]
-    rows = [
-        [
-            _condition_label(r),
-            r.engine,
-            r.mechanism,
-            f"{len(r.calls):,}",
-            f"{r.comparison.n:,}",
-            f"{r.comparison.mean_a_s:,.0f} s",
-            f"{r.comparison.mean_b_s:,.0f} s",
-            f"{r.comparison.paired_t:.2f}",
-            f"{r.comparison.paired_p:.3g}",
-            f"{r.comparison.welch_t:.2f}",
-            f"{r.comparison.welch_p:.3g}",
+    """One row per finished experiment, every sampled call counted (the LFB row labelled REAL DATA)."""
+    head = ["Condition", "Engine", "Mechanism", "Calls", "With bidder", "Without (their historical mean)",
+            "Historical mean", "Auction mean", "Difference (bootstrap 95% CI)", "Over all calls", "Paired t / p",
+            "Student t / p (the study's)", "Welch p", "Wilcoxon p", "Different vehicle",
+            "Historical among bidders (share of gain)"]  # fmt: skip
+    rows = []
+    for r in results:
+        f, c = r.figures(), r.comparison
+        rows.append([
+            _condition_label(r), r.engine, r.mechanism, f"{f['calls']:,}", f"{f['n_with_bidders']:,}",
+            f"{f['n_without_bidders']:,} ({_seconds(f['without_bidders_historical_mean_s'])})",
+            _seconds(c.mean_a_s), _seconds(c.mean_b_s),
+            f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})",
+            _seconds(f["all_calls_mean_difference_s"]), f"{c.paired_t:.2f} / {c.paired_p:.3g}",
+            f"{c.student_t:.2f} / {c.student_p:.3g}", f"{c.welch_p:.3g}", f"{c.wilcoxon_p:.3g}",
             _share(r.share_different),
-            _share(r.share_without_bidders),
-        ]
-        for r in results
-    ]
+            f"{_share(f['historical_among_bidders_share'])} ({_share(f['gain_historical_bidder']['share_of_gain'])})",
+        ])  # fmt: skip
     return html.Table(
         [html.Tr([html.Th(h) for h in head]), *[html.Tr([html.Td(c) for c in row]) for row in rows]],
         className="kpi-table",
     )
+
+
+def _seconds(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{x:,.0f} s"
 
 
 def _benchmark_view(journeys: pd.DataFrame, synthetic: bool) -> html.Div:
@@ -190,10 +183,13 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         done = sum(p.done for p in progress.values())
         if str(done) == str(shown):
             return (no_update,) * 5
-        finished = [_result(s, e) for e in runs["experiments"] if progress[e["run_id"]].complete]
+        complete = [_result(s, e) for e in runs["experiments"] if progress[e["run_id"]].complete]
         journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
+    finished = [r for r in complete if r.comparison.n > 0]
+    empty = [f"{r.condition} {r.engine}: none of the {len(r.calls):,} calls had a bidder; nothing to compare"
+             for r in complete if r.comparison.n == 0]  # fmt: skip
     synthetic = s.ds.meta.synthetic
     figures: list[Any] = [
         dcc.Graph(
@@ -208,7 +204,9 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
     ]
     if journeys is not None:
         figures.append(_benchmark_view(journeys, synthetic))
-    failures = "; ".join(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())
+    failures = "; ".join(
+        [*empty, *(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())]
+    )
     total = sum(p.total for p in progress.values())
     return str(done), str(max(total, 1)), results_table(finished), figures, failures
 

@@ -55,7 +55,9 @@ def update_session(
             seed = uuid.uuid4().int % 2**32
             the_day = date.fromisoformat(day[:10])
             n = s.settings.training_calls
-            calls = training.draw_calls(s.ds, the_day, 3 * n, seed)  # some offer no choice
+            calls = training.draw_calls(
+                s.ds, the_day, training.DRAW_PER_QUESTION * n, seed
+            )  # some offer no choice
             run = s.submit(calls, f"training {the_day}", detail=True)
             return training.new_session(f"{seed:08x}", the_day, calls, run.run_id, n), "Preparing the calls…"
         if not session:

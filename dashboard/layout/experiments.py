@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dash import dcc, html
 
-from core.auctions.mechanisms import Mechanism
+from core.auctions.mechanisms import ONE_CALL_NOTE
 from core.experiments import CONDITIONS, LFB_CONDITION
 from dashboard import ids
 from dashboard.services import Services
@@ -14,7 +14,10 @@ __all__ = ["experiments_page"]
 
 def experiments_page(services: Services) -> html.Div:
     """Choices, progress, the results table, the figures and the CSV download."""
-    mechanisms = [m.value for m in Mechanism if m.value != "historical"]
+    mechanisms = [
+        {"label": "ssi (the auction; OSI and PSI award the same for one call)", "value": "ssi"},
+        {"label": "closest (nearest by straight line; RR awards the same)", "value": "closest"},
+    ]
     return html.Div(
         [
             dcc.Store(id=ids.EXP_RUNS),
@@ -64,6 +67,7 @@ def experiments_page(services: Services) -> html.Div:
                             dcc.Dropdown(
                                 id=ids.EXP_MECHANISM, options=mechanisms, value="ssi", clearable=False
                             ),
+                            html.P(ONE_CALL_NOTE, className="muted"),
                         ]
                     ),
                     html.Div(

@@ -1,11 +1,21 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
+import pytest
+from scipy import stats as sps
 
+from core.io import bundled_demo_path, read_dataset, write_dataset
 from tests.cli.runner import run
+
+SUMMARY_KEYS = {
+    "calls", "n_with_bidders", "n_without_bidders", "without_bidders_historical_mean_s", "all_calls_mean_difference_s",
+    "paired_t", "paired_p", "student_t", "student_p", "welch_t", "welch_p", "wilcoxon_p", "mean_difference_ci95_s",
+    "historical_among_bidders_share", "gain_historical_bidder", "gain_historical_not_bidder", "share_different",
+}  # fmt: skip
 
 
 def test_experiment_writes_text_tables_and_figures(tmp_path: Path) -> None:
@@ -45,3 +55,52 @@ def test_closed_loop_command(tmp_path: Path) -> None:
         "historical" in stdout and "independent auction (study)" in stdout and "closed-loop auction" in stdout
     )
     assert (tmp_path / "closed-loop" / "responses.parquet").exists()
+
+
+def test_every_sampled_call_is_counted_and_the_studys_test_recomputes(tmp_path: Path) -> None:
+    out = tmp_path / "exp"
+    code, stdout, stderr = run(
+        "experiment", "--condition", "1W-nC", "--sample", "80", "--seed", "5", "--out", out
+    )
+    assert code == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())  # valid JSON: no bare NaN
+    assert set(summary) >= SUMMARY_KEYS
+    calls = pd.read_parquet(out / "calls.parquet")
+    bid = calls[calls["n_bidders"] > 0]
+    assert summary["calls"] == 80 == summary["n_with_bidders"] + summary["n_without_bidders"]
+    assert summary["n_with_bidders"] == len(bid)
+    student = sps.ttest_ind(bid["historical_travel_s"], bid["winner_travel_s"])
+    assert summary["student_t"] == pytest.approx(student.statistic, abs=1e-6)
+    assert summary["student_p"] == pytest.approx(student.pvalue, rel=1e-6)
+    gain = (calls["historical_travel_s"] - calls["winner_travel_s"]).where(calls["n_bidders"] > 0, 0.0)
+    assert summary["all_calls_mean_difference_s"] == pytest.approx(gain.mean())
+    assert summary["historical_among_bidders_share"] == pytest.approx(bid["historical_bidder"].mean())
+    parts = (
+        summary["gain_historical_bidder"]["share_of_gain"]
+        + summary["gain_historical_not_bidder"]["share_of_gain"]
+    )
+    assert parts == pytest.approx(1.0)
+    low, high = summary["mean_difference_ci95_s"]
+    assert low < summary["mean_a_s"] - summary["mean_b_s"] < high
+    assert "Student's pooled (the study's)" in stdout and "Wilcoxon signed rank" in stdout
+    assert f"without: {summary['n_without_bidders']}" in stdout
+
+
+def test_an_experiment_with_nothing_to_compare_says_so(tmp_path: Path) -> None:
+    demo = read_dataset(bundled_demo_path())
+    write_dataset(replace(demo, responses=demo.responses.iloc[0:0]), tmp_path / "no-responses")
+    code, stdout, stderr = run("experiment", "--condition", "1W-nC", "--data", tmp_path / "no-responses",
+                               "--out", tmp_path / "o")  # fmt: skip
+    assert code == 1 and "the data set has no responses" in stderr and "nan" not in stdout.lower()
+    assert not (tmp_path / "o" / "summary.json").exists()
+    code, stdout, stderr = run("experiment", "--condition", "1W-1C", "--sample", "10", "--area-km2", "0.1",
+                               "--seed", "3", "--out", tmp_path / "o")  # fmt: skip
+    assert code == 1 and "none of the 10 calls had an idle vehicle within 0.1 km²" in stderr
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_only_mechanisms_that_can_differ_are_offered() -> None:
+    code, _, stderr = run("experiment", "--condition", "1W-nC", "--mechanism", "osi")
+    assert code == 2 and "'osi' is not one of 'ssi', 'closest', 'historical'" in stderr
+    code, stdout, _ = run("experiment", "--help")
+    assert "SSI, OSI and PSI all award the lowest bid" in " ".join(stdout.split())

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from core.stats import compare, wasserstein
+from core.stats import bootstrap_mean_ci, compare, wasserstein
 
 A = np.array([396.0, 512, 288, 441, 605, 350, 377, 468, 290, 520])
 B = np.array([205.0, 180, 240, 150, 310, 199, 220, 160, 175, 260])
@@ -19,6 +19,31 @@ def test_t_tests_match_scipy_on_fixed_data() -> None:
     assert c.n == 10 and c.mean_a_s == pytest.approx(A.mean()) and c.mean_b_s == pytest.approx(B.mean())
     # hand-checked: (4247 - 2099) / 10 = 214.8 s
     assert c.mean_a_s - c.mean_b_s == pytest.approx(214.8)
+
+
+def test_the_studys_test_and_the_signed_rank_test_match_scipy() -> None:
+    c = compare(A, B)
+    student = sps.ttest_ind(A, B)  # pooled variances: what the study's t and p pairs back-solve to
+    assert (c.student_t, c.student_p) == pytest.approx((student.statistic, student.pvalue), rel=1e-9)
+    assert c.wilcoxon_p == pytest.approx(sps.wilcoxon(A - B).pvalue)
+    low, high = sps.ttest_rel(A, B).confidence_interval(0.95)
+    assert c.paired_ci95_s == pytest.approx((low, high))
+    assert c.paired_ci95_s[0] < c.mean_difference_s < c.paired_ci95_s[1]
+
+
+def test_the_bootstrap_ci_is_seeded_and_shrinks_with_more_calls() -> None:
+    rng = np.random.default_rng(5)
+    small, large = rng.normal(150, 80, 100), rng.normal(150, 80, 10_000)
+    assert bootstrap_mean_ci(small, seed=1) == bootstrap_mean_ci(small, seed=1)
+    assert bootstrap_mean_ci(small, seed=1) != bootstrap_mean_ci(small, seed=2)
+    lo, hi = bootstrap_mean_ci(small, seed=1)
+    assert lo < small.mean() < hi
+    width_small, (lo_l, hi_l) = hi - lo, bootstrap_mean_ci(large, seed=1)
+    assert hi_l - lo_l < width_small / 5  # about 1/sqrt(100) as wide
+    # the percentile interval agrees with the t interval on near-normal data
+    t_low, t_high = sps.ttest_1samp(large, 0).confidence_interval(0.95)
+    assert (lo_l, hi_l) == pytest.approx((t_low, t_high), abs=0.3)
+    assert np.isnan(bootstrap_mean_ci([1.0])[0])
 
 
 def test_pairs_with_missing_values_are_dropped() -> None:

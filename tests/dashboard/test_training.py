@@ -28,7 +28,7 @@ def start(app: Dash) -> dict[str, Any]:
 def test_a_session_from_question_to_score_and_csv(app: Dash, workers: None) -> None:
     session = start(app)
     assert (
-        len(session["calls"]) == 9 and session["length"] == 3
+        len(session["calls"]) == 3 * training.DRAW_PER_QUESTION and session["length"] == 3
     )  # more calls than questions: some offer no choice
     services = app.server.extensions["bluelight"]
     details = services.details(session["run_id"], session["calls"])
