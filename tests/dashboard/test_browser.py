@@ -22,6 +22,7 @@ if chromium_paths() is None and not os.environ.get("BLUELIGHT_REQUIRE_BROWSER"):
 
 
 def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path) -> None:
+    from selenium.common.exceptions import StaleElementReferenceException
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
@@ -36,22 +37,22 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         day.send_keys("5 Jan 2016", Keys.ENTER, Keys.ESCAPE)
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))  # the day is evaluated
 
-        def both_vehicles(
-            text: str,
-        ) -> bool:  # a call with a historical vehicle and a winner: both routes drawn
-            return "→" in text and "none sent" not in text
-
-        driver.find_element(By.ID, ids.PLAY).click()
-        wait.until(  # calls arrive as the clock runs
-            lambda d: any(
-                both_vehicles(line) for line in d.find_element(By.ID, ids.CALL_LIST).text.splitlines()
-            )
+        # a call with a historical vehicle and a winner (both routes drawn), read in one script: the list is
+        # redrawn by every poll, so elements found one by one can go stale between two reads
+        find_call = (
+            "return [...document.querySelectorAll('.call-item')].map(b => [b.dataset.incident, b.innerText])"
+            ".find(([, t]) => t.includes('→') && !t.includes('none sent'))?.[0] ?? null;"
         )
+        driver.find_element(By.ID, ids.PLAY).click()
+        wait.until(lambda d: d.execute_script(find_call))  # calls arrive as the clock runs
         driver.find_element(By.ID, ids.PLAY).click()  # pause: the list stops changing after the next poll
         time.sleep(3 * SETTINGS.poll_ms / 1000)
-        item = next(b for b in driver.find_elements(By.CSS_SELECTOR, ".call-item") if both_vehicles(b.text))
-        incident = item.get_attribute("data-incident")
-        item.click()
+        incident = wait.until(lambda d: d.execute_script(find_call))
+        WebDriverWait(driver, 30, ignored_exceptions=[StaleElementReferenceException]).until(
+            lambda d: (
+                d.find_element(By.CSS_SELECTOR, f".call-item[data-incident='{incident}']").click() or True
+            )
+        )
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), incident))
         wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-historical"))
         wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-winner"))
