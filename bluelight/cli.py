@@ -421,6 +421,44 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 """The profiles ``benchmark-engines --observed`` scores by default."""
 
 
+@main.command("negative-control")
+@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
+@click.option("--days", type=click.IntRange(min=1, max=366), default=1, show_default=True)
+@click.option("--seed", type=int, default=2016, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("out") / "negative-control",
+    show_default=True,
+)
+def negative_control_command(start: datetime, days: int, seed: int, out: Path) -> None:
+    """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
+    from bluelight.export import write_json
+    from core.negative_control import run_negative_control
+
+    out.mkdir(parents=True, exist_ok=True)
+    control = run_negative_control(_engine(None), start=start.date(), days=days, seed=seed)
+    f = control.figures()
+    control.result.calls.to_parquet(out / "calls.parquet", index=False)
+    write_json(out / "summary.json", {"data": control.data.meta.label, "synthetic": True, "start": str(start.date()),
+                                      "days": days, "seed": seed, **f})  # fmt: skip
+    click.echo(f"data: {control.data.meta.label}")
+    click.echo(control.result.summary())
+    low, high = f["method_bias_ci95_s"]
+    same, other = f["bias_same_type"], f["bias_other_type"]
+    click.echo(
+        f"method bias: {f['method_bias_s']:,.1f} s (bootstrap 95% CI {low:,.1f} to {high:,.1f}) over "
+        f"{f['n_with_bidders']:,} compared calls: the gain the study's method reports against a dispatcher that "
+        f"sent the truly fastest vehicle of the type its plan asked for"
+    )
+    click.echo(
+        f"  winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
+        f"({same['share_of_gain']:.0%} of it); of another type: {other['n']:,} calls, "
+        f"{other['mean_difference_s']:,.1f} s ({other['share_of_gain']:.0%})"
+    )
+    click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
+
+
 @main.command("closed-loop")
 @click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
 @click.option("--days", type=click.IntRange(min=1), default=1, show_default=True)

@@ -104,3 +104,23 @@ def test_only_mechanisms_that_can_differ_are_offered() -> None:
     assert code == 2 and "'osi' is not one of 'ssi', 'closest', 'historical'" in stderr
     code, stdout, _ = run("experiment", "--help")
     assert "SSI, OSI and PSI all award the lowest bid" in " ".join(stdout.split())
+
+
+def test_the_negative_control_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "control"
+    code, stdout, stderr = run("negative-control", "--days", "1", "--out", out)
+    assert code == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["synthetic"] is True and "negative control" in summary["data"]
+    assert SUMMARY_KEYS | {"method_bias_s", "method_bias_ci95_s", "bias_same_type", "bias_other_type"} <= set(
+        summary
+    )
+    low, high = summary["method_bias_ci95_s"]
+    assert low < summary["method_bias_s"] < high
+    assert summary["method_bias_s"] == pytest.approx(summary["mean_a_s"] - summary["mean_b_s"])
+    same, other = summary["bias_same_type"], summary["bias_other_type"]
+    assert same["n"] + other["n"] == summary["n_with_bidders"]
+    assert same["share_of_gain"] + other["share_of_gain"] == pytest.approx(1.0)
+    calls = pd.read_parquet(out / "calls.parquet")
+    assert len(calls) == summary["calls"] and calls["category"].isin(["red1", "red2"]).all()
+    assert "method bias:" in stdout and "SYNTHETIC" in stdout
