@@ -39,6 +39,7 @@ __all__ = [
     "experiment_calls",
     "experiment_result",
     "fastest_station_calls",
+    "gain_part",
     "own_ground_split",
     "run_experiment",
 ]
@@ -145,12 +146,7 @@ class ExperimentResult:
             if "historical_bidder" in calls
             else pd.Series(False, index=calls.index)
         )
-        total = float(gain[bid & known].sum())
-
-        def part(mask: pd.Series) -> dict[str, float | int]:
-            g = gain[mask & bid & known]
-            return {"n": len(g), "mean_difference_s": float(g.mean()) if len(g) else _NAN,
-                    "share_of_gain": float(g.sum() / total) if total else _NAN}  # fmt: skip
+        compared = gain[bid & known]
 
         return {
             "calls": len(calls),
@@ -161,8 +157,8 @@ class ExperimentResult:
             "share_different": self.share_different,
             "all_calls_mean_difference_s": float(gain[known].mean()) if known.any() else _NAN,
             "historical_among_bidders_share": float(among[bid].mean()) if bid.any() else _NAN,
-            "gain_historical_bidder": part(among),
-            "gain_historical_not_bidder": part(~among),
+            "gain_historical_bidder": gain_part(compared, among),
+            "gain_historical_not_bidder": gain_part(compared, ~among),
             **asdict(c),
             "mean_difference_s": c.mean_difference_s,
         }
@@ -200,6 +196,14 @@ def _mean(values: pd.Series) -> float:
 
 def _share(x: float) -> str:
     return "–" if not np.isfinite(x) else f"{x:.0%}"
+
+
+def gain_part(gain: pd.Series, mask: pd.Series) -> dict[str, float | int]:
+    """The calls of ``gain`` (s per call) selected by ``mask``: how many, their mean gain, their share of the total."""
+    part = gain[mask.reindex(gain.index, fill_value=False)]
+    total = float(gain.sum())
+    return {"n": len(part), "mean_difference_s": float(part.mean()) if len(part) else _NAN,
+            "share_of_gain": float(part.sum() / total) if total else _NAN}  # fmt: skip
 
 
 def experiment_calls(

@@ -22,13 +22,11 @@ from dataclasses import dataclass
 from datetime import date
 from typing import Any
 
-import pandas as pd
-
 from core.categories import CATEGORY_A
 from core.dispatchers import FastestPolicy
 from core.errors import DataError
 from core.evaluation import CallEvaluator
-from core.experiments import ExperimentResult, experiment_result
+from core.experiments import ExperimentResult, experiment_result, gain_part
 from core.idle import DEFAULT_AREA_KM2
 from core.incidents import Dataset
 from core.routing import RoutingEngine
@@ -60,16 +58,10 @@ class NegativeControl:
         compared = calls[(calls["n_bidders"] > 0) & calls["historical_vehicle"].notna()]
         gain = compared["historical_travel_s"] - compared["winner_travel_s"]
         same = compared["historical_vehicle"].map(types) == compared["winner_vehicle"].map(types)
-        total = float(gain.sum())
-
-        def part(mask: pd.Series) -> dict[str, float | int]:
-            g = gain[mask]
-            return {"n": len(g), "mean_difference_s": float(g.mean()) if len(g) else float("nan"),
-                    "share_of_gain": float(g.sum() / total) if total else float("nan")}  # fmt: skip
 
         return {**self.result.figures(), "method_bias_s": c.mean_difference_s,
-                "method_bias_ci95_s": c.mean_difference_ci95_s, "bias_same_type": part(same),
-                "bias_other_type": part(~same)}  # fmt: skip
+                "method_bias_ci95_s": c.mean_difference_ci95_s, "bias_same_type": gain_part(gain, same),
+                "bias_other_type": gain_part(gain, ~same)}  # fmt: skip
 
 
 def run_negative_control(
