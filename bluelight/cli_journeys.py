@@ -241,6 +241,7 @@ def lfb_experiment(
         fastest_station_calls,
         own_ground_split,
     )
+    from core.io.lfb import LFB_ATTRIBUTION
     from dashboard.figures import experiment_figure
 
     recs = read_records(records, stations)
@@ -256,6 +257,7 @@ def lfb_experiment(
     calls.to_parquet(out / "calls.parquet", index=False)
     summary = {"label": REAL_LABEL, "data": recs.source, "condition": LFB_CONDITION, "engine": profile,
                "mechanism": mechanism, "weights": weights, "skipped_rows": len(recs.skipped),
+               "attribution": LFB_ATTRIBUTION,
                "assumption": "every station available at every call (the records hold no pump availability)",
                **result.figures(), "split": {k: v.figures() for k, v in parts.items()}}  # fmt: skip
     write_json(out / "summary.json", summary)

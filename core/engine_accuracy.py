@@ -39,7 +39,6 @@ from core.profiles import LONDON_TZ, MIN_BAND_JOURNEYS, TIME_BANDS, Profile, hou
 from core.routing import Router, RoutingEngine
 
 __all__ = [
-    "DELAY_MODELS",
     "DISTANCE_BANDS_KM",
     "AccuracyReport",
     "FittedModel",
@@ -125,10 +124,6 @@ Fit = Callable[[IntArray], FittedModel]
 """Training rows -> a fitted model."""
 
 
-DELAY_MODELS: tuple[str, ...] = ("band", "constant")
-"""How the fixed delay of attendance journeys is fitted: one per time-of-day band, or one for all hours."""
-
-
 def band_delays(
     residual_s: FloatArray, attendance: npt.NDArray[np.bool_], band: IntArray, *, delay: str
 ) -> FloatArray:
@@ -195,10 +190,11 @@ class AccuracyReport:
     """Each fold's fitted model details (the delays, a calibration's parameters), for provenance."""
 
     def summary(self) -> dict[str, float | int | bool]:
-        """The figures of ``summary.json``."""
+        """The figures of ``summary.json`` (``n`` scored; ``n_unroutable`` dropped, the engine found no route)."""
         return {"n": self.n, "fixed_delay_s": self.fixed_delay_s, "bias_s": self.bias_s, "mae_s": self.mae_s,
                 "rmse_s": self.rmse_s, "median_abs_s": self.median_abs_s, "spearman": self.spearman,
-                "wasserstein_s": self.wasserstein_s, "in_sample": self.in_sample}  # fmt: skip
+                "wasserstein_s": self.wasserstein_s, "in_sample": self.in_sample,
+                "n_unroutable": self.n_unroutable}  # fmt: skip
 
 
 def _breakdown(key: pd.Series, error: FloatArray, name: str) -> pd.DataFrame:

@@ -68,6 +68,7 @@ _OFFROAD_BOUNDS_S_PER_M = (3.6 / 60, 3.6 / 2)  # 2-60 km/h
 _JUNCTION_BOUNDS_S = (0.0, 30.0)
 _DELAY_BOUNDS_S = (0.0, 900.0)
 _BAND_BOUNDS = (0.5, 2.0)
+_MOTORWAY_RATIO_BOUNDS = (0.5, 1.0)  # motorway pace / A-road pace: motorways at least as fast as A roads
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,13 @@ def fit_profile(
     with_delay = bool(attendance.any())
     n_classes = len(ROAD_CLASSES)
     n_delays = (1 + len(free_bands)) if with_delay else 0
-    n_params = n_delays + n_classes + 2 + len(free_bands)
+    # the parameter vector, as (bounds, starting value): delays, motorway ratio, A/B/minor paces, junction
+    # delay, off-road pace, band multipliers (unpack reads it in this order)
+    spec = ([(_DELAY_BOUNDS_S, 120.0)] * n_delays + [(_MOTORWAY_RATIO_BOUNDS, 0.9)]
+            + [(_PACE_BOUNDS_S_PER_KM, 60.0)] * (n_classes - 1)
+            + [(_JUNCTION_BOUNDS_S, 1.0), (_OFFROAD_BOUNDS_S_PER_M, 0.36)]
+            + [(_BAND_BOUNDS, 1.0)] * len(free_bands))  # fmt: skip
+    n_params = len(spec)
     if len(rows) < MIN_JOURNEYS_PER_PARAMETER * n_params:
         msg = (f"{len(rows):,} journeys are too few to fit {n_params} parameters "
                f"(at least {MIN_JOURNEYS_PER_PARAMETER * n_params:,} needed); nothing was fitted")  # fmt: skip
@@ -166,13 +173,9 @@ def fit_profile(
         m[free_bands] = x[k + n_classes + 2 :]
         return d, pace, float(delta), float(q), m
 
-    lower = [_DELAY_BOUNDS_S[0]] * n_delays + [0.5] + [_PACE_BOUNDS_S_PER_KM[0]] * (n_classes - 1) + [
-        _JUNCTION_BOUNDS_S[0], _OFFROAD_BOUNDS_S_PER_M[0]] + [_BAND_BOUNDS[0]] * len(free_bands)  # fmt: skip
-    upper = [_DELAY_BOUNDS_S[1]] * n_delays + [1.0] + [_PACE_BOUNDS_S_PER_KM[1]] * (n_classes - 1) + [
-        _JUNCTION_BOUNDS_S[1], _OFFROAD_BOUNDS_S_PER_M[1]] + [_BAND_BOUNDS[1]] * len(free_bands)  # fmt: skip
-    x = np.array(
-        [120.0] * n_delays + [0.9] + [60.0] * (n_classes - 1) + [1.0, 0.36] + [1.0] * len(free_bands)
-    )
+    lower = [bounds[0] for bounds, _ in spec]
+    upper = [bounds[1] for bounds, _ in spec]
+    x = np.array([start for _, start in spec])
     profile: NetworkProfile = base
     rounds = 0
     for rounds in range(1, MAX_ROUNDS + 1):
@@ -201,7 +204,6 @@ def fit_profile(
         logger.info("profile fit round %d: largest relative change %.4f", rounds, moved)
         if moved < 0.005:
             break
-    d, pace, delta, q, m = unpack(x)
     at_bound = [i for i, v in enumerate(x) if np.isclose(v, lower[i]) or np.isclose(v, upper[i])]
     parameters: dict[str, Any] = {
         "fixed_delay_s": {TIME_BANDS[b]: round(float(d[b]), 2) for b in range(len(TIME_BANDS))},

@@ -85,7 +85,10 @@ class LfbRecords:
 
 
 def _column(df: pd.DataFrame, path: Path, ours: str) -> pd.Series:
-    """The record column named ``ours`` under whichever of its names the file uses (stripped text)."""
+    """The record column named ``ours`` under whichever of its names the file uses, as stripped text.
+
+    The Series keeps the file's own column name, which messages quote.
+    """
     found = _optional_column(df, ours)
     if found is None:
         msg = f"{path.name}: needs a column {' or '.join(repr(c) for c in _RECORD_COLUMNS[ours])}"
@@ -194,20 +197,17 @@ def read_lfb_records(records: Path, stations: Path, *, geography: Geography | No
     inside = np.zeros(len(df), dtype=bool)
     inside[located] = (geography or load_geography()).ccg_index(lat[located], lon[located]) >= 0
 
-    def field_name(ours: str) -> str:  # the file's own name of the column (it exists: _column checked)
-        return next(c for c in _RECORD_COLUMNS[ours] if c in df.columns)
-
     time_field = "call_time_local" if "call_time_local" in df.columns else "DateOfCall/TimeOfCall"
     checks: list[tuple[pd.Series | np.ndarray, str, str]] = [
-        (ids.eq("") | ids.duplicated(keep="first"), field_name("incident_id"), "is empty or repeats an earlier row"),
+        (ids.eq("") | ids.duplicated(keep="first"), str(ids.name), "is empty or repeats an earlier row"),
         (calls.isna(), time_field, "is missing or not a date and time"),
-        (~located, field_name("easting"), "the location is missing or not a number"),
-        (located & ~inside, field_name("easting"), "the location is outside London"),
-        (attendance.isna(), field_name("attendance_s"), "the attendance time is missing or not a number"),
-        ((attendance <= 0) | (attendance > MAX_OBSERVED_S), field_name("attendance_s"),
+        (~located, str(east.name), "the location is missing or not a number"),
+        (located & ~inside, str(east.name), "the location is outside London"),
+        (attendance.isna(), str(attendance.name), "the attendance time is missing or not a number"),
+        ((attendance <= 0) | (attendance > MAX_OBSERVED_S), str(attendance.name),
          f"the attendance time is not in (0, {MAX_OBSERVED_S:g}] s"),
-        (station.eq(""), field_name("station"), "no station is given"),
-        (station.ne("") & canonical.isna(), field_name("station"), f"the station is not in {stations.name}"),
+        (station.eq(""), str(station.name), "no station is given"),
+        (station.ne("") & canonical.isna(), str(station.name), f"the station is not in {stations.name}"),
     ]  # fmt: skip
     unusable = np.zeros(len(df), dtype=bool)
     skipped: list[tuple[int, str]] = []
