@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from bluelight.cli_journeys import accuracy_table
 from core.engine_accuracy import (
     AccuracyReport,
     cross_validate,
@@ -37,13 +38,7 @@ PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
 
 
 def _table(title: str, reports: list[AccuracyReport]) -> None:
-    print(f"\n{title}")
-    cols = ("n", "delay", "bias", "MAE", "RMSE", "medAE", "rho", "W1")
-    print(f"{'profile':28s} " + " ".join(f"{c:>6s}" for c in cols))
-    for r in reports:
-        name = r.name + (" (in-sample)" if r.in_sample else "")
-        print(f"{name:28s} {r.n:6d} {r.fixed_delay_s:6.1f} {r.bias_s:6.1f} {r.mae_s:6.1f} {r.rmse_s:6.1f} "
-              f"{r.median_abs_s:6.1f} {r.spearman:6.3f} {r.wasserstein_s:6.1f}")  # fmt: skip
+    print(f"\n{title}\n{accuracy_table(reports)}")
 
 
 def main() -> None:

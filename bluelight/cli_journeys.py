@@ -71,11 +71,13 @@ def journeys_lfb(records: Path | None, stations: Path | None, out: Path) -> None
     click.echo(LFB_CAVEAT)
 
 
-def _table(reports: list[Any]) -> str:
+def accuracy_table(reports: list[Any]) -> str:
+    """Held-out figures of profiles as a text table; in-sample rows are starred and explained."""
     cols = ("n", "delay", "bias", "MAE", "RMSE", "medAE", "rho", "W1")
-    head = f"{'profile':24s} " + " ".join(f"{c:>7s}" for c in cols)
+    width = max(24, *(len(r.name) + 2 for r in reports))
+    head = f"{'profile':{width}s} " + " ".join(f"{c:>7s}" for c in cols)
     rows = [
-        f"{(r.name + (' *' if r.in_sample else '')):24s} {r.n:7,d} {r.fixed_delay_s:7.1f} {r.bias_s:7.1f} "
+        f"{(r.name + (' *' if r.in_sample else '')):{width}s} {r.n:7,d} {r.fixed_delay_s:7.1f} {r.bias_s:7.1f} "
         f"{r.mae_s:7.1f} {r.rmse_s:7.1f} {r.median_abs_s:7.1f} {r.spearman:7.3f} {r.wasserstein_s:7.1f}"
         for r in reports
     ]
@@ -120,7 +122,7 @@ def observed_benchmark(
     click.echo(
         f"held-out figures (s; delay = fixed delay fitted on the training folds ({delay}), mean over journeys):"
     )
-    click.echo(_table(reports))
+    click.echo(accuracy_table(reports))
     click.echo(
         f"noise floor: {floor[1]:.1f} s (mean absolute deviation of the {floor[0]:,} journeys {base} puts under 60 s)"
     )
@@ -199,7 +201,7 @@ def calibrate_profile(
     click.echo(
         "cross-validated (held-out folds, s; fixed delays per time band, fitted on the training folds):"
     )
-    click.echo(_table([before, after]))
+    click.echo(accuracy_table([before, after]))
     provenance = {
         "data": data_source or observed.name,
         "journeys": len(prepared),
