@@ -18,6 +18,7 @@ import argparse
 import time
 
 import numpy as np
+from scipy import stats
 
 from bluelight.cli_journeys import accuracy_table
 from core.engine_accuracy import (
@@ -39,6 +40,33 @@ PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
 
 def _table(title: str, reports: list[AccuracyReport]) -> None:
     print(f"\n{title}\n{accuracy_table(reports)}")
+
+
+def _uncertainty(
+    fitted: AccuracyReport, line: AccuracyReport, literature: AccuracyReport, observed: np.ndarray
+) -> None:
+    """Bootstrap 95% CIs (1,000 resamples of journeys, seed 1) of the fitted profile's MAE and rho, and of its gains."""
+    rng = np.random.default_rng(1)
+    err = {r.name: np.abs(r.predicted_s - observed) for r in (fitted, line, literature)}
+    draws = [rng.integers(0, len(observed), len(observed)) for _ in range(1000)]
+
+    def rho(r: AccuracyReport, i: np.ndarray) -> float:
+        return float(stats.spearmanr(r.predicted_s[i], observed[i]).statistic)
+
+    def ci(values: list[float]) -> str:
+        low, high = np.percentile(values, [2.5, 97.5])
+        return f"{low:.3f} to {high:.3f}"
+
+    print("\nbootstrap 95% CIs over journeys (1,000 resamples, seed 1):")
+    print(f"  cross-validated MAE {fitted.mae_s:.1f} s: {ci([err[fitted.name][i].mean() for i in draws])}")
+    print(f"  cross-validated rho {fitted.spearman:.3f}: {ci([rho(fitted, i) for i in draws])}")
+    for other in (line, literature):
+        gain = err[other.name] - err[fitted.name]
+        print(
+            f"  absolute error better than {other.name} by {gain.mean():.1f} s: {ci([gain[i].mean() for i in draws])}"
+        )
+    print(f"  rho above straight-line by {fitted.spearman - line.spearman:.3f}: "
+          f"{ci([rho(fitted, i) - rho(line, i) for i in draws])}")  # fmt: skip
 
 
 def main() -> None:
@@ -86,6 +114,8 @@ def main() -> None:
     print(f"refit vs bundled blue-light speeds: largest relative difference {drift:.2%}")
 
     line = {d: next(r for r in by_delay[d] if r.name == "straight-line") for d in by_delay}
+    _uncertainty(fitted_cv, line["band"], next(r for r in by_delay["band"] if r.name == "blue-light-literature"),
+                 journeys.observed_s)  # fmt: skip
     mae = fitted_cv.mae_s
     checks = [
         ("MAE ahead of straight-line (band delays)", mae, line["band"].mae_s, mae < line["band"].mae_s),
