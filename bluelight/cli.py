@@ -17,6 +17,7 @@ import click
 
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.errors import BluelightError
+from core.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
 from core.profiles import LONDON_TZ, PROFILE_NAMES
 
 ATTRIBUTION = (
@@ -138,6 +139,15 @@ _data_option = click.option(
     envvar="BLUELIGHT_DATA",
     help="Data set folder (generated or a validated export; env BLUELIGHT_DATA). Default: the bundled synthetic "
     "demo week.",
+)
+
+_idle_model_option = click.option(
+    "--idle-model",
+    type=click.Choice(IDLE_MODELS),
+    default=DEFAULT_IDLE_MODEL,
+    show_default=True,
+    help="Where idle vehicles are taken to be: home-then-wait (drive home at the route's pace, then wait; closer "
+    "to the synthetic truth) or interpolate (the study's: uniformly along the route to the next dispatch).",
 )
 
 
@@ -287,6 +297,19 @@ def _weights(spec: str) -> dict[str, float]:
     help="Neighbourhood of a call in which idle vehicles bid.",
 )
 @click.option("--seed", type=int, default=0, show_default=True)
+@_idle_model_option
+@click.option(
+    "--oracle",
+    is_flag=True,
+    help="SYNTHETIC data only: also time the auction's winner from its true simulated position (the data set is "
+    "generated again from its seed); the difference is the estimation bias.",
+)
+@click.option(
+    "--bias/--no-bias",
+    default=True,
+    show_default=True,
+    help="On Bluelight's synthetic data: also run the negative control on the same calls (the method's own bias).",
+)
 @click.option(
     "--out",
     type=click.Path(path_type=Path, file_okay=False),
@@ -305,13 +328,20 @@ def experiment(
     weights: str,
     area_km2: float,
     seed: int,
+    idle_model: str,
+    oracle: bool,
+    bias: bool,
     out: Path | None,
     data_dir: Path | None,
 ) -> None:
-    """Run one of the study's conditions: historical vs auction, t-tests, share of different vehicles, figures."""
+    """Run one of the study's conditions: historical vs auction, t-tests, share of different vehicles, figures.
+
+    On synthetic data the method's own bias on the same calls (the negative control) is measured beside it.
+    """
     from bluelight.export import write_figure, write_json
     from core.evaluation import CallEvaluator
     from core.experiments import CONDITIONS, run_experiment
+    from core.synth import truth_of
     from dashboard.figures import experiment_figure
 
     if (condition is None) == (observed_lfb is None):
@@ -325,24 +355,62 @@ def experiment(
     assert condition is not None
     ds = _dataset(data_dir)
     w = _weights(weights)
-    evaluator = CallEvaluator(
-        ds, _engine(None), profile=engine, mechanism=mechanism, weights=w, area_km2=area_km2
-    )
+    if oracle and not ds.meta.synthetic:
+        raise click.UsageError(
+            f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
+        )
+    road = _engine(None)
+    options: dict[str, Any] = {
+        "profile": engine,
+        "mechanism": mechanism,
+        "weights": w,
+        "area_km2": area_km2,
+        "idle_model": idle_model,
+    }
+    evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
     result = run_experiment(evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed,
                             engine=engine)  # fmt: skip
     out = out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     result.calls.to_parquet(out / "calls.parquet", index=False)
     summary = {"data": ds.meta.label, "synthetic": ds.meta.synthetic, "condition": condition, "engine": engine,
-               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "seed": seed,
+               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "idle_model": idle_model, "seed": seed,
                **result.figures()}  # fmt: skip
+    bias_lines = _method_bias(ds, road, result, seed, options, summary) if bias and ds.meta.synthetic else []
     write_json(out / "summary.json", summary)
     fig = experiment_figure(result.calls, title=f"{condition}, {engine}, {mechanism}: historical vs auction",
                             synthetic=ds.meta.synthetic)  # fmt: skip
     files = write_figure(fig, out / "figure")
     click.echo(f"data: {ds.meta.label}")
     click.echo(result.summary())
+    for line in bias_lines:
+        click.echo(line)
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
+
+
+def _method_bias(
+    ds: Any, road: Any, result: Any, seed: int, options: dict[str, Any], summary: dict[str, Any]
+) -> list[str]:
+    """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
+    from core.errors import DataError
+    from core.negative_control import beyond_bias, bias_for
+
+    try:
+        control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, **options)
+    except DataError as err:
+        summary["method_bias_s"] = None
+        return [f"method bias: not measured ({err})"]
+    c = control.result.comparison
+    left = beyond_bias(result, control)
+    summary.update(method_bias_s=c.mean_difference_s, method_bias_ci95_s=c.mean_difference_ci95_s,
+                   method_bias_n=c.n, gain_beyond_bias=left)  # fmt: skip
+    (b0, b1), (g0, g1) = c.mean_difference_ci95_s, left["ci95_s"]
+    return [
+        f"method bias (SYNTHETIC negative control: the same calls, the truly fastest vehicle sent, evaluated the "
+        f"same way): {c.mean_difference_s:,.1f} s (95% CI {b0:,.1f} to {b1:,.1f}, {c.n:,} compared calls)",
+        f"gain beyond the bias, call by call over {left['n']:,} calls compared in both: {left['mean_s']:,.1f} s "
+        f"(95% CI {g0:,.1f} to {g1:,.1f}); a finding about synthetic data and its dispatcher model, not about LAS",
+    ]
 
 
 @main.command("benchmark-engines")
@@ -431,13 +499,24 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
     default=Path("out") / "negative-control",
     show_default=True,
 )
-def negative_control_command(start: datetime, days: int, seed: int, out: Path) -> None:
+@click.option(
+    "--plan-types",
+    is_flag=True,
+    help="Hold the dispatcher to the vehicle types of each call's plan (default: the fastest of either type first).",
+)
+@_idle_model_option
+def negative_control_command(
+    start: datetime, days: int, seed: int, out: Path, plan_types: bool, idle_model: str
+) -> None:
     """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
+    from core.experiments import share_text
     from core.negative_control import run_negative_control
 
     out.mkdir(parents=True, exist_ok=True)
-    control = run_negative_control(_engine(None), start=start.date(), days=days, seed=seed)
+    control = run_negative_control(
+        _engine(None), start=start.date(), days=days, seed=seed, plan_types=plan_types, idle_model=idle_model
+    )
     f = control.figures()
     control.result.calls.to_parquet(out / "calls.parquet", index=False)
     write_json(out / "summary.json", {"data": control.data.meta.label, "synthetic": True, "start": str(start.date()),
@@ -448,14 +527,20 @@ def negative_control_command(start: datetime, days: int, seed: int, out: Path) -
     same, other = f["bias_same_type"], f["bias_other_type"]
     click.echo(
         f"method bias: {f['method_bias_s']:,.1f} s (bootstrap 95% CI {low:,.1f} to {high:,.1f}) over "
-        f"{f['n_with_bidders']:,} compared calls: the gain the study's method reports against a dispatcher that "
-        f"sent the truly fastest vehicle of the type its plan asked for"
+        f"{f['n_with_bidders']:,} compared calls: the gain the study's method ({idle_model} idle positions) "
+        f"reports against a dispatcher that sent the truly fastest vehicle "
+        + ("of the type its plan asked for" if plan_types else "of either type")
     )
     click.echo(
         f"  winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
-        f"({same['share_of_gain']:.0%} of it); of another type: {other['n']:,} calls, "
-        f"{other['mean_difference_s']:,.1f} s ({other['share_of_gain']:.0%})"
+        f"({share_text(same['share_of_gain'])} of it); of another type: {other['n']:,} calls, "
+        f"{other['mean_difference_s']:,.1f} s ({share_text(other['share_of_gain'])})"
     )
+    click.echo("idle positions, estimated vs true, every idle vehicle at sampled call times (m):")
+    for model, e in f["idle_position_error_m"].items():
+        click.echo(f"  {model:15s} n {e['n']:,}: median {e['p50']:,.0f}, mean {e['mean']:,.0f}, "
+                   f"p90 {e['p90']:,.0f}, p99 {e['p99']:,.0f}")  # fmt: skip
+    click.echo(f"  closer to the truth: {f['closer_idle_model']}")
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids
 from core.errors import ConfigError
 from core.routing import RoutingEngine
-from core.simulation import Candidates, Request
+from core.simulation import AEU, Candidates, Request
 
 __all__ = [
     "AuctionPolicy",
@@ -119,7 +119,7 @@ class AuctionPolicy:
         n = len(candidates.vehicle)
         bidders = Bidders(
             vehicle_id=[str(v) for v in candidates.vehicle],
-            vehicle_type=["AEU" if request.vtype == 0 else "FRU"] * n,
+            vehicle_type=["AEU" if t == AEU else "FRU" for t in candidates.vtype],
             position=candidates.true,
             home_ccg=[self._ccg(int(i)) for i in candidates.home_ccg_idx],
             jobs_done=np.zeros(n, dtype=np.int64),

@@ -5,6 +5,11 @@ estimated as in :mod:`core.idle`, bid (:mod:`core.auctions.bids`) and the mechan
 historical vehicle (the first one dispatched) is timed with the same routing engine from its recorded dispatch
 location and time to the incident; the winner from its estimated position at the call time. Both are *simulated*
 travel times, as in the study, so the two engines can be compared on equal terms.
+
+On synthetic data the evaluator can also be given the simulation's truth (:class:`core.true_positions.
+TruePositions`): the winner is then also timed from where it really was (the *oracle* timing, SYNTHETIC only), and
+the distance between its estimated and its true position is recorded. The winner is still chosen from the
+estimates, as the method must; the difference between the two timings is the estimation bias.
 """
 
 from __future__ import annotations
@@ -24,9 +29,12 @@ from core.auctions import (
     compute_bids,
     read_weights,
 )
-from core.idle import DEFAULT_AREA_KM2, IdleFleet, IdlePositions
-from core.incidents import Dataset, epoch_ns
+from core.coords import haversine_m
+from core.idle import DEFAULT_AREA_KM2, DEFAULT_IDLE_MODEL, IdleFleet, IdlePositions
+from core.incidents import Dataset, epoch_ns, first_sent
+from core.network import Snapped
 from core.routing import RoutingEngine
+from core.true_positions import TruePositions
 
 __all__ = ["CallEvaluation", "CallEvaluator"]
 
@@ -54,6 +62,9 @@ class CallEvaluation:
     """The bidders' estimated positions at the call time, in the order of ``bids``."""
     historical_bidder: bool = False
     """Whether the historical vehicle was among the bidders (idle in the neighbourhood by the estimate)."""
+    oracle: tuple[float, float] | None = None
+    """With the truth (SYNTHETIC): the winner's travel time from its true position, and how far (m) its estimated
+    position was from it; NaN without a winner."""
 
     @property
     def different(self) -> bool:
@@ -61,14 +72,16 @@ class CallEvaluation:
         return self.winner_vehicle != self.historical_vehicle
 
     def record(self) -> dict[str, object]:
-        """The call's fields as one flat row (bids and positions left out)."""
+        """The call's fields as one flat row (bids and positions left out; the oracle's two when known)."""
+        oracle = {} if self.oracle is None else {"winner_true_travel_s": self.oracle[0],
+                                                 "winner_position_error_m": self.oracle[1]}  # fmt: skip
         return {
             "incident_id": self.incident_id, "call_time": self.call_time, "category": self.category,
             "ccg": self.ccg, "historical_vehicle": self.historical_vehicle,
             "historical_travel_s": self.historical_travel_s, "historical_observed_s": self.historical_observed_s,
             "winner_vehicle": self.winner_vehicle, "winner_travel_s": self.winner_travel_s,
             "n_bidders": self.n_bidders, "different": self.different,
-            "historical_bidder": self.historical_bidder,
+            "historical_bidder": self.historical_bidder, **oracle,
         }  # fmt: skip
 
 
@@ -84,12 +97,22 @@ class CallEvaluator:
         mechanism: str = "ssi",
         weights: dict[str, float] | None = None,
         area_km2: float = DEFAULT_AREA_KM2,
+        box_km: float | None = None,
         idle: IdleFleet | None = None,
+        idle_model: str = DEFAULT_IDLE_MODEL,
+        truth: TruePositions | None = None,
     ) -> None:
+        """Set up the evaluation; the options below change what is evaluated.
+
+        ``box_km``: the neighbourhood as a square of that side instead of the ``area_km2`` circle
+        (:meth:`core.idle.IdleFleet.at`); ``idle`` shares an idle fleet (its own model then); ``truth`` adds the
+        oracle timing (module docstring).
+        """
         self.ds, self.engine, self.mechanism, self.area_km2 = ds, engine, mechanism, area_km2
+        self.box_km, self.truth = box_km, truth
         self.router = engine.router(profile)
         self.weights = weights if weights is not None else read_weights("study")
-        self.idle = idle or IdleFleet(ds, engine)
+        self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         self.incidents = ds.incidents.set_index("incident_id")
         inc = ds.incidents
         self.calls: dict[str, tuple[pd.Timestamp, float, float, str, str | None]] = {
@@ -106,14 +129,14 @@ class CallEvaluator:
         }
         """incident -> (call time, lat, lon, category, CCG), typed, for fast lookups."""
         r = ds.responses.sort_values("dispatch_time", kind="stable")
-        self.first = r.drop_duplicates("incident_id").set_index("incident_id")
+        self.first = first_sent(r).set_index("incident_id")
         stations = ds.stations.set_index("station_id")["ccg"]
         vehicles = ds.vehicles.set_index("vehicle_id")
         self.home_ccg = vehicles["home_station_id"].map(stations).to_dict()
         self.vehicle_type: dict[str, str] = {str(k): str(v) for k, v in vehicles["vehicle_type"].items()}
         self.dispatches = {v: epoch_ns(g["dispatch_time"]) for v, g in r.groupby("vehicle_id")}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
-        attended = r.drop_duplicates("incident_id")["incident_id"]
+        attended = self.first.index
         conveyed = set(r.loc[r["conveyed"].astype(bool), "incident_id"])
         cats = self.incidents.loc[attended, "category"]
         self.convey_p = (
@@ -138,10 +161,11 @@ class CallEvaluator:
             hist_travel = self.router.one_to_one(start, target, depart=h["dispatch_time"].to_pydatetime())
             if pd.notna(h["arrival_time"]):
                 hist_observed = (h["arrival_time"] - h["dispatch_time"]).total_seconds()
-        idle = self.idle.at(when, lat, lon, area_km2=self.area_km2)
+        idle = self.idle.at(when, lat, lon, area_km2=self.area_km2, box_km=self.box_km)
+        no_oracle = None if self.truth is None else (float("nan"), float("nan"))
         if len(idle) == 0:
             return CallEvaluation(incident_id, when, category, ccg, hist_vehicle, hist_travel, hist_observed, None,
-                                  float("inf"), 0, None)  # fmt: skip
+                                  float("inf"), 0, None, oracle=no_oracle)  # fmt: skip
         bidders = Bidders(
             vehicle_id=idle.vehicle_id,
             vehicle_type=idle.vehicle_type,
@@ -169,7 +193,19 @@ class CallEvaluator:
             bids=table,
             idle=idle,
             historical_bidder=hist_idx >= 0,
+            oracle=no_oracle if pick is None else self._oracle(idle, pick, target, when),
         )
+
+    def _oracle(
+        self, idle: IdlePositions, pick: int, target: Snapped, when: pd.Timestamp
+    ) -> tuple[float, float] | None:
+        """The winner's travel time from its true position, and its position error (m); None without truth."""
+        if self.truth is None:
+            return None
+        lat, lon = self.truth.at([idle.vehicle_id[pick]], when)
+        error = float(haversine_m(idle.lat[pick], idle.lon[pick], lat[0], lon[0]))
+        start = self.engine.net.on_road(lat, lon)
+        return self.router.one_to_one(start, target, depart=when.to_pydatetime()), error
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
         """One row per call (:meth:`CallEvaluation.record`)."""

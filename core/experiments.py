@@ -21,10 +21,10 @@ from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, co
 from core.categories import CATEGORY_A
 from core.errors import DataError
 from core.evaluation import CallEvaluator
-from core.incidents import Dataset
+from core.incidents import Dataset, first_sent
 from core.profiles import LONDON_TZ
 from core.routing import RoutingEngine
-from core.stats import Comparison, compare, wasserstein
+from core.stats import Comparison, bootstrap_mean_ci, compare, wasserstein
 
 __all__ = [
     "CONDITIONS",
@@ -36,12 +36,14 @@ __all__ = [
     "ExperimentResult",
     "benchmark_engines",
     "calls_in",
+    "distribution",
     "experiment_calls",
     "experiment_result",
     "fastest_station_calls",
     "gain_part",
     "own_ground_split",
     "run_experiment",
+    "share_text",
 ]
 
 LFB_CONDITION = "LFB-2009"
@@ -161,6 +163,47 @@ class ExperimentResult:
             "gain_historical_not_bidder": gain_part(compared, ~among),
             **asdict(c),
             "mean_difference_s": c.mean_difference_s,
+            **self.oracle_figures(),
+        }
+
+    def compared_gain(self) -> pd.Series:
+        """Historical minus auction time (s) of each compared call, by incident id.
+
+        Compared: a bidder, a historical vehicle, both times finite.
+        """
+        c = self.calls[(self.calls["n_bidders"] > 0) & self.calls["historical_vehicle"].notna()]
+        gain = pd.Series(
+            (c["historical_travel_s"] - c["winner_travel_s"]).to_numpy(float), index=c["incident_id"]
+        )
+        return pd.Series(gain[np.isfinite(gain.to_numpy())])
+
+    def oracle_figures(self) -> dict[str, Any]:
+        """With the simulation's truth (SYNTHETIC; else empty): the winner timed from where it really was.
+
+        ``estimation_bias_s`` is the mean of (true-position time - estimated-position time) of the winner over the
+        compared calls, with its bootstrap CI: how much the estimate flatters the auction. ``oracle_mean_difference_s``
+        is the gain left when the winner is timed from its true position; ``winner_position_error_m`` the
+        distribution of the winner's estimated-position error.
+        """
+        calls = self.calls
+        if "winner_true_travel_s" not in calls:
+            return {}
+        ok = (calls["n_bidders"] > 0) & calls["historical_vehicle"].notna()
+        est, true = (
+            calls.loc[ok, "winner_travel_s"].to_numpy(float),
+            calls.loc[ok, "winner_true_travel_s"].to_numpy(float),
+        )
+        hist = calls.loc[ok, "historical_travel_s"].to_numpy(float)
+        finite = np.isfinite(est) & np.isfinite(true) & np.isfinite(hist)
+        bias, gain = (true - est)[finite], (hist - true)[finite]
+        return {
+            "oracle_n": int(finite.sum()),
+            "winner_true_mean_s": _mean(pd.Series(true[finite])),
+            "estimation_bias_s": _mean(pd.Series(bias)),
+            "estimation_bias_ci95_s": bootstrap_mean_ci(bias, seed=self.seed),
+            "oracle_mean_difference_s": _mean(pd.Series(gain)),
+            "oracle_mean_difference_ci95_s": bootstrap_mean_ci(gain, seed=self.seed),
+            "winner_position_error_m": distribution(calls.loc[ok, "winner_position_error_m"]),
         }
 
     def summary(self) -> str:
@@ -181,8 +224,22 @@ class ExperimentResult:
             f"p = {c.welch_p:.3g}; Wilcoxon signed rank: p = {c.wilcoxon_p:.3g}",
             f"auction chose a different {self.unit}: {self.share_different:.1%}",
             f"historical {self.unit} among the bidders: {f['historical_among_bidders_share']:.0%} of compared calls, "
-            f"{_share(among['share_of_gain'])} of the gain; not among them: {_share(other['share_of_gain'])}",
+            f"{share_text(among['share_of_gain'])} of the gain; not among them: {share_text(other['share_of_gain'])}",
+            *self._oracle_lines(f),
         ])  # fmt: skip
+
+    @staticmethod
+    def _oracle_lines(f: dict[str, Any]) -> list[str]:
+        if "estimation_bias_s" not in f:
+            return []
+        (b0, b1), (g0, g1) = f["estimation_bias_ci95_s"], f["oracle_mean_difference_ci95_s"]
+        err = f["winner_position_error_m"]
+        return [
+            f"oracle (SYNTHETIC truth), {f['oracle_n']:,} calls: the winner timed from where it really was takes "
+            f"{f['winner_true_mean_s']:,.0f} s; estimation bias {f['estimation_bias_s']:,.1f} s (95% CI {b0:,.1f} "
+            f"to {b1:,.1f}); gain left {f['oracle_mean_difference_s']:,.1f} s (95% CI {g0:,.1f} to {g1:,.1f})",
+            f"winner's estimated position off by: median {err['p50']:,.0f} m, p90 {err['p90']:,.0f} m",
+        ]
 
 
 _NAN = float("nan")
@@ -194,7 +251,16 @@ def _mean(values: pd.Series) -> float:
     return float(x.mean()) if len(x) else _NAN
 
 
-def _share(x: float) -> str:
+def distribution(values: pd.Series) -> dict[str, float | int]:
+    """n, mean and quantiles (p10 … p99) of the finite values: an error distribution as summary.json holds it."""
+    x = values.to_numpy(float)
+    x = x[np.isfinite(x)]
+    qs = {f"p{q}": float(np.percentile(x, q)) if len(x) else _NAN for q in (10, 25, 50, 75, 90, 99)}
+    return {"n": len(x), "mean": float(x.mean()) if len(x) else _NAN, **qs}
+
+
+def share_text(x: float) -> str:
+    """A share as a whole percentage, or a dash when there is none."""
     return "–" if not np.isfinite(x) else f"{x:.0%}"
 
 
@@ -291,7 +357,7 @@ def benchmark_engines(
     profiles: tuple[str, ...] = ("blue-light", "civilian"),
 ) -> EngineBenchmark:
     """``n`` random Category A journeys of the first responder: recorded arrival - dispatch vs each engine."""
-    r = ds.responses.sort_values("dispatch_time", kind="stable").drop_duplicates("incident_id")
+    r = first_sent(ds.responses)
     cat = r["incident_id"].map(ds.incidents.set_index("incident_id")["category"])
     r = r[cat.isin([c.value for c in CATEGORY_A]) & r["arrival_time"].notna()]
     rng = np.random.default_rng(seed)

@@ -16,12 +16,7 @@ import pandas as pd
 from core.idle import IdleFleet
 from core.incidents import Dataset, epoch_ns
 
-__all__ = ["LONDON_CENTRE", "FleetStatus", "fleet_at"]
-
-LONDON_CENTRE = (51.5074, -0.1278)
-"""Charing Cross, the centre of the whole-London idle query (lat, lon)."""
-_ALL_LONDON_KM2 = np.pi * 45.0**2
-"""A circle of 45 km radius round Charing Cross holds every point of Greater London."""
+__all__ = ["FleetStatus", "fleet_at"]
 
 
 class FleetStatus:
@@ -53,7 +48,7 @@ class FleetStatus:
             "vehicle_id": self.vehicle_id[last], "vehicle_type": self.vehicle_type[last], "status": "busy",
             "lat": self.lat[last], "lon": self.lon[last], "incident_id": self.incident_id[last],
         })  # fmt: skip
-        free = self.idle.at(t, *LONDON_CENTRE, area_km2=_ALL_LONDON_KM2)
+        free = self.idle.everywhere(t)
         idle_rows = pd.DataFrame({
             "vehicle_id": free.vehicle_id, "vehicle_type": free.vehicle_type, "status": "idle",
             "lat": free.lat, "lon": free.lon, "incident_id": None,

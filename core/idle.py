@@ -1,12 +1,18 @@
-"""Idle-fleet estimation, the study's method: which vehicles were free at a call, and where.
+"""Idle-fleet estimation: which vehicles were free at a call, and where.
 
 The data does not say where idle vehicles were. A vehicle is idle at ``t`` when ``t`` lies between one job's clear
-and the next job's dispatch (never between a dispatch and its clear). Its position is interpolated along the route
-(civilian profile, departing at the clear) from where it cleared to where it was next dispatched, at the share of
-the interval elapsed (uniform speed along the route). Before its first job of the data it is taken to be where it
-was first dispatched; after its last job, on its way home: along the route from the clear location to its home
-station at the route's own speed, then at the station. A vehicle with no job at all is at its station. Where the
-vehicles table gives shifts (``07-19``, local hours), only vehicles on shift count.
+and the next job's dispatch (never between a dispatch and its clear). Where it was is a model (``model``):
+
+- ``interpolate``, the study's: along the route (civilian profile, departing at the clear) from where it cleared
+  to where it was next dispatched, at the share of the interval elapsed (uniform speed along the route); before
+  its first job of the data, where it was first dispatched;
+- ``home-then-wait``: along the route from where it cleared to its home station at the route's own speed, then
+  waiting at the station until its next dispatch; before its first job, at its station.
+
+Either way, after its last job it is on its way home (as ``home-then-wait``), and a vehicle with no job at all is at
+its station. Where the vehicles table gives shifts (``07-19``, local hours), only vehicles on shift count.
+Which model is closer to the truth is measured on the synthetic world, where the truth is known
+(:func:`core.negative_control.idle_position_errors`); the default is the closer one.
 
 Each idle interval's route is computed once, on first use, and kept: a year of calls reuses them.
 """
@@ -21,19 +27,35 @@ import numpy.typing as npt
 import pandas as pd
 
 from core.coords import haversine_m
+from core.errors import ConfigError
 from core.incidents import Dataset, epoch_ns
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
 
-__all__ = ["DEFAULT_AREA_KM2", "IdleFleet", "IdlePositions"]
+__all__ = ["DEFAULT_AREA_KM2", "DEFAULT_IDLE_MODEL", "IDLE_MODELS", "IdleFleet", "IdlePositions"]
 
 DEFAULT_AREA_KM2 = 20.0
 """The study's neighbourhood of a call: idle vehicles within a circle of this area (radius 2.52 km)."""
 
+IDLE_MODELS = ("home-then-wait", "interpolate")
+"""Where an idle vehicle is taken to be (module docstring); ``interpolate`` is the study's."""
+
+DEFAULT_IDLE_MODEL = "home-then-wait"
+"""The model closer to the true positions of the synthetic world (README, "The method's own bias")."""
+
+_M_PER_DEG = 111_195.0
+
+_LONDON_CENTRE = (51.5074, -0.1278)
+"""Charing Cross, the centre of the whole-London idle query (lat, lon)."""
+_ALL_LONDON_KM2 = np.pi * 45.0**2
+"""A circle of 45 km radius round Charing Cross holds every point of Greater London."""
+
 DETOUR_BOUND = 2.0
 """Upper bound of route length / straight distance assumed by the neighbourhood prefilter."""
 
-_BEFORE, _BETWEEN, _AFTER, _NEVER = 0, 1, 2, 3
+_FIXED, _SPREAD, _GO_HOME = 0, 1, 2
+"""Interval kinds: at one point; spread uniformly along a route over the interval; along the route home at its
+own pace, then at the station."""
 _FAR = 1e12
 """Seconds standing for "before all data" / "after all data" (not inf: interval ends are bucketed by hour)."""
 
@@ -56,8 +78,18 @@ class IdlePositions:
 class IdleFleet:
     """Idle intervals of every vehicle of a data set, queried by time and place (module docstring)."""
 
-    def __init__(self, ds: Dataset, engine: RoutingEngine, *, profile: str = "civilian") -> None:
-        self.engine = engine
+    def __init__(
+        self,
+        ds: Dataset,
+        engine: RoutingEngine,
+        *,
+        profile: str = "civilian",
+        model: str = DEFAULT_IDLE_MODEL,
+    ) -> None:
+        if model not in IDLE_MODELS:
+            msg = f"idle model {model!r} is not one of {', '.join(IDLE_MODELS)}"
+            raise ConfigError(msg)
+        self.engine, self.model = engine, model
         self.router: Router = engine.router(profile)
         veh = ds.vehicles.reset_index(drop=True)
         self.vehicle_id = veh["vehicle_id"].astype(str).tolist()
@@ -82,26 +114,30 @@ class IdleFleet:
         first = np.r_[True, change] if len(v) else np.zeros(0, dtype=bool)
         last = np.r_[change, True] if len(v) else np.zeros(0, dtype=bool)
         nxt = np.flatnonzero(~last)  # a job followed by another of the same vehicle
+        d_lat, d_lon = r["dispatch_lat"].to_numpy(float), r["dispatch_lon"].to_numpy(float)
+        c_lat, c_lon = r["clear_lat"].to_numpy(float), r["clear_lon"].to_numpy(float)
+        if self.model == "interpolate":  # before: where first dispatched; between: towards the next dispatch
+            before_lat, before_lon, kind_between = d_lat[first], d_lon[first], _SPREAD
+            to_lat, to_lon = d_lat[nxt + 1], d_lon[nxt + 1]
+        else:  # before: at the station; between: home at the route's pace, then waiting
+            before_lat, before_lon, kind_between = self.home_lat[v[first]], self.home_lon[v[first]], _GO_HOME
+            to_lat, to_lon = self.home_lat[v[nxt]], self.home_lon[v[nxt]]
         parts = {
             "vehicle": [v[first], v[nxt], v[last]],
             "start": [np.full(first.sum(), -_FAR), clear[nxt], clear[last]],
             "end": [disp[first], disp[nxt + 1], np.full(last.sum(), _FAR)],
-            "kind": [np.full(first.sum(), _BEFORE), np.full(len(nxt), _BETWEEN), np.full(last.sum(), _AFTER)],
-            "from_lat": [r["dispatch_lat"].to_numpy(float)[first], r["clear_lat"].to_numpy(float)[nxt],
-                         r["clear_lat"].to_numpy(float)[last]],
-            "from_lon": [r["dispatch_lon"].to_numpy(float)[first], r["clear_lon"].to_numpy(float)[nxt],
-                         r["clear_lon"].to_numpy(float)[last]],
-            "to_lat": [r["dispatch_lat"].to_numpy(float)[first], r["dispatch_lat"].to_numpy(float)[nxt + 1],
-                       self.home_lat[v[last]]],
-            "to_lon": [r["dispatch_lon"].to_numpy(float)[first], r["dispatch_lon"].to_numpy(float)[nxt + 1],
-                       self.home_lon[v[last]]],
+            "kind": [np.full(first.sum(), _FIXED), np.full(len(nxt), kind_between), np.full(last.sum(), _GO_HOME)],
+            "from_lat": [before_lat, c_lat[nxt], c_lat[last]],
+            "from_lon": [before_lon, c_lon[nxt], c_lon[last]],
+            "to_lat": [before_lat, to_lat, self.home_lat[v[last]]],
+            "to_lon": [before_lon, to_lon, self.home_lon[v[last]]],
         }  # fmt: skip
         idle = {k: np.concatenate(p) for k, p in parts.items()}
         never = np.setdiff1d(np.arange(len(self.vehicle_id)), v)
         idle["vehicle"] = np.concatenate([idle["vehicle"], never])
         idle["start"] = np.concatenate([idle["start"], np.full(len(never), -_FAR)])
         idle["end"] = np.concatenate([idle["end"], np.full(len(never), _FAR)])
-        idle["kind"] = np.concatenate([idle["kind"], np.full(len(never), _NEVER)])
+        idle["kind"] = np.concatenate([idle["kind"], np.full(len(never), _FIXED)])
         for a, b in (
             ("from_lat", self.home_lat),
             ("from_lon", self.home_lon),
@@ -112,7 +148,7 @@ class IdleFleet:
         keep = idle["end"] > idle["start"]
         self.iv = {k: a[keep] for k, a in idle.items()}
         # each interval's bounding box: its point where it has no route, else filled when its route is computed
-        routed = np.isin(self.iv["kind"], (_BETWEEN, _AFTER))
+        routed = self.iv["kind"] != _FIXED
         for key, src in (
             ("bb_lat0", "to_lat"),
             ("bb_lat1", "to_lat"),
@@ -142,7 +178,7 @@ class IdleFleet:
         """
         t0, t1 = pd.Timestamp(start).timestamp(), pd.Timestamp(end).timestamp()
         iv = self.iv
-        need = (iv["start"] < t1) & (iv["end"] > t0) & np.isin(iv["kind"], (_BETWEEN, _AFTER))
+        need = (iv["start"] < t1) & (iv["end"] > t0) & (iv["kind"] != _FIXED)
         todo = [int(i) for i in np.flatnonzero(need) if int(i) not in self._routes]
         for i in todo:
             self._route(i)
@@ -173,13 +209,13 @@ class IdleFleet:
     def _position(self, i: int, t: float) -> tuple[float, float]:
         iv = self.iv
         kind = int(iv["kind"][i])
-        if kind in (_BEFORE, _NEVER):
+        if kind == _FIXED:
             return float(iv["to_lat"][i]), float(iv["to_lon"][i])
         lat, lon, cum, duration = self._route(i)
         if cum[-1] <= 0:
             return float(lat[-1]), float(lon[-1])
         elapsed = t - float(iv["start"][i])
-        span = float(iv["end"][i] - iv["start"][i]) if kind == _BETWEEN else max(duration, 1e-9)
+        span = float(iv["end"][i] - iv["start"][i]) if kind == _SPREAD else max(duration, 1e-9)
         frac = min(max(elapsed / span, 0.0), 1.0)
         d = frac * cum[-1]
         return float(np.interp(d, cum, lat)), float(np.interp(d, cum, lon))
@@ -210,9 +246,19 @@ class IdleFleet:
         return np.asarray(haversine_m(lat, lon, near_lat, near_lon) <= radius_m)
 
     def at(
-        self, when: datetime | pd.Timestamp, lat: float, lon: float, *, area_km2: float = DEFAULT_AREA_KM2
+        self,
+        when: datetime | pd.Timestamp,
+        lat: float,
+        lon: float,
+        *,
+        area_km2: float = DEFAULT_AREA_KM2,
+        box_km: float | None = None,
     ) -> IdlePositions:
-        """The idle vehicles within ``area_km2`` (a circle) of (``lat``, ``lon``) at ``when``, nearest first."""
+        """The idle vehicles within ``area_km2`` (a circle) of (``lat``, ``lon``) at ``when``, nearest first.
+
+        ``box_km`` reads the study's "within 20 km²" the other way: a square of ``box_km`` × ``box_km`` centred on
+        the call (``area_km2`` is then unused).
+        """
         t = pd.Timestamp(when).timestamp()
         ids = self._candidates(t)
         if self._shift is not None:
@@ -222,14 +268,20 @@ class IdleFleet:
                 else pd.Timestamp(when).hour
             )
             ids = ids[self._shift[self.iv["vehicle"][ids], local_h]]
-        radius = np.sqrt(area_km2 / np.pi) * 1000
+        radius = np.sqrt(area_km2 / np.pi) * 1000 if box_km is None else box_km * 1000 / np.sqrt(2)
         ids = ids[self._may_be_within(ids, lat, lon, radius)]
         for i in ids[np.isnan(self.iv["bb_lat0"][ids])]:
             self._route(int(i))  # once per interval, ever: fills its bounding box
         ids = ids[self._box_within(ids, lat, lon, radius)]
         pos = np.array([self._position(int(i), t) for i in ids]).reshape(-1, 2)
         dist = haversine_m(lat, lon, pos[:, 0], pos[:, 1]) if len(ids) else np.zeros(0)
-        inside = np.flatnonzero(dist <= radius)
+        if box_km is None:
+            inside = np.flatnonzero(dist <= radius)
+        else:
+            half = box_km * 500
+            dy = (pos[:, 0] - lat) * _M_PER_DEG
+            dx = (pos[:, 1] - lon) * _M_PER_DEG * np.cos(np.radians(lat))
+            inside = np.flatnonzero((np.abs(dx) <= half) & (np.abs(dy) <= half))
         inside = inside[np.argsort(dist[inside], kind="stable")]
         veh = self.iv["vehicle"][ids[inside]]
         return IdlePositions(
@@ -239,6 +291,10 @@ class IdleFleet:
             lon=pos[inside, 1],
             distance_m=dist[inside],
         )
+
+    def everywhere(self, when: datetime | pd.Timestamp) -> IdlePositions:
+        """Every idle vehicle at ``when``, wherever it is (nearest Charing Cross first)."""
+        return self.at(when, *_LONDON_CENTRE, area_km2=_ALL_LONDON_KM2)
 
 
 def _shift_hours(vehicles: pd.DataFrame) -> npt.NDArray[np.bool_] | None:

@@ -25,7 +25,7 @@ from core.categories import Category
 from core.errors import DataError
 from core.profiles import LONDON_TZ
 
-__all__ = ["TABLES", "Column", "Dataset", "DatasetMeta", "VehicleType", "epoch_ns"]
+__all__ = ["TABLES", "Column", "Dataset", "DatasetMeta", "VehicleType", "epoch_ns", "first_sent"]
 
 
 def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
@@ -35,6 +35,18 @@ def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
     format; a missing time becomes the smallest int64.
     """
     return np.asarray(times.dt.as_unit("ns").astype("int64").to_numpy(), dtype=np.int64)
+
+
+def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
+    """Each incident's first vehicle sent (the *historical vehicle*), one row per incident, in dispatch order.
+
+    The earliest dispatch; among vehicles dispatched in the same second (an FRU and an AEU together, say), the one
+    the record marks ``first_responder``, then the first to arrive. Sorting by time alone would let the vehicle id
+    break the tie.
+    """
+    order = responses.assign(_second=~responses["first_responder"].fillna(False).astype(bool))
+    order = order.sort_values(["dispatch_time", "_second", "arrival_time"], kind="stable", na_position="last")
+    return order.drop_duplicates("incident_id").drop(columns="_second")
 
 
 class VehicleType(StrEnum):

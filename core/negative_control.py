@@ -1,16 +1,18 @@
 """The negative control: how much "gain" the study's method finds when the dispatcher was already the best.
 
 The synthetic calls are simulated with a dispatcher that always sends the truly fastest idle vehicle
-(:class:`core.dispatchers.FastestPolicy`: true positions, the same blue-light engine). Evaluated the study's way
-(:mod:`core.evaluation`: idle positions *estimated* along routes, a 20 km² neighbourhood, the winner timed from
-its estimated position), such a record should show no gain at all. Whatever mean difference the method still
-reports is the method's own bias: the minimum over noisily estimated positions is biased low, and the estimate
-moves vehicles along their clear → next-dispatch routes, while the simulation drives them home and parks them.
+(:class:`core.dispatchers.FastestPolicy`: true positions, the same blue-light engine), of either type for the
+first unit of each call (``plan_types=True``: only of the type the call's plan asks for, an FRU first, say).
+Evaluated the study's way (:mod:`core.evaluation`: idle positions *estimated*, a 20 km² neighbourhood, the winner
+timed from its estimated position), such a record should show no gain at all. Whatever mean difference the method
+still reports is the method's own bias:
 
-The simulated dispatcher sends the truly fastest vehicle *of the type the call's plan asks for* (an FRU first,
-say), while the study's bidders are idle vehicles of any type; so the bias is also split between calls whose
-auction winner has the historical vehicle's type and calls where it does not (a car sent where the plan sent an
-ambulance, or the reverse). A control whose dispatcher ignores the plan's types is still to be built.
+- the minimum over noisily estimated positions is biased low: the *estimation bias*, measured directly by timing
+  the winner from its true position as well (the oracle, :class:`core.true_positions.TruePositions`);
+- the study's bidders are idle vehicles of any type, so against a dispatcher held to the plan's types the auction
+  "gains" by sending a car where the plan sent an ambulance: split out as ``bias_same_type``/``bias_other_type``.
+
+:func:`idle_position_errors` scores each idle-position model against the simulation's truth.
 
 SYNTHETIC by construction. It measures the method, not any dispatcher.
 """
@@ -18,24 +20,63 @@ SYNTHETIC by construction. It measures the method, not any dispatcher.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import date
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
 from core.categories import CATEGORY_A
+from core.coords import haversine_m
 from core.dispatchers import FastestPolicy
 from core.errors import DataError
 from core.evaluation import CallEvaluator
-from core.experiments import ExperimentResult, experiment_result, gain_part
-from core.idle import DEFAULT_AREA_KM2
+from core.experiments import ExperimentResult, distribution, experiment_result, gain_part
+from core.idle import IDLE_MODELS, IdleFleet
 from core.incidents import Dataset
 from core.routing import RoutingEngine
-from core.synth import generate_dataset
+from core.stats import bootstrap_mean_ci
+from core.synth import SyntheticWorld, generate_world, regenerate
+from core.true_positions import TruePositions
 
-__all__ = ["CONTROL_CONDITION", "NegativeControl", "run_negative_control"]
+__all__ = [
+    "CONTROL_CONDITION",
+    "ERROR_TIMES",
+    "NegativeControl",
+    "beyond_bias",
+    "bias_for",
+    "control_world",
+    "evaluate_control",
+    "idle_position_errors",
+    "run_negative_control",
+]
 
 CONTROL_CONDITION = "negative-control"
 """The condition name of the negative control's result."""
+
+ERROR_TIMES = 200
+"""Call times (spread evenly over the period) at which every idle vehicle's position is scored."""
+
+
+def idle_position_errors(
+    ds: Dataset,
+    engine: RoutingEngine,
+    truth: TruePositions,
+    times: list[pd.Timestamp],
+    *,
+    model: str,
+) -> npt.NDArray[np.float64]:
+    """Metres between the estimated (``model``) and the true position of every idle vehicle at each of ``times``."""
+    fleet = IdleFleet(ds, engine, model=model)
+    errors = []
+    for t in times:
+        idle = fleet.everywhere(t)
+        if len(idle):
+            lat, lon = truth.at(idle.vehicle_id, t)
+            errors.append(haversine_m(idle.lat, idle.lon, lat, lon))
+    return np.concatenate(errors) if errors else np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -45,23 +86,82 @@ class NegativeControl:
     result: ExperimentResult
     data: Dataset
     """The simulated record (SYNTHETIC, fastest-vehicle dispatcher)."""
+    plan_types: bool
+    """Whether the dispatcher was held to the types of the call's plan (else: either type first)."""
+    idle_model: str
+    position_errors: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)
+    """Idle model -> :func:`idle_position_errors` at :data:`ERROR_TIMES` call times."""
 
     def figures(self) -> dict[str, Any]:
-        """The result's figures, the bias and its split by vehicle type.
+        """The result's figures (with the oracle's), the bias, its split by vehicle type and the position errors.
 
         ``method_bias_s`` and ``method_bias_ci95_s`` are the mean difference the method found; ``bias_same_type``
         and ``bias_other_type`` (``n``, ``mean_difference_s``, ``share_of_gain``) split it by whether the winner
-        has the historical vehicle's type.
+        has the historical vehicle's type; ``idle_position_error_m`` holds each idle model's error distribution
+        (all idle vehicles at sampled call times), ``closer_idle_model`` the one with the lower median.
         """
-        c, calls = self.result.comparison, self.result.calls
+        c = self.result.comparison
         types = self.data.vehicles.set_index("vehicle_id")["vehicle_type"]
-        compared = calls[(calls["n_bidders"] > 0) & calls["historical_vehicle"].notna()]
-        gain = compared["historical_travel_s"] - compared["winner_travel_s"]
+        gain = self.result.compared_gain()
+        compared = self.result.calls.set_index("incident_id").loc[gain.index]
         same = compared["historical_vehicle"].map(types) == compared["winner_vehicle"].map(types)
-
+        errors = {m: distribution(pd.Series(e)) for m, e in self.position_errors.items()}
+        closer = min(errors, key=lambda m: errors[m]["p50"]) if errors else None
         return {**self.result.figures(), "method_bias_s": c.mean_difference_s,
                 "method_bias_ci95_s": c.mean_difference_ci95_s, "bias_same_type": gain_part(gain, same),
-                "bias_other_type": gain_part(gain, ~same)}  # fmt: skip
+                "bias_other_type": gain_part(gain, ~same), "dispatcher_plan_types": self.plan_types,
+                "idle_model": self.idle_model, "idle_position_error_m": errors,
+                "closer_idle_model": closer}  # fmt: skip
+
+
+def control_world(
+    engine: RoutingEngine, *, start: date, days: int, seed: int, plan_types: bool = False
+) -> SyntheticWorld:
+    """The same calls as ``generate`` with this seed, dispatched by the truly fastest idle vehicle (SYNTHETIC)."""
+    world = generate_world(engine, start=start, days=days, seed=seed, policy=FastestPolicy(engine),
+                           first_unit_any_type=not plan_types)  # fmt: skip
+    return _as_control(world, plan_types=plan_types)
+
+
+def _as_control(world: SyntheticWorld, *, plan_types: bool) -> SyntheticWorld:
+    which = "of the plan's types" if plan_types else "of either type"
+    name = world.data.meta.name + f", fastest-vehicle dispatcher {which} (negative control)"
+    return dataclasses.replace(world, data=dataclasses.replace(
+        world.data, meta=dataclasses.replace(world.data.meta, name=name)))  # fmt: skip
+
+
+def evaluate_control(
+    world: SyntheticWorld,
+    engine: RoutingEngine,
+    incident_ids: list[str],
+    *,
+    seed: int,
+    plan_types: bool = False,
+    score_positions: bool = True,
+    **options: Any,
+) -> NegativeControl:
+    """Evaluate the calls of a control world the study's way, with the oracle; ``options`` go to the evaluator.
+
+    ``score_positions`` also scores every idle model against the truth (:func:`idle_position_errors`).
+
+    Raises
+    ------
+    DataError
+        If no call had a bidder (nothing to compare).
+    """
+    ds = world.data
+    evaluator = CallEvaluator(ds, engine, truth=world.truth, **options)
+    result = experiment_result(evaluator.evaluate_many(incident_ids), CONTROL_CONDITION, engine="blue-light",
+                               mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
+    if result.comparison.n == 0:
+        msg = f"negative control: none of the {len(incident_ids):,} calls had a bidder; nothing to compare"
+        raise DataError(msg)
+    errors = {}
+    if score_positions:
+        when = ds.incidents.set_index("incident_id").loc[incident_ids, "call_time"].sort_values()
+        times = when.iloc[np.linspace(0, len(when) - 1, min(ERROR_TIMES, len(when))).astype(int)]
+        errors = {m: idle_position_errors(ds, engine, world.truth, list(times), model=m) for m in IDLE_MODELS}
+    return NegativeControl(result, ds, plan_types, evaluator.idle.model, errors)
 
 
 def run_negative_control(
@@ -70,30 +170,50 @@ def run_negative_control(
     start: date,
     days: int,
     seed: int,
-    weights: dict[str, float] | None = None,
-    area_km2: float = DEFAULT_AREA_KM2,
+    plan_types: bool = False,
+    **options: Any,
 ) -> NegativeControl:
     """Simulate ``days`` from ``start`` with the fastest-vehicle dispatcher, then evaluate every Category A call.
+
+    The winner is also timed from its true position (the oracle), and every idle model is scored against the
+    truth; ``options`` go to the evaluator (``idle_model``, ``area_km2``, ``weights`` …).
+    """
+    world = control_world(engine, start=start, days=days, seed=seed, plan_types=plan_types)
+    inc = world.data.incidents
+    cat_a = inc.loc[inc["category"].isin([c.value for c in CATEGORY_A])].sort_values("call_time")
+    return evaluate_control(world, engine, cat_a["incident_id"].tolist(), seed=seed, plan_types=plan_types,
+                            **options)  # fmt: skip
+
+
+def bias_for(
+    ds: Dataset, engine: RoutingEngine, incident_ids: list[str], *, seed: int, **options: Any
+) -> NegativeControl:
+    """The method's own bias on the very calls of an experiment on Bluelight's synthetic data ``ds``.
+
+    The data set's calls are generated again (:func:`core.synth.regenerate`), dispatched by the fastest-vehicle
+    dispatcher, and the same calls evaluated with the same ``options``.
 
     Raises
     ------
     DataError
-        If no call had a bidder (nothing to compare).
+        If ``ds`` is not Bluelight's synthetic data, or its calls cannot be generated again.
     """
-    ds = generate_dataset(engine, start=start, days=days, seed=seed, policy=FastestPolicy(engine))
-    ds = dataclasses.replace(ds, meta=dataclasses.replace(
-        ds.meta, name=ds.meta.name + ", fastest-vehicle dispatcher (negative control)"))  # fmt: skip
-    inc = ds.incidents
-    ids = inc.loc[inc["category"].isin([c.value for c in CATEGORY_A])].sort_values("call_time")["incident_id"]
-    evaluator = CallEvaluator(ds, engine, weights=weights, area_km2=area_km2)
-    result = experiment_result(
-        evaluator.evaluate_many(ids.tolist()),
-        CONTROL_CONDITION,
-        engine="blue-light",
-        mechanism="ssi",
-        seed=seed,
+    world = regenerate(ds, engine, policy=FastestPolicy(engine), first_unit_any_type=True)
+    return evaluate_control(_as_control(world, plan_types=False), engine, incident_ids, seed=seed,
+                            score_positions=False, **options)  # fmt: skip
+
+
+def beyond_bias(result: ExperimentResult, control: NegativeControl) -> dict[str, Any]:
+    """The experiment's gain minus the control's, call by call over calls compared in both, with a bootstrap CI.
+
+    What is left once the method's own bias on the same calls is taken away: an estimate of the part of the gain
+    that is the modelled dispatcher's worse choices (SYNTHETIC; the two records' fleets also differ after each call).
+    """
+    both = (
+        result.compared_gain()
+        .to_frame("gain")
+        .join(control.result.compared_gain().to_frame("bias"), how="inner")
     )
-    if result.comparison.n == 0:
-        msg = f"negative control: none of the {len(ids):,} Category A calls had a bidder; nothing to compare"
-        raise DataError(msg)
-    return NegativeControl(result, ds)
+    d = (both["gain"] - both["bias"]).to_numpy(float)
+    return {"n": len(d), "mean_s": float(d.mean()) if len(d) else float("nan"),
+            "ci95_s": bootstrap_mean_ci(d, seed=result.seed)}  # fmt: skip

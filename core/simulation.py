@@ -9,18 +9,21 @@ Model
 - Time is seconds since the simulation's start (``epoch``, UTC). Vehicles work shifts (on-shift intervals); a
   vehicle whose shift ends during a job finishes the job first.
 - A call becomes ready for dispatch ``ready_s`` after it was answered. Its plan asks for an FRU, an AEU, both
-  (FRU first) or neither. For each unit the simulation offers the policy the ``candidates_k`` nearest idle
-  on-shift vehicles of that type (straight-line distance from where they really are); the policy picks one or
-  none. An AEU request that cannot be met waits in a queue until an AEU clears or starts its shift, which then
-  takes the most urgent, longest-waiting call within 15 km (or the nearest waiting call); an FRU request that
-  cannot be met is dropped, or turned into an AEU request if the plan has no AEU.
+  (FRU first) or neither; with ``first_unit_any_type`` the first unit is offered from idle vehicles of both types
+  (an AEU sent first stands for one of the plan's units). For each unit the simulation offers the policy the
+  ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
+  are); the policy picks one or none. An AEU request that cannot be met waits in a queue until an AEU clears or
+  starts its shift, which then takes the most urgent, longest-waiting call within 15 km (or the nearest waiting
+  call); an FRU request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU.
 - A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
   urgent calls, civilian otherwise, times multiplied by lognormal noise so that "observed" times differ from any
   estimate), spends its scene time, and an AEU that conveys drives to a hospital (the nearest, or the second
   nearest with a set probability) and hands over. Then it is clear: it takes the next queued job of its type, or
   drives back to its station at civilian speed. Vehicles are not diverted once dispatched.
 - Idle vehicles on the way back are at the straight-line interpolation between where they cleared and their
-  station, on the road nearest to it. What the CAD shows (``reported`` positions) lags ``avl_lag_s`` behind.
+  station, on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
+  ``avl_lag_s`` behind. Every such move is recorded (``SimulationResult.moves``): the ground truth of where idle
+  vehicles were, which the study's method has to estimate.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from core.routing import Router, RoutingEngine
 
 __all__ = [
     "AEU",
+    "ANY",
     "FRU",
     "Calls",
     "Candidates",
@@ -51,13 +55,14 @@ __all__ = [
     "JobCycle",
     "Request",
     "SimulationResult",
+    "progress_home",
     "simulate",
 ]
 
 logger = logging.getLogger(__name__)
 
-AEU, FRU = 0, 1
-"""Vehicle type codes in the simulation's arrays."""
+AEU, FRU, ANY = 0, 1, -1
+"""Vehicle type codes in the simulation's arrays; ANY in a request offers both types."""
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -158,6 +163,7 @@ class Request:
     hour: int
     """Hour of week (London time) at ``t_s``: the routing band."""
     vtype: int
+    """:data:`AEU`, :data:`FRU` or :data:`ANY`."""
     target: Snapped
     ccg_idx: int
     urgent: bool
@@ -168,6 +174,7 @@ class Candidates:
     """The idle vehicles offered for a request, nearest first, with true and CAD-reported positions."""
 
     vehicle: IntArray
+    vtype: IntArray
     true: Snapped
     reported: Snapped
     home_ccg_idx: IntArray
@@ -189,6 +196,29 @@ class SimulationResult:
     responses: pd.DataFrame
     unserved_calls: int
     """Calls still waiting for an AEU when the simulation ended."""
+    moves: pd.DataFrame
+    """Every idle vehicle's way home: ``vehicle, start_s, end_s, from_lat, from_lon`` (from there at ``start_s``,
+    straight towards its station, there at ``end_s`` and waiting; a shift start is a move of zero length from the
+    station). Before its first move a vehicle is at its station."""
+
+
+def progress_home(
+    from_lat: FloatArray,
+    from_lon: FloatArray,
+    station_lat: FloatArray,
+    station_lon: FloatArray,
+    t0: FloatArray,
+    t1: FloatArray,
+    t: float,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Where vehicles that left (from) at ``t0`` for their station, reached at ``t1``, are at ``t``; at home yet.
+
+    The simulation's model of an idle vehicle: straight-line progress at the route's pace, then waiting.
+    """
+    frac = np.clip((t - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+    lat = from_lat + frac * (station_lat - from_lat)
+    lon = from_lon + frac * (station_lon - from_lon)
+    return lat, lon, frac >= 1.0
 
 
 class _State:
@@ -209,13 +239,8 @@ class _State:
 
     def positions(self, idx: IntArray, t: float) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Where vehicles ``idx`` are at ``t`` (straight-line progress home), and whether at their station."""
-        t0, t1 = self.t0[idx], self.t1[idx]
-        span = np.maximum(t1 - t0, 1e-9)
-        frac = np.clip((t - t0) / span, 0.0, 1.0)
-        home = frac >= 1.0
-        lat = self.from_lat[idx] + frac * (self.station_lat[idx] - self.from_lat[idx])
-        lon = self.from_lon[idx] + frac * (self.station_lon[idx] - self.from_lon[idx])
-        return lat, lon, home
+        return progress_home(self.from_lat[idx], self.from_lon[idx], self.station_lat[idx], self.station_lon[idx],
+                             self.t0[idx], self.t1[idx], t)  # fmt: skip
 
 
 def _lognormal(rng: np.random.Generator, median: float, sigma: float) -> float:
@@ -237,8 +262,11 @@ class _Simulation:
         rng: np.random.Generator,
         progress: Callable[[int], None] | None,
         choose_hospital: Callable[[int, Snapped, int], int] | None = None,
+        *,
+        first_unit_any_type: bool = False,
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
+        self.first_unit_any_type = first_unit_any_type
         self.policy, self.cycle, self.rng, self.progress = policy, cycle, rng, progress
         self.choose_hospital = choose_hospital
         self.blue: Router = engine.router("blue-light")
@@ -263,6 +291,7 @@ class _Simulation:
         self.clear_hospital = np.full(len(fleet), -1, dtype=np.int64)
         """The hospital each vehicle last cleared at, or -1."""
         self.rows: list[tuple[object, ...]] = []
+        self.moves: list[tuple[int, float, float, float, float]] = []
 
     @staticmethod
     def _hours(epoch: pd.Timestamp, horizon_s: float) -> IntArray:
@@ -305,16 +334,22 @@ class _Simulation:
                 self.on_shift_end(arg)
         if self.progress is not None:
             self.progress(done % 1000)
-        return SimulationResult(responses=self.frame(), unserved_calls=len(self.queue))
+        moves = pd.DataFrame(self.moves, columns=["vehicle", "start_s", "end_s", "from_lat", "from_lon"])
+        return SimulationResult(responses=self.frame(), unserved_calls=len(self.queue), moves=moves)
 
     # --- events ---------------------------------------------------------------------------------------------
     def on_call(self, call: int, t: float) -> None:
         c = self.calls
-        aeu_wanted = int(c.n_aeu[call])
-        if c.want_fru[call] and not self.request(call, t, FRU) and aeu_wanted == 0:
+        aeu_wanted, want_fru = int(c.n_aeu[call]), bool(c.want_fru[call])
+        if self.first_unit_any_type and (want_fru or aeu_wanted):
+            sent = self.request(call, t, ANY)
+            if sent is not None:
+                want_fru = False  # the first unit went; an AEU also counts as one of the plan's AEUs
+                aeu_wanted = max(aeu_wanted - 1, 0) if sent == AEU else aeu_wanted
+        if want_fru and self.request(call, t, FRU) is None and aeu_wanted == 0:
             aeu_wanted = 1  # no car free: an ambulance instead
         for _ in range(aeu_wanted):
-            if not self.request(call, t, AEU):
+            if self.request(call, t, AEU) is None:
                 self.queue.append((int(c.priority[call]), t, call))
 
     def on_clear(self, v: int, t: float) -> None:
@@ -338,6 +373,7 @@ class _Simulation:
             return
         st.from_lat[v], st.from_lon[v] = st.station_lat[v], st.station_lon[v]
         st.t0[v] = st.t1[v] = t
+        self.moves.append((v, t, t, float(st.station_lat[v]), float(st.station_lon[v])))
         if self.fleet.vtype[v] == AEU and self.queue:
             call = self.next_queued(st.station_lat[v], st.station_lon[v])
             self.dispatch(v, call, t, self.station_pt[v], at_station=True)
@@ -366,12 +402,12 @@ class _Simulation:
         return self.queue.pop(pick)[2]
 
     # --- dispatch -------------------------------------------------------------------------------------------
-    def request(self, call: int, t: float, vtype: int) -> bool:
-        """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice. False if none went."""
+    def request(self, call: int, t: float, vtype: int) -> int | None:
+        """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice; the type sent, or None."""
         st, f, c = self.state, self.fleet, self.calls
-        idle = np.flatnonzero(st.on_shift & ~st.busy & (f.vtype == vtype))
+        idle = np.flatnonzero(st.on_shift & ~st.busy & ((f.vtype == vtype) | (vtype == ANY)))
         if idle.size == 0:
-            return False
+            return None
         lat, lon, home = st.positions(idle, t)
         dy = lat - c.lat[call]
         dx = (lon - c.lon[call]) * np.cos(np.radians(c.lat[call]))
@@ -383,6 +419,7 @@ class _Simulation:
         rep_lat, rep_lon, rep_home = st.positions(vehicles, t - self.cycle.avl_lag_s)
         cands = Candidates(
             vehicle=vehicles,
+            vtype=f.vtype[vehicles],
             true=self.located(vehicles, lat[near], lon[near], home[near]),
             reported=self.located(vehicles, rep_lat, rep_lon, rep_home),
             home_ccg_idx=f.home_ccg_idx[vehicles],
@@ -393,7 +430,7 @@ class _Simulation:
         )
         pick = self.policy.choose(req, cands)
         if pick is None:
-            return False
+            return None
         v = int(vehicles[pick])
         if st.busy[v] or not st.on_shift[v]:
             msg = f"policy chose vehicle {f.vehicle_id[v]}, which is not idle"
@@ -402,7 +439,7 @@ class _Simulation:
         self.dispatch(
             v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station
         )
-        return True
+        return int(f.vtype[v])
 
     def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, at_station: BoolArray) -> Snapped:
         """Vehicles' positions on the road network, with no off-road leg.
@@ -488,6 +525,7 @@ class _Simulation:
             if hospital >= 0:
                 self._home_trip[key] = trip
         st.t0[v], st.t1[v] = t, t + trip
+        self.moves.append((v, t, t + trip, float(st.from_lat[v]), float(st.from_lon[v])))
 
     def frame(self) -> pd.DataFrame:
         cols = [
@@ -509,14 +547,18 @@ def simulate(
     rng: np.random.Generator,
     progress: Callable[[int], None] | None = None,
     choose_hospital: Callable[[int, Snapped, int], int] | None = None,
+    first_unit_any_type: bool = False,
 ) -> SimulationResult:
     """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
 
     ``progress`` is called with the number of calls handled since its last call (for a progress bar).
     ``choose_hospital(call, scene, hour)`` replaces the nearest-hospital rule (a conveyance auction, say).
-    Deterministic for a given ``rng`` state and inputs.
+    ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
+    dispatcher, which sends the fastest idle vehicle whatever the plan). Deterministic for a given ``rng`` state and
+    inputs.
     """
-    sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital)
+    sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
+                      first_unit_any_type=first_unit_any_type)  # fmt: skip
     result = sim.run()
     logger.info(
         "simulated %d calls: %d responses, %d unserved",

@@ -1,6 +1,14 @@
 """The synthetic London year: demand, fleet and the historical-dispatcher simulation (``bluelight generate``)."""
 
 from core.synth.config import SynthConfig, read_synth_config
-from core.synth.generate import generate_dataset
+from core.synth.generate import SyntheticWorld, generate_dataset, generate_world, regenerate, truth_of
 
-__all__ = ["SynthConfig", "generate_dataset", "read_synth_config"]
+__all__ = [
+    "SynthConfig",
+    "SyntheticWorld",
+    "generate_dataset",
+    "generate_world",
+    "read_synth_config",
+    "regenerate",
+    "truth_of",
+]
