@@ -123,4 +123,37 @@ def test_the_negative_control_end_to_end(tmp_path: Path) -> None:
     assert same["share_of_gain"] + other["share_of_gain"] == pytest.approx(1.0)
     calls = pd.read_parquet(out / "calls.parquet")
     assert len(calls) == summary["calls"] and calls["category"].isin(["red1", "red2"]).all()
-    assert "method bias:" in stdout and "SYNTHETIC" in stdout
+    assert "method bias:" in stdout and "SYNTHETIC" in stdout and "of either type" in summary["data"]
+    # the oracle: the winner timed from where it really was
+    compared = calls[(calls["n_bidders"] > 0) & calls["historical_vehicle"].notna()]
+    assert summary["oracle_n"] == len(compared)
+    bias = (compared["winner_true_travel_s"] - compared["winner_travel_s"]).mean()
+    assert summary["estimation_bias_s"] == pytest.approx(bias)
+    assert summary["oracle_mean_difference_s"] == pytest.approx(summary["method_bias_s"] - bias)
+    # both idle models scored against the truth; the one with the lower median is named
+    errors = summary["idle_position_error_m"]
+    assert set(errors) == {"home-then-wait", "interpolate"} and errors["interpolate"]["n"] > 1000
+    assert summary["closer_idle_model"] == min(errors, key=lambda m: errors[m]["p50"])
+    assert "closer to the truth:" in stdout
+
+
+def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_path: Path) -> None:
+    out = tmp_path / "exp"
+    code, stdout, stderr = run("experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle",
+                               "--out", out)  # fmt: skip
+    assert code == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["idle_model"] == "home-then-wait" and summary["method_bias_n"] > 0
+    low, high = summary["method_bias_ci95_s"]
+    assert low <= summary["method_bias_s"] <= high
+    left = summary["gain_beyond_bias"]
+    assert 0 < left["n"] <= min(summary["n_with_bidders"], summary["method_bias_n"])
+    assert "method bias (SYNTHETIC negative control" in stdout and "oracle (SYNTHETIC truth)" in stdout
+    calls = pd.read_parquet(out / "calls.parquet")
+    assert {"winner_true_travel_s", "winner_position_error_m"} <= set(calls.columns)
+    # real (non-synthetic) data has no truth: the oracle is refused, and no bias is claimed
+    demo = read_dataset(bundled_demo_path())
+    real = replace(demo, meta=replace(demo.meta, synthetic=False, seed=None, extra={}))
+    write_dataset(real, tmp_path / "unlabelled")
+    code, _, stderr = run("experiment", "--condition", "1W-1C", "--oracle", "--data", tmp_path / "unlabelled")
+    assert code == 2 and "--oracle needs synthetic data" in stderr

@@ -8,7 +8,7 @@ from core.auctions import read_weights
 from core.errors import DataError
 from core.evaluation import CallEvaluator
 from core.experiments import CONDITIONS, benchmark_engines, calls_in, run_experiment
-from core.incidents import Dataset
+from core.incidents import Dataset, first_sent
 from core.routing import RoutingEngine
 
 
@@ -31,8 +31,13 @@ def test_a_call_evaluated_the_studys_way(
         assert e.winner_travel_s == pytest.approx(
             table.bids.min()
         )  # study weights: the bid is the travel time
-        # the historical time is the engine's from the recorded dispatch point and time
-        first = demo.responses[demo.responses["incident_id"] == iid].sort_values("dispatch_time").iloc[0]
+        # the historical time is the engine's from the recorded dispatch point and time of the first sent
+        sent = demo.responses[demo.responses["incident_id"] == iid]
+        first = (
+            sent[sent["dispatch_time"] == sent["dispatch_time"].min()]
+            .sort_values("first_responder", ascending=False)
+            .iloc[0]
+        )
         inc = demo.incidents.set_index("incident_id").loc[iid]
         start = engine.net.snap([first["dispatch_lat"]], [first["dispatch_lon"]], max_snap_m=np.inf)
         start_on_road = type(start)(engine.net.node_lat[start.node_idx], engine.net.node_lon[start.node_idx],
@@ -93,3 +98,17 @@ def test_benchmark_engines(demo: Dataset, engine: RoutingEngine) -> None:
     assert set(rows) == {"observed", "blue-light", "civilian"}
     assert rows["blue-light"][0] < rows["civilian"][0]
     assert rows["blue-light"][1] > 0 and rows["observed"][1] == 0
+
+
+def test_the_historical_vehicle_is_the_first_sent_and_ties_go_to_the_marked_first_responder() -> None:
+    t = pd.Timestamp("2016-01-04 10:00", tz="UTC")
+    responses = pd.DataFrame({
+        "incident_id": ["a", "a", "b", "b", "c", "c"],
+        "vehicle_id": ["A1", "F1", "A2", "F2", "A3", "F3"],  # ids alone would pick the AEU every time
+        "dispatch_time": [t, t, t + pd.Timedelta(seconds=5), t, t, t],
+        "arrival_time": [t + pd.Timedelta(minutes=m) for m in (5, 6, 5, 6, 9, 4)],
+        "first_responder": [False, True, False, True, False, False],
+    })  # fmt: skip
+    first = first_sent(responses).set_index("incident_id")["vehicle_id"]
+    # a: same second, the record marks F1; b: F2 was sent earlier; c: none marked, the first to arrive
+    assert first.to_dict() == {"a": "F1", "b": "F2", "c": "F3"}

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from datetime import UTC, datetime
 
@@ -8,7 +9,9 @@ import pandas as pd
 import pytest
 
 from core.coords import haversine_m
+from core.errors import ConfigError
 from core.idle import IdleFleet
+from core.incidents import Dataset
 from core.io.dataset import read_dataset
 from core.routing import RoutingEngine
 from tests.conftest import DATA
@@ -24,14 +27,28 @@ def utc(hh: int, mm: int, ss: int = 0) -> datetime:
 
 
 @pytest.fixture(scope="module")
-def idle(engine: RoutingEngine, tmp_path_factory: pytest.TempPathFactory) -> IdleFleet:
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Dataset:
     """The tiny data set, with A1's second job dispatched from Hornsey station (so its idle route is a real one)."""
     folder = tmp_path_factory.mktemp("idle") / "tiny"
     shutil.copytree(DATA / "datasets" / "tiny", folder)
     r = pd.read_csv(folder / "responses.csv", dtype=str, keep_default_na=False)
     r.loc[2, ["dispatch_lat", "dispatch_lon"]] = [str(HORNSEY[0]), str(HORNSEY[1])]
     r.to_csv(folder / "responses.csv", index=False)
-    return IdleFleet(read_dataset(folder), engine)
+    return read_dataset(folder)
+
+
+@pytest.fixture(scope="module")
+def idle(engine: RoutingEngine, tiny: Dataset) -> IdleFleet:
+    """The study's model: uniformly along the route to the next dispatch."""
+    return IdleFleet(tiny, engine, model="interpolate")
+
+
+@pytest.fixture(scope="module")
+def home(engine: RoutingEngine, tiny: Dataset) -> IdleFleet:
+    """Home then wait, with A1's second job sent at 09:51 (longer than its 22-minute civilian drive home)."""
+    r = tiny.responses.copy()
+    r.loc[2, "dispatch_time"] = pd.Timestamp("2016-01-04 09:51", tz="UTC")
+    return IdleFleet(dataclasses.replace(tiny, responses=r), engine, model="home-then-wait")
 
 
 def along(
@@ -72,6 +89,43 @@ def test_before_the_first_job_and_while_busy(idle: IdleFleet) -> None:
     assert where(idle, utc(7, 30), "F1") == pytest.approx(BANK)
     assert where(idle, utc(8, 30), "A1") is None  # on I1 from 08:01:30 to 09:10
     assert where(idle, utc(8, 30), "F1") is None
+
+
+def test_home_then_wait_drives_home_at_the_routes_pace_then_waits(
+    engine: RoutingEngine, home: IdleFleet
+) -> None:
+    # A1 clears at the Royal Free at 09:10 and is next dispatched at 09:51: home to Hornsey at the route's pace
+    lat, lon, cum, duration = along(engine, ROYAL_FREE, HORNSEY, utc(9, 10))
+    assert duration < 35 * 60  # home before 09:45: then it waits there
+    got = where(home, utc(9, 10) + pd.Timedelta(seconds=duration / 2), "A1")
+    expect = np.interp(cum[-1] / 2, cum, lat), np.interp(cum[-1] / 2, cum, lon)
+    assert got is not None and haversine_m(*got, *expect) < 1.0
+    waiting = where(home, utc(9, 45), "A1")
+    assert waiting is not None and haversine_m(*waiting, *HORNSEY) < 300
+    # before its first job a vehicle is at its station, not where it was first dispatched
+    assert where(home, utc(7, 30), "F1") == pytest.approx(BANK)
+
+
+def test_the_models_differ_only_between_jobs(idle: IdleFleet, home: IdleFleet) -> None:
+    for when in (utc(8, 50), utc(12, 0), utc(23, 0)):  # after F1's last job, and after A1's
+        a, b = idle.everywhere(when), home.everywhere(when)
+        assert a.vehicle_id == b.vehicle_id
+        np.testing.assert_allclose(a.lat, b.lat)
+    assert where(idle, utc(9, 20, 30), "A1") != where(home, utc(9, 20, 30), "A1")
+
+
+def test_an_unknown_idle_model_is_refused(engine: RoutingEngine, tiny: Dataset) -> None:
+    with pytest.raises(ConfigError, match="idle model 'nearest'"):
+        IdleFleet(tiny, engine, model="nearest")
+
+
+def test_the_neighbourhood_as_a_box(idle: IdleFleet) -> None:
+    # Bank is 8.4 km from Hornsey: 1.3 km east, 8.3 km south; out of a 20 km² circle, inside a 20 x 20 km box
+    assert idle.at(utc(7, 30), *HORNSEY).vehicle_id == ["A1"]
+    assert idle.at(utc(7, 30), *HORNSEY, box_km=20).vehicle_id == ["A1", "F1"]
+    assert idle.at(utc(7, 30), *HORNSEY, box_km=16).vehicle_id == [
+        "A1"
+    ]  # 8.3 km south: out of an 8 km half-side
 
 
 def test_after_the_last_job_it_drives_home(engine: RoutingEngine, idle: IdleFleet) -> None:

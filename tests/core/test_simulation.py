@@ -4,9 +4,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from core.coords import haversine_m
 from core.dispatchers import FastestPolicy
 from core.routing import RoutingEngine
 from core.simulation import AEU, FRU, Calls, Candidates, Fleet, Hospitals, JobCycle, Request, simulate
+from core.true_positions import TruePositions
 
 EPOCH = pd.Timestamp("2016-01-04 00:00", tz="UTC")
 HORNSEY = (51.5904, -0.1097)
@@ -142,3 +144,60 @@ def test_policies_are_only_offered_idle_vehicles(engine: RoutingEngine) -> None:
     per_vehicle = r.sort_values("dispatch_s").groupby("vehicle")
     for _, jobs in per_vehicle:
         assert (jobs["dispatch_s"].to_numpy()[1:] >= jobs["clear_s"].to_numpy()[:-1]).all()
+
+
+def two_stations(types: list[int], stations: list[tuple[float, float]]) -> Fleet:
+    n = len(types)
+    return Fleet(
+        vehicle_id=[f"V{i}" for i in range(n)], vtype=np.array(types, dtype=np.int64),
+        station_lat=np.array([s[0] for s in stations]), station_lon=np.array([s[1] for s in stations]),
+        home_ccg_idx=np.zeros(n, np.int64), shift_start_s=np.zeros(n), shift_end_s=np.full(n, 86_400.0),
+        shift_vehicle=np.arange(n),
+    )  # fmt: skip
+
+
+NEAR, FAR = (51.5800, -0.1150), (51.5300, -0.0500)
+
+
+def test_the_first_unit_of_either_type_when_asked(engine: RoutingEngine) -> None:
+    def sent(plan: dict[str, object], types: list[int], *, any_type: bool) -> list[int]:
+        c = calls({"t_s": 0.0, "lat": 51.58, "lon": -0.11, **plan})
+        out = simulate(engine, c, two_stations(types, [NEAR, FAR]), ROYAL_FREE, FastestPolicy(engine), NO_NOISE,
+                       epoch=EPOCH, rng=np.random.default_rng(0), first_unit_any_type=any_type)  # fmt: skip
+        return out.responses.sort_values("dispatch_s", kind="stable")["vtype"].tolist()
+
+    # an ambulance-only plan with a car nearer: held to the plan, the far AEU; either type, the car first, then the AEU
+    assert sent({}, [FRU, AEU], any_type=False) == [AEU]
+    assert sent({}, [FRU, AEU], any_type=True) == [FRU, AEU]
+    # car first then ambulance, with the ambulance nearer: either type sends the AEU, which stands for both
+    assert sent({"want_fru": True}, [AEU, FRU], any_type=False) == [FRU, AEU]
+    assert sent({"want_fru": True}, [AEU, FRU], any_type=True) == [AEU]
+
+
+def test_the_moves_replay_where_every_vehicle_was_when_sent(engine: RoutingEngine) -> None:
+    rng = np.random.default_rng(7)
+    rows = [
+        {"t_s": float(t), "lat": 51.55 + rng.uniform(-0.03, 0.03), "lon": -0.1 + rng.uniform(-0.05, 0.05)}
+        for t in np.sort(rng.uniform(0, 6 * 3600, 60))
+    ]
+    f = two_stations([AEU] * 3 + [FRU] * 2, [NEAR, FAR, HORNSEY, NEAR, FAR])
+    result = simulate(engine, calls(*rows), f, ROYAL_FREE, FastestPolicy(engine), NO_NOISE, epoch=EPOCH,
+                      rng=np.random.default_rng(0))  # fmt: skip
+    truth = TruePositions(f.vehicle_id, f.station_lat, f.station_lon, result.moves, EPOCH)
+    r = result.responses.sort_values("dispatch_s")
+    from_queue = (
+        r["dispatch_s"] == r.groupby("vehicle")["clear_s"].shift()
+    )  # sent on as it cleared: never idle
+    assert from_queue.any()
+    on_road = 0
+    for row in r[~from_queue].itertuples():
+        v = int(row.vehicle)
+        lat, lon = truth.at([f"V{v}"], EPOCH + pd.Timedelta(seconds=row.dispatch_s))
+        home = (lat[0], lon[0]) == (f.station_lat[v], f.station_lon[v])
+        if home:  # sent from its station: the station's snapped point
+            pt = engine.snap([lat[0]], [lon[0]])
+        else:  # sent from the road: the road node nearest its straight-line position
+            pt = engine.net.on_road(lat, lon)
+            on_road += 1
+        assert haversine_m(pt.lat[0], pt.lon[0], row.dispatch_lat, row.dispatch_lon) < 1.0
+    assert on_road >= 5  # the replay was tested on vehicles on their way home, not just at stations
