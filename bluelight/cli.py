@@ -544,6 +544,54 @@ def negative_control_command(
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
 
 
+@main.command("sensitivity")
+@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
+@click.option("--days", type=click.IntRange(min=1, max=31), default=7, show_default=True)
+@click.option("--seed", type=int, default=2016, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("out") / "sensitivity",
+    show_default=True,
+)
+def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
+    """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
+    from bluelight.export import write_figure, write_json
+    from core.sensitivity import run_sensitivity, settings
+    from dashboard.figures import sensitivity_figure
+
+    sweep = settings()
+    with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
+                           item_show_func=lambda s: s) as bar:  # fmt: skip
+
+        def step(s: Any) -> None:
+            bar.update(1, f"{s.assumption}: {s.value}")
+
+        table = run_sensitivity(
+            _engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
+    write_json(out / "summary.json", {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed,
+                                      "rows": table.to_dict(orient="records")})  # fmt: skip
+    files = write_figure(sensitivity_figure(table, title=f"Gain by assumption, {start.date()} + {days} days"),
+                         out / "figure")  # fmt: skip
+    click.echo(f"SYNTHETIC: {days} days from {start.date()}, seed {seed}; every Category A call; gain = mean "
+               f"historical - auction simulated travel time over the calls with a bidder (95% CI)")  # fmt: skip
+    click.echo(
+        f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s}"
+    )
+    for row in table.itertuples():
+        ci = f"{row.gain_ci95_low_s:.0f} to {row.gain_ci95_high_s:.0f}"
+        click.echo(f"{row.assumption:26s} {row.value:60s} {row.n_with_bidders:8,d} {row.historical_mean_s:8.0f} "
+                   f"{row.gain_s:8.1f} {ci:>16s}")  # fmt: skip
+    click.echo("the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
+               "bias")  # fmt: skip
+    click.echo(
+        f"wrote {out / 'sensitivity.csv'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files)
+    )
+
+
 @main.command("closed-loop")
 @click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
 @click.option("--days", type=click.IntRange(min=1), default=1, show_default=True)

@@ -13,6 +13,7 @@ __all__ = [
     "engine_benchmark_figure",
     "experiment_figure",
     "observed_benchmark_figure",
+    "sensitivity_figure",
 ]
 
 HISTORICAL_COLOUR = "#1f77b4"
@@ -116,6 +117,29 @@ def observed_benchmark_figure(
     fig.update_yaxes(title_text="observed (s)", range=[0, top], row=1, col=1)
     fig.update_xaxes(title_text="straight-line distance (km, rounded; 6 = 6 or more)", row=1, col=2)
     fig.update_yaxes(title_text="residual (s)", range=[-400, 400], row=1, col=2)
+    return fig
+
+
+def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
+    """The gain with its 95% CI for each setting of :func:`core.sensitivity.run_sensitivity` (SYNTHETIC)."""
+    labels = [f"{a}: {v}" if a != "baseline" else "baseline" for a, v in zip(table["assumption"], table["value"],
+                                                                           strict=True)]  # fmt: skip
+    gain = table["gain_s"]
+    fig = go.Figure(go.Scatter(
+        x=gain, y=labels, mode="markers", marker={"size": 9, "color": AUCTION_COLOUR}, name="gain",
+        error_x={"type": "data", "symmetric": False, "array": table["gain_ci95_high_s"] - gain,
+                 "arrayminus": gain - table["gain_ci95_low_s"]},
+    ))  # fmt: skip
+    base = table.loc[table["assumption"] == "baseline", "gain_s"]
+    if len(base):
+        fig.add_vline(
+            x=float(base.iloc[0]), line={"dash": "dash", "color": "#888888"}, annotation_text="baseline"
+        )
+    fig.add_vline(x=0.0, line={"color": "#444444"})
+    fig.update_layout(title=title + " (SYNTHETIC DATA)", height=120 + 36 * len(table), width=1000,
+                      template="plotly_white", showlegend=False, margin={"l": 360})  # fmt: skip
+    fig.update_yaxes(autorange="reversed")
+    fig.update_xaxes(title_text="mean gain, historical - auction (s), 95% bootstrap CI")
     return fig
 
 

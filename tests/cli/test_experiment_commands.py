@@ -157,3 +157,23 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_pat
     write_dataset(real, tmp_path / "unlabelled")
     code, _, stderr = run("experiment", "--condition", "1W-1C", "--oracle", "--data", tmp_path / "unlabelled")
     assert code == 2 and "--oracle needs synthetic data" in stderr
+
+
+def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) -> None:
+    from core.sensitivity import SENSITIVITY_COLUMNS, settings
+
+    out = tmp_path / "sens"
+    code, stdout, stderr = run("sensitivity", "--days", "1", "--out", out)
+    assert code == 0, stderr
+    table = pd.read_csv(out / "sensitivity.csv")
+    sweep = settings()
+    assert list(table.columns) == list(SENSITIVITY_COLUMNS) and len(table) == len(sweep)
+    assert (table["calls"] == table["calls"].iloc[0]).all()  # the same Category A calls in every setting
+    assert (
+        (table["gain_ci95_low_s"] <= table["gain_s"]) & (table["gain_s"] <= table["gain_ci95_high_s"])
+    ).all()
+    by = table.set_index("value")["gain_s"]
+    assert by["truly fastest of either type (negative control)"] < by[sweep[0].value]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["synthetic"] is True and len(summary["rows"]) == len(sweep)
+    assert (out / "figure.html").exists() and "SYNTHETIC" in stdout and "method's own bias" in stdout
