@@ -47,6 +47,7 @@ __all__ = [
     "NegativeControl",
     "beyond_bias",
     "bias_for",
+    "control_of",
     "control_world",
     "evaluate_control",
     "idle_position_errors",
@@ -198,9 +199,20 @@ def bias_for(
     DataError
         If ``ds`` is not Bluelight's synthetic data, or its calls cannot be generated again.
     """
+    return evaluate_control(control_of(ds, engine), engine, incident_ids, seed=seed, score_positions=False,
+                            **options)  # fmt: skip
+
+
+def control_of(ds: Dataset, engine: RoutingEngine) -> SyntheticWorld:
+    """The control world of Bluelight's synthetic data set ``ds``: its calls, the fastest vehicle of either type.
+
+    Raises
+    ------
+    DataError
+        As :func:`core.synth.regenerate`.
+    """
     world = regenerate(ds, engine, policy=FastestPolicy(engine), first_unit_any_type=True)
-    return evaluate_control(_as_control(world, plan_types=False), engine, incident_ids, seed=seed,
-                            score_positions=False, **options)  # fmt: skip
+    return _as_control(world, plan_types=False)
 
 
 def beyond_bias(result: ExperimentResult, control: NegativeControl) -> dict[str, Any]:

@@ -29,9 +29,10 @@ from core.incidents import Dataset
 from core.io import load_london
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
-from workers.queue import Run, submit_benchmark, submit_calls, submit_lfb_experiment
+from workers.queue import Run, submit_benchmark, submit_calls, submit_lfb_experiment, submit_negative_control
 from workers.results import (
     BENCHMARK_KEY,
+    CONTROL_KEY,
     LFB_KEY,
     Progress,
     key,
@@ -139,6 +140,15 @@ class Services:
     def lfb_calls(self, run_id: str) -> pd.DataFrame | None:
         """The LFB run's fires (historical vs fastest station), or None until done."""
         return read_table_result(self.conn, run_id, LFB_KEY)
+
+    def submit_control(self, incident_ids: list[str], engine: str, mechanism: str) -> Run:
+        """Enqueue the negative control on an experiment's calls (SYNTHETIC data; one job)."""
+        return submit_negative_control(self.conn, dataset=self.fingerprint, incident_ids=incident_ids,
+                                       engine=engine, mechanism=mechanism, queue=self.settings.queue)  # fmt: skip
+
+    def control_calls(self, run_id: str) -> pd.DataFrame | None:
+        """The negative control's evaluated calls, or None until done."""
+        return read_table_result(self.conn, run_id, CONTROL_KEY)
 
     def workers_running(self) -> int:
         """How many rq workers are registered with this Redis."""

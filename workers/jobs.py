@@ -26,8 +26,18 @@ from core.incidents import Dataset
 from core.io import load_london, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.negative_control import control_of, evaluate_control
 from core.routing import RoutingEngine
-from workers.results import BENCHMARK_KEY, LFB_KEY, lease_key, record_failure, renew_lease, store_results
+from core.synth import SyntheticWorld
+from workers.results import (
+    BENCHMARK_KEY,
+    CONTROL_KEY,
+    LFB_KEY,
+    lease_key,
+    record_failure,
+    renew_lease,
+    store_results,
+)
 
 __all__ = [
     "LEASE_EVERY",
@@ -35,6 +45,7 @@ __all__ = [
     "dataset_fingerprint",
     "evaluate_calls",
     "lfb_experiment",
+    "negative_control",
     "serve",
 ]
 
@@ -59,6 +70,8 @@ class _Warm:
     engine: RoutingEngine
     fingerprint: str
     evaluators: dict[str, CallEvaluator] = field(default_factory=dict)
+    control: SyntheticWorld | None = None
+    """The negative control's world of this data set, generated on the first control job."""
     jobs_done: int = 0
 
 
@@ -101,6 +114,27 @@ def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int
     result = experiments.benchmark_engines(warm.ds, warm.engine, n=journeys, seed=seed)
     _store_table(run_id, BENCHMARK_KEY, result.journeys.astype({"incident_id": str}))
     return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
+
+
+def negative_control(
+    run_id: str, dataset: str, incident_ids: list[str], engine: str = "blue-light", mechanism: str = "ssi"
+) -> dict[str, Any]:
+    """The negative control on an experiment's calls (:func:`core.negative_control.bias_for`), as one table.
+
+    Fails for good, saying why, on data that is not Bluelight's synthetic data.
+    """
+    warm = _warm_for(run_id, dataset)
+    started = time.perf_counter()
+    try:
+        warm.control = warm.control or control_of(warm.ds, warm.engine)
+        control = evaluate_control(warm.control, warm.engine, incident_ids, seed=0, score_positions=False,
+                                   profile=engine, mechanism=mechanism)  # fmt: skip
+    except DataError as err:
+        _fail(run_id, str(err))
+        raise
+    calls = control.result.calls
+    _store_table(run_id, CONTROL_KEY, calls.assign(call_time=calls["call_time"].astype(str)))
+    return {"calls": len(calls), "seconds": round(time.perf_counter() - started, 3)}
 
 
 def lfb_experiment(

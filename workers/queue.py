@@ -30,6 +30,7 @@ from core.auctions import read_weights
 from core.errors import BluelightError
 from workers.results import (
     BENCHMARK_KEY,
+    CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
     Progress,
@@ -51,6 +52,7 @@ __all__ = [
     "submit_benchmark",
     "submit_calls",
     "submit_lfb_experiment",
+    "submit_negative_control",
     "wait",
 ]
 
@@ -158,6 +160,21 @@ def submit_lfb_experiment(
     return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
 
 
+def submit_negative_control(
+    conn: Redis,
+    *,
+    dataset: str,
+    incident_ids: list[str],
+    engine: str = "blue-light",
+    mechanism: str = "ssi",
+    queue: str = DEFAULT_QUEUE,
+) -> Run:
+    """Submit the negative control on an experiment's calls (SYNTHETIC data only) as one job; idempotent."""
+    params = {"dataset": dataset, "job": "negative_control", "control_incidents": incident_ids, "engine": engine,
+              "mechanism": mechanism}  # fmt: skip
+    return _submit(conn, params, [[CONTROL_KEY]], f"negative control ({len(incident_ids)} calls)", queue)
+
+
 def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label: str, queue: str) -> Run:
     """Record a run (meta and chunks, first writer wins) and enqueue its chunks; see :func:`reconcile`."""
     run_id = _run_id(params)
@@ -175,6 +192,10 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
     if meta.get("job") == "benchmark_engines":
         return "workers.jobs.benchmark_engines", {"run_id": run_id, "dataset": meta["dataset"],
                                                   "journeys": meta["journeys"], "seed": meta["seed"]}  # fmt: skip
+    if meta.get("job") == "negative_control":
+        return "workers.jobs.negative_control", {"run_id": run_id, "dataset": meta["dataset"],
+                                                 "incident_ids": meta["control_incidents"], "engine": meta["engine"],
+                                                 "mechanism": meta["mechanism"]}  # fmt: skip
     if meta.get("job") == "lfb_experiment":
         return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
                                                "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip

@@ -78,9 +78,10 @@ def submit_experiments(
                 run = s.submit(
                     calls, f"experiment {name} {engine}", detail=False, engine=engine, mechanism=mechanism
                 )
-                runs["experiments"].append(
-                    {"condition": name, "engine": engine, "mechanism": mechanism, "run_id": run.run_id}
-                )
+                entry = {"condition": name, "engine": engine, "mechanism": mechanism, "run_id": run.run_id}
+                if s.ds.meta.synthetic:  # the method's own bias on the same calls, beside the result
+                    entry["control_run_id"] = s.submit_control(calls, engine, mechanism).run_id
+                runs["experiments"].append(entry)
     except RedisError as err:
         return no_update, user_message(err, s.redis_url)
     return runs, "\n".join(problems)
@@ -115,20 +116,24 @@ def _ci(low_high: tuple[float, float] | list[float]) -> str:
     return "–" if not (math.isfinite(low) and math.isfinite(high)) else f"{low:,.0f}–{high:,.0f}"
 
 
-def results_table(results: list[Any]) -> html.Table:
-    """One row per finished experiment, every sampled call counted (the LFB row labelled REAL DATA)."""
+def results_table(results: list[Any], biases: list[str] | None = None) -> html.Table:
+    """One row per finished experiment, every sampled call counted (the LFB row labelled REAL DATA).
+
+    ``biases``: for each result, the method's own bias on the same calls (the negative control), as text.
+    """
     head = ["Condition", "Engine", "Mechanism", "Calls", "With bidder", "Without (their historical mean)",
-            "Historical mean", "Auction mean", "Difference (bootstrap 95% CI)", "Over all calls", "Paired t / p",
+            "Historical mean", "Auction mean", "Difference (bootstrap 95% CI)",
+            "Method bias, same calls (negative control, 95% CI)", "Over all calls", "Paired t / p",
             "Student t / p (the study's)", "Welch p", "Wilcoxon p", "Different vehicle",
             "Historical among bidders (share of gain)"]  # fmt: skip
     rows = []
-    for r in results:
+    for r, bias in zip(results, biases or ["–"] * len(results), strict=True):
         f, c = r.figures(), r.comparison
         rows.append([
             _condition_label(r), r.engine, r.mechanism, f"{f['calls']:,}", f"{f['n_with_bidders']:,}",
             f"{f['n_without_bidders']:,} ({_seconds(f['without_bidders_historical_mean_s'])})",
             _seconds(c.mean_a_s), _seconds(c.mean_b_s),
-            f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})",
+            f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})", bias,
             _seconds(f["all_calls_mean_difference_s"]), f"{c.paired_t:.2f} / {c.paired_p:.3g}",
             f"{c.student_t:.2f} / {c.student_p:.3g}", f"{c.welch_p:.3g}", f"{c.wilcoxon_p:.3g}",
             _share(r.share_different),
@@ -175,7 +180,7 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
     if not runs:
         return (no_update,) * 5
     s = services()
-    run_ids = [e["run_id"] for e in runs["experiments"]] + (
+    run_ids = [e[k] for e in runs["experiments"] for k in ("run_id", "control_run_id") if k in e] + (
         [runs["benchmark"]] if runs.get("benchmark") else []
     )
     try:
@@ -183,13 +188,14 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         done = sum(p.done for p in progress.values())
         if str(done) == str(shown):
             return (no_update,) * 5
-        complete = [_result(s, e) for e in runs["experiments"] if progress[e["run_id"]].complete]
+        complete = [(e, _result(s, e)) for e in runs["experiments"] if progress[e["run_id"]].complete]
+        biases = [_bias(s, e, progress) for e, r in complete if r.comparison.n > 0]
         journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
-    finished = [r for r in complete if r.comparison.n > 0]
+    finished = [r for _, r in complete if r.comparison.n > 0]
     empty = [f"{r.condition} {r.engine}: none of the {len(r.calls):,} calls had a bidder; nothing to compare"
-             for r in complete if r.comparison.n == 0]  # fmt: skip
+             for _, r in complete if r.comparison.n == 0]  # fmt: skip
     synthetic = s.ds.meta.synthetic
     figures: list[Any] = [
         dcc.Graph(
@@ -208,7 +214,22 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         [*empty, *(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())]
     )
     total = sum(p.total for p in progress.values())
-    return str(done), str(max(total, 1)), results_table(finished), figures, failures
+    return str(done), str(max(total, 1)), results_table(finished, biases), figures, failures
+
+
+def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
+    """The negative control's mean difference on the entry's calls, with its CI; or why there is none yet."""
+    control = entry.get("control_run_id")
+    if control is None:
+        return "–"  # real data: no truth to build a control from
+    if progress[control].failures:
+        return "not measured: " + "; ".join(progress[control].failures.values())
+    calls = s.control_calls(control) if progress[control].complete else None
+    if calls is None:
+        return "running…"
+    c = experiment_result(calls, "negative control", engine=entry["engine"], mechanism=entry["mechanism"],
+                          seed=SEED).comparison  # fmt: skip
+    return f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)}, n {c.n:,})"
 
 
 @callback(

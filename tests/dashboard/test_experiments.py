@@ -16,6 +16,7 @@ from core.experiments import (
     run_experiment,
 )
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.negative_control import bias_for
 from core.routing import RoutingEngine
 from dashboard import ids
 from dashboard.callbacks.experiments import download_results, poll_experiments, submit_experiments
@@ -36,16 +37,20 @@ def test_conditions_run_in_the_workers_and_match_the_core(
     ]
     for e in runs["experiments"]:
         finish(app, e["run_id"])
+        finish(app, e["control_run_id"])  # the negative control on the same calls (synthetic data)
     with serving(app):
         value, maximum, table, figures, failures = poll_experiments(1, runs, None)
-    assert (value, maximum, failures) == ("60", "60", "")
+    assert (value, maximum, failures) == ("62", "62", "")
     rows = find(table, html.Tr)
     assert len(rows) == 3 and len(find(figures, dcc.Graph)) == 2
+    assert "Method bias, same calls (negative control" in text(rows[0])
     services = app.server.extensions["bluelight"]
     direct = run_experiment(CallEvaluator(services.ds, engine), CONDITIONS["1W-1C"], sample=30, seed=0)
     assert f"{direct.comparison.mean_a_s:,.0f} s" in text(
         rows[1]
     ) and f"{direct.comparison.paired_t:.2f}" in text(rows[1])
+    bias = bias_for(services.ds, engine, direct.calls["incident_id"].tolist(), seed=0).result.comparison
+    assert f"{bias.mean_difference_s:,.0f} s (" in text(rows[1]) and f"n {bias.n:,})" in text(rows[1])
     with serving(app):
         csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
     assert len(csv) == 60 and set(csv["engine"]) == {"blue-light", "civilian"}
