@@ -510,7 +510,6 @@ def negative_control_command(
 ) -> None:
     """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
-    from core.experiments import share_text
     from core.negative_control import run_negative_control
 
     out.mkdir(parents=True, exist_ok=True)
@@ -524,17 +523,11 @@ def negative_control_command(
     click.echo(f"data: {control.data.meta.label}")
     click.echo(control.result.summary())
     low, high = f["method_bias_ci95_s"]
-    same, other = f["bias_same_type"], f["bias_other_type"]
     click.echo(
         f"method bias: {f['method_bias_s']:,.1f} s (bootstrap 95% CI {low:,.1f} to {high:,.1f}) over "
         f"{f['n_with_bidders']:,} compared calls: the gain the study's method ({idle_model} idle positions) "
         f"reports against a dispatcher that sent the truly fastest vehicle "
         + ("of the type its plan asked for" if plan_types else "of either type")
-    )
-    click.echo(
-        f"  winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
-        f"({share_text(same['share_of_gain'])} of it); of another type: {other['n']:,} calls, "
-        f"{other['mean_difference_s']:,.1f} s ({share_text(other['share_of_gain'])})"
     )
     click.echo("idle positions, estimated vs true, every idle vehicle at sampled call times (m):")
     for model, e in f["idle_position_error_m"].items():
@@ -557,6 +550,7 @@ def negative_control_command(
 def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
     """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
     from bluelight.export import write_figure, write_json
+    from core.experiments import share_text
     from core.sensitivity import run_sensitivity, settings
     from dashboard.figures import sensitivity_figure
 
@@ -579,14 +573,16 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     click.echo(f"SYNTHETIC: {days} days from {start.date()}, seed {seed}; every Category A call; gain = mean "
                f"historical - auction simulated travel time over the calls with a bidder (95% CI)")  # fmt: skip
     click.echo(
-        f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s}"
+        f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s} "
+        f"{'other type':>10s}"
     )
     for row in table.itertuples():
         ci = f"{row.gain_ci95_low_s:.0f} to {row.gain_ci95_high_s:.0f}"
         click.echo(f"{row.assumption:26s} {row.value:60s} {row.n_with_bidders:8,d} {row.historical_mean_s:8.0f} "
-                   f"{row.gain_s:8.1f} {ci:>16s}")  # fmt: skip
+                   f"{row.gain_s:8.1f} {ci:>16s} {share_text(row.other_type_share_of_gain):>10s}")  # fmt: skip
     click.echo("the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
-               "bias")  # fmt: skip
+               "bias; 'other type': the share of the gain where the winner's type differs from the historical "
+               "vehicle's")  # fmt: skip
     click.echo(
         f"wrote {out / 'sensitivity.csv'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files)
     )

@@ -62,6 +62,9 @@ class CallEvaluation:
     """The bidders' estimated positions at the call time, in the order of ``bids``."""
     historical_bidder: bool = False
     """Whether the historical vehicle was among the bidders (idle in the neighbourhood by the estimate)."""
+    historical_type: str | None = None
+    winner_type: str | None = None
+    """The two vehicles' types (AEU, FRU): the study's bidders are idle vehicles of any type."""
     oracle: tuple[float, float] | None = None
     """With the truth (SYNTHETIC): the winner's travel time from its true position, and how far (m) its estimated
     position was from it; NaN without a winner."""
@@ -81,7 +84,8 @@ class CallEvaluation:
             "historical_travel_s": self.historical_travel_s, "historical_observed_s": self.historical_observed_s,
             "winner_vehicle": self.winner_vehicle, "winner_travel_s": self.winner_travel_s,
             "n_bidders": self.n_bidders, "different": self.different,
-            "historical_bidder": self.historical_bidder, **oracle,
+            "historical_bidder": self.historical_bidder, "historical_type": self.historical_type,
+            "winner_type": self.winner_type, **oracle,
         }  # fmt: skip
 
 
@@ -193,6 +197,8 @@ class CallEvaluator:
             bids=table,
             idle=idle,
             historical_bidder=hist_idx >= 0,
+            historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
+            winner_type=None if pick is None else idle.vehicle_type[pick],
             oracle=no_oracle if pick is None else self._oracle(idle, pick, target, when),
         )
 

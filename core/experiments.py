@@ -161,10 +161,20 @@ class ExperimentResult:
             "historical_among_bidders_share": float(among[bid].mean()) if bid.any() else _NAN,
             "gain_historical_bidder": gain_part(compared, among),
             "gain_historical_not_bidder": gain_part(compared, ~among),
+            **self._type_split(),
             **asdict(c),
             "mean_difference_s": c.mean_difference_s,
             **self.oracle_figures(),
         }
+
+    def _type_split(self) -> dict[str, Any]:
+        """The gain split by whether the winner has the historical vehicle's type (a car for an ambulance, say)."""
+        if "winner_type" not in self.calls:
+            return {}
+        gain = self.compared_gain()
+        c = self.calls.set_index("incident_id").loc[gain.index]
+        same = pd.Series((c["historical_type"] == c["winner_type"]).to_numpy(bool), index=gain.index)
+        return {"gain_same_type": gain_part(gain, same), "gain_other_type": gain_part(gain, ~same)}
 
     def compared_gain(self) -> pd.Series:
         """Historical minus auction time (s) of each compared call, by incident id.
@@ -225,8 +235,19 @@ class ExperimentResult:
             f"auction chose a different {self.unit}: {self.share_different:.1%}",
             f"historical {self.unit} among the bidders: {f['historical_among_bidders_share']:.0%} of compared calls, "
             f"{share_text(among['share_of_gain'])} of the gain; not among them: {share_text(other['share_of_gain'])}",
+            *self._type_lines(f),
             *self._oracle_lines(f),
         ])  # fmt: skip
+
+    @staticmethod
+    def _type_lines(f: dict[str, Any]) -> list[str]:
+        if "gain_same_type" not in f:
+            return []
+        same, other = f["gain_same_type"], f["gain_other_type"]
+        return [f"winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
+                f"({share_text(same['share_of_gain'])} of the gain); of another type (a car for an ambulance or "
+                f"the reverse): {other['n']:,} calls, {other['mean_difference_s']:,.1f} s "
+                f"({share_text(other['share_of_gain'])})"]  # fmt: skip
 
     @staticmethod
     def _oracle_lines(f: dict[str, Any]) -> list[str]:

@@ -33,7 +33,7 @@ from core.coords import haversine_m
 from core.dispatchers import FastestPolicy
 from core.errors import DataError
 from core.evaluation import CallEvaluator
-from core.experiments import ExperimentResult, distribution, experiment_result, gain_part
+from core.experiments import ExperimentResult, distribution, experiment_result
 from core.idle import IDLE_MODELS, IdleFleet
 from core.incidents import Dataset
 from core.routing import RoutingEngine
@@ -101,16 +101,12 @@ class NegativeControl:
         has the historical vehicle's type; ``idle_position_error_m`` holds each idle model's error distribution
         (all idle vehicles at sampled call times), ``closer_idle_model`` the one with the lower median.
         """
-        c = self.result.comparison
-        types = self.data.vehicles.set_index("vehicle_id")["vehicle_type"]
-        gain = self.result.compared_gain()
-        compared = self.result.calls.set_index("incident_id").loc[gain.index]
-        same = compared["historical_vehicle"].map(types) == compared["winner_vehicle"].map(types)
+        c, f = self.result.comparison, self.result.figures()
         errors = {m: distribution(pd.Series(e)) for m, e in self.position_errors.items()}
         closer = min(errors, key=lambda m: errors[m]["p50"]) if errors else None
-        return {**self.result.figures(), "method_bias_s": c.mean_difference_s,
-                "method_bias_ci95_s": c.mean_difference_ci95_s, "bias_same_type": gain_part(gain, same),
-                "bias_other_type": gain_part(gain, ~same), "dispatcher_plan_types": self.plan_types,
+        return {**f, "method_bias_s": c.mean_difference_s, "method_bias_ci95_s": c.mean_difference_ci95_s,
+                "bias_same_type": f["gain_same_type"], "bias_other_type": f["gain_other_type"],
+                "dispatcher_plan_types": self.plan_types,
                 "idle_model": self.idle_model, "idle_position_error_m": errors,
                 "closer_idle_model": closer}  # fmt: skip
 

@@ -36,6 +36,7 @@ __all__ = ["SENSITIVITY_COLUMNS", "Setting", "run_sensitivity", "settings"]
 SENSITIVITY_COLUMNS = (
     "assumption", "value", "calls", "n_with_bidders", "historical_mean_s", "auction_mean_s", "gain_s",
     "gain_ci95_low_s", "gain_ci95_high_s", "all_calls_gain_s", "share_different", "paired_p",
+    "other_type_share_of_gain",
 )  # fmt: skip
 """The columns of the sensitivity table, one row per setting."""
 
@@ -101,6 +102,9 @@ def run_sensitivity(
 ) -> pd.DataFrame:
     """One row per setting (:data:`SENSITIVITY_COLUMNS`): the gain over every Category A call, with its CI.
 
+    ``other_type_share_of_gain`` is the share of the gain from calls whose winner has another type than the
+    historical vehicle (the study's bidders are idle vehicles of any type).
+
     Settings with the same dispatcher share one generated record. ``progress`` is called as each setting is done.
     """
     records: dict[tuple[DispatcherModel, str | None], Dataset] = {}
@@ -124,7 +128,7 @@ def run_sensitivity(
         low, high = c.mean_difference_ci95_s
         rows.append((s.assumption, s.value, f["calls"], f["n_with_bidders"], c.mean_a_s, c.mean_b_s,
                      c.mean_difference_s, low, high, f["all_calls_mean_difference_s"], f["share_different"],
-                     c.paired_p))  # fmt: skip
+                     c.paired_p, f["gain_other_type"]["share_of_gain"]))  # fmt: skip
         if progress is not None:
             progress(s)
     return pd.DataFrame(rows, columns=list(SENSITIVITY_COLUMNS))
