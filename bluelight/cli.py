@@ -576,10 +576,11 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
         f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s} "
         f"{'other type':>10s}"
     )
-    for row in table.itertuples():
-        ci = f"{row.gain_ci95_low_s:.0f} to {row.gain_ci95_high_s:.0f}"
-        click.echo(f"{row.assumption:26s} {row.value:60s} {row.n_with_bidders:8,d} {row.historical_mean_s:8.0f} "
-                   f"{row.gain_s:8.1f} {ci:>16s} {share_text(float(row.other_type_share_of_gain)):>10s}")  # fmt: skip
+    for row in table.to_dict(orient="records"):
+        ci = f"{row['gain_ci95_low_s']:.0f} to {row['gain_ci95_high_s']:.0f}"
+        click.echo(f"{row['assumption']:26s} {row['value']:60s} {row['n_with_bidders']:8,d} "
+                   f"{row['historical_mean_s']:8.0f} {row['gain_s']:8.1f} {ci:>16s} "
+                   f"{share_text(row['other_type_share_of_gain']):>10s}")  # fmt: skip
     click.echo("the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
                "bias; 'other type': the share of the gain where the winner's type differs from the historical "
                "vehicle's")  # fmt: skip
