@@ -489,16 +489,29 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 """The profiles ``benchmark-engines --observed`` scores by default."""
 
 
+def _simulated_days(days: int, max_days: int | None = None) -> Callable[[F], F]:
+    """``--start``, ``--days`` and ``--seed`` of the commands that simulate synthetic days of their own."""
+
+    def add(f: F) -> F:
+        f = click.option("--seed", type=int, default=2016, show_default=True)(f)
+        f = click.option("--days", type=click.IntRange(min=1, max=max_days), default=days, show_default=True)(
+            f
+        )
+        return click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04",
+                            show_default=True)(f)  # fmt: skip
+
+    return add
+
+
+def _out_folder(name: str) -> Callable[[F], F]:
+    """``--out``, a results folder defaulting to ``out/<name>``."""
+    return click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out") / name,
+                        show_default=True)  # fmt: skip
+
+
 @main.command("negative-control")
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
-@click.option("--days", type=click.IntRange(min=1, max=366), default=1, show_default=True)
-@click.option("--seed", type=int, default=2016, show_default=True)
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path, file_okay=False),
-    default=Path("out") / "negative-control",
-    show_default=True,
-)
+@_simulated_days(1, 366)
+@_out_folder("negative-control")
 @click.option(
     "--plan-types",
     is_flag=True,
@@ -538,15 +551,8 @@ def negative_control_command(
 
 
 @main.command("sensitivity")
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
-@click.option("--days", type=click.IntRange(min=1, max=31), default=7, show_default=True)
-@click.option("--seed", type=int, default=2016, show_default=True)
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path, file_okay=False),
-    default=Path("out") / "sensitivity",
-    show_default=True,
-)
+@_simulated_days(7, 31)
+@_out_folder("sensitivity")
 def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
     """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
     from bluelight.export import write_figure, write_json
@@ -590,9 +596,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
 
 
 @main.command("closed-loop")
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True)
-@click.option("--days", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--seed", type=int, default=2016, show_default=True)
+@_simulated_days(1)
 @click.option(
     "--mechanism",
     type=click.Choice([m for m in ONE_CALL_MECHANISMS if m != "historical"]),
