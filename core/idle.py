@@ -41,7 +41,7 @@ IDLE_MODELS = ("home-then-wait", "interpolate")
 """Where an idle vehicle is taken to be (module docstring); ``interpolate`` is the study's."""
 
 DEFAULT_IDLE_MODEL = "home-then-wait"
-"""The model closer to the true positions of the synthetic world (README, "The method's own bias")."""
+"""The model closer to the true positions of the synthetic world (README, "Results on SYNTHETIC data")."""
 
 _M_PER_DEG = 111_195.0
 
