@@ -18,6 +18,7 @@ Weights come from ``core/data/auctions/weights.json`` (presets ``study`` and ``b
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,7 +34,16 @@ from core.errors import ConfigError
 from core.network import Snapped
 from core.routing import Router
 
-__all__ = ["FACTORS", "BidContext", "BidTable", "Bidders", "CallInfo", "compute_bids", "read_weights"]
+__all__ = [
+    "FACTORS",
+    "BidContext",
+    "BidTable",
+    "Bidders",
+    "CallInfo",
+    "check_weights",
+    "compute_bids",
+    "read_weights",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -164,13 +174,7 @@ def compute_bids(bidders: Bidders, call: CallInfo, ctx: BidContext, weights: Map
     ConfigError
         For a weight naming no factor, or when every weight is zero.
     """
-    unknown = sorted(set(weights) - set(FACTORS))
-    if unknown:
-        msg = f"unknown bid factor(s) {', '.join(unknown)} (known: {', '.join(FACTORS)})"
-        raise ConfigError(msg)
-    if not any(float(w) != 0 for w in weights.values()):
-        msg = "every bid weight is zero: all bids would be 0 and the first bidder would win (use the study preset)"
-        raise ConfigError(msg)
+    check_weights(weights, "bid weights")
     started = time.perf_counter()
     names = list(FACTORS)
     values = (
@@ -184,23 +188,59 @@ def compute_bids(bidders: Bidders, call: CallInfo, ctx: BidContext, weights: Map
     return BidTable(list(bidders.vehicle_id), names, values, w, time.perf_counter() - started)
 
 
-def read_weights(preset: str = "study", path: Path | None = None) -> dict[str, float]:
-    """A weights preset from ``path`` (default: the bundled ``weights.json``).
+def check_weights(weights: object, where: str) -> dict[str, float]:
+    """``weights`` as factor -> weight, if every weight is a known factor's finite, non-negative number.
+
+    A negative weight would make the auction prefer, say, slower vehicles; NaN or infinity would leave every call
+    without a winner. Neither is a policy, so both are refused.
 
     Raises
     ------
     ConfigError
-        For a missing preset or file, or a weight that is not a number.
+        Naming ``where`` and the offending factor.
+    """
+    if not isinstance(weights, Mapping):
+        msg = f"{where}: bid weights must be an object of factor: weight (factors: {', '.join(FACTORS)})"
+        raise ConfigError(msg)
+    unknown = sorted(str(k) for k in set(weights) - set(FACTORS))
+    if unknown:
+        msg = f"{where}: unknown bid factor(s) {', '.join(unknown)} (known: {', '.join(FACTORS)})"
+        raise ConfigError(msg)
+    out = {}
+    for name, w in weights.items():
+        if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w < 0:
+            msg = f"{where}: the weight of {name!r} is {w!r}; a weight is a finite number >= 0"
+            raise ConfigError(msg)
+        out[str(name)] = float(w)
+    if not any(out.values()):
+        msg = (f"{where}: every bid weight is zero: all bids would be 0 and the first bidder would win "
+               f"(use the study preset)")  # fmt: skip
+        raise ConfigError(msg)
+    return out
+
+
+def read_weights(preset: str = "study", path: Path | None = None) -> dict[str, float]:
+    """A weights preset from ``path`` (default: the bundled ``weights.json``).
+
+    A weights file is ``{"<preset>": {"<factor>": weight, ...}, ...}`` like the bundled one, or one flat
+    ``{"<factor>": weight, ...}`` (then ``preset`` is not needed).
+
+    Raises
+    ------
+    ConfigError
+        For a missing preset or file, or a weight that is not a finite number >= 0 (:func:`check_weights`).
     """
     path = path or Path(str(resources.files("core") / "data" / "auctions" / "weights.json"))
     try:
         doc = json.loads(path.read_text())
-        chosen = doc[preset]
-        return {str(k): float(v) for k, v in chosen.items()}
-    except KeyError as err:
-        presets = ", ".join(k for k in doc if k != "description")
-        msg = f"{path.name}: no weights preset {preset!r} (has: {presets})"
-        raise ConfigError(msg) from err
-    except (OSError, json.JSONDecodeError, TypeError, ValueError, AttributeError) as err:
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
         msg = f"{path}: not a valid weights file ({err})"
         raise ConfigError(msg) from err
+    if isinstance(doc, dict) and preset not in doc and set(doc) & set(FACTORS):  # one flat set of weights
+        return check_weights(doc, str(path))
+    if not isinstance(doc, dict) or preset not in doc:
+        presets = ", ".join(k for k in doc if k != "description") if isinstance(doc, dict) else "none"
+        msg = (f"{path}: no weights preset {preset!r} (has: {presets}); a weights file is "
+               f'{{"{preset}": {{"travel_time": 1.0, ...}}}} or a flat {{"travel_time": 1.0, ...}}')  # fmt: skip
+        raise ConfigError(msg)
+    return check_weights(doc[preset], f"{path}, preset {preset!r}")

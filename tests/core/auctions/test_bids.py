@@ -1,11 +1,18 @@
 from __future__ import annotations
 
+import json
+import math
+import re
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core.auctions import BidContext, Bidders, CallInfo, compute_bids, read_weights
+from core.auctions.bids import FACTORS
 from core.errors import ConfigError
 from core.routing import RoutingEngine
 
@@ -79,3 +86,55 @@ def test_unknown_factor_and_preset(engine: RoutingEngine, bidders: Bidders, call
         compute_bids(bidders, call, BidContext(router=engine.router("blue-light")), {})
     with pytest.raises(ConfigError, match="no weights preset 'greedy'"):
         read_weights("greedy")
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [
+        ('{"study": {"travel_time": NaN}}', "'travel_time' is nan"),
+        ('{"study": {"travel_time": 1e309}}', "'travel_time' is inf"),
+        ('{"study": {"travel_time": 1.0, "workload": -20}}', "'workload' is -20"),
+        ('{"study": {"travel_time": true}}', "'travel_time' is True"),
+        ('{"study": {"travel_time": "1"}}', "'travel_time' is '1'"),
+        ('{"study": [1, 2]}', "must be an object of factor: weight"),
+        ("[1, 2]", "no weights preset 'study'"),
+        ('{"travel_time": 1.0, "charisma": 2}', "unknown bid factor(s) charisma"),
+        ("{not json", "not a valid weights file"),
+    ],
+)
+def test_weights_files_that_are_not_a_policy_are_refused(tmp_path: Path, text: str, why: str) -> None:
+    path = tmp_path / "w.json"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(why)) as err:
+        read_weights(path=path)
+    assert str(path) in str(err.value)
+
+
+def test_a_flat_weights_file_is_one_preset(tmp_path: Path) -> None:
+    path = tmp_path / "w.json"
+    path.write_text('{"travel_time": 1, "workload": 20.5}')
+    assert read_weights(path=path) == {"travel_time": 1.0, "workload": 20.5}
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=12),
+    lambda inner: (
+        st.lists(inner, max_size=4)
+        | st.dictionaries(st.sampled_from([*FACTORS, "study", "x"]), inner, max_size=5)
+    ),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(doc=_JSON)
+def test_any_weights_file_gives_valid_weights_or_a_config_error(tmp_path_factory: pytest.TempPathFactory,
+                                                                doc: object) -> None:  # fmt: skip
+    path = tmp_path_factory.mktemp("w") / "w.json"
+    path.write_text(json.dumps(doc))
+    try:
+        weights = read_weights(path=path)
+    except ConfigError:
+        return
+    assert set(weights) <= set(FACTORS) and any(weights.values())
+    assert all(math.isfinite(w) and w >= 0 for w in weights.values())
