@@ -42,14 +42,14 @@ def eta_table(
 ) -> pd.DataFrame:
     """Every (target, source) pair's time, distance and off-road legs, or with ``nearest`` each target's fastest.
 
-    A target's ``time`` (if its table has that column) overrides ``depart``. Rows are in target order, then
-    source order (by time with ``nearest``). Unreachable pairs have NaN times.
+    A target's ``time`` (if its table has that column and the cell is not blank) overrides ``depart``. Rows are in
+    target order, then source order (by time with ``nearest``). Unreachable pairs have NaN times.
     """
     src, tgt = _snap(engine, sources), _snap(engine, targets)
     straight = isinstance(router, StraightLineRouter)
     rows = []
     for j in range(len(tgt)):
-        when = targets.times[j] if targets.times is not None else depart
+        when = (targets.times[j] if targets.times is not None else None) or depart
         target = tgt[j]
         times = router.many_to_one(src, target, depart=when)
         picks = [int(np.argmin(times))] if nearest else range(len(src))

@@ -7,6 +7,10 @@ stores nothing.
 
 from __future__ import annotations
 
+import csv
+import gzip
+import re
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -25,17 +29,54 @@ def where(path: Path | str, row_pos: int, field: str) -> str:
 
 
 def read_table(path: Path) -> pd.DataFrame:
-    """Read a CSV (optionally gzipped) or Parquet file as strings-as-read, so validation sees the raw text."""
+    """Read a CSV (optionally gzipped) or Parquet file as strings-as-read, so validation sees the raw text.
+
+    A CSV row with more fields than the header is an error naming the row (pandas would otherwise take the first
+    column as the index and shift every field); empty extra fields, as a trailing comma on every row leaves, are
+    dropped.
+
+    Raises
+    ------
+    DataError
+        Naming the file, and the row where one is to blame.
+    """
     if not path.exists():
         msg = f"{path}: file not found"
         raise DataError(msg)
     try:
         if path.suffix == ".parquet":
             return pd.read_parquet(path)
-        return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except (ValueError, OSError, pd.errors.ParserError) as err:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", pd.errors.ParserWarning)
+            frame = pd.read_csv(
+                path, dtype=str, keep_default_na=False, skipinitialspace=True, index_col=False
+            )
+    except pd.errors.ParserError as err:
+        found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(err))
+        if found is None:
+            msg = f"{path}: cannot be read as a table: {err}"
+            raise DataError(msg) from err
+        expected, line, saw = (int(g) for g in found.groups())
+        msg = f"{path.name} row {line - 1} (line {line}): {saw} fields, but the header has {expected}"
+        raise DataError(msg) from err
+    except (ValueError, OSError, UnicodeDecodeError) as err:
         msg = f"{path}: cannot be read as a table: {err}"
         raise DataError(msg) from err
+    if any(issubclass(w.category, pd.errors.ParserWarning) for w in caught):
+        _refuse_extra_values(path)
+    return frame
+
+
+def _refuse_extra_values(path: Path) -> None:
+    """Raise for the first CSV row with a value beyond the header's fields (empty extra fields are harmless)."""
+    with gzip.open(path, "rt", newline="") if path.suffix == ".gz" else path.open(newline="") as f:
+        rows = csv.reader(f, skipinitialspace=True)
+        width = len(next(rows, []))
+        for k, row in enumerate(rows, start=1):
+            if len(row) > width and any(cell.strip() for cell in row[width:]):
+                msg = (f"{path.name} row {k} (line {k + 1}): {len(row)} fields, but the header has {width}; "
+                       f"the extra value {row[width]!r} has no column")  # fmt: skip
+                raise DataError(msg)
 
 
 def require_columns(df: pd.DataFrame, path: Path, columns: Iterable[str]) -> None:

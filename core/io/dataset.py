@@ -25,6 +25,7 @@ from core.coords import to_wgs84
 from core.errors import DataError
 from core.geography import Geography
 from core.incidents import CATEGORY_VALUES, TABLES, VEHICLE_TYPE_VALUES, Column, Dataset, DatasetMeta
+from core.io._tables import read_table
 from core.io.geography import load_geography
 from core.profiles import LONDON_TZ
 from core.validation import ProblemLog, check_dataset
@@ -42,19 +43,23 @@ def bundled_demo_path() -> Path:
 
 
 def find_table(folder: Path, table: str) -> Path | None:
-    """The file holding ``table`` in ``folder``, if any."""
-    for suffix in _SUFFIXES:
-        path = folder / f"{table}{suffix}"
-        if path.exists():
-            return path
-    return None
+    """The file holding ``table`` in ``folder``, if any.
+
+    Raises
+    ------
+    DataError
+        If several files could hold it (``incidents.csv`` beside ``incidents.parquet``): which one is meant?
+    """
+    found = [folder / f"{table}{suffix}" for suffix in _SUFFIXES if (folder / f"{table}{suffix}").exists()]
+    if len(found) > 1:
+        msg = f"{', '.join(p.name for p in found)} are all in {folder}: keep the one the {table} table is in"
+        raise DataError(msg)
+    return found[0] if found else None
 
 
 def read_raw(path: Path) -> pd.DataFrame:
-    """A table file as read: CSV cells as text (blank as ""), Parquet columns as typed."""
-    if path.suffix == ".parquet":
-        return pd.read_parquet(path)
-    return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+    """A table file as read: CSV cells as text (blank as ""), Parquet columns as typed (:func:`read_table`)."""
+    return read_table(path)
 
 
 def _text(series: pd.Series) -> pd.Series:
@@ -266,16 +271,23 @@ def read_dataset(folder: Path, *, geography: Geography | None = None) -> Dataset
         msg = f"{folder}: not a data set folder (expected incidents, responses, vehicles, stations and hospitals files)"
         raise DataError(msg)
     geo = geography or load_geography()
-    paths = {table: find_table(folder, table) for table in TABLES}
+    paths: dict[str, Path | None] = {}
+    ambiguous: dict[str, str] = {}
+    for table in TABLES:
+        try:
+            paths[table] = find_table(folder, table)
+        except DataError as err:
+            paths[table], ambiguous[table] = None, str(err)
     log = ProblemLog({t: p.name for t, p in paths.items() if p is not None})
     raws: dict[str, pd.DataFrame] = {}
     for table, path in paths.items():
         if path is None:
-            log.file_problem(table, f"missing: no {' or '.join(table + s for s in _SUFFIXES)} in {folder}")
+            log.file_problem(table, ambiguous.get(table)
+                             or f"missing: no {' or '.join(table + s for s in _SUFFIXES)} in {folder}")  # fmt: skip
             continue
         try:
             raws[table] = read_raw(path)
-        except (ValueError, OSError, pd.errors.ParserError) as err:
+        except DataError as err:
             log.file_problem(table, f"cannot be read: {err}")
     log.raise_if_any(str(folder))
     tables = {table: parse_table(log, table, raw) for table, raw in raws.items()}

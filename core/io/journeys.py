@@ -66,11 +66,7 @@ def read_journeys(
         msg = f"{path}: file not found"
         raise DataError(msg)
     log = ProblemLog({_TABLE: path.name})
-    try:
-        raw = read_raw(path)
-    except (ValueError, OSError, pd.errors.ParserError) as err:
-        msg = f"{path}: cannot be read as a table: {err}"
-        raise DataError(msg) from err
+    raw = read_raw(path)
     frame = parse_table(log, _TABLE, raw, JOURNEY_COLUMNS)
     if any(p.row is None for p in log.problems):  # a missing column: the row checks cannot run
         log.raise_if_any(str(path))

@@ -25,7 +25,8 @@ class PointTable:
     ids: list[str]
     lat: npt.NDArray[np.float64]
     lon: npt.NDArray[np.float64]
-    times: list[datetime] | None
+    times: list[datetime | None] | None
+    """Per point; a blank ``time`` cell is None (the caller's default departure applies)."""
 
     def where(self, index: int, field: str) -> str:
         """Where point ``index`` came from, for error messages."""
@@ -81,11 +82,14 @@ def read_points(path: Path) -> PointTable:
     return PointTable(path=path, ids=ids, lat=lat, lon=lon, times=_times(df, path))
 
 
-def _times(df: pd.DataFrame, path: Path) -> list[datetime] | None:
+def _times(df: pd.DataFrame, path: Path) -> list[datetime | None] | None:
     if "time" not in df.columns:
         return None
-    times = []
+    times: list[datetime | None] = []
     for i, text in enumerate(df["time"]):
+        if not str(text).strip():
+            times.append(None)  # blank: the run's --at
+            continue
         try:
             times.append(parse_time(str(text)))
         except ValueError as err:
