@@ -48,7 +48,7 @@ def main() -> None:
     ap.add_argument("--date", type=date.fromisoformat, default=date(2016, 1, 5))
     args = ap.parse_args()
     ds = read_dataset(args.data)
-    fingerprint = jobs.dataset_fingerprint(ds)
+    fingerprint = ds.fingerprint()
     local = ds.incidents["call_time"].dt.tz_convert(LONDON_TZ).dt.date
     day = ds.incidents.loc[local == args.date, "incident_id"].tolist()
     print(f"bench_workers: {ds.meta.label}; {args.date}: {len(day):,} calls")
@@ -81,7 +81,7 @@ def main() -> None:
     if args.year_data is None:
         return
     year = read_dataset(args.year_data)
-    year_fp = jobs.dataset_fingerprint(year)
+    year_fp = year.fingerprint()
     cat_a = year.incidents.loc[
         year.incidents["category"].isin([c.value for c in CATEGORY_A]), "incident_id"
     ].tolist()

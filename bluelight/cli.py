@@ -717,7 +717,6 @@ def replay(
     from contextlib import ExitStack
 
     from workers.embedded import private_redis, spawn_workers
-    from workers.jobs import dataset_fingerprint
 
     ds = _dataset(data_dir)
     ds.require_days(day.date(), day.date(), what="replay")
@@ -730,7 +729,7 @@ def replay(
             redis_url = stack.enter_context(private_redis())
             stack.enter_context(spawn_workers(redis_url, n_workers, data_dir=data_dir))
             click.echo(f"embedded Redis at {redis_url} with {n_workers} worker(s)", err=True)
-        _replay(redis_url, ds, dataset_fingerprint(ds), calls, day, ccg, chunk_size, wait, timeout_s)
+        _replay(redis_url, ds, ds.fingerprint(), calls, day, ccg, chunk_size, wait, timeout_s)
 
 
 def _replay(

@@ -377,10 +377,19 @@ def benchmark_engines(
     seed: int = 0,
     profiles: tuple[str, ...] = ("blue-light", "civilian"),
 ) -> EngineBenchmark:
-    """``n`` random Category A journeys of the first responder: recorded arrival - dispatch vs each engine."""
+    """``n`` random Category A journeys of the first responder: recorded arrival - dispatch vs each engine.
+
+    Raises
+    ------
+    DataError
+        If the data set has no Category A response with an arrival time (nothing to benchmark).
+    """
     r = first_sent(ds.responses)
     cat = r["incident_id"].map(ds.incidents.set_index("incident_id")["category"])
     r = r[cat.isin([c.value for c in CATEGORY_A]) & r["arrival_time"].notna()]
+    if r.empty:
+        msg = f"{ds.meta.label}: no Category A response with an arrival time, so no journey to benchmark"
+        raise DataError(msg)
     rng = np.random.default_rng(seed)
     pick = r.iloc[np.sort(rng.choice(len(r), size=min(n, len(r)), replace=False))]
     inc = ds.incidents.set_index("incident_id").loc[pick["incident_id"]]

@@ -11,6 +11,7 @@ dispatch and clear locations), flags are booleans, missing optional values are N
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Collection
 from dataclasses import dataclass, field
 from datetime import date, timedelta
@@ -47,6 +48,16 @@ def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
     order = responses.assign(_second=~responses["first_responder"].fillna(False).astype(bool))
     order = order.sort_values(["dispatch_time", "_second", "arrival_time"], kind="stable", na_position="last")
     return order.drop_duplicates("incident_id").drop(columns="_second")
+
+
+def _column_hash(values: pd.Series) -> npt.NDArray[np.uint64]:
+    """Per-row hashes of a column, independent of how it was read (time units, string dtypes)."""
+    if isinstance(values.dtype, pd.DatetimeTZDtype) or pd.api.types.is_datetime64_any_dtype(values):
+        return np.asarray(pd.util.hash_array(epoch_ns(values)), dtype=np.uint64)
+    if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
+        return np.asarray(pd.util.hash_array(values.to_numpy(float)), dtype=np.uint64)
+    text = values.astype("string").fillna("\x00missing")
+    return np.asarray(pd.util.hash_array(text.to_numpy(dtype=object)), dtype=np.uint64)
 
 
 class VehicleType(StrEnum):
@@ -170,6 +181,22 @@ class Dataset:
         """A table by name."""
         frame: pd.DataFrame = getattr(self, name)
         return frame
+
+    def fingerprint(self) -> str:
+        """A short id of the data set's *content*: every value of every table, and its name.
+
+        A job names its data set by this id, never by a path; a worker refuses a job for another one, and stored
+        results are keyed by it, so a folder edited in place (a dispatch point moved) gets new results, not old
+        ones. Times are hashed as instants and text as text, so the same data read from CSV or Parquet has the same
+        fingerprint. About a second for a year of London.
+        """
+        digest = hashlib.sha1(f"{self.meta.name}|{self.meta.synthetic}|{self.meta.seed}".encode())
+        for name in TABLES:
+            frame = self.table(name)
+            digest.update(f"{name}:{len(frame)}:{','.join(map(str, frame.columns))}".encode())
+            for col in frame.columns:
+                digest.update(_column_hash(frame[col]).tobytes())
+        return digest.hexdigest()[:16]
 
     def days(self) -> list[date]:
         """The London-local dates that have incidents, in order."""

@@ -22,7 +22,6 @@ from dashboard.layout.shell import shell
 from dashboard.registry import attach
 from dashboard.services import EXTENSION, Services
 from dashboard.settings import DashboardSettings
-from workers.jobs import dataset_fingerprint
 
 __all__ = ["ASSETS", "create_app", "server_from_env"]
 
@@ -44,7 +43,7 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
         update_title="",
     )
     services = Services(
-        conn=conn, redis_url=redis_url, ds=ds, fingerprint=dataset_fingerprint(ds), settings=settings
+        conn=conn, redis_url=redis_url, ds=ds, fingerprint=ds.fingerprint(), settings=settings
     )
     app.server.extensions[EXTENSION] = services
     app.layout = shell(services)

@@ -8,7 +8,6 @@ parameters.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -42,7 +41,6 @@ from workers.results import (
 __all__ = [
     "LEASE_EVERY",
     "benchmark_engines",
-    "dataset_fingerprint",
     "evaluate_calls",
     "lfb_experiment",
     "negative_control",
@@ -53,13 +51,6 @@ LEASE_EVERY = 10
 """Calls between renewals of a running job's lease (:data:`workers.results.LEASE_S`)."""
 
 logger = logging.getLogger(__name__)
-
-
-def dataset_fingerprint(ds: Dataset) -> str:
-    """A short id of a data set's content, so a job can say which one it is about without naming a file."""
-    inc = ds.incidents
-    text = f"{ds.meta.name}|{len(inc)}|{len(ds.responses)}|{inc['call_time'].min()}|{inc['call_time'].max()}"
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
 @dataclass
@@ -83,7 +74,7 @@ def serve(data_dir: Path | None = None) -> str:
     global _WARM
     started = time.perf_counter()
     ds = read_dataset(data_dir or bundled_demo_path())
-    _WARM = _Warm(ds=ds, engine=RoutingEngine(load_london()), fingerprint=dataset_fingerprint(ds))
+    _WARM = _Warm(ds=ds, engine=RoutingEngine(load_london()), fingerprint=ds.fingerprint())
     logger.info(
         "serving %s (%s) after %.1f s", ds.meta.label, _WARM.fingerprint, time.perf_counter() - started
     )

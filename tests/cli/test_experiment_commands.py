@@ -93,6 +93,8 @@ def test_an_experiment_with_nothing_to_compare_says_so(tmp_path: Path) -> None:
                                "--out", tmp_path / "o")  # fmt: skip
     assert code == 1 and "the data set has no responses" in stderr and "nan" not in stdout.lower()
     assert not (tmp_path / "o" / "summary.json").exists()
+    code, _, stderr = run("benchmark-engines", "--data", tmp_path / "no-responses", "--out", tmp_path / "b")
+    assert code == 1 and "no Category A response with an arrival time" in stderr
     code, stdout, stderr = run("experiment", "--condition", "1W-1C", "--sample", "10", "--area-km2", "0.1",
                                "--seed", "3", "--out", tmp_path / "o")  # fmt: skip
     assert code == 1 and "none of the 10 calls had an idle vehicle within 0.1 km²" in stderr

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -10,7 +11,7 @@ import pytest
 
 from core.coords import to_bng
 from core.errors import DataError
-from core.io.dataset import read_dataset, write_dataset
+from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
 from tests.conftest import DATA
 
 TINY = DATA / "datasets" / "tiny"
@@ -218,3 +219,18 @@ def test_parquet_errors_name_the_parquet_file(tmp_path: Path) -> None:
         DataError, match=r"vehicles\.parquet row 2, field 'vehicle_type': 'BIKE' is not AEU or FRU"
     ):
         read_dataset(tmp_path / "p")
+
+
+def test_the_fingerprint_follows_the_content_not_the_file(tmp_path: Path) -> None:
+    demo = read_dataset(bundled_demo_path())
+    write_dataset(demo, tmp_path / "csv", fmt="csv")
+    again = read_dataset(tmp_path / "csv")
+    assert again.fingerprint() == demo.fingerprint()  # the same data, read from CSV instead of Parquet
+    # a folder edited in place: one recorded dispatch point moved by 100 m; same name, counts and times
+    r = again.responses.copy()
+    r.loc[5, "dispatch_lat"] += 0.001
+    moved = dataclasses.replace(again, responses=r)
+    assert moved.fingerprint() != demo.fingerprint()
+    write_dataset(moved, tmp_path / "csv", fmt="csv")  # the file edited: a worker reading it sees new content
+    edited = read_dataset(tmp_path / "csv").fingerprint()
+    assert edited != demo.fingerprint() and edited == read_dataset(tmp_path / "csv").fingerprint()

@@ -9,7 +9,6 @@ from redis import Redis
 
 from core.incidents import Dataset
 from workers.embedded import private_redis
-from workers.jobs import dataset_fingerprint
 from workers.queue import connect
 
 
@@ -29,4 +28,4 @@ def conn(redis_url: str) -> Iterator[Redis]:
 
 @pytest.fixture(scope="session")
 def fingerprint(demo: Dataset) -> str:
-    return dataset_fingerprint(demo)
+    return demo.fingerprint()
