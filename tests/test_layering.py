@@ -7,11 +7,17 @@ import sys
 def test_core_imports_without_web_or_redis() -> None:
     """core is the domain: importing all of it must pull in neither Dash nor Redis nor RQ, and do no work."""
     code = (
-        "import sys, time; t = time.perf_counter()\n"
-        "import core, core.routing, core.io, core.eta, core.demo\n"
+        "import importlib, pkgutil, sys, core\n"
+        "for m in pkgutil.walk_packages(core.__path__, 'core.'): importlib.import_module(m.name)\n"
         "bad = [m for m in ('dash', 'redis', 'rq', 'flask', 'plotly') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
+    """The web app enqueues jobs and reads results; it never loads the workers' job code (or their warm state)."""
+    code = "import sys, dashboard.app\nassert 'workers.jobs' not in sys.modules\n"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
