@@ -14,6 +14,7 @@ __all__ = [
     "DataError",
     "NoRouteError",
     "OutsideNetworkError",
+    "SimulationError",
 ]
 
 
@@ -31,6 +32,10 @@ class ConfigError(BluelightError, ValueError):
 
 class CalibrationError(BluelightError, RuntimeError):
     """A fit to observed data cannot be made: too few observations for its parameters, or no convergence."""
+
+
+class SimulationError(BluelightError, RuntimeError):
+    """A dispatch policy broke the simulation's rules (it chose a vehicle that is not idle): a bug to report."""
 
 
 class NoRouteError(BluelightError, LookupError):

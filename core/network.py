@@ -228,7 +228,7 @@ class RoadNetwork:
         lon_a = np.atleast_1d(np.asarray(lon, dtype=float))
         if lat_a.shape != lon_a.shape:
             msg = f"lat and lon differ in length: {lat_a.shape} vs {lon_a.shape}"
-            raise ValueError(msg)
+            raise DataError(msg)
         dist, idx = self._nearest(lat_a, lon_a)
         far = np.flatnonzero(~(dist <= max_snap_m))
         if far.size:

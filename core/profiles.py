@@ -109,7 +109,7 @@ def hour_of_week(when: datetime | int) -> int:
     if isinstance(when, int | np.integer):
         if not 0 <= when < HOURS_PER_WEEK:
             msg = f"hour of week {when} is outside 0-{HOURS_PER_WEEK - 1}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         return int(when)
     local = when.replace(tzinfo=LONDON_TZ) if when.tzinfo is None else when.astimezone(LONDON_TZ)
     return local.weekday() * 24 + local.hour

@@ -39,6 +39,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from core.coords import haversine_m
+from core.errors import ConfigError, SimulationError
 from core.network import Snapped
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
@@ -298,7 +299,7 @@ class _Simulation:
         """The London hour of week of every hour since the (hour-aligned) epoch, across clock changes."""
         if epoch != epoch.floor("h"):
             msg = f"the simulation epoch {epoch} must be on the hour"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         hours = pd.date_range(epoch, periods=int(horizon_s // 3600) + 49, freq="h").tz_convert(LONDON_TZ)
         return np.asarray(hours.day_of_week * 24 + hours.hour, dtype=np.int64)
 
@@ -434,7 +435,7 @@ class _Simulation:
         v = int(vehicles[pick])
         if st.busy[v] or not st.on_shift[v]:
             msg = f"policy chose vehicle {f.vehicle_id[v]}, which is not idle"
-            raise RuntimeError(msg)
+            raise SimulationError(msg)
         at_station = bool(cands.at_station[pick])
         self.dispatch(
             v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from core.categories import CATEGORY_A
+from core.errors import DataError
 from core.incidents import Dataset
 
 __all__ = [
@@ -97,7 +98,7 @@ def _travel(detail: Detail, vehicle_id: str) -> float:
             v = b["values"][k]
             return float("inf") if v is None else float(v)
     msg = f"vehicle {vehicle_id!r} was not idle near call {detail['incident_id']}"
-    raise ValueError(msg)
+    raise DataError(msg)
 
 
 def answer(session: Session, detail: Detail, chosen: str) -> Session:

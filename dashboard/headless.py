@@ -15,6 +15,7 @@ from typing import Any
 from dash import Dash
 from werkzeug.serving import make_server
 
+from core.errors import ConfigError
 from workers.embedded import free_port
 
 __all__ = ["CHROMIUM_FLAGS", "browser", "chromium_paths", "serve_in_thread"]
@@ -55,7 +56,7 @@ def browser() -> Iterator[Any]:
     paths = chromium_paths()
     if paths is None:
         msg = "Chromium and chromedriver are needed (Debian: apt-get install chromium chromium-driver)"
-        raise RuntimeError(msg)
+        raise ConfigError(msg)
     options = webdriver.ChromeOptions()
     options.binary_location = paths[0]
     for flag in CHROMIUM_FLAGS:

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 
 def test_core_imports_without_web_or_redis() -> None:
@@ -23,8 +24,6 @@ def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
 
 def test_readme_documents_every_column() -> None:
     """The README's data-set tables stay true to the schema."""
-    from pathlib import Path
-
     from core.incidents import TABLES
 
     readme = (Path(__file__).parents[1] / "README.md").read_text()
@@ -37,3 +36,29 @@ def test_readme_documents_every_column() -> None:
                 else (f"{col.name}_lat" if col.kind == "location" else col.name)
             )
             assert f"`{name}`" in readme, (table, col.name)
+
+
+def test_every_error_core_raises_is_a_bluelight_error() -> None:
+    """Walk core's modules: each ``raise X(...)`` names a class derived from BluelightError, so the CLI and the
+    callbacks, which catch that root, turn every one of them into a message rather than a traceback."""
+    import ast
+    import importlib
+    import pkgutil
+
+    import core
+    from core.errors import BluelightError
+
+    offenders = []
+    for info in pkgutil.walk_packages(core.__path__, "core."):
+        module = importlib.import_module(info.name)
+        source = module.__file__
+        assert source is not None
+        tree = ast.parse(Path(source).read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+                func = node.exc.func
+                name = func.id if isinstance(func, ast.Name) else getattr(func, "attr", "?")
+                raised = getattr(module, name, None)
+                if not (isinstance(raised, type) and issubclass(raised, BluelightError)):
+                    offenders.append(f"{info.name}:{node.lineno} raises {name}")
+    assert not offenders, offenders

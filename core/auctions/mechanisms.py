@@ -30,6 +30,8 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from core.errors import ConfigError
+
 __all__ = [
     "MECHANISMS",
     "ONE_CALL_MECHANISMS",
@@ -92,7 +94,7 @@ class TaskCosts:
         """Cost of going on from task ``a`` to task ``b`` (required once agendas hold more than one task)."""
         if self.leg is None:
             msg = "this allocation needs task-to-task costs (TaskCosts.leg) because an agenda holds several tasks"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         return float(self.leg[a, b])
 
 
@@ -212,7 +214,7 @@ def _by_choice(
 def _closest(costs: TaskCosts, capacity: int | None) -> Allocation:
     if costs.crow_m is None:
         msg = "the 'closest' baseline needs straight-line distances (TaskCosts.crow_m)"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     crow = costs.crow_m
     return _by_choice(
         costs, capacity, lambda t, free: min(free, key=lambda v: (crow[v, t], v)) if free else None
@@ -222,7 +224,7 @@ def _closest(costs: TaskCosts, capacity: int | None) -> Allocation:
 def _historical(costs: TaskCosts, capacity: int | None) -> Allocation:
     if costs.historical is None:
         msg = "the 'historical' baseline needs the recorded vehicles (TaskCosts.historical)"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     hist = costs.historical
     return _by_choice(costs, capacity, lambda t, free: hist[t] if hist[t] in free else None)
 
@@ -247,12 +249,12 @@ def allocate(mechanism: Mechanism | str, costs: TaskCosts, *, capacity: int | No
 
     Raises
     ------
-    ValueError
+    ConfigError
         For an unknown mechanism, or a baseline without the data it needs.
     """
     try:
         mech = Mechanism(mechanism)
     except ValueError as err:
         msg = f"unknown mechanism {mechanism!r} (known: {', '.join(m.value for m in Mechanism)})"
-        raise ValueError(msg) from err
+        raise ConfigError(msg) from err
     return MECHANISMS[mech](costs, capacity)

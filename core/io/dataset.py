@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from core.coords import to_wgs84
-from core.errors import DataError
+from core.errors import ConfigError, DataError
 from core.geography import Geography
 from core.incidents import CATEGORY_VALUES, TABLES, VEHICLE_TYPE_VALUES, Column, Dataset, DatasetMeta
 from core.io._tables import read_table
@@ -317,7 +317,7 @@ def write_dataset(ds: Dataset, folder: Path, *, fmt: str = "parquet") -> None:
     """Write ``ds`` to ``folder`` as Parquet (default) or CSV, with its ``dataset.json``."""
     if fmt not in {"parquet", "csv"}:
         msg = f"format {fmt!r} is not 'parquet' or 'csv'"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     folder.mkdir(parents=True, exist_ok=True)
     for table in TABLES:
         frame = ds.table(table)
