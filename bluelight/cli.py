@@ -121,6 +121,8 @@ def eta(
     from core.io.points import read_points
 
     src, tgt = read_points(sources), read_points(targets)
+    if out is not None:
+        _output_folder(out.parent)
     engine = _engine(network)
     table = eta_table(engine, engine.router(profile), src, tgt, depart=depart, nearest=nearest)
     text = table.to_csv(index=False, float_format="%.1f")
@@ -157,20 +159,59 @@ def _dataset(data_dir: Path | None) -> Any:
     return read_dataset(data_dir or bundled_demo_path())
 
 
+YEARS = (1970, 2100)
+"""Years a simulation may cover (London's time-zone rules and the calendar are known for them)."""
+MAX_DAYS = 3660
+"""The longest simulation a command accepts (ten years)."""
+
+
+def _plausible_start(_ctx: click.Context, param: click.Parameter, value: datetime | None) -> datetime | None:
+    if value is not None and not YEARS[0] <= value.year <= YEARS[1]:
+        msg = f"{value.date()} is outside the years {YEARS[0]}-{YEARS[1]} a simulation can cover"
+        raise click.BadParameter(msg, param=param)
+    return value
+
+
+def _output_folder(out: Path, *, force: bool = False) -> Path:
+    """Check a results folder before any work: not a file, creatable, and not a data set unless ``force``.
+
+    Commands call it before their work starts, so that a year's run is never lost to a path it cannot write.
+    """
+    from core.incidents import TABLES
+
+    if out.exists() and not out.is_dir():
+        raise click.ClickException(f"--out {out}: a file is in the way (a folder is written there)")
+    if not force and out.is_dir() and any(out.glob(f"{t}.*") for t in TABLES):
+        raise click.ClickException(f"--out {out} holds a data set already; give --force to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise click.ClickException(f"--out {out}: cannot create the folder ({err.strerror})") from err
+    return out
+
+
 @main.command()
 @click.option(
-    "--year", type=int, default=2016, show_default=True, help="Year to generate (all of it by default)."
+    "--year",
+    type=click.IntRange(*YEARS),
+    default=2016,
+    show_default=True,
+    help="Year to generate (all of it by default).",
 )
 @click.option(
     "--out", type=click.Path(path_type=Path, file_okay=False), required=True, help="Folder to write."
 )
+@click.option("--force", is_flag=True, help="Replace a data set already in --out.")
 @click.option(
     "--seed", type=int, default=2016, show_default=True, help="Random seed (recorded in dataset.json)."
 )
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default=None, help="First day (YYYY-MM-DD).")
-@click.option("--days", type=click.IntRange(min=1), default=None, help="Number of days from --start.")
+@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default=None, callback=_plausible_start,
+              help="First day (YYYY-MM-DD).")  # fmt: skip
+@click.option("--days", type=click.IntRange(1, MAX_DAYS), default=None, help="Number of days from --start.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default="parquet", show_default=True)
-def generate(year: int, out: Path, seed: int, start: datetime | None, days: int | None, fmt: str) -> None:
+def generate(
+    year: int, out: Path, force: bool, seed: int, start: datetime | None, days: int | None, fmt: str
+) -> None:
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
 
@@ -181,6 +222,7 @@ def generate(year: int, out: Path, seed: int, start: datetime | None, days: int 
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
+    _output_folder(out, force=force)
     first = start.date() if start else date(year, 1, 1)
     n_days = days or (date(year + 1, 1, 1) - first).days
     engine = RoutingEngine(load_london())
@@ -367,11 +409,10 @@ def experiment(
         "area_km2": area_km2,
         "idle_model": idle_model,
     }
+    out = _output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
     evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
     result = run_experiment(evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed,
                             engine=engine)  # fmt: skip
-    out = out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}"
-    out.mkdir(parents=True, exist_ok=True)
     result.calls.to_parquet(out / "calls.parquet", index=False)
     summary = {"data": ds.meta.label, "synthetic": ds.meta.synthetic, "condition": condition, "engine": engine,
                "mechanism": mechanism, "weights": w, "area_km2": area_km2, "idle_model": idle_model, "seed": seed,
@@ -468,10 +509,10 @@ def benchmark_engines_command(
     from dashboard.figures import engine_benchmark_figure
 
     ds = _dataset(data_dir)
+    _output_folder(out)
     bench = benchmark_engines(
         ds, _engine(None), n=journeys, seed=seed, profiles=profiles or ("blue-light", "civilian")
     )
-    out.mkdir(parents=True, exist_ok=True)
     bench.journeys.to_parquet(out / "journeys.parquet", index=False)
     click.echo(f"data: {ds.meta.label}; {len(bench.journeys):,} random Category A journeys (seed {seed})")
     click.echo(f"{'':24s} {'mean (s)':>9s} {'Wasserstein (s)':>16s}")
@@ -489,16 +530,14 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 """The profiles ``benchmark-engines --observed`` scores by default."""
 
 
-def _simulated_days(days: int, max_days: int | None = None) -> Callable[[F], F]:
+def _simulated_days(days: int, max_days: int = MAX_DAYS) -> Callable[[F], F]:
     """``--start``, ``--days`` and ``--seed`` of the commands that simulate synthetic days of their own."""
 
     def add(f: F) -> F:
         f = click.option("--seed", type=int, default=2016, show_default=True)(f)
-        f = click.option("--days", type=click.IntRange(min=1, max=max_days), default=days, show_default=True)(
-            f
-        )
-        return click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04",
-                            show_default=True)(f)  # fmt: skip
+        f = click.option("--days", type=click.IntRange(1, max_days), default=days, show_default=True)(f)
+        return click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True,
+                            callback=_plausible_start)(f)  # fmt: skip
 
     return add
 
@@ -525,7 +564,7 @@ def negative_control_command(
     from bluelight.export import write_json
     from core.negative_control import run_negative_control
 
-    out.mkdir(parents=True, exist_ok=True)
+    _output_folder(out)
     control = run_negative_control(
         _engine(None), start=start.date(), days=days, seed=seed, plan_types=plan_types, idle_model=idle_model
     )
@@ -560,6 +599,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     from core.sensitivity import run_sensitivity, settings
     from dashboard.figures import sensitivity_figure
 
+    _output_folder(out)
     sweep = settings()
     with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
                            item_show_func=lambda s: s) as bar:  # fmt: skip
@@ -570,7 +610,6 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
         table = run_sensitivity(
             _engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
         )
-    out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
     write_json(out / "summary.json", {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed,
                                       "rows": table.to_dict(orient="records")})  # fmt: skip
@@ -632,6 +671,8 @@ def closed_loop_command(
 
     w = _weights(weights)
     conveyance = read_conveyance_model() if conveyance_auction else None
+    if out is not None:
+        _output_folder(out)
     result = run_closed_loop(
         _engine(None),
         start=start.date(),

@@ -12,7 +12,7 @@ from typing import Any
 
 import click
 
-from bluelight.cli import _engine, _stations_option, main
+from bluelight.cli import _engine, _output_folder, _stations_option, main
 
 REAL_LABEL = "REAL DATA"
 """Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
@@ -104,7 +104,7 @@ def observed_benchmark(
     from core.io.journeys import read_journeys
     from dashboard.figures import observed_benchmark_figure
 
-    out.mkdir(parents=True, exist_ok=True)
+    _output_folder(out)
     engine = _engine(None)
     prepared = prepare_journeys(engine, read_journeys(observed), folds=folds)
     reports = [score_profile(engine, p, prepared, delay=delay) for p in profiles]
@@ -247,6 +247,9 @@ def lfb_experiment(
     from dashboard.figures import experiment_figure
 
     recs = read_records(records, stations)
+    out = _output_folder(
+        out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
+    )
     calls = fastest_station_calls(_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
                                   weights=weights)  # fmt: skip
     what = LFB_WHAT if records is None else f"fires (REAL DATA, {recs.source})"
@@ -254,8 +257,6 @@ def lfb_experiment(
         calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what, unit="station"
     )
     parts = own_ground_split(result)
-    out = out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
-    out.mkdir(parents=True, exist_ok=True)
     calls.to_parquet(out / "calls.parquet", index=False)
     summary = {"label": REAL_LABEL, "data": recs.source, "condition": LFB_CONDITION, "engine": profile,
                "mechanism": mechanism, "weights": weights, "skipped_rows": len(recs.skipped),

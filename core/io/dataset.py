@@ -291,7 +291,10 @@ def read_dataset(folder: Path, *, geography: Geography | None = None) -> Dataset
             log.file_problem(table, f"cannot be read: {err}")
     log.raise_if_any(str(folder))
     tables = {table: parse_table(log, table, raw) for table, raw in raws.items()}
-    if any(p.row is None for p in log.problems):  # a missing column: the checks below cannot run
+    for table in ("incidents", "vehicles", "stations", "hospitals"):  # responses may be empty: calls only
+        if tables[table].empty:
+            log.file_problem(table, f"has a header but no rows: a data set needs its {table}")
+    if any(p.row is None for p in log.problems):  # a missing column or table: the checks below cannot run
         log.raise_if_any(str(folder))
     _fill_ccg(log, geo, "incidents", tables["incidents"])
     _fill_ccg(log, geo, "stations", tables["stations"])

@@ -1,0 +1,73 @@
+"""Bad input through the real command line, in a subprocess: one clear line, the right exit code, no traceback.
+
+Each case is one a demanding user ran into (issue 12). Nothing here needs the routing engine to do real work: a
+case that reaches the work has already failed, because arguments and output paths are checked first.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core.io import bundled_demo_path, read_dataset, write_dataset
+from tests.conftest import DATA
+
+
+def bluelight(*args: str | Path, cwd: Path) -> tuple[int, str]:
+    """Exit code and stderr of ``bluelight ARGS`` run as its own process."""
+    done = subprocess.run([sys.executable, "-m", "bluelight", *map(str, args)], cwd=cwd, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    return done.returncode, done.stderr
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("bad")
+    (d / "s.csv").write_text("id,lat,lon\ns1,51.5,-0.1\n")
+    (d / "t.csv").write_text("id,lat,lon\nt1,51.52,-0.12\n")
+    (d / "shifted.csv").write_text("id,lat,lon\nt1,51.52,-0.12\nt2,51.53,-0.13,9\n")
+    (d / "nan.json").write_text('{"travel_time": NaN}')
+    (d / "negative.json").write_text('{"study": {"travel_time": 1, "workload": -5}}')
+    (d / "a-file").write_text("")
+    shutil.copytree(DATA / "datasets" / "tiny", d / "empty-incidents")
+    header = (d / "empty-incidents" / "incidents.csv").read_text().splitlines()[0]
+    (d / "empty-incidents" / "incidents.csv").write_text(header + "\n")
+    shutil.copytree(DATA / "datasets" / "tiny", d / "two-files")
+    (d / "two-files" / "vehicles.parquet").write_bytes(b"")
+    demo = read_dataset(bundled_demo_path())
+    write_dataset(type(demo)(demo.incidents, demo.responses.iloc[0:0], demo.vehicles, demo.stations,
+                             demo.hospitals, demo.meta), d / "no-responses")  # fmt: skip
+    return d
+
+
+ETA = ("eta", "--from", "s.csv", "--to", "t.csv", "--at", "2016-01-04T08:00")
+
+CASES = [
+    (("experiment", "--condition", "1W-1C", "--weights", "nan.json", "--no-bias"), 1, "'travel_time' is nan"),
+    (("experiment", "--condition", "1W-1C", "--weights", "negative.json"), 1, "'workload' is -5"),
+    (("benchmark-engines", "--data", "no-responses", "--out", "b"), 1, "no Category A response with an arrival"),
+    (("eta", "--from", "s.csv", "--to", "shifted.csv", "--at", "2016-01-04T08:00"), 1,
+     "shifted.csv row 2 (line 3): 4 fields, but the header has 3"),
+    (("validate", "empty-incidents"), 1, "incidents.csv: has a header but no rows"),
+    (("validate", "two-files"), 1, "vehicles.parquet, vehicles.csv are all in"),
+    ((*ETA, "--out", "a-file/x.csv"), 1, "a file is in the way"),
+    (("generate", "--year", "0", "--out", "g"), 2, "0 is not in the range 1970<=x<=2100"),
+    (("generate", "--year", "9999", "--out", "g"), 2, "9999 is not in the range 1970<=x<=2100"),
+    (("generate", "--start", "2016-01-01", "--days", "10000000", "--out", "g"), 2, "10000000 is not in the range"),
+    (("closed-loop", "--start", "0001-01-01"), 2, "0001-01-01 is outside the years 1970-2100"),
+    (("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"), 1, "cannot create the folder"),
+    (("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"), 1,
+     "holds a data set already; give --force"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("args", "code", "message"), CASES, ids=[" ".join(c[0][:3]) for c in CASES])
+def test_bad_input_gets_one_clear_line(files: Path, args: tuple[str, ...], code: int, message: str) -> None:
+    got, stderr = bluelight(*args, cwd=files)
+    assert "Traceback" not in stderr, stderr
+    assert got == code and message in " ".join(stderr.split()), stderr
+    assert (files / "two-files" / "vehicles.csv").exists()  # nothing already stored was lost
