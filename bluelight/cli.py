@@ -693,9 +693,15 @@ def closed_loop_command(
 
 
 def _redis_url(url: str | None) -> str | None:
+    """``--url`` or ``REDIS_URL``, checked to be a Redis URL before any work; None for neither."""
     import os
 
-    return url or os.environ.get("REDIS_URL")
+    from workers.queue import check_url
+
+    chosen = url or os.environ.get("REDIS_URL")
+    if chosen is not None:
+        check_url(chosen)
+    return chosen
 
 
 _embedded_url_option = click.option(

@@ -19,6 +19,7 @@ from typing import Any
 
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
+from redis.exceptions import ResponseError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Queue, Retry
 from rq.exceptions import DuplicateJobError, NoSuchJobError
@@ -27,7 +28,7 @@ from rq.registry import ScheduledJobRegistry
 from rq.serializers import JSONSerializer
 
 from core.auctions import read_weights
-from core.errors import BluelightError
+from core.errors import BluelightError, ConfigError
 from workers.results import (
     BENCHMARK_KEY,
     CONTROL_KEY,
@@ -47,6 +48,7 @@ __all__ = [
     "RedisUnavailable",
     "Run",
     "RunLost",
+    "check_url",
     "connect",
     "reconcile",
     "submit_benchmark",
@@ -74,6 +76,25 @@ class RedisUnavailable(BluelightError, ConnectionError):
     """Redis cannot be reached: one clear message instead of a traceback."""
 
 
+def check_url(url: str) -> None:
+    """Refuse what is not a Redis URL before any work starts (a worker loads its data set first).
+
+    Raises
+    ------
+    ConfigError
+        For ``http://…``, a port that is not a number, and the like.
+    """
+    _client(url)
+
+
+def _client(url: str) -> Redis:
+    try:
+        return Redis.from_url(url, socket_connect_timeout=3, socket_timeout=30, health_check_interval=10)
+    except ValueError as err:
+        msg = f"{url!r} is not a Redis URL ({err}); for example redis://127.0.0.1:6379/0"
+        raise ConfigError(msg) from err
+
+
 def connect(url: str) -> Redis:
     """A Redis connection, checked with a ping.
 
@@ -81,10 +102,15 @@ def connect(url: str) -> Redis:
     ------
     RedisUnavailable
         Naming the URL and saying how to start a server.
+    ConfigError
+        For a URL that is not a Redis URL (``http://…``, a port that is not a number, a database out of range).
     """
-    conn = Redis.from_url(url, socket_connect_timeout=3, socket_timeout=30, health_check_interval=10)
+    conn = _client(url)
     try:
         conn.ping()
+    except ResponseError as err:
+        msg = f"Redis at {url} refused the connection: {err} (a database number is 0-15 by default)"
+        raise ConfigError(msg) from err
     except (RedisConnectionError, RedisTimeoutError, OSError) as err:
         msg = (
             f"cannot reach Redis at {url} ({err}); start one (redis-server --bind 127.0.0.1) or leave REDIS_URL "

@@ -9,8 +9,10 @@ mid-job leaves the job to rq's abandoned-job handling (retried while retries are
 from __future__ import annotations
 
 import logging
-import time
+import signal
+import threading
 from pathlib import Path
+from types import FrameType
 
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
@@ -38,10 +40,15 @@ def run_worker(
     starts a fresh rq worker in the same process, so the warm data set, engine and routes are kept. A stop
     request (SIGTERM, Ctrl-C) ends it.
     """
+    stop = threading.Event()
     fingerprint = jobs.serve(data_dir)
     names = queues or [DEFAULT_QUEUE]
     while True:
-        conn = _connect_when_up(url)
+        _stop_on_signals(stop)  # between rq workers (waiting for Redis) the stop request is ours to keep
+        conn = _connect_when_up(url, stop)
+        if conn is None:
+            logger.warning("stop requested while waiting for Redis; stopping")
+            return
         worker = SimpleWorker(
             names, connection=conn, serializer=JSONSerializer, maintenance_interval=MAINTENANCE_INTERVAL_S
         )
@@ -60,10 +67,31 @@ def run_worker(
         logger.warning("rq worker stopped (Redis lost?); reconnecting to %s", url)
 
 
-def _connect_when_up(url: str, poll_s: float = 1.0) -> Redis:
-    """Connect, waiting as long as it takes for Redis to accept connections."""
-    while True:
+def _stop_on_signals(stop: threading.Event) -> None:
+    """Make SIGTERM and SIGINT set ``stop`` (rq installs its own handlers while it works)."""
+
+    def handle(signum: int, _frame: FrameType | None) -> None:
+        logger.warning("%s received", signal.Signals(signum).name)
+        stop.set()
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handle)
+        signal.signal(signal.SIGINT, handle)
+
+
+def _connect_when_up(url: str, stop: threading.Event, poll_s: float = 1.0) -> Redis | None:
+    """Connect, waiting as long as it takes for Redis to accept connections; None once ``stop`` is set.
+
+    The first failure is logged with its reason, so a worker pointed at the wrong port says so instead of hanging
+    in silence.
+    """
+    waited = 0
+    while not stop.is_set():
         try:
             return connect(url)
-        except RedisUnavailable:
-            time.sleep(poll_s)
+        except RedisUnavailable as err:
+            if waited == 0:
+                logger.warning("waiting for Redis: %s; retrying every %g s", err, poll_s)
+            waited += 1
+            stop.wait(poll_s)
+    return None

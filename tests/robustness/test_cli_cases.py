@@ -62,7 +62,19 @@ CASES = [
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"), 1, "cannot create the folder"),
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"), 1,
      "holds a data set already; give --force"),
+    (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
+    (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
+    (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
 ]  # fmt: skip
+
+
+def test_a_redis_database_out_of_range_is_named() -> None:
+    from workers.embedded import private_redis
+
+    with private_redis() as url:
+        code, stderr = bluelight("replay", "--date", "2016-01-05", "--url", url.rsplit("/", 1)[0] + "/99",
+                                 cwd=Path.cwd())  # fmt: skip
+    assert code == 1 and "DB index is out of range" in stderr and "Traceback" not in stderr
 
 
 @pytest.mark.parametrize(("args", "code", "message"), CASES, ids=[" ".join(c[0][:3]) for c in CASES])
