@@ -244,10 +244,9 @@ def validate(data_dir: Path, max_problems: int) -> None:
     from core.io.dataset import read_dataset
 
     try:
-        ds = read_dataset(data_dir)
+        ds = read_dataset(data_dir, max_problems=max_problems)
     except DataError as err:
-        lines = str(err).splitlines()
-        click.echo("\n".join(lines[: max_problems + 1]), err=True)
+        click.echo(str(err), err=True)
         sys.exit(1)
     click.echo(
         f"{data_dir}: valid. {ds.meta.label}: {len(ds.incidents):,} incidents, {len(ds.responses):,} responses, "

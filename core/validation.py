@@ -49,9 +49,11 @@ class Problem:
 class ProblemLog:
     """Collects problems; :meth:`raise_if_any` turns them into one :class:`~core.errors.DataError`."""
 
-    def __init__(self, files: dict[str, str] | None = None) -> None:
+    def __init__(self, files: dict[str, str] | None = None, *, show: int = 50) -> None:
         self.files = files or {}
         """Table name -> file name on disk, for messages."""
+        self.show = show
+        """Problems listed by :meth:`raise_if_any` (and at least :data:`MAX_PER_CHECK` kept per check)."""
         self.problems: list[Problem] = []
         self.unlisted = 0
 
@@ -65,7 +67,7 @@ class ProblemLog:
         if rows_a.size == 0:
             return
         texts = [messages] * len(rows_a) if isinstance(messages, str) else messages
-        shown = min(len(rows_a), MAX_PER_CHECK)
+        shown = min(len(rows_a), max(MAX_PER_CHECK, self.show))
         name = self.file(table)
         self.problems.extend(
             Problem(name, int(r), field, m) for r, m in zip(rows_a[:shown], texts[:shown], strict=True)
@@ -86,13 +88,13 @@ class ProblemLog:
         """Problems found, listed or not."""
         return len([p for p in self.problems if not p.message.startswith("... and ")]) + self.unlisted
 
-    def raise_if_any(self, what: str, *, show: int = 50) -> None:
+    def raise_if_any(self, what: str) -> None:
         """Raise one DataError listing up to ``show`` problems, if there are any."""
         if not self.problems:
             return
-        lines = [str(p) for p in self.problems[:show]]
-        more = len(self.problems) - show
-        tail = [f"({more:,} more lines; `bluelight validate` lists them all)"] if more > 0 else []
+        lines = [str(p) for p in self.problems[: self.show]]
+        more = len(self.problems) - self.show
+        tail = [f"({more:,} more lines; `bluelight validate --max-problems N` lists N)"] if more > 0 else []
         msg = f"{what}: {self.count:,} problem(s), nothing was loaded\n" + "\n".join(lines + tail)
         raise DataError(msg)
 

@@ -242,9 +242,18 @@ def _read_meta(folder: Path) -> DatasetMeta:
         return DatasetMeta(name=folder.name, synthetic=False)
     try:
         doc = json.loads(path.read_text())
+        if not isinstance(doc, dict):
+            msg = f'{path}: must be a JSON object such as {{"name": "…", "synthetic": false}}'
+            raise DataError(msg)
+        synthetic = doc.get("synthetic", False)
+        if isinstance(synthetic, str) and synthetic.strip().lower() in _TRUE | _FALSE:
+            synthetic = synthetic.strip().lower() in _TRUE
+        if not isinstance(synthetic, bool):
+            msg = f"{path}: 'synthetic' is {synthetic!r}; it must be true or false"
+            raise DataError(msg)
         return DatasetMeta(
             name=str(doc.get("name", folder.name)),
-            synthetic=bool(doc.get("synthetic", False)),
+            synthetic=synthetic,
             description=str(doc.get("description", "")),
             seed=doc.get("seed"),
             attribution=str(doc.get("attribution", "")),
@@ -254,13 +263,13 @@ def _read_meta(folder: Path) -> DatasetMeta:
                 if k not in {"name", "synthetic", "description", "seed", "attribution"}
             },
         )
-    except (json.JSONDecodeError, AttributeError) as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         msg = f"{path}: not a valid dataset.json: {err}"
         raise DataError(msg) from err
 
 
-def read_dataset(folder: Path, *, geography: Geography | None = None) -> Dataset:
-    """Read and validate a data set folder (module docstring).
+def read_dataset(folder: Path, *, geography: Geography | None = None, max_problems: int = 50) -> Dataset:
+    """Read and validate a data set folder (module docstring); the error lists up to ``max_problems``.
 
     Raises
     ------
@@ -278,7 +287,7 @@ def read_dataset(folder: Path, *, geography: Geography | None = None) -> Dataset
             paths[table] = find_table(folder, table)
         except DataError as err:
             paths[table], ambiguous[table] = None, str(err)
-    log = ProblemLog({t: p.name for t, p in paths.items() if p is not None})
+    log = ProblemLog({t: p.name for t, p in paths.items() if p is not None}, show=max_problems)
     raws: dict[str, pd.DataFrame] = {}
     for table, path in paths.items():
         if path is None:

@@ -234,3 +234,12 @@ def test_the_fingerprint_follows_the_content_not_the_file(tmp_path: Path) -> Non
     write_dataset(moved, tmp_path / "csv", fmt="csv")  # the file edited: a worker reading it sees new content
     edited = read_dataset(tmp_path / "csv").fingerprint()
     assert edited != demo.fingerprint() and edited == read_dataset(tmp_path / "csv").fingerprint()
+
+
+def test_synthetic_as_text_is_read_as_what_it_says(tmp_path: Path) -> None:
+    folder = tmp_path / "tiny"
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / "dataset.json").write_text('{"name": "x", "synthetic": "false"}')
+    assert read_dataset(folder).meta.synthetic is False  # a string "false" is not SYNTHETIC
+    (folder / "dataset.json").write_text('{"name": "x", "synthetic": "true"}')
+    assert read_dataset(folder).meta.synthetic is True

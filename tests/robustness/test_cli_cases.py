@@ -36,6 +36,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copytree(DATA / "datasets" / "tiny", d / "empty-incidents")
     header = (d / "empty-incidents" / "incidents.csv").read_text().splitlines()[0]
     (d / "empty-incidents" / "incidents.csv").write_text(header + "\n")
+    for name, text in (("meta-list", "[1, 2]"), ("meta-string", '{"synthetic": "maybe"}')):
+        shutil.copytree(DATA / "datasets" / "tiny", d / name)
+        (d / name / "dataset.json").write_text(text)
     shutil.copytree(DATA / "datasets" / "tiny", d / "two-files")
     (d / "two-files" / "vehicles.parquet").write_bytes(b"")
     demo = read_dataset(bundled_demo_path())
@@ -62,6 +65,8 @@ CASES = [
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"), 1, "cannot create the folder"),
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"), 1,
      "holds a data set already; give --force"),
+    (("validate", "meta-list"), 1, "dataset.json: must be a JSON object"),
+    (("validate", "meta-string"), 1, "'synthetic' is 'maybe'; it must be true or false"),
     (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
     (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
     (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
@@ -83,3 +88,15 @@ def test_bad_input_gets_one_clear_line(files: Path, args: tuple[str, ...], code:
     assert "Traceback" not in stderr, stderr
     assert got == code and message in " ".join(stderr.split()), stderr
     assert (files / "two-files" / "vehicles.csv").exists()  # nothing already stored was lost
+
+
+def test_validate_lists_as_many_problems_as_asked(tmp_path: Path) -> None:
+    demo = read_dataset(bundled_demo_path())
+    moved = type(demo)(demo.incidents.assign(lat=demo.incidents["lat"] + 5), demo.responses, demo.vehicles,
+                       demo.stations, demo.hospitals, demo.meta)  # fmt: skip
+    write_dataset(moved, tmp_path / "outside")  # every incident 550 km north of London
+    code, stderr = bluelight("validate", "outside", "--max-problems", "300", cwd=tmp_path)
+    lines = stderr.strip().splitlines()
+    assert code == 1 and f"{len(demo.incidents):,} problem(s)" in lines[0]
+    assert len(lines) == 1 + 300 + 1 and "--max-problems N` lists N" in lines[-1]
+    assert sum("is outside London" in line for line in lines) == 300
