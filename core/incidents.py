@@ -206,8 +206,24 @@ class Dataset:
     def calls_on(
         self, day: date, *, ccgs: Collection[str] | None = None, categories: Collection[str] | None = None
     ) -> pd.DataFrame:
-        """The incidents of one London-local day (optionally only these CCGs and categories), in call order."""
+        """The incidents of one London-local day (optionally only these CCGs and categories), in call order.
+
+        Raises
+        ------
+        DataError
+            When none of ``ccgs`` is in the data set (a misspelt code), listing those it has, or for a category that
+            does not exist (rather than "no calls").
+        """
         inc = self.incidents
+        known = set(inc["ccg"].dropna().astype(str))
+        if ccgs and not known & set(ccgs):
+            asked = ", ".join(map(repr, sorted(ccgs)))
+            msg = f"CCG {asked} is not in this data set (its CCGs: {', '.join(sorted(known))})"
+            raise DataError(msg)
+        unknown = sorted(set(categories or ()) - set(CATEGORY_VALUES))
+        if unknown:
+            msg = f"unknown category {', '.join(map(repr, unknown))} (categories: {', '.join(sorted(CATEGORY_VALUES))})"
+            raise DataError(msg)
         keep = inc["call_time"].dt.tz_convert(LONDON_TZ).dt.date == day
         if ccgs:
             keep &= inc["ccg"].isin(list(ccgs))

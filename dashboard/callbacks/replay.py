@@ -65,7 +65,10 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
         return None, None, ""
     s = services()
     try:
-        the_day = date.fromisoformat(day[:10])
+        the_day = date.fromisoformat(str(day)[:10])
+    except ValueError:
+        return None, None, f"{day!r} is not a date such as 2016-01-05"
+    try:
         run, calls = s.submit_day(the_day, area or None, categories or None)
         warning = "" if s.workers_running() else NO_WORKER.format(url=s.redis_url)
     except (RedisError, BluelightError) as err:

@@ -190,3 +190,14 @@ def test_a_failed_job_shows_its_reason(demo, redis_url: str, workers: None) -> N
         assert not wait(services.conn, run["run_id"], timeout_s=3, poll_s=0.1)
         message = poll_progress(1, run, None, None)[4]
     assert "A job failed" in message and "the job asks for 0123456789abcdef" in message
+
+
+def test_a_malformed_day_or_a_misspelt_ccg_is_a_message(app: Dash) -> None:
+    with serving(app):
+        assert start_day("not-a-day", AREA, None) == (
+            None,
+            None,
+            "'not-a-day' is not a date such as 2016-01-05",
+        )
+        run, _, message = start_day(DAY, "atlantis", None)
+    assert run is None and "CCG 'atlantis' is not in this data set" in message and "haringey" in message

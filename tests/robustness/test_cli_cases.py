@@ -67,6 +67,7 @@ CASES = [
      "holds a data set already; give --force"),
     (("validate", "meta-list"), 1, "dataset.json: must be a JSON object"),
     (("validate", "meta-string"), 1, "'synthetic' is 'maybe'; it must be true or false"),
+    (("replay", "--date", "2016-01-05", "--ccg", "atlantis"), 1, "CCG 'atlantis' is not in this data set"),
     (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
     (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
     (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
