@@ -83,7 +83,7 @@ def test_a_redis_database_out_of_range_is_named() -> None:
     assert code == 1 and "DB index is out of range" in stderr and "Traceback" not in stderr
 
 
-@pytest.mark.parametrize(("args", "code", "message"), CASES, ids=[" ".join(c[0][:3]) for c in CASES])
+@pytest.mark.parametrize(("args", "code", "message"), CASES, ids=[" ".join(c[0]) for c in CASES])
 def test_bad_input_gets_one_clear_line(files: Path, args: tuple[str, ...], code: int, message: str) -> None:
     got, stderr = bluelight(*args, cwd=files)
     assert "Traceback" not in stderr, stderr
