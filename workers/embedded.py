@@ -2,19 +2,24 @@
 
 :func:`private_redis` starts ``redis-server`` (nothing kept on disk) on a free loopback port if the binary is
 installed, otherwise fakeredis's TCP server in a thread; :func:`spawn_workers` starts ``bluelight worker``
-processes against it, the very same code path as a production worker. Both stop when their context ends.
+processes against it, the very same code path as a production worker. Both stop when their context ends, and
+neither outlives the process that started it: on Linux each child asks the kernel for SIGTERM when its parent
+dies (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of ``bluelight serve`` or ``replay`` leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -31,6 +36,23 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child get SIGTERM when this process dies (Linux; None elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    parent = os.getpid()
+
+    def arm() -> None:  # runs in the child, between fork and exec
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before the request took effect
+            os._exit(1)
+
+    return arm
 
 
 def _wait_for(url: str, timeout_s: float = 10.0) -> None:
@@ -55,7 +77,7 @@ def private_redis(*, prefer_binary: bool = True) -> Iterator[str]:
         proc = subprocess.Popen(
             [binary, "--bind", "127.0.0.1", "--port", str(port), "--save", "", "--appendonly", "no",
              "--protected-mode", "yes"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent(),
         )  # fmt: skip
         try:
             _wait_for(url)
@@ -89,7 +111,7 @@ def spawn_workers(
         cmd += ["--data", str(data_dir)]
     for q in queues or []:
         cmd += ["--queue", q]
-    procs = [subprocess.Popen(cmd) for _ in range(n)]
+    procs = [subprocess.Popen(cmd, preexec_fn=_die_with_parent()) for _ in range(n)]
     try:
         yield procs
     finally:

@@ -6,6 +6,9 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+import pytest
 
 from workers.embedded import free_port
 
@@ -31,3 +34,43 @@ def test_a_worker_waiting_for_redis_says_so_and_stops_on_one_sigterm() -> None:
             proc.wait()
         if proc.stderr is not None:
             proc.stderr.close()
+
+
+def _children(pid: int) -> list[int]:
+    """The live (not zombie) child processes of ``pid``, from /proc."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        out += [int(c) for c in text]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"  # a zombie has exited; only its parent's reaper is missing
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
+@pytest.mark.parametrize("command", [["replay", "--date", "2016-01-05", "--workers", "1", "--timeout", "300"],
+                                     ["serve", "--workers", "1", "--port", "0", "--tiles", "off"]])  # fmt: skip
+def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tmp_path: Path) -> None:
+    if command[0] == "serve":
+        command[command.index("0")] = str(free_port())
+    with subprocess.Popen([sys.executable, "-m", "bluelight", *command], stderr=subprocess.PIPE, text=True,
+                          cwd=tmp_path) as proc:  # fmt: skip
+        assert proc.stderr is not None
+        deadline, seen = time.monotonic() + 60, ""
+        while "embedded Redis at" not in seen:
+            assert time.monotonic() < deadline and proc.poll() is None, seen
+            seen += proc.stderr.readline()
+        children = _children(proc.pid)
+        assert len(children) >= 2, children  # redis-server (or fakeredis in-process) and the worker
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(c) for c in children):
+            assert time.monotonic() < deadline, [c for c in children if _alive(c)]
+            time.sleep(0.1)
