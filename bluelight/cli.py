@@ -867,6 +867,16 @@ def serve(
     def stop(_signum: int, _frame: Any) -> None:
         raise KeyboardInterrupt  # SIGTERM too unwinds the embedded Redis and workers
 
+    def redis_died(code: int) -> None:
+        click.echo(f"the embedded Redis stopped unexpectedly (exit code {code}) and took every stored result "
+                   f"with it; stopping. Start `bluelight serve` again.", err=True)  # fmt: skip
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        click.echo(f"warning: --host {host}: the dashboard has no login; anyone who can reach this machine on "
+                   f"port {port} can use it", err=True)  # fmt: skip
+    _port_free(host, port)
+
     if not logging.getLogger().isEnabledFor(logging.INFO):
         logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request unless -v
     settings = DashboardSettings.from_env()
@@ -880,7 +890,7 @@ def serve(
         with ExitStack() as stack:
             redis_url = _redis_url(url)
             if redis_url is None:
-                redis_url = stack.enter_context(private_redis())
+                redis_url = stack.enter_context(private_redis(on_exit=redis_died))
                 n = (os.cpu_count() or 1) if n_workers is None else n_workers
                 stack.enter_context(spawn_workers(redis_url, n, data_dir=data_dir))
                 click.echo(f"embedded Redis at {redis_url} with {n} worker(s)", err=True)
@@ -891,6 +901,21 @@ def serve(
         click.echo("stopped", err=True)
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _port_free(host: str, port: int) -> None:
+    """Refuse a port something already listens on, before anything starts (and before "running on")."""
+    import socket
+
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as werkzeug does: TIME_WAIT is not "in use"
+        try:
+            s.bind((host, port))
+        except OSError as err:
+            msg = (
+                f"--port {port}: cannot listen on {host}:{port} ({err.strerror}); is another server using it?"
+            )
+            raise click.ClickException(msg) from err
 
 
 @main.command("network")

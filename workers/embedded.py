@@ -68,8 +68,14 @@ def _wait_for(url: str, timeout_s: float = 10.0) -> None:
 
 
 @contextmanager
-def private_redis(*, prefer_binary: bool = True) -> Iterator[str]:
-    """A Redis only this process knows about; yields its URL."""
+def private_redis(
+    *, prefer_binary: bool = True, on_exit: Callable[[int], None] | None = None
+) -> Iterator[str]:
+    """A Redis only this process knows about; yields its URL.
+
+    ``on_exit(returncode)`` is called (from a watcher thread) if the ``redis-server`` dies while the context is
+    still open: everything stored is gone with it, so the caller should stop rather than carry on.
+    """
     port = free_port()
     url = f"redis://127.0.0.1:{port}/0"
     binary = shutil.which("redis-server") if prefer_binary else None
@@ -79,11 +85,20 @@ def private_redis(*, prefer_binary: bool = True) -> Iterator[str]:
              "--protected-mode", "yes"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent(),
         )  # fmt: skip
+        closing = threading.Event()
+
+        def watch() -> None:
+            code = proc.wait()
+            if not closing.is_set() and on_exit is not None:
+                on_exit(code)
+
         try:
             _wait_for(url)
             logger.info("embedded redis-server on %s", url)
+            threading.Thread(target=watch, name="redis-watch", daemon=True).start()
             yield url
         finally:
+            closing.set()
             proc.terminate()
             proc.wait(timeout=10)
         return

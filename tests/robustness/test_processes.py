@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -74,3 +75,49 @@ def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tm
         while any(_alive(c) for c in children):
             assert time.monotonic() < deadline, [c for c in children if _alive(c)]
             time.sleep(0.1)
+
+
+def test_serve_on_a_busy_port_says_so_before_starting_and_warns_about_an_open_host() -> None:
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("0.0.0.0", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        cmd = ["serve", "--host", "0.0.0.0", "--port", str(port), "--url", "redis://127.0.0.1:1/0"]
+        done = subprocess.run(
+            [sys.executable, "-m", "bluelight", *cmd], capture_output=True, text=True, timeout=60
+        )
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert "has no login" in done.stderr and f"--port {port}: cannot listen on 0.0.0.0:{port}" in done.stderr
+    assert "Bluelight on http" not in done.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_serve_stops_with_a_message_when_its_embedded_redis_dies(tmp_path: Path) -> None:
+    cmd = [
+        sys.executable,
+        "-m",
+        "bluelight",
+        "serve",
+        "--workers",
+        "1",
+        "--port",
+        str(free_port()),
+        "--tiles",
+        "off",
+    ]
+    with subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path) as proc:
+        assert proc.stderr is not None
+        deadline, seen = time.monotonic() + 60, ""
+        while "Bluelight on http" not in seen:
+            assert time.monotonic() < deadline and proc.poll() is None, seen
+            seen += proc.stderr.readline()
+        redis = [c for c in _children(proc.pid) if "redis-server" in Path(f"/proc/{c}/cmdline").read_text()]
+        if not redis:
+            proc.terminate()
+            pytest.skip("no redis-server binary: the embedded Redis is fakeredis, in-process")
+        os.kill(redis[0], signal.SIGKILL)
+        assert proc.wait(timeout=15) is not None
+        rest = proc.stderr.read()
+    assert "the embedded Redis stopped unexpectedly" in rest and "Traceback" not in rest
