@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import json
 import re
+import zipfile
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
@@ -354,7 +355,19 @@ def save_network(net: RoadNetwork, path: Path) -> None:
 
 
 def load_network(path: Path) -> RoadNetwork:
-    """Read a network written by :func:`save_network`."""
+    """Read a network written by :func:`save_network`.
+
+    Raises
+    ------
+    DataError
+        For a missing file, or one that is not a network Bluelight wrote (never numpy's advice to unpickle it).
+    """
+    if not path.is_file():
+        msg = f"{path}: file not found"
+        raise DataError(msg)
+    if not zipfile.is_zipfile(path):
+        msg = f"{path}: not a Bluelight network file (a .npz archive written by `save_network`)"
+        raise DataError(msg)
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
@@ -377,10 +390,10 @@ def load_network(path: Path) -> RoadNetwork:
                 report=BuildReport(**meta["report"]),
                 cch_order=z["cch_order"].astype(np.int64) if "cch_order" in z else None,
             )
-    except (OSError, KeyError, ValueError) as err:
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile) as err:
         if isinstance(err, DataError):
             raise
-        msg = f"{path}: not a Bluelight network file: {err}"
+        msg = f"{path}: not a Bluelight network file ({type(err).__name__}: {err})"
         raise DataError(msg) from err
 
 

@@ -33,6 +33,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "nan.json").write_text('{"travel_time": NaN}')
     (d / "negative.json").write_text('{"study": {"travel_time": 1, "workload": -5}}')
     (d / "a-file").write_text("")
+    (d / "garbage.npz").write_bytes(bytes(range(256)) * 4)
     shutil.copytree(DATA / "datasets" / "tiny", d / "empty-incidents")
     header = (d / "empty-incidents" / "incidents.csv").read_text().splitlines()[0]
     (d / "empty-incidents" / "incidents.csv").write_text(header + "\n")
@@ -68,6 +69,7 @@ CASES = [
     (("validate", "meta-list"), 1, "dataset.json: must be a JSON object"),
     (("validate", "meta-string"), 1, "'synthetic' is 'maybe'; it must be true or false"),
     (("replay", "--date", "2016-01-05", "--ccg", "atlantis"), 1, "CCG 'atlantis' is not in this data set"),
+    (("network", "--network", "garbage.npz"), 1, "garbage.npz: not a Bluelight network file (a .npz archive"),
     (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
     (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
     (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
