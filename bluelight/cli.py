@@ -122,7 +122,7 @@ def eta(
 
     src, tgt = read_points(sources), read_points(targets)
     if out is not None:
-        _output_folder(out.parent)
+        _output_folder(out.parent, force=True)  # one file among others: only the folder must be writable
     engine = _engine(network)
     table = eta_table(engine, engine.router(profile), src, tgt, depart=depart, nearest=nearest)
     text = table.to_csv(index=False, float_format="%.1f")
@@ -181,7 +181,7 @@ def _output_folder(out: Path, *, force: bool = False) -> Path:
 
     if out.exists() and not out.is_dir():
         raise click.ClickException(f"--out {out}: a file is in the way (a folder is written there)")
-    if not force and out.is_dir() and any(out.glob(f"{t}.*") for t in TABLES):
+    if not force and out.is_dir() and any(next(out.glob(f"{t}.*"), None) for t in TABLES):
         raise click.ClickException(f"--out {out} holds a data set already; give --force to replace it")
     try:
         out.mkdir(parents=True, exist_ok=True)
