@@ -17,6 +17,7 @@ import click
 
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.errors import BluelightError
+from core.experiments import CONDITIONS
 from core.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
 from core.profiles import LONDON_TZ, PROFILE_NAMES
 
@@ -291,7 +292,7 @@ def _weights(spec: str) -> dict[str, float]:
 @main.command()
 @click.option(
     "--condition",
-    type=click.Choice(["1M-1C", "12M-1C", "1M-nC", "12M-nC", "1W-1C", "1W-nC"]),
+    type=click.Choice(list(CONDITIONS)),
     default=None,
     help="Period x place: one month / twelve months / the first week x Haringey / all CCGs.",
 )
@@ -824,10 +825,11 @@ def _replay(
 
 
 def _print_day_summary(results: Any, ds: Any) -> None:
+    from core.evaluation import has_bidder
     from core.stats import compare
 
     cat_a = results[results["category"].isin(["red1", "red2"])]
-    bid = cat_a[cat_a["n_bidders"] > 0]
+    bid = cat_a[has_bidder(cat_a)]
     c = compare(bid["historical_travel_s"], bid["winner_travel_s"])
     click.echo(f"data: {ds.meta.label}")
     click.echo(f"calls: {len(results):,}; Category A: {len(cat_a):,} ({len(bid):,} with an idle bidder)")

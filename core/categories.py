@@ -25,6 +25,7 @@ import pandas as pd
 __all__ = [
     "ARP_FROM_PRE2017",
     "CATEGORY_A",
+    "CATEGORY_A_TARGET_S",
     "PRE2017_FROM_ARP",
     "TARGET_S",
     "Category",
@@ -64,6 +65,9 @@ TARGET_S: dict[Category, int] = {
 }
 """The headline target of each category in seconds (a mean for C1 and C2, a 90th centile for C3 and C4, the time
 to reach a share of calls for the pre-2017 scheme)."""
+
+CATEGORY_A_TARGET_S = TARGET_S[Category.RED1]
+"""Category A's target: 8 minutes (480 s), the "within 8 minutes" of every Category A summary."""
 
 ARP_FROM_PRE2017: dict[Category, Category] = {
     Category.RED1: Category.C1,

@@ -22,9 +22,9 @@ import numpy as np
 import pandas as pd
 
 from core.auctions.conveyance import ConveyanceModel
-from core.categories import CATEGORY_A
+from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S
 from core.dispatchers import AuctionPolicy
-from core.evaluation import CallEvaluator
+from core.evaluation import CallEvaluator, has_bidder
 from core.incidents import Dataset
 from core.io.geography import load_geography
 from core.kpis import ResponseSummary, response_times
@@ -81,14 +81,16 @@ def run_closed_loop(
     hist_times = _category_a(response_times(historical)).set_index("incident_id")
     evaluator = CallEvaluator(historical, engine, mechanism=mechanism, weights=weights)
     evals = evaluator.evaluate_many(hist_times.index.tolist()).set_index("incident_id")
-    swap = np.where(evals["n_bidders"] > 0, evals["winner_travel_s"] - evals["historical_travel_s"], 0.0)
+    swap = np.where(has_bidder(evals), evals["winner_travel_s"] - evals["historical_travel_s"], 0.0)
     independent = hist_times["response_s"] + pd.Series(swap, index=evals.index).reindex(
         hist_times.index
     ).fillna(0.0)
     return ClosedLoopResult(
-        historical=ResponseSummary.of(hist_times["response_s"], 480),
-        independent=ResponseSummary.of(independent, 480),
-        closed_loop=ResponseSummary.of(_category_a(response_times(auction))["response_s"], 480),
+        historical=ResponseSummary.of(hist_times["response_s"], CATEGORY_A_TARGET_S),
+        independent=ResponseSummary.of(independent, CATEGORY_A_TARGET_S),
+        closed_loop=ResponseSummary.of(
+            _category_a(response_times(auction))["response_s"], CATEGORY_A_TARGET_S
+        ),
         historical_data=historical,
         closed_loop_data=auction,
     )

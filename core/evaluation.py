@@ -36,7 +36,7 @@ from core.network import Snapped
 from core.routing import RoutingEngine
 from core.true_positions import TruePositions
 
-__all__ = ["CallEvaluation", "CallEvaluator"]
+__all__ = ["CallEvaluation", "CallEvaluator", "has_bidder"]
 
 _WORKLOAD_WINDOW = pd.Timedelta(hours=12)
 
@@ -87,6 +87,11 @@ class CallEvaluation:
             "historical_bidder": self.historical_bidder, "historical_type": self.historical_type,
             "winner_type": self.winner_type, **oracle,
         }  # fmt: skip
+
+
+def has_bidder(calls: pd.DataFrame) -> pd.Series:
+    """Which evaluated calls had at least one idle vehicle in the neighbourhood (only they are compared)."""
+    return pd.Series(calls["n_bidders"] > 0)
 
 
 class CallEvaluator:

@@ -20,7 +20,7 @@ import pandas as pd
 from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids, read_weights
 from core.categories import CATEGORY_A
 from core.errors import DataError
-from core.evaluation import CallEvaluator
+from core.evaluation import CallEvaluator, has_bidder
 from core.incidents import Dataset, first_sent
 from core.profiles import LONDON_TZ
 from core.routing import RoutingEngine
@@ -124,7 +124,7 @@ class ExperimentResult:
     @property
     def share_different(self) -> float:
         """Share of calls (with a bidder) where the auction chose another vehicle."""
-        with_bidder = self.calls[self.calls["n_bidders"] > 0]
+        with_bidder = self.calls[has_bidder(self.calls)]
         return float(with_bidder["different"].mean()) if len(with_bidder) else float("nan")
 
     @property
@@ -140,7 +140,7 @@ class ExperimentResult:
         better choice among the same vehicles) and calls where it was not (the estimate put it elsewhere).
         """
         calls, c = self.calls, self.comparison
-        bid = calls["n_bidders"] > 0
+        bid = has_bidder(calls)
         gain = (calls["historical_travel_s"] - calls["winner_travel_s"]).where(bid, 0.0)
         known = np.isfinite(gain.to_numpy(float))
         among = (
@@ -181,7 +181,7 @@ class ExperimentResult:
 
         Compared: a bidder, a historical vehicle, both times finite.
         """
-        c = self.calls[(self.calls["n_bidders"] > 0) & self.calls["historical_vehicle"].notna()]
+        c = self.calls[has_bidder(self.calls) & self.calls["historical_vehicle"].notna()]
         gain = pd.Series(
             (c["historical_travel_s"] - c["winner_travel_s"]).to_numpy(float), index=c["incident_id"]
         )
@@ -198,7 +198,7 @@ class ExperimentResult:
         calls = self.calls
         if "winner_true_travel_s" not in calls:
             return {}
-        ok = (calls["n_bidders"] > 0) & calls["historical_vehicle"].notna()
+        ok = has_bidder(calls) & calls["historical_vehicle"].notna()
         est, true = (
             calls.loc[ok, "winner_travel_s"].to_numpy(float),
             calls.loc[ok, "winner_true_travel_s"].to_numpy(float),
@@ -316,7 +316,7 @@ def experiment_result(
     unit: str = "vehicle",
 ) -> ExperimentResult:
     """Compare the two travel times of evaluated calls (wherever they were evaluated: here or in workers)."""
-    with_bidder = calls[calls["n_bidders"] > 0]
+    with_bidder = calls[has_bidder(calls)]
     comparison = compare(with_bidder["historical_travel_s"], with_bidder["winner_travel_s"], seed=seed)
     return ExperimentResult(condition, engine, mechanism, seed, calls, comparison, what, unit)
 

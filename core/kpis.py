@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from core.categories import CATEGORY_A, TARGET_S, Category, clock_start
+from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S, TARGET_S, Category, clock_start
+from core.evaluation import has_bidder
 from core.incidents import Dataset
 
 __all__ = ["AuctionKPIs", "ResponseSummary", "auction_kpis", "response_times", "summarise"]
@@ -66,7 +67,11 @@ class ResponseSummary:
 
 def summarise(times: pd.DataFrame) -> dict[str, ResponseSummary]:
     """Summaries for Category A together and for each category present (keys ``"A"``, ``"red1"``, …)."""
-    out = {"A": ResponseSummary.of(times.loc[times["category"].isin(list(CATEGORY_A)), "response_s"], 480)}
+    out = {
+        "A": ResponseSummary.of(
+            times.loc[times["category"].isin(list(CATEGORY_A)), "response_s"], CATEGORY_A_TARGET_S
+        )
+    }
     for cat in sorted(times["category"].dropna().unique()):
         out[cat] = ResponseSummary.of(
             times.loc[times["category"] == cat, "response_s"], TARGET_S[Category(cat)]
@@ -92,15 +97,15 @@ class AuctionKPIs:
 def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:
     """KPIs of evaluated calls (rows of :meth:`core.evaluation.CallEvaluation.record`)."""
     if results.empty:
-        empty = ResponseSummary.of(np.zeros(0), 480)
+        empty = ResponseSummary.of(np.zeros(0), CATEGORY_A_TARGET_S)
         return AuctionKPIs(0, 0, 0, empty, empty, float("nan"))
     cat_a = results[results["category"].isin(list(CATEGORY_A))]
-    bid = cat_a[cat_a["n_bidders"] > 0]
+    bid = cat_a[has_bidder(cat_a)]
     return AuctionKPIs(
         calls=len(results),
         category_a=len(cat_a),
         with_bidder=len(bid),
-        historical=ResponseSummary.of(bid["historical_travel_s"], 480),
-        auction=ResponseSummary.of(bid["winner_travel_s"], 480),
+        historical=ResponseSummary.of(bid["historical_travel_s"], CATEGORY_A_TARGET_S),
+        auction=ResponseSummary.of(bid["winner_travel_s"], CATEGORY_A_TARGET_S),
         share_different=float(bid["different"].astype(bool).mean()) if len(bid) else float("nan"),
     )
