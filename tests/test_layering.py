@@ -62,3 +62,17 @@ def test_every_error_core_raises_is_a_bluelight_error() -> None:
                 if not (isinstance(raised, type) and issubclass(raised, BluelightError)):
                     offenders.append(f"{info.name}:{node.lineno} raises {name}")
     assert not offenders, offenders
+
+
+def test_the_component_ids_the_browser_script_names_exist() -> None:
+    """``assets/bluelight.js`` matches triggers and sources by id: a renamed id in ``dashboard/ids.py`` would
+    silently stop the replay clock, so every quoted ``replay-…``/``train-…``/``exp-…`` id there must exist."""
+    import re
+
+    from dashboard import ids
+
+    script = (Path(__file__).parents[1] / "assets" / "bluelight.js").read_text()
+    named = set(re.findall(r"[\"']((?:replay|train|exp)-[a-z-]+)[\"']", script))
+    known = {v for k, v in vars(ids).items() if k.isupper() and isinstance(v, str)}
+    assert named, "the script names no component id: the pattern above is stale"
+    assert named <= known, sorted(named - known)
