@@ -3,6 +3,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections.abc import Callable
 
 import pandas as pd
 import pytest
@@ -112,8 +113,7 @@ def test_a_killed_worker_loses_no_result_and_duplicates_none(
     ids = day_calls(demo, 1500, 2000)
     run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="kill", chunk_size=50)
     with spawn_workers(redis_url, 1) as procs:
-        while read_progress(conn, run.run_id).done < 300:
-            time.sleep(0.02)
+        until(lambda: read_progress(conn, run.run_id).done >= 300)
         procs[0].send_signal(signal.SIGKILL)
         procs[0].wait()
     assert not read_progress(conn, run.run_id).complete
@@ -171,8 +171,7 @@ def test_redis_restarted_during_a_run(demo: Dataset, fingerprint: str) -> None:
 
         run = submit()
         with spawn_workers(url, 1) as procs:
-            while read_progress(conn, run.run_id).done < 300:  # type: ignore[attr-defined]
-                time.sleep(0.02)
+            until(lambda: read_progress(conn, run.run_id).done >= 300)  # type: ignore[attr-defined]
             server.terminate()
             server.wait()
             time.sleep(2)
@@ -187,6 +186,14 @@ def test_redis_restarted_during_a_run(demo: Dataset, fingerprint: str) -> None:
     finally:
         server.terminate()
         server.wait()
+
+
+def until(done: Callable[[], bool], timeout_s: float = 120.0) -> None:
+    """Poll ``done`` until it holds; fail the test (rather than hang CI) after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        assert time.monotonic() < deadline, f"not done after {timeout_s:.0f} s"
+        time.sleep(0.02)
 
 
 def _connect_soon(url: str) -> Redis:
