@@ -19,7 +19,7 @@ from rq import get_current_job
 
 from core import experiments
 from core.call_detail import explain
-from core.errors import DataError
+from core.errors import BluelightError, DataError
 from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.io import load_london, read_dataset
@@ -175,10 +175,14 @@ def evaluate_calls(
     evaluator = warm.evaluators.get(params)
     if evaluator is None:
         shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
-        evaluator = warm.evaluators[params] = CallEvaluator(
-            warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
-            idle=shared_idle,
-        )  # fmt: skip
+        try:
+            evaluator = warm.evaluators[params] = CallEvaluator(
+                warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
+                idle=shared_idle,
+            )  # fmt: skip
+        except BluelightError as err:  # bad parameters fail the same way every time: no retries
+            _fail(run_id, str(err))
+            raise
     started = time.perf_counter()
     job = get_current_job()
     written = 0

@@ -28,7 +28,10 @@ from rq.registry import ScheduledJobRegistry
 from rq.serializers import JSONSerializer
 
 from core.auctions import read_weights
+from core.auctions.bids import check_weights
+from core.auctions.mechanisms import Mechanism
 from core.errors import BluelightError, ConfigError
+from core.profiles import PROFILE_NAMES
 from workers.results import (
     BENCHMARK_KEY,
     CONTROL_KEY,
@@ -48,6 +51,7 @@ __all__ = [
     "RedisUnavailable",
     "Run",
     "RunLost",
+    "check_parameters",
     "check_url",
     "connect",
     "reconcile",
@@ -159,10 +163,28 @@ def submit_calls(
     weights = (
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with
+    check_parameters(engine, mechanism, weights)
     params = {"dataset": dataset, "incidents": incident_ids, "engine": engine, "mechanism": mechanism,
               "weights": weights, "area_km2": area_km2, "chunk_size": chunk_size, "detail": detail}  # fmt: skip
     chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
     return _submit(conn, params, chunks, label, queue)
+
+
+def check_parameters(engine: str, mechanism: str, weights: dict[str, float]) -> None:
+    """Refuse, before anything is queued, parameters every job would fail on (they would only be retried).
+
+    Raises
+    ------
+    ConfigError
+        For an engine that is not a bundled profile, a mechanism that is not one, or weights that are no policy.
+    """
+    if engine not in PROFILE_NAMES:
+        msg = f"unknown engine {engine!r} (profiles: {', '.join(PROFILE_NAMES)})"
+        raise ConfigError(msg)
+    if mechanism not in {m.value for m in Mechanism}:
+        msg = f"unknown mechanism {mechanism!r} (mechanisms: {', '.join(m.value for m in Mechanism)})"
+        raise ConfigError(msg)
+    check_weights(weights, "bid weights")
 
 
 def submit_benchmark(
@@ -182,6 +204,7 @@ def submit_lfb_experiment(
     queue: str = DEFAULT_QUEUE,
 ) -> Run:
     """Submit the study's question on the bundled LFB records (REAL DATA) as one job; idempotent."""
+    check_parameters(engine, mechanism, read_weights("study"))
     params = {"dataset": dataset, "job": "lfb_experiment", "engine": engine, "mechanism": mechanism}
     return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
 
@@ -196,6 +219,7 @@ def submit_negative_control(
     queue: str = DEFAULT_QUEUE,
 ) -> Run:
     """Submit the negative control on an experiment's calls (SYNTHETIC data only) as one job; idempotent."""
+    check_parameters(engine, mechanism, read_weights("study"))
     params = {"dataset": dataset, "job": "negative_control", "control_incidents": incident_ids, "engine": engine,
               "mechanism": mechanism}  # fmt: skip
     return _submit(conn, params, [[CONTROL_KEY]], f"negative control ({len(incident_ids)} calls)", queue)

@@ -82,7 +82,7 @@ def submit_experiments(
                 if s.ds.meta.synthetic:  # the method's own bias on the same calls, beside the result
                     entry["control_run_id"] = s.submit_control(calls, engine, mechanism).run_id
                 runs["experiments"].append(entry)
-    except RedisError as err:
+    except (RedisError, BluelightError) as err:
         return no_update, user_message(err, s.redis_url)
     return runs, "\n".join(problems)
 

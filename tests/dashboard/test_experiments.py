@@ -91,3 +91,9 @@ def test_the_real_lfb_row_runs_in_the_workers_and_is_labelled(
     with serving(app):
         csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
     assert len(csv) == 6708 and set(csv["condition"]) == {LFB_CONDITION}
+
+
+def test_an_unknown_engine_is_refused_before_anything_is_queued(app: Dash) -> None:
+    with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
+        _, message = submit_experiments(1, 0, ["1W-1C"], ["warp-drive"], "ssi", 10, None)
+    assert "unknown engine 'warp-drive'" in message

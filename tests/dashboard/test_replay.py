@@ -201,3 +201,9 @@ def test_a_malformed_day_or_a_misspelt_ccg_is_a_message(app: Dash) -> None:
         )
         run, _, message = start_day(DAY, "atlantis", None)
     assert run is None and "CCG 'atlantis' is not in this data set" in message and "haringey" in message
+
+
+def test_a_malformed_selection_is_a_message_not_a_redis_error(app: Dash) -> None:
+    with serving(app):
+        text, routes, *_ = show_call({"incident_id": "I1"}, None, {"run_id": "r1"})  # type: ignore[arg-type]
+    assert text == "{'incident_id': 'I1'} is not a call of this replay." and routes == []
