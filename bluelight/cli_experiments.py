@@ -1,0 +1,411 @@
+"""``bluelight experiment``, ``benchmark-engines``, ``negative-control``, ``sensitivity`` and ``closed-loop``."""
+
+from __future__ import annotations
+
+import sys
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import click
+
+from bluelight.cli import (
+    _data_option,
+    _dataset,
+    _engine,
+    _engine_choice,
+    _idle_model_option,
+    _out_folder,
+    _output_folder,
+    _simulated_days,
+    _stations_option,
+    _weights,
+    main,
+)
+from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
+from core.experiments import CONDITIONS
+
+
+@main.command()
+@click.option(
+    "--condition",
+    type=click.Choice(list(CONDITIONS)),
+    default=None,
+    help="Period x place: one month / twelve months / the first week x Haringey / all CCGs.",
+)
+@click.option(
+    "--observed-lfb",
+    "observed_lfb",
+    is_flag=False,
+    flag_value="",
+    default=None,
+    type=str,
+    metavar="[RECORDS]",
+    help="Instead of a condition, REAL DATA: was each fire's first pump sent from the station with the fastest "
+    "engine ETA? LFB records (default: the bundled dwelling fires of 2009); every station assumed available.",
+)
+@_stations_option
+@click.option(
+    "--sample",
+    type=click.IntRange(min=1),
+    default=100,
+    show_default=True,
+    help="Category A calls sampled (the study: 100).",
+)
+@click.option("--all", "all_calls", is_flag=True, help="Every Category A call in range instead of a sample.")
+@click.option("--engine", type=_engine_choice, default="blue-light", show_default=True)
+@click.option(
+    "--mechanism",
+    type=click.Choice(list(ONE_CALL_MECHANISMS)),
+    default="ssi",
+    show_default=True,
+    help="ssi: the auction; closest: the nearest idle vehicle by straight line; historical: the dispatcher's. "
+    + ONE_CALL_NOTE,
+)
+@click.option(
+    "--weights",
+    default="study",
+    show_default=True,
+    help="Bid weights: a preset of core/data/auctions/weights.json (study, balanced) or a JSON file.",
+)
+@click.option(
+    "--area-km2",
+    type=click.FloatRange(min=0.1),
+    default=20.0,
+    show_default=True,
+    help="Neighbourhood of a call in which idle vehicles bid.",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@_idle_model_option
+@click.option(
+    "--oracle",
+    is_flag=True,
+    help="SYNTHETIC data only: also time the auction's winner from its true simulated position (the data set is "
+    "generated again from its seed); the difference is the estimation bias.",
+)
+@click.option(
+    "--bias/--no-bias",
+    default=True,
+    show_default=True,
+    help="On Bluelight's synthetic data: also run the negative control on the same calls (the method's own bias).",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="Results folder (default: out/experiments/<condition>_<engine>_<mechanism>_seed<seed>).",
+)
+@_data_option
+def experiment(
+    condition: str | None,
+    observed_lfb: str | None,
+    stations: Path | None,
+    sample: int,
+    all_calls: bool,
+    engine: str,
+    mechanism: str,
+    weights: str,
+    area_km2: float,
+    seed: int,
+    idle_model: str,
+    oracle: bool,
+    bias: bool,
+    out: Path | None,
+    data_dir: Path | None,
+) -> None:
+    """Run one of the study's conditions: historical vs auction, t-tests, share of different vehicles, figures.
+
+    On synthetic data the method's own bias on the same calls (the negative control) is measured beside it.
+    """
+    from bluelight.export import write_figure, write_json
+    from core.evaluation import CallEvaluator
+    from core.experiments import CONDITIONS, run_experiment
+    from core.synth import truth_of
+    from dashboard.figures import experiment_figure
+
+    if (condition is None) == (observed_lfb is None):
+        raise click.UsageError("give --condition or --observed-lfb (one of them)")
+    if observed_lfb is not None:
+        from bluelight.cli_journeys import lfb_experiment
+
+        lfb_experiment(Path(observed_lfb) if observed_lfb else None, stations, engine, mechanism, _weights(weights),
+                       out)  # fmt: skip
+        return
+    assert condition is not None
+    ds = _dataset(data_dir)
+    w = _weights(weights)
+    if oracle and not ds.meta.synthetic:
+        raise click.UsageError(
+            f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
+        )
+    road = _engine(None)
+    options: dict[str, Any] = {
+        "profile": engine,
+        "mechanism": mechanism,
+        "weights": w,
+        "area_km2": area_km2,
+        "idle_model": idle_model,
+    }
+    out = _output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
+    evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
+    result = run_experiment(evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed,
+                            engine=engine)  # fmt: skip
+    result.calls.to_parquet(out / "calls.parquet", index=False)
+    summary = {"data": ds.meta.label, "synthetic": ds.meta.synthetic, "condition": condition, "engine": engine,
+               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "idle_model": idle_model, "seed": seed,
+               **result.figures()}  # fmt: skip
+    bias_lines = _method_bias(ds, road, result, seed, options, summary) if bias and ds.meta.synthetic else []
+    write_json(out / "summary.json", summary)
+    fig = experiment_figure(result.calls, title=f"{condition}, {engine}, {mechanism}: historical vs auction",
+                            synthetic=ds.meta.synthetic)  # fmt: skip
+    files = write_figure(fig, out / "figure")
+    click.echo(f"data: {ds.meta.label}")
+    click.echo(result.summary())
+    for line in bias_lines:
+        click.echo(line)
+    click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
+
+
+def _method_bias(
+    ds: Any, road: Any, result: Any, seed: int, options: dict[str, Any], summary: dict[str, Any]
+) -> list[str]:
+    """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
+    from core.errors import DataError
+    from core.negative_control import beyond_bias, bias_for
+
+    try:
+        control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, **options)
+    except DataError as err:
+        summary["method_bias_s"] = None
+        return [f"method bias: not measured ({err})"]
+    c = control.result.comparison
+    left = beyond_bias(result, control)
+    summary.update(method_bias_s=c.mean_difference_s, method_bias_ci95_s=c.mean_difference_ci95_s,
+                   method_bias_n=c.n, gain_beyond_bias=left)  # fmt: skip
+    (b0, b1), (g0, g1) = c.mean_difference_ci95_s, left["ci95_s"]
+    return [
+        f"method bias (SYNTHETIC negative control: the same calls, the truly fastest vehicle sent, evaluated the "
+        f"same way): {c.mean_difference_s:,.1f} s (95% CI {b0:,.1f} to {b1:,.1f}, {c.n:,} compared calls)",
+        f"gain beyond the bias, call by call over {left['n']:,} calls compared in both: {left['mean_s']:,.1f} s "
+        f"(95% CI {g0:,.1f} to {g1:,.1f}); a finding about synthetic data and its dispatcher model, not about LAS",
+    ]
+
+
+@main.command("benchmark-engines")
+@click.option(
+    "--observed",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="Observed journeys CSV (real data, e.g. from `bluelight journeys lfb`): cross-validated accuracy of "
+    "each profile. Without it: the study's benchmark on the data set's own (synthetic) journeys.",
+)
+@click.option(
+    "--profile",
+    "profiles",
+    multiple=True,
+    help="Profile to score (repeatable; name or JSON). Default with --observed: blue-light, "
+    "blue-light-literature, civilian, straight-line; without: blue-light, civilian.",
+)
+@click.option(
+    "--folds", type=click.IntRange(min=2), default=5, show_default=True, help="Date-block folds (--observed)."
+)
+@click.option(
+    "--delay",
+    type=click.Choice(["band", "constant"]),
+    default="band",
+    show_default=True,
+    help="--observed: the fixed delay (call handling + turnout) fitted per time-of-day band, or one for all hours.",
+)
+@click.option("--journeys", type=click.IntRange(min=2), default=2000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("out") / "benchmark-engines",
+    show_default=True,
+)
+@_data_option
+def benchmark_engines_command(
+    observed: Path | None,
+    profiles: tuple[str, ...],
+    folds: int,
+    delay: str,
+    journeys: int,
+    seed: int,
+    out: Path,
+    data_dir: Path | None,
+) -> None:
+    """Observed travel times vs each engine's estimate: real journeys (--observed) or the data set's own."""
+    if observed is not None:
+        from bluelight.cli_journeys import observed_benchmark
+
+        observed_benchmark(observed, profiles or OBSERVED_PROFILES, folds, out, delay=delay)
+        return
+    from bluelight.export import write_figure
+    from core.experiments import benchmark_engines
+    from dashboard.figures import engine_benchmark_figure
+
+    ds = _dataset(data_dir)
+    _output_folder(out)
+    bench = benchmark_engines(
+        ds, _engine(None), n=journeys, seed=seed, profiles=profiles or ("blue-light", "civilian")
+    )
+    bench.journeys.to_parquet(out / "journeys.parquet", index=False)
+    click.echo(f"data: {ds.meta.label}; {len(bench.journeys):,} random Category A journeys (seed {seed})")
+    click.echo(f"{'':24s} {'mean (s)':>9s} {'Wasserstein (s)':>16s}")
+    for name, mean, dist in bench.rows():
+        click.echo(f"{name:24s} {mean:9.0f} {dist:16.1f}")
+    click.echo(
+        "study (LAS 2016): observed 426 s; emergency engine 441 s (40.9); civilian engine 768 s (336.4)"
+    )
+    files = write_figure(engine_benchmark_figure(bench.journeys, title="Observed vs estimated travel times",
+                                                 synthetic=ds.meta.synthetic), out / "figure")  # fmt: skip
+    click.echo(f"wrote {out / 'journeys.parquet'}, " + ", ".join(str(f) for f in files))
+
+
+OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
+"""The profiles ``benchmark-engines --observed`` scores by default."""
+
+
+@main.command("negative-control")
+@_simulated_days(1, 366)
+@_out_folder("negative-control")
+@click.option(
+    "--plan-types",
+    is_flag=True,
+    help="Hold the dispatcher to the vehicle types of each call's plan (default: the fastest of either type first).",
+)
+@_idle_model_option
+def negative_control_command(
+    start: datetime, days: int, seed: int, out: Path, plan_types: bool, idle_model: str
+) -> None:
+    """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
+    from bluelight.export import write_json
+    from core.negative_control import run_negative_control
+
+    _output_folder(out)
+    control = run_negative_control(
+        _engine(None), start=start.date(), days=days, seed=seed, plan_types=plan_types, idle_model=idle_model
+    )
+    f = control.figures()
+    control.result.calls.to_parquet(out / "calls.parquet", index=False)
+    write_json(out / "summary.json", {"data": control.data.meta.label, "synthetic": True, "start": str(start.date()),
+                                      "days": days, "seed": seed, **f})  # fmt: skip
+    click.echo(f"data: {control.data.meta.label}")
+    click.echo(control.result.summary())
+    low, high = f["method_bias_ci95_s"]
+    click.echo(
+        f"method bias: {f['method_bias_s']:,.1f} s (bootstrap 95% CI {low:,.1f} to {high:,.1f}) over "
+        f"{f['n_with_bidders']:,} compared calls: the gain the study's method ({idle_model} idle positions) "
+        f"reports against a dispatcher that sent the truly fastest vehicle "
+        + ("of the type its plan asked for" if plan_types else "of either type")
+    )
+    click.echo("idle positions, estimated vs true, every idle vehicle at sampled call times (m):")
+    for model, e in f["idle_position_error_m"].items():
+        click.echo(f"  {model:15s} n {e['n']:,}: median {e['p50']:,.0f}, mean {e['mean']:,.0f}, "
+                   f"p90 {e['p90']:,.0f}, p99 {e['p99']:,.0f}")  # fmt: skip
+    click.echo(f"  closer to the truth: {f['closer_idle_model']}")
+    click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
+
+
+@main.command("sensitivity")
+@_simulated_days(7, 31)
+@_out_folder("sensitivity")
+def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
+    """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
+    from bluelight.export import write_figure, write_json
+    from core.experiments import share_text
+    from core.sensitivity import run_sensitivity, settings
+    from dashboard.figures import sensitivity_figure
+
+    _output_folder(out)
+    sweep = settings()
+    with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
+                           item_show_func=lambda s: s) as bar:  # fmt: skip
+
+        def step(s: Any) -> None:
+            bar.update(1, f"{s.assumption}: {s.value}")
+
+        table = run_sensitivity(
+            _engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
+        )
+    table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
+    write_json(out / "summary.json", {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed,
+                                      "rows": table.to_dict(orient="records")})  # fmt: skip
+    files = write_figure(sensitivity_figure(table, title=f"Gain by assumption, {start.date()} + {days} days"),
+                         out / "figure")  # fmt: skip
+    click.echo(f"SYNTHETIC: {days} days from {start.date()}, seed {seed}; every Category A call; gain = mean "
+               f"historical - auction simulated travel time over the calls with a bidder (95% CI)")  # fmt: skip
+    click.echo(
+        f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s} "
+        f"{'other type':>10s}"
+    )
+    for row in table.to_dict(orient="records"):
+        ci = f"{row['gain_ci95_low_s']:.0f} to {row['gain_ci95_high_s']:.0f}"
+        click.echo(f"{row['assumption']:26s} {row['value']:60s} {row['n_with_bidders']:8,d} "
+                   f"{row['historical_mean_s']:8.0f} {row['gain_s']:8.1f} {ci:>16s} "
+                   f"{share_text(row['other_type_share_of_gain']):>10s}")  # fmt: skip
+    click.echo("the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
+               "bias; 'other type': the share of the gain where the winner's type differs from the historical "
+               "vehicle's")  # fmt: skip
+    click.echo(
+        f"wrote {out / 'sensitivity.csv'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files)
+    )
+
+
+@main.command("closed-loop")
+@_simulated_days(1)
+@click.option(
+    "--mechanism",
+    type=click.Choice([m for m in ONE_CALL_MECHANISMS if m != "historical"]),
+    default="ssi",
+    show_default=True,
+    help=ONE_CALL_NOTE,
+)
+@click.option("--weights", default="study", show_default=True, help="Bid weights preset or JSON file.")
+@click.option(
+    "--conveyance-auction",
+    is_flag=True,
+    help="In the closed loop hospitals also bid for each conveyed patient (core/data/auctions/conveyance.json).",
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    help="Also write both simulated data sets here (historical/ and closed-loop/).",
+)
+def closed_loop_command(
+    start: datetime,
+    days: int,
+    seed: int,
+    mechanism: str,
+    weights: str,
+    conveyance_auction: bool,
+    out: Path | None,
+) -> None:
+    """Historical vs independent auction (the study) vs closed-loop auction on the same synthetic calls."""
+    from core.auctions.conveyance import read_conveyance_model
+    from core.closed_loop import run_closed_loop
+    from core.io.dataset import write_dataset
+
+    w = _weights(weights)
+    conveyance = read_conveyance_model() if conveyance_auction else None
+    if out is not None:
+        _output_folder(out)
+    result = run_closed_loop(
+        _engine(None),
+        start=start.date(),
+        days=days,
+        seed=seed,
+        weights=w,
+        mechanism=mechanism,
+        conveyance=conveyance,
+    )
+    click.echo(
+        f"SYNTHETIC calls: {days} day(s) from {start.date()}, seed {seed}; mechanism {mechanism}, weights {weights}"
+    )
+    click.echo(result.table())
+    if out is not None:
+        write_dataset(result.historical_data, out / "historical")
+        write_dataset(result.closed_loop_data, out / "closed-loop")
+        click.echo(f"wrote {out / 'historical'} and {out / 'closed-loop'}")
