@@ -8,8 +8,9 @@ few megabytes. Travel times are seconds, distances metres; an unreachable time i
 
 from __future__ import annotations
 
+import json
 import math
-from typing import Any, cast
+from typing import NotRequired, TypedDict, cast
 
 import numpy as np
 import pandas as pd
@@ -18,10 +19,76 @@ from core.coords import haversine_m
 from core.evaluation import CallEvaluation, CallEvaluator
 from core.network import Snapped
 
-__all__ = ["NEAR_PLACE_M", "describe_place", "explain"]
+__all__ = [
+    "NEAR_PLACE_M",
+    "Bidder",
+    "CallDetail",
+    "Journey",
+    "describe_place",
+    "explain",
+    "parse_detail",
+    "vehicle_of",
+]
 
 NEAR_PLACE_M = 300.0
 """A vehicle this close to a station or hospital is said to be *at* it, metres."""
+
+
+class Journey(TypedDict):
+    """A vehicle's drive to the call: where from, how long, the route (``[lat, lon]`` pairs)."""
+
+    vehicle_id: str
+    vehicle_type: str
+    travel_s: float | None
+    distance_m: float | None
+    origin: str
+    lat: float
+    lon: float
+    route: list[list[float]]
+    dispatch_time: NotRequired[str]
+    """The historical vehicle's only: when it was sent (ISO 8601)."""
+    observed_s: NotRequired[float | None]
+    """The historical vehicle's only: its recorded arrival - dispatch."""
+
+
+class Bidder(TypedDict):
+    """One idle vehicle's bid: its factor values and weighted contributions, in the detail's factor order."""
+
+    vehicle_id: str
+    vehicle_type: str
+    lat: float
+    lon: float
+    values: list[float | None]
+    contributions: list[float | None]
+    bid: float | None
+
+
+class CallDetail(TypedDict):
+    """One call explained (:func:`explain`): what a worker stores in Redis and the dashboard reads back."""
+
+    incident_id: str
+    call_time: str
+    category: str
+    ccg: str | None
+    lat: float
+    lon: float
+    mechanism: str
+    factors: list[str]
+    weights: list[float]
+    historical: Journey | None
+    winner: Journey | None
+    bidders: list[Bidder]
+    different: bool
+
+
+def vehicle_of(journey: Journey | None) -> str | None:
+    """The vehicle of a journey, or None when there is none (no historical vehicle, no winner)."""
+    return None if journey is None else journey["vehicle_id"]
+
+
+def parse_detail(raw: str | bytes) -> CallDetail:
+    """A stored :class:`CallDetail` read back (written by this code: its shape is trusted, its JSON parsed)."""
+    return cast(CallDetail, json.loads(raw))
 
 
 def _num(x: float) -> float | None:
@@ -56,7 +123,7 @@ def _journey(
     vehicle_id: str,
     lat: float,
     lon: float,
-) -> dict[str, Any]:
+) -> Journey:
     route = ev.router.route(start, target, depart=depart.to_pydatetime())
     return {
         "vehicle_id": vehicle_id,
@@ -70,7 +137,7 @@ def _journey(
     }
 
 
-def explain(ev: CallEvaluator, e: CallEvaluation) -> dict[str, Any]:
+def explain(ev: CallEvaluator, e: CallEvaluation) -> CallDetail:
     """The evaluated call ``e``, its historical vehicle, the winner and every bidder, as plain data.
 
     ``historical`` is the first vehicle dispatched, routed from its recorded dispatch point at its dispatch time
@@ -91,7 +158,8 @@ def explain(ev: CallEvaluator, e: CallEvaluation) -> dict[str, Any]:
         historical["dispatch_time"] = dispatched.isoformat()
         historical["origin"] += " (recorded at dispatch)"
         historical["observed_s"] = _num(e.historical_observed_s)
-    winner, bidders = None, []
+    winner: Journey | None = None
+    bidders: list[Bidder] = []
     if e.bids is not None and e.idle is not None:
         t, idle = e.bids, e.idle
         order = np.argsort(t.bids, kind="stable")

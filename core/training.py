@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 from datetime import date
-from typing import Any
+from typing import TypedDict, cast
 
 import numpy as np
 import pandas as pd
 
+from core.call_detail import CallDetail, vehicle_of
 from core.categories import CATEGORY_A
 from core.errors import DataError
 from core.incidents import Dataset
@@ -22,10 +23,13 @@ from core.incidents import Dataset
 __all__ = [
     "DRAW_PER_QUESTION",
     "MIN_CHOICES",
+    "Answer",
+    "Session",
     "answer",
     "current_call",
     "draw_calls",
     "new_session",
+    "parse_session",
     "score",
     "usable",
 ]
@@ -37,8 +41,63 @@ DRAW_PER_QUESTION = 10
 """Calls drawn per question of a session, for the ones without a choice: in the synthetic demo week only about a
 quarter of Category A calls have two idle vehicles within 20 km² (26%), so a session draws ten per question."""
 
-Session = dict[str, Any]
-Detail = dict[str, Any]
+
+class Answer(TypedDict):
+    """One answered question: the trainee's vehicle beside the auction's and the historical one (seconds)."""
+
+    incident_id: str
+    call_time: str
+    category: str
+    chosen_vehicle: str
+    chosen_s: float
+    auction_vehicle: str
+    auction_s: float
+    historical_vehicle: str | None
+    historical_s: float | None
+    lost_s: float
+    matched_auction: bool
+
+
+class Session(TypedDict):
+    """A training session as it lives in the trainee's browser tab (plain JSON)."""
+
+    id: str
+    day: str
+    run_id: str
+    calls: list[str]
+    length: int
+    answers: list[Answer]
+    skipped: list[str]
+    revealed: str | None
+
+
+_SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "id": str, "day": str, "run_id": str, "calls": list, "length": int, "answers": list, "skipped": list,
+    "revealed": (str, type(None)),
+}  # fmt: skip
+
+
+def parse_session(raw: object) -> Session:
+    """A session as it comes back from the browser, checked: the browser may hold (or send) anything.
+
+    Raises
+    ------
+    DataError
+        Naming the first field that is missing or of the wrong type.
+    """
+    if not isinstance(raw, dict):
+        msg = f"the training session is {type(raw).__name__}, not an object; start a new session"
+        raise DataError(msg)
+    for name, kind in _SESSION_FIELDS.items():
+        if name not in raw or not isinstance(raw[name], kind) or isinstance(raw[name], bool):
+            msg = f"the training session's field {name!r} is missing or malformed; start a new session"
+            raise DataError(msg)
+    if not all(isinstance(c, str) for c in raw["calls"]) or not all(
+        isinstance(a, dict) for a in raw["answers"]
+    ):
+        msg = "the training session's calls or answers are malformed; start a new session"
+        raise DataError(msg)
+    return cast(Session, raw)
 
 
 def draw_calls(ds: Dataset, day: date, n: int, seed: int) -> list[str]:
@@ -65,12 +124,12 @@ def new_session(session_id: str, day: date, calls: list[str], run_id: str, lengt
     }
 
 
-def usable(detail: Detail) -> bool:
+def usable(detail: CallDetail) -> bool:
     """Whether a call offers a real choice (and a winner to compare with)."""
     return len(detail["bidders"]) >= MIN_CHOICES and detail["winner"] is not None
 
 
-def current_call(session: Session, details: dict[str, Detail | None]) -> tuple[str | None, list[str]]:
+def current_call(session: Session, details: dict[str, CallDetail | None]) -> tuple[str | None, list[str]]:
     """The next unanswered call (None when the session is over or its call is still pending) and newly skipped ones.
 
     ``details`` maps incident ids to their evaluations (None while pending).
@@ -91,7 +150,7 @@ def current_call(session: Session, details: dict[str, Detail | None]) -> tuple[s
     return None, skipped
 
 
-def _travel(detail: Detail, vehicle_id: str) -> float:
+def _travel(detail: CallDetail, vehicle_id: str) -> float:
     k = detail["factors"].index("travel_time")
     for b in detail["bidders"]:
         if b["vehicle_id"] == vehicle_id:
@@ -101,12 +160,14 @@ def _travel(detail: Detail, vehicle_id: str) -> float:
     raise DataError(msg)
 
 
-def answer(session: Session, detail: Detail, chosen: str) -> Session:
+def answer(session: Session, detail: CallDetail, chosen: str) -> Session:
     """The session with the trainee's choice for ``detail``'s call recorded and revealed."""
-    winner = detail["winner"]
-    hist = detail["historical"] or {}
+    winner, hist = detail["winner"], detail["historical"]
+    if winner is None or winner["travel_s"] is None:
+        msg = f"call {detail['incident_id']} has no auction winner to compare the choice with"
+        raise DataError(msg)
     chosen_s = _travel(detail, chosen)
-    row = {
+    row: Answer = {
         "incident_id": detail["incident_id"],
         "call_time": detail["call_time"],
         "category": detail["category"],
@@ -114,9 +175,9 @@ def answer(session: Session, detail: Detail, chosen: str) -> Session:
         "chosen_s": chosen_s,
         "auction_vehicle": winner["vehicle_id"],
         "auction_s": winner["travel_s"],
-        "historical_vehicle": hist.get("vehicle_id"),
-        "historical_s": hist.get("travel_s"),
-        "lost_s": chosen_s - float(winner["travel_s"]),
+        "historical_vehicle": vehicle_of(hist),
+        "historical_s": None if hist is None else hist["travel_s"],
+        "lost_s": chosen_s - winner["travel_s"],
         "matched_auction": chosen == winner["vehicle_id"],
     }
     return {**session, "answers": [*session["answers"], row], "revealed": detail["incident_id"]}

@@ -8,6 +8,8 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from core.call_detail import CallDetail, vehicle_of
+
 __all__ = [
     "bid_breakdown_figure",
     "engine_benchmark_figure",
@@ -152,7 +154,7 @@ FACTOR_COLOURS = {
 }
 
 
-def bid_breakdown_figure(detail: dict[str, Any]) -> dict[str, Any]:
+def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     """One bar per bidder (lowest bid first), stacked by each factor's weighted contribution (seconds-equivalent).
 
     ``detail`` is a call's explanation (:func:`core.call_detail.explain`). The winner's label is starred and the
@@ -161,8 +163,8 @@ def bid_breakdown_figure(detail: dict[str, Any]) -> dict[str, Any]:
     fixed size and left margin spare plotly.js a measuring pass.
     """
     bidders = detail["bidders"]
-    winner = (detail.get("winner") or {}).get("vehicle_id")
-    sent = (detail.get("historical") or {}).get("vehicle_id")
+    winner = vehicle_of(detail["winner"])
+    sent = vehicle_of(detail["historical"])
     labels = [
         ("★ " if b["vehicle_id"] == winner else "")
         + b["vehicle_id"]

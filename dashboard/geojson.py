@@ -13,6 +13,7 @@ from typing import Any
 
 import pandas as pd
 
+from core.call_detail import CallDetail, vehicle_of
 from core.incidents import epoch_ns
 from core.profiles import LONDON_TZ
 
@@ -107,13 +108,13 @@ ROLE_COLOUR = {"winner": "#2ca02c", "chosen": "#6a1b9a", "bidder": "#9e9ac8"}
 
 
 def bidders_collection(
-    detail: dict[str, Any], *, reveal: bool = True, chosen: str | None = None
+    detail: CallDetail, *, reveal: bool = True, chosen: str | None = None
 ) -> dict[str, Any]:
     """The idle vehicles that bid for a call.
 
     ``reveal=False`` (a training question) leaves the bids and the winner out; ``chosen`` marks a trainee's pick.
     """
-    winner = (detail.get("winner") or {}).get("vehicle_id")
+    winner = vehicle_of(detail["winner"])
     features = []
     for b in detail["bidders"]:
         tip = f"{b['vehicle_id']} ({b['vehicle_type']})"

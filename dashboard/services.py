@@ -7,7 +7,6 @@ callbacks need no globals and tests give the app their own Redis and data. Work 
 
 from __future__ import annotations
 
-import json
 import threading
 from dataclasses import dataclass, field
 from datetime import date
@@ -21,6 +20,7 @@ from redis.exceptions import RedisError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Worker
 
+from core.call_detail import CallDetail, parse_detail
 from core.errors import BluelightError
 from core.fleet_status import FleetStatus
 from core.geography import CCG_SECTOR
@@ -173,14 +173,14 @@ class Services:
             return frame
         return cached[1]
 
-    def detail(self, run_id: str, incident_id: str) -> dict[str, Any] | None:
+    def detail(self, run_id: str, incident_id: str) -> CallDetail | None:
         """One call's routes and bids, or None while pending."""
         return read_detail(self.conn, run_id, incident_id)
 
-    def details(self, run_id: str, incident_ids: list[str]) -> dict[str, dict[str, Any] | None]:
+    def details(self, run_id: str, incident_ids: list[str]) -> dict[str, CallDetail | None]:
         """Several calls' details at once (None for each one still pending)."""
         raw = self.conn.hmget(key(run_id, "details"), incident_ids) if incident_ids else []
-        return {i: (dict(json.loads(r)) if r else None) for i, r in zip(incident_ids, raw, strict=True)}
+        return {i: (parse_detail(r) if r else None) for i, r in zip(incident_ids, raw, strict=True)}
 
     def prepare_day(self, start_s: float, end_s: float) -> None:
         """Route the day's idle intervals in a background thread, so that playing the day never waits for them."""

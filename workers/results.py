@@ -15,6 +15,8 @@ from typing import Any
 import pandas as pd
 from redis import Redis
 
+from core.call_detail import CallDetail, parse_detail
+
 __all__ = [
     "BENCHMARK_KEY",
     "CONTROL_KEY",
@@ -73,7 +75,7 @@ class Progress:
 
 
 def store_results(
-    conn: Redis, run_id: str, rows: list[dict[str, Any]], details: list[dict[str, Any]] | None = None
+    conn: Redis, run_id: str, rows: list[dict[str, Any]], details: list[CallDetail] | None = None
 ) -> int:
     """Write one result per call (idempotent: the field is the incident id); return how many were written.
 
@@ -90,10 +92,10 @@ def store_results(
     return len(rows)
 
 
-def read_detail(conn: Redis, run_id: str, incident_id: str) -> dict[str, Any] | None:
+def read_detail(conn: Redis, run_id: str, incident_id: str) -> CallDetail | None:
     """One call's explanation (routes, bidders, bids), or None while it is pending or if the run has none."""
     raw = conn.hget(key(run_id, "details"), incident_id)
-    return dict(json.loads(raw)) if raw else None
+    return parse_detail(raw) if raw else None
 
 
 def record_failure(conn: Redis, run_id: str, job_id: str, reason: str) -> None:

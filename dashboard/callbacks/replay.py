@@ -189,7 +189,11 @@ def show_call(incident_id: str | None, _progress: str | None, run: dict[str, Any
     hidden = {"display": "none"}
     if not incident_id or not run:
         return "Select a call on the map or in the list.", [], EMPTY, no_update, hidden, "", no_update
-    if not isinstance(incident_id, str) or not isinstance(run, dict) or not isinstance(run.get("run_id"), str):
+    if (
+        not isinstance(incident_id, str)
+        or not isinstance(run, dict)
+        or not isinstance(run.get("run_id"), str)
+    ):
         return f"{incident_id!r} is not a call of this replay.", [], EMPTY, no_update, hidden, "", no_update
     s = services()
     try:

@@ -16,6 +16,7 @@ from dash import Input, Output, State, ctx, html, no_update
 from redis.exceptions import RedisError
 
 from core import training
+from core.call_detail import CallDetail
 from core.errors import BluelightError
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
@@ -46,7 +47,7 @@ def update_session(
     _next: int,
     day: str | None,
     choice: str | None,
-    session: dict[str, Any] | None,
+    session: object,
 ) -> tuple[Any, Any]:
     """New session (restart), dispatch the chosen vehicle (reveal), or go on to the next call."""
     s = services()
@@ -62,6 +63,7 @@ def update_session(
             return training.new_session(f"{seed:08x}", the_day, calls, run.run_id, n), "Preparing the calls…"
         if not session:
             return no_update, no_update
+        session = training.parse_session(session)
         if ctx.triggered_id == ids.TRAIN_DISPATCH and choice and not session["revealed"]:
             details = s.details(session["run_id"], session["calls"])
             current, _ = training.current_call(session, details)
@@ -82,7 +84,7 @@ def pick_on_map(feature: dict[str, Any] | None) -> Any:
     return ((feature or {}).get("properties") or {}).get("id", no_update)
 
 
-def _score_text(session: dict[str, Any]) -> html.Div:
+def _score_text(session: training.Session) -> html.Div:
     sc = training.score(session)
     if not sc["answered"]:
         return html.Div(f"Session {session['id']}: no call answered yet.")
@@ -96,7 +98,7 @@ def _score_text(session: dict[str, Any]) -> html.Div:
     )
 
 
-def _reveal(detail: dict[str, Any], row: dict[str, Any]) -> html.Div:
+def _reveal(detail: CallDetail, row: training.Answer) -> html.Div:
     def line(who: str, vehicle: str | None, t: float | None, colour: str) -> html.Tr:
         return html.Tr([html.Th(who, style={"color": colour}), html.Td(vehicle or "–"), html.Td(seconds(t))])
 
@@ -157,15 +159,16 @@ def _screen(prompt: Any, **parts: Any) -> tuple[Any, ...]:
     Input(ids.TRAIN_POLL, "n_intervals"),
     prevent_initial_call="initial_duplicate",
 )
-def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, ...]:
+def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
     """The current question (no answers shown), or the revealed answer, or why there is nothing to answer yet."""
-    if not session:
+    if not raw:
         return _screen("Choose a day and start a session.", score="No session yet.", no_poll=True)
     s = services()
     try:
+        session = training.parse_session(raw)
         details = s.details(session["run_id"], session["calls"])
-    except RedisError as err:
-        return _screen(user_message(err, s.redis_url))
+    except (RedisError, BluelightError) as err:
+        return _screen(user_message(err, s.redis_url), no_poll=True)
     score = _score_text(session)
     if session["revealed"]:
         detail = details[session["revealed"]]
@@ -212,8 +215,12 @@ def show_question(session: dict[str, Any] | None, _n: int | None) -> tuple[Any, 
     State(ids.TRAIN_SESSION, "data"),
     prevent_initial_call=True,
 )
-def export_session(_n: int, session: dict[str, Any] | None) -> Any:
+def export_session(_n: int, raw: object) -> Any:
     """The session's answers as CSV, one row per call."""
+    try:
+        session = training.parse_session(raw) if raw else None
+    except BluelightError:
+        return no_update
     if not session or not session["answers"]:
         return no_update
     csv = pd.DataFrame(session["answers"]).to_csv(index=False)

@@ -9,6 +9,7 @@ import dash_leaflet as dl
 import pandas as pd
 from dash import dcc, html
 
+from core.call_detail import CallDetail, Journey, vehicle_of
 from core.kpis import AuctionKPIs
 from core.profiles import LONDON_TZ
 from dashboard import ids
@@ -42,7 +43,7 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
-def _card(title: str, journey: dict[str, Any] | None, css: str, extra: list[tuple[str, str]]) -> html.Div:
+def _card(title: str, journey: Journey | None, css: str, extra: list[tuple[str, str]]) -> html.Div:
     if journey is None:
         return html.Div([html.H4(title), html.P("none")], className=f"card {css}")
     rows = [
@@ -58,7 +59,7 @@ def _card(title: str, journey: dict[str, Any] | None, css: str, extra: list[tupl
     )
 
 
-def review_cards(detail: dict[str, Any]) -> html.Div:
+def review_cards(detail: CallDetail) -> html.Div:
     """The call, then the historical vehicle (blue) beside the auction's winner (green)."""
     when = pd.Timestamp(detail["call_time"]).tz_convert(LONDON_TZ).strftime("%a %d %b %Y %H:%M:%S")
     hist = detail["historical"]
@@ -78,7 +79,7 @@ def review_cards(detail: dict[str, Any]) -> html.Div:
     ])  # fmt: skip
 
 
-def route_lines(detail: dict[str, Any]) -> list[Any]:
+def route_lines(detail: CallDetail) -> list[Any]:
     """The incident, and the historical (blue) and the winner's (green) routes for the map."""
     out: list[Any] = [
         dl.CircleMarker(
@@ -91,11 +92,10 @@ def route_lines(detail: dict[str, Any]) -> list[Any]:
             children=dl.Tooltip(detail["incident_id"]),
         )
     ]
-    for key, colour, line_id, dash in (
-        ("historical", HISTORICAL_COLOUR, ids.HISTORICAL_ROUTE, "6 4"),
-        ("winner", AUCTION_COLOUR, ids.WINNER_ROUTE, None),
+    for key, journey, colour, line_id, dash in (
+        ("historical", detail["historical"], HISTORICAL_COLOUR, ids.HISTORICAL_ROUTE, "6 4"),
+        ("winner", detail["winner"], AUCTION_COLOUR, ids.WINNER_ROUTE, None),
     ):
-        journey = detail[key]
         if journey is not None and len(journey["route"]) > 1:
             out.append(
                 dl.Polyline(
@@ -111,16 +111,16 @@ def route_lines(detail: dict[str, Any]) -> list[Any]:
     return out
 
 
-def detail_viewport(detail: dict[str, Any], *, width_px: int = 700, height_px: int = 650) -> dict[str, Any]:
+def detail_viewport(detail: CallDetail, *, width_px: int = 700, height_px: int = 650) -> dict[str, Any]:
     """Centre and whole zoom level at which the call, both routes and every bidder fit a map of about this size.
 
     A whole zoom level, not ``fitBounds``: consecutive calls then mostly share one, and the map only pans (a zoom
     re-projects every marker on the page).
     """
     points = [[detail["lat"], detail["lon"]], *([b["lat"], b["lon"]] for b in detail["bidders"])]
-    for key in ("historical", "winner"):
-        if detail[key] is not None:
-            points += detail[key]["route"]
+    for journey in (detail["historical"], detail["winner"]):
+        if journey is not None:
+            points += journey["route"]
     lats, lons = [p[0] for p in points], [p[1] for p in points]
     y = [math.log(math.tan(math.pi / 4 + math.radians(la) / 2)) for la in (min(lats), max(lats))]
     fit_x = math.log2(width_px * 360 / (256 * max(max(lons) - min(lons), 1e-6)))
@@ -130,11 +130,11 @@ def detail_viewport(detail: dict[str, Any], *, width_px: int = 700, height_px: i
     return {"center": centre, "zoom": zoom, "transition": "setView"}
 
 
-def bid_table(detail: dict[str, Any]) -> dcc.Markdown:
+def bid_table(detail: CallDetail) -> dcc.Markdown:
     """Every bidder with each factor's value (its own unit) and the bid, lowest first; the weights on top."""
     if not detail["bidders"]:
         return dcc.Markdown("No bids: no idle vehicle within the neighbourhood.")
-    winner = (detail["winner"] or {}).get("vehicle_id")
+    winner = vehicle_of(detail["winner"])
     head = ["Vehicle", "Type", *[f.replace("_", " ") for f in detail["factors"]], "Bid"]
     rows = [["*weight*", "", *[f"*{w:g}*" for w in detail["weights"]], ""]]
     for b in detail["bidders"]:

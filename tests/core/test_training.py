@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import math
 from datetime import date
 from typing import Any
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from core import training
 from core.categories import CATEGORY_A
+from core.errors import DataError
 from core.incidents import Dataset
+from core.training import new_session, parse_session
 
 
 def detail(iid: str, bidders: list[tuple[str, float]], winner: str | None) -> dict[str, Any]:
@@ -59,3 +64,21 @@ def test_a_vehicle_that_was_not_idle_nearby_is_refused() -> None:
     with pytest.raises(ValueError, match="not idle near call b"):
         training.answer(s, detail("b", [("V1", 1.0), ("V2", 2.0)], "V1"), "V9")
     assert math.isnan(training.score(s)["mean_lost_s"])
+
+
+@given(raw=st.recursive(st.none() | st.booleans() | st.integers() | st.text(max_size=6),
+                        lambda inner: st.lists(inner, max_size=3) | st.dictionaries(
+                            st.sampled_from(["id", "day", "run_id", "calls", "length", "answers", "skipped",
+                                             "revealed", "x"]), inner, max_size=9), max_leaves=10))  # fmt: skip
+def test_whatever_the_browser_sends_back_is_a_session_or_our_error(raw: object) -> None:
+    try:
+        session = parse_session(raw)
+    except DataError as err:
+        assert "start a new session" in str(err)
+        return
+    assert isinstance(session["calls"], list) and isinstance(session["length"], int)
+
+
+def test_a_session_survives_its_round_trip_through_json() -> None:
+    session = new_session("abc", date(2016, 1, 5), ["I1", "I2"], "r1", 2)
+    assert parse_session(json.loads(json.dumps(session))) == session
