@@ -20,7 +20,6 @@ then drive the fleet, so later calls see their consequences.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from importlib import resources
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids
-from core.errors import ConfigError
+from core.io.config import read_config
 from core.routing import RoutingEngine
 from core.simulation import AEU, Candidates, Request
 
@@ -56,18 +55,13 @@ class DispatcherModel:
 def read_dispatcher_model(path: Path | None = None) -> DispatcherModel:
     """The dispatcher parameters from ``path`` (default: the bundled ``dispatcher.json``)."""
     path = path or Path(str(resources.files("core") / "data" / "synth" / "dispatcher.json"))
-    try:
-        doc = json.loads(path.read_text())
-        return DispatcherModel(
-            estimate_profile=str(doc["estimate_profile"]),
-            home_ccg_penalty_s=float(doc["home_ccg_penalty_s"]),
-            choice_noise_s=float(doc["choice_noise_s"]),
-            avl_lag_s=float(doc["avl_lag_s"]),
-            candidates_k=int(doc["candidates_k"]),
-        )
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
-        msg = f"{path}: not a valid dispatcher model ({type(err).__name__}: {err})"
-        raise ConfigError(msg) from err
+    return read_config(path, "dispatcher model", lambda doc: DispatcherModel(
+        estimate_profile=str(doc["estimate_profile"]),
+        home_ccg_penalty_s=float(doc["home_ccg_penalty_s"]),
+        choice_noise_s=float(doc["choice_noise_s"]),
+        avl_lag_s=float(doc["avl_lag_s"]),
+        candidates_k=int(doc["candidates_k"]),
+    ))  # fmt: skip
 
 
 class HistoricalDispatcher:

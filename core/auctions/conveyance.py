@@ -9,16 +9,17 @@ and no hyper-acute stroke unit), where the nearest hospital is then not the best
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from datetime import datetime
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from core.errors import ConfigError
+from core.io.config import read_config
 from core.network import Snapped
 from core.routing import Router
 
@@ -44,8 +45,8 @@ class ConveyanceModel:
 def read_conveyance_model(path: Path | None = None) -> ConveyanceModel:
     """The conveyance-auction parameters (default: the bundled ``conveyance.json``)."""
     path = path or Path(str(resources.files("core") / "data" / "auctions" / "conveyance.json"))
-    try:
-        doc = json.loads(path.read_text())
+
+    def build(doc: dict[str, Any]) -> ConveyanceModel:
         weights = {k: float(doc["weights"][k]) for k in FACTORS}
         handover = {str(k): float(v) for k, v in doc["expected_handover_s"].items()}
         if "default" not in handover:
@@ -57,11 +58,8 @@ def read_conveyance_model(path: Path | None = None) -> ConveyanceModel:
             specialties={str(k): frozenset(map(str, v)) for k, v in doc["specialties"].items()},
             complaint_needs={str(k).lower(): str(v) for k, v in doc.get("complaint_needs", {}).items()},
         )
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
-        if isinstance(err, ConfigError):
-            raise
-        msg = f"{path}: not a valid conveyance model ({type(err).__name__}: {err})"
-        raise ConfigError(msg) from err
+
+    return read_config(path, "conveyance model", build)
 
 
 @dataclass(frozen=True)

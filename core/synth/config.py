@@ -5,13 +5,12 @@ One JSON file (``core/data/synth/london_2016.json``), every number with its sour
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from core.errors import ConfigError
+from core.io.config import read_config
 
 __all__ = ["Demand", "FleetPlan", "Shift", "SynthConfig", "read_synth_config"]
 
@@ -79,10 +78,10 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
         Naming the file and the missing or malformed section.
     """
     path = path or Path(str(resources.files("core") / "data" / "synth" / "london_2016.json"))
-    try:
-        doc = json.loads(path.read_text())
-        d = _drop_notes(doc["demand"])
-        f = _drop_notes(doc["fleet"])
+
+    def build(doc: dict[str, Any]) -> SynthConfig:
+        d = doc["demand"]
+        f = doc["fleet"]
         cats = doc["categories"]
         return SynthConfig(
             name=str(doc["name"]),
@@ -113,6 +112,5 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
             ),
             source=path,
         )
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
-        msg = f"{path}: not a valid synthetic-data configuration ({type(err).__name__}: {err})"
-        raise ConfigError(msg) from err
+
+    return read_config(path, "synthetic-data configuration", build)

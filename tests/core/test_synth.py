@@ -1,12 +1,17 @@
 from __future__ import annotations
 
+import json
+import re
 from datetime import date
+from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from core.errors import ConfigError
 from core.incidents import Dataset
 from core.io.dataset import read_dataset, write_dataset
 from core.kpis import response_times, summarise
@@ -118,3 +123,19 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         DataError, match=r"12M-1C needs 366 days .* bluelight generate --start 2016-01-01 --days 366"
     ):
         two_days.require_days(date(2016, 1, 1), date(2016, 12, 31), what="condition 12M-1C")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["fleet"].pop("aeu_units"), "field 'fleet.aeu_units': missing"),
+        (lambda d: d["demand"].update(jitter_m="far"), "field 'demand.jitter_m': malformed"),
+        (lambda d: d["fleet"]["shifts"][0].pop("hours"), "field 'fleet.shifts[0].hours': missing"),
+    ],
+)
+def test_a_calibration_file_error_names_the_field(tmp_path: Path, edit: Any, message: str) -> None:
+    doc = json.loads(Path(str(resources.files("core") / "data" / "synth" / "london_2016.json")).read_text())
+    edit(doc)
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        read_synth_config(tmp_path / "c.json")

@@ -64,5 +64,5 @@ def test_bad_conveyance_files(tmp_path: Path) -> None:
     (tmp_path / "c.json").write_text(
         json.dumps({"weights": {"travel_time": 1}, "expected_handover_s": {}, "specialties": {}})
     )
-    with pytest.raises(ConfigError, match="not a valid conveyance model"):
+    with pytest.raises(ConfigError, match=r"c.json, field 'weights.handover_delay': missing"):
         read_conveyance_model(tmp_path / "c.json")
