@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from core.errors import ConfigError
 from core.io import bundled_profile_path, read_profile
@@ -155,3 +157,40 @@ def test_a_service_can_calibrate_its_own(tmp_path: Path) -> None:
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(ConfigError, match=r"broken\.json: not valid JSON"):
         read_profile(tmp_path / "broken.json")
+
+
+_VALUE = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.integers(-5, 5)
+    | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=3)
+        | st.dictionaries(st.sampled_from([*ROAD_CLASSES, "x"]), inner, max_size=5)
+    ),
+    max_leaves=8,
+)
+_FIELDS = ["kind", "name", "limit_factor", "offroad_speed_kph", "junction_delay_s", "speed_kph",
+           "speed_fraction_of_limit", "hour_of_week_factor", "description"]  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    changes=st.dictionaries(st.sampled_from(_FIELDS), _VALUE, max_size=4),
+    drop=st.sets(st.sampled_from(_FIELDS)),
+)
+def test_any_profile_file_gives_a_profile_or_a_config_error(tmp_path: Path, changes: dict[str, object],
+                                                            drop: set[str]) -> None:  # fmt: skip
+    doc = json.loads(bundled_profile_path("civilian").read_text())
+    doc.update(changes)
+    for field in drop:
+        doc.pop(field, None)
+    path = tmp_path / "any.json"
+    path.write_text(json.dumps(doc))
+    try:
+        profile = read_profile(path)
+    except ConfigError as err:
+        assert "any.json" in str(err)
+        return
+    assert isinstance(profile, NetworkProfile | StraightLineProfile)
