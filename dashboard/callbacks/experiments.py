@@ -54,7 +54,7 @@ def submit_experiments(
 ) -> tuple[Any, str]:
     """Enqueue each chosen condition × engine (or the benchmark); a condition the data cannot serve says why."""
     s = services()
-    runs = dict(runs or {"experiments": [], "benchmark": None})
+    runs = _runs(runs) or {"experiments": [], "benchmark": None}
     problems: list[str] = []
     try:
         if ctx.triggered_id == ids.EXP_BENCH_BUTTON:
@@ -85,6 +85,24 @@ def submit_experiments(
     except (RedisError, BluelightError) as err:
         return no_update, user_message(err, s.redis_url)
     return runs, "\n".join(problems)
+
+
+_ENTRY_FIELDS = ("condition", "engine", "mechanism", "run_id")
+
+
+def _runs(raw: object) -> dict[str, Any] | None:
+    """The page's run list as the browser sent it back, if well formed (else None: it may hold anything)."""
+    if not isinstance(raw, dict) or not isinstance(raw.get("experiments", []), list):
+        return None
+    bench = raw.get("benchmark")
+    entries = raw.get("experiments", [])
+    ok = all(isinstance(e, dict) and all(isinstance(e.get(k), str) for k in _ENTRY_FIELDS)
+             and isinstance(e.get("control_run_id", ""), str) for e in entries)  # fmt: skip
+    return (
+        {"experiments": entries, "benchmark": bench}
+        if ok and (bench is None or isinstance(bench, str))
+        else None
+    )
 
 
 def _share(x: float) -> str:
@@ -179,6 +197,15 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
     """Progress over all submitted runs; each finished run's row, figure (and the benchmark) as they complete."""
     if not runs:
         return (no_update,) * 5
+    runs = _runs(runs)
+    if runs is None:
+        return (
+            no_update,
+            no_update,
+            no_update,
+            no_update,
+            "The page's list of runs is malformed: run them again.",
+        )
     s = services()
     run_ids = [e[k] for e in runs["experiments"] for k in ("run_id", "control_run_id") if k in e] + (
         [runs["benchmark"]] if runs.get("benchmark") else []
@@ -240,7 +267,8 @@ def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
 )
 def download_results(_n: int, runs: dict[str, Any] | None) -> Any:
     """Every evaluated call of the page's experiments, one row each, with its condition and engine."""
-    if not runs or not runs["experiments"]:
+    runs = _runs(runs)
+    if not runs or not runs.get("experiments"):
         return no_update
     s = services()
     frames = [

@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 
 import pandas as pd
-from dash import Dash, dcc, html
+from dash import Dash, dcc, html, no_update
 
 from core.evaluation import CallEvaluator
 from core.experiments import (
@@ -97,3 +97,11 @@ def test_an_unknown_engine_is_refused_before_anything_is_queued(app: Dash) -> No
     with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
         _, message = submit_experiments(1, 0, ["1W-1C"], ["warp-drive"], "ssi", 10, None)
     assert "unknown engine 'warp-drive'" in message
+
+
+def test_a_malformed_run_list_from_the_browser_is_a_message(app: Dash) -> None:
+    for junk in ("x", {"experiments": "x"}, {"experiments": [{"run_id": 3}]}, {"benchmark": 5}):
+        with serving(app):
+            *_, message = poll_experiments(1, junk, None)  # type: ignore[arg-type]
+            assert message == "The page's list of runs is malformed: run them again."
+            assert download_results(1, junk) is no_update  # type: ignore[arg-type]
