@@ -8,6 +8,7 @@ answers once per poll with progress, the KPIs and list up to the clock, and the 
 
 from __future__ import annotations
 
+import math
 from datetime import date, datetime, time, timedelta
 from typing import Any
 
@@ -42,6 +43,25 @@ NO_WORKER = (
     "`bluelight worker --url {url}` (or run `bluelight serve` without REDIS_URL, which starts its own)."
 )
 EMPTY = {"type": "FeatureCollection", "features": []}
+
+
+_RUN_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "run_id": str, "day": str, "area": str, "categories": list, "total": int, "start": int, "end": int,
+}  # fmt: skip
+
+
+def _run_meta(raw: object) -> dict[str, Any] | None:
+    """The replay's run as the browser sent it back, if well formed (else None: the browser may hold anything)."""
+    if not isinstance(raw, dict) or any(not isinstance(raw.get(k), t) for k, t in _RUN_FIELDS.items()):
+        return None
+    try:
+        date.fromisoformat(raw["day"])
+    except ValueError:
+        return None
+    return raw
+
+
+MALFORMED_RUN = "The page's replay is malformed: choose the day again."
 
 
 def _day_bounds(day: date) -> tuple[int, int]:
@@ -98,6 +118,9 @@ def poll_progress(
     """Progress of the day's evaluation, at once and then each poll; newly evaluated calls stop being pending."""
     if not run:
         return "0", "1", "Choose a day to start.", None, no_update
+    run = _run_meta(run)
+    if run is None:
+        return "0", "1", "Choose a day to start.", None, MALFORMED_RUN
     s = services()
     try:
         p = s.progress(run["run_id"])
@@ -122,8 +145,11 @@ def _run_calls(run: dict[str, Any]) -> pd.DataFrame:
     return s.calls(day, run["area"] or None, run["categories"] or None)
 
 
-def _clock_time(clock: dict[str, Any] | None, run: dict[str, Any]) -> pd.Timestamp:
-    t = (clock or {}).get("t") or run["start"]
+def _clock_time(clock: object, run: dict[str, Any]) -> pd.Timestamp:
+    """The replay clock's time (the day's start until it runs, or when the browser sent something else)."""
+    t = clock.get("t") if isinstance(clock, dict) else None
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        t = run["start"]
     return pd.Timestamp(float(t), unit="s", tz="UTC")
 
 
@@ -151,7 +177,8 @@ def day_so_far(
     Each is sent only when what it shows has changed since the last poll (``drawn``), so a paused page costs
     nothing and a list being clicked is not redrawn under the pointer.
     """
-    if not run:
+    run = _run_meta(run) if run else None
+    if run is None:
         return "", "", EMPTY, None
     s = services()
     now = _clock_time(clock, run)

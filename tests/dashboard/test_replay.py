@@ -207,3 +207,13 @@ def test_a_malformed_selection_is_a_message_not_a_redis_error(app: Dash) -> None
     with serving(app):
         text, routes, *_ = show_call({"incident_id": "I1"}, None, {"run_id": "r1"})  # type: ignore[arg-type]
     assert text == "{'incident_id': 'I1'} is not a call of this replay." and routes == []
+
+
+def test_a_malformed_replay_or_clock_from_the_browser_is_no_http_500(app: Dash) -> None:
+    with serving(app):
+        assert (
+            poll_progress(1, {"run_id": 5}, None, None)[-1]
+            == "The page's replay is malformed: choose the day again."
+        )
+        assert day_so_far(1, ["junk"], None, None, None) == ("", "", {"type": "FeatureCollection", "features": []},
+                                                             None)  # fmt: skip
