@@ -70,3 +70,26 @@ def test_any_points_file_gives_points_or_our_error(
         return
     assert len(points.ids) == len(points.lat) == len(points.lon) > 0
     assert all(points.ids) and len(set(points.ids)) == len(points.ids)
+
+
+_ROW = st.lists(st.sampled_from(["I9", "2016-01-04T09:00", "51.55", "-0.1", "red1", "green4", "", "x", "haringey",
+                                 "1e999", "nan", "2016-13-45", '"a,b"']), max_size=9)  # fmt: skip
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(header=st.sampled_from(["incident_id,call_time,lat,lon,category,chief_complaint,ccg,category_time",
+                               "incident_id,call_time,lat,lon,category", "incident_id,lat,lon", ""]),
+       rows=st.lists(_ROW, max_size=4))  # fmt: skip
+def test_any_incidents_file_gives_a_data_set_or_our_error(
+    tmp_path: Path, header: str, rows: list[list[str]]
+) -> None:
+    folder = tmp_path / "any"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / "incidents.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    try:
+        ds = read_dataset(folder)
+    except DataError as err:
+        assert "problem" in str(err) or "incidents.csv" in str(err)
+        return
+    assert ds.incidents["incident_id"].is_unique and len(ds.incidents) > 0
