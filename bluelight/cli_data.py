@@ -8,14 +8,14 @@ from pathlib import Path
 
 import click
 
-from bluelight.cli import (
+from bluelight.cli import main
+from bluelight.options import (
     MAX_DAYS,
     YEARS,
-    _data_option,
-    _dataset,
-    _output_folder,
-    _plausible_start,
-    main,
+    data_option,
+    output_folder,
+    plausible_start,
+    read_data,
 )
 
 
@@ -34,7 +34,7 @@ from bluelight.cli import (
 @click.option(
     "--seed", type=int, default=2016, show_default=True, help="Random seed (recorded in dataset.json)."
 )
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default=None, callback=_plausible_start,
+@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default=None, callback=plausible_start,
               help="First day (YYYY-MM-DD).")  # fmt: skip
 @click.option("--days", type=click.IntRange(1, MAX_DAYS), default=None, help="Number of days from --start.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default="parquet", show_default=True)
@@ -51,7 +51,7 @@ def generate(
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
-    _output_folder(out, force=force)
+    output_folder(out, force=force)
     first = start.date() if start else date(year, 1, 1)
     n_days = days or (date(year + 1, 1, 1) - first).days
     engine = RoutingEngine(load_london())
@@ -85,12 +85,12 @@ def validate(data_dir: Path, max_problems: int) -> None:
 
 
 @main.command("calibrate-report")
-@_data_option
+@data_option
 def calibrate_report(data_dir: Path | None) -> None:
     """A data set's figures beside the published ones (incidents/day, category mix, Category A times, ...)."""
     from core.calibration import calibration_report
 
-    ds = _dataset(data_dir)
+    ds = read_data(data_dir)
     click.echo(f"{ds.meta.label}: {len(ds.days())} days\n")
     click.echo(f"{'figure':34s} {'data set':>10s} {'published':>10s}  source")
     for row in calibration_report(ds):

@@ -9,18 +9,18 @@ from typing import Any
 
 import click
 
-from bluelight.cli import (
-    _data_option,
-    _dataset,
-    _engine,
-    _engine_choice,
-    _idle_model_option,
-    _out_folder,
-    _output_folder,
-    _simulated_days,
-    _stations_option,
-    _weights,
-    main,
+from bluelight.cli import main
+from bluelight.options import (
+    data_option,
+    engine_choice,
+    idle_model_option,
+    out_folder,
+    output_folder,
+    read_data,
+    road_engine,
+    simulated_days,
+    stations_option,
+    weights_of,
 )
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.experiments import CONDITIONS
@@ -44,7 +44,7 @@ from core.experiments import CONDITIONS
     help="Instead of a condition, REAL DATA: was each fire's first pump sent from the station with the fastest "
     "engine ETA? LFB records (default: the bundled dwelling fires of 2009); every station assumed available.",
 )
-@_stations_option
+@stations_option
 @click.option(
     "--sample",
     type=click.IntRange(min=1),
@@ -53,7 +53,7 @@ from core.experiments import CONDITIONS
     help="Category A calls sampled (the study: 100).",
 )
 @click.option("--all", "all_calls", is_flag=True, help="Every Category A call in range instead of a sample.")
-@click.option("--engine", type=_engine_choice, default="blue-light", show_default=True)
+@click.option("--engine", type=engine_choice, default="blue-light", show_default=True)
 @click.option(
     "--mechanism",
     type=click.Choice(list(ONE_CALL_MECHANISMS)),
@@ -76,7 +76,7 @@ from core.experiments import CONDITIONS
     help="Neighbourhood of a call in which idle vehicles bid.",
 )
 @click.option("--seed", type=int, default=0, show_default=True)
-@_idle_model_option
+@idle_model_option
 @click.option(
     "--oracle",
     is_flag=True,
@@ -95,7 +95,7 @@ from core.experiments import CONDITIONS
     default=None,
     help="Results folder (default: out/experiments/<condition>_<engine>_<mechanism>_seed<seed>).",
 )
-@_data_option
+@data_option
 def experiment(
     condition: str | None,
     observed_lfb: str | None,
@@ -128,17 +128,17 @@ def experiment(
     if observed_lfb is not None:
         from bluelight.cli_journeys import lfb_experiment
 
-        lfb_experiment(Path(observed_lfb) if observed_lfb else None, stations, engine, mechanism, _weights(weights),
+        lfb_experiment(Path(observed_lfb) if observed_lfb else None, stations, engine, mechanism, weights_of(weights),
                        out)  # fmt: skip
         return
     assert condition is not None
-    ds = _dataset(data_dir)
-    w = _weights(weights)
+    ds = read_data(data_dir)
+    w = weights_of(weights)
     if oracle and not ds.meta.synthetic:
         raise click.UsageError(
             f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
         )
-    road = _engine(None)
+    road = road_engine(None)
     options: dict[str, Any] = {
         "profile": engine,
         "mechanism": mechanism,
@@ -146,7 +146,7 @@ def experiment(
         "area_km2": area_km2,
         "idle_model": idle_model,
     }
-    out = _output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
+    out = output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
     evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
     result = run_experiment(evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed,
                             engine=engine)  # fmt: skip
@@ -224,7 +224,7 @@ def _method_bias(
     default=Path("out") / "benchmark-engines",
     show_default=True,
 )
-@_data_option
+@data_option
 def benchmark_engines_command(
     observed: Path | None,
     profiles: tuple[str, ...],
@@ -245,10 +245,10 @@ def benchmark_engines_command(
     from core.experiments import benchmark_engines
     from dashboard.figures import engine_benchmark_figure
 
-    ds = _dataset(data_dir)
-    _output_folder(out)
+    ds = read_data(data_dir)
+    output_folder(out)
     bench = benchmark_engines(
-        ds, _engine(None), n=journeys, seed=seed, profiles=profiles or ("blue-light", "civilian")
+        ds, road_engine(None), n=journeys, seed=seed, profiles=profiles or ("blue-light", "civilian")
     )
     bench.journeys.to_parquet(out / "journeys.parquet", index=False)
     click.echo(f"data: {ds.meta.label}; {len(bench.journeys):,} random Category A journeys (seed {seed})")
@@ -268,14 +268,14 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 
 
 @main.command("negative-control")
-@_simulated_days(1, 366)
-@_out_folder("negative-control")
+@simulated_days(1, 366)
+@out_folder("negative-control")
 @click.option(
     "--plan-types",
     is_flag=True,
     help="Hold the dispatcher to the vehicle types of each call's plan (default: the fastest of either type first).",
 )
-@_idle_model_option
+@idle_model_option
 def negative_control_command(
     start: datetime, days: int, seed: int, out: Path, plan_types: bool, idle_model: str
 ) -> None:
@@ -283,9 +283,14 @@ def negative_control_command(
     from bluelight.export import write_json
     from core.negative_control import run_negative_control
 
-    _output_folder(out)
+    output_folder(out)
     control = run_negative_control(
-        _engine(None), start=start.date(), days=days, seed=seed, plan_types=plan_types, idle_model=idle_model
+        road_engine(None),
+        start=start.date(),
+        days=days,
+        seed=seed,
+        plan_types=plan_types,
+        idle_model=idle_model,
     )
     f = control.figures()
     control.result.calls.to_parquet(out / "calls.parquet", index=False)
@@ -309,8 +314,8 @@ def negative_control_command(
 
 
 @main.command("sensitivity")
-@_simulated_days(7, 31)
-@_out_folder("sensitivity")
+@simulated_days(7, 31)
+@out_folder("sensitivity")
 def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
     """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
     from bluelight.export import write_figure, write_json
@@ -318,7 +323,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     from core.sensitivity import run_sensitivity, settings
     from dashboard.figures import sensitivity_figure
 
-    _output_folder(out)
+    output_folder(out)
     sweep = settings()
     with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
                            item_show_func=lambda s: s) as bar:  # fmt: skip
@@ -327,7 +332,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
             bar.update(1, f"{s.assumption}: {s.value}")
 
         table = run_sensitivity(
-            _engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
+            road_engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
         )
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
     write_json(out / "summary.json", {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed,
@@ -354,7 +359,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
 
 
 @main.command("closed-loop")
-@_simulated_days(1)
+@simulated_days(1)
 @click.option(
     "--mechanism",
     type=click.Choice([m for m in ONE_CALL_MECHANISMS if m != "historical"]),
@@ -388,12 +393,12 @@ def closed_loop_command(
     from core.closed_loop import run_closed_loop
     from core.io.dataset import write_dataset
 
-    w = _weights(weights)
+    w = weights_of(weights)
     conveyance = read_conveyance_model() if conveyance_auction else None
     if out is not None:
-        _output_folder(out)
+        output_folder(out)
     result = run_closed_loop(
-        _engine(None),
+        road_engine(None),
         start=start.date(),
         days=days,
         seed=seed,

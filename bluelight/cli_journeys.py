@@ -12,7 +12,8 @@ from typing import Any
 
 import click
 
-from bluelight.cli import _engine, _output_folder, _stations_option, main
+from bluelight.cli import main
+from bluelight.options import output_folder, road_engine, stations_option
 
 REAL_LABEL = "REAL DATA"
 """Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
@@ -56,7 +57,7 @@ def journeys() -> None:
 
 @journeys.command("lfb")
 @_records_option
-@_stations_option
+@stations_option
 @click.option(
     "--out", type=click.Path(path_type=Path, dir_okay=False), required=True, help="Journeys CSV to write."
 )
@@ -104,8 +105,8 @@ def observed_benchmark(
     from core.io.journeys import read_journeys
     from dashboard.figures import observed_benchmark_figure
 
-    _output_folder(out)
-    engine = _engine(None)
+    output_folder(out)
+    engine = road_engine(None)
     prepared = prepare_journeys(engine, read_journeys(observed), folds=folds)
     reports = [score_profile(engine, p, prepared, delay=delay) for p in profiles]
     base = "blue-light" if "blue-light" in profiles else profiles[0]
@@ -184,7 +185,7 @@ def calibrate_profile(
     from core.profile_fit import derivation, fit_profile, profile_fit_model
     from core.profiles import NetworkProfile
 
-    engine = _engine(None)
+    engine = road_engine(None)
     base_profile = engine.router(base).profile
     if not isinstance(base_profile, NetworkProfile):
         raise ConfigError(f"--base {base}: a calibration needs a network profile, not {base_profile.name}")
@@ -247,10 +248,8 @@ def lfb_experiment(
     from dashboard.figures import experiment_figure
 
     recs = read_records(records, stations)
-    out = _output_folder(
-        out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}"
-    )
-    calls = fastest_station_calls(_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
+    out = output_folder(out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}")
+    calls = fastest_station_calls(road_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
                                   weights=weights)  # fmt: skip
     what = LFB_WHAT if records is None else f"fires (REAL DATA, {recs.source})"
     result = experiment_result(

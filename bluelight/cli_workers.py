@@ -10,13 +10,13 @@ from typing import Any
 
 import click
 
-from bluelight.cli import (
-    _data_option,
-    _dataset,
-    _embedded_url_option,
-    _redis_url,
-    _workers_option,
-    main,
+from bluelight.cli import main
+from bluelight.options import (
+    chosen_redis_url,
+    data_option,
+    embedded_url_option,
+    read_data,
+    workers_option,
 )
 
 
@@ -24,12 +24,12 @@ from bluelight.cli import (
 @click.option("--url", default=None, help="Redis URL (default: REDIS_URL).")
 @click.option("--queue", "queues", multiple=True, help="Queue to work (repeatable; default: dispatch).")
 @click.option("--burst", is_flag=True, help="Stop when the queues are empty.")
-@_data_option
+@data_option
 def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path | None) -> None:
     """Start an RQ worker that serves one data set (kept warm for every job)."""
     from workers.worker import run_worker
 
-    redis_url = _redis_url(url)
+    redis_url = chosen_redis_url(url)
     if redis_url is None:
         raise click.UsageError(
             "give --url or set REDIS_URL (a worker needs a Redis it shares with the submitter)"
@@ -40,14 +40,14 @@ def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path
 @main.command()
 @click.option("--date", "day", type=click.DateTime(["%Y-%m-%d"]), required=True, help="The day to replay.")
 @click.option("--ccg", default=None, help="Only calls in this CCG (e.g. haringey).")
-@_embedded_url_option
-@_workers_option(2)
+@embedded_url_option
+@workers_option(2)
 @click.option(
     "--wait/--no-wait", default=True, show_default=True, help="Wait for the results and print a summary."
 )
 @click.option("--chunk-size", type=click.IntRange(min=1), default=50, show_default=True)
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1), default=1800, show_default=True)
-@_data_option
+@data_option
 def replay(
     day: datetime,
     ccg: str | None,
@@ -63,13 +63,13 @@ def replay(
 
     from workers.embedded import private_redis, spawn_workers
 
-    ds = _dataset(data_dir)
+    ds = read_data(data_dir)
     ds.require_days(day.date(), day.date(), what="replay")
     calls = ds.calls_on(day.date(), ccgs=[ccg] if ccg else None)
     if calls.empty:
         raise click.ClickException(f"no calls on {day.date()}" + (f" in {ccg}" if ccg else ""))
     with ExitStack() as stack:
-        redis_url = _redis_url(url)
+        redis_url = chosen_redis_url(url)
         if redis_url is None:
             redis_url = stack.enter_context(private_redis())
             stack.enter_context(spawn_workers(redis_url, n_workers, data_dir=data_dir))
@@ -146,10 +146,10 @@ def _print_day_summary(results: Any, ds: Any) -> None:
     help="Address to listen on (127.0.0.1: this machine only).",
 )
 @click.option("--port", type=click.IntRange(1, 65535), default=8050, show_default=True)
-@_embedded_url_option
-@_workers_option(None)
+@embedded_url_option
+@workers_option(None)
 @click.option("--tiles", default=None, help="Map tile URL template, or 'off' (default: OpenStreetMap).")
-@_data_option
+@data_option
 def serve(
     host: str, port: int, url: str | None, n_workers: int | None, tiles: str | None, data_dir: Path | None
 ) -> None:
@@ -184,11 +184,11 @@ def serve(
         settings = dataclasses.replace(
             settings, tile_url=None if tiles.lower() in ("", "off", "none") else tiles
         )
-    ds = _dataset(data_dir)
+    ds = read_data(data_dir)
     previous = signal.signal(signal.SIGTERM, stop)
     try:
         with ExitStack() as stack:
-            redis_url = _redis_url(url)
+            redis_url = chosen_redis_url(url)
             if redis_url is None:
                 redis_url = stack.enter_context(private_redis(on_exit=redis_died))
                 n = (os.cpu_count() or 1) if n_workers is None else n_workers

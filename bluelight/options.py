@@ -1,0 +1,174 @@
+"""The options and helpers the ``bluelight`` commands share: data, engine, output folders, simulated days, Redis.
+
+Each checks what it can before a command's work starts (an output folder that cannot be written, a year the
+calendar cannot simulate, a string that is not a Redis URL), so long runs never fail at their end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from core.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
+from core.profiles import LONDON_TZ
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def parse_at(_ctx: click.Context, _param: click.Parameter, value: str | None) -> datetime:
+    """``--at``: an ISO date-time (London time without an offset), or now."""
+    if value is None:
+        return datetime.now(LONDON_TZ)
+    from core.io.points import parse_time
+
+    try:
+        return parse_time(value)
+    except ValueError as err:
+        msg = f"{value!r} is not an ISO date-time such as 2016-01-04T08:30"
+        raise click.BadParameter(msg) from err
+
+
+network_option = click.option(
+    "--network",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Road network: a .npz artefact, an OSMnx .graphml file or a folder with nodes.csv and edges.csv "
+    "(default: the bundled Greater London network).",
+)
+
+
+def road_engine(network: Path | None) -> Any:
+    """The routing engine on ``--network`` (default: the bundled Greater London network)."""
+    from core.io.network import open_network
+    from core.routing import RoutingEngine
+
+    return RoutingEngine(open_network(network))
+
+
+data_option = click.option(
+    "--data",
+    "data_dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    envvar="BLUELIGHT_DATA",
+    help="Data set folder (generated or a validated export; env BLUELIGHT_DATA). Default: the bundled synthetic "
+    "demo week.",
+)
+
+idle_model_option = click.option(
+    "--idle-model",
+    type=click.Choice(IDLE_MODELS),
+    default=DEFAULT_IDLE_MODEL,
+    show_default=True,
+    help="Where idle vehicles are taken to be: home-then-wait (drive home at the route's pace, then wait; closer "
+    "to the synthetic truth) or interpolate (the study's: uniformly along the route to the next dispatch).",
+)
+
+
+def read_data(data_dir: Path | None) -> Any:
+    """``--data``: the data set folder, read and validated (default: the bundled synthetic demo week)."""
+    from core.io.dataset import bundled_demo_path, read_dataset
+
+    return read_dataset(data_dir or bundled_demo_path())
+
+
+YEARS = (1970, 2100)
+"""Years a simulation may cover (London's time-zone rules and the calendar are known for them)."""
+MAX_DAYS = 3660
+"""The longest simulation a command accepts (ten years)."""
+
+
+def plausible_start(_ctx: click.Context, param: click.Parameter, value: datetime | None) -> datetime | None:
+    """A simulation's first day, refused outside :data:`YEARS`."""
+    if value is not None and not YEARS[0] <= value.year <= YEARS[1]:
+        msg = f"{value.date()} is outside the years {YEARS[0]}-{YEARS[1]} a simulation can cover"
+        raise click.BadParameter(msg, param=param)
+    return value
+
+
+def output_folder(out: Path, *, force: bool = False) -> Path:
+    """Check a results folder before any work: not a file, creatable, and not a data set unless ``force``.
+
+    Commands call it before their work starts, so that a year's run is never lost to a path it cannot write.
+    """
+    from core.incidents import TABLES
+
+    if out.exists() and not out.is_dir():
+        raise click.ClickException(f"--out {out}: a file is in the way (a folder is written there)")
+    if not force and out.is_dir() and any(next(out.glob(f"{t}.*"), None) for t in TABLES):
+        raise click.ClickException(f"--out {out} holds a data set already; give --force to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise click.ClickException(f"--out {out}: cannot create the folder ({err.strerror})") from err
+    return out
+
+
+engine_choice = click.Choice(["blue-light", "blue-light-literature", "civilian"])
+
+
+stations_option = click.option(
+    "--stations",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="LFB stations: name,lat,lon (or easting,northing). Default: the bundled LFB stations of 2009.",
+)
+
+
+def weights_of(spec: str) -> dict[str, float]:
+    """``--weights``: a preset of the bundled weights file, or a JSON file of the same shape (preset ``study``)."""
+    from core.auctions import read_weights
+
+    return read_weights(path=Path(spec)) if spec.endswith(".json") else read_weights(spec)
+
+
+def simulated_days(days: int, max_days: int = MAX_DAYS) -> Callable[[F], F]:
+    """``--start``, ``--days`` and ``--seed`` of the commands that simulate synthetic days of their own."""
+
+    def add(f: F) -> F:
+        f = click.option("--seed", type=int, default=2016, show_default=True)(f)
+        f = click.option("--days", type=click.IntRange(1, max_days), default=days, show_default=True)(f)
+        return click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True,
+                            callback=plausible_start)(f)  # fmt: skip
+
+    return add
+
+
+def out_folder(name: str) -> Callable[[F], F]:
+    """``--out``, a results folder defaulting to ``out/<name>``."""
+    return click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out") / name,
+                        show_default=True)  # fmt: skip
+
+
+def chosen_redis_url(url: str | None) -> str | None:
+    """``--url`` or ``REDIS_URL``, checked to be a Redis URL before any work; None for neither."""
+    import os
+
+    from workers.queue import check_url
+
+    chosen = url or os.environ.get("REDIS_URL")
+    if chosen is not None:
+        check_url(chosen)
+    return chosen
+
+
+embedded_url_option = click.option(
+    "--url", default=None, help="Redis URL (default: REDIS_URL; neither: an embedded Redis and workers)."
+)
+
+
+def workers_option(default: int | None) -> Callable[[F], F]:
+    """``--workers N``: the worker processes started with the embedded Redis."""
+    return click.option(
+        "--workers",
+        "n_workers",
+        type=click.IntRange(min=1 if default else 0),
+        default=default,
+        show_default=default is not None,
+        help="Worker processes to start with the embedded Redis"
+        + ("." if default else " (default: the number of cores)."),
+    )
