@@ -20,6 +20,10 @@ __all__ = ["read_config"]
 T = TypeVar("T")
 
 
+class _MissingField(ConfigError, KeyError):
+    """A field ``build`` asked for is not in the file (a KeyError too, as ``doc["x"]`` promises)."""
+
+
 class _Fields(dict[str, Any]):
     """A JSON object that remembers the dotted name of the last field read from it (or from objects inside it)."""
 
@@ -31,7 +35,7 @@ class _Fields(dict[str, Any]):
         name = f"{self._prefix}{key}"
         self._last[0] = name
         if not super().__contains__(key):
-            raise KeyError(name)
+            raise _MissingField(name)
         return _wrap(super().__getitem__(key), name, self._last)
 
     def get(self, key: str, default: Any = None) -> Any:
@@ -66,9 +70,12 @@ def read_config(path: Path, what: str, build: Callable[[dict[str, Any]], T]) -> 
     last = [""]
     try:
         return build(_Fields(doc, "", last))
+    except _MissingField as err:
+        msg = f"{path.name}, field {err.args[0]!r}: missing (a {what})"
+        raise ConfigError(msg) from err
     except ConfigError:
         raise
-    except KeyError as err:
+    except KeyError as err:  # a plain dict inside (a section read through .items()): the key is all we know
         msg = f"{path.name}, field {err.args[0]!r}: missing (a {what})"
         raise ConfigError(msg) from err
     except (TypeError, ValueError, AttributeError) as err:
