@@ -56,7 +56,11 @@ class Mechanism(StrEnum):
     HISTORICAL = "historical"
 
 
-ONE_CALL_MECHANISMS: tuple[str, ...] = ("ssi", "closest", "historical")
+ONE_CALL_MECHANISMS: tuple[str, ...] = (
+    Mechanism.SSI.value,
+    Mechanism.CLOSEST.value,
+    Mechanism.HISTORICAL.value,
+)
 """The mechanisms that can differ when every auction sells one call (the study's experiments, today's closed loop)."""
 
 ONE_CALL_NOTE = (
