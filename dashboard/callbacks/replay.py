@@ -88,6 +88,10 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
         the_day = date.fromisoformat(str(day)[:10])
     except ValueError:
         return None, None, f"{day!r} is not a date such as 2016-01-05"
+    if not isinstance(area, str | None) or not (
+        categories is None or (isinstance(categories, list) and all(isinstance(c, str) for c in categories))
+    ):
+        return None, None, "The area or categories sent by the page are malformed: choose them again."
     try:
         run, calls = s.submit_day(the_day, area or None, categories or None)
         warning = "" if s.workers_running() else NO_WORKER.format(url=s.redis_url)

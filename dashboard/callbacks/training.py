@@ -64,7 +64,12 @@ def update_session(
         if not session:
             return no_update, no_update
         session = training.parse_session(session)
-        if ctx.triggered_id == ids.TRAIN_DISPATCH and choice and not session["revealed"]:
+        if (
+            ctx.triggered_id == ids.TRAIN_DISPATCH
+            and isinstance(choice, str)
+            and choice
+            and not session["revealed"]
+        ):
             details = s.details(session["run_id"], session["calls"])
             current, _ = training.current_call(session, details)
             detail = details[current] if current else None
@@ -79,9 +84,11 @@ def update_session(
 @callback(
     Output(ids.TRAIN_CHOICE, "value"), Input(ids.TRAIN_VEHICLES_LAYER, "clickData"), prevent_initial_call=True
 )
-def pick_on_map(feature: dict[str, Any] | None) -> Any:
-    """Clicking a vehicle on the map picks it."""
-    return ((feature or {}).get("properties") or {}).get("id", no_update)
+def pick_on_map(feature: object) -> Any:
+    """Clicking a vehicle on the map picks it (anything else the browser sends picks nothing)."""
+    props = feature.get("properties") if isinstance(feature, dict) else None
+    vehicle = props.get("id") if isinstance(props, dict) else None
+    return vehicle if isinstance(vehicle, str) else no_update
 
 
 def _score_text(session: training.Session) -> html.Div:

@@ -217,3 +217,11 @@ def test_a_malformed_replay_or_clock_from_the_browser_is_no_http_500(app: Dash) 
         )
         assert day_so_far(1, ["junk"], None, None, None) == ("", "", {"type": "FeatureCollection", "features": []},
                                                              None)  # fmt: skip
+
+
+def test_malformed_filters_from_the_page_are_a_message(app: Dash) -> None:
+    with serving(app):
+        run, _, message = start_day(DAY, {"x": 1}, None)  # type: ignore[arg-type]
+        assert run is None and "malformed" in message
+        run, _, message = start_day(DAY, AREA, [{"x": 1}])  # type: ignore[list-item]
+    assert run is None and "malformed" in message

@@ -83,3 +83,13 @@ def test_trainees_get_their_own_sessions(app: Dash, workers: None) -> None:
             answered, _ = update_session(1, 1, 0, DAY, first, a)
     assert answered["answers"] and not b["answers"] and not a["answers"]  # sessions are values, never shared
     assert export_session(1, b) is no_update  # nothing to export yet
+
+
+def test_whatever_the_map_sends_picks_a_vehicle_id_or_nothing() -> None:
+    from dash import no_update
+
+    from dashboard.callbacks.training import pick_on_map
+
+    assert pick_on_map({"properties": {"id": "A1"}}) == "A1"
+    for junk in (None, [], "x", {"properties": "x"}, {"properties": {"id": {"a": 1}}}):
+        assert pick_on_map(junk) is no_update
