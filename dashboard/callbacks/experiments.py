@@ -54,6 +54,13 @@ def submit_experiments(
 ) -> tuple[Any, str]:
     """Enqueue each chosen condition × engine (or the benchmark); a condition the data cannot serve says why."""
     s = services()
+    if not (sample is None or (isinstance(sample, int) and not isinstance(sample, bool) and sample >= 0)):
+        return no_update, f"Calls per condition must be a whole number, 0 or more (got {sample!r})."
+    if not all(isinstance(x, str) for x in [*(conditions or []), *(engines or []), mechanism]):
+        return (
+            no_update,
+            "The conditions, engines or mechanism sent by the page are malformed: choose them again.",
+        )
     runs = _runs(runs) or {"experiments": [], "benchmark": None}
     problems: list[str] = []
     try:

@@ -105,3 +105,9 @@ def test_a_malformed_run_list_from_the_browser_is_a_message(app: Dash) -> None:
             *_, message = poll_experiments(1, junk, None)  # type: ignore[arg-type]
             assert message == "The page's list of runs is malformed: run them again."
             assert download_results(1, junk) is no_update  # type: ignore[arg-type]
+
+
+def test_malformed_choices_from_the_page_are_a_message(app: Dash) -> None:
+    with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
+        assert "whole number" in submit_experiments(1, 0, ["1W-1C"], ["blue-light"], "ssi", "ten", None)[1]  # type: ignore[arg-type]
+        assert "malformed" in submit_experiments(1, 0, [{"a": 1}], ["blue-light"], "ssi", 10, None)[1]  # type: ignore[list-item]
