@@ -64,14 +64,31 @@ def generate(
     )
 
 
+def _folder(positional: Path | None, option: Path | None, *, required: bool) -> Path | None:
+    """The data set folder, given as the argument or as ``--data`` (not both, unless they agree)."""
+    if positional is not None and option is not None and positional != option:
+        raise click.UsageError(f"give the data set once: {positional} (argument) or --data {option}")
+    folder = positional or option
+    if folder is None and required:
+        raise click.UsageError("give the data set folder (as the argument or --data)")
+    return folder
+
+
+_data_argument = click.argument("positional", metavar="[DATA_DIR]", required=False,
+                                type=click.Path(path_type=Path, file_okay=False))  # fmt: skip
+
+
 @main.command()
-@click.argument("data_dir", type=click.Path(path_type=Path, file_okay=False))
+@_data_argument
+@data_option
 @click.option("--max-problems", type=click.IntRange(min=1), default=1000, show_default=True)
-def validate(data_dir: Path, max_problems: int) -> None:
-    """Check a data set folder; list every problem with its file, row and field (exit 1 if any)."""
+def validate(positional: Path | None, data_dir: Path | None, max_problems: int) -> None:
+    """Check a data set folder (DATA_DIR or --data); list every problem with its file, row and field (exit 1 if any)."""
     from core.errors import DataError
     from core.io.dataset import read_dataset
 
+    data_dir = _folder(positional, data_dir, required=True)
+    assert data_dir is not None
     try:
         ds = read_dataset(data_dir, max_problems=max_problems)
     except DataError as err:
@@ -85,15 +102,47 @@ def validate(data_dir: Path, max_problems: int) -> None:
 
 
 @main.command("calibrate-report")
+@_data_argument
 @data_option
-def calibrate_report(data_dir: Path | None) -> None:
-    """A data set's figures beside the published ones (incidents/day, category mix, Category A times, ...)."""
-    from core.calibration import calibration_report
+@click.option("--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Also write the report as JSON here, and the stack plot beside it (NAME_waiting.html).")  # fmt: skip
+def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: Path | None) -> None:
+    """A data set's figures beside the published ones, per category, and the stack of waiting calls by hour.
 
-    ds = read_data(data_dir)
+    Every category's mean, 90th centile and share within target is set beside LAS's AmbSYS figures (a stated proxy).
+    """
+    from bluelight.export import write_figure, write_json
+    from core.calibration import calibration_document, calibration_report
+    from dashboard.figures import waiting_calls_figure
+
+    if json_path is not None:
+        output_folder(json_path.parent, force=True)
+    ds = read_data(_folder(positional, data_dir, required=False))
     click.echo(f"{ds.meta.label}: {len(ds.days())} days\n")
     click.echo(f"{'figure':34s} {'data set':>10s} {'published':>10s}  source")
     for row in calibration_report(ds):
         click.echo(
             f"{row.figure:34s} {row.text(row.value):>10s} {row.text(row.published):>10s}  {row.source}"
         )
+    doc = calibration_document(ds)
+    click.echo(f"\n{'category':9s} {'n':>8s} {'mean (s)':>9s} {'p90 (s)':>8s} {'within':>7s}   published proxy "
+               f"(mean / p90 s)")  # fmt: skip
+    for cat, c in doc["categories"].items():
+        pub = c["published"]
+        shown = (
+            ""
+            if pub is None
+            else f"{pub['proxy']}: {pub['mean_s']:,.0f} / {pub['p90_s']:,.0f} ({pub['source']})"
+        )
+        click.echo(
+            f"{cat:9s} {c['n']:8,d} {c['mean_s']:9,.0f} {c['p90_s']:8,.0f} {c['within_target']:7.1%}   {shown}"
+        )
+    stack = doc["waiting_calls_by_hour"]
+    click.echo("\ncalls waiting for a first vehicle, mean by hour of day (London time):")
+    click.echo("  " + " ".join(f"{h:02d}:{w:4.1f}" for h, w in enumerate(stack)))
+    if json_path is not None:
+        write_json(json_path, doc)
+        stem = json_path.with_name(json_path.stem + "_waiting")
+        files = write_figure(waiting_calls_figure(stack, title=f"Calls waiting by hour, {ds.meta.label}",
+                                                  synthetic=ds.meta.synthetic), stem)  # fmt: skip
+        click.echo(f"wrote {json_path}, " + ", ".join(str(f) for f in files))

@@ -3,13 +3,28 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
-from core.incidents import Dataset
+from core.errors import DataError
+from core.incidents import Dataset, epoch_ns, first_sent
 from core.kpis import response_times, summarise
+from core.profiles import LONDON_TZ
 
-__all__ = ["PUBLISHED", "CalibrationRow", "calibration_report"]
+__all__ = [
+    "AMBSYS_MONTH",
+    "AMBSYS_PROXY",
+    "PUBLISHED",
+    "CalibrationRow",
+    "calibration_document",
+    "calibration_report",
+    "published_arp",
+    "waiting_calls_by_hour",
+]
 
 
 @dataclass(frozen=True)
@@ -88,3 +103,79 @@ def calibration_report(ds: Dataset) -> list[CalibrationRow]:
                 )
             )
     return rows
+
+
+AMBSYS_PROXY = {"A": "C1", "red1": "C1", "red2": "C1", "green1": "C2", "green2": "C3", "green3": "C3",
+                "green4": "C4"}  # fmt: skip
+"""Pre-2017 category -> the ARP category whose published London figures it is set beside (a proxy: ARP re-triaged
+calls, so this is a correspondence of urgency, not an identity)."""
+
+AMBSYS_MONTH = (2019, 7)
+"""The LAS month of AmbSYS the report compares with (the nearest published London figures under ARP)."""
+
+_AMBSYS_COLUMNS = {"C1": ("A25", "A26"), "C2": ("A31", "A32"), "C3": ("A34", "A35"), "C4": ("A37", "A38")}
+"""ARP category -> AmbSYS columns of its mean and 90th-centile response (s)."""
+
+
+def published_arp(
+    path: Path | None = None, *, month: tuple[int, int] = AMBSYS_MONTH
+) -> dict[str, dict[str, float]]:
+    """LAS's published mean and 90th-centile response (s) per ARP category, from the bundled AmbSYS extract."""
+    path = path or Path(
+        str(resources.files("core") / "data" / "stats" / "ambsys_las_england_selected_months.csv")
+    )
+    table = pd.read_csv(path)
+    row = table[(table["org_code"] == "RRU") & (table["year"] == month[0]) & (table["month"] == month[1])]
+    if row.empty:
+        msg = f"{path.name}: no LAS (RRU) row for {month[0]}-{month[1]:02d}"
+        raise DataError(msg)
+    r = row.iloc[0]
+    return {arp: {"mean_s": float(r[m]), "p90_s": float(r[p])} for arp, (m, p) in _AMBSYS_COLUMNS.items()}
+
+
+def waiting_calls_by_hour(ds: Dataset) -> list[float]:
+    """The stack: calls answered but not yet sent a vehicle, averaged over every minute of each hour of day.
+
+    London local hours 0-23. A call counts from its answer to its first dispatch; one never sent a vehicle (hear
+    and treat, or the data ends first) does not count: the record cannot say how long it waited.
+    """
+    first = first_sent(ds.responses).set_index("incident_id")["dispatch_time"]
+    inc = ds.incidents.assign(sent=ds.incidents["incident_id"].map(first)).dropna(subset=["sent"])
+    if inc.empty:
+        return [0.0] * 24
+    start = np.sort(epoch_ns(inc["call_time"]))
+    end = np.sort(epoch_ns(pd.Series(pd.DatetimeIndex(inc["sent"]))))
+    minutes = pd.date_range(inc["call_time"].min().floor("h"), inc["sent"].max().ceil("h"), freq="min")
+    t = minutes.as_unit("ns").asi8
+    waiting = np.searchsorted(start, t, side="right") - np.searchsorted(end, t, side="right")
+    hour = minutes.tz_convert(LONDON_TZ).hour
+    by_hour = pd.Series(waiting, index=hour).groupby(level=0).mean().reindex(range(24), fill_value=0.0)
+    return [float(x) for x in by_hour]
+
+
+def calibration_document(ds: Dataset) -> dict[str, Any]:
+    """The report as ``--json`` writes it: totals, every category beside its published proxy, the stack by hour.
+
+    ``{"incidents_per_day", "responses_per_incident", "categories": {"red1": {"n", "mean_s", "p90_s",
+    "within_target", "target_s", "published": {"proxy", "mean_s", "p90_s", "source"}}, ...},
+    "waiting_calls_by_hour": [24 values]}``; ``"A"`` is Category A (red1 + red2).
+    """
+    n_days = max(len(ds.days()), 1)
+    published = published_arp()
+    source = f"AmbSYS, LAS {AMBSYS_MONTH[0]}-{AMBSYS_MONTH[1]:02d} (OGL v3)"
+    categories: dict[str, Any] = {}
+    for cat, s in summarise(response_times(ds)).items():
+        proxy = AMBSYS_PROXY.get(cat)
+        categories[cat] = {
+            "n": s.n, "mean_s": s.mean_s, "p90_s": s.p90_s, "within_target": s.within_target,
+            "target_s": s.target_s,
+            "published": None if proxy is None else {"proxy": proxy, **published[proxy], "source": source},
+        }  # fmt: skip
+    return {
+        "data": ds.meta.label,
+        "synthetic": ds.meta.synthetic,
+        "incidents_per_day": len(ds.incidents) / n_days,
+        "responses_per_incident": len(ds.responses) / max(len(ds.incidents), 1),
+        "categories": categories,
+        "waiting_calls_by_hour": waiting_calls_by_hour(ds),
+    }

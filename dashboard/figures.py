@@ -16,6 +16,7 @@ __all__ = [
     "experiment_figure",
     "observed_benchmark_figure",
     "sensitivity_figure",
+    "waiting_calls_figure",
 ]
 
 HISTORICAL_COLOUR = "#1f77b4"
@@ -142,6 +143,18 @@ def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
                       template="plotly_white", showlegend=False, margin={"l": 360})  # fmt: skip
     fig.update_yaxes(autorange="reversed")
     fig.update_xaxes(title_text="mean gain, historical - auction (s), 95% bootstrap CI")
+    return fig
+
+
+def waiting_calls_figure(by_hour: list[float], *, title: str, synthetic: bool) -> go.Figure:
+    """The stack: calls waiting for a first vehicle, mean by hour (:func:`core.calibration.waiting_calls_by_hour`)."""
+    fig = go.Figure(
+        go.Bar(x=list(range(24)), y=by_hour, marker_color=HISTORICAL_COLOUR, name="waiting calls")
+    )
+    fig.update_layout(title=title + (" (SYNTHETIC DATA)" if synthetic else ""), height=420, width=900,
+                      template="plotly_white", showlegend=False)  # fmt: skip
+    fig.update_xaxes(title_text="hour of day (London time)", dtick=1)
+    fig.update_yaxes(title_text="calls answered, no vehicle sent yet (mean)")
     return fig
 
 

@@ -1,10 +1,16 @@
 from __future__ import annotations
 
+import dataclasses
+import json
 import shutil
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
+from core.calibration import waiting_calls_by_hour
+from core.io import bundled_demo_path, read_dataset
+from core.kpis import response_times, summarise
 from tests.cli.runner import run
 from tests.conftest import DATA
 
@@ -45,3 +51,36 @@ def test_validate_lists_every_problem_and_fails(tmp_path: Path) -> None:
 def test_calibrate_report_defaults_to_the_bundled_demo() -> None:
     code, stdout, _ = run("calibrate-report")
     assert code == 0 and "(SYNTHETIC): 7 days" in stdout
+
+
+def test_calibrate_report_sets_every_category_beside_its_published_proxy(tmp_path: Path) -> None:
+    code, stdout, stderr = run(
+        "calibrate-report", bundled_demo_path(), "--json", tmp_path / "r" / "report.json"
+    )
+    assert code == 0, stderr
+    doc = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert set(doc) >= {"incidents_per_day", "responses_per_incident", "categories", "waiting_calls_by_hour"}
+    assert doc["categories"]["green1"]["published"] == {"proxy": "C2", "mean_s": 1263.0, "p90_s": 2624.0,
+                                                        "source": "AmbSYS, LAS 2019-07 (OGL v3)"}  # fmt: skip
+    demo = read_dataset(bundled_demo_path())
+    a = summarise(response_times(demo))["A"]
+    assert doc["categories"]["A"]["mean_s"] == pytest.approx(a.mean_s) and doc["categories"]["A"]["n"] == a.n
+    stack = doc["waiting_calls_by_hour"]
+    assert len(stack) == 24 and min(stack) >= 0 and max(stack) > 0
+    assert (tmp_path / "r" / "report_waiting.html").exists() and "published proxy" in stdout
+    # the folder as the argument or as --data, not two different ones
+    code, _, stderr = run("calibrate-report", bundled_demo_path(), "--data", tmp_path)
+    assert code == 2 and "give the data set once" in stderr
+
+
+def test_the_stack_counts_calls_between_answer_and_first_dispatch() -> None:
+    demo = read_dataset(bundled_demo_path())
+    one = demo.incidents.iloc[[0]]
+    t0 = one["call_time"].iloc[0].floor("h")
+    first = demo.responses[demo.responses["incident_id"] == one["incident_id"].iloc[0]].head(1)
+    call = t0 + pd.Timedelta(minutes=10)
+    first = first.assign(dispatch_time=call + pd.Timedelta(minutes=30))  # waits 30 minutes of that hour
+    ds = dataclasses.replace(demo, incidents=one.assign(call_time=call), responses=first)
+    stack = waiting_calls_by_hour(ds)
+    hour = call.tz_convert("Europe/London").hour
+    assert stack[hour] == pytest.approx(30 / 60, abs=1 / 60) and sum(stack) == pytest.approx(stack[hour])
