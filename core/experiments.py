@@ -36,6 +36,7 @@ __all__ = [
     "ExperimentResult",
     "benchmark_engines",
     "calls_in",
+    "category_a_ids",
     "distribution",
     "experiment_calls",
     "experiment_result",
@@ -84,6 +85,13 @@ CONDITIONS = {c.name: c for c in (
     Condition("1W-1C", "1W", True), Condition("1W-nC", "1W", False),
 )}  # fmt: skip
 """The study's four conditions, and two one-week ones for the demo data."""
+
+
+def category_a_ids(ds: Dataset) -> list[str]:
+    """Every Category A incident of the data set, in call order."""
+    inc = ds.incidents
+    cat_a = inc[inc["category"].isin([c.value for c in CATEGORY_A])]
+    return cat_a.sort_values("call_time", kind="stable")["incident_id"].tolist()
 
 
 def calls_in(ds: Dataset, condition: Condition, *, ccg: str = STUDY_CCG) -> pd.DataFrame:

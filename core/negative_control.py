@@ -28,12 +28,11 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from core.categories import CATEGORY_A
 from core.coords import haversine_m
 from core.dispatchers import FastestPolicy
 from core.errors import DataError
 from core.evaluation import CallEvaluator
-from core.experiments import ExperimentResult, distribution, experiment_result
+from core.experiments import ExperimentResult, category_a_ids, distribution, experiment_result
 from core.idle import IDLE_MODELS, IdleFleet
 from core.incidents import Dataset
 from core.routing import RoutingEngine
@@ -176,9 +175,7 @@ def run_negative_control(
     truth; ``options`` go to the evaluator (``idle_model``, ``area_km2``, ``weights`` …).
     """
     world = control_world(engine, start=start, days=days, seed=seed, plan_types=plan_types)
-    inc = world.data.incidents
-    cat_a = inc.loc[inc["category"].isin([c.value for c in CATEGORY_A])].sort_values("call_time")
-    return evaluate_control(world, engine, cat_a["incident_id"].tolist(), seed=seed, plan_types=plan_types,
+    return evaluate_control(world, engine, category_a_ids(world.data), seed=seed, plan_types=plan_types,
                             **options)  # fmt: skip
 
 

@@ -22,11 +22,10 @@ from typing import Literal
 
 import pandas as pd
 
-from core.categories import CATEGORY_A
 from core.dispatchers import DispatcherModel, FastestPolicy, read_dispatcher_model
 from core.evaluation import CallEvaluator
-from core.experiments import experiment_result
-from core.idle import DEFAULT_IDLE_MODEL
+from core.experiments import category_a_ids, experiment_result
+from core.idle import DEFAULT_IDLE_MODEL, IdleFleet
 from core.incidents import Dataset
 from core.routing import RoutingEngine
 from core.synth import generate_dataset
@@ -105,9 +104,11 @@ def run_sensitivity(
     ``other_type_share_of_gain`` is the share of the gain from calls whose winner has another type than the
     historical vehicle (the study's bidders are idle vehicles of any type).
 
-    Settings with the same dispatcher share one generated record. ``progress`` is called as each setting is done.
+    Settings with the same dispatcher share one generated record, and those with the same idle model too its idle
+    fleet (its routes). ``progress`` is called as each setting is done.
     """
     records: dict[tuple[DispatcherModel, str | None], Dataset] = {}
+    fleets: dict[tuple[DispatcherModel, str | None, str], IdleFleet] = {}
     rows = []
     for s in sweep if sweep is not None else settings():
         key = (s.dispatcher, s.fastest)
@@ -117,12 +118,11 @@ def run_sensitivity(
             records[key] = generate_dataset(engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher,
                                             **extra)  # fmt: skip
         ds = records[key]
-        inc = ds.incidents
-        ids = inc.loc[inc["category"].isin([c.value for c in CATEGORY_A])].sort_values("call_time")[
-            "incident_id"
-        ]
-        evaluator = CallEvaluator(ds, engine, box_km=s.box_km, idle_model=s.idle_model)
-        result = experiment_result(evaluator.evaluate_many(ids.tolist()), s.assumption, engine="blue-light",
+        idle = fleets.get((*key, s.idle_model))
+        if idle is None:
+            idle = fleets[(*key, s.idle_model)] = IdleFleet(ds, engine, model=s.idle_model)
+        evaluator = CallEvaluator(ds, engine, box_km=s.box_km, idle=idle)
+        result = experiment_result(evaluator.evaluate_many(category_a_ids(ds)), s.assumption, engine="blue-light",
                                    mechanism="ssi", seed=seed)  # fmt: skip
         f, c = result.figures(), result.comparison
         low, high = c.mean_difference_ci95_s

@@ -170,7 +170,7 @@ def submit_calls(
     return _submit(conn, params, chunks, label, queue)
 
 
-def check_parameters(engine: str, mechanism: str, weights: dict[str, float]) -> None:
+def check_parameters(engine: str, mechanism: str, weights: dict[str, float] | None = None) -> None:
     """Refuse, before anything is queued, parameters every job would fail on (they would only be retried).
 
     Raises
@@ -184,7 +184,8 @@ def check_parameters(engine: str, mechanism: str, weights: dict[str, float]) -> 
     if mechanism not in {m.value for m in Mechanism}:
         msg = f"unknown mechanism {mechanism!r} (mechanisms: {', '.join(m.value for m in Mechanism)})"
         raise ConfigError(msg)
-    check_weights(weights, "bid weights")
+    if weights is not None:
+        check_weights(weights, "bid weights")
 
 
 def submit_benchmark(
@@ -204,7 +205,7 @@ def submit_lfb_experiment(
     queue: str = DEFAULT_QUEUE,
 ) -> Run:
     """Submit the study's question on the bundled LFB records (REAL DATA) as one job; idempotent."""
-    check_parameters(engine, mechanism, read_weights("study"))
+    check_parameters(engine, mechanism)
     params = {"dataset": dataset, "job": "lfb_experiment", "engine": engine, "mechanism": mechanism}
     return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
 
@@ -219,7 +220,7 @@ def submit_negative_control(
     queue: str = DEFAULT_QUEUE,
 ) -> Run:
     """Submit the negative control on an experiment's calls (SYNTHETIC data only) as one job; idempotent."""
-    check_parameters(engine, mechanism, read_weights("study"))
+    check_parameters(engine, mechanism)
     params = {"dataset": dataset, "job": "negative_control", "control_incidents": incident_ids, "engine": engine,
               "mechanism": mechanism}  # fmt: skip
     return _submit(conn, params, [[CONTROL_KEY]], f"negative control ({len(incident_ids)} calls)", queue)
