@@ -27,7 +27,9 @@
     made.features.forEach(function (f, k) {
       var p = f.properties;
       p.ready = !!(ready && ready[k]);
-      p.tooltip = p.id + " · " + p.cat + " · " + day.local[k] + (p.ready ? "" : " · pending");
+      p.base = p.id + " · " + p.cat + " · " + day.local[k] + (p.ready ? "" : " · pending");
+      p.tooltip = p.base;
+      p.waiting = false;
     });
     return made.features;
   }
@@ -36,7 +38,30 @@
     return new Date(t * 1000).toLocaleTimeString("en-GB", { timeZone: "Europe/London", hour12: false });
   }
 
-  var shown = { day: null, count: -1, ready: null };
+  var shown = { day: null, count: -1, ready: null, sent: -1 };
+
+  /* The record's first dispatches in time order (made once per day): how many calls were sent by t. */
+  var sentOrder = { day: null, times: [] };
+  function sentBy(day, t) {
+    if (sentOrder.day !== day) {
+      sentOrder = { day: day, times: (day.sent || []).filter(function (s) { return s !== null; })
+                                                     .sort(function (a, b) { return a - b; }) };
+    }
+    return upperBound(sentOrder.times, t);
+  }
+
+  /* A call is waiting (on the stack) at t: answered, and the record had not yet sent it a vehicle. */
+  function markWaiting(all, day, t) {
+    var waiting = 0;
+    all.forEach(function (f, k) {
+      var s = day.sent ? day.sent[k] : null;
+      var p = f.properties;
+      p.waiting = s !== null && s > t;
+      p.tooltip = p.base + (p.waiting ? " · waiting for a vehicle" : "");
+      if (p.waiting) { waiting += 1; }
+    });
+    return waiting;
+  }
 
   window.dash_clientside = Object.assign({}, window.dash_clientside, {
     bluelight: {
@@ -80,15 +105,21 @@
       /* The calls the clock has passed; the layer is redrawn only when that set or their readiness changes. */
       visibleCalls: function (clock, dayCalls, ready) {
         if (!dayCalls || !clock || clock.t === null) {
-          shown = { day: null, count: -1, ready: null };
+          shown = { day: null, count: -1, ready: null, sent: -1 };
           return [{ type: "FeatureCollection", features: [] }, "--:--:--"];
         }
         var count = upperBound(dayCalls.t, clock.t);
-        var text = london(clock.t) + " · " + count.toLocaleString("en-GB") + " calls";
-        if (shown.day === dayCalls && shown.count === count && shown.ready === ready) { return [noUpdate(), text]; }
+        var sent = sentBy(dayCalls, clock.t);
+        if (shown.day === dayCalls && shown.count === count && shown.ready === ready && shown.sent === sent) {
+          return [noUpdate(), shown.text];
+        }
         var all = (shown.day === dayCalls && shown.ready === ready) ? made.features : features(dayCalls, ready);
-        shown = { day: dayCalls, count: count, ready: ready };
-        return [{ type: "FeatureCollection", features: all.slice(0, count) }, text];
+        var passed = all.slice(0, count);
+        var waiting = markWaiting(passed, dayCalls, clock.t);
+        var text = london(clock.t) + " · " + count.toLocaleString("en-GB") + " calls · " +
+                   waiting.toLocaleString("en-GB") + " waiting";
+        shown = { day: dayCalls, count: count, ready: ready, sent: sent, text: text };
+        return [{ type: "FeatureCollection", features: passed }, text];
       }
     }
   });
@@ -97,6 +128,12 @@
   window.bluelight = {
     callMarker: function (feature, latlng) {
       var p = feature.properties;
+      if (p.waiting) {  /* on the stack: no vehicle sent yet (its own style, so the pressure shows) */
+        return L.circleMarker(latlng, {
+          radius: 8, color: "#d32f2f", weight: 3, fillColor: p.colour, fillOpacity: 0.35, dashArray: null,
+          className: "call waiting " + (p.ready ? "ready" : "pending")
+        });
+      }
       return L.circleMarker(latlng, {
         radius: 6, color: p.ready ? "#222" : p.colour, weight: p.ready ? 1 : 2, fillColor: p.colour,
         fillOpacity: p.ready ? 0.9 : 0.2, dashArray: p.ready ? null : "2 2", className: p.ready ? "call ready" : "call pending"

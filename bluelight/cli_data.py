@@ -38,12 +38,22 @@ from bluelight.options import (
               help="First day (YYYY-MM-DD).")  # fmt: skip
 @click.option("--days", type=click.IntRange(1, MAX_DAYS), default=None, help="Number of days from --start.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default="parquet", show_default=True)
+@click.option("--scenario", default=None, metavar="NAME",
+              help="A what-if of the calibration file (heatwave: demand and handovers times its factors).")  # fmt: skip
 def generate(
-    year: int, out: Path, force: bool, seed: int, start: datetime | None, days: int | None, fmt: str
+    year: int,
+    out: Path,
+    force: bool,
+    seed: int,
+    start: datetime | None,
+    days: int | None,
+    fmt: str,
+    scenario: str | None,
 ) -> None:
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
 
+    from core.errors import ConfigError
     from core.io.dataset import write_dataset
     from core.io.network import load_london
     from core.routing import RoutingEngine
@@ -51,13 +61,19 @@ def generate(
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
+    try:
+        config = read_synth_config().with_scenario(scenario)
+    except ConfigError as err:
+        raise click.BadParameter(str(err), param_hint="--scenario") from err
     output_folder(out, force=force)
     first = start.date() if start else date(year, 1, 1)
     n_days = days or (date(year + 1, 1, 1) - first).days
     engine = RoutingEngine(load_london())
-    expected = int(read_synth_config().demand.incidents_per_day * n_days)
+    expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
     with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
-        ds = generate_dataset(engine, start=first, days=n_days, seed=seed, progress=bar.update)
+        ds = generate_dataset(
+            engine, start=first, days=n_days, seed=seed, progress=bar.update, scenario=scenario
+        )
     write_dataset(ds, out, fmt=fmt)
     click.echo(
         f"wrote {len(ds.incidents):,} incidents and {len(ds.responses):,} responses to {out} (SYNTHETIC, seed {seed})"

@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from core.categories import TARGET_S, Category
 from core.errors import DataError
-from core.incidents import Dataset, epoch_ns, first_sent
-from core.kpis import response_times, summarise
+from core.incidents import Dataset, first_sent
+from core.kpis import ResponseSummary, calls_waiting, response_times, summarise
 from core.profiles import LONDON_TZ
 
 __all__ = [
@@ -22,6 +23,7 @@ __all__ = [
     "CalibrationRow",
     "calibration_document",
     "calibration_report",
+    "pooled_summary",
     "published_arp",
     "waiting_calls_by_hour",
 ]
@@ -48,7 +50,11 @@ PUBLISHED = {
         5000.0,
         "LAS 2016: about 5,000 emergency calls a day (calls are not in the incidents table)",
     ),
-    "responses_per_incident": (1.36, "LAS 2016: about 1.5 M responses to 1.1 M incidents"),
+    "responses_per_incident": (
+        1.36,
+        "LAS 2016: about 1.5 M responses to 1.1 M incidents (counted here: vehicles that arrived on scene; "
+        "those stood down on the way are shown apart)",
+    ),
     "cat_a_within_8": (0.65, "LAS 2016: about 65% of Category A reached within 8 minutes"),
     "cat_a_mean": (None, "not published for 2016; ARP C1 (narrower) was 395-405 s in 2019-2026 (AmbSYS)"),
     "cat_a_p90": (None, "not published for 2016; ARP C1 90th centile 656-697 s in 2019-2026 (AmbSYS)"),
@@ -59,6 +65,11 @@ PUBLISHED = {
     ),
 }
 """Published figures: value (None: none comparable) and source."""
+
+
+def _arrived(ds: Dataset) -> int:
+    """Responses that reached the scene (a vehicle stood down on the way to a more urgent call did not respond)."""
+    return int(ds.responses["arrival_time"].notna().sum())
 
 
 def calibration_report(ds: Dataset) -> list[CalibrationRow]:
@@ -78,12 +89,33 @@ def calibration_report(ds: Dataset) -> list[CalibrationRow]:
     rows = [
         row("incidents_per_day", "incidents per day", len(inc) / n_days, "{:,.0f}"),
         row("calls_per_day", "calls answered per day", float("nan"), "{:,.0f}"),
-        row("responses_per_incident", "responses per incident", len(r) / max(len(inc), 1), "{:.2f}"),
+        row("responses_per_incident", "responses per incident", _arrived(ds) / max(len(inc), 1), "{:.2f}"),
         row("cat_a_within_8", "Category A within 8 min", a.within_target, "{:.1%}"),
         row("cat_a_mean", "Category A mean response (s)", a.mean_s, "{:,.0f}"),
         row("cat_a_p90", "Category A 90th centile (s)", a.p90_s, "{:,.0f}"),
         row("red1_share", "Red 1 share of incidents", float((inc["category"] == "red1").mean()), "{:.1%}"),
         row("conveyance", "conveyed / attended incidents", conveyed / max(attended, 1), "{:.1%}"),
+        CalibrationRow(
+            "hear and treat or closed unsent",
+            1 - attended / max(len(inc), 1),
+            None,
+            "no vehicle ever sent: the plans' 'none' share and welfare-callback closures (assumptions)",
+            "{:.1%}",
+        ),
+        CalibrationRow(
+            "see and treat",
+            1 - conveyed / max(attended, 1),
+            None,
+            "attended, not conveyed (assumption: one minus the convey probabilities)",
+            "{:.1%}",
+        ),
+        CalibrationRow(
+            "stood down on the way",
+            float(r["arrival_time"].isna().mean()),
+            None,
+            "responses diverted to a more urgent call (the stack's diversion rule)",
+            "{:.1%}",
+        ),
     ]
     for cat, share in inc["category"].value_counts(normalize=True).sort_index().items():
         rows.append(
@@ -106,7 +138,7 @@ def calibration_report(ds: Dataset) -> list[CalibrationRow]:
 
 
 AMBSYS_PROXY = {"A": "C1", "red1": "C1", "red2": "C1", "green1": "C2", "green2": "C3", "green3": "C3",
-                "green4": "C4"}  # fmt: skip
+                "green2-3": "C3", "green4": "C4"}  # fmt: skip
 """Pre-2017 category -> the ARP category whose published London figures it is set beside (a proxy: ARP re-triaged
 calls, so this is a correspondence of urgency, not an identity)."""
 
@@ -143,28 +175,43 @@ def waiting_calls_by_hour(ds: Dataset) -> list[float]:
     inc = ds.incidents.assign(sent=ds.incidents["incident_id"].map(first)).dropna(subset=["sent"])
     if inc.empty:
         return [0.0] * 24
-    start = np.sort(epoch_ns(inc["call_time"]))
-    end = np.sort(epoch_ns(pd.Series(pd.DatetimeIndex(inc["sent"]))))
     minutes = pd.date_range(inc["call_time"].min().floor("h"), inc["sent"].max().ceil("h"), freq="min")
-    t = minutes.as_unit("ns").asi8
-    waiting = np.searchsorted(start, t, side="right") - np.searchsorted(end, t, side="right")
+    waiting = calls_waiting(inc["call_time"], inc["sent"], minutes)
     hour = minutes.tz_convert(LONDON_TZ).hour
     by_hour = pd.Series(waiting, index=hour).groupby(level=0).mean().reindex(range(24), fill_value=0.0)
     return [float(x) for x in by_hour]
 
 
+def pooled_summary(times: pd.DataFrame, categories: tuple[str, ...]) -> ResponseSummary:
+    """Mean, p90 and share within target of several categories together, each call against its own target.
+
+    ``target_s`` is the first category's (the pooled share is not against one target).
+    """
+    rows = times[times["category"].isin(categories)]
+    targets = rows["category"].map(lambda c: TARGET_S[Category(c)])
+    s = ResponseSummary.of(rows["response_s"], TARGET_S[Category(categories[0])])
+    ok = np.isfinite(rows["response_s"].to_numpy(float))
+    within = float((rows["response_s"][ok] <= targets[ok]).mean()) if ok.any() else float("nan")
+    return ResponseSummary(s.n, s.mean_s, s.p90_s, within, s.target_s)
+
+
 def calibration_document(ds: Dataset) -> dict[str, Any]:
     """The report as ``--json`` writes it: totals, every category beside its published proxy, the stack by hour.
 
-    ``{"incidents_per_day", "responses_per_incident", "categories": {"red1": {"n", "mean_s", "p90_s",
-    "within_target", "target_s", "published": {"proxy", "mean_s", "p90_s", "source"}}, ...},
-    "waiting_calls_by_hour": [24 values]}``; ``"A"`` is Category A (red1 + red2).
+    ``{"incidents_per_day", "responses_per_incident", "dispatches_per_incident", "categories": {"red1": {"n",
+    "mean_s", "p90_s", "within_target", "target_s", "published": {"proxy", "mean_s", "p90_s", "source"}}, ...},
+    "waiting_calls_by_hour": [24 values]}``; ``"A"`` is Category A (red1 + red2) and ``"green2-3"`` the two
+    categories set beside C3 together; responses are the vehicles that
+    reached the scene, dispatches include those stood down on the way.
     """
     n_days = max(len(ds.days()), 1)
     published = published_arp()
     source = f"AmbSYS, LAS {AMBSYS_MONTH[0]}-{AMBSYS_MONTH[1]:02d} (OGL v3)"
     categories: dict[str, Any] = {}
-    for cat, s in summarise(response_times(ds)).items():
+    times = response_times(ds)
+    summaries = summarise(times)
+    summaries["green2-3"] = pooled_summary(times, ("green2", "green3"))
+    for cat, s in summaries.items():
         proxy = AMBSYS_PROXY.get(cat)
         categories[cat] = {
             "n": s.n, "mean_s": s.mean_s, "p90_s": s.p90_s, "within_target": s.within_target,
@@ -175,7 +222,8 @@ def calibration_document(ds: Dataset) -> dict[str, Any]:
         "data": ds.meta.label,
         "synthetic": ds.meta.synthetic,
         "incidents_per_day": len(ds.incidents) / n_days,
-        "responses_per_incident": len(ds.responses) / max(len(ds.incidents), 1),
+        "responses_per_incident": _arrived(ds) / max(len(ds.incidents), 1),
+        "dispatches_per_incident": len(ds.responses) / max(len(ds.incidents), 1),
         "categories": categories,
         "waiting_calls_by_hour": waiting_calls_by_hour(ds),
     }

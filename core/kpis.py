@@ -9,13 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S, TARGET_S, Category, clock_start
 from core.evaluation import has_bidder
-from core.incidents import Dataset
+from core.incidents import Dataset, epoch_ns
 
-__all__ = ["AuctionKPIs", "ResponseSummary", "auction_kpis", "response_times", "summarise"]
+__all__ = ["AuctionKPIs", "ResponseSummary", "auction_kpis", "calls_waiting", "response_times", "summarise"]
 
 
 def response_times(ds: Dataset) -> pd.DataFrame:
@@ -108,4 +109,20 @@ def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:
         historical=ResponseSummary.of(bid["historical_travel_s"], CATEGORY_A_TARGET_S),
         auction=ResponseSummary.of(bid["winner_travel_s"], CATEGORY_A_TARGET_S),
         share_different=float(bid["different"].astype(bool).mean()) if len(bid) else float("nan"),
+    )
+
+
+def calls_waiting(call_time: pd.Series, sent_time: pd.Series, at: pd.DatetimeIndex) -> npt.NDArray[np.int64]:
+    """The stack as the record shows it: calls answered but not yet sent a vehicle, at each time of ``at``.
+
+    ``sent_time`` is each call's first dispatch (aligned with ``call_time``). A call never sent a vehicle (hear and
+    treat, closed by a welfare callback, or the data ends first) does not count: the record cannot say how long it
+    waited.
+    """
+    sent = sent_time.notna().to_numpy()
+    start = np.sort(epoch_ns(call_time[sent]))
+    end = np.sort(epoch_ns(sent_time[sent]))
+    t = at.as_unit("ns").asi8
+    return np.asarray(
+        np.searchsorted(start, t, side="right") - np.searchsorted(end, t, side="right"), dtype=np.int64
     )

@@ -12,14 +12,17 @@ Model
   (FRU first) or neither; with ``first_unit_any_type`` the first unit is offered from idle vehicles of both types
   (an AEU sent first stands for one of the plan's units). For each unit the simulation offers the policy the
   ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
-  are); the policy picks one or none. An AEU request that cannot be met waits in a queue until an AEU clears or
-  starts its shift, which then takes the most urgent, longest-waiting call within 15 km (or the nearest waiting
-  call); an FRU request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU.
+  are); the policy picks one or none. An AEU request that cannot be met waits on the stack, served by the
+  documented rules of :mod:`core.stack` (order, offer to freed vehicles, diversion, welfare callbacks); an FRU
+  request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU.
+- Crews take a meal break when it falls due (``Fleet.break_due_s``): at once if idle, else when they next clear;
+  the break is protected (taken at the station, unavailable for ``Fleet.break_s``).
 - A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
   urgent calls, civilian otherwise, times multiplied by lognormal noise so that "observed" times differ from any
   estimate), spends its scene time, and an AEU that conveys drives to a hospital (the nearest, or the second
-  nearest with a set probability) and hands over. Then it is clear: it takes the next queued job of its type, or
-  drives back to its station at civilian speed. Vehicles are not diverted once dispatched.
+  nearest with a set probability) and hands over: the call's drawn handover time times the hospital's factor and
+  the hour's (``Hospitals.handover_factor``, ``JobCycle.handover_by_hour``). Then it is clear: it is offered the
+  stack, or drives back to its station at civilian speed. Only the stack's diversion rule stands a vehicle down.
 - Idle vehicles on the way back are at the straight-line interpolation between where they cleared and their
   station, on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
   ``avl_lag_s`` behind. Every such move is recorded (``SimulationResult.moves``): the ground truth of where idle
@@ -43,6 +46,7 @@ from core.errors import ConfigError, SimulationError
 from core.network import Snapped
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
+from core.stack import StackRules, stack_pick
 
 __all__ = [
     "AEU",
@@ -72,10 +76,7 @@ BoolArray = npt.NDArray[np.bool_]
 HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
-QUEUE_REACH_M = 15_000.0
-"""A freed ambulance takes the most urgent waiting call within this distance (else the nearest waiting one)."""
-
-_SHIFT_START, _CLEAR, _CALL, _SHIFT_END = 0, 1, 2, 3
+_SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END = range(7)
 """Event kinds, in the order they are handled at equal times (freed vehicles before new calls)."""
 
 
@@ -124,6 +125,10 @@ class Fleet:
     shift_end_s: FloatArray
     shift_vehicle: IntArray
     """The vehicle of each shift."""
+    break_due_s: FloatArray | None = None
+    """Per shift: when its crew's meal break falls due (NaN: none); None: no breaks."""
+    break_s: float = 0.0
+    """Length of a meal break."""
 
     def __len__(self) -> int:
         return len(self.vtype)
@@ -136,6 +141,8 @@ class Hospitals:
     hospital_id: Sequence[str]
     lat: FloatArray
     lon: FloatArray
+    handover_factor: FloatArray | None = None
+    """Per hospital: its handovers take this many times the call's drawn handover time (None: 1)."""
 
 
 @dataclass(frozen=True)
@@ -153,6 +160,8 @@ class JobCycle:
     """Nearest idle vehicles (straight line) offered to the policy per request."""
     avl_lag_s: float
     """Age of the positions the CAD shows for vehicles on the move."""
+    handover_by_hour: tuple[float, ...] = (1.0,) * 24
+    """Per London hour of day at arrival: handovers take this many times the drawn time (A&E crowding)."""
 
 
 @dataclass(frozen=True)
@@ -201,6 +210,11 @@ class SimulationResult:
     """Every idle vehicle's way home: ``vehicle, start_s, end_s, from_lat, from_lon`` (from there at ``start_s``,
     straight towards its station, there at ``end_s`` and waiting; a shift start is a move of zero length from the
     station). Before its first move a vehicle is at its station."""
+    diverted: int = 0
+    """Ambulances stood down on the way to one call to take a more urgent one (:mod:`core.stack`, rule 3)."""
+    welfare_cancelled: int = 0
+    """Calls a welfare callback took off the stack (rule 4)."""
+    welfare_upgraded: int = 0
 
 
 def progress_home(
@@ -229,7 +243,10 @@ class _State:
         n = len(fleet)
         self.on_shift = np.zeros(n, dtype=bool)
         self.busy = np.zeros(n, dtype=bool)
+        """On a job or on a break: not to be sent."""
         self.off_after_job = np.zeros(n, dtype=bool)
+        self.break_due = np.zeros(n, dtype=bool)
+        """The crew's meal break has fallen due and is not yet taken."""
         self.from_lat = fleet.station_lat.copy()
         self.from_lon = fleet.station_lon.copy()
         self.t0 = np.zeros(n)
@@ -265,9 +282,16 @@ class _Simulation:
         choose_hospital: Callable[[int, Snapped, int], int] | None = None,
         *,
         first_unit_any_type: bool = False,
+        stack: StackRules | None = None,
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
         self.first_unit_any_type = first_unit_any_type
+        self.rules = stack or StackRules()
+        self.priority = calls.priority.copy()
+        """Each call's place on the stack now (a welfare callback may raise it)."""
+        self.hospital_factor = (
+            np.ones(len(hospitals.lat)) if hospitals.handover_factor is None else hospitals.handover_factor
+        )
         self.policy, self.cycle, self.rng, self.progress = policy, cycle, rng, progress
         self.choose_hospital = choose_hospital
         self.blue: Router = engine.router("blue-light")
@@ -284,7 +308,22 @@ class _Simulation:
         self._hour_of_week = self._hours(epoch, horizon_s)
         self.events: list[tuple[float, int, int, int]] = []
         self.seq = 0
-        self.queue: list[tuple[int, float, int]] = []  # (priority, ready time, call): AEUs still wanted
+        self.queue: list[tuple[int, float, int]] = []
+        self._arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
+        """The stack as arrays (calls, priority, ready time, lat, lon) while it is unchanged."""
+        """The stack: (priority, ready time, call), one entry per AEU still wanted."""
+        n = len(fleet)
+        self.job_seq = np.full(n, -1, dtype=np.int64)
+        """Sequence number of each busy vehicle's clear event (a stood-down job's event is then stale)."""
+        self.job_call = np.full(n, -1, dtype=np.int64)
+        self.job_row = np.full(n, -1, dtype=np.int64)
+        self.job_depart = np.zeros(n)
+        self.job_arrival = np.zeros(n)
+        """Moving off and arriving on scene: a vehicle between the two (or before moving off) can be diverted."""
+        self.job_from = np.zeros((n, 2))
+        self.diverted = self.cancelled = self.upgraded = 0
+        self.welfare_at = np.full(len(calls), np.nan)
+        """When each waiting call's next welfare callback is due (one chain per call)."""
         self.first_sent = np.zeros(len(calls), dtype=bool)
         self.conveyed = np.zeros(len(calls), dtype=bool)
         self.clear_pt: list[Snapped] = list(self.station_pt)
@@ -307,36 +346,53 @@ class _Simulation:
         """Hour of week, London time, at ``t`` seconds after the epoch."""
         return int(self._hour_of_week[int(t // 3600)])
 
-    def push(self, t: float, kind: int, arg: int) -> None:
+    def push(self, t: float, kind: int, arg: int) -> int:
         self.seq += 1
         heapq.heappush(self.events, (t, kind, self.seq, arg))
+        return self.seq
 
     def run(self) -> SimulationResult:
         f = self.fleet
         for s in range(len(f.shift_start_s)):
             self.push(float(f.shift_start_s[s]), _SHIFT_START, int(f.shift_vehicle[s]))
             self.push(float(f.shift_end_s[s]), _SHIFT_END, int(f.shift_vehicle[s]))
+            if f.break_due_s is not None and np.isfinite(f.break_due_s[s]):
+                self.push(float(f.break_due_s[s]), _BREAK, int(f.shift_vehicle[s]))
         c = self.calls
         for i in range(len(c)):
             self.push(float(c.t_s[i] + c.ready_s[i]), _CALL, i)
         done = 0
         while self.events:
-            t, kind, _, arg = heapq.heappop(self.events)
+            t, kind, seq, arg = heapq.heappop(self.events)
             if kind == _CALL:
                 self.on_call(arg, t)
                 done += 1
                 if self.progress is not None and done % 1000 == 0:
                     self.progress(1000)
             elif kind == _CLEAR:
-                self.on_clear(arg, t)
+                if seq == self.job_seq[arg]:
+                    self.on_clear(arg, t)
             elif kind == _SHIFT_START:
                 self.on_shift_start(arg, t)
-            else:
+            elif kind == _SHIFT_END:
                 self.on_shift_end(arg)
+            elif kind == _WELFARE:
+                self.on_welfare(arg, t)
+            elif kind == _BREAK:
+                self.on_break_due(arg, t)
+            else:
+                self.on_break_end(arg, t)
         if self.progress is not None:
             self.progress(done % 1000)
         moves = pd.DataFrame(self.moves, columns=["vehicle", "start_s", "end_s", "from_lat", "from_lon"])
-        return SimulationResult(responses=self.frame(), unserved_calls=len(self.queue), moves=moves)
+        return SimulationResult(
+            responses=self.frame(),
+            unserved_calls=len({q[2] for q in self.queue}),
+            moves=moves,
+            diverted=self.diverted,
+            welfare_cancelled=self.cancelled,
+            welfare_upgraded=self.upgraded,
+        )
 
     # --- events ---------------------------------------------------------------------------------------------
     def on_call(self, call: int, t: float) -> None:
@@ -351,56 +407,182 @@ class _Simulation:
             aeu_wanted = 1  # no car free: an ambulance instead
         for _ in range(aeu_wanted):
             if self.request(call, t, AEU) is None:
-                self.queue.append((int(c.priority[call]), t, call))
+                self.wait(call, t)
+                self.divert_for(call, t)
+        if (
+            not self.first_sent[call]
+            and (aeu_wanted or want_fru)
+            and self.priority[call] <= self.rules.fru_up_to
+        ):
+            self.request(
+                call, t, FRU
+            )  # no ambulance: a car goes first, as a freed car would (core.stack, rule 2)
+
+    def wait(self, call: int, t: float) -> None:
+        """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
+        ready = float(self.calls.t_s[call] + self.calls.ready_s[call])
+        self.queue.append((int(self.priority[call]), ready, call))
+        self._arrays = None
+        r = self.rules
+        if self.priority[call] >= r.welfare_from:
+            waited = t - ready
+            due = ready + (r.welfare_after_s if waited < r.welfare_after_s else waited + r.welfare_every_s)
+            if due != self.welfare_at[call]:
+                self.welfare_at[call] = due
+                self.push(due, _WELFARE, call)
 
     def on_clear(self, v: int, t: float) -> None:
         st = self.state
         st.busy[v] = False
+        self.job_seq[v] = -1
         if st.off_after_job[v]:
             st.off_after_job[v] = False
             st.on_shift[v] = False
             return
-        if self.fleet.vtype[v] == AEU and self.queue:
-            call = self.next_queued(st.from_lat[v], st.from_lon[v])
-            self.dispatch(v, call, t, self.clear_pt[v], at_station=False)
+        if st.break_due[v]:
+            self.go_home(v, t)
+            self.start_break(v, max(t, st.t1[v]))
             return
-        self.go_home(v, t)
+        if not self.offer_stack(v, t, self.clear_pt[v], at_station=False):
+            self.go_home(v, t)
 
     def on_shift_start(self, v: int, t: float) -> None:
         st = self.state
         st.on_shift[v] = True
         st.off_after_job[v] = False
+        st.break_due[v] = False
         if st.busy[v]:
             return
         st.from_lat[v], st.from_lon[v] = st.station_lat[v], st.station_lon[v]
         st.t0[v] = st.t1[v] = t
         self.moves.append((v, t, t, float(st.station_lat[v]), float(st.station_lon[v])))
-        if self.fleet.vtype[v] == AEU and self.queue:
-            call = self.next_queued(st.station_lat[v], st.station_lon[v])
-            self.dispatch(v, call, t, self.station_pt[v], at_station=True)
+        self.offer_stack(v, t, self.station_pt[v], at_station=True)
 
     def on_shift_end(self, v: int) -> None:
         st = self.state
+        st.break_due[v] = False
         if st.busy[v]:
             st.off_after_job[v] = True
         else:
             st.on_shift[v] = False
 
-    def next_queued(self, lat: float, lon: float) -> int:
-        """Take a freed AEU's next job off the queue.
-
-        The most urgent, longest-waiting call within :data:`QUEUE_REACH_M`, or the nearest queued call if none is
-        that close.
-        """
-        c = self.calls
-        calls = np.array([q[2] for q in self.queue])
-        d = haversine_m(lat, lon, c.lat[calls], c.lon[calls])
-        near = np.flatnonzero(d <= QUEUE_REACH_M)
-        if near.size:
-            pick = int(near[min(range(near.size), key=lambda j: self.queue[near[j]][:2])])
+    def on_break_due(self, v: int, t: float) -> None:
+        """A crew's break falls due: taken now if idle (at the station, driving back first), else at next clear."""
+        st = self.state
+        if not st.on_shift[v]:
+            return
+        if st.busy[v]:
+            st.break_due[v] = True
         else:
-            pick = int(np.argmin(d))
-        return self.queue.pop(pick)[2]
+            self.start_break(v, max(t, st.t1[v]))
+
+    def start_break(self, v: int, at: float) -> None:
+        """Vehicle ``v`` (idle or just clear, heading home) is unavailable until ``at`` + the break."""
+        st = self.state
+        st.busy[v] = True
+        st.break_due[v] = False
+        self.push(at + self.fleet.break_s, _BREAK_END, v)
+
+    def on_break_end(self, v: int, t: float) -> None:
+        st = self.state
+        st.busy[v] = False
+        self.clear_pt[v] = self.station_pt[v]
+        self.clear_hospital[v] = -1
+        if st.off_after_job[v]:
+            st.off_after_job[v] = False
+            st.on_shift[v] = False
+            return
+        self.offer_stack(v, t, self.station_pt[v], at_station=True)
+
+    def on_welfare(self, call: int, t: float) -> None:
+        """A welfare callback to a call still on the stack (:mod:`core.stack`, rule 4)."""
+        if t != self.welfare_at[call] or not any(q[2] == call for q in self.queue):
+            return
+        r = self.rules
+        u = float(self.rng.random())
+        if u < r.welfare_cancel_share:
+            self.queue = [q for q in self.queue if q[2] != call]
+            self._arrays = None
+            self.cancelled += 1
+            return
+        if u < r.welfare_cancel_share + r.welfare_upgrade_share and self.priority[call] > 0:
+            self.priority[call] -= 1
+            self.upgraded += 1
+            self.queue = [(int(self.priority[call]), q[1], q[2]) if q[2] == call else q for q in self.queue]
+            self._arrays = None
+        self.welfare_at[call] = t + r.welfare_every_s
+        self.push(t + r.welfare_every_s, _WELFARE, call)
+
+    def offer_stack(self, v: int, t: float, where: Snapped, *, at_station: bool) -> bool:
+        """Offer a vehicle just free at ``where`` the stack (:mod:`core.stack`, rule 2); whether it took a call."""
+        if not self.queue:
+            return False
+        c = self.calls
+        if self._arrays is None:  # the stack as arrays, rebuilt only when it changed
+            calls = np.array([q[2] for q in self.queue], dtype=np.int64)
+            self._arrays = (calls, np.array([q[0] for q in self.queue], dtype=np.int64),
+                            np.array([q[1] for q in self.queue]), c.lat[calls], c.lon[calls])  # fmt: skip
+        calls, priority, ready, lat, lon = self._arrays
+        d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
+        is_aeu = self.fleet.vtype[v] == AEU
+        eligible = None if is_aeu else (priority <= self.rules.fru_up_to) & ~self.first_sent[calls]
+        pick = stack_pick(priority, ready, d, self.rules, eligible=eligible, nearest_if_none=is_aeu)
+        if pick is None:
+            return False
+        call = int(calls[pick])
+        if is_aeu:
+            self.queue.pop(pick)
+            self._arrays = None
+        self.dispatch(v, call, t, where, at_station=at_station)
+        return True
+
+    def divert_for(self, call: int, t: float) -> bool:
+        """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
+        r, st, f, c = self.rules, self.state, self.fleet, self.calls
+        prio = int(self.priority[call])
+        if prio > r.divert_up_to:
+            return False
+        busy = np.flatnonzero(
+            st.busy & st.on_shift & (f.vtype == AEU) & (self.job_arrival > t) & (self.job_seq >= 0)
+        )
+        busy = busy[r.may_divert(prio, self.priority[self.job_call[busy]])]
+        if busy.size == 0:
+            return False
+        span = np.maximum(self.job_arrival[busy] - self.job_depart[busy], 1e-9)
+        frac = np.clip((t - self.job_depart[busy]) / span, 0.0, 1.0)
+        target_lat, target_lon = c.lat[self.job_call[busy]], c.lon[self.job_call[busy]]
+        lat = self.job_from[busy, 0] + frac * (target_lat - self.job_from[busy, 0])
+        lon = self.job_from[busy, 1] + frac * (target_lon - self.job_from[busy, 1])
+        d = haversine_m(c.lat[call], c.lon[call], lat, lon)
+        j = int(np.argmin(d))
+        if d[j] > r.reach_m[prio]:
+            return False
+        v = int(busy[j])
+        road = self.engine.net.on_road(np.array([lat[j]]), np.array([lon[j]]))
+        where = Snapped(road.lat, road.lon, road.node_idx, np.zeros(1))
+        self.stand_down(v, t, float(road.lat[0]), float(road.lon[0]))
+        self.clear_pt[v] = where
+        self.clear_hospital[v] = -1
+        if not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
+            self.go_home(v, t)
+        return True
+
+    def stand_down(self, v: int, t: float, lat: float, lon: float) -> None:
+        """Cancel vehicle ``v``'s job at ``t``, at (lat, lon): no arrival in the record; its call waits again."""
+        st = self.state
+        row = list(self.rows[self.job_row[v]])
+        call = int(row[0])
+        row[6], row[7], row[8], row[9] = float("nan"), t, lat, lon
+        if row[10]:
+            self.conveyed[call] = False
+        row[10], row[11] = False, -1  # still the first sent, if it was (the record's first_responder)
+        self.rows[self.job_row[v]] = tuple(row)
+        self.job_seq[v] = -1
+        st.busy[v] = False
+        st.from_lat[v], st.from_lon[v] = lat, lon
+        st.t0[v] = st.t1[v] = t
+        self.diverted += 1
+        self.wait(call, t)
 
     # --- dispatch -------------------------------------------------------------------------------------------
     def request(self, call: int, t: float, vtype: int) -> int | None:
@@ -480,7 +662,8 @@ class _Simulation:
             leave = arrival + c.scene_aeu_s[call]
             hospital = self.hospital_for(call, self.hour(leave))
             at_hospital = leave + self.travel_s(self.blue, target, self.hosp_pt[hospital], self.hour(leave))
-            clear = at_hospital + c.handover_s[call]
+            handover = c.handover_s[call] * self.hospital_factor[hospital]
+            clear = at_hospital + handover * self.cycle.handover_by_hour[self.hour(at_hospital) % 24]
             clear_lat, clear_lon = self.hospitals.lat[hospital], self.hospitals.lon[hospital]
             self.clear_pt[v] = self.hosp_pt[hospital]
             self.clear_hospital[v] = hospital
@@ -491,6 +674,7 @@ class _Simulation:
             self.clear_hospital[v] = -1
         first = not self.first_sent[call]
         self.first_sent[call] = True
+        self.job_row[v] = len(self.rows)
         self.rows.append((
             call, v, int(f.vtype[v]), t, float(start.lat[0]), float(start.lon[0]), arrival, clear, float(clear_lat),
             float(clear_lon),
@@ -499,7 +683,9 @@ class _Simulation:
         st.busy[v] = True
         st.from_lat[v], st.from_lon[v] = clear_lat, clear_lon
         st.t0[v] = st.t1[v] = clear  # at its clear location until it leaves (go_home sets the trip)
-        self.push(clear, _CLEAR, v)
+        self.job_call[v], self.job_depart[v], self.job_arrival[v] = call, t + mobilise, arrival
+        self.job_from[v] = float(start.lat[0]), float(start.lon[0])
+        self.job_seq[v] = self.push(clear, _CLEAR, v)
 
     def hospital_for(self, call: int, hour: int) -> int:
         """The nearest hospital by blue-light time, or the second nearest as drawn for the call.
@@ -549,22 +735,25 @@ def simulate(
     progress: Callable[[int], None] | None = None,
     choose_hospital: Callable[[int, Snapped, int], int] | None = None,
     first_unit_any_type: bool = False,
+    stack: StackRules | None = None,
 ) -> SimulationResult:
     """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
 
     ``progress`` is called with the number of calls handled since its last call (for a progress bar).
     ``choose_hospital(call, scene, hour)`` replaces the nearest-hospital rule (a conveyance auction, say).
     ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
-    dispatcher, which sends the fastest idle vehicle whatever the plan). Deterministic for a given ``rng`` state and
-    inputs.
+    dispatcher, which sends the fastest idle vehicle whatever the plan). ``stack`` sets the rules for waiting calls
+    (default: no diversion, no welfare callbacks, any reach). Deterministic for a given ``rng`` state and inputs.
     """
     sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
-                      first_unit_any_type=first_unit_any_type)  # fmt: skip
+                      first_unit_any_type=first_unit_any_type, stack=stack)  # fmt: skip
     result = sim.run()
     logger.info(
-        "simulated %d calls: %d responses, %d unserved",
+        "simulated %d calls: %d responses, %d unserved, %d diversions, %d welfare cancellations",
         len(calls),
         len(result.responses),
         result.unserved_calls,
+        result.diverted,
+        result.welfare_cancelled,
     )
     return result

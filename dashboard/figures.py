@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from core.call_detail import CallDetail, vehicle_of
+from core.profiles import LONDON_TZ
 
 __all__ = [
     "bid_breakdown_figure",
@@ -16,6 +19,7 @@ __all__ = [
     "experiment_figure",
     "observed_benchmark_figure",
     "sensitivity_figure",
+    "stack_sparkline",
     "waiting_calls_figure",
 ]
 
@@ -165,6 +169,23 @@ FACTOR_COLOURS = {
     "capability": "#8c564b",
     "leaving_home_ccg": "#e377c2",
 }
+
+
+def stack_sparkline(
+    at: pd.DatetimeIndex, waiting: npt.NDArray[np.int64], *, synthetic: bool
+) -> dict[str, Any]:
+    """Calls waiting for a vehicle over a day (:func:`core.kpis.calls_waiting`): a small line for the replay page."""
+    local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
+    peak = int(waiting.max(initial=0))
+    fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines", line={"color": "#d32f2f", "width": 1.5},
+                               fill="tozeroy", fillcolor="rgba(211,47,47,0.15)",
+                               hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>"))  # fmt: skip
+    fig.update_layout(
+        title={"text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""), "font": {"size": 12}},
+        height=110, margin={"l": 28, "r": 6, "t": 24, "b": 20}, template="plotly_white", showlegend=False,
+    )  # fmt: skip
+    fig.update_xaxes(tickformat="%H:%M", nticks=5)
+    return dict(fig.to_plotly_json())
 
 
 def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:

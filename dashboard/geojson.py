@@ -56,16 +56,20 @@ def _point(lat: float, lon: float, **props: Any) -> Feature:
     }
 
 
-def day_calls(calls: pd.DataFrame) -> dict[str, Any]:
+def day_calls(calls: pd.DataFrame, sent: pd.Series) -> dict[str, Any]:
     """A day's calls in call order as columns (the browser makes the map's points from them: a third of the bytes).
 
-    ``t`` is seconds since the epoch, ``local`` the London clock time for tooltips, ``colour`` the category colours.
+    ``t`` is seconds since the epoch, ``sent`` when the record first sent a vehicle (None: never), so the browser
+    can mark the calls waiting on the stack at its clock; ``local`` is the London clock time for tooltips,
+    ``colour`` the category colours.
     """
+    sent_s = epoch_ns(sent.fillna(pd.Timestamp(0, tz="UTC"))) // 10**9
     return {
         "id": calls["incident_id"].astype(str).tolist(),
         "lat": calls["lat"].round(5).tolist(),
         "lon": calls["lon"].round(5).tolist(),
         "t": (epoch_ns(calls["call_time"]) // 10**9).tolist(),
+        "sent": [int(s) if ok else None for s, ok in zip(sent_s, sent.notna(), strict=True)],
         "cat": calls["category"].astype(str).tolist(),
         "local": calls["call_time"].dt.tz_convert(LONDON_TZ).dt.strftime("%H:%M:%S").tolist(),
         "colour": CATEGORY_COLOUR,

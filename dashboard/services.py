@@ -25,7 +25,7 @@ from core.errors import BluelightError
 from core.fleet_status import FleetStatus
 from core.geography import CCG_SECTOR
 from core.idle import IdleFleet
-from core.incidents import Dataset
+from core.incidents import Dataset, first_sent
 from core.io import load_london
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
@@ -75,6 +75,7 @@ class Services:
     _fleet: FleetStatus | None = field(default=None, repr=False)
     _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
     _calls: dict[tuple[date, str, tuple[str, ...]], pd.DataFrame] = field(default_factory=dict, repr=False)
+    _first_sent: pd.Series | None = field(default=None, repr=False)
 
     def area_ccgs(self, area: str | None) -> list[str] | None:
         """A CCG slug, or ``sector:NE`` for all CCGs of a sector, as a list of CCGs (None: all London)."""
@@ -188,6 +189,17 @@ class Services:
         threading.Thread(
             target=lambda: self.fleet().idle.prepare(start, end), name="prepare-day", daemon=True
         ).start()
+
+    def first_dispatch(self, incident_ids: pd.Series) -> pd.Series:
+        """When the record first sent a vehicle to each call (NaT: never), aligned with ``incident_ids``.
+
+        The whole data set's first dispatches are found once (a second for a year) and kept.
+        """
+        with self._lock:
+            if self._first_sent is None:
+                self._first_sent = first_sent(self.ds.responses).set_index("incident_id")["dispatch_time"]
+            first = self._first_sent
+        return pd.Series(incident_ids.map(first).to_numpy(), index=incident_ids.index)
 
     def fleet(self) -> FleetStatus:
         """The fleet for the map (busy jobs and the idle-fleet estimate), built on first use.

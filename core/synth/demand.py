@@ -24,7 +24,7 @@ __all__ = ["STREAMS", "demand_points", "make_calls"]
 
 STREAMS = (
     "daily", "times", "where", "category", "complaint", "plan", "handling", "determined", "scene", "convey",
-    "handover", "hospital", "fleet", "simulation", "dispatcher",
+    "handover", "hospital", "fleet", "simulation", "dispatcher", "handover_delay", "handover_site", "off_road",
 )  # fmt: skip
 """The named random streams of a generation run, one per random quantity."""
 
@@ -73,22 +73,38 @@ def demand_points(
 
 def _daily_counts(config: SynthConfig, days: list[date], rng: np.random.Generator) -> npt.NDArray[np.int64]:
     d = config.demand
-    mean = np.array(
-        [d.incidents_per_day * d.month_factor[x.month - 1] * d.weekday_factor[x.weekday()] for x in days]
-    )
+    mean = np.array([
+        d.incidents_per_day * d.factor * d.month_factor[x.month - 1] * d.weekday_factor[x.weekday()]
+        * _surge_mean(config, x) for x in days
+    ])  # fmt: skip
     cv2 = d.overdispersion
     day_effect = rng.gamma(1 / cv2, cv2, len(days)) if cv2 > 0 else np.ones(len(days))
     return np.asarray(rng.poisson(mean * day_effect), dtype=np.int64)
+
+
+def _surge(config: SynthConfig, day: date) -> npt.NDArray[np.float64]:
+    """The day's demand multiplier by London hour of day (1 but on the surge days)."""
+    return np.asarray(config.demand.surge_days.get(f"{day:%m-%d}", (1.0,) * 24), dtype=float)
+
+
+def _hour_share(config: SynthConfig, day: date) -> npt.NDArray[np.float64]:
+    d = config.demand
+    return np.asarray(d.hour_share_weekend if day.weekday() >= 5 else d.hour_share_weekday)
+
+
+def _surge_mean(config: SynthConfig, day: date) -> float:
+    """How many times an ordinary day's calls a surge day has."""
+    share = _hour_share(config, day)
+    return float((share * _surge(config, day)).sum() / share.sum())
 
 
 def _call_times(
     config: SynthConfig, days: list[date], counts: npt.NDArray[np.int64], rng: np.random.Generator
 ) -> pd.Series:
     """Call times: each London day's real hours (23, 24 or 25 when clocks change) weighted by their local hour."""
-    d = config.demand
     out: list[npt.NDArray[np.int64]] = []
     for day, n in zip(days, counts, strict=True):
-        share = np.asarray(d.hour_share_weekend if day.weekday() >= 5 else d.hour_share_weekday)
+        share = _hour_share(config, day) * _surge(config, day)
         slots = pd.date_range(
             pd.Timestamp(day, tz=LONDON_TZ),
             pd.Timestamp(day + timedelta(days=1), tz=LONDON_TZ),
@@ -171,9 +187,16 @@ def make_calls(
         "scene_aeu_s": _lognormal(streams["scene"], jc["scene_aeu_median_s"], jc["scene_sigma"], n),
         "scene_fru_s": _lognormal(streams["scene"], jc["scene_fru_median_s"], jc["scene_sigma"], n),
         "convey": streams["convey"].random(n) < convey_p,
-        "handover_s": _lognormal(streams["handover"], jc["handover_median_s"], jc["handover_sigma"], n),
+        "handover_s": _lognormal(streams["handover"], jc["handover_median_s"], jc["handover_sigma"], n)
+        + _delays(streams["handover_delay"], jc["handover_delay_share"], jc["handover_delay_mean_s"], n),
         "second_hospital": streams["hospital"].random(n) < jc["second_hospital_probability"],
     })  # fmt: skip
+
+
+def _delays(rng: np.random.Generator, share: float, mean_s: float, n: int) -> npt.NDArray[np.float64]:
+    """The long tail of handovers: with probability ``share`` an exponential delay of mean ``mean_s``, else 0."""
+    delayed = rng.random(n) < share
+    return np.where(delayed, rng.exponential(max(mean_s, 1e-9), n), 0.0)
 
 
 def _per_day_index(call_time: pd.Series) -> list[tuple[int, pd.Timestamp]]:

@@ -3,7 +3,9 @@
 Written as a vehicles table and as a simulation :class:`~core.simulation.Fleet`.
 
 Units are shared among stations in proportion to the demand nearest each station (straight line), each station
-keeping at least ``min_aeu_per_station`` AEUs; each unit works one shift pattern every day (local time).
+keeping at least ``min_aeu_per_station`` AEUs; each unit works one shift pattern every day (local time), but a
+vehicle-shift is off the road (not staffed) with probability ``off_road_share``, and a crew's meal break falls due
+``break_after_h`` into its shift.
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ def make_fleet(
     start: date,
     n_days: int,
     epoch: pd.Timestamp,
+    rng: np.random.Generator,
 ) -> tuple[pd.DataFrame, Fleet]:
     """The vehicles table (``vehicle_id, vehicle_type, home_station_id, shift``) and the simulation fleet.
 
     Shifts run from the day before ``start`` (a night shift still on at midnight) to the last day; times are
-    seconds since ``epoch``.
+    seconds since ``epoch``. ``rng`` draws which vehicle-shifts are off the road.
     """
     lat0 = float(np.mean(stations["lat"]))
     scale = np.cos(np.radians(lat0))
@@ -92,14 +95,21 @@ def make_fleet(
             ends += [s1] * len(members)
             owner += members
     st = np.asarray(v_station)
+    staffed = rng.random(len(starts)) >= plan.off_road_share
+    starts_s, ends_s = np.asarray(starts, dtype=float)[staffed], np.asarray(ends, dtype=float)[staffed]
+    break_due = (
+        starts_s + plan.break_after_h * 3600 if plan.break_minutes > 0 else np.full(len(starts_s), np.nan)
+    )
     fleet = Fleet(
         vehicle_id=list(vehicles["vehicle_id"]),
         vtype=np.asarray(v_type, dtype=np.int64),
         station_lat=stations["lat"].to_numpy(float)[st],
         station_lon=stations["lon"].to_numpy(float)[st],
         home_ccg_idx=np.array([geo.ccg_codes.index(c) for c in stations["ccg"]], dtype=np.int64)[st],
-        shift_start_s=np.asarray(starts, dtype=float),
-        shift_end_s=np.asarray(ends, dtype=float),
-        shift_vehicle=np.asarray(owner, dtype=np.int64),
+        shift_start_s=starts_s,
+        shift_end_s=ends_s,
+        shift_vehicle=np.asarray(owner, dtype=np.int64)[staffed],
+        break_due_s=np.where(break_due < ends_s, break_due, np.nan),
+        break_s=plan.break_minutes * 60.0,
     )
     return vehicles, fleet

@@ -43,11 +43,8 @@ ATTRIBUTION = (
     "contributors, ODbL 1.0."
 )
 
-PRIORITY = {"red1": 0, "red2": 1, "green1": 2, "green2": 3, "green3": 4, "green4": 5}
-"""Queue order of the categories."""
 
-
-def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp) -> Calls:
+def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[str, int]) -> Calls:
     return Calls(
         incident_id=list(calls["incident_id"]),
         t_s=np.asarray((calls["call_time"] - epoch).dt.total_seconds(), dtype=np.float64),
@@ -55,7 +52,7 @@ def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp) -> Calls:
         lat=calls["lat"].to_numpy(float),
         lon=calls["lon"].to_numpy(float),
         ccg_idx=calls["ccg_idx"].to_numpy(np.int64),
-        priority=np.asarray(calls["category"].map(PRIORITY), dtype=np.int64),
+        priority=np.asarray(calls["category"].map({c: int(r) for c, r in rank.items()}), dtype=np.int64),
         urgent=calls["urgent"].to_numpy(bool),
         want_fru=calls["want_fru"].to_numpy(bool),
         n_aeu=calls["n_aeu"].to_numpy(np.int64),
@@ -123,6 +120,7 @@ def generate_world(
     policy: DispatchPolicy | None = None,
     conveyance: ConveyanceModel | None = None,
     first_unit_any_type: bool = False,
+    scenario: str | None = None,
 ) -> SyntheticWorld:
     """Generate ``days`` of synthetic London from ``start`` (London dates), deterministically for ``seed``.
 
@@ -130,9 +128,10 @@ def generate_world(
     ``len(result.incidents)``, known only at the end, so callers size their bar from an estimate.
     ``policy`` replaces the historical-dispatcher model (the closed loop: same seed, same calls, another policy);
     ``conveyance`` makes hospitals bid for each conveyed patient instead of the nearest-hospital rule;
-    ``first_unit_any_type`` lets the policy send either type first (:func:`core.simulation.simulate`).
+    ``first_unit_any_type`` lets the policy send either type first (:func:`core.simulation.simulate`);
+    ``scenario`` names one of the configuration's what-ifs (a heat wave).
     """
-    config = config or read_synth_config()
+    config = (config or read_synth_config()).with_scenario(scenario)
     dispatcher = dispatcher or read_dispatcher_model()
     geo = geography or load_geography()
     streams = dict(
@@ -147,7 +146,9 @@ def generate_world(
     hospitals = type1_hospitals()
     calls = make_calls(config, geo, engine.net, start, days, streams)
     sample_lat, sample_lon = demand_points(20_000, config, geo, engine.net, streams["fleet"])
-    vehicles, fleet = make_fleet(config.fleet, stations, geo, sample_lat, sample_lon, start, days, epoch)
+    vehicles, fleet = make_fleet(
+        config.fleet, stations, geo, sample_lat, sample_lon, start, days, epoch, streams["off_road"]
+    )
     jc = config.job_cycle
     cycle = JobCycle(
         mobilise_station_s=float(jc["mobilise_station_median_s"]),
@@ -156,6 +157,7 @@ def generate_world(
         travel_sigma=float(jc["travel_sigma"]),
         candidates_k=dispatcher.candidates_k,
         avl_lag_s=dispatcher.avl_lag_s,
+        handover_by_hour=tuple(float(x) for x in jc["handover_by_hour"]),
     )
     policy = policy or HistoricalDispatcher(engine, dispatcher, streams["dispatcher"])
     choose_hospital = None
@@ -170,10 +172,15 @@ def generate_world(
 
     result = simulate(
         engine,
-        _calls_for_simulation(calls, epoch),
+        _calls_for_simulation(calls, epoch, config.stack_rank),
         fleet,
         Hospitals(
-            list(hospitals["hospital_id"]), hospitals["lat"].to_numpy(float), hospitals["lon"].to_numpy(float)
+            list(hospitals["hospital_id"]),
+            hospitals["lat"].to_numpy(float),
+            hospitals["lon"].to_numpy(float),
+            handover_factor=np.exp(
+                jc["handover_hospital_sigma"] * streams["handover_site"].standard_normal(len(hospitals))
+            ),
         ),
         policy,
         cycle,
@@ -182,6 +189,7 @@ def generate_world(
         progress=progress,
         choose_hospital=choose_hospital,
         first_unit_any_type=first_unit_any_type,
+        stack=config.stack,
     )
     incidents = calls[
         ["incident_id", "call_time", "lat", "lon", "category", "chief_complaint", "ccg", "category_time"]
@@ -193,7 +201,9 @@ def generate_world(
         seed=seed,
         attribution=ATTRIBUTION,
         extra={"start": start.isoformat(), "days": days, "unserved_calls": result.unserved_calls,
-               "config": config.source.name},
+               "diverted": result.diverted, "welfare_cancelled": result.welfare_cancelled,
+               "welfare_upgraded": result.welfare_upgraded, "config": config.source.name,
+               **({"scenario": scenario} if scenario else {})},
     )  # fmt: skip
     data = Dataset(
         incidents=incidents.reset_index(drop=True),
@@ -223,8 +233,9 @@ def regenerate(ds: Dataset, engine: RoutingEngine, **kwargs: Any) -> SyntheticWo
         msg = f"{ds.meta.label}: not generated by Bluelight (no seed, start and days in dataset.json)"
         raise DataError(msg)
     start = date.fromisoformat(str(extra["start"]))
+    scenario = str(extra["scenario"]) if extra.get("scenario") else None
     world = generate_world(
-        engine, start=start, days=int(str(extra["days"])), seed=int(ds.meta.seed), **kwargs
+        engine, start=start, days=int(str(extra["days"])), seed=int(ds.meta.seed), scenario=scenario, **kwargs
     )
     if not _same_rows(ds.incidents, world.data.incidents, ["incident_id", "call_time"]):
         msg = (

@@ -17,10 +17,10 @@ from dash import ALL, Input, Output, State, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
-from core.kpis import auction_kpis
+from core.kpis import auction_kpis, calls_waiting
 from core.profiles import LONDON_TZ
 from dashboard import ids
-from dashboard.figures import bid_breakdown_figure
+from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags
 from dashboard.layout.review import (
     bid_table,
@@ -75,33 +75,44 @@ def _day_bounds(day: date) -> tuple[int, int]:
     Output(ids.RUN, "data"),
     Output(ids.DAY_CALLS, "data"),
     Output(ids.MESSAGE, "children"),
+    Output(ids.STACK_CHART, "figure"),
     Input(ids.DATE, "date"),
     Input(ids.CCG, "value"),
     Input(ids.CATEGORIES, "value"),
 )
-def start_day(day: str | None, area: str | None, categories: list[str] | None) -> tuple[Any, Any, str]:
-    """Submit the chosen day (area, categories) to the workers and send its calls to the page."""
+def start_day(day: str | None, area: str | None, categories: list[str] | None) -> tuple[Any, Any, str, Any]:
+    """Submit the chosen day (area, categories) to the workers; send its calls and its stack to the page."""
     if not day:
-        return None, None, ""
+        return None, None, "", no_update
     s = services()
     try:
         the_day = date.fromisoformat(str(day)[:10])
     except ValueError:
-        return None, None, f"{day!r} is not a date such as 2016-01-05"
+        return None, None, f"{day!r} is not a date such as 2016-01-05", no_update
     if not isinstance(area, str | None) or not (
         categories is None or (isinstance(categories, list) and all(isinstance(c, str) for c in categories))
     ):
-        return None, None, "The area or categories sent by the page are malformed: choose them again."
+        return (
+            None,
+            None,
+            "The area or categories sent by the page are malformed: choose them again.",
+            no_update,
+        )
     try:
         run, calls = s.submit_day(the_day, area or None, categories or None)
         warning = "" if s.workers_running() else NO_WORKER.format(url=s.redis_url)
     except (RedisError, BluelightError) as err:
-        return None, None, user_message(err, s.redis_url)
+        return None, None, user_message(err, s.redis_url), no_update
     start, end = _day_bounds(the_day)
     s.prepare_day(start, end)
     meta = {"run_id": run.run_id, "day": str(the_day), "area": area or "", "categories": categories or [],
             "total": len(calls), "start": start, "end": end}  # fmt: skip
-    return meta, day_calls(calls), warning
+    sent = s.first_dispatch(calls["incident_id"])
+    at = pd.date_range(
+        pd.Timestamp(start, unit="s", tz="UTC"), pd.Timestamp(end, unit="s", tz="UTC"), freq="5min"
+    )
+    stack = stack_sparkline(at, calls_waiting(calls["call_time"], sent, at), synthetic=s.ds.meta.synthetic)
+    return meta, day_calls(calls, sent), warning, stack
 
 
 @callback(

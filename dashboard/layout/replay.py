@@ -72,6 +72,12 @@ def _controls(services: Services, day: str | None) -> html.Div:
                 allow_direct_input=False,
             ),
             html.Div("--:--:--", id=ids.CLOCK_TEXT, className="clock"),
+            dcc.Graph(
+                id=ids.STACK_CHART,
+                figure={"data": [], "layout": {"height": 110}},
+                config={"displayModeBar": False, "staticPlot": False},
+                className="stack-chart",
+            ),
             html.Progress(id=ids.PROGRESS, value="0", max="1", className="progress"),
             html.Div("Choose a day to start.", id=ids.PROGRESS_TEXT, className="muted"),
             html.Div(id=ids.MESSAGE, className="message", role="alert"),

@@ -60,9 +60,12 @@ def test_calibrate_report_sets_every_category_beside_its_published_proxy(tmp_pat
     assert code == 0, stderr
     doc = json.loads((tmp_path / "r" / "report.json").read_text())
     assert set(doc) >= {"incidents_per_day", "responses_per_incident", "categories", "waiting_calls_by_hour"}
+    demo = read_dataset(bundled_demo_path())
+    arrived = demo.responses["arrival_time"].notna().sum()
+    assert doc["responses_per_incident"] == pytest.approx(arrived / len(demo.incidents))
+    assert doc["dispatches_per_incident"] == pytest.approx(len(demo.responses) / len(demo.incidents))
     assert doc["categories"]["green1"]["published"] == {"proxy": "C2", "mean_s": 1263.0, "p90_s": 2624.0,
                                                         "source": "AmbSYS, LAS 2019-07 (OGL v3)"}  # fmt: skip
-    demo = read_dataset(bundled_demo_path())
     a = summarise(response_times(demo))["A"]
     assert doc["categories"]["A"]["mean_s"] == pytest.approx(a.mean_s) and doc["categories"]["A"]["n"] == a.n
     stack = doc["waiting_calls_by_hour"]

@@ -43,7 +43,11 @@ def test_no_vehicle_in_two_jobs_and_times_in_order(two_days: Dataset) -> None:
     r = two_days.responses.sort_values(["vehicle_id", "dispatch_time"])
     same = r["vehicle_id"].to_numpy()[1:] == r["vehicle_id"].to_numpy()[:-1]
     assert (r["dispatch_time"].to_numpy()[1:][same] >= r["clear_time"].to_numpy()[:-1][same]).all()
-    assert (r["dispatch_time"] <= r["arrival_time"]).all() and (r["arrival_time"] <= r["clear_time"]).all()
+    went = r["arrival_time"].notna()  # else stood down on the way (diverted to a more urgent call)
+    assert (r["dispatch_time"] <= r["clear_time"]).all() and (r["arrival_time"] <= r["clear_time"])[
+        went
+    ].all()
+    assert (r["dispatch_time"] <= r["arrival_time"])[went].all() and 0 < (~went).sum() < 0.2 * len(r)
     call = r["incident_id"].map(two_days.incidents.set_index("incident_id")["call_time"])
     assert (r["dispatch_time"] >= call).all()
     assert set(r["vehicle_id"]) <= set(two_days.vehicles["vehicle_id"])
@@ -131,6 +135,33 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         (lambda d: d["fleet"].pop("aeu_units"), "field 'fleet.aeu_units': missing"),
         (lambda d: d["demand"].update(jitter_m="far"), "field 'demand.jitter_m': malformed"),
         (lambda d: d["fleet"]["shifts"][0].pop("hours"), "field 'fleet.shifts[0].hours': missing"),
+        (lambda d: d["fleet"].update(aeu_units=-5), "field 'fleet.aeu_units': negative (-5)"),
+        (
+            lambda d: d["job_cycle"]["convey_probability"].update(red1=1.2),
+            "field 'job_cycle.convey_probability.red1': a share or probability, so at most 1",
+        ),
+        (lambda d: d["plans"]["green4"].update(aeu=3), "field 'plans.green4.aeu': a share or probability"),
+        (
+            lambda d: d["stack"].update(welfare_cancel_share=1.5),
+            "field 'stack.welfare_cancel_share': a share",
+        ),
+        (lambda d: d["fleet"].update(off_road_share=-0.1), "field 'fleet.off_road_share': negative"),
+        (
+            lambda d: d["job_cycle"].update(handover_median_s=0),
+            "field 'job_cycle.handover_median_s': must be positive: the handover distribution needs support",
+        ),
+        (
+            lambda d: d["job_cycle"].update(handover_by_hour=[0.0] * 24),
+            "field 'job_cycle.handover_by_hour': 24",
+        ),
+        (
+            lambda d: d["job_cycle"].update(handover_by_hour=[1.0] * 23),
+            "field 'job_cycle.handover_by_hour': 24",
+        ),
+        (lambda d: d["stack"].update(divert_up_to="purple"), "field 'stack.divert_up_to': 'purple' is not a"),
+        (lambda d: d["stack"]["reach_km"].update(green4=0), "field 'stack': stack reach"),
+        (lambda d: d["stack"].update(welfare_cancel_share=0.6, welfare_upgrade_share=0.6), "field 'stack'"),
+        (lambda d: d["demand"]["surge_days"].update({"01-01": [2.0]}), "field 'demand.surge_days': 24"),
     ],
 )
 def test_a_calibration_file_error_names_the_field(tmp_path: Path, edit: Any, message: str) -> None:
@@ -139,3 +170,37 @@ def test_a_calibration_file_error_names_the_field(tmp_path: Path, edit: Any, mes
     (tmp_path / "c.json").write_text(json.dumps(doc))
     with pytest.raises(ConfigError, match=re.escape(message)):
         read_synth_config(tmp_path / "c.json")
+
+
+def _waiting(ds: Dataset, local_day: str, hours: range) -> float:
+    """Mean calls waiting for a first vehicle over those London hours of that day (the record's stack)."""
+    from core.incidents import first_sent
+    from core.kpis import calls_waiting
+
+    sent = ds.incidents["incident_id"].map(first_sent(ds.responses).set_index("incident_id")["dispatch_time"])
+    start = pd.Timestamp(f"{local_day} {hours.start:02d}:00", tz="Europe/London")
+    at = pd.date_range(start, start + pd.Timedelta(hours=len(hours)), freq="min", inclusive="left")
+    return float(calls_waiting(ds.incidents["call_time"], sent, at).mean())
+
+
+def test_new_years_night_grows_the_stack_and_it_recovers(engine: RoutingEngine) -> None:
+    ds = generate_dataset(engine, start=date(2016, 1, 1), days=2, seed=5)
+    local = ds.incidents["call_time"].dt.tz_convert("Europe/London")
+    small_hours = local.dt.hour < 5
+    first, second = local.dt.day == 1, local.dt.day == 2
+    assert (small_hours & first).sum() > 1.7 * (small_hours & second).sum()  # the surge, as configured
+    peak = _waiting(ds, "2016-01-01", range(1, 5))
+    assert peak > 1.4 * _waiting(ds, "2016-01-02", range(1, 5))  # the stack grows with it (every night is long)
+    assert _waiting(ds, "2016-01-01", range(12, 16)) < peak / 2  # and recovers the same day
+
+
+def test_a_heat_wave_scenario_is_more_calls_and_a_longer_stack(engine: RoutingEngine) -> None:
+    day = {"start": date(2016, 7, 19), "days": 1, "seed": 9}
+    usual = generate_dataset(engine, **day)
+    hot = generate_dataset(engine, scenario="heatwave", **day)
+    factor = read_synth_config().scenarios["heatwave"].demand_factor
+    assert len(hot.incidents) == pytest.approx(factor * len(usual.incidents), rel=0.05)
+    assert _waiting(hot, "2016-07-19", range(8, 20)) > _waiting(usual, "2016-07-19", range(8, 20))
+    assert hot.meta.extra["scenario"] == "heatwave" and "scenario" not in usual.meta.extra
+    with pytest.raises(ConfigError, match="no scenario 'ice-age'"):
+        generate_dataset(engine, scenario="ice-age", **day)

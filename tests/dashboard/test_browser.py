@@ -67,6 +67,11 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         # a call clicked on the map (a single point, not a cluster, not under another marker) is selected too
         for _ in range(150):
             driver.find_element(By.ID, ids.STEP).click()  # more calls of the day on the map
+        # the stack: the clock says how many calls wait for a vehicle, as the record has it at that second
+        clock = driver.find_element(By.ID, ids.CLOCK_TEXT).text  # "HH:MM:SS · N calls · W waiting"
+        waiting = int(clock.split("·")[2].split()[0].replace(",", ""))
+        assert waiting == expected_waiting(app, clock.split()[0])
+        assert driver.find_elements(By.CSS_SELECTOR, f"#{ids.STACK_CHART} .scatterlayer path")
         for _ in range(2):
             driver.find_element(By.CSS_SELECTOR, ".leaflet-control-zoom-out").click()
         time.sleep(1)
@@ -79,3 +84,16 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         wait.until(lambda d: incident not in d.find_element(By.ID, ids.DETAIL).text)
         severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
         assert not severe, severe
+
+
+def expected_waiting(app: Dash, local_clock: str) -> int:
+    """Calls of 5 Jan 2016 answered by the London time ``local_clock`` that the record had not yet sent a vehicle."""
+    import pandas as pd
+
+    from core.incidents import first_sent
+
+    ds = app.server.extensions["bluelight"].ds
+    now = pd.Timestamp(f"2016-01-05 {local_clock}", tz="Europe/London")
+    calls = ds.calls_on(pd.Timestamp("2016-01-05").date())
+    sent = calls["incident_id"].map(first_sent(ds.responses).set_index("incident_id")["dispatch_time"])
+    return int(((calls["call_time"] <= now) & (sent > now)).sum())

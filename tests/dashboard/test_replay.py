@@ -5,6 +5,7 @@ from __future__ import annotations
 from datetime import date
 
 import dash_leaflet as dl
+import pandas as pd
 import pytest
 from dash import Dash, dcc, html, no_update
 from redis import Redis
@@ -62,10 +63,10 @@ def test_no_tiles_when_switched_off_and_the_ccgs_served_locally(app: Dash) -> No
 @pytest.fixture(scope="module")
 def day_run(app: Dash, workers: None) -> dict:  # type: ignore[type-arg]
     with serving(app):
-        run, day_calls, message = start_day(DAY, AREA, None)
+        run, day_calls, message, stack = start_day(DAY, AREA, None)
     assert message == ""
     finish(app, run["run_id"])
-    return {"run": run, "day_calls": day_calls}
+    return {"run": run, "day_calls": day_calls, "stack": stack}
 
 
 def test_a_day_starts_pending_and_becomes_ready(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
@@ -84,6 +85,25 @@ def test_a_day_starts_pending_and_becomes_ready(app: Dash, day_run: dict) -> Non
         assert progress == f"{len(calls)} of {len(calls)} calls evaluated ✓"
         assert ready == [1] * len(calls)
         assert poll_progress(2, run, ready, progress) == (no_update,) * 5  # nothing new: nothing sent
+
+
+def test_the_stack_is_the_calls_waiting_for_a_vehicle_by_the_record(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
+    s: Services = app.server.extensions["bluelight"]
+    day, stack = day_run["day_calls"], day_run["stack"]
+    calls = s.ds.calls_on(date(2016, 1, 5), ccgs=[AREA]).set_index("incident_id")
+    first = s.ds.responses.groupby("incident_id")["dispatch_time"].min()
+    for k in (0, len(day["id"]) // 2, len(day["id"]) - 1):
+        sent = first.get(day["id"][k])
+        assert day["sent"][k] == (None if sent is None else int(sent.timestamp()))
+    assert all(s is None or s >= t for s, t in zip(day["sent"], day["t"], strict=True))
+    # the sparkline counts, every five minutes, the calls answered by then and not yet sent a vehicle
+    (line,) = stack["data"]
+    at = pd.DatetimeIndex(line["x"]).tz_localize("Europe/London").tz_convert("UTC")
+    k = len(at) // 2
+    answered = calls["call_time"] <= at[k]
+    sent_by = first.reindex(calls.index) <= at[k]
+    assert list(line["y"])[k] == int((answered & ~sent_by & first.reindex(calls.index).notna()).sum())
+    assert max(line["y"]) > 0 and "SYNTHETIC" in stack["layout"]["title"]["text"]
 
 
 def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
@@ -157,7 +177,7 @@ def test_a_call_not_yet_evaluated_is_pending(app: Dash) -> None:
 
 def test_an_area_without_calls_says_so(app: Dash) -> None:
     with serving(app):
-        run, calls, message = start_day(DAY, AREA, ["C1"])  # ARP categories: none in 2016 data
+        run, calls, message, _ = start_day(DAY, AREA, ["C1"])  # ARP categories: none in 2016 data
     assert run is None and calls is None and message.startswith("no calls on 2016-01-05 in haringey")
 
 
@@ -165,7 +185,7 @@ def test_no_worker_running_says_how_to_start_one(demo) -> None:  # type: ignore[
     with private_redis() as url:
         lonely = create_app(SETTINGS, conn=connect(url), redis_url=url, ds=demo)
         with serving(lonely):
-            run, day, message = start_day(DAY, AREA, None)
+            run, day, message, _ = start_day(DAY, AREA, None)
             assert f"bluelight worker --url {url}" in message
             _, _, progress, ready, again = poll_progress(1, run, None, None)
             assert ready == [0] * len(day["id"]) and progress.startswith("0 of")  # pending, never missing
@@ -176,7 +196,7 @@ def test_unreachable_redis_is_a_message_not_a_traceback(demo) -> None:  # type: 
     url = f"redis://127.0.0.1:{free_port()}/0"
     down = create_app(SETTINGS, conn=Redis.from_url(url, socket_connect_timeout=0.5), redis_url=url, ds=demo)
     with serving(down):
-        run, _, message = start_day(DAY, AREA, None)
+        run, _, message, _ = start_day(DAY, AREA, None)
         assert run is None and f"Redis at {url} cannot be reached" in message
         assert "cannot be reached" in show_call("I1", "0", {"run_id": "r1"})[0]
 
@@ -186,7 +206,7 @@ def test_a_failed_job_shows_its_reason(demo, redis_url: str, workers: None) -> N
     services: Services = wrong.server.extensions["bluelight"]
     services.fingerprint = "0123456789abcdef"  # a data set no worker serves
     with serving(wrong):
-        run, _, _ = start_day(DAY, AREA, None)
+        run, _, _, _ = start_day(DAY, AREA, None)
         assert not wait(services.conn, run["run_id"], timeout_s=3, poll_s=0.1)
         message = poll_progress(1, run, None, None)[4]
     assert "A job failed" in message and "the job asks for 0123456789abcdef" in message
@@ -198,8 +218,9 @@ def test_a_malformed_day_or_a_misspelt_ccg_is_a_message(app: Dash) -> None:
             None,
             None,
             "'not-a-day' is not a date such as 2016-01-05",
+            no_update,
         )
-        run, _, message = start_day(DAY, "atlantis", None)
+        run, _, message, _ = start_day(DAY, "atlantis", None)
     assert run is None and "CCG 'atlantis' is not in this data set" in message and "haringey" in message
 
 
@@ -221,7 +242,7 @@ def test_a_malformed_replay_or_clock_from_the_browser_is_no_http_500(app: Dash) 
 
 def test_malformed_filters_from_the_page_are_a_message(app: Dash) -> None:
     with serving(app):
-        run, _, message = start_day(DAY, {"x": 1}, None)  # type: ignore[arg-type]
+        run, _, message, _ = start_day(DAY, {"x": 1}, None)  # type: ignore[arg-type]
         assert run is None and "malformed" in message
-        run, _, message = start_day(DAY, AREA, [{"x": 1}])  # type: ignore[list-item]
+        run, _, message, _ = start_day(DAY, AREA, [{"x": 1}])  # type: ignore[list-item]
     assert run is None and "malformed" in message

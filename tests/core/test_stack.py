@@ -1,0 +1,145 @@
+"""The stack's rules (core.stack): the pure choice, and the simulation following it on a scarce synthetic day."""
+
+from __future__ import annotations
+
+import math
+from datetime import date
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import core.simulation as simulation
+from core.coords import haversine_m
+from core.errors import ConfigError
+from core.routing import RoutingEngine
+from core.simulation import FRU
+from core.stack import PRIORITY, StackRules, stack_order, stack_pick
+from core.synth import SyntheticWorld, generate_world
+
+RULES = StackRules(reach_m=(10_000.0,) * 6)
+
+
+def test_the_most_urgent_then_longest_waiting_call_within_reach() -> None:
+    priority = np.array([3, 1, 1, 0])
+    ready = np.array([0.0, 50.0, 10.0, 5.0])
+    distance = np.array([1_000.0, 2_000.0, 3_000.0, 20_000.0])  # the red1 call is out of reach
+    assert stack_pick(priority, ready, distance, RULES) == 2
+    assert list(stack_order(priority, ready)) == [3, 2, 1, 0]
+
+
+def test_nothing_in_reach_an_ambulance_takes_the_nearest_a_car_nothing() -> None:
+    priority, ready = np.array([4, 2]), np.array([0.0, 1.0])
+    distance = np.array([30_000.0, 25_000.0])
+    assert stack_pick(priority, ready, distance, RULES) == 1
+    assert stack_pick(priority, ready, distance, RULES, nearest_if_none=False) is None
+    assert stack_pick(priority, ready, distance, RULES, eligible=np.array([True, False])) == 0
+
+
+@pytest.mark.parametrize(
+    ("urgent", "current", "allowed"),
+    [(0, 3, True), (1, 5, True), (1, 2, False), (2, 5, False), (1, 1, False), (0, 0, False)],
+)
+def test_diversion_only_upward_and_only_as_set(urgent: int, current: int, allowed: bool) -> None:
+    rules = StackRules(divert_up_to=PRIORITY["red2"], divert_from=PRIORITY["green2"])
+    assert bool(rules.may_divert(urgent, np.array([current]))[0]) is allowed
+    assert not StackRules().may_divert(0, np.array([5]))[0]  # off by default
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [{"reach_m": (0.0,) * 6}, {"reach_m": (1.0,) * 5}, {"welfare_cancel_share": 0.7, "welfare_upgrade_share": 0.4},
+     {"welfare_cancel_share": -0.1}, {"welfare_after_s": 0.0}],
+)  # fmt: skip
+def test_impossible_rules_are_refused(settings: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError, match="stack"):
+        StackRules(**settings)
+
+
+# --- the simulation follows the rules -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, Any]]]:
+    """A synthetic winter day (scarce by calibration) with every dispatch's stack state logged."""
+    log: list[dict[str, Any]] = []
+    original = simulation._Simulation.dispatch
+
+    def logged(self: Any, v: int, call: int, t: float, start: Any, *, at_station: bool) -> None:
+        log.append({
+            "t": t, "v": v, "vtype": int(self.fleet.vtype[v]), "call": call, "priority": int(self.priority[call]),
+            "ready": float(self.calls.t_s[call] + self.calls.ready_s[call]),
+            "lat": float(start.lat[0]), "lon": float(start.lon[0]), "queue": list(self.queue),
+            "unit_sent": self.first_sent.copy(), "lats": self.calls.lat, "lons": self.calls.lon,
+            "rules": self.rules, "left": int(self.job_call[v]) if self.job_arrival[v] > t else -1,
+        })  # fmt: skip
+        original(self, v, call, t, start, at_station=at_station)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(simulation._Simulation, "dispatch", logged)
+    try:
+        world = generate_world(engine, start=date(2016, 1, 5), days=1, seed=11)
+    finally:
+        mp.undo()
+    return world, log
+
+
+def test_the_day_is_scarce_and_every_rule_is_exercised(scarce_day: tuple[SyntheticWorld, list[Any]]) -> None:
+    extra = scarce_day[0].data.meta.extra
+    assert int(extra["diverted"]) > 0
+    assert int(extra["welfare_cancelled"]) > 0
+    assert max(len(d["queue"]) for d in scarce_day[1]) > 20
+
+
+def test_no_call_is_sent_while_a_more_urgent_one_the_vehicle_could_reach_waited_longer(
+    scarce_day: tuple[SyntheticWorld, list[dict[str, Any]]],
+) -> None:
+    checked = 0
+    for d in scarce_day[1]:
+        rules: StackRules = d["rules"]
+        for prio, ready, call in d["queue"]:
+            if call == d["call"] or (prio, ready) >= (d["priority"], d["ready"]):
+                continue
+            if d["vtype"] == FRU and (prio > rules.fru_up_to or d["unit_sent"][call]):
+                continue  # a car may not take it (rule 2)
+            gap = haversine_m(d["lat"], d["lon"], d["lats"][call], d["lons"][call])
+            assert gap > rules.reach_m[prio], (d["t"], d["call"], call)
+            checked += 1
+    assert checked > 100  # the rule was tested on many waiting calls, not vacuously
+
+
+def test_diverted_ambulances_only_go_to_more_urgent_calls(
+    scarce_day: tuple[SyntheticWorld, list[dict[str, Any]]],
+) -> None:
+    world, log = scarce_day
+    r = world.data.responses
+    stood_down = r[r["arrival_time"].isna()]
+    assert len(stood_down) == int(world.data.meta.extra["diverted"])  # the record shows each, no arrival
+    assert (stood_down["vehicle_type"] == "AEU").all()
+    diversions = [d for d in log if d["left"] >= 0]  # sent on before reaching the call it was heading to
+    assert len(diversions) == len(stood_down)
+    original = world.data.incidents["category"].map(PRIORITY).to_numpy()
+    for d in diversions:
+        assert d["priority"] < original[d["left"]], (
+            d
+        )  # upward only (a welfare upgrade only lowers the left rank)
+        assert original[d["left"]] >= PRIORITY["green2"]
+        assert d["priority"] <= PRIORITY["red2"]
+
+
+def test_breaks_and_vehicles_off_the_road_cost_hours(engine: RoutingEngine) -> None:
+    from core.synth import read_synth_config
+    from core.synth.calibrate import apply_parameters
+
+    config = read_synth_config()
+    plain = apply_parameters(config, {"fleet.off_road_share": 0.0, "fleet.break_minutes": 0.0})
+    kw: dict[str, Any] = {"start": date(2016, 7, 5), "days": 1, "seed": 3}
+    with_both = generate_world(engine, config=config, **kw).data
+    without = generate_world(engine, config=plain, **kw).data
+    assert with_both.incidents.equals(without.incidents)
+    wait = {n: pd.Series((ds.responses.groupby("incident_id")["dispatch_time"].min()
+                          - ds.incidents.set_index("incident_id")["call_time"]).dt.total_seconds()).mean()
+            for n, ds in (("with", with_both), ("without", without))}  # fmt: skip
+    assert wait["with"] > wait["without"]
+    assert math.isfinite(wait["with"])
