@@ -177,8 +177,8 @@ def stack_sparkline(
     """Calls waiting for a vehicle over a day (:func:`core.kpis.calls_waiting`): a small line for the replay page."""
     local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
     peak = int(waiting.max(initial=0))
-    fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines", line={"color": "#d32f2f", "width": 1.5},
-                               fill="tozeroy", fillcolor="rgba(211,47,47,0.15)",
+    fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines",
+                               line={"color": "#d32f2f", "width": 1.5}, fill="tozeroy", fillcolor="rgba(211,47,47,0.15)",
                                hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>"))  # fmt: skip
     fig.update_layout(
         title={"text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""), "font": {"size": 12}},

@@ -190,7 +190,9 @@ def test_new_years_night_grows_the_stack_and_it_recovers(engine: RoutingEngine) 
     first, second = local.dt.day == 1, local.dt.day == 2
     assert (small_hours & first).sum() > 1.7 * (small_hours & second).sum()  # the surge, as configured
     peak = _waiting(ds, "2016-01-01", range(1, 5))
-    assert peak > 1.4 * _waiting(ds, "2016-01-02", range(1, 5))  # the stack grows with it (every night is long)
+    assert peak > 1.4 * _waiting(
+        ds, "2016-01-02", range(1, 5)
+    )  # the stack grows with it (every night is long)
     assert _waiting(ds, "2016-01-01", range(12, 16)) < peak / 2  # and recovers the same day
 
 
