@@ -178,7 +178,7 @@ def stack_sparkline(
     local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
     peak = int(waiting.max(initial=0))
     fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines",
-                               line={"color": "#d32f2f", "width": 1.5}, fill="tozeroy", fillcolor="rgba(211,47,47,0.15)",
+                               line={"color": "#d32f2f", "width": 1.5}, fill="tozeroy", fillcolor="rgba(211,47,47,.15)",
                                hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>"))  # fmt: skip
     fig.update_layout(
         title={"text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""), "font": {"size": 12}},
