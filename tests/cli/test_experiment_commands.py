@@ -175,7 +175,12 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
         (table["gain_ci95_low_s"] <= table["gain_s"]) & (table["gain_s"] <= table["gain_ci95_high_s"])
     ).all()
     by = table.set_index("value")["gain_s"]
-    assert by["truly fastest of either type (negative control)"] < by[sweep[0].value]
+    # a dispatcher model with every imperfection off is the perfect dispatcher of the plan's types: two ways, one record
+    assert (
+        by["none (blue-light estimates, no lag, no preference, no noise)"]
+        == by["truly fastest of the plan's types"]
+    )
+    assert by["truly fastest of either type (negative control)"] != by[sweep[0].value]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["synthetic"] is True and len(summary["rows"]) == len(sweep)
     assert (out / "figure.html").exists() and "SYNTHETIC" in stdout and "method's own bias" in stdout

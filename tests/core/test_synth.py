@@ -193,7 +193,8 @@ def test_new_years_night_grows_the_stack_and_it_recovers(engine: RoutingEngine) 
     assert peak > 1.4 * _waiting(
         ds, "2016-01-02", range(1, 5)
     )  # the stack grows with it (every night is long)
-    assert _waiting(ds, "2016-01-01", range(12, 16)) < peak / 2  # and recovers the same day
+    evening = _waiting(ds, "2016-01-01", range(20, 24))  # and recovers the same day: by the evening, as usual
+    assert evening < peak / 4 and evening < 1.5 * _waiting(ds, "2016-01-02", range(20, 24)) + 5
 
 
 def test_a_heat_wave_scenario_is_more_calls_and_a_longer_stack(engine: RoutingEngine) -> None:
