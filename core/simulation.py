@@ -409,14 +409,10 @@ class _Simulation:
             if self.request(call, t, AEU) is None:
                 self.wait(call, t)
                 self.divert_for(call, t)
-        if (
-            not self.first_sent[call]
-            and (aeu_wanted or want_fru)
-            and self.priority[call] <= self.rules.fru_up_to
-        ):
-            self.request(
-                call, t, FRU
-            )  # no ambulance: a car goes first, as a freed car would (core.stack, rule 2)
+        # no unit at all yet for an urgent call: a car goes first, as a freed car would (core.stack, rule 2)
+        urgent = self.priority[call] <= self.rules.fru_up_to
+        if not self.first_sent[call] and (aeu_wanted or want_fru) and urgent:
+            self.request(call, t, FRU)
 
     def wait(self, call: int, t: float) -> None:
         """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
