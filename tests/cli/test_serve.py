@@ -52,7 +52,19 @@ def test_serve_runs_the_app_with_an_embedded_redis_and_stops_it_all() -> None:
         assert "Bluelight" in _get(f"http://127.0.0.1:{port}/")
     finally:
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired as late:  # say what hung, and leave nothing behind for later tests
+            alive = proc.poll() is None
+            proc.kill()
+            _, rest = proc.communicate()
+            seen = (
+                (late.stderr or b"").decode(errors="replace")
+                if isinstance(late.stderr, bytes)
+                else late.stderr
+            )
+            pytest.fail(f"no EOF on serve's stderr 60 s after SIGTERM (serve itself still running: {alive}); "
+                        f"stderr: {(seen or '') + (rest or '')}")  # fmt: skip
     assert proc.returncode == 0, err
     found = re.search(r"embedded Redis at (redis://127\.0\.0\.1:(\d+)/0) with 1 worker", err)
     assert found, err
