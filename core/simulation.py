@@ -544,11 +544,9 @@ class _Simulation:
         busy = busy[r.may_divert(prio, self.priority[self.job_call[busy]])]
         if busy.size == 0:
             return False
-        span = np.maximum(self.job_arrival[busy] - self.job_depart[busy], 1e-9)
-        frac = np.clip((t - self.job_depart[busy]) / span, 0.0, 1.0)
-        target_lat, target_lon = c.lat[self.job_call[busy]], c.lon[self.job_call[busy]]
-        lat = self.job_from[busy, 0] + frac * (target_lat - self.job_from[busy, 0])
-        lon = self.job_from[busy, 1] + frac * (target_lon - self.job_from[busy, 1])
+        heading = self.job_call[busy]  # straight-line progress to the scene, as idle vehicles' progress home
+        lat, lon, _ = progress_home(self.job_from[busy, 0], self.job_from[busy, 1], c.lat[heading],
+                                    c.lon[heading], self.job_depart[busy], self.job_arrival[busy], t)  # fmt: skip
         d = haversine_m(c.lat[call], c.lon[call], lat, lon)
         j = int(np.argmin(d))
         if d[j] > r.reach_m[prio]:

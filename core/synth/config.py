@@ -125,7 +125,7 @@ def _is_share(name: str) -> bool:
     )
 
 
-def check_numbers(doc: Any, path: Path, name: str = "") -> None:
+def _check_numbers(doc: Any, path: Path, name: str = "") -> None:
     """Refuse negative numbers anywhere, and shares or probabilities outside [0, 1] (module docstring).
 
     Raises
@@ -135,10 +135,10 @@ def check_numbers(doc: Any, path: Path, name: str = "") -> None:
     """
     if isinstance(doc, dict):
         for k, v in dict.items(doc):
-            check_numbers(v, path, f"{name}.{k}" if name else str(k))
+            _check_numbers(v, path, f"{name}.{k}" if name else str(k))
     elif isinstance(doc, list):
         for k, v in enumerate(doc):
-            check_numbers(v, path, f"{name}[{k}]")
+            _check_numbers(v, path, f"{name}[{k}]")
     elif isinstance(doc, (int, float)) and not isinstance(doc, bool):
         problem = None
         if not math.isfinite(doc):
@@ -161,9 +161,8 @@ def _stack_rank(doc: dict[str, Any], path: Path) -> dict[str, int]:
     return ranks
 
 
-def _stack_rules(doc: dict[str, Any], path: Path) -> StackRules:
-    """The ``stack`` section; a rule switched off by ``null`` (no diversion, no welfare callbacks)."""
-    ranks = _stack_rank(doc, path)
+def _stack_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> StackRules:
+    """The ``stack`` section (categories at their ``ranks``); a rule switched off by ``null``."""
 
     def rank(key: str, off: int) -> int:
         value = doc.get(key)
@@ -219,7 +218,7 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
     path = path or Path(str(resources.files("core") / "data" / "synth" / "london_2016.json"))
 
     def build(doc: dict[str, Any]) -> SynthConfig:
-        check_numbers(doc, path)
+        _check_numbers(doc, path)
         d = doc["demand"]
         f = doc["fleet"]
         cats = doc["categories"]
@@ -231,6 +230,7 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
             msg = f"{path.name}, field 'demand.surge_days': 24 factors a day, one per hour"
             raise ConfigError(msg)
         brk = f.get("meal_break") or {"after_hours": 0, "minutes": 0}
+        ranks = _stack_rank(doc["stack"], path) if "stack" in doc else dict(PRIORITY)
         return SynthConfig(
             name=str(doc["name"]),
             description=str(doc.get("description", "")),
@@ -263,8 +263,8 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
                 off_road_share=float(f.get("off_road_share", 0.0)),
             ),
             source=path,
-            stack=_stack_rules(doc["stack"], path) if "stack" in doc else StackRules(),
-            stack_rank=_stack_rank(doc["stack"], path) if "stack" in doc else dict(PRIORITY),
+            stack=_stack_rules(doc["stack"], path, ranks) if "stack" in doc else StackRules(),
+            stack_rank=ranks,
             scenarios={
                 str(k): Scenario(float(v["demand_factor"]), float(v["handover_factor"]))
                 for k, v in dict.items(d.get("scenarios", {}))
