@@ -115,8 +115,9 @@ class Snapped:
 
     def __getitem__(self, key: int | slice | npt.NDArray[np.int64] | npt.NDArray[np.bool_]) -> Snapped:
         """A subset, still a :class:`Snapped` (an int gives a one-point one)."""
-        if isinstance(key, int | np.integer):
-            key = np.array([key])
+        if isinstance(key, int | np.integer):  # a one-point slice: views, no copy (the simulation's hot path)
+            one = slice(int(key), int(key) + 1 or None)
+            return Snapped(self.lat[one], self.lon[one], self.node_idx[one], self.snap_m[one])
         return Snapped(self.lat[key], self.lon[key], self.node_idx[key], self.snap_m[key])
 
 
@@ -187,10 +188,10 @@ class RoadNetwork:
 
     def _nearest(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], IntArray]:
         xy = self.project_m(lat, lon)
-        ok = np.isfinite(xy).all(axis=1)
-        if ok.all():  # the usual case, without the masking
+        if np.isfinite(xy).all():  # the usual case, without the masking
             dist, idx = self._tree.query(xy)
             return dist, idx.astype(np.int64, copy=False)
+        ok = np.isfinite(xy).all(axis=1)
         dist, idx = np.full(len(xy), np.inf), np.zeros(len(xy), dtype=np.int64)
         if ok.any():
             dist[ok], idx[ok] = self._tree.query(xy[ok])

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
+from typing import TypeVar
 from zoneinfo import ZoneInfo
 
 import numpy as np
@@ -28,6 +29,8 @@ import numpy.typing as npt
 
 from core.errors import ConfigError
 from core.network import RoadNetwork
+
+_Metres = TypeVar("_Metres", float, npt.NDArray[np.float64])
 
 __all__ = [
     "HOURS_PER_WEEK",
@@ -173,8 +176,8 @@ class NetworkProfile:
             seconds = seconds + self.junction_delay_s * net.node_is_junction[net.arc_head]
         return np.asarray(seconds, dtype=np.float64)
 
-    def offroad_time_s(self, snap_m: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """Time for the off-road legs of length ``snap_m`` metres."""
+    def offroad_time_s(self, snap_m: _Metres) -> _Metres:
+        """Time for the off-road legs of length ``snap_m`` metres (an array, or one leg as a float)."""
         return snap_m / (self.offroad_speed_kph / 3.6)
 
 

@@ -175,11 +175,21 @@ class NetworkRouter:
         return band
 
     def _queries(self, depart: Departure) -> _Queries:
+        """The calling thread's queries for ``depart``.
+
+        An int hour of week is looked up directly: the simulation's hot path, one dict lookup instead of a band
+        search per query.
+        """
+        by_hour: dict[int, _Queries] = self._local.__dict__.setdefault("by_hour", {})
+        if type(depart) is int and depart in by_hour:
+            return by_hour[depart]
         band = self._band(depart)
         mine: dict[int, _Queries] = self._local.__dict__.setdefault("queries", {})
         q = mine.get(id(band))
         if q is None:
             q = mine[id(band)] = _Queries(band.metric)
+        if type(depart) is int:
+            by_hour[depart] = q
         return q
 
     def _offroad(self, snap_m: FloatArray) -> FloatArray:
@@ -204,8 +214,17 @@ class NetworkRouter:
         return _cap(_seconds(ms, self._offroad(targets.snap_m + source.snap_m[0])), limit_s)
 
     def one_to_one(self, source: Snapped, target: Snapped, *, depart: Departure) -> float:
-        """Travel time from ``source`` to ``target`` (first points), in seconds."""
-        return float(self.many_to_one(source[0], target, depart=depart)[0])
+        """Travel time from ``source`` to ``target`` (first points), in seconds.
+
+        The same arithmetic as :meth:`many_to_one` on scalars: a simulation asks this for every trip, and the
+        array wrapping cost more than the query.
+        """
+        q = self._queries(depart).many_to_one
+        q.repin_sources([int(source.node_idx[0])])
+        ms = q.distances_to(int(target.node_idx[0]))[0]
+        if ms is None:
+            return float("inf")
+        return ms * 0.001 + self.profile.offroad_time_s(float(source.snap_m[0]) + float(target.snap_m[0]))
 
     def path_arcs(self, source: Snapped, target: Snapped, *, depart: Departure) -> npt.NDArray[np.int64]:
         """The arcs of the fastest path between the snapped nodes, in order.

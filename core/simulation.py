@@ -302,6 +302,8 @@ class _Simulation:
         self.hosp_pts = engine.snap(hospitals.lat, hospitals.lon)
         self.station_pt = [self.station_pts[v] for v in range(len(fleet))]
         self.hosp_pt = [self.hosp_pts[h] for h in range(len(hospitals.lat))]
+        self._shortlist: IntArray | None = None
+        """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
         self._home_trip: dict[tuple[int, int, int], float] = {}
         """(hospital, station node, hour) -> civilian drive home: hospitals repeat, scenes do not."""
         horizon_s = float(max(calls.t_s.max(initial=0), fleet.shift_end_s.max(initial=0)))
@@ -594,11 +596,14 @@ class _Simulation:
         near = near[np.argsort(d2[near], kind="stable")]
         vehicles = idle[near]
         rep_lat, rep_lon, rep_home = st.positions(vehicles, t - self.cycle.avl_lag_s)
+        cat = np.concatenate
+        both = self.located(cat((vehicles, vehicles)), cat((lat[near], rep_lat)), cat((lon[near], rep_lon)),
+                            cat((home[near], rep_home)))  # fmt: skip
         cands = Candidates(
             vehicle=vehicles,
             vtype=f.vtype[vehicles],
-            true=self.located(vehicles, lat[near], lon[near], home[near]),
-            reported=self.located(vehicles, rep_lat, rep_lon, rep_home),
+            true=both[: len(vehicles)],
+            reported=both[len(vehicles) :],
             home_ccg_idx=f.home_ccg_idx[vehicles],
             at_station=home[near],
         )
@@ -635,7 +640,7 @@ class _Simulation:
         return Snapped(out_lat, out_lon, idx, snap)
 
     def travel_s(self, router: Router, src: Snapped, dst: Snapped, hour: int) -> float:
-        est = float(router.many_to_one(src, dst, depart=hour)[0])
+        est = router.one_to_one(src, dst, depart=hour)
         sigma = self.cycle.travel_sigma
         return est * float(np.exp(sigma * self.rng.standard_normal() - sigma * sigma / 2))
 
@@ -688,12 +693,27 @@ class _Simulation:
         """
         if self.choose_hospital is not None:
             return self.choose_hospital(call, self.call_pts[call], hour)
-        c, h = self.calls, self.hospitals
-        crow = haversine_m(c.lat[call], c.lon[call], h.lat, h.lon)
-        short = np.argsort(crow)[:HOSPITAL_SHORTLIST]
+        if self._shortlist is None:
+            self._shortlist = self._nearest_hospitals()
+        c = self.calls
+        short = self._shortlist[call]
         times = self.blue.one_to_many(self.call_pts[call], self.hosp_pts[short], depart=hour)
         order = short[np.argsort(times)]
         return int(order[1] if c.second_hospital[call] and len(order) > 1 else order[0])
+
+    def _nearest_hospitals(self, chunk: int = 20_000) -> IntArray:
+        """Every call's :data:`HOSPITAL_SHORTLIST` nearest hospitals by straight line, nearest first.
+
+        Computed in one vectorised pass: call by call it cost more than the routing.
+        """
+        c, h = self.calls, self.hospitals
+        out = np.empty((len(c), min(HOSPITAL_SHORTLIST, len(h.lat))), dtype=np.int64)
+        for s in range(0, len(c), chunk):
+            crow = haversine_m(
+                c.lat[s : s + chunk, None], c.lon[s : s + chunk, None], h.lat[None], h.lon[None]
+            )
+            out[s : s + chunk] = np.argsort(crow, axis=1)[:, : out.shape[1]]
+        return out
 
     def go_home(self, v: int, t: float) -> None:
         st = self.state
@@ -702,7 +722,7 @@ class _Simulation:
         key = (hospital, int(self.station_pts.node_idx[v]), hour)
         trip = self._home_trip.get(key) if hospital >= 0 else None
         if trip is None:
-            trip = float(self.civilian.many_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)[0])
+            trip = self.civilian.one_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)
             if hospital >= 0:
                 self._home_trip[key] = trip
         st.t0[v], st.t1[v] = t, t + trip

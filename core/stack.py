@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -78,6 +79,11 @@ class StackRules:
             )
             raise ConfigError(msg)
 
+    @cached_property
+    def reach_by_priority(self) -> npt.NDArray[np.float64]:
+        """``reach_m`` as an array, indexed by priority (read on every offer of the stack)."""
+        return np.asarray(self.reach_m, dtype=float)
+
     def may_divert(self, urgent: int, current: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
         """Whether a call of priority ``urgent`` may take an ambulance heading to calls of priority ``current``."""
         return np.asarray((urgent <= self.divert_up_to) & (current >= self.divert_from) & (current > urgent))
@@ -101,11 +107,13 @@ def stack_pick(
 
     ``distance_m`` is from the vehicle to each waiting call; ``eligible`` masks the calls it may take at all.
     """
+    within = distance_m <= rules.reach_by_priority[priority]
+    near = np.flatnonzero(within if eligible is None else eligible & within)
+    if near.size:  # the first of them in stack order, as stack_order(...)[0] without the sort
+        p = priority[near]
+        best = near[p == p.min()]
+        return int(best[np.argmin(ready_s[best])])
     ok = np.ones(len(priority), dtype=bool) if eligible is None else eligible
-    reach = np.asarray(rules.reach_m)[priority]
-    near = np.flatnonzero(ok & (distance_m <= reach))
-    if near.size:
-        return int(near[stack_order(priority[near], ready_s[near])[0]])
     if nearest_if_none and ok.any():
         far = np.flatnonzero(ok)
         return int(far[np.argmin(distance_m[far])])
