@@ -105,7 +105,8 @@ class IdleFleet:
 
     def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
         r = responses.assign(v=responses["vehicle_id"].map(index)).sort_values(
-            ["v", "dispatch_time"], kind="stable"
+            ["v", "dispatch_time", "clear_time"],
+            kind="stable",  # a job stood down as it was sent: first
         )
         v = r["v"].to_numpy(np.int64)
         disp = epoch_ns(r["dispatch_time"]) / 1e9

@@ -176,7 +176,8 @@ def _check_overlaps(log: ProblemLog, responses: pd.DataFrame) -> None:
     dispatch_ns = epoch_ns(r["dispatch_time"])  # tz-aware to_numpy() would box every value
     clear_ns = epoch_ns(r["clear_time"])
     vehicle_codes = pd.factorize(r["vehicle_id"])[0]
-    order = np.lexsort((dispatch_ns, vehicle_codes))
+    # a vehicle's jobs by dispatch, then clear: a job stood down in the second it was sent comes first
+    order = np.lexsort((clear_ns, dispatch_ns, vehicle_codes))
     same = vehicle_codes[order][1:] == vehicle_codes[order][:-1]
     overlap = same & (dispatch_ns[order][1:] < clear_ns[order][:-1])
     idx = np.flatnonzero(overlap)

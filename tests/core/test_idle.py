@@ -3,6 +3,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 from datetime import UTC, datetime
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -182,3 +183,22 @@ def test_prepared_intervals_answer_the_same(engine: RoutingEngine) -> None:
         assert a.vehicle_id == b.vehicle_id
         np.testing.assert_allclose(a.lat, b.lat)
         np.testing.assert_allclose(a.lon, b.lon)
+
+
+def test_a_job_stood_down_in_the_second_it_was_sent_keeps_the_vehicle_busy(
+    engine: RoutingEngine, tmp_path: Path
+) -> None:
+    """A diversion within one second: sent (to I1 too, say) and stood down at 08:01:30, then on I1 until 09:10.
+
+    The two rows share a dispatch time, in either order in the file; the record is valid and A1 is busy at 08:30
+    (ordered by dispatch alone, the zero-length job came second and A1 looked idle from 08:01:30).
+    """
+    folder = tmp_path / "tiny"
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    r = pd.read_csv(folder / "responses.csv", dtype=str, keep_default_na=False)
+    stood_down = r.iloc[[1]].assign(arrival_time="", clear_time="2016-01-04T08:01:30",
+                                    conveyed="0", hospital_id="", first_responder="0")  # fmt: skip
+    for rows in ([r.iloc[:2], stood_down, r.iloc[2:]], [r.iloc[:1], stood_down, r.iloc[1:]]):
+        pd.concat(rows).to_csv(folder / "responses.csv", index=False)
+        fleet = IdleFleet(read_dataset(folder), engine)  # read_dataset validates: no "two jobs at once"
+        assert where(fleet, utc(8, 30), "A1") is None
