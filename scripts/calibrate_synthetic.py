@@ -23,6 +23,7 @@ from typing import Any
 from core.calibration import AMBSYS_MONTH, published_arp
 from core.io import load_london
 from core.routing import RoutingEngine
+from core.stack import PRIORITY
 from core.synth import generate_dataset, read_synth_config
 from core.synth.calibrate import apply_parameters, grid_search, pooled_figures
 
@@ -60,15 +61,24 @@ def targets_of(search: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def apply_to_config(best: dict[str, float], path: Path) -> None:
-    """Write the chosen values into the calibration file (each field must occur exactly once there)."""
+    """Write the chosen values into the calibration file (each field must occur exactly once there).
+
+    A field the file gives as a category (``"divert_from": "green2"``) is a stack rank: it gets the name of the
+    category at that rank (:data:`core.stack.PRIORITY`).
+    """
     text = path.read_text()
     for name, value in best.items():
         field = name.rsplit(".", 1)[-1]
-        pattern = re.compile(rf'("{re.escape(field)}": )[-0-9.eE]+')
-        if len(pattern.findall(text)) != 1:
+        number = re.compile(rf'("{re.escape(field)}": )[-0-9.eE]+')
+        category = re.compile(rf'("{re.escape(field)}": )"(?:{"|".join(PRIORITY)})"')
+        if len(number.findall(text)) == 1:
+            shown = str(int(value)) if float(value).is_integer() else repr(float(value))
+            text = number.sub(rf"\g<1>{shown}", text)
+        elif len(category.findall(text)) == 1:
+            rank = next(c for c, r in PRIORITY.items() if r == round(value))
+            text = category.sub(rf'\g<1>"{rank}"', text)
+        else:
             raise SystemExit(f"{path.name}: field {field!r} is not there exactly once; set it by hand")
-        shown = str(int(value)) if float(value).is_integer() else repr(float(value))
-        text = pattern.sub(rf"\g<1>{shown}", text)
     path.write_text(text)
 
 
@@ -102,8 +112,10 @@ def main() -> None:
     }, indent=1) + "\n")  # fmt: skip
     print(f"wrote {args.out}")
     if args.apply:
-        apply_to_config(best.parameters, SYNTH / "london_2016.json")
-        print("wrote the best values into london_2016.json")
+        config = read_synth_config()
+        changed = {k: v for k, v in best.parameters.items() if apply_parameters(config, {k: v}) != config}
+        apply_to_config(changed, SYNTH / "london_2016.json")
+        print(f"wrote {changed} into london_2016.json (the other best values were there already)")
 
 
 if __name__ == "__main__":

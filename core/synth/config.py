@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from datetime import date
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,18 @@ class Demand:
     """``MM-DD`` -> 24 multipliers of that day's demand by London hour of day (New Year's night)."""
     factor: float = 1.0
     """Every day's demand times this (a scenario's)."""
+
+    def forecast(self, day: date) -> float:
+        """The day's planned-for demand relative to an average day: month times weekday factor.
+
+        What a roster can follow: not the day's random effect, a surge or a scenario.
+        """
+        return self.month_factor[day.month - 1] * self.weekday_factor[day.weekday()]
+
+    @property
+    def forecast_peak(self) -> float:
+        """The largest :meth:`forecast` of any day of any year."""
+        return max(self.month_factor) * max(self.weekday_factor)
 
 
 @dataclass(frozen=True)
@@ -70,6 +83,9 @@ class FleetPlan:
     break_minutes: float = 0.0
     off_road_share: float = 0.0
     """Each vehicle-shift is not staffed with this probability."""
+    roster_follows_demand: bool = False
+    """Staff each day's shifts in proportion to the day's forecast demand (:meth:`Demand.forecast`); the unit
+    counts are then those of an average day."""
 
 
 @dataclass(frozen=True)
@@ -150,6 +166,15 @@ def _check_numbers(doc: Any, path: Path, name: str = "") -> None:
         if problem:
             msg = f"{path.name}, field {name!r}: {problem} ({doc})"
             raise ConfigError(msg)
+
+
+def _flag(doc: dict[str, Any], key: str, path: Path, section: str) -> bool:
+    """A true/false setting (absent: false); anything else is refused, as ``"false"`` would read as true."""
+    value = doc.get(key, False)
+    if not isinstance(value, bool):
+        msg = f"{path.name}, field '{section}.{key}': true or false, not {value!r}"
+        raise ConfigError(msg)
+    return value
 
 
 def _stack_rank(doc: dict[str, Any], path: Path) -> dict[str, int]:
@@ -261,6 +286,7 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
                 break_after_h=float(brk["after_hours"]),
                 break_minutes=float(brk["minutes"]),
                 off_road_share=float(f.get("off_road_share", 0.0)),
+                roster_follows_demand=_flag(f, "roster_follows_demand", path, "fleet"),
             ),
             source=path,
             stack=_stack_rules(doc["stack"], path, ranks) if "stack" in doc else StackRules(),

@@ -6,6 +6,12 @@ Units are shared among stations in proportion to the demand nearest each station
 keeping at least ``min_aeu_per_station`` AEUs; each unit works one shift pattern every day (local time), but a
 vehicle-shift is off the road (not staffed) with probability ``off_road_share``, and a crew's meal break falls due
 ``break_after_h`` into its shift.
+
+With ``roster_follows_demand`` the rota is planned to the forecast, as services plan their hours: the unit counts
+are those of an average day, the fleet has enough units for the busiest forecast day (``forecast_peak`` times
+them), and each day's vehicle-shifts are staffed with probability ``(1 - off_road_share) * forecast / peak``, so
+that a January Monday has about 15% more crews on the road than an August Wednesday. The forecast is the month
+and weekday factors only: a day's random effect, a surge or a heat wave still meet the planned fleet.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from scipy.spatial import cKDTree
 from core.geography import Geography
 from core.profiles import LONDON_TZ
 from core.simulation import AEU, FRU, Fleet
-from core.synth.config import FleetPlan
+from core.synth.config import Demand, FleetPlan
 
 __all__ = ["make_fleet"]
 
@@ -48,19 +54,22 @@ def make_fleet(
     n_days: int,
     epoch: pd.Timestamp,
     rng: np.random.Generator,
+    demand: Demand,
 ) -> tuple[pd.DataFrame, Fleet]:
     """The vehicles table (``vehicle_id, vehicle_type, home_station_id, shift``) and the simulation fleet.
 
     Shifts run from the day before ``start`` (a night shift still on at midnight) to the last day; times are
-    seconds since ``epoch``. ``rng`` draws which vehicle-shifts are off the road.
+    seconds since ``epoch``. ``rng`` draws which vehicle-shifts are off the road; ``demand`` gives the forecast a
+    roster follows (module docstring).
     """
     lat0 = float(np.mean(stations["lat"]))
     scale = np.cos(np.radians(lat0))
     tree = cKDTree(np.column_stack([stations["lat"], stations["lon"] * scale]))
     _, nearest = tree.query(np.column_stack([demand_lat, demand_lon * scale]))
     weight = np.bincount(nearest, minlength=len(stations)).astype(float) + 1.0
-    aeus = _apportion(plan.aeu_units, weight, plan.min_aeu_per_station)
-    frus = _apportion(plan.fru_units, weight, 0)
+    peak = demand.forecast_peak if plan.roster_follows_demand else 1.0
+    aeus = _apportion(round(plan.aeu_units * peak), weight, plan.min_aeu_per_station)
+    frus = _apportion(round(plan.fru_units * peak), weight, 0)
     shares = np.array([s.share for s in plan.shifts])
 
     rows: list[tuple[str, str, str, str]] = []
@@ -81,9 +90,10 @@ def make_fleet(
         for lab in vehicles["shift"]
     ]
 
-    starts, ends, owner = [], [], []
+    starts, ends, owner, planned = [], [], [], []
     for d in range(-1, n_days):
         day = start + timedelta(days=d)
+        share = demand.forecast(day) / peak if plan.roster_follows_demand else 1.0
         for i, sh in enumerate(plan.shifts):
             t0 = pd.Timestamp(datetime(day.year, day.month, day.day, sh.start_hour), tz=LONDON_TZ)
             s0 = (t0.tz_convert("UTC") - epoch).total_seconds()
@@ -94,8 +104,9 @@ def make_fleet(
             starts += [max(s0, 0.0)] * len(members)
             ends += [s1] * len(members)
             owner += members
+            planned += [share] * len(members)
     st = np.asarray(v_station)
-    staffed = rng.random(len(starts)) >= plan.off_road_share
+    staffed = rng.random(len(starts)) >= 1 - (1 - plan.off_road_share) * np.asarray(planned)
     starts_s, ends_s = np.asarray(starts, dtype=float)[staffed], np.asarray(ends, dtype=float)[staffed]
     break_due = (
         starts_s + plan.break_after_h * 3600 if plan.break_minutes > 0 else np.full(len(starts_s), np.nan)

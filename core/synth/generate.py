@@ -147,7 +147,16 @@ def generate_world(
     calls = make_calls(config, geo, engine.net, start, days, streams)
     sample_lat, sample_lon = demand_points(20_000, config, geo, engine.net, streams["fleet"])
     vehicles, fleet = make_fleet(
-        config.fleet, stations, geo, sample_lat, sample_lon, start, days, epoch, streams["off_road"]
+        config.fleet,
+        stations,
+        geo,
+        sample_lat,
+        sample_lon,
+        start,
+        days,
+        epoch,
+        streams["off_road"],
+        config.demand,
     )
     jc = config.job_cycle
     cycle = JobCycle(

@@ -50,3 +50,19 @@ def test_parameters_keep_their_type_and_unknown_ones_are_refused() -> None:
     assert config.job_cycle["handover_median_s"] == 900
     with pytest.raises(ConfigError, match=r"'fleet\.wheels'"):
         apply_parameters(config, {"fleet.wheels": 4})
+
+
+def test_the_bundled_configuration_is_the_searchs_chosen_point() -> None:
+    """What the world runs with is exactly what the last search chose (``--apply``), not a value set beside it."""
+    import json
+    from importlib import resources
+    from pathlib import Path
+
+    synth = Path(str(resources.files("core") / "data" / "synth"))
+    result = json.loads((synth / "calibration_result.json").read_text())
+    config = read_synth_config()
+    assert apply_parameters(config, result["best"]["parameters"]) == config
+    search = json.loads((synth / "calibration_search.json").read_text())
+    assert result["search"] == "calibration_search.json" and set(result["best"]["parameters"]) == set(
+        search["grid"]
+    )

@@ -124,8 +124,8 @@ def test_diverted_ambulances_only_go_to_more_urgent_calls(
         assert d["priority"] < original[d["left"]], (
             d
         )  # upward only (a welfare upgrade only lowers the left rank)
-        assert original[d["left"]] >= PRIORITY["green2"]
-        assert d["priority"] <= PRIORITY["red2"]
+        assert original[d["left"]] >= d["rules"].divert_from >= PRIORITY["green1"]
+        assert d["priority"] <= d["rules"].divert_up_to == PRIORITY["red2"]
 
 
 def test_breaks_and_vehicles_off_the_road_cost_hours(engine: RoutingEngine) -> None:

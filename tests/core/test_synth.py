@@ -162,6 +162,10 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         (lambda d: d["stack"]["reach_km"].update(green4=0), "field 'stack': stack reach"),
         (lambda d: d["stack"].update(welfare_cancel_share=0.6, welfare_upgrade_share=0.6), "field 'stack'"),
         (lambda d: d["demand"]["surge_days"].update({"01-01": [2.0]}), "field 'demand.surge_days': 24"),
+        (
+            lambda d: d["fleet"].update(roster_follows_demand="false"),
+            "field 'fleet.roster_follows_demand': true or false, not 'false'",
+        ),
     ],
 )
 def test_a_calibration_file_error_names_the_field(tmp_path: Path, edit: Any, message: str) -> None:
@@ -207,3 +211,39 @@ def test_a_heat_wave_scenario_is_more_calls_and_a_longer_stack(engine: RoutingEn
     assert hot.meta.extra["scenario"] == "heatwave" and "scenario" not in usual.meta.extra
     with pytest.raises(ConfigError, match="no scenario 'ice-age'"):
         generate_dataset(engine, scenario="ice-age", **day)
+
+
+def test_the_roster_follows_the_demand_forecast() -> None:
+    """A January Monday gets more crews than an August Wednesday, in the ratio of their forecasts.
+
+    Without the roster every day gets the same.
+    """
+    import dataclasses
+
+    from core.io.geography import load_geography
+    from core.io.reference import las_stations
+    from core.simulation import AEU
+    from core.synth.fleet import make_fleet
+
+    config = read_synth_config()
+    geo = load_geography()
+    lat, lon = np.array([51.5, 51.45, 51.55]), np.array([-0.12, -0.2, 0.0])
+    days = {"winter": date(2016, 1, 4), "summer": date(2016, 8, 3)}
+
+    def crews(plan: Any, day: date) -> float:
+        """Mean staffed AEU day shifts (07:00) over 40 seeds."""
+        counts = []
+        for seed in range(40):
+            epoch = pd.Timestamp(day.isoformat(), tz="Europe/London").tz_convert("UTC")
+            _, fleet = make_fleet(plan, las_stations(geo), geo, lat, lon, day, 1, epoch,
+                                  np.random.default_rng(seed), config.demand)  # fmt: skip
+            seven = np.isclose(fleet.shift_start_s, 7 * 3600) & (fleet.vtype[fleet.shift_vehicle] == AEU)
+            counts.append(seven.sum())
+        return float(np.mean(counts))
+
+    assert config.fleet.roster_follows_demand
+    winter, summer = (crews(config.fleet, d) for d in days.values())
+    want = config.demand.forecast(days["winter"]) / config.demand.forecast(days["summer"])
+    assert winter / summer == pytest.approx(want, rel=0.03) and want > 1.1
+    flat = dataclasses.replace(config.fleet, roster_follows_demand=False)
+    assert crews(flat, days["winter"]) == pytest.approx(crews(flat, days["summer"]), rel=0.03)
