@@ -38,11 +38,16 @@ def _start(search: dict[str, Any]) -> None:
 
 
 def evaluate(point: dict[str, float]) -> dict[str, float]:
-    """The pooled figures of the search's weeks generated with ``point``'s parameters."""
+    """The pooled figures of the search's weeks generated with ``point``'s parameters.
+
+    Week ``k`` is generated with seed ``seed + k``: with one seed every week would draw the same random day
+    effects (the first seven of the stream), and the weeks would be one random week eight times over.
+    """
     config = apply_parameters(read_synth_config(), point)
     weeks = [date.fromisoformat(w) for w in _SEARCH["weeks"]]
+    seed = int(_SEARCH["seed"])
     return pooled_figures(
-        generate_dataset(_ENGINE[0], start=w, days=7, seed=int(_SEARCH["seed"]), config=config) for w in weeks
+        generate_dataset(_ENGINE[0], start=w, days=7, seed=seed + k, config=config) for k, w in enumerate(weeks)
     )
 
 
