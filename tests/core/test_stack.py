@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import core.simulation as simulation
 from core.coords import haversine_m
@@ -27,6 +29,26 @@ def test_the_most_urgent_then_longest_waiting_call_within_reach() -> None:
     distance = np.array([1_000.0, 2_000.0, 3_000.0, 20_000.0])  # the red1 call is out of reach
     assert stack_pick(priority, ready, distance, RULES) == 2
     assert list(stack_order(priority, ready)) == [3, 2, 1, 0]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 5), st.integers(0, 4), st.booleans(), st.booleans()), min_size=1, max_size=30
+    )
+)
+def test_the_pick_is_the_first_reachable_call_in_stack_order(
+    calls: list[tuple[int, int, bool, bool]],
+) -> None:
+    """The pick (no sort) is the first eligible call within reach in :func:`stack_order`, ties included."""
+    priority = np.array([c[0] for c in calls])
+    ready = np.array([float(c[1]) for c in calls])  # few distinct times: many ties
+    distance = np.where([c[2] for c in calls], 5_000.0, 50_000.0)
+    eligible = np.array([c[3] for c in calls])
+    order = stack_order(priority, ready)
+    first = [int(i) for i in order if distance[i] <= RULES.reach_m[priority[i]] and eligible[i]]
+    got = stack_pick(priority, ready, distance, RULES, eligible=eligible, nearest_if_none=False)
+    assert got == (first[0] if first else None)
 
 
 def test_nothing_in_reach_an_ambulance_takes_the_nearest_a_car_nothing() -> None:
