@@ -208,3 +208,11 @@ def test_routers_can_be_shared_by_threads(london: RoadNetwork, engine: RoutingEn
     with concurrent.futures.ThreadPoolExecutor(4) as pool:
         threaded = list(pool.map(lambda job: router.many_to_one(job[0], job[1], depart=MONDAY_0830), jobs))
     assert all(np.array_equal(a, b) for a, b in zip(serial, threaded, strict=True))
+
+
+def test_a_snapped_point_is_a_view_and_out_of_range_is_an_index_error(london: RoadNetwork) -> None:
+    pts = at_nodes(london, np.array([3, 5]))
+    a, b = pts  # iteration stops at the end
+    assert (int(a.node_idx[0]), int(b.node_idx[0]), int(pts[-1].node_idx[0])) == (3, 5, 5)
+    with pytest.raises(IndexError):
+        pts[2]
