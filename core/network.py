@@ -116,11 +116,8 @@ class Snapped:
     def __getitem__(self, key: int | slice | npt.NDArray[np.int64] | npt.NDArray[np.bool_]) -> Snapped:
         """A subset, still a :class:`Snapped` (an int gives a one-point one)."""
         if isinstance(key, int | np.integer):  # a one-point slice: views, no copy (the simulation's hot path)
-            k = int(key)
-            if not -len(self.node_idx) <= k < len(self.node_idx):
-                msg = f"point {k} of {len(self.node_idx)}"
-                raise IndexError(msg)  # also ends iteration, so that ``a, b = snapped`` unpacks
-            one = slice(k, k + 1 or None)
+            k = range(len(self.node_idx))[key]  # out of range: IndexError, which ends ``a, b = snapped``
+            one = slice(k, k + 1)
             return Snapped(self.lat[one], self.lon[one], self.node_idx[one], self.snap_m[one])
         return Snapped(self.lat[key], self.lon[key], self.node_idx[key], self.snap_m[key])
 

@@ -43,9 +43,11 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
-def _card(title: str, journey: Journey | None, css: str, extra: list[tuple[str, str]]) -> html.Div:
+def _card(
+    title: str, journey: Journey | None, css: str, extra: list[tuple[str, str]], *, none: str = "none"
+) -> html.Div:
     if journey is None:
-        return html.Div([html.H4(title), html.P("none")], className=f"card {css}")
+        return html.Div([html.H4(title), html.P(none)], className=f"card {css}")
     rows = [
         ("Vehicle", f"{journey['vehicle_id']} ({journey['vehicle_type']})"),
         ("Travel time", seconds(journey["travel_s"])),
@@ -67,6 +69,8 @@ def review_cards(detail: CallDetail) -> html.Div:
     n = len(detail["bidders"])
     if not n:
         verdict = "No idle vehicle in the neighbourhood."
+    elif hist is None:
+        verdict = "No vehicle was sent: the call was closed without one; the auction would have sent one."
     elif detail["different"]:
         verdict = "The auction chose a different vehicle."
     else:
@@ -74,7 +78,8 @@ def review_cards(detail: CallDetail) -> html.Div:
     return html.Div([
         html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
         html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
-        html.Div([_card("Historical (sent)", hist, "historical", hist_extra),
+        html.Div([_card("Historical (sent)", hist, "historical", hist_extra,
+                        none="none: hear and treat, or closed on a welfare callback while it waited"),
                   _card("Auction's choice", detail["winner"], "auction", [])], className="cards"),
     ])  # fmt: skip
 

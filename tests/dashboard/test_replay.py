@@ -139,7 +139,8 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     run = day_run["run"]
     s: Services = app.server.extensions["bluelight"]
     results = s.results(run["run_id"])
-    chosen = results[(results["n_bidders"] >= 2) & results["different"]]["incident_id"].iloc[0]
+    sent = results["historical_vehicle"].notna()
+    chosen = results[(results["n_bidders"] >= 2) & results["different"] & sent]["incident_id"].iloc[0]
     with serving(app):
         review, routes, bidders, figure, style, table, viewport = show_call(chosen, "1", run)
     detail = s.detail(run["run_id"], chosen)
@@ -167,6 +168,19 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     half_height = 650 / 2 * 360 / (256 * 2 ** viewport["zoom"]) * 0.6  # degrees of latitude shown, roughly
     assert 10 <= viewport["zoom"] <= 15
     assert all(abs(la - viewport["center"][0]) < half_height for la in lats)  # both routes fit the view
+
+
+def test_a_call_no_vehicle_was_sent_to_says_so(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
+    """A call closed without a vehicle (hear and treat, a welfare callback) is not "a different vehicle"."""
+    run = day_run["run"]
+    s: Services = app.server.extensions["bluelight"]
+    results = s.results(run["run_id"])
+    unsent = results[(results["n_bidders"] >= 1) & results["historical_vehicle"].isna()]["incident_id"]
+    assert len(unsent) > 0
+    with serving(app):
+        review, *_ = show_call(unsent.iloc[0], "1", run)
+    shown = text(review)
+    assert "No vehicle was sent" in shown and "hear and treat" in shown and "different vehicle" not in shown
 
 
 def test_a_call_not_yet_evaluated_is_pending(app: Dash) -> None:
