@@ -47,7 +47,8 @@ def evaluate(point: dict[str, float]) -> dict[str, float]:
     weeks = [date.fromisoformat(w) for w in _SEARCH["weeks"]]
     seed = int(_SEARCH["seed"])
     return pooled_figures(
-        generate_dataset(_ENGINE[0], start=w, days=7, seed=seed + k, config=config) for k, w in enumerate(weeks)
+        generate_dataset(_ENGINE[0], start=w, days=7, seed=seed + k, config=config)
+        for k, w in enumerate(weeks)
     )
 
 
