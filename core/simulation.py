@@ -311,9 +311,9 @@ class _Simulation:
         self.events: list[tuple[float, int, int, int]] = []
         self.seq = 0
         self.queue: list[tuple[int, float, int]] = []
+        """The stack: (priority, ready time, call), one entry per AEU still wanted."""
         self._arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
         """The stack as arrays (calls, priority, ready time, lat, lon) while it is unchanged."""
-        """The stack: (priority, ready time, call), one entry per AEU still wanted."""
         n = len(fleet)
         self.job_seq = np.full(n, -1, dtype=np.int64)
         """Sequence number of each busy vehicle's clear event (a stood-down job's event is then stale)."""
@@ -429,13 +429,20 @@ class _Simulation:
                 self.welfare_at[call] = due
                 self.push(due, _WELFARE, call)
 
+    def off_if_shift_ended(self, v: int) -> bool:
+        """A vehicle just free whose shift ended while it was busy goes off duty; whether it did."""
+        st = self.state
+        if not st.off_after_job[v]:
+            return False
+        st.off_after_job[v] = False
+        st.on_shift[v] = False
+        return True
+
     def on_clear(self, v: int, t: float) -> None:
         st = self.state
         st.busy[v] = False
         self.job_seq[v] = -1
-        if st.off_after_job[v]:
-            st.off_after_job[v] = False
-            st.on_shift[v] = False
+        if self.off_if_shift_ended(v):
             return
         if st.break_due[v]:
             self.go_home(v, t)
@@ -486,9 +493,7 @@ class _Simulation:
         st.busy[v] = False
         self.clear_pt[v] = self.station_pt[v]
         self.clear_hospital[v] = -1
-        if st.off_after_job[v]:
-            st.off_after_job[v] = False
-            st.on_shift[v] = False
+        if self.off_if_shift_ended(v):
             return
         self.offer_stack(v, t, self.station_pt[v], at_station=True)
 
@@ -554,9 +559,8 @@ class _Simulation:
         if d[j] > r.reach_m[prio]:
             return False
         v = int(busy[j])
-        road = self.engine.net.on_road(np.array([lat[j]]), np.array([lon[j]]))
-        where = Snapped(road.lat, road.lon, road.node_idx, np.zeros(1))
-        self.stand_down(v, t, float(road.lat[0]), float(road.lon[0]))
+        where = self.engine.net.on_road(lat[j : j + 1], lon[j : j + 1])  # on a road, no off-road leg
+        self.stand_down(v, t, float(where.lat[0]), float(where.lon[0]))
         self.clear_pt[v] = where
         self.clear_hospital[v] = -1
         if not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack

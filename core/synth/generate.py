@@ -52,7 +52,7 @@ def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[s
         lat=calls["lat"].to_numpy(float),
         lon=calls["lon"].to_numpy(float),
         ccg_idx=calls["ccg_idx"].to_numpy(np.int64),
-        priority=np.asarray(calls["category"].map({c: int(r) for c, r in rank.items()}), dtype=np.int64),
+        priority=np.asarray(calls["category"].map(rank), dtype=np.int64),
         urgent=calls["urgent"].to_numpy(bool),
         want_fru=calls["want_fru"].to_numpy(bool),
         n_aeu=calls["n_aeu"].to_numpy(np.int64),
