@@ -23,6 +23,8 @@ from bluelight.options import (
     weights_of,
 )
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
+from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT
+from core.errors import ConfigError
 from core.experiments import CONDITIONS
 
 
@@ -362,10 +364,21 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
 @simulated_days(1)
 @click.option(
     "--mechanism",
-    type=click.Choice([m for m in ONE_CALL_MECHANISMS if m != "historical"]),
+    type=click.Choice(list(BATCH_MECHANISMS)),
     default="ssi",
     show_default=True,
-    help=ONE_CALL_NOTE,
+    help="How the auction allocates. With --batch-s 0 every auction sells one call: "
+    + ONE_CALL_NOTE
+    + " With --batch-s N the waiting calls of each decision epoch are allocated together, and ssi, osi, psi and "
+    "rr genuinely differ (core/batch_dispatch.py).",
+)
+@click.option(
+    "--batch-s",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Decision epochs every N simulated seconds (also when an ambulance frees up, and at once for a "
+    "Category A call): all waiting calls auctioned together. 0: each call on its own, as the study.",
 )
 @click.option("--weights", default="study", show_default=True, help="Bid weights preset or JSON file.")
 @click.option(
@@ -384,15 +397,22 @@ def closed_loop_command(
     days: int,
     seed: int,
     mechanism: str,
+    batch_s: float,
     weights: str,
     conveyance_auction: bool,
     out: Path | None,
 ) -> None:
     """Historical vs independent auction (the study) vs closed-loop auction on the same synthetic calls."""
     from core.auctions.conveyance import read_conveyance_model
+    from core.batch_dispatch import BatchRules
     from core.closed_loop import run_closed_loop
     from core.io.dataset import write_dataset
 
+    # checked before any run
+    batch = None if batch_s == 0 else BatchRules(every_s=batch_s, mechanism=mechanism)
+    if batch is None and mechanism not in ONE_CALL_MECHANISMS:
+        msg = f"--mechanism {mechanism} needs --batch-s N: {ONE_CALL_NOTE}"
+        raise ConfigError(msg)
     w = weights_of(weights)
     conveyance = read_conveyance_model() if conveyance_auction else None
     if out is not None:
@@ -403,11 +423,14 @@ def closed_loop_command(
         days=days,
         seed=seed,
         weights=w,
-        mechanism=mechanism,
+        mechanism=ONE_CALL_EQUIVALENT.get(mechanism, mechanism),
         conveyance=conveyance,
+        batch=batch,
     )
+    epochs = "" if batch is None else f", decision epochs every {batch_s:g} s"
     click.echo(
-        f"SYNTHETIC calls: {days} day(s) from {start.date()}, seed {seed}; mechanism {mechanism}, weights {weights}"
+        f"SYNTHETIC calls: {days} day(s) from {start.date()}, seed {seed}; mechanism {mechanism}{epochs}, "
+        f"weights {weights}"
     )
     click.echo(result.table())
     if out is not None:

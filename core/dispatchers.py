@@ -26,8 +26,12 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from core.auctions import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids
+from core.coords import haversine_m
+from core.coverage import DemandSurface
+from core.errors import ConfigError
 from core.io.config import read_config
 from core.routing import RoutingEngine
 from core.simulation import AEU, Candidates, Request
@@ -77,7 +81,7 @@ class HistoricalDispatcher:
         est = self.router.many_to_one(candidates.reported, request.target, depart=request.hour)
         est = est + self.model.home_ccg_penalty_s * (candidates.home_ccg_idx != request.ccg_idx)
         est = est + self.model.choice_noise_s * self.rng.gumbel(size=len(est))
-        return int(np.argmin(est))
+        return int(est.argmin())
 
 
 class FastestPolicy:
@@ -101,28 +105,47 @@ class AuctionPolicy:
         *,
         mechanism: str = "ssi",
         ccg_codes: tuple[str, ...] = (),
+        demand: DemandSurface | None = None,
+        epoch: pd.Timestamp | None = None,
     ) -> None:
+        """``demand`` (with ``epoch``, the simulation's time 0) makes the coverage factor live; without it, 0."""
         self.router = engine.router("blue-light")
         self.weights, self.mechanism, self.ccg_codes = weights, mechanism, ccg_codes
+        if demand is not None and epoch is None:
+            msg = "a closed-loop auction with a demand surface needs the simulation's epoch"
+            raise ConfigError(msg)
+        self.demand, self.epoch = demand, epoch
+
+    def _context(self, request: Request, candidates: Candidates) -> BidContext:
+        """The router and, with a demand surface, the hour's demand and every other idle vehicle."""
+        if self.demand is None or self.epoch is None:
+            return BidContext(router=self.router)
+        return BidContext(
+            router=self.router,
+            coverage=self.demand.snapshot_at(self.epoch + pd.Timedelta(seconds=request.t_s)),
+            other_idle_lat=np.delete(candidates.idle_lat, candidates.idle_pos),
+            other_idle_lon=np.delete(candidates.idle_lon, candidates.idle_pos),
+        )
 
     def _ccg(self, idx: int) -> str | None:
         return self.ccg_codes[idx] if 0 <= idx < len(self.ccg_codes) else None
 
     def choose(self, request: Request, candidates: Candidates) -> int | None:
         """The mechanism's winner among the candidates' bids."""
-        n = len(candidates.vehicle)
         bidders = Bidders(
             vehicle_id=[str(v) for v in candidates.vehicle],
             vehicle_type=["AEU" if t == AEU else "FRU" for t in candidates.vtype],
             position=candidates.true,
             home_ccg=[self._ccg(int(i)) for i in candidates.home_ccg_idx],
-            jobs_done=np.zeros(n, dtype=np.int64),
+            jobs_done=candidates.jobs_on_shift,
         )
         call = CallInfo(
             str(request.call), request.target, _hour_as_time(request.hour), self._ccg(request.ccg_idx), 0.6
         )
-        table = compute_bids(bidders, call, BidContext(router=self.router), self.weights)
-        return allocate(self.mechanism, TaskCosts(start=table.bids[:, None])).winner[0]
+        table = compute_bids(bidders, call, self._context(request, candidates), self.weights)
+        pos, target = candidates.true, request.target
+        crow = haversine_m(pos.lat, pos.lon, target.lat[0], target.lon[0])  # for the ``closest`` baseline
+        return allocate(self.mechanism, TaskCosts(start=table.bids[:, None], crow_m=crow[:, None])).winner[0]
 
 
 def _hour_as_time(hour: int) -> datetime:

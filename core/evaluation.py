@@ -30,7 +30,15 @@ from core.auctions import (
     read_weights,
 )
 from core.coords import haversine_m
-from core.idle import DEFAULT_AREA_KM2, DEFAULT_IDLE_MODEL, IdleFleet, IdlePositions
+from core.coverage import DemandSurface
+from core.idle import (
+    DEFAULT_AREA_KM2,
+    DEFAULT_IDLE_MODEL,
+    IdleFleet,
+    IdlePositions,
+    shift_began,
+    shift_bounds,
+)
 from core.incidents import Dataset, epoch_ns, first_sent
 from core.network import Snapped
 from core.routing import RoutingEngine
@@ -39,6 +47,7 @@ from core.true_positions import TruePositions
 __all__ = ["CallEvaluation", "CallEvaluator", "has_bidder"]
 
 _WORKLOAD_WINDOW = pd.Timedelta(hours=12)
+"""A vehicle's shift when the vehicles table gives none: its workload counts the jobs of the last 12 hours."""
 
 
 @dataclass(frozen=True)
@@ -110,17 +119,23 @@ class CallEvaluator:
         idle: IdleFleet | None = None,
         idle_model: str = DEFAULT_IDLE_MODEL,
         truth: TruePositions | None = None,
+        coverage: bool | None = None,
     ) -> None:
         """Set up the evaluation; the options below change what is evaluated.
 
         ``box_km``: the neighbourhood as a square of that side instead of the ``area_km2`` circle
         (:meth:`core.idle.IdleFleet.at`); ``idle`` shares an idle fleet (its own model then); ``truth`` adds the
-        oracle timing (module docstring).
+        oracle timing (module docstring). ``coverage``: whether bids get the live coverage factor
+        (:mod:`core.coverage`: a demand surface from the days before the call, and every idle vehicle in London,
+        about 1.3 ms a call); None, the default, computes it when its weight is positive.
         """
         self.ds, self.engine, self.mechanism, self.area_km2 = ds, engine, mechanism, area_km2
         self.box_km, self.truth = box_km, truth
         self.router = engine.router(profile)
         self.weights = weights if weights is not None else read_weights("study")
+        live = coverage if coverage is not None else self.weights.get("coverage_loss", 0.0) > 0
+        self.demand = DemandSurface.of(ds) if live else None
+        """The demand surface for live coverage, or None (coverage_loss is then 0)."""
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         self.incidents = ds.incidents.set_index("incident_id")
         inc = ds.incidents
@@ -143,6 +158,9 @@ class CallEvaluator:
         vehicles = ds.vehicles.set_index("vehicle_id")
         self.home_ccg = vehicles["home_station_id"].map(stations).to_dict()
         self.vehicle_type: dict[str, str] = {str(k): str(v) for k, v in vehicles["vehicle_type"].items()}
+        shifts = vehicles["shift"] if "shift" in vehicles else pd.Series(dtype=object)
+        self.shift_start = {str(k): b[0] for k, s in shifts.items() if (b := shift_bounds(s)) is not None}
+        """Vehicle -> the local hour its daily shift starts, where the vehicles table says."""
         self.dispatches = {v: epoch_ns(g["dispatch_time"]) for v, g in r.groupby("vehicle_id")}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
         attended = self.first.index
@@ -153,10 +171,27 @@ class CallEvaluator:
         )
 
     def _jobs_done(self, vehicle: str, t: pd.Timestamp) -> int:
+        """Jobs ``vehicle`` was sent to on its shift before ``t`` (the last 12 h where no shift is known)."""
         times = self.dispatches.get(vehicle)
         if times is None:
             return 0
-        return int(np.searchsorted(times, t.value) - np.searchsorted(times, (t - _WORKLOAD_WINDOW).value))
+        start = self.shift_start.get(vehicle)
+        since = t - _WORKLOAD_WINDOW if start is None else shift_began(start, t)
+        return int(np.searchsorted(times, t.value) - np.searchsorted(times, since.value))
+
+    def _context(self, when: pd.Timestamp, bidders: IdlePositions) -> BidContext:
+        """What the factors consult: the router, and with live coverage the hour's demand and London's idle fleet."""
+        if self.demand is None:
+            return BidContext(router=self.router)
+        everyone = self.idle.everywhere(when)
+        bidding = set(bidders.vehicle_id)
+        other = np.array([v not in bidding for v in everyone.vehicle_id], dtype=bool)
+        return BidContext(
+            router=self.router,
+            coverage=self.demand.snapshot_at(when),
+            other_idle_lat=everyone.lat[other],
+            other_idle_lon=everyone.lon[other],
+        )
 
     def evaluate(self, incident_id: str) -> CallEvaluation:
         """Evaluate one call (module docstring)."""
@@ -183,7 +218,7 @@ class CallEvaluator:
             jobs_done=np.array([self._jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64),
         )
         call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6))
-        table = compute_bids(bidders, call, BidContext(router=self.router), self.weights)
+        table = compute_bids(bidders, call, self._context(when, idle), self.weights)
         hist_idx = idle.vehicle_id.index(hist_vehicle) if hist_vehicle in idle.vehicle_id else -1
         costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[hist_idx])
         pick = allocate(self.mechanism, costs).winner[0]

@@ -32,7 +32,15 @@ from core.incidents import Dataset, epoch_ns
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
 
-__all__ = ["DEFAULT_AREA_KM2", "DEFAULT_IDLE_MODEL", "IDLE_MODELS", "IdleFleet", "IdlePositions"]
+__all__ = [
+    "DEFAULT_AREA_KM2",
+    "DEFAULT_IDLE_MODEL",
+    "IDLE_MODELS",
+    "IdleFleet",
+    "IdlePositions",
+    "shift_began",
+    "shift_bounds",
+]
 
 DEFAULT_AREA_KM2 = 20.0
 """The study's neighbourhood of a call: idle vehicles within a circle of this area (radius 2.52 km)."""
@@ -304,9 +312,28 @@ def _shift_hours(vehicles: pd.DataFrame) -> npt.NDArray[np.bool_] | None:
         return None
     table = np.ones((len(vehicles), 24), dtype=bool)
     for k, text in enumerate(vehicles["shift"]):
-        if not isinstance(text, str) or "-" not in text:
+        bounds = shift_bounds(text)
+        if bounds is None:
             continue
-        a, b = (int(x) for x in text.split("-"))
+        a, b = bounds
         hours = (np.arange(24) - a) % 24
         table[k] = hours < ((b - a) % 24 or 24)
     return table
+
+
+def shift_bounds(text: object) -> tuple[int, int] | None:
+    """A ``shift`` value such as ``07-19`` as its local start and end hours; None where there is none."""
+    if not isinstance(text, str) or "-" not in text:
+        return None
+    a, b = (int(x) for x in text.split("-"))
+    return a, b
+
+
+def shift_began(start_hour: int, when: pd.Timestamp) -> pd.Timestamp:
+    """When the shift starting daily at local ``start_hour`` that is under way at ``when`` began."""
+    local = when.tz_convert(LONDON_TZ)
+    began = local.replace(hour=start_hour, minute=0, second=0, microsecond=0, nanosecond=0)
+    if began > local:
+        began = (local - pd.Timedelta(days=1)).replace(hour=start_hour, minute=0, second=0, microsecond=0,
+                                                       nanosecond=0)  # fmt: skip
+    return began

@@ -189,7 +189,7 @@ class RoadNetwork:
 
     def _nearest(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], IntArray]:
         xy = self.project_m(lat, lon)
-        if np.isfinite(xy).all():  # the usual case, without the masking
+        if np.isfinite(xy.sum()):  # the usual case, without the masking (a NaN or inf makes the sum one)
             dist, idx = self._tree.query(xy)
             return dist, idx.astype(np.int64, copy=False)
         ok = np.isfinite(xy).all(axis=1)

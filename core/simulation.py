@@ -14,7 +14,9 @@ Model
   ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
   are); the policy picks one or none. An AEU request that cannot be met waits on the stack, served by the
   documented rules of :mod:`core.stack` (order, offer to freed vehicles, diversion, welfare callbacks); an FRU
-  request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU.
+  request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU. With ``batch``
+  every AEU request joins the stack and decision epochs allocate the whole stack at once instead
+  (:mod:`core.batch_dispatch`); diversion and welfare callbacks still apply.
 - Crews take a meal break when it falls due (``Fleet.break_due_s``): at once if idle, else when they next clear;
   the break is protected (taken at the station, unavailable for ``Fleet.break_s``).
 - A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
@@ -31,6 +33,7 @@ Model
 
 from __future__ import annotations
 
+import functools
 import heapq
 import logging
 from collections.abc import Callable, Sequence
@@ -41,12 +44,13 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.batch_dispatch import BatchRules, assign
 from core.coords import haversine_m
 from core.errors import ConfigError, SimulationError
 from core.network import Snapped
-from core.profiles import LONDON_TZ
+from core.profiles import HOURS_PER_WEEK, LONDON_TZ
 from core.routing import Router, RoutingEngine
-from core.stack import StackRules, stack_pick
+from core.stack import StackRules, stack_order, stack_pick
 
 __all__ = [
     "AEU",
@@ -76,8 +80,9 @@ BoolArray = npt.NDArray[np.bool_]
 HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
-_SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END = range(7)
-"""Event kinds, in the order they are handled at equal times (freed vehicles before new calls)."""
+_SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END, _EPOCH = range(8)
+"""Event kinds, in the order they are handled at equal times (freed vehicles before new calls; a timed decision
+epoch last, so that it sees them all)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,6 +194,13 @@ class Candidates:
     reported: Snapped
     home_ccg_idx: IntArray
     at_station: BoolArray
+    jobs_on_shift: IntArray
+    """Jobs each candidate was sent to on its current shift (the workload bid factor)."""
+    idle_lat: FloatArray
+    """Every idle vehicle of the requested type, wherever it is (the coverage bid factor); the candidates are at
+    ``idle_pos`` in it."""
+    idle_lon: FloatArray
+    idle_pos: IntArray
 
 
 class DispatchPolicy(Protocol):
@@ -215,6 +227,10 @@ class SimulationResult:
     welfare_cancelled: int = 0
     """Calls a welfare callback took off the stack (rule 4)."""
     welfare_upgraded: int = 0
+    batches: int = 0
+    """Decision epochs that auctioned at least one waiting call among at least one idle ambulance (batch mode)."""
+    batches_several: int = 0
+    """Of those, the epochs with several calls to allocate at once."""
 
 
 def progress_home(
@@ -230,7 +246,8 @@ def progress_home(
 
     The simulation's model of an idle vehicle: straight-line progress at the route's pace, then waiting.
     """
-    frac = np.clip((t - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+    # np.clip's arithmetic without its Python wrapper: this runs for every request
+    frac = np.minimum(np.maximum((t - t0) / np.maximum(t1 - t0, 1e-9), 0.0), 1.0)
     lat = from_lat + frac * (station_lat - from_lat)
     lon = from_lon + frac * (station_lon - from_lon)
     return lat, lon, frac >= 1.0
@@ -283,8 +300,11 @@ class _Simulation:
         *,
         first_unit_any_type: bool = False,
         stack: StackRules | None = None,
+        batch: BatchRules | None = None,
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
+        self.batch = batch
+        self.batches = self.batches_several = 0
         self.first_unit_any_type = first_unit_any_type
         self.rules = stack or StackRules()
         self.priority = calls.priority.copy()
@@ -297,7 +317,16 @@ class _Simulation:
         self.blue: Router = engine.router("blue-light")
         self.civilian: Router = engine.router("civilian")
         self.state = _State(fleet)
+        self.of_type = {
+            AEU: fleet.vtype == AEU,
+            FRU: fleet.vtype == FRU,
+            ANY: np.ones(len(fleet), dtype=bool),
+        }
+        """Which vehicles are of each requested type (:data:`ANY`: all)."""
         self.call_pts = engine.snap(calls.lat, calls.lon)
+        self.call_pt = functools.lru_cache(maxsize=8192)(self.call_pts.__getitem__)
+        """One call's snapped point: kept for the calls in hand (each is asked for several times, and building the
+        one-point view cost 4% of a year), not for all of them (a year's would take half a gigabyte)."""
         self.station_pts = engine.snap(fleet.station_lat, fleet.station_lon)
         self.hosp_pts = engine.snap(hospitals.lat, hospitals.lon)
         self.station_pt = [self.station_pts[v] for v in range(len(fleet))]
@@ -305,8 +334,12 @@ class _Simulation:
         self._shortlist: IntArray | None = None
         """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
         self._home_trip: dict[tuple[int, int, int], float] = {}
-        """(hospital, station node, hour) -> civilian drive home: hospitals repeat, scenes do not."""
+        """(hospital, station node, speed band) -> civilian drive home: hospitals repeat, scenes do not."""
+        bands = getattr(self.civilian.profile, "band_of_hour", None)
+        self._home_band = np.arange(HOURS_PER_WEEK) if bands is None else np.asarray(bands)
+        """The civilian router's speed band of each hour of week: its times change only from band to band."""
         horizon_s = float(max(calls.t_s.max(initial=0), fleet.shift_end_s.max(initial=0)))
+        self.horizon_s = horizon_s
         self._hour_of_week = self._hours(epoch, horizon_s)
         self.events: list[tuple[float, int, int, int]] = []
         self.seq = 0
@@ -326,6 +359,7 @@ class _Simulation:
         self.diverted = self.cancelled = self.upgraded = 0
         self.welfare_at = np.full(len(calls), np.nan)
         """When each waiting call's next welfare callback is due (one chain per call)."""
+        self.jobs_on_shift = np.zeros(n, dtype=np.int64)
         self.first_sent = np.zeros(len(calls), dtype=bool)
         self.conveyed = np.zeros(len(calls), dtype=bool)
         self.clear_pt: list[Snapped] = list(self.station_pt)
@@ -363,6 +397,8 @@ class _Simulation:
         c = self.calls
         for i in range(len(c)):
             self.push(float(c.t_s[i] + c.ready_s[i]), _CALL, i)
+        if self.batch is not None and len(c):
+            self.push(float(c.t_s[0]) + self.batch.every_s, _EPOCH, -1)
         done = 0
         while self.events:
             t, kind, seq, arg = heapq.heappop(self.events)
@@ -382,6 +418,10 @@ class _Simulation:
                 self.on_welfare(arg, t)
             elif kind == _BREAK:
                 self.on_break_due(arg, t)
+            elif kind == _EPOCH:
+                self.auction_stack(t)
+                if self.batch is not None and t < self.horizon_s:
+                    self.push(t + self.batch.every_s, _EPOCH, -1)
             else:
                 self.on_break_end(arg, t)
         if self.progress is not None:
@@ -394,6 +434,8 @@ class _Simulation:
             diverted=self.diverted,
             welfare_cancelled=self.cancelled,
             welfare_upgraded=self.upgraded,
+            batches=self.batches,
+            batches_several=self.batches_several,
         )
 
     # --- events ---------------------------------------------------------------------------------------------
@@ -407,7 +449,14 @@ class _Simulation:
                 aeu_wanted = max(aeu_wanted - 1, 0) if sent == AEU else aeu_wanted
         if want_fru and self.request(call, t, FRU) is None and aeu_wanted == 0:
             aeu_wanted = 1  # no car free: an ambulance instead
-        for _ in range(aeu_wanted):
+        if self.batch is not None:  # the ambulances wanted join the stack for a decision epoch
+            for _ in range(aeu_wanted):
+                self.wait(call, t)
+            if aeu_wanted and self.priority[call] <= self.batch.immediate_up_to:
+                self.auction_stack(t)
+                for _ in range(sum(q[2] == call for q in self.queue)):
+                    self.divert_for(call, t)
+        for _ in range(0 if self.batch is not None else aeu_wanted):
             if self.request(call, t, AEU) is None:
                 self.wait(call, t)
                 self.divert_for(call, t)
@@ -448,12 +497,17 @@ class _Simulation:
             self.go_home(v, t)
             self.start_break(v, max(t, st.t1[v]))
             return
+        if self.batch is not None and self.fleet.vtype[v] == AEU:  # on its way home unless the epoch sends it
+            self.go_home(v, t)
+            self.auction_stack(t)
+            return
         if not self.offer_stack(v, t, self.clear_pt[v], at_station=False):
             self.go_home(v, t)
 
     def on_shift_start(self, v: int, t: float) -> None:
         st = self.state
         st.on_shift[v] = True
+        self.jobs_on_shift[v] = 0
         st.off_after_job[v] = False
         st.break_due[v] = False
         if st.busy[v]:
@@ -520,6 +574,9 @@ class _Simulation:
         """Offer a vehicle just free at ``where`` the stack (:mod:`core.stack`, rule 2); whether it took a call."""
         if not self.queue:
             return False
+        if self.batch is not None and self.fleet.vtype[v] == AEU:
+            self.auction_stack(t)
+            return bool(self.state.busy[v])
         c = self.calls
         if self._arrays is None:  # the stack as arrays, rebuilt only when it changed
             calls = np.array([q[2] for q in self.queue], dtype=np.int64)
@@ -539,15 +596,60 @@ class _Simulation:
         self.dispatch(v, call, t, where, at_station=at_station)
         return True
 
+    def auction_stack(self, t: float) -> None:
+        """A decision epoch (:mod:`core.batch_dispatch`): every waiting AEU request auctioned among idle AEUs."""
+        rules, st, c = self.batch, self.state, self.calls
+        if rules is None or not self.queue:
+            return
+        idle = (st.on_shift & ~st.busy & self.of_type[AEU]).nonzero()[0]
+        if idle.size == 0:
+            return
+        order = stack_order([q[0] for q in self.queue], [q[1] for q in self.queue])
+        tasks = [self.queue[i] for i in order]
+        calls = np.array([q[2] for q in tasks], dtype=np.int64)
+        lat, lon, home = st.positions(idle, t)
+        where = self.located(idle, lat, lon, home)
+        crow = haversine_m(lat[:, None], lon[:, None], c.lat[calls][None, :], c.lon[calls][None, :])
+        k = min(rules.candidates, idle.size)
+        routed = np.zeros(crow.shape, dtype=bool)  # each call's k nearest idle ambulances
+        if idle.size > k:
+            np.put_along_axis(routed, np.argpartition(crow, k - 1, axis=0)[:k], True, axis=0)
+        else:
+            routed[:] = True
+        travel = np.full(crow.shape, np.inf)
+        hour = self.hour(t)
+        if idle.size < len(calls):  # fewer vehicles than calls (a surge): one sweep per vehicle
+            targets = self.call_pts[calls]
+            for i in range(idle.size):
+                cols = routed[i].nonzero()[0]
+                if cols.size:
+                    travel[i, cols] = self.blue.one_to_many(where[i], targets[cols], depart=hour)
+        else:  # one sweep per call, from its candidates (the same times: shortest paths either way)
+            for j, call in enumerate(calls.tolist()):
+                rows = routed[:, j].nonzero()[0]
+                travel[rows, j] = self.blue.many_to_one(where[rows], self.call_pt(call), depart=hour)
+        pairs = assign(travel, np.array([q[0] for q in tasks], dtype=np.int64), crow, rules)
+        self.batches += 1
+        self.batches_several += len(tasks) > 1
+        if not pairs:
+            return
+        taken = {int(order[j]) for _, j in pairs}
+        self.queue = [q for i, q in enumerate(self.queue) if i not in taken]
+        self._arrays = None
+        for i, j in pairs:
+            v = int(idle[i])
+            start = self.station_pt[v] if home[i] else where[i]
+            self.dispatch(v, int(calls[j]), t, start, at_station=bool(home[i]))
+
     def divert_for(self, call: int, t: float) -> bool:
         """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
-        r, st, f, c = self.rules, self.state, self.fleet, self.calls
+        r, st, c = self.rules, self.state, self.calls
         prio = int(self.priority[call])
         if prio > r.divert_up_to:
             return False
-        busy = np.flatnonzero(
-            st.busy & st.on_shift & (f.vtype == AEU) & (self.job_arrival > t) & (self.job_seq >= 0)
-        )
+        busy = (
+            st.busy & st.on_shift & self.of_type[AEU] & (self.job_arrival > t) & (self.job_seq >= 0)
+        ).nonzero()[0]
         busy = busy[r.may_divert(prio, self.priority[self.job_call[busy]])]
         if busy.size == 0:
             return False
@@ -555,7 +657,7 @@ class _Simulation:
         lat, lon, _ = progress_home(self.job_from[busy, 0], self.job_from[busy, 1], c.lat[heading],
                                     c.lon[heading], self.job_depart[busy], self.job_arrival[busy], t)  # fmt: skip
         d = haversine_m(c.lat[call], c.lon[call], lat, lon)
-        j = int(np.argmin(d))
+        j = int(d.argmin())
         if d[j] > r.reach_m[prio]:
             return False
         v = int(busy[j])
@@ -563,7 +665,12 @@ class _Simulation:
         self.stand_down(v, t, float(where.lat[0]), float(where.lon[0]))
         self.clear_pt[v] = where
         self.clear_hospital[v] = -1
-        if not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
+        if self.batch is not None:  # the diverted ambulance takes the call it was diverted for
+            k = next(i for i, q in enumerate(self.queue) if q[2] == call)
+            self.queue.pop(k)
+            self._arrays = None
+            self.dispatch(v, call, t, where, at_station=False)
+        elif not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
             self.go_home(v, t)
         return True
 
@@ -588,7 +695,7 @@ class _Simulation:
     def request(self, call: int, t: float, vtype: int) -> int | None:
         """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice; the type sent, or None."""
         st, f, c = self.state, self.fleet, self.calls
-        idle = np.flatnonzero(st.on_shift & ~st.busy & ((f.vtype == vtype) | (vtype == ANY)))
+        idle = (st.on_shift & ~st.busy & self.of_type[vtype]).nonzero()[0]
         if idle.size == 0:
             return None
         lat, lon, home = st.positions(idle, t)
@@ -596,8 +703,8 @@ class _Simulation:
         dx = (lon - c.lon[call]) * np.cos(np.radians(c.lat[call]))
         d2 = dx * dx + dy * dy
         k = min(self.cycle.candidates_k, idle.size)
-        near = np.argpartition(d2, k - 1)[:k] if idle.size > k else np.arange(idle.size)
-        near = near[np.argsort(d2[near], kind="stable")]
+        near = d2.argpartition(k - 1)[:k] if idle.size > k else np.arange(idle.size)
+        near = near[d2[near].argsort(kind="stable")]
         vehicles = idle[near]
         rep_lat, rep_lon, rep_home = st.positions(vehicles, t - self.cycle.avl_lag_s)
         cat = np.concatenate
@@ -610,9 +717,13 @@ class _Simulation:
             reported=both[len(vehicles) :],
             home_ccg_idx=f.home_ccg_idx[vehicles],
             at_station=home[near],
+            jobs_on_shift=self.jobs_on_shift[vehicles],
+            idle_lat=lat,
+            idle_lon=lon,
+            idle_pos=near,
         )
         req = Request(
-            call, t, self.hour(t), vtype, self.call_pts[call], int(c.ccg_idx[call]), bool(c.urgent[call])
+            call, t, self.hour(t), vtype, self.call_pt(call), int(c.ccg_idx[call]), bool(c.urgent[call])
         )
         pick = self.policy.choose(req, cands)
         if pick is None:
@@ -636,7 +747,7 @@ class _Simulation:
         sp = self.station_pts
         idx, snap = sp.node_idx[vehicles].copy(), sp.snap_m[vehicles].copy()
         out_lat, out_lon = sp.lat[vehicles].copy(), sp.lon[vehicles].copy()
-        moving = np.flatnonzero(~at_station)
+        moving = (~at_station).nonzero()[0]
         if moving.size:
             road = self.engine.net.on_road(lat[moving], lon[moving])
             idx[moving], out_lat[moving], out_lon[moving] = road.node_idx, road.lat, road.lon
@@ -644,7 +755,10 @@ class _Simulation:
         return Snapped(out_lat, out_lon, idx, snap)
 
     def travel_s(self, router: Router, src: Snapped, dst: Snapped, hour: int) -> float:
-        est = router.one_to_one(src, dst, depart=hour)
+        return self.noisy(router.one_to_one(src, dst, depart=hour))
+
+    def noisy(self, est: float) -> float:
+        """A trip's time as driven: the router's estimate times a mean-one lognormal draw."""
         sigma = self.cycle.travel_sigma
         return est * float(np.exp(sigma * self.rng.standard_normal() - sigma * sigma / 2))
 
@@ -653,7 +767,7 @@ class _Simulation:
         c, f, st, cyc = self.calls, self.fleet, self.state, self.cycle
         hour = self.hour(t)
         router = self.blue if c.urgent[call] else self.civilian
-        target = self.call_pts[call]
+        target = self.call_pt(call)
         mobilise = _lognormal(
             self.rng, cyc.mobilise_station_s if at_station else cyc.mobilise_road_s, cyc.mobilise_sigma
         )
@@ -663,8 +777,8 @@ class _Simulation:
         if is_aeu and c.convey[call] and not self.conveyed[call]:
             self.conveyed[call] = True
             leave = arrival + c.scene_aeu_s[call]
-            hospital = self.hospital_for(call, self.hour(leave))
-            at_hospital = leave + self.travel_s(self.blue, target, self.hosp_pt[hospital], self.hour(leave))
+            hospital, to_hospital = self.hospital_for(call, self.hour(leave))
+            at_hospital = leave + self.noisy(to_hospital)
             handover = c.handover_s[call] * self.hospital_factor[hospital]
             clear = at_hospital + handover * self.cycle.handover_by_hour[self.hour(at_hospital) % 24]
             clear_lat, clear_lon = self.hospitals.lat[hospital], self.hospitals.lon[hospital]
@@ -677,6 +791,7 @@ class _Simulation:
             self.clear_hospital[v] = -1
         first = not self.first_sent[call]
         self.first_sent[call] = True
+        self.jobs_on_shift[v] += 1
         self.job_row[v] = len(self.rows)
         self.rows.append((
             call, v, int(f.vtype[v]), t, float(start.lat[0]), float(start.lon[0]), arrival, clear, float(clear_lat),
@@ -690,20 +805,22 @@ class _Simulation:
         self.job_from[v] = float(start.lat[0]), float(start.lon[0])
         self.job_seq[v] = self.push(clear, _CLEAR, v)
 
-    def hospital_for(self, call: int, hour: int) -> int:
-        """The nearest hospital by blue-light time, or the second nearest as drawn for the call.
+    def hospital_for(self, call: int, hour: int) -> tuple[int, float]:
+        """The nearest hospital by blue-light time, or the second nearest as drawn for the call; the time there.
 
-        Only the :data:`HOSPITAL_SHORTLIST` nearest by straight line are routed to.
+        Only the :data:`HOSPITAL_SHORTLIST` nearest by straight line are routed to. The time comes with the
+        choice because the choice already routed it (a second query for the same trip cost 3% of a year).
         """
         if self.choose_hospital is not None:
-            return self.choose_hospital(call, self.call_pts[call], hour)
+            h = self.choose_hospital(call, self.call_pt(call), hour)
+            return h, self.blue.one_to_one(self.call_pt(call), self.hosp_pt[h], depart=hour)
         if self._shortlist is None:
             self._shortlist = self._nearest_hospitals()
-        c = self.calls
         short = self._shortlist[call]
-        times = self.blue.one_to_many(self.call_pts[call], self.hosp_pts[short], depart=hour)
-        order = short[np.argsort(times)]
-        return int(order[1] if c.second_hospital[call] and len(order) > 1 else order[0])
+        times = self.blue.one_to_many(self.call_pt(call), self.hosp_pts[short], depart=hour)
+        order = times.argsort()
+        k = int(order[1] if self.calls.second_hospital[call] and len(order) > 1 else order[0])
+        return int(short[k]), float(times[k])
 
     def _nearest_hospitals(self, chunk: int = 20_000) -> IntArray:
         """Every call's :data:`HOSPITAL_SHORTLIST` nearest hospitals by straight line, nearest first.
@@ -723,7 +840,7 @@ class _Simulation:
         st = self.state
         hour = self.hour(t)
         hospital = int(self.clear_hospital[v])
-        key = (hospital, int(self.station_pts.node_idx[v]), hour)
+        key = (hospital, int(self.station_pts.node_idx[v]), int(self._home_band[hour]))
         trip = self._home_trip.get(key) if hospital >= 0 else None
         if trip is None:
             trip = self.civilian.one_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)
@@ -754,6 +871,7 @@ def simulate(
     choose_hospital: Callable[[int, Snapped, int], int] | None = None,
     first_unit_any_type: bool = False,
     stack: StackRules | None = None,
+    batch: BatchRules | None = None,
 ) -> SimulationResult:
     """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
 
@@ -761,10 +879,11 @@ def simulate(
     ``choose_hospital(call, scene, hour)`` replaces the nearest-hospital rule (a conveyance auction, say).
     ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
     dispatcher, which sends the fastest idle vehicle whatever the plan). ``stack`` sets the rules for waiting calls
-    (default: no diversion, no welfare callbacks, any reach). Deterministic for a given ``rng`` state and inputs.
+    (default: no diversion, no welfare callbacks, any reach). ``batch`` serves waiting ambulance requests by
+    decision epochs instead (:mod:`core.batch_dispatch`). Deterministic for a given ``rng`` state and inputs.
     """
     sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
-                      first_unit_any_type=first_unit_any_type, stack=stack)  # fmt: skip
+                      first_unit_any_type=first_unit_any_type, stack=stack, batch=batch)  # fmt: skip
     result = sim.run()
     logger.info(
         "simulated %d calls: %d responses, %d unserved, %d diversions, %d welfare cancellations",

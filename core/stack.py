@@ -108,13 +108,13 @@ def stack_pick(
     ``distance_m`` is from the vehicle to each waiting call; ``eligible`` masks the calls it may take at all.
     """
     within = distance_m <= rules.reach_by_priority[priority]
-    near = np.flatnonzero(within if eligible is None else eligible & within)
+    near = (within if eligible is None else eligible & within).nonzero()[0]
     if near.size:  # the first of them in stack order, as stack_order(...)[0] without the sort
         p = priority[near]
         best = near[p == p.min()]
-        return int(best[np.argmin(ready_s[best])])
+        return int(best[ready_s[best].argmin()])
     ok = np.ones(len(priority), dtype=bool) if eligible is None else eligible
     if nearest_if_none and ok.any():
-        far = np.flatnonzero(ok)
-        return int(far[np.argmin(distance_m[far])])
+        far = ok.nonzero()[0]
+        return int(far[distance_m[far].argmin()])
     return None

@@ -10,6 +10,7 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from core.auctions.bids import FACTOR_UNITS
 from core.call_detail import CallDetail, vehicle_of
 from core.profiles import LONDON_TZ
 
@@ -207,8 +208,10 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     ]
     data = [
         {"type": "bar", "orientation": "h", "y": labels, "x": [b["contributions"][k] for b in bidders],
+         "customdata": [b["values"][k] for b in bidders],
          "name": factor.replace("_", " "), "marker": {"color": FACTOR_COLOURS.get(factor, "#999")},
-         "hovertemplate": "%{y}<br>" + factor + ": %{x:.0f}<extra></extra>"}
+         "hovertemplate": "%{y}<br>" + factor + ": %{customdata:.2f} " + FACTOR_UNITS.get(factor, "")
+                          + " → %{x:.0f} s<extra></extra>"}
         for k, factor in enumerate(detail["factors"])
     ]  # fmt: skip
     layout = {

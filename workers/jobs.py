@@ -168,17 +168,18 @@ def evaluate_calls(
     """Evaluate calls the study's way and store one result per call under the run; return a small summary.
 
     ``detail`` also stores each call's explanation (:func:`core.call_detail.explain`: routes, bidders, bid
-    breakdown) for the dashboard; experiments over a year leave it out.
+    breakdown) for the dashboard, with the live coverage factor computed whatever its weight, so that the
+    breakdown a reviewer reads is real; experiments over a year leave both out.
     """
     warm = _warm_for(run_id, dataset)
-    params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}"
+    params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}|{detail}"
     evaluator = warm.evaluators.get(params)
     if evaluator is None:
         shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
         try:
             evaluator = warm.evaluators[params] = CallEvaluator(
                 warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
-                idle=shared_idle,
+                idle=shared_idle, coverage=True if detail else None,
             )  # fmt: skip
         except BluelightError as err:  # bad parameters fail the same way every time: no retries
             _fail(run_id, str(err))

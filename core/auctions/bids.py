@@ -4,10 +4,10 @@ A bid is ``Σ wᵢ · fᵢ`` in seconds-equivalent units: travel time is in seco
 each other factor's weight says how many seconds one unit of it is worth. Factors (values per bidder):
 
 - ``travel_time`` (s): the routing engine's time from the bidder's position to the call: the study's only factor.
-- ``coverage_loss`` (share 0-1): of the demand within the bidder's 8-minute reach, the share no *other* idle
-  vehicle would still reach in 8 minutes if it left (straight-line reach at ``coverage_speed_kph`` after the
-  detour factor, on the data set's own incident locations as demand).
-- ``workload`` (jobs): jobs the bidder has done on its shift so far.
+- ``coverage_loss`` (calls per hour): the expected Category A demand that the bidder alone, of every idle vehicle
+  in London, reaches in 8 minutes: what its leaving uncovers (:mod:`core.coverage`; 0 without a demand surface
+  in the context). Its weight is seconds per call-per-hour.
+- ``workload`` (jobs): jobs the bidder has been sent to on its current shift so far.
 - ``capability`` (0-1): the chance the call needs conveyance when the bidder cannot convey (an FRU); 0 for AEUs.
   An FRU arrives sooner, an AEU can take the patient: the travel-time factor and this one trade off.
 - ``leaving_home_ccg`` (0/1): 1 when the call lies outside the bidder's home CCG.
@@ -29,13 +29,14 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from core.coords import haversine_m
+from core.coverage import CoverageSnapshot, coverage_loss_per_hour
 from core.errors import ConfigError
 from core.network import Snapped
 from core.routing import Router
 
 __all__ = [
     "FACTORS",
+    "FACTOR_UNITS",
     "BidContext",
     "BidTable",
     "Bidders",
@@ -79,14 +80,11 @@ class BidContext:
     """What factors may consult beyond the bidders and the call."""
 
     router: Router
+    coverage: CoverageSnapshot | None = None
+    """The demand surface of the call's hour (:mod:`core.coverage`); None: coverage_loss is 0."""
     other_idle_lat: FloatArray = field(default_factory=lambda: np.zeros(0))
-    """Idle vehicles that are not bidding (for coverage)."""
+    """Every idle vehicle in London that is not bidding (for coverage)."""
     other_idle_lon: FloatArray = field(default_factory=lambda: np.zeros(0))
-    demand_lat: FloatArray = field(default_factory=lambda: np.zeros(0))
-    demand_lon: FloatArray = field(default_factory=lambda: np.zeros(0))
-    coverage_target_s: float = 480.0
-    coverage_speed_kph: float = 40.0
-    detour_factor: float = 1.4
 
 
 Factor = Callable[[Bidders, CallInfo, BidContext], FloatArray]
@@ -98,19 +96,12 @@ def travel_time(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
 
 
 def coverage_loss(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
-    """Share of each bidder's 8-minute demand that nobody else would reach in 8 minutes if it left."""
-    if len(ctx.demand_lat) == 0:
+    """Calls per hour that each bidder alone would reach in 8 minutes: what its leaving uncovers."""
+    if ctx.coverage is None:
         return np.zeros(len(b))
-    reach_m = ctx.coverage_target_s * ctx.coverage_speed_kph / 3.6 / ctx.detour_factor
-    lat = np.concatenate([b.position.lat, ctx.other_idle_lat])
-    lon = np.concatenate([b.position.lon, ctx.other_idle_lon])
-    d = haversine_m(lat[:, None], lon[:, None], ctx.demand_lat[None, :], ctx.demand_lon[None, :])
-    covers = d <= reach_m
-    n_cover = covers.sum(axis=0)
-    mine = covers[: len(b)]
-    alone = mine & (n_cover[None, :] == 1)
-    reach = mine.sum(axis=1)
-    return np.where(reach > 0, alone.sum(axis=1) / np.maximum(reach, 1), 0.0)
+    return coverage_loss_per_hour(
+        ctx.coverage, b.position.lat, b.position.lon, ctx.other_idle_lat, ctx.other_idle_lon
+    )
 
 
 def workload(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
@@ -136,6 +127,15 @@ FACTORS: dict[str, Factor] = {
     "leaving_home_ccg": leaving_home_ccg,
 }
 """Every bid factor by name, in display order."""
+
+FACTOR_UNITS: dict[str, str] = {
+    "travel_time": "s",
+    "coverage_loss": "calls/h uncovered",
+    "workload": "jobs on shift",
+    "capability": "chance of a conveyance it cannot do",
+    "leaving_home_ccg": "outside its home CCG (0/1)",
+}
+"""Each factor's unit, as views label its raw value beside its weighted contribution."""
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from core.auctions.conveyance import ConveyanceModel, conveyance_auction
+from core.batch_dispatch import BatchRules
 from core.dispatchers import DispatcherModel, HistoricalDispatcher, read_dispatcher_model
 from core.errors import DataError
 from core.geography import Geography
@@ -121,6 +122,7 @@ def generate_world(
     conveyance: ConveyanceModel | None = None,
     first_unit_any_type: bool = False,
     scenario: str | None = None,
+    batch: BatchRules | None = None,
 ) -> SyntheticWorld:
     """Generate ``days`` of synthetic London from ``start`` (London dates), deterministically for ``seed``.
 
@@ -129,7 +131,8 @@ def generate_world(
     ``policy`` replaces the historical-dispatcher model (the closed loop: same seed, same calls, another policy);
     ``conveyance`` makes hospitals bid for each conveyed patient instead of the nearest-hospital rule;
     ``first_unit_any_type`` lets the policy send either type first (:func:`core.simulation.simulate`);
-    ``scenario`` names one of the configuration's what-ifs (a heat wave).
+    ``scenario`` names one of the configuration's what-ifs (a heat wave); ``batch`` serves the waiting ambulance
+    requests by decision epochs (:mod:`core.batch_dispatch`; the closed loop's ``--batch-s``).
     """
     config = (config or read_synth_config()).with_scenario(scenario)
     dispatcher = dispatcher or read_dispatcher_model()
@@ -199,6 +202,7 @@ def generate_world(
         choose_hospital=choose_hospital,
         first_unit_any_type=first_unit_any_type,
         stack=config.stack,
+        batch=batch,
     )
     incidents = calls[
         ["incident_id", "call_time", "lat", "lon", "category", "chief_complaint", "ccg", "category_time"]
@@ -211,6 +215,7 @@ def generate_world(
         attribution=ATTRIBUTION,
         extra={"start": start.isoformat(), "days": days, "unserved_calls": result.unserved_calls,
                "diverted": result.diverted, "welfare_cancelled": result.welfare_cancelled,
+               **({"batches": result.batches, "batches_several": result.batches_several} if batch else {}),
                "welfare_upgraded": result.welfare_upgraded, "config": config.source.name,
                **({"scenario": scenario} if scenario else {})},
     )  # fmt: skip

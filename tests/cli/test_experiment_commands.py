@@ -48,12 +48,16 @@ def test_benchmark_engines_command(tmp_path: Path) -> None:
 
 def test_closed_loop_command(tmp_path: Path) -> None:
     code, stdout, stderr = run(
-        "closed-loop", "--start", "2016-01-07", "--days", "1", "--seed", "9", "--out", tmp_path
-    )
+        "closed-loop", "--start", "2016-01-07", "--days", "1", "--seed", "9", "--out", tmp_path,
+        "--batch-s", "120", "--mechanism", "closest",
+    )  # fmt: skip
     assert code == 0, stderr
     assert (
         "historical" in stdout and "independent auction (study)" in stdout and "closed-loop auction" in stdout
     )
+    assert "decision epochs every 120 s" in stdout and "green2-3 closed-loop auction" in stdout
+    epochs = int(stdout.split("decision epochs: ")[1].split()[0].replace(",", ""))
+    assert epochs > 100
     assert (tmp_path / "closed-loop" / "responses.parquet").exists()
 
 

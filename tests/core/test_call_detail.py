@@ -64,10 +64,19 @@ def test_a_call_without_bidders_has_no_winner(evaluator: CallEvaluator, demo: Da
     assert d["winner"] is None and d["bidders"] == [] and d["factors"] == []
 
 
-def test_workload_counts_earlier_jobs_whatever_the_time_unit(evaluator: CallEvaluator, demo: Dataset) -> None:
+def test_workload_counts_the_jobs_of_the_shift_so_far(evaluator: CallEvaluator, demo: Dataset) -> None:
     r = demo.responses.sort_values("dispatch_time")
-    vehicle = r["vehicle_id"].value_counts().index[0]
-    times = r.loc[r["vehicle_id"] == vehicle, "dispatch_time"]
-    when = times.iloc[2] + pd.Timedelta(seconds=1)
-    expected = int(((times <= when) & (times > when - pd.Timedelta(hours=12))).sum())
-    assert expected >= 3 and evaluator._jobs_done(vehicle, when) == expected
+    shifts = demo.vehicles.set_index("vehicle_id")["shift"]
+    checked = 0
+    for vehicle in r["vehicle_id"].value_counts().index[:40]:
+        times = r.loc[r["vehicle_id"] == vehicle, "dispatch_time"].reset_index(drop=True)
+        start_h = int(shifts[vehicle].split("-")[0])
+        for k in (3, len(times) // 2, len(times) - 1):
+            when = times[k] + pd.Timedelta(seconds=1)
+            local = when.tz_convert("Europe/London")
+            began = local.floor("D") + pd.Timedelta(hours=start_h)  # no clock change in January
+            began = began if began <= local else began - pd.Timedelta(days=1)
+            expected = int(((times < when) & (times >= began)).sum())
+            assert evaluator._jobs_done(vehicle, when) == expected, (vehicle, when)
+            checked += expected > 1
+    assert checked > 20  # most checks count several jobs of one shift

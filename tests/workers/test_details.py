@@ -40,7 +40,9 @@ def test_details_are_stored_with_their_results(
             assert wait(conn, run.run_id, timeout_s=120)
     assert conn.hlen(key(plain.run_id, "details")) == 0
     assert conn.hlen(key(detailed.run_id, "details")) == len(ids) == read_progress(conn, detailed.run_id).done
-    evaluator = CallEvaluator(demo, engine)
+    evaluator = CallEvaluator(
+        demo, engine, coverage=True
+    )  # details carry the live coverage, whatever its weight
     for iid in ids[::15]:
         stored = read_detail(conn, detailed.run_id, iid)
         assert stored is not None

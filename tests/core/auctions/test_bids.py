@@ -7,12 +7,14 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.auctions import BidContext, Bidders, CallInfo, compute_bids, read_weights
 from core.auctions.bids import FACTORS
+from core.coverage import DemandSurface
 from core.errors import ConfigError
 from core.routing import RoutingEngine
 
@@ -63,20 +65,29 @@ def test_coverage_loss_is_highest_for_the_only_cover(
     engine: RoutingEngine, bidders: Bidders, call: CallInfo
 ) -> None:
     rng = np.random.default_rng(0)
-    # demand around Barnet, where only A3 is; and around central London, where F1 and another idle car are
-    d_lat = np.concatenate([51.60 + rng.normal(0, 0.005, 200), 51.515 + rng.normal(0, 0.005, 200)])
-    d_lon = np.concatenate([-0.20 + rng.normal(0, 0.008, 200), -0.092 + rng.normal(0, 0.008, 200)])
+    # a day of Category A demand at 08:xx around Barnet, where only A3 is, and around central London, where F1
+    # and another idle car are
+    n = 100
+    incidents = pd.DataFrame({
+        "incident_id": [str(i) for i in range(2 * n)],
+        "call_time": pd.Timestamp("2016-01-03 08:00", tz="UTC") + pd.to_timedelta(rng.uniform(0, 3599, 2 * n), "s"),
+        "category": "red2",
+        "lat": np.r_[51.60 + rng.normal(0, 0.003, n), 51.515 + rng.normal(0, 0.003, n)],
+        "lon": np.r_[-0.20 + rng.normal(0, 0.005, n), -0.092 + rng.normal(0, 0.005, n)],
+    })  # fmt: skip
+    snap = DemandSurface(incidents).snapshot(WHEN.date(), 8)  # Monday 08:00, a day after the history
     ctx = BidContext(
         router=engine.router("blue-light"),
+        coverage=snap,
         other_idle_lat=np.array([51.5160]),
         other_idle_lon=np.array([-0.0930]),
-        demand_lat=d_lat,
-        demand_lon=d_lon,
     )
     loss = compute_bids(bidders, call, ctx, {"coverage_loss": 1.0}).values[:, 1]
-    assert loss[3] > 0.9  # A3 alone covers Barnet
-    assert loss[1] < 0.1  # F1's area stays covered by the other car
-    assert ((loss >= 0) & (loss <= 1)).all()
+    assert loss[3] == pytest.approx(
+        100, rel=0.05
+    )  # A3 alone covers (nearly) all of Barnet's 100 calls an hour
+    assert loss[1] == 0.0  # F1's area stays covered by the other car
+    assert (loss >= 0).all() and loss.sum() <= 2 * n + 1e-9
 
 
 def test_unknown_factor_and_preset(engine: RoutingEngine, bidders: Bidders, call: CallInfo) -> None:
