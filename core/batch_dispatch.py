@@ -18,7 +18,9 @@ AEU request still waiting, old and new, is a task, and every idle ambulance a bi
   wins several keeps its lowest bid (the others wait for the next epoch); ``rr`` ignores bids (a baseline);
   ``closest`` gives each call in stack order its nearest free ambulance by straight line.
 
-Fast-response cars are not batched: they are sent by the closed loop's one-call auction as before.
+Fast-response cars are not batched: they are sent by the closed loop's one-call auction as before. The other bid
+factors (coverage, workload, ...) do not enter an epoch's bids yet, so the closed loop refuses weights for them
+with batching rather than ignore them.
 """
 
 from __future__ import annotations

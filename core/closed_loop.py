@@ -26,6 +26,7 @@ from core.batch_dispatch import BatchRules
 from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S, TARGET_S, Category
 from core.coverage import DemandSurface
 from core.dispatchers import AuctionPolicy
+from core.errors import ConfigError
 from core.evaluation import CallEvaluator, has_bidder
 from core.incidents import Dataset
 from core.io.geography import load_geography
@@ -103,6 +104,12 @@ def run_closed_loop(
     waiting ambulance requests are auctioned together at decision epochs (:mod:`core.batch_dispatch`, whose
     mechanism then allocates them; single new calls still go by ``mechanism``'s one-call auction).
     """
+    if batch is not None:
+        others = sorted(k for k, w in weights.items() if k != "travel_time" and w > 0)
+        if others:  # said, not silently ignored
+            msg = (f"decision epochs bid travel time plus stack priority only; weights for {', '.join(others)} are "
+                   f"not used there yet: use the study weights with --batch-s")  # fmt: skip
+            raise ConfigError(msg)
     historical = generate_dataset(engine, start=start, days=days, seed=seed)
     # the same calls' history: each day's rates come from the days before it (core.coverage)
     demand = DemandSurface.of(historical) if weights.get("coverage_loss", 0.0) > 0 else None
