@@ -27,6 +27,7 @@ from core.batch_dispatch import ONE_CALL_EQUIVALENT, BatchRules
 from core.categories import CATEGORY_A
 from core.closed_loop import LOWER_GROUPS
 from core.dispatchers import AuctionPolicy
+from core.incidents import Dataset
 from core.io.geography import load_geography
 from core.io.network import load_london
 from core.kpis import response_times
@@ -41,8 +42,8 @@ KPIS = (
 )
 
 
-def kpis(ds: object) -> dict[str, float]:
-    t = response_times(ds)  # type: ignore[arg-type]
+def kpis(ds: Dataset) -> dict[str, float]:
+    t = response_times(ds)
     a = t.loc[t["category"].isin([c.value for c in CATEGORY_A]), "response_s"].dropna()
     out = {"A within 8 min": float((a <= 480).mean() * 100), "A mean s": float(a.mean())}
     for g, cats in LOWER_GROUPS.items():

@@ -135,7 +135,6 @@ class DemandSurface:
         self._day = np.asarray([d.toordinal() for d in local.dt.date], dtype=np.int64)
         self._hour = np.asarray(local.dt.day_of_week * 24 + local.dt.hour, dtype=np.int64)
         self._cell = cell
-        self._days = np.unique(self._day)
         self._snapshots: dict[tuple[int, int], CoverageSnapshot] = {}
 
     @classmethod

@@ -456,10 +456,11 @@ class _Simulation:
                 self.auction_stack(t)
                 for _ in range(sum(q[2] == call for q in self.queue)):
                     self.divert_for(call, t)
-        for _ in range(0 if self.batch is not None else aeu_wanted):
-            if self.request(call, t, AEU) is None:
-                self.wait(call, t)
-                self.divert_for(call, t)
+        else:
+            for _ in range(aeu_wanted):
+                if self.request(call, t, AEU) is None:
+                    self.wait(call, t)
+                    self.divert_for(call, t)
         # no unit at all yet for an urgent call: a car goes first, as a freed car would (core.stack, rule 2)
         urgent = self.priority[call] <= self.rules.fru_up_to
         if not self.first_sent[call] and (aeu_wanted or want_fru) and urgent:
@@ -636,10 +637,8 @@ class _Simulation:
         taken = {int(order[j]) for _, j in pairs}
         self.queue = [q for i, q in enumerate(self.queue) if i not in taken]
         self._arrays = None
-        for i, j in pairs:
-            v = int(idle[i])
-            start = self.station_pt[v] if home[i] else where[i]
-            self.dispatch(v, int(calls[j]), t, start, at_station=bool(home[i]))
+        for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
+            self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i]))
 
     def divert_for(self, call: int, t: float) -> bool:
         """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
