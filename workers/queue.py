@@ -48,6 +48,7 @@ __all__ = [
     "CHUNK_SIZE",
     "DEFAULT_QUEUE",
     "JOB_TIMEOUT_S",
+    "STRANDED_S",
     "RedisUnavailable",
     "Run",
     "RunLost",
@@ -74,6 +75,9 @@ RESULT_TTL_S = 7 * 24 * 3600
 """How long rq keeps job records (our per-call results have no expiry), seconds."""
 RETRY = Retry(max=3, interval=[2, 10, 30])
 """Transient failures (a dead worker, a lost connection) are retried three times."""
+STRANDED_S = 5.0
+"""A job still "queued" this long after it was first seen in none of its queue's list was taken by a worker that
+died before starting it, seconds (a live worker starts a job it has taken within milliseconds)."""
 
 
 class RedisUnavailable(BluelightError, ConnectionError):
@@ -277,8 +281,8 @@ def reconcile(conn: Redis, run_id: str) -> int:
 
     A failed job (retries used up) is enqueued again only by calling this, so a job that raises is not retried
     forever. A started job whose lease has lapsed lost its worker (rq itself would notice only after the job's
-    timeout) and is run again; so is a scheduled retry long overdue (no scheduler runs it: its worker was killed).
-    Returns how many chunks were enqueued.
+    timeout) and is run again; so is a scheduled retry long overdue (no scheduler runs it: its worker was killed),
+    and a "queued" job that is in no queue list (:func:`_stranded`). Returns how many chunks were enqueued.
     """
     meta = read_meta(conn, run_id)
     if not meta:
@@ -287,6 +291,7 @@ def reconcile(conn: Redis, run_id: str) -> int:
     done = {k.decode() if isinstance(k, bytes) else k for k in conn.hkeys(key(run_id, "results"))}
     queue = _queue(conn, meta["queue"])
     scheduled = ScheduledJobRegistry(queue=queue)  # type: ignore[no-untyped-call]
+    waiting: set[str] | None = None  # the queue's list, read once and only if a job is queued
     enqueued = 0
     for raw_k, raw_chunk in sorted(conn.hgetall(key(run_id, "chunks")).items(), key=lambda kv: int(kv[0])):
         k, chunk = int(raw_k), json.loads(raw_chunk)
@@ -298,7 +303,14 @@ def reconcile(conn: Redis, run_id: str) -> int:
             status = job.get_status()
         except NoSuchJobError:
             status = None
-        if status in (JobStatus.QUEUED, JobStatus.DEFERRED):
+        if status == JobStatus.QUEUED:
+            waiting = set(queue.get_job_ids()) if waiting is None else waiting
+            if job_id in waiting or not _stranded(conn, job_id):
+                continue
+            # out of rq's intermediate list too, or rq's cleanup of that list would later fail the new copy
+            conn.lrem(queue.intermediate_queue_key, 0, job_id)
+            conn.delete(_stranded_key(job_id))
+        if status == JobStatus.DEFERRED:
             continue
         if status == JobStatus.SCHEDULED and not _overdue(scheduled, job):
             continue  # a retry waiting for its time (a scheduler enqueues it)
@@ -319,6 +331,25 @@ def _overdue(scheduled: ScheduledJobRegistry, job: Job) -> bool:
     except NoSuchJobError:
         return True  # "scheduled" but in no registry: nothing will ever enqueue it
     return time.time() - due.timestamp() > LEASE_S
+
+
+def _stranded_key(job_id: str) -> str:
+    return f"bluelight:stranded:{job_id}"
+
+
+def _stranded(conn: Redis, job_id: str) -> bool:
+    """A queued job not in its queue's list, seen so already :data:`STRANDED_S` ago: its worker died taking it.
+
+    rq takes a job by moving its id from the queue's list to an "intermediate" list, then marks it started. A
+    worker killed between the two leaves a job that says "queued" and is in no list any worker reads; rq's own
+    cleanup of that list needs minutes and an active worker. The first sighting is recorded (a live worker may be
+    in that gap for a moment) and only a later one, :data:`STRANDED_S` on, counts.
+    """
+    first = time.time()
+    if conn.set(_stranded_key(job_id), first, nx=True, ex=int(20 * STRANDED_S)):
+        return False
+    seen = conn.get(_stranded_key(job_id))
+    return seen is not None and first - float(seen) > STRANDED_S
 
 
 def _just_started(job: Job) -> bool:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import pandas as pd
 import pytest
 from redis import Redis
+from rq import Queue
 from rq.job import Job
 from rq.serializers import JSONSerializer
 
@@ -15,7 +16,7 @@ from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.routing import RoutingEngine
 from workers.embedded import spawn_workers
-from workers.queue import RedisUnavailable, connect, reconcile, submit_calls, wait
+from workers.queue import STRANDED_S, RedisUnavailable, connect, reconcile, submit_calls, wait
 from workers.results import read_progress, read_results
 
 
@@ -126,6 +127,27 @@ def test_a_killed_worker_loses_no_result_and_duplicates_none(
         len(results) == 1500 and results["incident_id"].is_unique and set(results["incident_id"]) == set(ids)
     )
     assert reconcile(conn, run.run_id) == 0
+
+
+def test_a_job_taken_by_a_worker_that_died_before_starting_it_is_run(
+    conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
+) -> None:
+    """The state a SIGKILL leaves between rq's dequeue (a move to its intermediate list) and the job's start."""
+    ids = day_calls(demo, 60, 3600)
+    run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="stranded", chunk_size=20)
+    queue = Queue("dispatch", connection=conn, serializer=JSONSerializer)
+    _, taken = Queue.lmove(conn, queue.key, timeout=None)  # what a worker does first when it takes a job
+    taken = taken.decode()
+    assert taken == run.job_ids[0] and taken not in queue.get_job_ids()
+    assert Job.fetch(taken, connection=conn, serializer=JSONSerializer).get_status() == "queued"
+    assert reconcile(conn, run.run_id) == 0  # first sighting: a live worker could be in that gap
+    time.sleep(STRANDED_S + 0.5)
+    assert reconcile(conn, run.run_id) == 1 and reconcile(conn, run.run_id) == 0
+    assert queue.get_job_ids().count(taken) == 1 and taken not in queue.intermediate_queue.get_job_ids()
+    with spawn_workers(redis_url, 1):
+        assert wait(conn, run.run_id, timeout_s=90)
+    results = read_results(conn, run.run_id)
+    assert len(results) == 60 and results["incident_id"].is_unique
 
 
 def test_unreachable_redis_is_one_clear_message() -> None:
