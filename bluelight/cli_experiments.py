@@ -390,7 +390,9 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     "--out",
     type=click.Path(path_type=Path, file_okay=False),
     default=None,
-    help="Also write both simulated data sets here (historical/ and closed-loop/).",
+    help="Also write here summary.json (KPIs per category group, epochs, bid factor means, driving), "
+    "dispatches.parquet (every dispatch: how decided, epoch, winning bid) and both simulated data sets "
+    "(historical/ and closed-loop/).",
 )
 def closed_loop_command(
     start: datetime,
@@ -403,6 +405,7 @@ def closed_loop_command(
     out: Path | None,
 ) -> None:
     """Historical vs independent auction (the study) vs closed-loop auction on the same synthetic calls."""
+    from bluelight.export import write_json
     from core.auctions.conveyance import read_conveyance_model
     from core.batch_dispatch import BatchRules
     from core.closed_loop import run_closed_loop
@@ -434,6 +437,14 @@ def closed_loop_command(
     )
     click.echo(result.table())
     if out is not None:
+        run = {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed, "mechanism": mechanism,
+               "batch_s": batch_s, "weights": weights, "bid_weights": w, "relocation": "home",
+               "conveyance_auction": conveyance_auction}  # fmt: skip
+        write_json(out / "summary.json", run | result.summary())
+        result.dispatches.to_parquet(out / "dispatches.parquet", index=False)
         write_dataset(result.historical_data, out / "historical")
         write_dataset(result.closed_loop_data, out / "closed-loop")
-        click.echo(f"wrote {out / 'historical'} and {out / 'closed-loop'}")
+        click.echo(
+            f"wrote {out / 'summary.json'}, {out / 'dispatches.parquet'}, {out / 'historical'} and "
+            f"{out / 'closed-loop'}"
+        )

@@ -9,7 +9,8 @@ On the same calls (one seed: demand and every per-call draw are on their own ran
 - *closed-loop auction*: the same fleet simulation with :class:`core.dispatchers.AuctionPolicy`: the winner becomes
   busy for its whole job cycle, and later calls see the consequences.
 
-Response time is clock start to first arrival (:mod:`core.kpis`), Category A.
+Response time is clock start to first arrival (:mod:`core.kpis`), Category A. :meth:`ClosedLoopResult.summary`
+and :attr:`ClosedLoopResult.dispatches` are what ``bluelight closed-loop --out`` writes.
 """
 
 from __future__ import annotations
@@ -33,9 +34,10 @@ from core.io.geography import load_geography
 from core.kpis import ResponseSummary, response_times
 from core.profiles import LONDON_TZ
 from core.routing import RoutingEngine
-from core.synth import generate_dataset
+from core.simulation import DECIDED_BY, SimulationResult
+from core.synth.generate import SyntheticWorld, generate_world
 
-__all__ = ["LOWER_GROUPS", "ClosedLoopResult", "run_closed_loop"]
+__all__ = ["LOWER_GROUPS", "ClosedLoopResult", "dispatches_table", "run_closed_loop"]
 
 LOWER_GROUPS = {"green1": ("green1",), "green2-3": ("green2", "green3"), "green4": ("green4",)}
 """The lower categories as the calibration groups them (AmbSYS C2, C3 and C4)."""
@@ -50,6 +52,48 @@ class ClosedLoopResult:
     closed_loop: ResponseSummary
     historical_data: Dataset
     closed_loop_data: Dataset
+    dispatches: pd.DataFrame
+    """The closed loop's every dispatch and how it was decided (:func:`dispatches_table`)."""
+    factor_means: dict[str, float]
+    """Each bid factor's mean over every bid of the closed loop (one-call auctions and epochs), in its own unit."""
+    factor_bids: dict[str, int]
+    """How many bids each mean is over."""
+    driving_s: tuple[float, float]
+    """Total simulated driving, historical and closed loop, seconds."""
+
+    def summary(self) -> dict[str, object]:
+        """KPIs per category group of the three ways, epochs, relocations, bid factors and driving (plain JSON)."""
+
+        def kpis(s: ResponseSummary) -> dict[str, object]:
+            return {"n": s.n, "mean_s": _num(s.mean_s), "p90_s": _num(s.p90_s),
+                    "within_target": _num(s.within_target), "target_s": s.target_s}  # fmt: skip
+
+        lower = self.lower_categories()
+        extra = self.closed_loop_data.meta.extra
+        return {
+            "kpis": {
+                "historical": {"category_a": kpis(self.historical)}
+                | {g: kpis(h) for g, (h, _) in lower.items()},
+                "independent_auction": {"category_a": kpis(self.independent)},
+                "closed_loop": {"category_a": kpis(self.closed_loop)}
+                | {g: kpis(c) for g, (_, c) in lower.items()},
+            },
+            "batches": {
+                "total": int(str(extra.get("batches", 0))),
+                "with_several_calls": int(str(extra.get("batches_several", 0))),
+            },
+            "relocations": 0,  # idle ambulances drive back to their own station; nothing relocates them yet
+            "factor_means": {k: _num(v) for k, v in self.factor_means.items()},
+            "factor_bids": self.factor_bids,
+            "movement_s": {"historical": _num(self.driving_s[0]), "closed_loop": _num(self.driving_s[1])},
+            "dispatches_by": {
+                str(k): int(n) for k, n in self.dispatches["decided_by"].value_counts().sort_index().items()
+            },
+            "unserved_calls": {
+                "historical": self.historical_data.meta.extra.get("unserved_calls"),
+                "closed_loop": extra.get("unserved_calls"),
+            },
+        }
 
     def table(self) -> str:
         """The three summaries as text, then the lower categories' waits, historical beside closed loop."""
@@ -83,6 +127,38 @@ class ClosedLoopResult:
         return {group: (of(hist, cats), of(loop, cats)) for group, cats in LOWER_GROUPS.items()}
 
 
+def _num(x: float) -> float | None:
+    """A finite number, or None (JSON has no NaN)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def dispatches_table(world: SyntheticWorld, epoch: pd.Timestamp, policy: AuctionPolicy) -> pd.DataFrame:
+    """One row per dispatch of ``world`` (time 0 at ``epoch``): who went where, decided how, for what bid.
+
+    ``decided_by`` is one of :data:`core.simulation.DECIDED_BY`; ``batch`` the decision epoch (null outside one);
+    ``bid_s`` the winning bid (seconds-equivalent) and ``bids`` how many bids there were (an epoch's: the
+    ambulances routed to the call), for the dispatches an auction decided; null for the stack's and diversions'.
+    """
+    rows, data = world.simulation.responses, world.data
+    chosen = pd.DataFrame(
+        policy.decisions, columns=["call", "vehicle", "dispatch_s", "policy_bid", "policy_bids"]
+    )
+    rows = rows.merge(chosen, on=["call", "vehicle", "dispatch_s"], how="left", validate="many_to_one")
+    by_policy = rows["decided_by"].to_numpy() == DECIDED_BY.index("policy")
+    out = pd.DataFrame({
+        "incident_id": data.incidents["incident_id"].to_numpy(object)[rows["call"].to_numpy()],
+        "vehicle_id": data.vehicles["vehicle_id"].to_numpy(object)[rows["vehicle"].to_numpy()],
+        "dispatch_time": epoch + pd.to_timedelta(np.round(rows["dispatch_s"].to_numpy(float)), unit="s"),
+        "decided_by": np.asarray(DECIDED_BY, dtype=object)[rows["decided_by"].to_numpy()],
+        "batch": pd.array(np.where(rows["batch"] >= 0, rows["batch"], 0), dtype="Int64"),
+        "bid_s": np.where(by_policy, rows["policy_bid"], rows["bid"]),
+        "bids": pd.array(np.where(by_policy, rows["policy_bids"].fillna(-1), rows["n_bids"]), dtype="Int64"),
+    })  # fmt: skip
+    out.loc[rows["batch"].to_numpy() < 0, "batch"] = pd.NA
+    out.loc[out["bids"] < 0, "bids"] = pd.NA
+    return out.sort_values(["dispatch_time", "incident_id", "vehicle_id"], ignore_index=True)
+
+
 def _category_a(times: pd.DataFrame) -> pd.DataFrame:
     return times[times["category"].isin([c.value for c in CATEGORY_A])]
 
@@ -110,22 +186,20 @@ def run_closed_loop(
             msg = (f"decision epochs bid travel time plus stack priority only; weights for {', '.join(others)} are "
                    f"not used there yet: use the study weights with --batch-s")  # fmt: skip
             raise ConfigError(msg)
-    historical = generate_dataset(engine, start=start, days=days, seed=seed)
+    hist_world = generate_world(engine, start=start, days=days, seed=seed)
+    historical = hist_world.data
     # the same calls' history: each day's rates come from the days before it (core.coverage)
     demand = DemandSurface.of(historical) if weights.get("coverage_loss", 0.0) > 0 else None
+    epoch = pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
     policy = AuctionPolicy(
-        engine,
-        weights,
-        mechanism=mechanism,
-        ccg_codes=load_geography().ccg_codes,
-        demand=demand,
-        epoch=pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC"),
+        engine, weights, mechanism=mechanism, ccg_codes=load_geography().ccg_codes, demand=demand, epoch=epoch
     )
-    auction = generate_dataset(
+    world = generate_world(
         engine, start=start, days=days, seed=seed, policy=policy, conveyance=conveyance, batch=batch
     )
-    auction = dataclasses.replace(auction, meta=dataclasses.replace(
-        auction.meta, name=auction.meta.name + f", closed-loop auction ({mechanism}"
+    means, counts = _factor_means(policy, world.simulation)
+    auction = dataclasses.replace(world.data, meta=dataclasses.replace(
+        world.data.meta, name=world.data.meta.name + f", closed-loop auction ({mechanism}"
         + ("" if batch is None else f"; {batch.mechanism} every {batch.every_s:g} s") + ")"))  # fmt: skip
     hist_times = _category_a(response_times(historical)).set_index("incident_id")
     evaluator = CallEvaluator(historical, engine, mechanism=mechanism, weights=weights)
@@ -142,4 +216,20 @@ def run_closed_loop(
         ),
         historical_data=historical,
         closed_loop_data=auction,
+        dispatches=dispatches_table(world, epoch, policy),
+        factor_means=means,
+        factor_bids=counts,
+        driving_s=(hist_world.simulation.driving_s, world.simulation.driving_s),
     )
+
+
+def _factor_means(policy: AuctionPolicy, sim: SimulationResult) -> tuple[dict[str, float], dict[str, int]]:
+    """Each factor's mean over the one-call auctions' bids and the epochs' together; how many bids it is over.
+
+    Epochs bid travel time and stack priority only.
+    """
+    sums, counts = dict(policy.factor_sums), dict(policy.factor_counts)
+    for name, total in sim.epoch_factor_sums.items():
+        sums[name] = sums.get(name, 0.0) + total
+        counts[name] = counts.get(name, 0) + sim.epoch_bids
+    return {k: sums[k] / counts[k] if counts[k] else float("nan") for k in sums}, counts

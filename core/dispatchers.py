@@ -115,6 +115,11 @@ class AuctionPolicy:
             msg = "a closed-loop auction with a demand surface needs the simulation's epoch"
             raise ConfigError(msg)
         self.demand, self.epoch = demand, epoch
+        self.decisions: list[tuple[int, int, float, float, int]] = []
+        """Every choice made, in the simulation's indices: (call, vehicle, time, the winner's bid, bids)."""
+        self.factor_sums: dict[str, float] = {}
+        """Each factor's sum over every finite value bid (its unit: :data:`core.auctions.bids.FACTOR_UNITS`)."""
+        self.factor_counts: dict[str, int] = {}
 
     def _context(self, request: Request, candidates: Candidates) -> BidContext:
         """The router and, with a demand surface, the hour's demand and every other idle vehicle."""
@@ -143,9 +148,19 @@ class AuctionPolicy:
             str(request.call), request.target, _hour_as_time(request.hour), self._ccg(request.ccg_idx), 0.6
         )
         table = compute_bids(bidders, call, self._context(request, candidates), self.weights)
+        for k, name in enumerate(table.factors):
+            values = table.values[:, k][np.isfinite(table.values[:, k])]
+            self.factor_sums[name] = self.factor_sums.get(name, 0.0) + float(values.sum())
+            self.factor_counts[name] = self.factor_counts.get(name, 0) + int(values.size)
         pos, target = candidates.true, request.target
         crow = haversine_m(pos.lat, pos.lon, target.lat[0], target.lon[0])  # for the ``closest`` baseline
-        return allocate(self.mechanism, TaskCosts(start=table.bids[:, None], crow_m=crow[:, None])).winner[0]
+        bids = table.bids
+        pick = allocate(self.mechanism, TaskCosts(start=bids[:, None], crow_m=crow[:, None])).winner[0]
+        if pick is not None:
+            self.decisions.append(
+                (request.call, int(candidates.vehicle[pick]), request.t_s, float(bids[pick]), len(bids))
+            )
+        return pick
 
 
 def _hour_as_time(hour: int) -> datetime:

@@ -37,7 +37,7 @@ import functools
 import heapq
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -55,6 +55,7 @@ from core.stack import StackRules, stack_order, stack_pick
 __all__ = [
     "AEU",
     "ANY",
+    "DECIDED_BY",
     "FRU",
     "Calls",
     "Candidates",
@@ -81,6 +82,11 @@ HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
 _SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END, _EPOCH = range(8)
+DECIDED_BY = ("policy", "stack", "epoch", "diversion")
+"""How each dispatch was decided (the ``decided_by`` codes of :attr:`SimulationResult.responses`): the policy
+choosing among candidates, a freed vehicle taking the stack's next call (:func:`core.stack.stack_pick`), a decision
+epoch's auction (:mod:`core.batch_dispatch`), or a diverted ambulance taking the call it was diverted for."""
+_POLICY, _STACK, _EPOCH_AUCTION, _DIVERSION = range(len(DECIDED_BY))
 """Event kinds, in the order they are handled at equal times (freed vehicles before new calls; a timed decision
 epoch last, so that it sees them all)."""
 
@@ -216,6 +222,8 @@ class SimulationResult:
     """One row per vehicle sent (the responses table before ids are joined in) and what was left undone."""
 
     responses: pd.DataFrame
+    """Besides the vehicle and the times: ``decided_by`` (an index of :data:`DECIDED_BY`), and for an epoch's
+    dispatch its ``batch`` (the epoch's number, from 0; -1 otherwise), the winning ``bid`` and ``n_bids``."""
     unserved_calls: int
     """Calls still waiting for an AEU when the simulation ended."""
     moves: pd.DataFrame
@@ -231,6 +239,13 @@ class SimulationResult:
     """Decision epochs that auctioned at least one waiting call among at least one idle ambulance (batch mode)."""
     batches_several: int = 0
     """Of those, the epochs with several calls to allocate at once."""
+    driving_s: float = 0.0
+    """Every vehicle's driving as simulated: to scenes, to hospitals and home (the parts not driven, when a
+    vehicle was stood down or sent on from its way home, taken off), seconds."""
+    epoch_bids: int = 0
+    """The (ambulance, call) bids the epochs routed."""
+    epoch_factor_sums: dict[str, float] = field(default_factory=dict)
+    """Over those bids, the sum of each factor: ``travel_time`` (s) and ``stack_priority`` (steps)."""
 
 
 def progress_home(
@@ -250,7 +265,7 @@ def progress_home(
     frac = np.minimum(np.maximum((t - t0) / np.maximum(t1 - t0, 1e-9), 0.0), 1.0)
     lat = from_lat + frac * (station_lat - from_lat)
     lon = from_lon + frac * (station_lon - from_lon)
-    return lat, lon, frac >= 1.0
+    return lat, lon, t >= t1  # not ``frac >= 1``: at its shift's first instant (t0 = t1 = t) it is home too
 
 
 class _State:
@@ -304,7 +319,8 @@ class _Simulation:
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
         self.batch = batch
-        self.batches = self.batches_several = 0
+        self.batches = self.batches_several = self.epoch_bids = 0
+        self.epoch_travel_sum = self.epoch_priority_sum = self.driving_s = 0.0
         self.first_unit_any_type = first_unit_any_type
         self.rules = stack or StackRules()
         self.priority = calls.priority.copy()
@@ -436,6 +452,13 @@ class _Simulation:
             welfare_upgraded=self.upgraded,
             batches=self.batches,
             batches_several=self.batches_several,
+            driving_s=self.driving_s,
+            epoch_bids=self.epoch_bids,
+            epoch_factor_sums=(
+                {"travel_time": self.epoch_travel_sum, "stack_priority": self.epoch_priority_sum}
+                if self.batch is not None
+                else {}
+            ),
         )
 
     # --- events ---------------------------------------------------------------------------------------------
@@ -594,7 +617,7 @@ class _Simulation:
         if is_aeu:
             self.queue.pop(pick)
             self._arrays = None
-        self.dispatch(v, call, t, where, at_station=at_station)
+        self.dispatch(v, call, t, where, at_station=at_station, decided_by=_STACK)
         return True
 
     def auction_stack(self, t: float) -> None:
@@ -629,16 +652,25 @@ class _Simulation:
             for j, call in enumerate(calls.tolist()):
                 rows = routed[:, j].nonzero()[0]
                 travel[rows, j] = self.blue.many_to_one(where[rows], self.call_pt(call), depart=hour)
-        pairs = assign(travel, np.array([q[0] for q in tasks], dtype=np.int64), crow, rules)
+        priority = np.array([q[0] for q in tasks], dtype=np.int64)
+        pairs = assign(travel, priority, crow, rules)
+        epoch = self.batches
         self.batches += 1
         self.batches_several += len(tasks) > 1
+        bid = np.isfinite(travel)
+        n_bids = bid.sum(axis=0)  # per call: the ambulances routed to it
+        self.epoch_bids += int(n_bids.sum())
+        self.epoch_travel_sum += float(travel[bid].sum())
+        self.epoch_priority_sum += float((n_bids * priority).sum())
         if not pairs:
             return
         taken = {int(order[j]) for _, j in pairs}
         self.queue = [q for i, q in enumerate(self.queue) if i not in taken]
         self._arrays = None
         for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
-            self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i]))
+            self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i]),
+                          decided_by=_EPOCH_AUCTION, batch=epoch,
+                          bid=float(travel[i, j] + rules.priority_s * priority[j]), bids=int(n_bids[j]))  # fmt: skip
 
     def divert_for(self, call: int, t: float) -> bool:
         """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
@@ -668,7 +700,7 @@ class _Simulation:
             k = next(i for i, q in enumerate(self.queue) if q[2] == call)
             self.queue.pop(k)
             self._arrays = None
-            self.dispatch(v, call, t, where, at_station=False)
+            self.dispatch(v, call, t, where, at_station=False, decided_by=_DIVERSION)
         elif not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
             self.go_home(v, t)
         return True
@@ -683,6 +715,7 @@ class _Simulation:
             self.conveyed[call] = False
         row[10], row[11] = False, -1  # still the first sent, if it was (the record's first_responder)
         self.rows[self.job_row[v]] = tuple(row)
+        self.driving_s -= self.job_arrival[v] - max(t, self.job_depart[v])  # the rest of the way, not driven
         self.job_seq[v] = -1
         st.busy[v] = False
         st.from_lat[v], st.from_lon[v] = lat, lon
@@ -733,8 +766,9 @@ class _Simulation:
             raise SimulationError(msg)
         at_station = bool(cands.at_station[pick])
         self.dispatch(
-            v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station
-        )
+            v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station,
+            decided_by=_POLICY,
+        )  # fmt: skip
         return int(f.vtype[v])
 
     def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, at_station: BoolArray) -> Snapped:
@@ -761,7 +795,19 @@ class _Simulation:
         sigma = self.cycle.travel_sigma
         return est * float(np.exp(sigma * self.rng.standard_normal() - sigma * sigma / 2))
 
-    def dispatch(self, v: int, call: int, t: float, start: Snapped, *, at_station: bool) -> None:
+    def dispatch(
+        self,
+        v: int,
+        call: int,
+        t: float,
+        start: Snapped,
+        *,
+        at_station: bool,
+        decided_by: int,
+        batch: int = -1,
+        bid: float = float("nan"),
+        bids: int = -1,
+    ) -> None:
         """Send vehicle ``v`` from ``start`` (where it really is) and book its whole job until clear."""
         c, f, st, cyc = self.calls, self.fleet, self.state, self.cycle
         hour = self.hour(t)
@@ -770,14 +816,18 @@ class _Simulation:
         mobilise = _lognormal(
             self.rng, cyc.mobilise_station_s if at_station else cyc.mobilise_road_s, cyc.mobilise_sigma
         )
-        arrival = t + mobilise + self.travel_s(router, start, target, hour)
+        drive = self.travel_s(router, start, target, hour)
+        self.driving_s += drive - max(st.t1[v] - t, 0.0)  # sent on from its way home: the rest is not driven
+        arrival = t + mobilise + drive
         is_aeu = f.vtype[v] == AEU
         hospital = None
         if is_aeu and c.convey[call] and not self.conveyed[call]:
             self.conveyed[call] = True
             leave = arrival + c.scene_aeu_s[call]
             hospital, to_hospital = self.hospital_for(call, self.hour(leave))
-            at_hospital = leave + self.noisy(to_hospital)
+            to_hospital = self.noisy(to_hospital)
+            self.driving_s += to_hospital
+            at_hospital = leave + to_hospital
             handover = c.handover_s[call] * self.hospital_factor[hospital]
             clear = at_hospital + handover * self.cycle.handover_by_hour[self.hour(at_hospital) % 24]
             clear_lat, clear_lon = self.hospitals.lat[hospital], self.hospitals.lon[hospital]
@@ -795,7 +845,7 @@ class _Simulation:
         self.rows.append((
             call, v, int(f.vtype[v]), t, float(start.lat[0]), float(start.lon[0]), arrival, clear, float(clear_lat),
             float(clear_lon),
-            hospital is not None, -1 if hospital is None else hospital, first,
+            hospital is not None, -1 if hospital is None else hospital, first, decided_by, batch, bid, bids,
         ))  # fmt: skip
         st.busy[v] = True
         st.from_lat[v], st.from_lon[v] = clear_lat, clear_lon
@@ -846,12 +896,14 @@ class _Simulation:
             if hospital >= 0:
                 self._home_trip[key] = trip
         st.t0[v], st.t1[v] = t, t + trip
+        self.driving_s += trip
         self.moves.append((v, t, t + trip, float(st.from_lat[v]), float(st.from_lon[v])))
 
     def frame(self) -> pd.DataFrame:
         cols = [
             "call", "vehicle", "vtype", "dispatch_s", "dispatch_lat", "dispatch_lon", "arrival_s", "clear_s",
-            "clear_lat", "clear_lon", "conveyed", "hospital", "first_responder",
+            "clear_lat", "clear_lon", "conveyed", "hospital", "first_responder", "decided_by", "batch", "bid",
+            "n_bids",
         ]  # fmt: skip
         return pd.DataFrame(self.rows, columns=cols)
 

@@ -28,7 +28,7 @@ from core.io.reference import las_stations, type1_hospitals
 from core.network import Snapped
 from core.profiles import LONDON_TZ
 from core.routing import RoutingEngine
-from core.simulation import AEU, Calls, DispatchPolicy, Hospitals, JobCycle, simulate
+from core.simulation import AEU, Calls, DispatchPolicy, Hospitals, JobCycle, SimulationResult, simulate
 from core.synth.config import SynthConfig, read_synth_config
 from core.synth.demand import STREAMS, demand_points, make_calls
 from core.synth.fleet import make_fleet
@@ -101,6 +101,9 @@ class SyntheticWorld:
     data: Dataset
     truth: TruePositions
     """Where every vehicle truly was while idle."""
+    simulation: SimulationResult
+    """The run behind it, in the simulation's own indices (calls as ``data.incidents``' rows, vehicles as
+    ``data.vehicles``'): how each dispatch was decided, the epochs' bids, the driving."""
 
 
 def generate_dataset(engine: RoutingEngine, **kwargs: Any) -> Dataset:
@@ -229,7 +232,7 @@ def generate_world(
     )
     truth = TruePositions(vehicles["vehicle_id"].astype(str).tolist(), fleet.station_lat, fleet.station_lon,
                           result.moves, epoch)  # fmt: skip
-    return SyntheticWorld(data, truth)
+    return SyntheticWorld(data, truth, result)
 
 
 def regenerate(ds: Dataset, engine: RoutingEngine, **kwargs: Any) -> SyntheticWorld:

@@ -4,11 +4,14 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats as sps
 
+from core.categories import CATEGORY_A
 from core.io import bundled_demo_path, read_dataset, write_dataset
+from core.kpis import response_times
 from tests.cli.runner import run
 
 SUMMARY_KEYS = {
@@ -58,7 +61,33 @@ def test_closed_loop_command(tmp_path: Path) -> None:
     assert "decision epochs every 120 s" in stdout and "green2-3 closed-loop auction" in stdout
     epochs = int(stdout.split("decision epochs: ")[1].split()[0].replace(",", ""))
     assert epochs > 100
-    assert (tmp_path / "closed-loop" / "responses.parquet").exists()
+    loop = read_dataset(tmp_path / "closed-loop")
+    summary = json.loads((tmp_path / "summary.json").read_text())  # valid JSON: no bare NaN
+    assert summary["synthetic"] and summary["batch_s"] == 120 and summary["mechanism"] == "closest"
+    assert summary["batches"]["total"] == epochs >= summary["batches"]["with_several_calls"] > 0
+    times = response_times(loop)
+    cat_a = times.loc[times["category"].isin(list(CATEGORY_A)), "response_s"].dropna()
+    kpis = summary["kpis"]["closed_loop"]
+    assert kpis["category_a"]["n"] == len(cat_a) and kpis["category_a"]["mean_s"] == pytest.approx(
+        cat_a.mean()
+    )
+    assert set(kpis) == {"category_a", "green1", "green2-3", "green4"} <= set(summary["kpis"]["historical"])
+    assert summary["movement_s"]["closed_loop"] > 0 < summary["movement_s"]["historical"]
+    assert summary["factor_means"]["travel_time"] > 0 and summary["factor_bids"]["stack_priority"] > 0
+    # every dispatch of the closed loop, once, with how it was decided
+    d = pd.read_parquet(tmp_path / "dispatches.parquet")
+    key = ["incident_id", "vehicle_id", "dispatch_time"]
+    pd.testing.assert_frame_equal(
+        d[key].sort_values(key, ignore_index=True),
+        loop.responses[key].sort_values(key, ignore_index=True),
+        check_dtype=False,
+    )
+    assert d.groupby("decided_by").size().to_dict() == summary["dispatches_by"]
+    epoch, auction = d[d["decided_by"] == "epoch"], d[d["decided_by"].isin(["epoch", "policy"])]
+    assert epoch["batch"].notna().all() and epoch["batch"].nunique() <= epochs
+    assert d.loc[d["decided_by"] != "epoch", "batch"].isna().all()
+    assert np.isfinite(auction["bid_s"]).all() and (auction["bids"] >= 1).all()
+    assert d.loc[~d.index.isin(auction.index), "bid_s"].isna().all()
 
 
 def test_every_sampled_call_is_counted_and_the_studys_test_recomputes(tmp_path: Path) -> None:

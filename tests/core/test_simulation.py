@@ -7,7 +7,18 @@ import pytest
 from core.coords import haversine_m
 from core.dispatchers import FastestPolicy
 from core.routing import RoutingEngine
-from core.simulation import AEU, FRU, Calls, Candidates, Fleet, Hospitals, JobCycle, Request, simulate
+from core.simulation import (
+    AEU,
+    FRU,
+    Calls,
+    Candidates,
+    Fleet,
+    Hospitals,
+    JobCycle,
+    Request,
+    SimulationResult,
+    simulate,
+)
 from core.true_positions import TruePositions
 
 EPOCH = pd.Timestamp("2016-01-04 00:00", tz="UTC")
@@ -201,3 +212,28 @@ def test_the_moves_replay_where_every_vehicle_was_when_sent(engine: RoutingEngin
             on_road += 1
         assert haversine_m(pt.lat[0], pt.lon[0], row.dispatch_lat, row.dispatch_lon) < 1.0
     assert on_road >= 5  # the replay was tested on vehicles on their way home, not just at stations
+
+
+def test_driving_counts_every_leg_and_not_the_rest_of_a_way_home_cut_short(engine: RoutingEngine) -> None:
+    def sim(c: Calls) -> SimulationResult:
+        return simulate(engine, c, fleet([AEU]), ROYAL_FREE, FastestPolicy(engine), NO_NOISE, epoch=EPOCH,
+                        rng=np.random.default_rng(0))  # fmt: skip
+
+    first = {"t_s": 0.0, "lat": 51.55, "lon": -0.05}
+    alone = sim(calls(first))
+    r0, home = alone.responses.iloc[0], alone.moves.iloc[-1]
+    to_scene = r0["arrival_s"] - r0["dispatch_s"] - NO_NOISE.mobilise_station_s
+    assert home["start_s"] == r0["clear_s"] and home["end_s"] > home["start_s"]
+    assert alone.driving_s == pytest.approx(to_scene + home["end_s"] - home["start_s"])
+    # a second call halfway home: the rest of the way is not driven; the new legs are
+    t1 = float(home["start_s"] + home["end_s"]) / 2
+    both = sim(calls(first, {"t_s": t1, "lat": 51.60, "lon": -0.12}))
+    r1, last = both.responses.set_index("call").loc[1], both.moves.iloc[-1]
+    assert r1["dispatch_s"] == t1
+    driven = (
+        to_scene
+        + (t1 - home["start_s"])
+        + (r1["arrival_s"] - t1 - NO_NOISE.mobilise_road_s)
+        + (last["end_s"] - last["start_s"])
+    )
+    assert both.driving_s == pytest.approx(driven)
