@@ -82,13 +82,13 @@ HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
 _SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END, _EPOCH = range(8)
+"""Event kinds, in the order they are handled at equal times (freed vehicles before new calls; a timed decision
+epoch last, so that it sees them all)."""
 DECIDED_BY = ("policy", "stack", "epoch", "diversion")
 """How each dispatch was decided (the ``decided_by`` codes of :attr:`SimulationResult.responses`): the policy
 choosing among candidates, a freed vehicle taking the stack's next call (:func:`core.stack.stack_pick`), a decision
 epoch's auction (:mod:`core.batch_dispatch`), or a diverted ambulance taking the call it was diverted for."""
 _POLICY, _STACK, _EPOCH_AUCTION, _DIVERSION = range(len(DECIDED_BY))
-"""Event kinds, in the order they are handled at equal times (freed vehicles before new calls; a timed decision
-epoch last, so that it sees them all)."""
 
 
 @dataclass(frozen=True, eq=False)
