@@ -26,6 +26,7 @@ from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT
 from core.errors import ConfigError
 from core.experiments import CONDITIONS
+from core.relocation import RELOCATIONS
 
 
 @main.command()
@@ -382,6 +383,29 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
 )
 @click.option("--weights", default="study", show_default=True, help="Bid weights preset or JSON file.")
 @click.option(
+    "--relocation",
+    type=click.Choice(list(RELOCATIONS)),
+    default="home",
+    show_default=True,
+    help="Where the closed loop's idle ambulances wait: home (their station), none (where they cleared), auction "
+    "(move-up: they bid to move to posts where coverage dropped) or compliance (a compliance table; "
+    "core/relocation.py).",
+)
+@click.option(
+    "--posts",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="CSV of post_id,lat,lon for --relocation auction|compliance (default: the stations and hospitals).",
+)
+@click.option(
+    "--move-value-s",
+    type=float,
+    default=300.0,
+    show_default=True,
+    help="--relocation auction: seconds of bid per call-per-hour of Category A demand a move newly covers (an "
+    "assumption; a move's cost is its drive plus 120 s).",
+)
+@click.option(
     "--conveyance-auction",
     is_flag=True,
     help="In the closed loop hospitals also bid for each conveyed patient (core/data/auctions/conveyance.json).",
@@ -401,6 +425,9 @@ def closed_loop_command(
     mechanism: str,
     batch_s: float,
     weights: str,
+    relocation: str,
+    posts: Path | None,
+    move_value_s: float,
     conveyance_auction: bool,
     out: Path | None,
 ) -> None:
@@ -410,6 +437,8 @@ def closed_loop_command(
     from core.batch_dispatch import BatchRules
     from core.closed_loop import run_closed_loop
     from core.io.dataset import write_dataset
+    from core.io.geography import load_geography
+    from core.relocation import RelocationRules, read_posts
 
     # checked before any run
     batch = None if batch_s == 0 else BatchRules(every_s=batch_s, mechanism=mechanism)
@@ -417,6 +446,11 @@ def closed_loop_command(
         msg = f"--mechanism {mechanism} needs --batch-s N: {ONE_CALL_NOTE}"
         raise ConfigError(msg)
     w = weights_of(weights)
+    if posts is not None and relocation not in ("auction", "compliance"):
+        msg = f"--posts is for --relocation auction or compliance, not {relocation}"
+        raise ConfigError(msg)
+    moves = RelocationRules(relocation, None if posts is None else read_posts(posts, load_geography()),
+                            value_s=move_value_s)  # fmt: skip
     conveyance = read_conveyance_model() if conveyance_auction else None
     if out is not None:
         output_folder(out)
@@ -429,16 +463,19 @@ def closed_loop_command(
         mechanism=ONE_CALL_EQUIVALENT.get(mechanism, mechanism),
         conveyance=conveyance,
         batch=batch,
+        relocation=moves,
     )
     epochs = "" if batch is None else f", decision epochs every {batch_s:g} s"
     click.echo(
         f"SYNTHETIC calls: {days} day(s) from {start.date()}, seed {seed}; mechanism {mechanism}{epochs}, "
-        f"weights {weights}"
+        f"weights {weights}, relocation {relocation}"
     )
     click.echo(result.table())
     if out is not None:
         run = {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed, "mechanism": mechanism,
-               "batch_s": batch_s, "weights": weights, "bid_weights": w, "relocation": "home",
+               "batch_s": batch_s, "weights": weights, "bid_weights": w, "relocation": relocation,
+               "posts": "stations and hospitals" if posts is None else str(posts),
+               "move_value_s": move_value_s,
                "conveyance_auction": conveyance_auction}  # fmt: skip
         write_json(out / "summary.json", run | result.summary())
         result.dispatches.to_parquet(out / "dispatches.parquet", index=False)

@@ -33,12 +33,22 @@ from core.incidents import Dataset
 from core.io.geography import load_geography
 from core.kpis import ResponseSummary, response_times
 from core.profiles import LONDON_TZ
+from core.relocation import RelocationRules
 from core.routing import RoutingEngine
 from core.simulation import DECIDED_BY, SimulationResult
-from core.synth.generate import SyntheticWorld, generate_world
+from core.synth.generate import SyntheticWorld, demand_history, generate_world
 
-__all__ = ["LOWER_GROUPS", "ClosedLoopResult", "dispatches_table", "run_closed_loop"]
+__all__ = [
+    "HISTORY_DAYS",
+    "LOWER_GROUPS",
+    "ClosedLoopResult",
+    "demand_surface",
+    "dispatches_table",
+    "run_closed_loop",
+]
 
+HISTORY_DAYS = 7
+"""Days of calls before the run that the live coverage factor and move-up know of (every hour of the week)."""
 LOWER_GROUPS = {"green1": ("green1",), "green2-3": ("green2", "green3"), "green4": ("green4",)}
 """The lower categories as the calibration groups them (AmbSYS C2, C3 and C4)."""
 
@@ -82,7 +92,7 @@ class ClosedLoopResult:
                 "total": int(str(extra.get("batches", 0))),
                 "with_several_calls": int(str(extra.get("batches_several", 0))),
             },
-            "relocations": 0,  # idle ambulances drive back to their own station; nothing relocates them yet
+            "relocations": int(str(extra.get("relocations", 0))),
             "factor_means": {k: _num(v) for k, v in self.factor_means.items()},
             "factor_bids": self.factor_bids,
             "movement_s": {"historical": _num(self.driving_s[0]), "closed_loop": _num(self.driving_s[1])},
@@ -163,6 +173,16 @@ def _category_a(times: pd.DataFrame) -> pd.DataFrame:
     return times[times["category"].isin([c.value for c in CATEGORY_A])]
 
 
+def demand_surface(engine: RoutingEngine, historical: Dataset, *, start: date, seed: int) -> DemandSurface:
+    """What the closed loop knows of demand: each day's rates from the days before it.
+
+    Those are the week before the run (:data:`HISTORY_DAYS` of the same seed's calls), then the run's own days.
+    """
+    before = demand_history(engine, start=start, days=HISTORY_DAYS, seed=seed)
+    return DemandSurface(pd.concat([before, historical.incidents], ignore_index=True),
+                         extra_lat=historical.stations["lat"], extra_lon=historical.stations["lon"])  # fmt: skip
+
+
 def run_closed_loop(
     engine: RoutingEngine,
     *,
@@ -173,12 +193,15 @@ def run_closed_loop(
     mechanism: str = "ssi",
     conveyance: ConveyanceModel | None = None,
     batch: BatchRules | None = None,
+    relocation: RelocationRules | None = None,
 ) -> ClosedLoopResult:
     """Simulate ``days`` from ``start`` twice (historical dispatcher, auction) and evaluate the independent auction.
 
     With ``conveyance`` the closed-loop run also lets hospitals bid for each conveyed patient; with ``batch`` its
     waiting ambulance requests are auctioned together at decision epochs (:mod:`core.batch_dispatch`, whose
-    mechanism then allocates them; single new calls still go by ``mechanism``'s one-call auction).
+    mechanism then allocates them; single new calls still go by ``mechanism``'s one-call auction). ``relocation``
+    says where the closed loop's idle ambulances wait (:mod:`core.relocation`; move-up weighs the demand of the
+    days before).
     """
     if batch is not None:
         others = sorted(k for k, w in weights.items() if k != "travel_time" and w > 0)
@@ -188,15 +211,14 @@ def run_closed_loop(
             raise ConfigError(msg)
     hist_world = generate_world(engine, start=start, days=days, seed=seed)
     historical = hist_world.data
-    # the same calls' history: each day's rates come from the days before it (core.coverage)
-    demand = DemandSurface.of(historical) if weights.get("coverage_loss", 0.0) > 0 else None
+    live = weights.get("coverage_loss", 0.0) > 0 or (relocation is not None and relocation.moves)
+    demand = demand_surface(engine, historical, start=start, seed=seed) if live else None
     epoch = pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
     policy = AuctionPolicy(
         engine, weights, mechanism=mechanism, ccg_codes=load_geography().ccg_codes, demand=demand, epoch=epoch
     )
-    world = generate_world(
-        engine, start=start, days=days, seed=seed, policy=policy, conveyance=conveyance, batch=batch
-    )
+    world = generate_world(engine, start=start, days=days, seed=seed, policy=policy, conveyance=conveyance,
+                           batch=batch, relocation=relocation, demand=demand)  # fmt: skip
     means, counts = _factor_means(policy, world.simulation)
     auction = dataclasses.replace(world.data, meta=dataclasses.replace(
         world.data.meta, name=world.data.meta.name + f", closed-loop auction ({mechanism}"

@@ -46,9 +46,11 @@ import pandas as pd
 
 from core.batch_dispatch import BatchRules, assign
 from core.coords import haversine_m
+from core.coverage import DemandSurface
 from core.errors import ConfigError, SimulationError
 from core.network import Snapped
 from core.profiles import HOURS_PER_WEEK, LONDON_TZ
+from core.relocation import RelocationRules, compliance_ranking, compliance_targets, move_values
 from core.routing import Router, RoutingEngine
 from core.stack import StackRules, stack_order, stack_pick
 
@@ -78,10 +80,12 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
+POST_RADIUS_M = 300.0
+"""An ambulance waiting this close to a post is at it (the compliance table sends it nowhere)."""
 HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
-_SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END, _EPOCH = range(8)
+_SHIFT_START, _CLEAR, _BREAK_END, _CALL, _WELFARE, _BREAK, _SHIFT_END, _EPOCH, _RELOCATE = range(9)
 """Event kinds, in the order they are handled at equal times (freed vehicles before new calls; a timed decision
 epoch last, so that it sees them all)."""
 DECIDED_BY = ("policy", "stack", "epoch", "diversion")
@@ -227,9 +231,10 @@ class SimulationResult:
     unserved_calls: int
     """Calls still waiting for an AEU when the simulation ended."""
     moves: pd.DataFrame
-    """Every idle vehicle's way home: ``vehicle, start_s, end_s, from_lat, from_lon`` (from there at ``start_s``,
-    straight towards its station, there at ``end_s`` and waiting; a shift start is a move of zero length from the
-    station). Before its first move a vehicle is at its station."""
+    """Every idle vehicle's way to where it waits: ``vehicle, start_s, end_s, from_lat, from_lon, to_lat, to_lon``
+    (from there at ``start_s``, straight towards (to_lat, to_lon), its station unless relocated, there at ``end_s``
+    and waiting; a shift start is a move of zero length at the station), and ``relocated`` for a move-up's. Before
+    its first move a vehicle is at its station."""
     diverted: int = 0
     """Ambulances stood down on the way to one call to take a more urgent one (:mod:`core.stack`, rule 3)."""
     welfare_cancelled: int = 0
@@ -246,6 +251,8 @@ class SimulationResult:
     """The (ambulance, call) bids the epochs routed."""
     epoch_factor_sums: dict[str, float] = field(default_factory=dict)
     """Over those bids, the sum of each factor: ``travel_time`` (s) and ``stack_priority`` (steps)."""
+    relocations: int = 0
+    """Idle ambulances sent to wait somewhere new by move-up (:mod:`core.relocation`)."""
 
 
 def progress_home(
@@ -283,13 +290,18 @@ class _State:
         self.from_lon = fleet.station_lon.copy()
         self.t0 = np.zeros(n)
         self.t1 = np.zeros(n)
-        """Moving from (from_lat, from_lon) at t0 to the station at t1; at the station from t1 on."""
+        """Moving from (from_lat, from_lon) at t0 to where it waits (dest_lat, dest_lon) at t1; there from t1 on."""
         self.station_lat = fleet.station_lat
         self.station_lon = fleet.station_lon
+        self.dest_lat = fleet.station_lat.copy()
+        self.dest_lon = fleet.station_lon.copy()
+        """Where each idle vehicle waits: its station, unless relocation sent it elsewhere (:mod:`core.relocation`)."""
+        self.at_home = np.ones(n, dtype=bool)
+        """Whether that is its own station (where a crew needs the longer station mobilisation)."""
 
     def positions(self, idx: IntArray, t: float) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """Where vehicles ``idx`` are at ``t`` (straight-line progress home), and whether at their station."""
-        return progress_home(self.from_lat[idx], self.from_lon[idx], self.station_lat[idx], self.station_lon[idx],
+        """Where vehicles ``idx`` are at ``t`` (straight-line progress), and whether they are where they wait."""
+        return progress_home(self.from_lat[idx], self.from_lon[idx], self.dest_lat[idx], self.dest_lon[idx],
                              self.t0[idx], self.t1[idx], t)  # fmt: skip
 
 
@@ -316,9 +328,18 @@ class _Simulation:
         first_unit_any_type: bool = False,
         stack: StackRules | None = None,
         batch: BatchRules | None = None,
+        relocation: RelocationRules | None = None,
+        demand: DemandSurface | None = None,
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
         self.batch = batch
+        self.relocation = relocation or RelocationRules()
+        if self.relocation.moves and demand is None:
+            msg = f"relocation {self.relocation.mode!r} needs a demand surface"
+            raise ConfigError(msg)
+        self.demand, self.epoch = demand, epoch
+        self.relocations = 0
+        self.relocation_booked, self.last_relocation = False, -np.inf
         self.batches = self.batches_several = self.epoch_bids = 0
         self.epoch_travel_sum = self.epoch_priority_sum = self.driving_s = 0.0
         self.first_unit_any_type = first_unit_any_type
@@ -346,6 +367,21 @@ class _Simulation:
         self.station_pts = engine.snap(fleet.station_lat, fleet.station_lon)
         self.hosp_pts = engine.snap(hospitals.lat, hospitals.lon)
         self.station_pt = [self.station_pts[v] for v in range(len(fleet))]
+        sp = self.station_pts
+        self.dest_pts = Snapped(sp.lat.copy(), sp.lon.copy(), sp.node_idx.copy(), sp.snap_m.copy())
+        """Each vehicle's waiting place on the road network (its station unless relocated): arrays, one row each."""
+        posts = self.relocation.posts
+        if posts is None:  # the default posts: every station (once) and every hospital
+            stations = np.unique(np.c_[fleet.station_lat, fleet.station_lon], axis=0)
+            self.post_lat = np.r_[stations[:, 0], hospitals.lat]
+            self.post_lon = np.r_[stations[:, 1], hospitals.lon]
+        else:
+            self.post_lat, self.post_lon = posts.lat, posts.lon
+        if self.relocation.moves:
+            self.post_pts = engine.snap(self.post_lat, self.post_lon)
+        self.move_times = np.full((len(fleet), self.relocation.max_moves_per_hour), -np.inf)
+        """Each vehicle's latest relocation moves (the cap counts those in the last hour)."""
+        self._rankings: dict[int, IntArray] = {}
         self.hosp_pt = [self.hosp_pts[h] for h in range(len(hospitals.lat))]
         self._shortlist: IntArray | None = None
         """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
@@ -383,7 +419,7 @@ class _Simulation:
         self.clear_hospital = np.full(len(fleet), -1, dtype=np.int64)
         """The hospital each vehicle last cleared at, or -1."""
         self.rows: list[tuple[object, ...]] = []
-        self.moves: list[tuple[int, float, float, float, float]] = []
+        self.moves: list[tuple[int, float, float, float, float, float, float, bool]] = []
 
     @staticmethod
     def _hours(epoch: pd.Timestamp, horizon_s: float) -> IntArray:
@@ -438,11 +474,16 @@ class _Simulation:
                 self.auction_stack(t)
                 if self.batch is not None and t < self.horizon_s:
                     self.push(t + self.batch.every_s, _EPOCH, -1)
+            elif kind == _RELOCATE:
+                self.relocate(t)
             else:
                 self.on_break_end(arg, t)
         if self.progress is not None:
             self.progress(done % 1000)
-        moves = pd.DataFrame(self.moves, columns=["vehicle", "start_s", "end_s", "from_lat", "from_lon"])
+        moves = pd.DataFrame(
+            self.moves,
+            columns=["vehicle", "start_s", "end_s", "from_lat", "from_lon", "to_lat", "to_lon", "relocated"],
+        )
         return SimulationResult(
             responses=self.frame(),
             unserved_calls=len({q[2] for q in self.queue}),
@@ -450,6 +491,7 @@ class _Simulation:
             diverted=self.diverted,
             welfare_cancelled=self.cancelled,
             welfare_upgraded=self.upgraded,
+            relocations=self.relocations,
             batches=self.batches,
             batches_several=self.batches_several,
             driving_s=self.driving_s,
@@ -517,16 +559,17 @@ class _Simulation:
         self.job_seq[v] = -1
         if self.off_if_shift_ended(v):
             return
+        self.book_relocation(t)
         if st.break_due[v]:
             self.go_home(v, t)
             self.start_break(v, max(t, st.t1[v]))
             return
         if self.batch is not None and self.fleet.vtype[v] == AEU:  # on its way home unless the epoch sends it
-            self.go_home(v, t)
+            self.after_job(v, t)
             self.auction_stack(t)
             return
         if not self.offer_stack(v, t, self.clear_pt[v], at_station=False):
-            self.go_home(v, t)
+            self.after_job(v, t)
 
     def on_shift_start(self, v: int, t: float) -> None:
         st = self.state
@@ -538,7 +581,8 @@ class _Simulation:
             return
         st.from_lat[v], st.from_lon[v] = st.station_lat[v], st.station_lon[v]
         st.t0[v] = st.t1[v] = t
-        self.moves.append((v, t, t, float(st.station_lat[v]), float(st.station_lon[v])))
+        self.wait_at(v, st.station_lat[v], st.station_lon[v], self.station_pt[v], home=True)
+        self.moves.append((v, t, t, *(float(st.station_lat[v]), float(st.station_lon[v])) * 2, False))
         self.offer_stack(v, t, self.station_pt[v], at_station=True)
 
     def on_shift_end(self, v: int) -> None:
@@ -556,8 +600,14 @@ class _Simulation:
             return
         if st.busy[v]:
             st.break_due[v] = True
-        else:
-            self.start_break(v, max(t, st.t1[v]))
+            return
+        if not st.at_home[v]:  # waiting elsewhere (relocated, or where it cleared): back to the station first
+            lat, lon, _ = st.positions(np.array([v]), t)
+            where = self.engine.net.on_road(lat, lon)
+            self.drive_to(v, t, float(lat[0]), float(lon[0]), self.station_pt[v], home=True,
+                          trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
+                          relocated=False)  # fmt: skip
+        self.start_break(v, max(t, st.t1[v]))
 
     def start_break(self, v: int, at: float) -> None:
         """Vehicle ``v`` (idle or just clear, heading home) is unavailable until ``at`` + the break."""
@@ -668,9 +718,83 @@ class _Simulation:
         self.queue = [q for i, q in enumerate(self.queue) if i not in taken]
         self._arrays = None
         for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
-            self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i]),
+            self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i] & st.at_home[idle[i]]),
                           decided_by=_EPOCH_AUCTION, batch=epoch,
                           bid=float(travel[i, j] + rules.priority_s * priority[j]), bids=int(n_bids[j]))  # fmt: skip
+
+    # --- move-up (core.relocation) --------------------------------------------------------------------------
+    def book_relocation(self, t: float) -> None:
+        """The idle fleet changed (a dispatch, a clear): book a relocation decision, at most one per ``every_s``."""
+        r = self.relocation
+        if not r.moves or self.relocation_booked:
+            return
+        self.relocation_booked = True
+        self.push(max(t, self.last_relocation + r.every_s), _RELOCATE, -1)
+
+    def relocate(self, t: float) -> None:
+        """A relocation decision: idle ambulances moved to posts (:mod:`core.relocation`), none over its cap."""
+        self.relocation_booked, self.last_relocation = False, t
+        st, r = self.state, self.relocation
+        idle = (st.on_shift & ~st.busy & self.of_type[AEU]).nonzero()[0]
+        free = (self.move_times[idle] < t - 3600.0).any(axis=1)  # a move left under the hourly cap
+        if not free.any() or self.demand is None:
+            return
+        snap = self.demand.snapshot_at(self.epoch + pd.Timedelta(seconds=t))
+        if not snap.rate.any():  # no history to say where calls come from: nobody is moved on no evidence
+            return
+        post_cells = snap.cells_of(self.post_lat, self.post_lon)
+        lat, lon, arrived = st.positions(idle, t)
+        hour = self.hour(t)
+        if r.mode == "compliance":
+            ranking = self._rankings.get(id(snap))
+            if ranking is None:
+                ranking = self._rankings[id(snap)] = compliance_ranking(snap, post_cells)
+            targets = compliance_targets(
+                ranking, self.post_lat, self.post_lon, st.dest_lat[idle], st.dest_lon[idle]
+            )
+            gone = haversine_m(
+                st.dest_lat[idle], st.dest_lon[idle], self.post_lat[targets], self.post_lon[targets]
+            )
+            for i in ((targets >= 0) & free & (gone > POST_RADIUS_M)).nonzero()[0]:
+                where = self.located(idle[i : i + 1], lat[i : i + 1], lon[i : i + 1], arrived[i : i + 1])
+                trip = self.civilian.one_to_one(where, self.post_pts[int(targets[i])], depart=hour)
+                if np.isfinite(trip):
+                    self.move_up(int(idle[i]), int(targets[i]), t, float(lat[i]), float(lon[i]), trip)
+            return
+        for _ in range(r.rounds):  # a sequential single-item auction: one post a round
+            values = r.value_s * move_values(
+                snap, snap.cells_of(st.dest_lat[idle], st.dest_lon[idle]), post_cells
+            )
+            values[~free] = -np.inf
+            best_value = values.max(axis=0)
+            best = (0.0, -1, -1, 0.0)  # (value less cost, ambulance, post, drive)
+            for p in np.argsort(-best_value, kind="stable")[:3].tolist():
+                if best_value[p] <= r.move_penalty_s:  # no drive makes it worth moving
+                    break
+                cand = (values[:, p] > r.move_penalty_s).nonzero()[0]
+                crow = haversine_m(lat[cand], lon[cand], self.post_lat[p], self.post_lon[p])
+                cand = cand[np.argsort(crow, kind="stable")[: r.candidates]]
+                where = self.located(idle[cand], lat[cand], lon[cand], arrived[cand])
+                trips = self.civilian.many_to_one(where, self.post_pts[p], depart=hour)
+                score = values[cand, p] - trips - r.move_penalty_s
+                j = int(np.argmax(score))
+                if score[j] > best[0]:
+                    best = (float(score[j]), int(cand[j]), p, float(trips[j]))
+            _, i, p, trip = best
+            if i < 0:
+                return
+            self.move_up(int(idle[i]), p, t, float(lat[i]), float(lon[i]), trip)
+            free[i] = False
+
+    def move_up(self, v: int, post: int, t: float, lat: float, lon: float, trip: float) -> None:
+        """Send idle ambulance ``v`` (now at lat, lon) to wait at ``post``; count it against its hourly cap."""
+        st = self.state
+        home = (
+            haversine_m(self.post_lat[post], self.post_lon[post], st.station_lat[v], st.station_lon[v]) < 50.0
+        )
+        self.drive_to(v, t, lat, lon, self.post_pts[post], home=bool(home), trip=trip, relocated=True)
+        self.move_times[v, int(np.argmin(self.move_times[v]))] = t
+        self.relocations += 1
 
     def divert_for(self, call: int, t: float) -> bool:
         """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
@@ -748,7 +872,7 @@ class _Simulation:
             true=both[: len(vehicles)],
             reported=both[len(vehicles) :],
             home_ccg_idx=f.home_ccg_idx[vehicles],
-            at_station=home[near],
+            at_station=home[near] & st.at_home[vehicles],
             jobs_on_shift=self.jobs_on_shift[vehicles],
             idle_lat=lat,
             idle_lon=lon,
@@ -771,16 +895,17 @@ class _Simulation:
         )  # fmt: skip
         return int(f.vtype[v])
 
-    def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, at_station: BoolArray) -> Snapped:
+    def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, arrived: BoolArray) -> Snapped:
         """Vehicles' positions on the road network, with no off-road leg.
 
-        At a station: the station's own snapped point. On the move: the road node nearest the straight-line
-        position home (which may cross parks, rivers or the boundary, while a vehicle is on a road).
+        Arrived where it waits (its station, say): that place's own snapped point. On the move: the road node
+        nearest the straight-line position (which may cross parks, rivers or the boundary, while a vehicle is on a
+        road).
         """
-        sp = self.station_pts
+        sp = self.dest_pts
         idx, snap = sp.node_idx[vehicles].copy(), sp.snap_m[vehicles].copy()
         out_lat, out_lon = sp.lat[vehicles].copy(), sp.lon[vehicles].copy()
-        moving = (~at_station).nonzero()[0]
+        moving = (~arrived).nonzero()[0]
         if moving.size:
             road = self.engine.net.on_road(lat[moving], lon[moving])
             idx[moving], out_lat[moving], out_lon[moving] = road.node_idx, road.lat, road.lon
@@ -818,6 +943,7 @@ class _Simulation:
         )
         drive = self.travel_s(router, start, target, hour)
         self.driving_s += drive - max(st.t1[v] - t, 0.0)  # sent on from its way home: the rest is not driven
+        self.book_relocation(t)
         arrival = t + mobilise + drive
         is_aeu = f.vtype[v] == AEU
         hospital = None
@@ -897,7 +1023,45 @@ class _Simulation:
                 self._home_trip[key] = trip
         st.t0[v], st.t1[v] = t, t + trip
         self.driving_s += trip
-        self.moves.append((v, t, t + trip, float(st.from_lat[v]), float(st.from_lon[v])))
+        self.wait_at(v, st.station_lat[v], st.station_lon[v], self.station_pt[v], home=True)
+        self.moves.append((v, t, t + trip, float(st.from_lat[v]), float(st.from_lon[v]),
+                           float(st.station_lat[v]), float(st.station_lon[v]), False))  # fmt: skip
+
+    def after_job(self, v: int, t: float) -> None:
+        """A vehicle clear and not sent on: home, or (relocation ``none``) waiting where it cleared."""
+        if self.relocation.mode != "none":
+            self.go_home(v, t)
+            return
+        st, pt = self.state, self.clear_pt[v]
+        st.t0[v] = st.t1[v] = t
+        self.wait_at(v, st.from_lat[v], st.from_lon[v], pt, home=False)
+        self.moves.append((v, t, t, *(float(st.from_lat[v]), float(st.from_lon[v])) * 2, False))
+
+    def wait_at(self, v: int, lat: float, lon: float, pt: Snapped, *, home: bool) -> None:
+        """Make (lat, lon), on the network ``pt``, where vehicle ``v`` waits once its current move ends."""
+        st, d = self.state, self.dest_pts
+        st.dest_lat[v], st.dest_lon[v], st.at_home[v] = lat, lon, home
+        d.lat[v], d.lon[v], d.node_idx[v], d.snap_m[v] = pt.lat[0], pt.lon[0], pt.node_idx[0], pt.snap_m[0]
+
+    def drive_to(
+        self,
+        v: int,
+        t: float,
+        lat: float,
+        lon: float,
+        pt: Snapped,
+        *,
+        home: bool,
+        trip: float,
+        relocated: bool,
+    ) -> None:
+        """Send idle vehicle ``v``, now at (lat, lon), to wait at ``pt`` (``trip`` seconds away)."""
+        st = self.state
+        self.driving_s += trip - max(st.t1[v] - t, 0.0)  # the rest of its current move is not driven
+        st.from_lat[v], st.from_lon[v] = lat, lon
+        st.t0[v], st.t1[v] = t, t + trip
+        self.wait_at(v, float(pt.lat[0]), float(pt.lon[0]), pt, home=home)
+        self.moves.append((v, t, t + trip, lat, lon, float(pt.lat[0]), float(pt.lon[0]), relocated))
 
     def frame(self) -> pd.DataFrame:
         cols = [
@@ -923,6 +1087,8 @@ def simulate(
     first_unit_any_type: bool = False,
     stack: StackRules | None = None,
     batch: BatchRules | None = None,
+    relocation: RelocationRules | None = None,
+    demand: DemandSurface | None = None,
 ) -> SimulationResult:
     """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
 
@@ -931,10 +1097,13 @@ def simulate(
     ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
     dispatcher, which sends the fastest idle vehicle whatever the plan). ``stack`` sets the rules for waiting calls
     (default: no diversion, no welfare callbacks, any reach). ``batch`` serves waiting ambulance requests by
-    decision epochs instead (:mod:`core.batch_dispatch`). Deterministic for a given ``rng`` state and inputs.
+    decision epochs instead (:mod:`core.batch_dispatch`). ``relocation`` says where idle ambulances wait
+    (:mod:`core.relocation`; default: their stations); move-up needs ``demand``, the Category A demand surface.
+    Deterministic for a given ``rng`` state and inputs.
     """
     sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
-                      first_unit_any_type=first_unit_any_type, stack=stack, batch=batch)  # fmt: skip
+                      first_unit_any_type=first_unit_any_type, stack=stack, batch=batch, relocation=relocation,
+                      demand=demand)  # fmt: skip
     result = sim.run()
     logger.info(
         "simulated %d calls: %d responses, %d unserved, %d diversions, %d welfare cancellations",

@@ -1,7 +1,7 @@
 """Where idle vehicles truly were: the fleet simulation's ground truth, for SYNTHETIC data only.
 
 A real record never says where an idle ambulance was, which is why the study's method estimates it
-(:mod:`core.idle`). A simulated record can: the simulation logs every idle vehicle's way home
+(:mod:`core.idle`). A simulated record can: the simulation logs every idle vehicle's way home, or to a post
 (:attr:`core.simulation.SimulationResult.moves`), and this replays that log at any time. It lets the method be
 checked against the truth: how far the estimated positions are from the true ones, and how much the auction's
 winner's travel time changes when it is timed from where it really was (the *oracle* timing).
@@ -41,6 +41,8 @@ class TruePositions:
         self._end = m["end_s"].to_numpy(float)
         self._from_lat = m["from_lat"].to_numpy(float)
         self._from_lon = m["from_lon"].to_numpy(float)
+        self._to_lat = m["to_lat"].to_numpy(float)
+        self._to_lon = m["to_lon"].to_numpy(float)
         self._first = np.searchsorted(self._vehicle, np.arange(len(vehicle_id) + 1))
         """Rows of vehicle k: ``_first[k]:_first[k + 1]``."""
 
@@ -62,8 +64,8 @@ class TruePositions:
         lat, lon, _ = progress_home(
             np.where(moved, self._from_lat[r], home_lat),
             np.where(moved, self._from_lon[r], home_lon),
-            home_lat,
-            home_lon,
+            np.where(moved, self._to_lat[r], home_lat),
+            np.where(moved, self._to_lon[r], home_lon),
             np.where(moved, self._start[r], t),
             np.where(moved, self._end[r], t),
             t,

@@ -52,18 +52,20 @@ def test_benchmark_engines_command(tmp_path: Path) -> None:
 def test_closed_loop_command(tmp_path: Path) -> None:
     code, stdout, stderr = run(
         "closed-loop", "--start", "2016-01-07", "--days", "1", "--seed", "9", "--out", tmp_path,
-        "--batch-s", "120", "--mechanism", "closest",
+        "--batch-s", "120", "--mechanism", "closest", "--relocation", "auction",
     )  # fmt: skip
     assert code == 0, stderr
     assert (
         "historical" in stdout and "independent auction (study)" in stdout and "closed-loop auction" in stdout
     )
-    assert "decision epochs every 120 s" in stdout and "green2-3 closed-loop auction" in stdout
+    assert "decision epochs every 120 s" in stdout and "relocation auction" in stdout
+    assert "green2-3 closed-loop auction" in stdout
     epochs = int(stdout.split("decision epochs: ")[1].split()[0].replace(",", ""))
     assert epochs > 100
     loop = read_dataset(tmp_path / "closed-loop")
     summary = json.loads((tmp_path / "summary.json").read_text())  # valid JSON: no bare NaN
     assert summary["synthetic"] and summary["batch_s"] == 120 and summary["mechanism"] == "closest"
+    assert summary["relocation"] == "auction" and summary["relocations"] == loop.meta.extra["relocations"] > 0
     assert summary["batches"]["total"] == epochs >= summary["batches"]["with_several_calls"] > 0
     times = response_times(loop)
     cat_a = times.loc[times["category"].isin(list(CATEGORY_A)), "response_s"].dropna()

@@ -31,6 +31,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (d / "t.csv").write_text("id,lat,lon\nt1,51.52,-0.12\n")
     (d / "shifted.csv").write_text("id,lat,lon\nt1,51.52,-0.12\nt2,51.53,-0.13,9\n")
     (d / "nan.json").write_text('{"travel_time": NaN}')
+    (d / "posts-paris.csv").write_text("post_id,lat,lon\nwaterloo,51.5033,-0.1134\nparis,48.8566,2.3522\n")
     (d / "negative.json").write_text('{"study": {"travel_time": 1, "workload": -5}}')
     (d / "a-file").write_text("")
     (d / "garbage.npz").write_bytes(bytes(range(256)) * 4)
@@ -68,6 +69,11 @@ CASES = [
     (("closed-loop", "--mechanism", "psi"), 1, "--mechanism psi needs --batch-s N"),
     (("closed-loop", "--batch-s", "60", "--weights", "balanced"), 1, "weights for capability, coverage_loss"),
     (("closed-loop", "--mechanism", "greedy", "--batch-s", "60"), 2, "'greedy' is not one of"),
+    (("closed-loop", "--relocation", "teleport"), 2, "'teleport' is not one of"),
+    (("closed-loop", "--relocation", "auction", "--posts", "posts-paris.csv"), 1,
+     "posts-paris.csv, row 3, fields 'lat', 'lon': (48.8566, 2.3522) is outside London"),
+    (("closed-loop", "--posts", "posts-paris.csv"), 1, "--posts is for --relocation auction or compliance"),
+    (("closed-loop", "--relocation", "auction", "--move-value-s", "-1"), 1, "must be non-negative"),
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"), 1, "cannot create the folder"),
     (("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"), 1,
      "holds a data set already; give --force"),
