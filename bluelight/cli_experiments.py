@@ -485,3 +485,60 @@ def closed_loop_command(
             f"wrote {out / 'summary.json'}, {out / 'dispatches.parquet'}, {out / 'historical'} and "
             f"{out / 'closed-loop'}"
         )
+
+
+@main.command("closed-loop-compare")
+@click.option(
+    "--seeds", type=click.IntRange(2, 50), default=3, show_default=True, help="Seeds 1..N per case."
+)
+@click.option(
+    "--cases",
+    default="week,surge,heatwave",
+    show_default=True,
+    help="Comma-separated: week (4-10 Jan 2016), surge (1 Jan), heatwave (the heat-wave scenario on 6 Jan).",
+)
+@click.option(
+    "--configs",
+    default=None,
+    help="Comma-separated MECHANISM[/EPOCHs][+RELOCATION], e.g. closest,ssi,ssi/60s+auction (default: "
+    "nearest-available, the one-call auction, and ssi, psi and osi every 60 s × home, auction and compliance).",
+)
+@out_folder("closed-loop-compare")
+def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out: Path) -> None:
+    """SYNTHETIC: mechanisms × relocation against the historical model, over seeds (a table and a figure)."""
+    from bluelight.export import write_figure, write_json
+    from core.comparison import CASES, DEFAULT_CONFIGS, SHOWN, Config, compare, effect_texts
+    from dashboard.figures import comparison_figure
+
+    unknown = [c for c in cases.split(",") if c.strip() not in CASES]
+    if unknown:
+        msg = f"--cases: unknown {', '.join(unknown)} (cases: {', '.join(CASES)})"
+        raise ConfigError(msg)
+    chosen = [CASES[c.strip()] for c in cases.split(",")]
+    ways = DEFAULT_CONFIGS if configs is None else tuple(Config.parse(c) for c in configs.split(","))
+    output_folder(out)
+    runs = len(chosen) * seeds * len(ways)
+    with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
+                           item_show_func=lambda s: s) as bar:  # fmt: skip
+        table = compare(road_engine(None), cases=chosen, configs=ways, seeds=range(1, seeds + 1),
+                        progress=lambda what: bar.update(1, what))  # fmt: skip
+    table.to_csv(out / "comparison.csv", index=False, float_format="%.6g")
+    summary = {"synthetic": True, "seeds": seeds, "cases": [c.label for c in chosen],
+               "configs": [w.name for w in ways], "rows": table.to_dict(orient="records")}  # fmt: skip
+    write_json(out / "summary.json", summary)
+    files = write_figure(comparison_figure(table), out / "figure")
+    click.echo(f"SYNTHETIC: configuration minus the historical model on the same calls, mean over {seeds} seeds "
+               "(95% CI; n = seeds); study weights")  # fmt: skip
+    for case in chosen:
+        click.echo(f"\n{case.label}")
+        t = table[table["case"] == case.label]
+        click.echo(
+            f"{'configuration':24s} " + " ".join(f"{k:>26s}" for k in SHOWN) + f" {'relocations':>11s}"
+        )
+        base = t.drop_duplicates("kpi").set_index("kpi")["historical"]
+        click.echo(f"{'historical (value)':24s} " + " ".join(f"{base[k]:>26.1f}" for k in SHOWN))
+        for name, rows in t.groupby("config", sort=False):
+            cells = effect_texts(rows)
+            moves = float(rows["relocations"].iloc[0])
+            click.echo(f"{name!s:24s} " + " ".join(f"{c:>26s}" for c in cells) + f" {moves:>11,.0f}")
+    click.echo("\nwrote " + ", ".join(str(f) for f in [out / "comparison.csv", out / "summary.json", *files]))

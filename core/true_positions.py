@@ -41,8 +41,9 @@ class TruePositions:
         self._end = m["end_s"].to_numpy(float)
         self._from_lat = m["from_lat"].to_numpy(float)
         self._from_lon = m["from_lon"].to_numpy(float)
-        self._to_lat = m["to_lat"].to_numpy(float)
-        self._to_lon = m["to_lon"].to_numpy(float)
+        # a log without destinations (written before move-up, or by hand) has every move head for the station
+        self._to_lat = m["to_lat"].to_numpy(float) if "to_lat" in m else station_lat[self._vehicle]
+        self._to_lon = m["to_lon"].to_numpy(float) if "to_lon" in m else station_lon[self._vehicle]
         self._first = np.searchsorted(self._vehicle, np.arange(len(vehicle_id) + 1))
         """Rows of vehicle k: ``_first[k]:_first[k + 1]``."""
 

@@ -16,6 +16,7 @@ from core.profiles import LONDON_TZ
 
 __all__ = [
     "bid_breakdown_figure",
+    "comparison_figure",
     "engine_benchmark_figure",
     "experiment_figure",
     "observed_benchmark_figure",
@@ -148,6 +149,36 @@ def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
                       template="plotly_white", showlegend=False, margin={"l": 360})  # fmt: skip
     fig.update_yaxes(autorange="reversed")
     fig.update_xaxes(title_text="mean gain, historical - auction (s), 95% bootstrap CI")
+    return fig
+
+
+def comparison_figure(table: pd.DataFrame, kpis: tuple[str, ...] | None = None) -> go.Figure:
+    """A closed-loop comparison (:func:`core.comparison.compare`), SYNTHETIC: KPIs by row, cases by column.
+
+    A bar per configuration with its 95% CI: green where the CI lies wholly on the better side, red on the worse.
+    """
+    from core.comparison import HIGHER_IS_BETTER, KPIS
+
+    kpis = kpis or (KPIS[0], *KPIS[2:5])
+    cases = list(dict.fromkeys(table["case"]))
+    fig = make_subplots(rows=len(kpis), cols=len(cases), shared_xaxes=True, column_titles=cases,
+                        row_titles=list(kpis), vertical_spacing=0.05, horizontal_spacing=0.06)  # fmt: skip
+    for i, k in enumerate(kpis, start=1):
+        sign = 1.0 if k in HIGHER_IS_BETTER else -1.0
+        for j, case in enumerate(cases, start=1):
+            t = table[(table["kpi"] == k) & (table["case"] == case)]
+            lo, hi = sign * t["ci_low"], sign * t["ci_high"]
+            colour = np.where(np.minimum(lo, hi) > 0, AUCTION_COLOUR, np.where(np.maximum(lo, hi) < 0, "#d62728",
+                                                                                "#999999"))  # fmt: skip
+            fig.add_trace(go.Bar(
+                x=t["config"], y=t["effect"], marker_color=colour, showlegend=False,
+                error_y={"type": "data", "symmetric": False, "array": t["ci_high"] - t["effect"],
+                         "arrayminus": t["effect"] - t["ci_low"]},
+                hovertemplate="%{x}: %{y:.1f}<extra></extra>",
+            ), row=i, col=j)  # fmt: skip
+    fig.update_layout(title="Closed loop, configuration minus the historical model: mean over seeds, 95% CI "
+                      "(SYNTHETIC DATA)", height=220 * len(kpis) + 180, width=max(420 * len(cases) + 200, 900),
+                      template="plotly_white", bargap=0.25)  # fmt: skip
     return fig
 
 

@@ -58,6 +58,13 @@ EXP_TABLE = "exp-table"
 EXP_FIGURES = "exp-figures"
 EXP_DOWNLOAD_BUTTON = "exp-download-button"
 EXP_DOWNLOAD = "exp-download"
+CMP_CASES = "cmp-cases"
+CMP_CONFIGS = "cmp-configs"
+CMP_SEEDS = "cmp-seeds"
+CMP_BUTTON = "cmp-run"
+CMP_RUN = "cmp-run-id"
+CMP_MESSAGE = "cmp-message"
+CMP_RESULT = "cmp-result"
 
 # training page
 TRAIN_DATE = "train-date"

@@ -29,9 +29,17 @@ from core.incidents import Dataset, first_sent
 from core.io import load_london
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
-from workers.queue import Run, submit_benchmark, submit_calls, submit_lfb_experiment, submit_negative_control
+from workers.queue import (
+    Run,
+    submit_benchmark,
+    submit_calls,
+    submit_closed_loop_comparison,
+    submit_lfb_experiment,
+    submit_negative_control,
+)
 from workers.results import (
     BENCHMARK_KEY,
+    COMPARISON_KEY,
     CONTROL_KEY,
     LFB_KEY,
     Progress,
@@ -131,6 +139,15 @@ class Services:
     def benchmark(self, run_id: str) -> pd.DataFrame | None:
         """The engine benchmark's journeys, or None until done."""
         return read_table_result(self.conn, run_id, BENCHMARK_KEY)
+
+    def submit_comparison(self, cases: list[str], configs: list[str], seeds: int) -> Run:
+        """Enqueue a closed-loop comparison (one job; SYNTHETIC days the worker generates)."""
+        return submit_closed_loop_comparison(self.conn, dataset=self.fingerprint, cases=cases, configs=configs,
+                                             seeds=seeds, queue=self.settings.queue)  # fmt: skip
+
+    def comparison(self, run_id: str) -> pd.DataFrame | None:
+        """A closed-loop comparison's table, or None until done."""
+        return read_table_result(self.conn, run_id, COMPARISON_KEY)
 
     def submit_lfb(self, engine: str, mechanism: str) -> Run:
         """Enqueue the study's question on the bundled LFB 2009 records (REAL DATA; one job)."""

@@ -9,7 +9,10 @@ parameters.
 from __future__ import annotations
 
 import logging
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +22,7 @@ from rq import get_current_job
 
 from core import experiments
 from core.call_detail import explain
+from core.comparison import CASES, Config, compare
 from core.errors import BluelightError, DataError
 from core.evaluation import CallEvaluator
 from core.incidents import Dataset
@@ -30,7 +34,9 @@ from core.routing import RoutingEngine
 from core.synth import SyntheticWorld
 from workers.results import (
     BENCHMARK_KEY,
+    COMPARISON_KEY,
     CONTROL_KEY,
+    LEASE_S,
     LFB_KEY,
     lease_key,
     record_failure,
@@ -41,6 +47,7 @@ from workers.results import (
 __all__ = [
     "LEASE_EVERY",
     "benchmark_engines",
+    "closed_loop_comparison",
     "evaluate_calls",
     "lfb_experiment",
     "negative_control",
@@ -105,6 +112,45 @@ def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int
     result = experiments.benchmark_engines(warm.ds, warm.engine, n=journeys, seed=seed)
     _store_table(run_id, BENCHMARK_KEY, result.journeys.astype({"incident_id": str}))
     return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
+
+
+def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], seeds: int) -> dict[str, Any]:
+    """The closed-loop comparison (:func:`core.comparison.compare`) stored as the run's one result.
+
+    SYNTHETIC whatever this worker serves: it generates its own days with this worker's engine. It runs for
+    minutes, so its lease is renewed from a thread while it does (a lapsed lease would have it run twice).
+    """
+    warm = _warm()
+    started = time.perf_counter()
+    with _lease_kept():
+        table = compare(warm.engine, cases=[CASES[c] for c in cases], configs=[Config.parse(c) for c in configs],
+                        seeds=range(1, seeds + 1))  # fmt: skip
+    _store_table(run_id, COMPARISON_KEY, table)
+    return {"rows": len(table), "seconds": round(time.perf_counter() - started, 3)}
+
+
+@contextmanager
+def _lease_kept() -> Iterator[None]:
+    """Renew the current job's lease every third of :data:`LEASE_S` until the block ends (the work is one call)."""
+    job = get_current_job()
+    if job is None:
+        yield
+        return
+    stop = threading.Event()
+
+    def renew() -> None:
+        while not stop.wait(LEASE_S / 3):
+            renew_lease(job.connection, job.id)
+
+    renew_lease(job.connection, job.id)
+    thread = threading.Thread(target=renew, name=f"lease {job.id}", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        job.connection.delete(lease_key(job.id))
 
 
 def negative_control(

@@ -30,10 +30,12 @@ from rq.serializers import JSONSerializer
 from core.auctions import read_weights
 from core.auctions.bids import check_weights
 from core.auctions.mechanisms import Mechanism
+from core.comparison import CASES, Config
 from core.errors import BluelightError, ConfigError
 from core.profiles import PROFILE_NAMES
 from workers.results import (
     BENCHMARK_KEY,
+    COMPARISON_KEY,
     CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
@@ -58,6 +60,7 @@ __all__ = [
     "reconcile",
     "submit_benchmark",
     "submit_calls",
+    "submit_closed_loop_comparison",
     "submit_lfb_experiment",
     "submit_negative_control",
     "wait",
@@ -214,6 +217,38 @@ def submit_lfb_experiment(
     return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
 
 
+def submit_closed_loop_comparison(
+    conn: Redis, *, dataset: str, cases: list[str], configs: list[str], seeds: int, queue: str = DEFAULT_QUEUE
+) -> Run:
+    """Submit a closed-loop comparison (:func:`core.comparison.compare`, SYNTHETIC days) as one job; idempotent.
+
+    Raises
+    ------
+    ConfigError
+        Before anything is queued: an unknown case, a configuration that is none, fewer than 2 seeds.
+    """
+    unknown = [c for c in cases if c not in CASES]
+    if unknown or not cases:
+        msg = f"closed-loop comparison: unknown or no cases {unknown} (cases: {', '.join(CASES)})"
+        raise ConfigError(msg)
+    if not configs:
+        msg = "closed-loop comparison: no configurations"
+        raise ConfigError(msg)
+    names = [Config.parse(c).name for c in configs]
+    if not 2 <= seeds <= 20:
+        msg = f"closed-loop comparison: {seeds} seeds; a CI needs 2 at least (and 20 are plenty)"
+        raise ConfigError(msg)
+    params = {
+        "dataset": dataset,
+        "job": "closed_loop_comparison",
+        "cases": cases,
+        "configs": names,
+        "seeds": seeds,
+    }
+    label = f"closed-loop comparison ({len(cases)} cases × {len(names)} configurations × {seeds} seeds)"
+    return _submit(conn, params, [[COMPARISON_KEY]], label, queue)
+
+
 def submit_negative_control(
     conn: Redis,
     *,
@@ -251,6 +286,9 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
         return "workers.jobs.negative_control", {"run_id": run_id, "dataset": meta["dataset"],
                                                  "incident_ids": meta["control_incidents"], "engine": meta["engine"],
                                                  "mechanism": meta["mechanism"]}  # fmt: skip
+    if meta.get("job") == "closed_loop_comparison":
+        return "workers.jobs.closed_loop_comparison", {"run_id": run_id, "cases": meta["cases"],
+                                                       "configs": meta["configs"], "seeds": meta["seeds"]}  # fmt: skip
     if meta.get("job") == "lfb_experiment":
         return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
                                                "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip

@@ -19,6 +19,7 @@ from core.call_detail import CallDetail, parse_detail
 
 __all__ = [
     "BENCHMARK_KEY",
+    "COMPARISON_KEY",
     "CONTROL_KEY",
     "LEASE_S",
     "LFB_KEY",
@@ -39,6 +40,8 @@ BENCHMARK_KEY = "benchmark"
 """The one "call" of an engine-benchmark run: its result is the whole journeys table."""
 CONTROL_KEY = "negative-control"
 """The one "call" of a negative-control run: its result is the table of the control's evaluated calls."""
+COMPARISON_KEY = "closed-loop-comparison"
+"""The one "call" of a closed-loop comparison run (SYNTHETIC): its result is the comparison's table."""
 LFB_KEY = "lfb-2009"
 """The one "call" of a run on the bundled LFB records (REAL DATA): its result is the whole table of fires."""
 LEASE_S = 30
@@ -130,7 +133,8 @@ def read_results(conn: Redis, run_id: str) -> pd.DataFrame:
 def read_table_result(conn: Redis, run_id: str, result_key: str) -> pd.DataFrame | None:
     """The table a one-job run stored as its one result, or None until it is done.
 
-    ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY`, :data:`CONTROL_KEY` or :data:`LFB_KEY`.
+    ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY`, :data:`CONTROL_KEY`, :data:`LFB_KEY` or
+    :data:`COMPARISON_KEY`.
     """
     raw = conn.hget(key(run_id, "results"), result_key)
     return pd.DataFrame(json.loads(raw)["table"]) if raw else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dash import dcc, html
 
 from core.auctions.mechanisms import ONE_CALL_NOTE
+from core.comparison import CASES, DEFAULT_CONFIGS
 from core.experiments import CONDITIONS, LFB_CONDITION
 from dashboard import ids
 from dashboard.services import Services
@@ -93,6 +94,61 @@ def experiments_page(services: Services) -> html.Div:
             html.Div(id=ids.EXP_MESSAGE, className="message", role="alert"),
             html.Div(id=ids.EXP_TABLE),
             html.Div(id=ids.EXP_FIGURES),
+            comparison_section(),
         ],
         className="experiments",
+    )
+
+
+def comparison_section() -> html.Div:
+    """The closed-loop comparison: cases × configurations × seeds, run in a worker, shown as a figure and table."""
+    return html.Div(
+        [
+            dcc.Store(id=ids.CMP_RUN),
+            html.H2("Closed-loop comparison (SYNTHETIC)"),
+            html.P(
+                "Mechanisms × relocation in the fleet simulation against the historical-dispatcher model, on the "
+                "same generated calls: each effect is a configuration minus the historical model, the mean over "
+                "seeds with a t-based 95% CI (n = seeds). MECHANISM/60s allocates all waiting calls every 60 s; "
+                "+auction is move-up by auction, +compliance a compliance table. A week with every configuration "
+                "takes about half an hour in one worker; a surge day with four, a few minutes.",
+                className="muted",
+            ),
+            html.Div(
+                [
+                    html.Div(
+                        [
+                            html.Label("Cases"),
+                            dcc.Checklist(
+                                id=ids.CMP_CASES,
+                                options=[{"label": c.label, "value": k} for k, c in CASES.items()],
+                                value=["surge"],
+                            ),
+                        ]
+                    ),
+                    html.Div(
+                        [
+                            html.Label("Configurations"),
+                            dcc.Checklist(
+                                id=ids.CMP_CONFIGS,
+                                options=[c.name for c in DEFAULT_CONFIGS],
+                                value=["closest", "ssi/60s", "ssi/60s+auction", "ssi/60s+compliance"],
+                                inline=True,
+                            ),
+                        ]
+                    ),
+                    html.Div(
+                        [
+                            html.Label("Seeds"),
+                            dcc.Input(id=ids.CMP_SEEDS, type="number", min=2, max=20, step=1, value=3),
+                        ]
+                    ),
+                ],
+                className="exp-controls",
+            ),
+            html.Button("Run comparison", id=ids.CMP_BUTTON, n_clicks=0, className="button"),
+            html.Div(id=ids.CMP_MESSAGE, className="message", role="alert"),
+            html.Div(id=ids.CMP_RESULT),
+        ],
+        className="comparison",
     )

@@ -10,6 +10,7 @@ import pytest
 from scipy import stats as sps
 
 from core.categories import CATEGORY_A
+from core.comparison import KPIS
 from core.io import bundled_demo_path, read_dataset, write_dataset
 from core.kpis import response_times
 from tests.cli.runner import run
@@ -219,3 +220,24 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
     summary = json.loads((out / "summary.json").read_text())
     assert summary["synthetic"] is True and len(summary["rows"]) == len(sweep)
     assert (out / "figure.html").exists() and "SYNTHETIC" in stdout and "method's own bias" in stdout
+
+
+def test_closed_loop_compare_command(tmp_path: Path) -> None:
+    code, stdout, stderr = run(
+        "closed-loop-compare", "--seeds", "2", "--cases", "surge", "--configs", "closest,ssi/60s+compliance",
+        "--out", tmp_path,
+    )  # fmt: skip
+    assert code == 0, stderr
+    assert "surge (1 Jan)" in stdout and "historical (value)" in stdout and "ssi/60s+compliance" in stdout
+    table = pd.read_csv(tmp_path / "comparison.csv")
+    assert len(table) == 2 * len(KPIS) and set(table["n_seeds"]) == {2}
+    assert (table.groupby("kpi")["historical"].nunique() == 1).all()  # both compared with the same record
+    assert ((table["ci_low"] <= table["effect"]) & (table["effect"] <= table["ci_high"])).all()
+    per = table.drop_duplicates("config").set_index("config")
+    assert per.at["closest", "relocations"] == 0 == per.at["closest", "epochs"]
+    assert per.at["ssi/60s+compliance", "relocations"] > 0 < per.at["ssi/60s+compliance", "epochs"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["synthetic"] and summary["configs"] == ["closest", "ssi/60s+compliance"]
+    assert (tmp_path / "figure.html").exists()
+    code, _, stderr = run("closed-loop-compare", "--cases", "monday", "--out", tmp_path / "x")
+    assert code == 1 and "--cases: unknown monday (cases: week, surge, heatwave)" in stderr

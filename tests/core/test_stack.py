@@ -88,7 +88,7 @@ def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, An
     log: list[dict[str, Any]] = []
     original = simulation._Simulation.dispatch
 
-    def logged(self: Any, v: int, call: int, t: float, start: Any, *, at_station: bool) -> None:
+    def logged(self: Any, v: int, call: int, t: float, start: Any, *, at_station: bool, **how: Any) -> None:
         log.append({
             "t": t, "v": v, "vtype": int(self.fleet.vtype[v]), "call": call, "priority": int(self.priority[call]),
             "ready": float(self.calls.t_s[call] + self.calls.ready_s[call]),
@@ -96,7 +96,7 @@ def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, An
             "unit_sent": self.first_sent.copy(), "lats": self.calls.lat, "lons": self.calls.lon,
             "rules": self.rules, "left": int(self.job_call[v]) if self.job_arrival[v] > t else -1,
         })  # fmt: skip
-        original(self, v, call, t, start, at_station=at_station)
+        original(self, v, call, t, start, at_station=at_station, **how)
 
     mp = pytest.MonkeyPatch()
     mp.setattr(simulation._Simulation, "dispatch", logged)
