@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import sys
 from datetime import datetime
 from pathlib import Path
@@ -542,3 +543,39 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
             moves = float(rows["relocations"].iloc[0])
             click.echo(f"{name!s:24s} " + " ".join(f"{c:>26s}" for c in cells) + f" {moves:>11,.0f}")
     click.echo("\nwrote " + ", ".join(str(f) for f in [out / "comparison.csv", out / "summary.json", *files]))
+
+
+@main.command("tune-weights")
+@click.option("--seeds", type=click.IntRange(2, 50), default=5, show_default=True, help="Seeds 1..N per day.")
+@out_folder("tune-weights")
+def tune_weights_command(seeds: int, out: Path) -> None:
+    """SYNTHETIC: bid weights chosen by a grid search on closed-loop KPIs over training days, tested on others."""
+    from bluelight.export import write_json
+    from core.comparison import SHOWN, effect_texts
+    from core.weight_search import GRID, TEST, TRAIN, search_weights
+
+    output_folder(out)
+    runs = (len(TRAIN) * len(list(itertools.product(*GRID.values()))) + 2 * len(TEST)) * seeds
+    with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
+                           item_show_func=lambda s: s) as bar:  # fmt: skip
+        found = search_weights(road_engine(None), grid=GRID, train=TRAIN, test=TEST, seeds=range(1, seeds + 1),
+                               progress=lambda w: bar.update(1, w))  # fmt: skip
+    found.training.to_csv(out / "training.csv", index=False, float_format="%.6g")
+    found.test.to_csv(out / "test.csv", index=False, float_format="%.6g")
+    scores = found.scores()
+    summary = {"synthetic": True, "seeds": seeds, "grid": GRID, "objective": found.objective,
+               "training_cases": [c.label for c in TRAIN], "test_cases": [c.label for c in TEST],
+               "training_scores": scores.to_dict(), "chosen": found.chosen.bid_weights}  # fmt: skip
+    write_json(out / "summary.json", summary)
+    click.echo(f"SYNTHETIC: one-call closed-loop auction, {seeds} seeds; effect = configuration minus the historical "
+               f"model (95% CI over seeds); objective: {found.objective}, mean over the training days")  # fmt: skip
+    click.echo(f"{'weights':42s} {'objective':>9s}")
+    for name, score in scores.items():
+        click.echo(f"{name!s:42s} {score:+9.2f}")
+    click.echo(f"chosen: {found.chosen.bid_weights}")
+    for case, t in found.test.groupby("case", sort=False):
+        click.echo(f"\n{case} (not used to choose)")
+        click.echo(f"{'weights':42s} " + " ".join(f"{k:>26s}" for k in SHOWN))
+        for name, rows in t.groupby("config", sort=False):
+            click.echo(f"{name!s:42s} " + " ".join(f"{c:>26s}" for c in effect_texts(rows)))
+    click.echo(f"\nwrote {out / 'training.csv'}, {out / 'test.csv'}, {out / 'summary.json'}")

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from core.auctions import read_weights
+from core.auctions.bids import check_weights
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT, BatchRules
 from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S
@@ -31,6 +31,7 @@ from core.errors import ConfigError
 from core.incidents import Dataset
 from core.io.geography import load_geography
 from core.kpis import response_times
+from core.profiles import LONDON_TZ
 from core.relocation import RelocationRules
 from core.routing import RoutingEngine
 from core.synth import generate_dataset
@@ -69,17 +70,31 @@ class Case:
 
 @dataclass(frozen=True)
 class Config:
-    """One way of dispatching: a mechanism, decision epochs every ``batch_s`` (0: one call at a time), relocation."""
+    """One way of dispatching: mechanism, decision epochs (``batch_s``; 0: one call at a time), relocation, weights.
+
+    ``weights`` are (factor, weight) pairs beyond travel time, which always weighs 1 (none: the study's bid).
+    """
 
     mechanism: str
     batch_s: float = 0.0
     relocation: str = "home"
+    weights: tuple[tuple[str, float], ...] = ()
 
     @property
     def name(self) -> str:
-        """``closest``, ``ssi``, ``ssi/60s``, ``ssi/60s+auction``: short enough for a table's column."""
+        """``closest``, ``ssi``, ``ssi/60s``, ``ssi/60s+auction``, ``ssi[coverage_loss=300]``: a table's column."""
         how = self.mechanism + (f"/{self.batch_s:g}s" if self.batch_s else "")
-        return how + ("" if self.relocation == "home" else f"+{self.relocation}")
+        extra = ",".join(f"{k}={w:g}" for k, w in self.weights)
+        return (
+            how
+            + (f"[{extra}]" if extra else "")
+            + ("" if self.relocation == "home" else f"+{self.relocation}")
+        )
+
+    @property
+    def bid_weights(self) -> dict[str, float]:
+        """Travel time at 1 and the configuration's other weights."""
+        return {"travel_time": 1.0, **dict(self.weights)}
 
     @classmethod
     def parse(cls, text: str) -> Config:
@@ -108,6 +123,10 @@ class Config:
         batch = BatchRules(every_s=self.batch_s, mechanism=self.mechanism) if self.batch_s else None
         if batch is None and self.mechanism not in ONE_CALL_MECHANISMS:
             msg = f"{self.mechanism} needs decision epochs ({self.mechanism}/60s, say): {ONE_CALL_NOTE}"
+            raise ConfigError(msg)
+        check_weights(self.bid_weights, f"configuration {self.name}")
+        if batch is not None and any(w > 0 for _, w in self.weights):
+            msg = f"configuration {self.name}: decision epochs bid travel time and stack priority only"
             raise ConfigError(msg)
         return batch, RelocationRules(self.relocation)
 
@@ -167,7 +186,6 @@ def compare(
     """
     rules = {c: c.rules() for c in configs}  # every configuration checked first
     ccgs = load_geography().ccg_codes
-    study = read_weights("study")
     rows = []
     for case in cases:
         effects: dict[Config, dict[str, list[float]]] = {c: {k: [] for k in KPIS} for c in configs}
@@ -185,10 +203,16 @@ def compare(
                 if progress is not None:
                     progress(f"{case.label}, seed {seed}: {config.name}")
                 batch, relocation = rules[config]
-                if relocation.moves and demand is None:
+                weights = config.bid_weights
+                live = relocation.moves or weights.get("coverage_loss", 0.0) > 0
+                if live and demand is None:
                     demand = demand_surface(engine, historical, start=case.start, seed=seed)
                 one_call = ONE_CALL_EQUIVALENT.get(config.mechanism, config.mechanism)
-                policy = AuctionPolicy(engine, study, ccg_codes=ccgs, mechanism=one_call)
+                epoch = pd.Timestamp(case.start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
+                covers = demand if weights.get("coverage_loss", 0.0) > 0 else None
+                policy = AuctionPolicy(
+                    engine, weights, ccg_codes=ccgs, mechanism=one_call, demand=covers, epoch=epoch
+                )
                 t0 = time.perf_counter()
                 ds = generate_dataset(engine, **span, policy=policy, batch=batch, relocation=relocation,
                                       demand=demand if relocation.moves else None)  # fmt: skip

@@ -25,8 +25,11 @@ Model
   nearest with a set probability) and hands over: the call's drawn handover time times the hospital's factor and
   the hour's (``Hospitals.handover_factor``, ``JobCycle.handover_by_hour``). Then it is clear: it is offered the
   stack, or drives back to its station at civilian speed. Only the stack's diversion rule stands a vehicle down.
-- Idle vehicles on the way back are at the straight-line interpolation between where they cleared and their
-  station, on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
+- Where an idle ambulance waits is ``relocation``'s (:mod:`core.relocation`): its station by default, where it
+  cleared with ``none``, or a post that move-up sends it to (never while on a job, at most so often an hour). A
+  crew waiting anywhere but its own station mobilises as on the road.
+- Idle vehicles on the way are at the straight-line interpolation between where they left and where they will wait,
+  on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
   ``avl_lag_s`` behind. Every such move is recorded (``SimulationResult.moves``): the ground truth of where idle
   vehicles were, which the study's method has to estimate.
 """
