@@ -11,16 +11,17 @@ AEU request still waiting, old and new, is a task, and every idle ambulance a bi
   ``priority_s`` × the call's stack priority (0 for red1, 1 for red2, ... :data:`core.stack.PRIORITY`). Urgency
   thus enters through the bid: with the default 900 s a red1 call is preferred to a red2 call unless the red2 one
   is 15 minutes nearer. Only each call's ``candidates`` nearest idle ambulances (straight line) are routed; the
-  others bid infinity (never win under a bidding mechanism).
+  others bid infinity (never win under a bidding mechanism). With ``weights`` the other bid factors enter as in a
+  one-call auction (:mod:`core.auctions.bids`): travel time times its weight, plus the vehicle's coverage loss
+  (calls per hour only it reaches among the idle ambulances, London-wide), its jobs on shift, and 1 when the call
+  lies outside its home CCG, each times its weight. Capability is 0 for every ambulance, so it never counts.
 - **Allocation.** :func:`core.auctions.allocate` with capacity 1, the tasks in stack order (most urgent, then
   longest waiting): ``ssi`` awards the lowest (vehicle, call) pair of all, then the next; ``osi`` gives each call
   in stack order its lowest free bidder; ``psi`` gives each call its lowest bidder at once, and a vehicle that
   wins several keeps its lowest bid (the others wait for the next epoch); ``rr`` ignores bids (a baseline);
   ``closest`` gives each call in stack order its nearest free ambulance by straight line.
 
-Fast-response cars are not batched: they are sent by the closed loop's one-call auction as before. The other bid
-factors (coverage, workload, ...) do not enter an epoch's bids yet, so the closed loop refuses weights for them
-with batching rather than ignore them.
+Fast-response cars are not batched: they are sent by the closed loop's one-call auction as before.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from core.auctions import TaskCosts, allocate
+from core.auctions.bids import check_weights
 from core.auctions.mechanisms import Mechanism
 from core.errors import ConfigError
 
@@ -62,6 +64,8 @@ class BatchRules:
     priority_s: float = 900.0
     immediate_up_to: int = 1
     candidates: int = 8
+    weights: tuple[tuple[str, float], ...] = ()
+    """Bid weights (factor, weight) as :func:`core.auctions.bids.check_weights` takes them; none: travel time."""
 
     def __post_init__(self) -> None:
         if not 0 < self.every_s <= MAX_BATCH_S:
@@ -76,6 +80,13 @@ class BatchRules:
         if self.priority_s < 0 or self.candidates < 1:
             msg = "batch rules: priority_s must be >= 0 and candidates >= 1"
             raise ConfigError(msg)
+        if self.weights:
+            check_weights(dict(self.weights), "decision epoch bid weights")
+
+    @property
+    def bid_weights(self) -> dict[str, float]:
+        """The weights an epoch bids with: travel time at 1 unless given otherwise."""
+        return {"travel_time": 1.0} if not self.weights else dict(self.weights)
 
 
 def assign(

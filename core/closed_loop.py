@@ -27,7 +27,6 @@ from core.batch_dispatch import BatchRules
 from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S, TARGET_S, Category
 from core.coverage import DemandSurface
 from core.dispatchers import AuctionPolicy
-from core.errors import ConfigError
 from core.evaluation import CallEvaluator, has_bidder
 from core.incidents import Dataset
 from core.io.geography import load_geography
@@ -199,16 +198,13 @@ def run_closed_loop(
 
     With ``conveyance`` the closed-loop run also lets hospitals bid for each conveyed patient; with ``batch`` its
     waiting ambulance requests are auctioned together at decision epochs (:mod:`core.batch_dispatch`, whose
-    mechanism then allocates them; single new calls still go by ``mechanism``'s one-call auction). ``relocation``
+    mechanism then allocates them with the same ``weights``; single new calls still go by ``mechanism``'s
+    one-call auction). ``relocation``
     says where the closed loop's idle ambulances wait (:mod:`core.relocation`; move-up weighs the demand of the
     days before).
     """
-    if batch is not None:
-        others = sorted(k for k, w in weights.items() if k != "travel_time" and w > 0)
-        if others:  # said, not silently ignored
-            msg = (f"decision epochs bid travel time plus stack priority only; weights for {', '.join(others)} are "
-                   f"not used there yet: use the study weights with --batch-s")  # fmt: skip
-            raise ConfigError(msg)
+    if batch is not None:  # the epochs bid with the same weights as the one-call auction
+        batch = dataclasses.replace(batch, weights=tuple(weights.items()))
     hist_world = generate_world(engine, start=start, days=days, seed=seed)
     historical = hist_world.data
     live = weights.get("coverage_loss", 0.0) > 0 or (relocation is not None and relocation.moves)
@@ -248,7 +244,7 @@ def run_closed_loop(
 def _factor_means(policy: AuctionPolicy, sim: SimulationResult) -> tuple[dict[str, float], dict[str, int]]:
     """Each factor's mean over the one-call auctions' bids and the epochs' together; how many bids it is over.
 
-    Epochs bid travel time and stack priority only.
+    Epochs also bid stack priority; the other factors are summed over their bids only where weighted.
     """
     sums, counts = dict(policy.factor_sums), dict(policy.factor_counts)
     for name, total in sim.epoch_factor_sums.items():

@@ -120,14 +120,17 @@ class Config:
         if self.mechanism not in BATCH_MECHANISMS:
             msg = f"unknown mechanism {self.mechanism!r} (mechanisms: {', '.join(BATCH_MECHANISMS)})"
             raise ConfigError(msg)
-        batch = BatchRules(every_s=self.batch_s, mechanism=self.mechanism) if self.batch_s else None
+        batch = (
+            BatchRules(
+                every_s=self.batch_s, mechanism=self.mechanism, weights=tuple(self.bid_weights.items())
+            )
+            if self.batch_s
+            else None
+        )
         if batch is None and self.mechanism not in ONE_CALL_MECHANISMS:
             msg = f"{self.mechanism} needs decision epochs ({self.mechanism}/60s, say): {ONE_CALL_NOTE}"
             raise ConfigError(msg)
         check_weights(self.bid_weights, f"configuration {self.name}")
-        if batch is not None and any(w > 0 for _, w in self.weights):
-            msg = f"configuration {self.name}: decision epochs bid travel time and stack priority only"
-            raise ConfigError(msg)
         return batch, RelocationRules(self.relocation)
 
 
@@ -215,7 +218,7 @@ def compare(
                 )
                 t0 = time.perf_counter()
                 ds = generate_dataset(engine, **span, policy=policy, batch=batch, relocation=relocation,
-                                      demand=demand if relocation.moves else None)  # fmt: skip
+                                      demand=demand if live else None)  # fmt: skip
                 extra[config]["simulate_s"].append(time.perf_counter() - t0)
                 extra[config]["epochs"].append(float(str(ds.meta.extra.get("batches", 0))))
                 extra[config]["relocations"].append(float(str(ds.meta.extra.get("relocations", 0))))

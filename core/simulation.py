@@ -49,7 +49,7 @@ import pandas as pd
 
 from core.batch_dispatch import BatchRules, assign
 from core.coords import haversine_m
-from core.coverage import DemandSurface
+from core.coverage import DemandSurface, coverage_loss_per_hour
 from core.errors import ConfigError, SimulationError
 from core.network import Snapped
 from core.profiles import HOURS_PER_WEEK, LONDON_TZ
@@ -253,7 +253,8 @@ class SimulationResult:
     epoch_bids: int = 0
     """The (ambulance, call) bids the epochs routed."""
     epoch_factor_sums: dict[str, float] = field(default_factory=dict)
-    """Over those bids, the sum of each factor: ``travel_time`` (s) and ``stack_priority`` (steps)."""
+    """Over those bids, the sum of each factor: ``travel_time`` (s), ``stack_priority`` (steps) and each weighted
+    factor of :meth:`_Simulation.epoch_factors`, in its unit."""
     relocations: int = 0
     """Idle ambulances sent to wait somewhere new by move-up (:mod:`core.relocation`)."""
 
@@ -340,11 +341,16 @@ class _Simulation:
         if self.relocation.moves and demand is None:
             msg = f"relocation {self.relocation.mode!r} needs a demand surface"
             raise ConfigError(msg)
+        if batch is not None and batch.bid_weights.get("coverage_loss", 0.0) > 0 and demand is None:
+            msg = "decision epochs that bid coverage loss need a demand surface"
+            raise ConfigError(msg)
         self.demand, self.epoch = demand, epoch
         self.relocations = 0
         self.relocation_booked, self.last_relocation = False, -np.inf
         self.batches = self.batches_several = self.epoch_bids = 0
-        self.epoch_travel_sum = self.epoch_priority_sum = self.driving_s = 0.0
+        self.driving_s = 0.0
+        self.epoch_sums: dict[str, float] = {"travel_time": 0.0, "stack_priority": 0.0}
+        """Each factor's sum over the epochs' bids (:attr:`SimulationResult.epoch_factor_sums`)."""
         self.first_unit_any_type = first_unit_any_type
         self.rules = stack or StackRules()
         self.priority = calls.priority.copy()
@@ -499,11 +505,7 @@ class _Simulation:
             batches_several=self.batches_several,
             driving_s=self.driving_s,
             epoch_bids=self.epoch_bids,
-            epoch_factor_sums=(
-                {"travel_time": self.epoch_travel_sum, "stack_priority": self.epoch_priority_sum}
-                if self.batch is not None
-                else {}
-            ),
+            epoch_factor_sums=dict(self.epoch_sums) if self.batch is not None else {},
         )
 
     # --- events ---------------------------------------------------------------------------------------------
@@ -706,15 +708,26 @@ class _Simulation:
                 rows = routed[:, j].nonzero()[0]
                 travel[rows, j] = self.blue.many_to_one(where[rows], self.call_pt(call), depart=hour)
         priority = np.array([q[0] for q in tasks], dtype=np.int64)
-        pairs = assign(travel, priority, crow, rules)
+        bid = np.isfinite(travel)
+        n_bids = bid.sum(axis=0)  # per call: the ambulances routed to it
+        factors = self.epoch_factors(idle, calls, lat, lon, t)
+        cost = np.zeros(travel.shape)
+        for name, w in rules.bid_weights.items():
+            values = travel if name == "travel_time" else factors.get(name)
+            if w > 0 and values is not None:
+                cost = cost + w * values
+        cost[~bid] = np.inf
+        pairs = assign(cost, priority, crow, rules)
         epoch = self.batches
         self.batches += 1
         self.batches_several += len(tasks) > 1
-        bid = np.isfinite(travel)
-        n_bids = bid.sum(axis=0)  # per call: the ambulances routed to it
         self.epoch_bids += int(n_bids.sum())
-        self.epoch_travel_sum += float(travel[bid].sum())
-        self.epoch_priority_sum += float((n_bids * priority).sum())
+        self.epoch_sums["travel_time"] += float(travel[bid].sum())
+        self.epoch_sums["stack_priority"] += float((n_bids * priority).sum())
+        for name, values in factors.items():
+            self.epoch_sums[name] = self.epoch_sums.get(name, 0.0) + float(
+                np.broadcast_to(values, travel.shape)[bid].sum()
+            )
         if not pairs:
             return
         taken = {int(order[j]) for _, j in pairs}
@@ -723,7 +736,7 @@ class _Simulation:
         for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
             self.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i] & st.at_home[idle[i]]),
                           decided_by=_EPOCH_AUCTION, batch=epoch,
-                          bid=float(travel[i, j] + rules.priority_s * priority[j]), bids=int(n_bids[j]))  # fmt: skip
+                          bid=float(cost[i, j] + rules.priority_s * priority[j]), bids=int(n_bids[j]))  # fmt: skip
 
     # --- move-up (core.relocation) --------------------------------------------------------------------------
     def book_relocation(self, t: float) -> None:
@@ -798,6 +811,27 @@ class _Simulation:
         self.drive_to(v, t, lat, lon, self.post_pts[post], home=bool(home), trip=trip, relocated=True)
         self.move_times[v, int(np.argmin(self.move_times[v]))] = t
         self.relocations += 1
+
+    def epoch_factors(
+        self, idle: IntArray, calls: IntArray, lat: FloatArray, lon: FloatArray, t: float
+    ) -> dict[str, FloatArray]:
+        """The weighted bid factors beyond travel time of an epoch's (ambulance, call) pairs, in their own units.
+
+        Only those with a weight are computed: coverage loss (per ambulance: calls per hour only it reaches among
+        the idle ambulances), jobs on shift, and 1 for a call outside the ambulance's home CCG.
+        """
+        rules = self.batch
+        w = {} if rules is None else rules.bid_weights
+        out: dict[str, FloatArray] = {}
+        if w.get("coverage_loss", 0.0) > 0 and self.demand is not None:
+            snap = self.demand.snapshot_at(self.epoch + pd.Timedelta(seconds=t))
+            out["coverage_loss"] = coverage_loss_per_hour(snap, lat, lon, [], [])[:, None]
+        if w.get("workload", 0.0) > 0:
+            out["workload"] = self.jobs_on_shift[idle].astype(float)[:, None]
+        if w.get("leaving_home_ccg", 0.0) > 0:
+            home = self.fleet.home_ccg_idx[idle][:, None]
+            out["leaving_home_ccg"] = (home != self.calls.ccg_idx[calls][None, :]).astype(float)
+        return out
 
     def divert_for(self, call: int, t: float) -> bool:
         """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""

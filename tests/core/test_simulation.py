@@ -4,8 +4,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from core.batch_dispatch import BatchRules
 from core.coords import haversine_m
+from core.coverage import DemandSurface
 from core.dispatchers import FastestPolicy
+from core.errors import ConfigError
 from core.routing import RoutingEngine
 from core.simulation import (
     AEU,
@@ -237,3 +240,28 @@ def test_driving_counts_every_leg_and_not_the_rest_of_a_way_home_cut_short(engin
         + (last["end_s"] - last["start_s"])
     )
     assert both.driving_s == pytest.approx(driven)
+
+
+def test_decision_epochs_bid_coverage_when_weighted(engine: RoutingEngine) -> None:
+    # a week of Category A calls all next to the near station: the near ambulance alone covers them
+    history = pd.DataFrame({
+        "incident_id": [f"H{k}" for k in range(70)], "lat": NEAR[0] + 0.001, "lon": NEAR[1],
+        "call_time": pd.date_range("2015-12-28", periods=70, freq="2h", tz="UTC"), "category": "red1",
+    })  # fmt: skip
+    demand = DemandSurface(history, extra_lat=[FAR[0]], extra_lon=[FAR[1]])
+    call = calls({"t_s": 100.0, "lat": 51.585, "lon": -0.11, "priority": 0})
+
+    def sent(weights: tuple[tuple[str, float], ...]) -> tuple[int, SimulationResult]:
+        rules = BatchRules(every_s=60.0, weights=weights)
+        result = simulate(engine, call, two_stations([AEU, AEU], [NEAR, FAR]), ROYAL_FREE, FastestPolicy(engine),
+                          NO_NOISE, epoch=EPOCH, rng=np.random.default_rng(0), batch=rules, demand=demand)  # fmt: skip
+        return int(result.responses["vehicle"].iloc[0]), result
+
+    assert sent(())[0] == 0  # travel time alone: the near ambulance
+    vehicle, result = sent((("travel_time", 1.0), ("coverage_loss", 10_000.0)))
+    assert vehicle == 1  # leaving the near station uncovered costs more than the longer drive
+    assert result.epoch_factor_sums["coverage_loss"] > 0 and result.epoch_bids == 2
+    blind = BatchRules(every_s=60.0, weights=(("coverage_loss", 1.0),))
+    with pytest.raises(ConfigError, match="need a demand surface"):
+        simulate(engine, call, fleet([AEU]), ROYAL_FREE, FastestPolicy(engine), NO_NOISE, epoch=EPOCH,
+                 rng=np.random.default_rng(0), batch=blind)  # fmt: skip

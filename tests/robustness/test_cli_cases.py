@@ -67,7 +67,6 @@ CASES = [
     (("closed-loop", "--batch-s", "-60"), 1, "batch window -60 s: a decision epoch lasts more than 0 s"),
     (("closed-loop", "--batch-s", "3601"), 1, "and at most 3600 s (0 switches batching off)"),
     (("closed-loop", "--mechanism", "psi"), 1, "--mechanism psi needs --batch-s N"),
-    (("closed-loop", "--batch-s", "60", "--weights", "balanced"), 1, "weights for capability, coverage_loss"),
     (("closed-loop", "--mechanism", "greedy", "--batch-s", "60"), 2, "'greedy' is not one of"),
     (("closed-loop", "--relocation", "teleport"), 2, "'teleport' is not one of"),
     (("closed-loop", "--relocation", "auction", "--posts", "posts-paris.csv"), 1,
