@@ -43,6 +43,7 @@ __all__ = [
     "ClosedLoopResult",
     "demand_surface",
     "dispatches_table",
+    "group_summaries",
     "run_closed_loop",
 ]
 
@@ -71,11 +72,14 @@ class ClosedLoopResult:
     """Total simulated driving, historical and closed loop, seconds."""
 
     def summary(self) -> dict[str, object]:
-        """KPIs per category group of the three ways, epochs, relocations, bid factors and driving (plain JSON)."""
+        """KPIs per category group of the three ways, epochs, relocations, bid factors and driving.
+
+        Plain data; an undefined figure is NaN (``bluelight.export.write_json`` writes it as null).
+        """
 
         def kpis(s: ResponseSummary) -> dict[str, object]:
-            return {"n": s.n, "mean_s": _num(s.mean_s), "p90_s": _num(s.p90_s),
-                    "within_target": _num(s.within_target), "target_s": s.target_s}  # fmt: skip
+            return {"n": s.n, "mean_s": s.mean_s, "p90_s": s.p90_s, "within_target": s.within_target,
+                    "target_s": s.target_s}  # fmt: skip
 
         lower = self.lower_categories()
         extra = self.closed_loop_data.meta.extra
@@ -92,9 +96,9 @@ class ClosedLoopResult:
                 "with_several_calls": int(str(extra.get("batches_several", 0))),
             },
             "relocations": int(str(extra.get("relocations", 0))),
-            "factor_means": {k: _num(v) for k, v in self.factor_means.items()},
+            "factor_means": self.factor_means,
             "factor_bids": self.factor_bids,
-            "movement_s": {"historical": _num(self.driving_s[0]), "closed_loop": _num(self.driving_s[1])},
+            "movement_s": {"historical": self.driving_s[0], "closed_loop": self.driving_s[1]},
             "dispatches_by": {
                 str(k): int(n) for k, n in self.dispatches["decided_by"].value_counts().sort_index().items()
             },
@@ -126,19 +130,19 @@ class ClosedLoopResult:
 
     def lower_categories(self) -> dict[str, tuple[ResponseSummary, ResponseSummary]]:
         """green1, green2-3 and green4: (historical, closed loop) response summaries."""
-        hist, loop = (response_times(d) for d in (self.historical_data, self.closed_loop_data))
-
-        def of(t: pd.DataFrame, cats: tuple[str, ...]) -> ResponseSummary:
-            return ResponseSummary.of(
-                t.loc[t["category"].isin(cats), "response_s"], TARGET_S[Category(cats[0])]
-            )
-
-        return {group: (of(hist, cats), of(loop, cats)) for group, cats in LOWER_GROUPS.items()}
+        hist, loop = group_summaries(self.historical_data), group_summaries(self.closed_loop_data)
+        return {group: (hist[group], loop[group]) for group in LOWER_GROUPS}
 
 
-def _num(x: float) -> float | None:
-    """A finite number, or None (JSON has no NaN)."""
-    return float(x) if np.isfinite(x) else None
+def group_summaries(ds: Dataset) -> dict[str, ResponseSummary]:
+    """Response summaries of Category A (``category_a``) and of each of :data:`LOWER_GROUPS`."""
+    t = response_times(ds)
+    out = {"category_a": ResponseSummary.of(_category_a(t)["response_s"], CATEGORY_A_TARGET_S)}
+    for group, cats in LOWER_GROUPS.items():
+        out[group] = ResponseSummary.of(
+            t.loc[t["category"].isin(cats), "response_s"], TARGET_S[Category(cats[0])]
+        )
+    return out
 
 
 def dispatches_table(world: SyntheticWorld, epoch: pd.Timestamp, policy: AuctionPolicy) -> pd.DataFrame:
@@ -153,18 +157,17 @@ def dispatches_table(world: SyntheticWorld, epoch: pd.Timestamp, policy: Auction
         policy.decisions, columns=["call", "vehicle", "dispatch_s", "policy_bid", "policy_bids"]
     )
     rows = rows.merge(chosen, on=["call", "vehicle", "dispatch_s"], how="left", validate="many_to_one")
-    by_policy = rows["decided_by"].to_numpy() == DECIDED_BY.index("policy")
+    by_policy = rows["decided_by"] == DECIDED_BY.index("policy")
+    bids = rows["n_bids"].where(~by_policy, rows["policy_bids"])
     out = pd.DataFrame({
         "incident_id": data.incidents["incident_id"].to_numpy(object)[rows["call"].to_numpy()],
         "vehicle_id": data.vehicles["vehicle_id"].to_numpy(object)[rows["vehicle"].to_numpy()],
         "dispatch_time": epoch + pd.to_timedelta(np.round(rows["dispatch_s"].to_numpy(float)), unit="s"),
         "decided_by": np.asarray(DECIDED_BY, dtype=object)[rows["decided_by"].to_numpy()],
-        "batch": pd.array(np.where(rows["batch"] >= 0, rows["batch"], 0), dtype="Int64"),
-        "bid_s": np.where(by_policy, rows["policy_bid"], rows["bid"]),
-        "bids": pd.array(np.where(by_policy, rows["policy_bids"].fillna(-1), rows["n_bids"]), dtype="Int64"),
+        "batch": rows["batch"].where(rows["batch"] >= 0).astype("Int64"),  # -1 (no epoch) becomes null
+        "bid_s": rows["bid"].where(~by_policy, rows["policy_bid"]),
+        "bids": bids.where(bids >= 0).astype("Int64"),
     })  # fmt: skip
-    out.loc[rows["batch"].to_numpy() < 0, "batch"] = pd.NA
-    out.loc[out["bids"] < 0, "bids"] = pd.NA
     return out.sort_values(["dispatch_time", "incident_id", "vehicle_id"], ignore_index=True)
 
 

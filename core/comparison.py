@@ -24,13 +24,11 @@ from scipy import stats
 from core.auctions.bids import check_weights
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT, BatchRules
-from core.categories import CATEGORY_A, CATEGORY_A_TARGET_S
-from core.closed_loop import LOWER_GROUPS, demand_surface
+from core.closed_loop import LOWER_GROUPS, demand_surface, group_summaries
 from core.dispatchers import AuctionPolicy
 from core.errors import ConfigError
 from core.incidents import Dataset
 from core.io.geography import load_geography
-from core.kpis import response_times
 from core.profiles import LONDON_TZ
 from core.relocation import RelocationRules
 from core.routing import RoutingEngine
@@ -151,12 +149,10 @@ DEFAULT_CONFIGS = (
 
 
 def _kpis(ds: Dataset) -> dict[str, float]:
-    t = response_times(ds)
-    a = t.loc[t["category"].isin([c.value for c in CATEGORY_A]), "response_s"].dropna()
-    out = {KPIS[0]: float((a <= CATEGORY_A_TARGET_S).mean() * 100), KPIS[1]: float(a.mean())}
-    for g, cats in LOWER_GROUPS.items():
-        s = t.loc[t["category"].isin(cats), "response_s"].dropna()
-        out[f"{g} mean (s)"], out[f"{g} n"] = float(s.mean()), float(len(s))
+    s = group_summaries(ds)
+    out = {KPIS[0]: s["category_a"].within_target * 100, KPIS[1]: s["category_a"].mean_s}
+    for g in LOWER_GROUPS:
+        out[f"{g} mean (s)"], out[f"{g} n"] = s[g].mean_s, float(s[g].n)
     return out
 
 

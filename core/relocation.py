@@ -42,7 +42,6 @@ __all__ = [
     "RELOCATIONS",
     "Posts",
     "RelocationRules",
-    "check_relocation",
     "compliance_ranking",
     "compliance_targets",
     "move_values",
@@ -87,7 +86,9 @@ class RelocationRules:
     """Nearest eligible ambulances routed to a post (``auction``)."""
 
     def __post_init__(self) -> None:
-        check_relocation(self.mode)
+        if self.mode not in RELOCATIONS:
+            msg = f"unknown relocation {self.mode!r} (relocations: {', '.join(RELOCATIONS)})"
+            raise ConfigError(msg)
         if self.posts is not None and len(self.posts) == 0:
             msg = "relocation posts: none given"
             raise ConfigError(msg)
@@ -104,19 +105,6 @@ class RelocationRules:
     def moves(self) -> bool:
         """Whether this policy ever sends an idle ambulance anywhere but home."""
         return self.mode in ("auction", "compliance")
-
-
-def check_relocation(mode: str) -> None:
-    """Refuse a relocation policy that is not one of :data:`RELOCATIONS`.
-
-    Raises
-    ------
-    ConfigError
-        Naming it and the known ones.
-    """
-    if mode not in RELOCATIONS:
-        msg = f"unknown relocation {mode!r} (relocations: {', '.join(RELOCATIONS)})"
-        raise ConfigError(msg)
 
 
 def read_posts(path: Path, geography: Geography) -> Posts:

@@ -345,7 +345,6 @@ class _Simulation:
             msg = "decision epochs that bid coverage loss need a demand surface"
             raise ConfigError(msg)
         self.demand, self.epoch = demand, epoch
-        self.relocations = 0
         self.relocation_booked, self.last_relocation = False, -np.inf
         self.batches = self.batches_several = self.epoch_bids = 0
         self.driving_s = 0.0
@@ -500,7 +499,7 @@ class _Simulation:
             diverted=self.diverted,
             welfare_cancelled=self.cancelled,
             welfare_upgraded=self.upgraded,
-            relocations=self.relocations,
+            relocations=int(moves["relocated"].sum()),
             batches=self.batches,
             batches_several=self.batches_several,
             driving_s=self.driving_s,
@@ -584,10 +583,7 @@ class _Simulation:
         st.break_due[v] = False
         if st.busy[v]:
             return
-        st.from_lat[v], st.from_lon[v] = st.station_lat[v], st.station_lon[v]
-        st.t0[v] = st.t1[v] = t
-        self.wait_at(v, st.station_lat[v], st.station_lon[v], self.station_pt[v], home=True)
-        self.moves.append((v, t, t, *(float(st.station_lat[v]), float(st.station_lon[v])) * 2, False))
+        self.stay(v, t, float(st.station_lat[v]), float(st.station_lon[v]), self.station_pt[v], home=True)
         self.offer_stack(v, t, self.station_pt[v], at_station=True)
 
     def on_shift_end(self, v: int) -> None:
@@ -810,7 +806,6 @@ class _Simulation:
         )
         self.drive_to(v, t, lat, lon, self.post_pts[post], home=bool(home), trip=trip, relocated=True)
         self.move_times[v, int(np.argmin(self.move_times[v]))] = t
-        self.relocations += 1
 
     def epoch_factors(
         self, idle: IntArray, calls: IntArray, lat: FloatArray, lon: FloatArray, t: float
@@ -1058,21 +1053,24 @@ class _Simulation:
             trip = self.civilian.one_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)
             if hospital >= 0:
                 self._home_trip[key] = trip
-        st.t0[v], st.t1[v] = t, t + trip
-        self.driving_s += trip
-        self.wait_at(v, st.station_lat[v], st.station_lon[v], self.station_pt[v], home=True)
-        self.moves.append((v, t, t + trip, float(st.from_lat[v]), float(st.from_lon[v]),
-                           float(st.station_lat[v]), float(st.station_lon[v]), False))  # fmt: skip
+        self.drive_to(v, t, float(st.from_lat[v]), float(st.from_lon[v]), self.station_pt[v], trip=trip, home=True,
+                      relocated=False, dest=(float(st.station_lat[v]), float(st.station_lon[v])))  # fmt: skip
 
     def after_job(self, v: int, t: float) -> None:
         """A vehicle clear and not sent on: home, or (relocation ``none``) waiting where it cleared."""
         if self.relocation.mode != "none":
             self.go_home(v, t)
             return
-        st, pt = self.state, self.clear_pt[v]
+        st = self.state
+        self.stay(v, t, float(st.from_lat[v]), float(st.from_lon[v]), self.clear_pt[v], home=False)
+
+    def stay(self, v: int, t: float, lat: float, lon: float, pt: Snapped, *, home: bool) -> None:
+        """Vehicle ``v`` waits from ``t`` where it is, at (lat, lon), on the network ``pt`` (a move of no length)."""
+        st = self.state
+        st.from_lat[v], st.from_lon[v] = lat, lon
         st.t0[v] = st.t1[v] = t
-        self.wait_at(v, st.from_lat[v], st.from_lon[v], pt, home=False)
-        self.moves.append((v, t, t, *(float(st.from_lat[v]), float(st.from_lon[v])) * 2, False))
+        self.wait_at(v, lat, lon, pt, home=home)
+        self.moves.append((v, t, t, lat, lon, lat, lon, False))
 
     def wait_at(self, v: int, lat: float, lon: float, pt: Snapped, *, home: bool) -> None:
         """Make (lat, lon), on the network ``pt``, where vehicle ``v`` waits once its current move ends."""
@@ -1091,14 +1089,19 @@ class _Simulation:
         home: bool,
         trip: float,
         relocated: bool,
+        dest: tuple[float, float] | None = None,
     ) -> None:
-        """Send idle vehicle ``v``, now at (lat, lon), to wait at ``pt`` (``trip`` seconds away)."""
+        """Send idle vehicle ``v``, now at (lat, lon), to wait at ``pt`` (``trip`` seconds away).
+
+        ``dest`` is where it waits, when not ``pt``'s own point (a station's true place, for the truth log).
+        """
         st = self.state
         self.driving_s += trip - max(st.t1[v] - t, 0.0)  # the rest of its current move is not driven
         st.from_lat[v], st.from_lon[v] = lat, lon
         st.t0[v], st.t1[v] = t, t + trip
-        self.wait_at(v, float(pt.lat[0]), float(pt.lon[0]), pt, home=home)
-        self.moves.append((v, t, t + trip, lat, lon, float(pt.lat[0]), float(pt.lon[0]), relocated))
+        to_lat, to_lon = dest or (float(pt.lat[0]), float(pt.lon[0]))
+        self.wait_at(v, to_lat, to_lon, pt, home=home)
+        self.moves.append((v, t, t + trip, lat, lon, to_lat, to_lon, relocated))
 
     def frame(self) -> pd.DataFrame:
         cols = [

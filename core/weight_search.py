@@ -39,12 +39,14 @@ class WeightSearch:
 
     def scores(self) -> pd.Series:
         """Each configuration's mean effect on the objective over the training cases, best first."""
-        t = self.training[self.training["kpi"] == self.objective]
-        return (
-            t.groupby("config", sort=False)["effect"]
-            .mean()
-            .sort_values(ascending=self.objective not in HIGHER_IS_BETTER)
+        return _scores(self.training, self.objective).sort_values(
+            ascending=self.objective not in HIGHER_IS_BETTER
         )
+
+
+def _scores(training: pd.DataFrame, objective: str) -> pd.Series:
+    """Each configuration's mean effect on ``objective`` over the cases of :func:`compare`'s table."""
+    return training[training["kpi"] == objective].groupby("config", sort=False)["effect"].mean()
 
 
 def search_weights(
@@ -62,7 +64,7 @@ def search_weights(
     configs = [Config("ssi", weights=tuple((n, float(w)) for n, w in zip(names, combo, strict=True) if w > 0))
                for combo in itertools.product(*(grid[n] for n in names))]  # fmt: skip
     training = compare(engine, cases=train, configs=configs, seeds=seeds, progress=progress)
-    per = training[training["kpi"] == objective].groupby("config", sort=False)["effect"].mean()
+    per = _scores(training, objective)
     sign = -1.0 if objective in HIGHER_IS_BETTER else 1.0
     ranked = sorted(configs, key=lambda c: (sign * float(per[c.name]), sum(w for _, w in c.weights)))
     chosen = ranked[0]
