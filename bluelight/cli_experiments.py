@@ -547,8 +547,15 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
 
 @main.command("tune-weights")
 @click.option("--seeds", type=click.IntRange(2, 50), default=5, show_default=True, help="Seeds 1..N per day.")
+@click.option(
+    "--batch-s",
+    type=click.FloatRange(0, 3600, min_open=False),
+    default=0.0,
+    show_default=True,
+    help="Search the weights of SSI decision epochs every N simulated seconds (0: the one-call auction).",
+)
 @out_folder("tune-weights")
-def tune_weights_command(seeds: int, out: Path) -> None:
+def tune_weights_command(seeds: int, batch_s: float, out: Path) -> None:
     """SYNTHETIC: bid weights chosen by a grid search on closed-loop KPIs over training days, tested on others."""
     from bluelight.export import write_json
     from core.comparison import SHOWN, effect_texts
@@ -559,15 +566,16 @@ def tune_weights_command(seeds: int, out: Path) -> None:
     with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
                            item_show_func=lambda s: s) as bar:  # fmt: skip
         found = search_weights(road_engine(None), grid=GRID, train=TRAIN, test=TEST, seeds=range(1, seeds + 1),
-                               progress=lambda w: bar.update(1, w))  # fmt: skip
+                               batch_s=batch_s, progress=lambda w: bar.update(1, w))  # fmt: skip
     found.training.to_csv(out / "training.csv", index=False, float_format="%.6g")
     found.test.to_csv(out / "test.csv", index=False, float_format="%.6g")
     scores = found.scores()
-    summary = {"synthetic": True, "seeds": seeds, "grid": GRID, "objective": found.objective,
+    summary = {"synthetic": True, "seeds": seeds, "batch_s": batch_s, "grid": GRID, "objective": found.objective,
                "training_cases": [c.label for c in TRAIN], "test_cases": [c.label for c in TEST],
                "training_scores": scores.to_dict(), "chosen": found.chosen.bid_weights}  # fmt: skip
     write_json(out / "summary.json", summary)
-    click.echo(f"SYNTHETIC: one-call closed-loop auction, {seeds} seeds; effect = configuration minus the historical "
+    how = f"SSI decision epochs every {batch_s:g} s" if batch_s else "one-call closed-loop auction"
+    click.echo(f"SYNTHETIC: {how}, {seeds} seeds; effect = configuration minus the historical "
                f"model (95% CI over seeds); objective: {found.objective}, mean over the training days")  # fmt: skip
     click.echo(f"{'weights':42s} {'objective':>9s}")
     for name, score in scores.items():

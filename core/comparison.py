@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import date
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -25,6 +26,7 @@ from core.auctions.bids import check_weights
 from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT, BatchRules
 from core.closed_loop import LOWER_GROUPS, demand_surface, group_summaries
+from core.coverage import DemandSurface
 from core.dispatchers import AuctionPolicy
 from core.errors import ConfigError
 from core.incidents import Dataset
@@ -131,6 +133,33 @@ class Config:
         check_weights(self.bid_weights, f"configuration {self.name}")
         return batch, RelocationRules(self.relocation)
 
+    @property
+    def needs_demand(self) -> bool:
+        """Whether it weighs coverage or moves ambulances up, and so needs the demand of the days before."""
+        return RelocationRules(self.relocation).moves or dict(self.weights).get("coverage_loss", 0.0) > 0
+
+    def dispatching(
+        self,
+        engine: RoutingEngine,
+        *,
+        start: date,
+        demand: DemandSurface | None,
+        ccg_codes: tuple[str, ...],
+    ) -> dict[str, Any]:
+        """The arguments of :func:`core.synth.generate_world` that make its days dispatched this way.
+
+        ``demand`` (needed when :attr:`needs_demand`) is what the days before ``start`` taught; the bid weighs it only
+        with a coverage weight, move-up only when it moves ambulances.
+        """
+        batch, relocation = self.rules()
+        weights = self.bid_weights
+        epoch = pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
+        covers = demand if weights.get("coverage_loss", 0.0) > 0 else None
+        policy = AuctionPolicy(engine, weights, ccg_codes=ccg_codes, demand=covers, epoch=epoch,
+                               mechanism=ONE_CALL_EQUIVALENT.get(self.mechanism, self.mechanism))  # fmt: skip
+        return {"policy": policy, "batch": batch, "relocation": relocation,
+                "demand": demand if self.needs_demand else None}  # fmt: skip
+
 
 CASES = {
     "week": Case("normal week (4-10 Jan)", date(2016, 1, 4), 7),
@@ -183,7 +212,8 @@ def compare(
         Before anything runs, for a configuration that is none (an unknown mechanism or relocation, a
         several-call mechanism without epochs, an epoch outside (0, 3600] s).
     """
-    rules = {c: c.rules() for c in configs}  # every configuration checked first
+    for c in configs:  # every configuration checked first
+        c.rules()
     ccgs = load_geography().ccg_codes
     rows = []
     for case in cases:
@@ -201,20 +231,11 @@ def compare(
             for config in configs:
                 if progress is not None:
                     progress(f"{case.label}, seed {seed}: {config.name}")
-                batch, relocation = rules[config]
-                weights = config.bid_weights
-                live = relocation.moves or weights.get("coverage_loss", 0.0) > 0
-                if live and demand is None:
+                if config.needs_demand and demand is None:
                     demand = demand_surface(engine, historical, start=case.start, seed=seed)
-                one_call = ONE_CALL_EQUIVALENT.get(config.mechanism, config.mechanism)
-                epoch = pd.Timestamp(case.start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
-                covers = demand if weights.get("coverage_loss", 0.0) > 0 else None
-                policy = AuctionPolicy(
-                    engine, weights, ccg_codes=ccgs, mechanism=one_call, demand=covers, epoch=epoch
-                )
                 t0 = time.perf_counter()
-                ds = generate_dataset(engine, **span, policy=policy, batch=batch, relocation=relocation,
-                                      demand=demand if live else None)  # fmt: skip
+                ds = generate_dataset(engine, **span, **config.dispatching(engine, start=case.start, demand=demand,
+                                                                           ccg_codes=ccgs))  # fmt: skip
                 extra[config]["simulate_s"].append(time.perf_counter() - t0)
                 extra[config]["epochs"].append(float(str(ds.meta.extra.get("batches", 0))))
                 extra[config]["relocations"].append(float(str(ds.meta.extra.get("relocations", 0))))

@@ -9,20 +9,29 @@ jobs that may be running, not a year of responses.
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
 
-from core.idle import IdleFleet
+from core.idle import IdleFleet, IdlePositions
 from core.incidents import Dataset, epoch_ns
 
-__all__ = ["FleetStatus", "fleet_at"]
+__all__ = ["FleetStatus", "IdleSource", "fleet_at"]
+
+
+class IdleSource(Protocol):
+    """Where the idle fleet is: the record's estimate (:class:`core.idle.IdleFleet`) or a simulation's truth."""
+
+    def everywhere(self, when: datetime | pd.Timestamp) -> IdlePositions:
+        """Every idle (or on-shift) vehicle at ``when``; those busy on a job of the data set are dropped."""
+        ...
 
 
 class FleetStatus:
     """Every job of a data set by dispatch time, with its incident's place, and the idle fleet beside it."""
 
-    def __init__(self, ds: Dataset, idle: IdleFleet) -> None:
+    def __init__(self, ds: Dataset, idle: IdleSource) -> None:
         self.idle = idle
         r = ds.responses.sort_values("dispatch_time", kind="stable")
         where = ds.incidents.set_index("incident_id").loc[r["incident_id"], ["lat", "lon"]]

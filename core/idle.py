@@ -36,10 +36,12 @@ __all__ = [
     "DEFAULT_AREA_KM2",
     "DEFAULT_IDLE_MODEL",
     "IDLE_MODELS",
+    "LONDON_CENTRE",
     "IdleFleet",
     "IdlePositions",
     "shift_began",
     "shift_bounds",
+    "shift_hours",
 ]
 
 DEFAULT_AREA_KM2 = 20.0
@@ -53,7 +55,7 @@ DEFAULT_IDLE_MODEL = "home-then-wait"
 
 _M_PER_DEG = 111_195.0
 
-_LONDON_CENTRE = (51.5074, -0.1278)
+LONDON_CENTRE = (51.5074, -0.1278)
 """Charing Cross, the centre of the whole-London idle query (lat, lon)."""
 _ALL_LONDON_KM2 = np.pi * 45.0**2
 """A circle of 45 km radius round Charing Cross holds every point of Greater London."""
@@ -105,7 +107,7 @@ class IdleFleet:
         stations = ds.stations.set_index("station_id")
         self.home_lat = veh["home_station_id"].map(stations["lat"]).to_numpy(float)
         self.home_lon = veh["home_station_id"].map(stations["lon"]).to_numpy(float)
-        self._shift = _shift_hours(veh)
+        self._shift = shift_hours(veh)
         self._build(ds.responses, {v: i for i, v in enumerate(self.vehicle_id)})
         self._routes: dict[
             int, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]
@@ -303,10 +305,10 @@ class IdleFleet:
 
     def everywhere(self, when: datetime | pd.Timestamp) -> IdlePositions:
         """Every idle vehicle at ``when``, wherever it is (nearest Charing Cross first)."""
-        return self.at(when, *_LONDON_CENTRE, area_km2=_ALL_LONDON_KM2)
+        return self.at(when, *LONDON_CENTRE, area_km2=_ALL_LONDON_KM2)
 
 
-def _shift_hours(vehicles: pd.DataFrame) -> npt.NDArray[np.bool_] | None:
+def shift_hours(vehicles: pd.DataFrame) -> npt.NDArray[np.bool_] | None:
     """(vehicle, local hour) -> on shift, from ``shift`` values like ``07-19``; None if the table has none."""
     if "shift" not in vehicles or vehicles["shift"].isna().all():
         return None

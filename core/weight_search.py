@@ -57,18 +57,23 @@ def search_weights(
     test: Sequence[Case] = TEST,
     seeds: Sequence[int] = (1, 2, 3, 4, 5),
     objective: str = KPIS[0],
+    batch_s: float = 0.0,
     progress: Callable[[str], None] | None = None,
 ) -> WeightSearch:
-    """Score every combination of ``grid`` on ``train``, choose the best on ``objective``, test it on ``test``."""
+    """Score every combination of ``grid`` on ``train``, choose the best on ``objective``, test it on ``test``.
+
+    ``batch_s`` > 0 searches the weights of SSI decision epochs every ``batch_s`` seconds instead of the one-call
+    auction's (the epochs bid with the same weights, :mod:`core.batch_dispatch`).
+    """
     names = sorted(grid)
-    configs = [Config("ssi", weights=tuple((n, float(w)) for n, w in zip(names, combo, strict=True) if w > 0))
+    configs = [Config("ssi", batch_s, weights=tuple((n, float(w)) for n, w in zip(names, combo, strict=True) if w > 0))
                for combo in itertools.product(*(grid[n] for n in names))]  # fmt: skip
     training = compare(engine, cases=train, configs=configs, seeds=seeds, progress=progress)
     per = _scores(training, objective)
     sign = -1.0 if objective in HIGHER_IS_BETTER else 1.0
     ranked = sorted(configs, key=lambda c: (sign * float(per[c.name]), sum(w for _, w in c.weights)))
     chosen = ranked[0]
-    study = Config("ssi")
+    study = Config("ssi", batch_s)
     tested = compare(engine, cases=test, configs=[study] if chosen == study else [study, chosen], seeds=seeds,
                      progress=progress)  # fmt: skip
     return WeightSearch(training, tested, chosen, objective)

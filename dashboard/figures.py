@@ -29,6 +29,8 @@ HISTORICAL_COLOUR = "#1f77b4"
 """Blue: the vehicle the dispatcher sent (the dashboard draws its route in the same colour)."""
 AUCTION_COLOUR = "#2ca02c"
 """Green: the auction's winner."""
+CLOSED_LOOP_COLOUR = "#ff7f0e"
+"""Orange: the closed-loop world's vehicles (SYNTHETIC), beside the record and the auction."""
 
 
 def _overlay_layout(fig: go.Figure, title: str, synthetic: bool, *, width: int) -> None:

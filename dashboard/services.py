@@ -27,6 +27,7 @@ from core.geography import CCG_SECTOR
 from core.idle import IdleFleet
 from core.incidents import Dataset, first_sent
 from core.io import load_london
+from core.replay_world import ClosedLoopWorld
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
 from workers.queue import (
@@ -34,6 +35,7 @@ from workers.queue import (
     submit_benchmark,
     submit_calls,
     submit_closed_loop_comparison,
+    submit_closed_loop_world,
     submit_lfb_experiment,
     submit_negative_control,
 )
@@ -42,9 +44,11 @@ from workers.results import (
     COMPARISON_KEY,
     CONTROL_KEY,
     LFB_KEY,
+    WORLD_KEY,
     Progress,
     key,
     read_detail,
+    read_meta,
     read_progress,
     read_results,
     read_table_result,
@@ -81,6 +85,8 @@ class Services:
     settings: DashboardSettings
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _fleet: FleetStatus | None = field(default=None, repr=False)
+    _idle: IdleFleet | None = field(default=None, repr=False)
+    _worlds: dict[str, ClosedLoopWorld] = field(default_factory=dict, repr=False)
     _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
     _calls: dict[tuple[date, str, tuple[str, ...]], pd.DataFrame] = field(default_factory=dict, repr=False)
     _first_sent: pd.Series | None = field(default=None, repr=False)
@@ -149,6 +155,29 @@ class Services:
         """A closed-loop comparison's table, or None until done."""
         return read_table_result(self.conn, run_id, COMPARISON_KEY)
 
+    def submit_world(self, config: str) -> Run:
+        """Enqueue the closed-loop world of this data set dispatched by ``config`` (SYNTHETIC; one job)."""
+        return submit_closed_loop_world(
+            self.conn, dataset=self.fingerprint, config=config, queue=self.settings.queue
+        )
+
+    def world(self, run_id: str) -> ClosedLoopWorld | None:
+        """A closed-loop world run's world, or None until it is done; read once (a week is 36,000 responses)."""
+        found = self._worlds.get(run_id)
+        if found is None:
+            responses = read_table_result(self.conn, run_id, WORLD_KEY)
+            moves = read_table_result(self.conn, run_id, WORLD_KEY, part="moves")
+            if responses is None or moves is None:
+                return None
+            found = ClosedLoopWorld.read(
+                self.ds, str(read_meta(self.conn, run_id)["config"]), responses, moves
+            )
+            with self._lock:
+                if len(self._worlds) > 4:
+                    self._worlds.clear()
+                self._worlds[run_id] = found
+        return found
+
     def submit_lfb(self, engine: str, mechanism: str) -> Run:
         """Enqueue the study's question on the bundled LFB 2009 records (REAL DATA; one job)."""
         return submit_lfb_experiment(
@@ -204,7 +233,7 @@ class Services:
         """Route the day's idle intervals in a background thread, so that playing the day never waits for them."""
         start, end = (pd.Timestamp(t, unit="s", tz="UTC") for t in (start_s, end_s))
         threading.Thread(
-            target=lambda: self.fleet().idle.prepare(start, end), name="prepare-day", daemon=True
+            target=lambda: self.idle().prepare(start, end), name="prepare-day", daemon=True
         ).start()
 
     def first_dispatch(self, incident_ids: pd.Series) -> pd.Series:
@@ -225,8 +254,18 @@ class Services:
         """
         with self._lock:
             if self._fleet is None:
-                self._fleet = FleetStatus(self.ds, IdleFleet(self.ds, RoutingEngine(load_london())))
+                self._fleet = FleetStatus(self.ds, self._idle_fleet())
             return self._fleet
+
+    def idle(self) -> IdleFleet:
+        """The record's idle-fleet estimate (the map's, and the one the auction's bidders get), built on first use."""
+        with self._lock:
+            return self._idle_fleet()
+
+    def _idle_fleet(self) -> IdleFleet:
+        if self._idle is None:
+            self._idle = IdleFleet(self.ds, RoutingEngine(load_london()))
+        return self._idle
 
 
 def services() -> Services:

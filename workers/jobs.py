@@ -30,6 +30,7 @@ from core.io import load_london, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.negative_control import control_of, evaluate_control
+from core.replay_world import world_tables
 from core.routing import RoutingEngine
 from core.synth import SyntheticWorld
 from workers.results import (
@@ -38,6 +39,7 @@ from workers.results import (
     CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
+    WORLD_KEY,
     lease_key,
     record_failure,
     renew_lease,
@@ -48,6 +50,7 @@ __all__ = [
     "LEASE_EVERY",
     "benchmark_engines",
     "closed_loop_comparison",
+    "closed_loop_world",
     "evaluate_calls",
     "lfb_experiment",
     "negative_control",
@@ -129,6 +132,30 @@ def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], se
     return {"rows": len(table), "seconds": round(time.perf_counter() - started, 3)}
 
 
+def closed_loop_world(run_id: str, dataset: str, config: str) -> dict[str, Any]:
+    """The worker's data set dispatched by ``config`` (:func:`core.replay_world.world_tables`), as one result.
+
+    SYNTHETIC: it fails for good, saying why, on data Bluelight did not generate. A week takes a minute or two, so
+    its lease is renewed from a thread.
+    """
+    warm = _warm_for(run_id, dataset)
+    started = time.perf_counter()
+    try:
+        with _lease_kept():
+            responses, moves = world_tables(warm.engine, warm.ds, Config.parse(config))
+    except BluelightError as err:
+        _fail(run_id, str(err))
+        raise
+    times = {c: responses[c].map(lambda t: None if pd.isna(t) else t.isoformat())
+             for c in ("dispatch_time", "arrival_time", "clear_time")}  # fmt: skip
+    _store_table(run_id, WORLD_KEY, responses.assign(**times), moves=moves)
+    return {
+        "responses": len(responses),
+        "moves": len(moves),
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+
+
 @contextmanager
 def _lease_kept() -> Iterator[None]:
     """Renew the current job's lease every third of :data:`LEASE_S` until the block ends (the work is one call)."""
@@ -191,14 +218,20 @@ def lfb_experiment(
     return {"fires": len(calls), "seconds": round(time.perf_counter() - started, 3)}
 
 
-def _store_table(run_id: str, result_key: str, table: pd.DataFrame) -> None:
-    """Store a whole table as the one result of a one-job run (:func:`workers.results.read_table_result`)."""
+def _store_table(run_id: str, result_key: str, table: pd.DataFrame, **parts: pd.DataFrame) -> None:
+    """Store a whole table (and any other ``parts``) as the one result of a one-job run.
+
+    :func:`workers.results.read_table_result` reads each back by its name (the first one's is ``table``).
+    """
     job = get_current_job()
     if job is not None:
-        columns = table.to_dict(orient="list")
-        store_results(
-            job.connection, run_id, [{"incident_id": result_key, "call_time": "", "table": columns}]
-        )
+        tables = {"table": table, **parts}
+        row = {
+            "incident_id": result_key,
+            "call_time": "",
+            **{k: t.to_dict(orient="list") for k, t in tables.items()},
+        }
+        store_results(job.connection, run_id, [row])
 
 
 def evaluate_calls(

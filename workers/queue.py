@@ -39,6 +39,7 @@ from workers.results import (
     CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
+    WORLD_KEY,
     Progress,
     key,
     lease_key,
@@ -61,6 +62,7 @@ __all__ = [
     "submit_benchmark",
     "submit_calls",
     "submit_closed_loop_comparison",
+    "submit_closed_loop_world",
     "submit_lfb_experiment",
     "submit_negative_control",
     "wait",
@@ -249,6 +251,19 @@ def submit_closed_loop_comparison(
     return _submit(conn, params, [[COMPARISON_KEY]], label, queue)
 
 
+def submit_closed_loop_world(conn: Redis, *, dataset: str, config: str, queue: str = DEFAULT_QUEUE) -> Run:
+    """Submit the closed-loop world of the worker's data set (:mod:`core.replay_world`) as one job; idempotent.
+
+    Raises
+    ------
+    ConfigError
+        Before anything is queued, for a configuration that is none.
+    """
+    name = Config.parse(config).name
+    params = {"dataset": dataset, "job": "closed_loop_world", "config": name}
+    return _submit(conn, params, [[WORLD_KEY]], f"closed-loop world ({name})", queue)
+
+
 def submit_negative_control(
     conn: Redis,
     *,
@@ -289,6 +304,9 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
     if meta.get("job") == "closed_loop_comparison":
         return "workers.jobs.closed_loop_comparison", {"run_id": run_id, "cases": meta["cases"],
                                                        "configs": meta["configs"], "seeds": meta["seeds"]}  # fmt: skip
+    if meta.get("job") == "closed_loop_world":
+        return "workers.jobs.closed_loop_world", {"run_id": run_id, "dataset": meta["dataset"],
+                                                  "config": meta["config"]}  # fmt: skip
     if meta.get("job") == "lfb_experiment":
         return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
                                                "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip

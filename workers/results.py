@@ -23,6 +23,7 @@ __all__ = [
     "CONTROL_KEY",
     "LEASE_S",
     "LFB_KEY",
+    "WORLD_KEY",
     "Progress",
     "key",
     "lease_key",
@@ -42,6 +43,8 @@ CONTROL_KEY = "negative-control"
 """The one "call" of a negative-control run: its result is the table of the control's evaluated calls."""
 COMPARISON_KEY = "closed-loop-comparison"
 """The one "call" of a closed-loop comparison run (SYNTHETIC): its result is the comparison's table."""
+WORLD_KEY = "closed-loop-world"
+"""The one "call" of a closed-loop world run (SYNTHETIC): the closed loop's responses, and its ``moves`` log."""
 LFB_KEY = "lfb-2009"
 """The one "call" of a run on the bundled LFB records (REAL DATA): its result is the whole table of fires."""
 LEASE_S = 30
@@ -130,11 +133,11 @@ def read_results(conn: Redis, run_id: str) -> pd.DataFrame:
     return frame.sort_values("call_time", ignore_index=True) if len(frame) else frame
 
 
-def read_table_result(conn: Redis, run_id: str, result_key: str) -> pd.DataFrame | None:
-    """The table a one-job run stored as its one result, or None until it is done.
+def read_table_result(conn: Redis, run_id: str, result_key: str, part: str = "table") -> pd.DataFrame | None:
+    """A table a one-job run stored as its one result (its ``part``), or None until it is done.
 
-    ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY`, :data:`CONTROL_KEY`, :data:`LFB_KEY` or
-    :data:`COMPARISON_KEY`.
+    ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY`, :data:`CONTROL_KEY`, :data:`LFB_KEY`,
+    :data:`COMPARISON_KEY` or :data:`WORLD_KEY` (whose ``moves`` is a second part).
     """
     raw = conn.hget(key(run_id, "results"), result_key)
-    return pd.DataFrame(json.loads(raw)["table"]) if raw else None
+    return pd.DataFrame(json.loads(raw)[part]) if raw else None

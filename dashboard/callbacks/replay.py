@@ -13,12 +13,13 @@ from datetime import date, datetime, time, timedelta
 from typing import Any
 
 import pandas as pd
-from dash import ALL, Input, Output, State, no_update
+from dash import ALL, Input, Output, State, html, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
 from core.kpis import auction_kpis, calls_waiting
 from core.profiles import LONDON_TZ
+from core.replay_world import ClosedLoopWorld
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags
@@ -29,6 +30,9 @@ from dashboard.layout.review import (
     kpi_panel,
     review_cards,
     route_lines,
+    world_card,
+    world_kpi_panel,
+    world_marker,
 )
 from dashboard.registry import callback, clientside
 from dashboard.services import services, user_message
@@ -178,6 +182,7 @@ def _clock_time(clock: object, run: dict[str, Any]) -> pd.Timestamp:
     State(ids.CLOCK, "data"),
     State(ids.SELECTED, "data"),
     State(ids.VIEW_KEY, "data"),
+    State(ids.WORLD_READY, "data"),
     prevent_initial_call=True,
 )
 def day_so_far(
@@ -186,11 +191,13 @@ def day_so_far(
     clock: dict[str, Any] | None,
     selected: str | None,
     drawn: dict[str, Any] | None,
+    world_ready: Any,
 ) -> tuple[Any, ...]:
     """KPIs of the calls the clock has passed, the latest of them as a list, and the fleet at the clock.
 
-    Each is sent only when what it shows has changed since the last poll (``drawn``), so a paused page costs
-    nothing and a list being clicked is not redrawn under the pointer.
+    With a closed-loop world ready (``world_ready``, its run id) the fleet is the world's, and the KPIs set the
+    world beside the record. Each is sent only when what it shows has changed since the last poll (``drawn``), so
+    a paused page costs nothing and a list being clicked is not redrawn under the pointer.
     """
     run = _run_meta(run) if run else None
     if run is None:
@@ -201,16 +208,32 @@ def day_so_far(
         results = s.results(run["run_id"])
     except RedisError:
         return (no_update,) * 4  # poll_progress says what is wrong
-    key = {"run": run["run_id"], "t": now.value, "done": len(results), "selected": selected}
+    world = _world(world_ready)
+    key = {"run": run["run_id"], "t": now.value, "done": len(results), "selected": selected,
+           "world": world_ready if world else None}  # fmt: skip
     last = drawn or {}
     if key == last:
         return (no_update,) * 4
     calls = _run_calls(run)
-    latest = calls[calls["call_time"] <= now].iloc[::-1].head(LIST_LENGTH)
+    passed = calls[calls["call_time"] <= now]
+    latest = passed.iloc[::-1].head(LIST_LENGTH)
     so_far = results[results["call_time"] <= now] if len(results) else results
-    moved = (last.get("run"), last.get("t")) != (key["run"], key["t"])
-    fleet = fleet_collection(s.fleet().at(now)) if moved else no_update
-    return kpi_panel(auction_kpis(so_far)), call_list(latest, results, selected), fleet, key
+    moved = (last.get("run"), last.get("t"), last.get("world")) != (key["run"], key["t"], key["world"])
+    fleet = fleet_collection((world.fleet if world else s.fleet()).at(now)) if moved else no_update
+    kpis: Any = kpi_panel(auction_kpis(so_far))
+    if world:
+        kpis = [kpis, world_kpi_panel(world.kpis(passed), world.config)]
+    return kpis, call_list(latest, results, selected), fleet, key
+
+
+def _world(world_ready: object) -> ClosedLoopWorld | None:
+    """The closed-loop world the page says is ready, if it is (None: draw the record)."""
+    if not isinstance(world_ready, str):
+        return None
+    try:
+        return services().world(world_ready)
+    except RedisError:
+        return None
 
 
 @callback(
@@ -223,11 +246,17 @@ def day_so_far(
     Output(ids.MAP, "viewport"),
     Input(ids.SELECTED, "data"),
     Input(ids.PROGRESS, "value"),
+    Input(ids.WORLD_READY, "data"),
     State(ids.RUN, "data"),
     prevent_initial_call=True,
 )
-def show_call(incident_id: str | None, _progress: str | None, run: dict[str, Any] | None) -> tuple[Any, ...]:
-    """The selected call side by side, its routes and bidders on the map, its bid chart and table."""
+def show_call(
+    incident_id: str | None, _progress: str | None, world_ready: Any, run: dict[str, Any] | None
+) -> tuple[Any, ...]:
+    """The selected call side by side, its routes and bidders on the map, its bid chart and table.
+
+    With a closed-loop world ready, also what the world sent (a card, and its first vehicle on the map).
+    """
     hidden = {"display": "none"}
     if not incident_id or not run:
         return "Select a call on the map or in the list.", [], EMPTY, no_update, hidden, "", no_update
@@ -252,14 +281,19 @@ def show_call(incident_id: str | None, _progress: str | None, run: dict[str, Any
             "",
             no_update,
         )
+    world = _world(world_ready)
+    cards, lines, sent = review_cards(detail), route_lines(detail), []
+    if world:
+        cards = html.Div([cards, world_card(world, incident_id)])
+        sent = world_marker(world, incident_id)
     return (
-        review_cards(detail),
-        route_lines(detail),
+        cards,
+        lines + sent,
         bidders_collection(detail),
         bid_breakdown_figure(detail),
         {"display": "block"},
         bid_table(detail),
-        detail_viewport(detail),
+        detail_viewport(detail, also=[m.center for m in sent]),
     )
 
 

@@ -12,10 +12,28 @@ from dashboard import ids
 from dashboard.layout.map import base_map, point_layer, review_pane
 from dashboard.services import Services
 
-__all__ = ["SPEEDS", "area_options", "date_picker", "replay_page"]
+__all__ = ["SPEEDS", "WORLDS", "area_options", "date_picker", "replay_page", "world_options"]
 
 SPEEDS = [1, 10, 60, 600, 3600]
 """Replay speeds offered (simulated seconds per real second); the slider's value is an index into this."""
+
+
+WORLDS = {
+    "closest": "nearest available, one call at a time",
+    "ssi": "the study's auction, one call at a time",
+    "ssi/60s": "SSI decision epochs every 60 s",
+    "ssi/60s+auction": "SSI epochs and the move-up auction",
+    "ssi/60s+compliance": "SSI epochs and the compliance table",
+}
+"""The closed-loop worlds the replay offers (configurations of :mod:`core.comparison`) and how they read."""
+
+
+def world_options(synthetic: bool) -> list[dict[str, object]]:
+    """The record, then each closed-loop world: offered only on synthetic data (the world is simulated from it)."""
+    why = "" if synthetic else " (synthetic data sets only)"
+    worlds = [{"label": f"Closed loop (SYNTHETIC): {text}{why}", "value": name, "disabled": not synthetic}
+              for name, text in WORLDS.items()]  # fmt: skip
+    return [{"label": "The record (idle positions estimated)", "value": ""}, *worlds]
 
 
 def area_options() -> list[dict[str, str]]:
@@ -54,6 +72,15 @@ def _controls(services: Services, day: str | None) -> html.Div:
             dcc.Dropdown(id=ids.CCG, options=area_options(), value="", clearable=False),
             html.Label("Categories"),
             dcc.Checklist(id=ids.CATEGORIES, options=categories, value=categories, inline=True),
+            html.Label("Fleet on the map"),
+            dcc.Dropdown(
+                id=ids.WORLD,
+                options=world_options(services.ds.meta.synthetic),
+                value="",
+                clearable=False,
+                searchable=False,
+            ),
+            html.Div(id=ids.WORLD_TEXT, className="muted"),
             html.Div(
                 [
                     html.Button("▶ Play", id=ids.PLAY, n_clicks=0, className="button"),
@@ -125,6 +152,8 @@ def replay_page(services: Services, day: str | None = None) -> html.Div:
             dcc.Store(id=ids.DAY_CALLS),
             dcc.Store(id=ids.READY),
             dcc.Store(id=ids.SELECTED),
+            dcc.Store(id=ids.WORLD_RUN),
+            dcc.Store(id=ids.WORLD_READY),
             dcc.Store(id=ids.VIEW_KEY),
             dcc.Store(id=ids.CLOCK, data={"t": None, "playing": False, "speed": SPEEDS[3], "wall": None}),
             dcc.Interval(id=ids.TICK, interval=250),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import dash_leaflet as dl
@@ -10,12 +11,32 @@ import pandas as pd
 from dash import dcc, html
 
 from core.call_detail import CallDetail, Journey, vehicle_of
-from core.kpis import AuctionKPIs
+from core.kpis import AuctionKPIs, ResponseSummary
 from core.profiles import LONDON_TZ
+from core.replay_world import ClosedLoopWorld
 from dashboard import ids
-from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
+from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
 
-__all__ = ["bid_table", "call_list", "detail_viewport", "kpi_panel", "review_cards", "route_lines", "seconds"]
+__all__ = [
+    "bid_table",
+    "call_list",
+    "detail_viewport",
+    "kpi_panel",
+    "review_cards",
+    "route_lines",
+    "seconds",
+    "world_card",
+    "world_kpi_panel",
+    "world_marker",
+]
+
+DECIDED = {
+    "policy": "its one-call auction",
+    "epoch": "a decision epoch (the waiting calls together)",
+    "stack": "the stack (the next waiting call)",
+    "diversion": "a diversion (a nearer call on its way)",
+}
+"""How the closed loop's dispatches read (:data:`core.simulation.DECIDED_BY`)."""
 
 
 def seconds(value: float | None) -> str:
@@ -84,6 +105,60 @@ def review_cards(detail: CallDetail) -> html.Div:
     ])  # fmt: skip
 
 
+def _clock(t: pd.Timestamp) -> str:
+    return "–" if pd.isna(t) else f"{t.tz_convert(LONDON_TZ):%H:%M:%S}"
+
+
+def world_card(world: ClosedLoopWorld, incident_id: str) -> html.Div:
+    """What the closed-loop world did with the call: every vehicle it sent, how decided, and both response times."""
+    title = f"Closed loop ({world.config}, SYNTHETIC)"
+    jobs = world.jobs_of(incident_id)
+    if incident_id not in world.outcome.index or jobs.empty:
+        return html.Div([html.H4(title), html.P("sent no vehicle (hear and treat, or closed while it waited)")],
+                        className="card closed-loop")  # fmt: skip
+    o: dict[str, Any] = {c: world.outcome.at[incident_id, c] for c in world.outcome.columns}
+    rows = [[_md(f"{v} ({t})"), _clock(d), _clock(a), _md(DECIDED.get(str(how), "–"))]
+            for v, t, d, a, how in zip(jobs["vehicle_id"], jobs["vehicle_type"], jobs["dispatch_time"],
+                                       jobs["arrival_time"], jobs["decided_by"], strict=True)]  # fmt: skip
+    record = "none reached it" if pd.isna(o["record_vehicle_id"]) else f"{o['record_vehicle_id']}"
+    verdict = (
+        f"Response {seconds(float(o['response_s']))} against the record's "
+        f"{seconds(float(o['record_response_s']))} ({record})."
+    )
+    return html.Div(
+        [
+            html.H4(title),
+            html.P(verdict),
+            dcc.Markdown(_table(["Sent", "dispatched", "arrived", "decided by"], rows)),
+        ],
+        className="card closed-loop",
+    )
+
+
+def world_marker(world: ClosedLoopWorld, incident_id: str) -> list[Any]:
+    """Where the closed loop's first vehicle was when it was sent to the call (orange), for the map."""
+    jobs = world.jobs_of(incident_id)
+    if jobs.empty or pd.isna(jobs["dispatch_lat"].iloc[0]):
+        return []
+    first = jobs.iloc[0]
+    return [dl.CircleMarker(center=[float(first["dispatch_lat"]), float(first["dispatch_lon"])], radius=8,
+                            color=CLOSED_LOOP_COLOUR, weight=3, fillColor=CLOSED_LOOP_COLOUR, fillOpacity=0.4,
+                            children=dl.Tooltip(f"closed loop: {first['vehicle_id']} when sent"))]  # fmt: skip
+
+
+def world_kpi_panel(kpis: dict[str, tuple[ResponseSummary, ResponseSummary]], config: str) -> dcc.Markdown:
+    """The record beside the closed-loop world on the calls the clock has passed: mean and share within target."""
+
+    def cell(s: ResponseSummary) -> str:
+        return "–" if not s.n else f"{seconds(s.mean_s)}, {s.within_target:.0%}"
+
+    rows = [[f"**{name}**", cell(rec), cell(closed)] for name, (rec, closed) in kpis.items()]
+    table = _table(["mean, within target", "Record", f"Closed loop ({_md(config)})"], rows)
+    return dcc.Markdown(
+        f"{table}\n\nSYNTHETIC: the same calls, dispatched by the closed loop", className="kpi-table"
+    )
+
+
 def route_lines(detail: CallDetail) -> list[Any]:
     """The incident, and the historical (blue) and the winner's (green) routes for the map."""
     out: list[Any] = [
@@ -116,13 +191,15 @@ def route_lines(detail: CallDetail) -> list[Any]:
     return out
 
 
-def detail_viewport(detail: CallDetail, *, width_px: int = 700, height_px: int = 650) -> dict[str, Any]:
-    """Centre and whole zoom level at which the call, both routes and every bidder fit a map of about this size.
+def detail_viewport(
+    detail: CallDetail, *, also: Sequence[Sequence[float]] = (), width_px: int = 700, height_px: int = 650
+) -> dict[str, Any]:
+    """Centre and whole zoom level at which the call, both routes, every bidder and ``also`` fit a map this size.
 
     A whole zoom level, not ``fitBounds``: consecutive calls then mostly share one, and the map only pans (a zoom
     re-projects every marker on the page).
     """
-    points = [[detail["lat"], detail["lon"]], *([b["lat"], b["lon"]] for b in detail["bidders"])]
+    points = [[detail["lat"], detail["lon"]], *([b["lat"], b["lon"]] for b in detail["bidders"]), *also]
     for journey in (detail["historical"], detail["winner"]):
         if journey is not None:
             points += journey["route"]

@@ -243,8 +243,9 @@ def test_closed_loop_compare_command(tmp_path: Path) -> None:
     assert code == 1 and "--cases: unknown monday (cases: week, surge, heatwave)" in stderr
 
 
+@pytest.mark.parametrize(("batch_s", "study"), [(0, "ssi"), (60, "ssi/60s")])
 def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, batch_s: int, study: str
 ) -> None:
     from datetime import date
 
@@ -254,16 +255,18 @@ def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
     monkeypatch.setattr(ws, "GRID", {"workload": (0.0, 30.0)})  # a small grid, so that the test is quick
     monkeypatch.setattr(ws, "TRAIN", (Case("training", date(2016, 1, 5)),))
     monkeypatch.setattr(ws, "TEST", (Case("test", date(2016, 1, 6)),))
-    code, stdout, stderr = run("tune-weights", "--seeds", "2", "--out", tmp_path)
+    code, stdout, stderr = run("tune-weights", "--seeds", "2", "--batch-s", str(batch_s), "--out", tmp_path)
     assert code == 0, stderr
     training = pd.read_csv(tmp_path / "training.csv")
-    assert set(training["config"]) == {"ssi", "ssi[workload=30]"} and set(training["case"]) == {"training"}
+    weighed = f"{study}[workload=30]"
+    assert set(training["config"]) == {study, weighed} and set(training["case"]) == {"training"}
     scores = training[training["kpi"] == KPIS[0]].set_index("config")["effect"]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    best = "ssi" if scores["ssi"] >= scores["ssi[workload=30]"] else "ssi[workload=30]"
+    best = study if scores[study] >= scores[weighed] else weighed
     assert summary["chosen"] == (
-        {"travel_time": 1.0} if best == "ssi" else {"travel_time": 1.0, "workload": 30.0}
+        {"travel_time": 1.0} if best == study else {"travel_time": 1.0, "workload": 30.0}
     )
+    assert summary["batch_s"] == batch_s
     test = pd.read_csv(tmp_path / "test.csv")
-    assert set(test["case"]) == {"test"} and set(test["config"]) == {"ssi", best}
+    assert set(test["case"]) == {"test"} and set(test["config"]) == {study, best}
     assert "(not used to choose)" in stdout and "chosen:" in stdout

@@ -1,5 +1,6 @@
-"""One real browser: headless Chromium opens the replay page, starts a day, selects a call, sees both routes and
-the bid chart, and saves a screenshot (``$BLUELIGHT_ARTIFACTS/replay.png``, else pytest's temporary folder).
+"""One real browser: headless Chromium opens the replay page, starts a day and a closed-loop world, selects a call,
+sees both routes, the bid chart and what the closed loop sent, and saves a screenshot
+(``$BLUELIGHT_ARTIFACTS/replay.png``, else pytest's temporary folder).
 
 CI installs Chromium and sets ``BLUELIGHT_REQUIRE_BROWSER=1``, so there this test cannot be skipped.
 """
@@ -35,6 +36,9 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         day = wait.until(ec.element_to_be_clickable((By.ID, ids.DATE)))
         day.click()
         day.send_keys("5 Jan 2016", Keys.ENTER, Keys.ESCAPE)
+        driver.find_element(By.ID, ids.WORLD).click()  # and the closed-loop world, simulated meanwhile
+        nearest = "label.dash-dropdown-option:has(input[value='closest'])"
+        wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, nearest))).click()
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))  # the day is evaluated
 
         # a call with a historical vehicle and a winner (both routes drawn), read in one script: the list is
@@ -59,6 +63,8 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, f"#{ids.BID_CHART} .bars path"))
         assert incident in driver.find_element(By.ID, ids.BID_CHART).text  # the chart's title names the call
         assert "Historical (sent)" in driver.find_element(By.ID, ids.DETAIL).text
+        wait.until(ec.text_to_be_present_in_element((By.ID, ids.WORLD_TEXT), "draws the closed-loop world"))
+        wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), "Closed loop (closest, SYNTHETIC)"))
         assert "SYNTHETIC DATA" in driver.find_element(By.TAG_NAME, "header").text
         folder = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path)
         folder.mkdir(parents=True, exist_ok=True)

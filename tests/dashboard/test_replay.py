@@ -110,11 +110,13 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
     run = day_run["run"]
     s: Services = app.server.extensions["bluelight"]
     with serving(app):
-        kpis, listing, fleet, drawn = day_so_far(1, run, {"t": run["end"]}, None, None)
+        kpis, listing, fleet, drawn = day_so_far(1, run, {"t": run["end"]}, None, None, None)
         assert (
-            day_so_far(2, run, {"t": run["end"]}, None, drawn) == (no_update,) * 4
+            day_so_far(2, run, {"t": run["end"]}, None, drawn, None) == (no_update,) * 4
         )  # unchanged: nothing sent
-        assert day_so_far(2, run, {"t": run["end"]}, "I1", drawn)[2] is no_update  # the fleet has not moved
+        assert (
+            day_so_far(2, run, {"t": run["end"]}, "I1", drawn, None)[2] is no_update
+        )  # the fleet has not moved
         results = s.results(run["run_id"])
         expected = auction_kpis(results)
         assert f"{expected.historical.mean_s:,.0f} s" in text(
@@ -128,7 +130,7 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
         statuses = {f["properties"]["status"] for f in fleet["features"]}
         assert statuses == {"busy", "idle"}
         noon = run["start"] + 12 * 3600
-        kpis, listing, _, _ = day_so_far(3, run, {"t": noon}, None, drawn)
+        kpis, listing, _, _ = day_so_far(3, run, {"t": noon}, None, drawn, None)
         shown = [b.id["index"] for b in find(listing, html.Button)]
         before_noon = results[epoch_ns(results["call_time"]) // 10**9 <= noon]
         assert shown[0] == before_noon.sort_values("call_time")["incident_id"].iloc[-1]
@@ -142,7 +144,7 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     sent = results["historical_vehicle"].notna()
     chosen = results[(results["n_bidders"] >= 2) & results["different"] & sent]["incident_id"].iloc[0]
     with serving(app):
-        review, routes, bidders, figure, style, table, viewport = show_call(chosen, "1", run)
+        review, routes, bidders, figure, style, table, viewport = show_call(chosen, "1", None, run)
     detail = s.detail(run["run_id"], chosen)
     assert detail is not None
     shown = text(review)
@@ -187,14 +189,14 @@ def test_a_call_no_vehicle_was_sent_to_says_so(app: Dash, day_run: dict) -> None
     unsent = results[(results["n_bidders"] >= 1) & results["historical_vehicle"].isna()]["incident_id"]
     assert len(unsent) > 0
     with serving(app):
-        review, *_ = show_call(unsent.iloc[0], "1", run)
+        review, *_ = show_call(unsent.iloc[0], "1", None, run)
     shown = text(review)
     assert "No vehicle was sent" in shown and "hear and treat" in shown and "different vehicle" not in shown
 
 
 def test_a_call_not_yet_evaluated_is_pending(app: Dash) -> None:
     with serving(app):
-        review, routes, *_ = show_call("I20160105-00001", "0", {"run_id": "rnotthere"})
+        review, routes, *_ = show_call("I20160105-00001", "0", None, {"run_id": "rnotthere"})
     assert "pending" in review and routes == []
 
 
@@ -221,7 +223,7 @@ def test_unreachable_redis_is_a_message_not_a_traceback(demo) -> None:  # type: 
     with serving(down):
         run, _, message, _ = start_day(DAY, AREA, None)
         assert run is None and f"Redis at {url} cannot be reached" in message
-        assert "cannot be reached" in show_call("I1", "0", {"run_id": "r1"})[0]
+        assert "cannot be reached" in show_call("I1", "0", None, {"run_id": "r1"})[0]
 
 
 def test_a_failed_job_shows_its_reason(demo, redis_url: str, workers: None) -> None:  # type: ignore[no-untyped-def]
@@ -249,7 +251,7 @@ def test_a_malformed_day_or_a_misspelt_ccg_is_a_message(app: Dash) -> None:
 
 def test_a_malformed_selection_is_a_message_not_a_redis_error(app: Dash) -> None:
     with serving(app):
-        text, routes, *_ = show_call({"incident_id": "I1"}, None, {"run_id": "r1"})  # type: ignore[arg-type]
+        text, routes, *_ = show_call({"incident_id": "I1"}, None, None, {"run_id": "r1"})  # type: ignore[arg-type]
     assert text == "{'incident_id': 'I1'} is not a call of this replay." and routes == []
 
 
@@ -259,8 +261,8 @@ def test_a_malformed_replay_or_clock_from_the_browser_is_no_http_500(app: Dash) 
             poll_progress(1, {"run_id": 5}, None, None)[-1]
             == "The page's replay is malformed: choose the day again."
         )
-        assert day_so_far(1, ["junk"], None, None, None) == ("", "", {"type": "FeatureCollection", "features": []},
-                                                             None)  # fmt: skip
+        empty = {"type": "FeatureCollection", "features": []}
+        assert day_so_far(1, ["junk"], None, None, None, None) == ("", "", empty, None)
 
 
 def test_malformed_filters_from_the_page_are_a_message(app: Dash) -> None:
