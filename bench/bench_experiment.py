@@ -1,21 +1,67 @@
-"""Experiment benchmark: every Category A call of a data set (``--all``), one process; prints calls per second.
+"""Experiment benchmark: every Category A call of a data set (``--all``), one process; prints calls per second and
+where the time goes.
 
-    python bench/bench_experiment.py --data DIR [--condition 12M-nC] [--engine blue-light]
+    python bench/bench_experiment.py --data DIR [--condition 12M-nC] [--engine blue-light] [--profile-calls 20000]
 
-Target: every Category A call of the synthetic year (condition 12M-nC) in <= 10 minutes on this 2-core machine.
+Targets (issue 16): every Category A call of the synthetic year (condition 12M-nC) in <= 120 s (>= 3,700 calls/s)
+with peak memory <= 2.5 GB, on this 2-core machine. The breakdown profiles (cProfile) a fresh evaluator on the first
+``--profile-calls`` calls of the condition, as cold as the timed run, after it; its shares are of that run.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import pstats
 import resource
 import time
 from pathlib import Path
 
-from core.evaluation import CallEvaluator
-from core.experiments import CONDITIONS, run_experiment
+from core.evaluation import CallEvaluator, calls_fingerprint
+from core.experiments import CONDITIONS, experiment_calls, run_experiment
+from core.incidents import Dataset
 from core.io import load_london, read_dataset
 from core.routing import RoutingEngine
+
+PARTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "idle-interval routes (path + geometry)": (("core/idle.py", "_route"),),
+    "idle positions (interpolation)": (("core/idle.py", "_position"),),
+    "idle-interval lookup (candidates, bounds)": (("core/idle.py", "at"),),
+    "routing the call (historical + bidders)": (
+        ("core/routing.py", "one_to_one"),
+        ("core/routing.py", "many_to_one"),
+    ),
+    "snapping (bidders on the road)": (("core/network.py", "on_road"),),
+    "bids and allocation": (
+        ("core/auctions/bids.py", "compute_bids"),
+        ("core/auctions/mechanisms.py", "allocate"),
+    ),
+    "workload (jobs on shift)": (("core/evaluation.py", "_jobs_done"),),
+}
+"""The breakdown's parts: the cumulative time of these functions. The idle lookup is ``IdleFleet.at`` less the
+routes and positions it asks for; snapping is the bidders' (the calls' and the intervals' ends are snapped at once
+when the evaluator is built); bookkeeping is the rest of ``evaluate``."""
+
+
+def _cumulative(stats: pstats.Stats, file: str, name: str) -> float:
+    raw = stats.stats  # type: ignore[attr-defined]
+    return sum(v[3] for (f, _, n), v in raw.items() if f.endswith(file) and n == name)
+
+
+def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) -> dict[str, float]:
+    """Seconds per part (:data:`PARTS`) of evaluating ``ids`` with a fresh evaluator under cProfile, and the total."""
+    evaluator = CallEvaluator(ds, engine, profile=profile)
+    prof = cProfile.Profile()
+    prof.runcall(evaluator.evaluate_many, ids)
+    stats = pstats.Stats(prof)
+    parts = {label: sum(_cumulative(stats, f, n) for f, n in fns) for label, fns in PARTS.items()}
+    total = _cumulative(stats, "core/evaluation.py", "evaluate")
+    parts["idle-interval lookup (candidates, bounds)"] -= (
+        parts["idle-interval routes (path + geometry)"] + parts["idle positions (interpolation)"]
+    )
+    parts["bookkeeping (the rest of evaluate)"] = total - sum(parts.values())
+    parts["total"] = total
+    return parts
 
 
 def main() -> None:
@@ -23,24 +69,45 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--condition", default="12M-nC", choices=sorted(CONDITIONS))
     ap.add_argument("--engine", default="blue-light")
+    ap.add_argument(
+        "--profile-calls", type=int, default=20_000, help="calls profiled for the breakdown (0: none)"
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     ds = read_dataset(args.data)
     t1 = time.perf_counter()
-    evaluator = CallEvaluator(ds, RoutingEngine(load_london()), profile=args.engine)
+    engine = RoutingEngine(load_london())
+    evaluator = CallEvaluator(ds, engine, profile=args.engine)
     t2 = time.perf_counter()
     result = run_experiment(evaluator, CONDITIONS[args.condition], sample=None, engine=args.engine)
     t3 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     n = len(result.calls)
     total = t3 - t0
     print(f"bench_experiment: {args.condition} --all on {ds.meta.label}, engine {args.engine}")
     print(f"  read + validate data     {t1 - t0:7.1f} s")
     print(f"  idle fleet + engine      {t2 - t1:7.1f} s")
-    print(f"  evaluate {n:,} calls  {t3 - t2:7.1f} s   {n / (t3 - t2):,.0f} calls/s")
+    rate = n / (t3 - t2)
+    print(f"  evaluate {n:,} calls  {t3 - t2:7.1f} s   {rate:,.0f} calls/s (target >= 3,700: "
+          f"{'met' if rate >= 3700 else 'MISSED'})")  # fmt: skip
     print(
-        f"  total                    {total:7.1f} s   target <= 600 s: {'met' if total <= 600 else 'MISSED'}"
+        f"  total                    {total:7.1f} s   target <= 120 s: {'met' if total <= 120 else 'MISSED'}"
     )
-    print(f"  peak memory              {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:7.0f} MB")
+    print(
+        f"  peak memory              {peak:7.0f} MB   target <= 2,500 MB: {'met' if peak <= 2500 else 'MISSED'}"
+    )
+    print(f"  calls table fingerprint  {calls_fingerprint(result.calls)}")
+    if args.profile_calls:
+        ids = experiment_calls(ds, CONDITIONS[args.condition], sample=None, seed=0)[: args.profile_calls]
+        parts = breakdown(ds, engine, ids, args.engine)
+        print(
+            f"\n  where the time goes (cProfile, a fresh evaluator, the first {len(ids):,} calls; profiling slows it):"
+        )
+        for label, seconds in parts.items():
+            share = seconds / parts["total"] if parts["total"] else float("nan")
+            print(
+                f"    {label:44s} {seconds:7.2f} s {share:6.1%}   {seconds / len(ids) * 1e3:6.3f} ms a call"
+            )
     print()
     print("  " + result.summary().replace("\n", "\n  "))
 

@@ -146,7 +146,7 @@ def explain(ev: CallEvaluator, e: CallEvaluation) -> CallDetail:
     ``bidders`` are in bid order, each with its factor values and weighted contributions.
     """
     incident_id = e.incident_id
-    when, lat, lon, _, _ = ev.calls[incident_id]
+    when, lat, lon, _, _ = ev.call(incident_id)
     target = ev.engine.snap([lat], [lon])
     historical = None
     if e.historical_vehicle is not None:

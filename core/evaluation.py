@@ -14,7 +14,9 @@ estimates, as the method must; the difference between the two timings is the est
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -41,11 +43,14 @@ from core.idle import (
 )
 from core.incidents import Dataset, epoch_ns, first_sent
 from core.network import Snapped
+from core.profiles import LONDON_TZ
 from core.routing import RoutingEngine
 from core.true_positions import TruePositions
 
-__all__ = ["CallEvaluation", "CallEvaluator", "has_bidder"]
+__all__ = ["CallEvaluation", "CallEvaluator", "calls_fingerprint", "has_bidder"]
 
+ROWS_AT_ONCE = 20_000
+"""Calls whose rows :meth:`CallEvaluator.evaluate_many` gathers before making them a table."""
 _WORKLOAD_WINDOW = pd.Timedelta(hours=12)
 """A vehicle's shift when the vehicles table gives none: its workload counts the jobs of the last 12 hours."""
 
@@ -98,6 +103,18 @@ class CallEvaluation:
         }  # fmt: skip
 
 
+def calls_fingerprint(calls: pd.DataFrame) -> str:
+    """A short id of an evaluated calls table's content (:meth:`CallEvaluator.evaluate_many`), order included.
+
+    Times are rounded to the microsecond first, so that a last-bit difference of a platform's trigonometry does not
+    change it; any other change of a vehicle, a time or a flag does. A speed-up of the evaluation must keep it.
+    """
+    rounded = calls.apply(lambda c: c.round(6) if c.dtype.kind == "f" else c)
+    digest = hashlib.sha1(",".join(map(str, calls.columns)).encode())
+    digest.update(pd.util.hash_pandas_object(rounded, index=False).to_numpy().tobytes())
+    return digest.hexdigest()[:16]
+
+
 def has_bidder(calls: pd.DataFrame) -> pd.Series:
     """Which evaluated calls had at least one idle vehicle in the neighbourhood (only they are compared)."""
     return pd.Series(calls["n_bidders"] > 0)
@@ -137,23 +154,27 @@ class CallEvaluator:
         self.demand = DemandSurface.of(ds) if live else None
         """The demand surface for live coverage, or None (coverage_loss is then 0)."""
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
-        self.incidents = ds.incidents.set_index("incident_id")
         inc = ds.incidents
-        self.calls: dict[str, tuple[pd.Timestamp, float, float, str, str | None]] = {
-            str(i): (t, float(la), float(lo), str(c), None if pd.isna(g) else str(g))
-            for i, t, la, lo, c, g in zip(
-                inc["incident_id"],
-                inc["call_time"],
-                inc["lat"],
-                inc["lon"],
-                inc["category"],
-                inc["ccg"],
-                strict=True,
-            )
-        }
-        """incident -> (call time, lat, lon, category, CCG), typed, for fast lookups."""
+        self._target_rows = pd.Index(inc["incident_id"].astype(str))
+        t_lat, t_lon = inc["lat"].to_numpy(float), inc["lon"].to_numpy(float)
+        t_dist, t_node = engine.net.nearest_nodes(t_lat, t_lon)
+        self._targets = Snapped(t_lat, t_lon, t_node, t_dist)
+        """Every call's point snapped at once (one KD-tree query, not one a call); :meth:`_target` checks the limit."""
+        self._call_time = inc["call_time"].array  # its own unit and zone, as the table has them
+        self._call_category = inc["category"].astype(str).to_numpy(object)
+        self._call_ccg = inc["ccg"].astype(object).where(inc["ccg"].notna(), None).to_numpy(object)
         r = ds.responses.sort_values("dispatch_time", kind="stable")
         self.first = first_sent(r).set_index("incident_id")
+        f = self.first
+        self._first_rows = pd.Index(f.index.astype(str))
+        self._first_vehicle = f["vehicle_id"].astype(str).to_numpy(object)
+        self._first_start = engine.net.on_road(
+            f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
+        )
+        sent = f["dispatch_time"].dt.tz_convert(LONDON_TZ)
+        self._first_hour = (sent.dt.day_of_week * 24 + sent.dt.hour).to_numpy(np.int64)
+        """The hour of week of each historical dispatch (:func:`core.profiles.hour_of_week`), the router's band."""
+        self._first_observed = (f["arrival_time"] - f["dispatch_time"]).dt.total_seconds().to_numpy(float)
         stations = ds.stations.set_index("station_id")["ccg"]
         vehicles = ds.vehicles.set_index("vehicle_id")
         self.home_ccg = vehicles["home_station_id"].map(stations).to_dict()
@@ -165,7 +186,7 @@ class CallEvaluator:
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
         attended = self.first.index
         conveyed = set(r.loc[r["conveyed"].astype(bool), "incident_id"])
-        cats = self.incidents.loc[attended, "category"]
+        cats = inc.set_index("incident_id").loc[attended, "category"]
         self.convey_p = (
             cats.groupby(cats).apply(lambda s: float(np.mean([i in conveyed for i in s.index]))).to_dict()
         )
@@ -193,18 +214,42 @@ class CallEvaluator:
             other_idle_lon=everyone.lon[other],
         )
 
+    def call(self, incident_id: str) -> tuple[pd.Timestamp, float, float, str, str | None]:
+        """The call's time, place, category and CCG (None outside the CCGs).
+
+        Raises
+        ------
+        KeyError
+            For an incident that is not in the data set.
+        """
+        k = cast(int, self._target_rows.get_loc(incident_id))  # ids are unique
+        when = self._call_time[k]
+        return (
+            when,
+            float(self._targets.lat[k]),
+            float(self._targets.lon[k]),
+            self._call_category[k],
+            self._call_ccg[k],
+        )
+
+    def _target(self, incident_id: str) -> Snapped:
+        """The call's point snapped (as :meth:`core.routing.RoutingEngine.snap`, which raises beyond its limit)."""
+        target = self._targets[cast(int, self._target_rows.get_loc(incident_id))]
+        if not target.snap_m[0] <= self.engine.max_snap_m:
+            return self.engine.snap(target.lat, target.lon)  # raises OutsideNetworkError, naming the distance
+        return target
+
     def evaluate(self, incident_id: str) -> CallEvaluation:
         """Evaluate one call (module docstring)."""
-        when, lat, lon, category, ccg = self.calls[incident_id]
-        target = self.engine.snap([lat], [lon])
+        when, lat, lon, category, ccg = self.call(incident_id)
+        target = self._target(incident_id)
         hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
-        if incident_id in self.first.index:
-            h = self.first.loc[incident_id]
-            hist_vehicle = str(h["vehicle_id"])
-            start = self.engine.net.on_road(np.array([h["dispatch_lat"]]), np.array([h["dispatch_lon"]]))
-            hist_travel = self.router.one_to_one(start, target, depart=h["dispatch_time"].to_pydatetime())
-            if pd.notna(h["arrival_time"]):
-                hist_observed = (h["arrival_time"] - h["dispatch_time"]).total_seconds()
+        if incident_id in self._first_rows:  # the historical vehicle: from where and when it was sent
+            k = cast(int, self._first_rows.get_loc(incident_id))
+            hist_vehicle, hist_observed = str(self._first_vehicle[k]), float(self._first_observed[k])
+            hist_travel = self.router.one_to_one(
+                self._first_start[k], target, depart=int(self._first_hour[k])
+            )
         idle = self.idle.at(when, lat, lon, area_km2=self.area_km2, box_km=self.box_km)
         no_oracle = None if self.truth is None else (float("nan"), float("nan"))
         if len(idle) == 0:
@@ -254,5 +299,13 @@ class CallEvaluator:
         return self.router.one_to_one(start, target, depart=when.to_pydatetime()), error
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
-        """One row per call (:meth:`CallEvaluation.record`)."""
-        return pd.DataFrame([self.evaluate(iid).record() for iid in incident_ids])
+        """One row per call (:meth:`CallEvaluation.record`).
+
+        Built :data:`ROWS_AT_ONCE` calls at a time: a year's rows as Python dictionaries would hold a few hundred MB
+        more at once.
+        """
+        parts = [pd.DataFrame([self.evaluate(iid).record() for iid in incident_ids[k : k + ROWS_AT_ONCE]])
+                 for k in range(0, len(incident_ids), ROWS_AT_ONCE)]  # fmt: skip
+        return (
+            pd.concat(parts, ignore_index=True) if len(parts) > 1 else (parts[0] if parts else pd.DataFrame())
+        )

@@ -14,11 +14,14 @@ its station. Where the vehicles table gives shifts (``07-19``, local hours), onl
 Which model is closer to the truth is measured on the synthetic world, where the truth is known
 (:func:`core.negative_control.idle_position_errors`); the default is the closer one.
 
-Each idle interval's route is computed once, on first use, and kept: a year of calls reuses them.
+Each idle interval's route is computed on first use and kept (the latest :data:`ROUTES_KEPT` of them: a day's calls
+reuse them; a year's would not fit in memory).
 """
 
 from __future__ import annotations
 
+import itertools
+import threading
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -29,6 +32,7 @@ import pandas as pd
 from core.coords import haversine_m
 from core.errors import ConfigError
 from core.incidents import Dataset, epoch_ns
+from core.network import Snapped
 from core.profiles import LONDON_TZ
 from core.routing import Router, RoutingEngine
 
@@ -60,6 +64,9 @@ LONDON_CENTRE = (51.5074, -0.1278)
 _ALL_LONDON_KM2 = np.pi * 45.0**2
 """A circle of 45 km radius round Charing Cross holds every point of Greater London."""
 
+ROUTES_KEPT = 40_000
+"""Idle-interval routes kept (about 5 KB each): a replay or an evaluation in time order needs only the recent ones,
+and a route dropped is routed again, the same, if asked for."""
 DETOUR_BOUND = 2.0
 """Upper bound of route length / straight distance assumed by the neighbourhood prefilter."""
 
@@ -112,6 +119,7 @@ class IdleFleet:
         self._routes: dict[
             int, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]
         ] = {}
+        self._routes_lock = threading.Lock()
 
     def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
         r = responses.assign(v=responses["vehicle_id"].map(index)).sort_values(
@@ -158,6 +166,24 @@ class IdleFleet:
             idle[a] = np.concatenate([idle[a], b[never]])
         keep = idle["end"] > idle["start"]
         self.iv = {k: a[keep] for k, a in idle.items()}
+        self.iv["crow_m"] = haversine_m(
+            self.iv["from_lat"], self.iv["from_lon"], self.iv["to_lat"], self.iv["to_lon"]
+        )
+        # the ends of every interval with a route, snapped in one KD-tree query (not two points a route)
+        routed_at = np.flatnonzero(self.iv["kind"] != _FIXED)
+        ends_lat = np.concatenate([self.iv["from_lat"][routed_at], self.iv["to_lat"][routed_at]])
+        ends_lon = np.concatenate([self.iv["from_lon"][routed_at], self.iv["to_lon"][routed_at]])
+        dist, node = self.engine.net.nearest_nodes(ends_lat, ends_lon)
+        n_routed = len(routed_at)
+        for key, values, fill in (
+            ("from_node", node[:n_routed], -1),
+            ("to_node", node[n_routed:], -1),
+            ("from_snap_m", dist[:n_routed], np.inf),
+            ("to_snap_m", dist[n_routed:], np.inf),
+        ):
+            column = np.full(len(self.iv["kind"]), fill, dtype=values.dtype)
+            column[routed_at] = values
+            self.iv[key] = column  # fmt: skip
         # each interval's bounding box: its point where it has no route, else filled when its route is computed
         routed = self.iv["kind"] != _FIXED
         for key, src in (
@@ -207,12 +233,26 @@ class IdleFleet:
         cached = self._routes.get(i)
         if cached is None:
             iv = self.iv
-            pts = self.engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
+            lat, lon = (
+                np.array([iv["from_lat"][i], iv["to_lat"][i]]),
+                np.array([iv["from_lon"][i], iv["to_lon"][i]]),
+            )
+            snap_m = np.array([iv["from_snap_m"][i], iv["to_snap_m"][i]])
+            if (snap_m <= self.engine.max_snap_m).all():  # as engine.snap would give, snapped when built
+                pts = Snapped(lat, lon, np.array([iv["from_node"][i], iv["to_node"][i]]), snap_m)
+            else:
+                pts = self.engine.snap(lat, lon)  # raises OutsideNetworkError, naming the distance
             depart = datetime.fromtimestamp(max(float(iv["start"][i]), 0.0), tz=LONDON_TZ)
             route = self.router.route(pts[0], pts[1], depart=depart)
-            step = haversine_m(route.lat[:-1], route.lon[:-1], route.lat[1:], route.lon[1:])
-            cum = np.concatenate([[0.0], np.cumsum(step)])
-            cached = self._routes[i] = (route.lat, route.lon, cum, route.travel_time_s)
+            cum = np.concatenate([[0.0], np.cumsum(route.step_m)])
+            cached = (route.lat, route.lon, cum, route.travel_time_s)
+            # a view's threads share the fleet (the replay prepares a day in one); when the cache is full its
+            # oldest half goes: a year's routes would not fit in memory
+            with self._routes_lock:
+                if len(self._routes) >= ROUTES_KEPT:
+                    for old in list(itertools.islice(self._routes, ROUTES_KEPT // 2)):
+                        del self._routes[old]
+                self._routes[i] = cached
             iv["bb_lat0"][i], iv["bb_lat1"][i] = route.lat.min(), route.lat.max()
             iv["bb_lon0"][i], iv["bb_lon1"][i] = route.lon.min(), route.lon.max()
         return cached
@@ -244,8 +284,7 @@ class IdleFleet:
         iv = self.iv
         d_from = haversine_m(lat, lon, iv["from_lat"][ids], iv["from_lon"][ids])
         d_to = haversine_m(lat, lon, iv["to_lat"][ids], iv["to_lon"][ids])
-        crow = haversine_m(iv["from_lat"][ids], iv["from_lon"][ids], iv["to_lat"][ids], iv["to_lon"][ids])
-        return np.asarray(np.minimum(d_from, d_to) <= radius_m + DETOUR_BOUND * crow + 1000.0)
+        return np.asarray(np.minimum(d_from, d_to) <= radius_m + DETOUR_BOUND * iv["crow_m"][ids] + 1000.0)
 
     def _box_within(
         self, ids: npt.NDArray[np.int64], lat: float, lon: float, radius_m: float
@@ -284,7 +323,11 @@ class IdleFleet:
         for i in ids[np.isnan(self.iv["bb_lat0"][ids])]:
             self._route(int(i))  # once per interval, ever: fills its bounding box
         ids = ids[self._box_within(ids, lat, lon, radius)]
-        pos = np.array([self._position(int(i), t) for i in ids]).reshape(-1, 2)
+        pos = np.stack(
+            [self.iv["to_lat"][ids], self.iv["to_lon"][ids]], axis=1
+        )  # where a fixed interval waits
+        for k in np.flatnonzero(self.iv["kind"][ids] != _FIXED):
+            pos[k] = self._position(int(ids[k]), t)
         dist = haversine_m(lat, lon, pos[:, 0], pos[:, 1]) if len(ids) else np.zeros(0)
         if box_km is None:
             inside = np.flatnonzero(dist <= radius)
@@ -332,7 +375,23 @@ def shift_bounds(text: object) -> tuple[int, int] | None:
 
 
 def shift_began(start_hour: int, when: pd.Timestamp) -> pd.Timestamp:
-    """When the shift starting daily at local ``start_hour`` that is under way at ``when`` began."""
+    """When the shift starting daily at local ``start_hour`` that is under way at ``when`` began.
+
+    Python's datetimes cost a sixth of pandas' here (a call's every bidder asks); the day before is 24 hours before,
+    as pandas' arithmetic has it. 01:00, the one local hour that is missing or doubled on the clock-change days,
+    keeps pandas' rules. Both ways give the same instant at every minute of 2016 and every second round its clock
+    changes (checked when this was written).
+    """
+    if start_hour != 1:
+        sec = (
+            when.value // 10**9
+        )  # a start on the hour is later than ``when`` exactly when later than its second
+        local_s = datetime.fromtimestamp(sec, tz=LONDON_TZ)
+        began_s = local_s.replace(hour=start_hour, minute=0, second=0, microsecond=0)
+        if began_s > local_s:
+            began_s = datetime.fromtimestamp(sec - 86400, tz=LONDON_TZ).replace(hour=start_hour, minute=0,
+                                                                                second=0, microsecond=0)  # fmt: skip
+        return pd.Timestamp(began_s)
     local = when.tz_convert(LONDON_TZ)
     began = local.replace(hour=start_hour, minute=0, second=0, microsecond=0, nanosecond=0)
     if began > local:

@@ -35,7 +35,7 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from core.coords import EARTH_RADIUS_M
+from core.coords import EARTH_RADIUS_M, haversine_m
 from core.errors import DataError, OutsideNetworkError
 
 __all__ = ["ROAD_CLASSES", "BuildReport", "RawNetwork", "RoadNetwork", "Snapped", "build_network"]
@@ -153,6 +153,30 @@ class RoadNetwork:
         return len(self.arc_tail)
 
     @cached_property
+    def arc_points(self) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+        """(ptr, lat, lon, step_m): each arc's points after its tail, its interior shape vertices then its head node.
+
+        Arc ``a``'s are ``lat[ptr[a]:ptr[a + 1]]``, so a route's polyline is one gather of its arcs' ranges, not a
+        dozen small NumPy steps (a replay and an evaluation draw thousands of routes). ``step_m`` is each point's
+        straight distance from the one before it along its arc (the tail node before the first), so a polyline's
+        steps are a gather too.
+        """
+        n_shape = self.shape_ptr[1:] - self.shape_ptr[:-1]
+        block = n_shape + 1
+        ptr = np.concatenate([[0], np.cumsum(block)]).astype(np.int64)
+        is_head = np.zeros(int(ptr[-1]), dtype=bool)
+        is_head[ptr[1:] - 1] = True
+        shape_idx = np.repeat(self.shape_ptr[:-1], n_shape) + (
+            np.arange(int(n_shape.sum())) - np.repeat(np.cumsum(n_shape) - n_shape, n_shape)
+        )
+        lat, lon = np.empty(len(is_head)), np.empty(len(is_head))
+        lat[is_head], lon[is_head] = self.node_lat[self.arc_head], self.node_lon[self.arc_head]
+        lat[~is_head], lon[~is_head] = self.shape_lat[shape_idx], self.shape_lon[shape_idx]
+        prev_lat, prev_lon = np.roll(lat, 1), np.roll(lon, 1)
+        prev_lat[ptr[:-1]], prev_lon[ptr[:-1]] = self.node_lat[self.arc_tail], self.node_lon[self.arc_tail]
+        return ptr, lat, lon, haversine_m(prev_lat, prev_lon, lat, lon)
+
+    @cached_property
     def node_is_junction(self) -> npt.NDArray[np.bool_]:
         """Whether each node joins three or more neighbouring nodes (a junction, not a bend or a dead end)."""
         pairs = np.unique(np.sort(np.c_[self.arc_tail, self.arc_head], axis=1), axis=0)
@@ -197,6 +221,15 @@ class RoadNetwork:
         if ok.any():
             dist[ok], idx[ok] = self._tree.query(xy[ok])
         return dist, idx
+
+    def nearest_nodes(
+        self, lat: npt.ArrayLike, lon: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.float64], IntArray]:
+        """Each point's straight distance to its nearest node (m; inf for NaN coordinates) and that node.
+
+        The same answer as :meth:`snap` point by point, for many points in one KD-tree query.
+        """
+        return self._nearest(lat, lon)
 
     def distance_to_network_m(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """Straight distance from each point to its nearest node, in metres (NaN coordinates give inf)."""

@@ -53,6 +53,8 @@ class Route:
     lon: FloatArray
     snap_m: tuple[float, float]
     """Off-road legs at the start and at the end, in metres (included in time and distance)."""
+    step_m: FloatArray
+    """Straight distance from each point of the polyline to the next (one fewer than the points), in metres."""
 
 
 class Router(Protocol):
@@ -248,41 +250,37 @@ class NetworkRouter:
         arcs = self.path_arcs(source, target, depart=depart)
         weights_ms = self.arc_weights_ms(depart)
         snap = (float(source.snap_m[0]), float(target.snap_m[0]))
-        lat, lon = self._polyline(arcs, source, target)
+        lat, lon, step = self._polyline(arcs, source, target)
         return Route(
             travel_time_s=float(weights_ms[arcs].sum() / 1000 + self._offroad(np.array(snap)).sum()),
             distance_m=float(self.net.arc_length_m[arcs].sum() + sum(snap)),
             lat=lat,
             lon=lon,
             snap_m=snap,
+            step_m=step,
         )
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped
-    ) -> tuple[FloatArray, FloatArray]:
-        """Start point, start node, then per arc its interior shape vertices and its head node, then end point."""
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The polyline and its steps' straight lengths.
+
+        The start point, the start node, then per arc its interior shape vertices and its head node, then the end
+        point (the points off the road only where they are).
+        """
         net = self.net
-        n_shape = net.shape_ptr[arcs + 1] - net.shape_ptr[arcs]
-        block = n_shape + 1
-        ends = np.cumsum(block)
-        total = int(ends[-1]) if len(arcs) else 0
-        is_head = np.zeros(total, dtype=bool)
-        is_head[ends - 1] = True
-        shape_idx = np.repeat(net.shape_ptr[arcs], n_shape) + (
-            np.arange(int(n_shape.sum())) - np.repeat(np.cumsum(n_shape) - n_shape, n_shape)
-        )
-        lat, lon = np.empty(total), np.empty(total)
-        lat[is_head], lon[is_head] = net.node_lat[net.arc_head[arcs]], net.node_lon[net.arc_head[arcs]]
-        lat[~is_head], lon[~is_head] = net.shape_lat[shape_idx], net.shape_lon[shape_idx]
-        s_node, _t_node = int(source.node_idx[0]), int(target.node_idx[0])
-        head = [(source.lat[0], source.lon[0])] if source.snap_m[0] > 0 else []
-        tail = [(target.lat[0], target.lon[0])] if target.snap_m[0] > 0 else []
-        start = np.array([*head, (net.node_lat[s_node], net.node_lon[s_node])])
-        end = np.array(tail).reshape(-1, 2)
-        return (
-            np.concatenate([start[:, 0], lat, end[:, 0]]),
-            np.concatenate([start[:, 1], lon, end[:, 1]]),
-        )
+        ptr, points_lat, points_lon, points_step = net.arc_points
+        first, n = ptr[arcs], ptr[arcs + 1] - ptr[arcs]
+        idx = np.repeat(first - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+        s, t = int(source.node_idx[0]), int(target.node_idx[0])
+        # the off-road legs, start point -> start node and end node (the last arc's head) -> end point, in one call
+        legs_from = np.array([[source.lat[0], net.node_lat[t]], [source.lon[0], net.node_lon[t]]])
+        legs_to = np.array([[net.node_lat[s], target.lat[0]], [net.node_lon[s], target.lon[0]]])
+        legs = haversine_m(legs_from[0], legs_from[1], legs_to[0], legs_to[1])
+        head, tail = int(source.snap_m[0] > 0), int(target.snap_m[0] > 0)
+        lat = np.concatenate([source.lat[:head], net.node_lat[s : s + 1], points_lat[idx], target.lat[:tail]])
+        lon = np.concatenate([source.lon[:head], net.node_lon[s : s + 1], points_lon[idx], target.lon[:tail]])
+        return lat, lon, np.concatenate([legs[:head], points_step[idx], legs[2 - tail :]])
 
 
 class StraightLineRouter:
@@ -322,6 +320,7 @@ class StraightLineRouter:
             lat=np.array([source.lat[0], target.lat[0]]),
             lon=np.array([source.lon[0], target.lon[0]]),
             snap_m=(0.0, 0.0),
+            step_m=haversine_m(source.lat[:1], source.lon[:1], target.lat[:1], target.lon[:1]),
         )
 
 

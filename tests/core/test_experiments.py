@@ -112,3 +112,31 @@ def test_the_historical_vehicle_is_the_first_sent_and_ties_go_to_the_marked_firs
     first = first_sent(responses).set_index("incident_id")["vehicle_id"]
     # a: same second, the record marks F1; b: F2 was sent earlier; c: none marked, the first to arrive
     assert first.to_dict() == {"a": "F1", "b": "F2", "c": "F3"}
+
+
+DEMO_WEEK_CALLS = "8c5913c03fd59e64"
+""":func:`core.evaluation.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
+(blue-light, SSI, study weights) by the code before the evaluation's speed work (issue 16). A faster evaluation must
+give the same table; a deliberate change of the method changes this constant, in its own commit, saying why."""
+
+
+def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluator: CallEvaluator) -> None:
+    from core.evaluation import calls_fingerprint
+    from core.experiments import experiment_calls
+
+    ids = experiment_calls(evaluator.ds, CONDITIONS["1W-nC"], sample=None, seed=0)
+    calls = evaluator.evaluate_many(ids)
+    assert len(calls) == 9352
+    assert calls_fingerprint(calls) == DEMO_WEEK_CALLS
+
+
+def test_rows_gathered_in_parts_make_the_same_table(
+    evaluator: CallEvaluator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import core.evaluation
+
+    ids = calls_in(evaluator.ds, CONDITIONS["1W-nC"])["incident_id"].tolist()[:700]
+    whole = evaluator.evaluate_many(ids)
+    monkeypatch.setattr(core.evaluation, "ROWS_AT_ONCE", 300)
+    pd.testing.assert_frame_equal(evaluator.evaluate_many(ids), whole)
+    assert evaluator.evaluate_many([]).empty

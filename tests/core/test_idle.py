@@ -202,3 +202,19 @@ def test_a_job_stood_down_in_the_second_it_was_sent_keeps_the_vehicle_busy(
         pd.concat(rows).to_csv(folder / "responses.csv", index=False)
         fleet = IdleFleet(read_dataset(folder), engine)  # read_dataset validates: no "two jobs at once"
         assert where(fleet, utc(8, 30), "A1") is None
+
+
+def test_routes_dropped_from_a_full_cache_are_routed_again_the_same(
+    engine: RoutingEngine, demo: Dataset, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import core.idle
+    from core.evaluation import CallEvaluator, calls_fingerprint
+
+    calls = demo.incidents[demo.incidents["category"].isin(["red1", "red2"])]["incident_id"].tolist()[:400]
+    kept = CallEvaluator(demo, engine).evaluate_many(calls)
+    monkeypatch.setattr(core.idle, "ROUTES_KEPT", 20)
+    small = CallEvaluator(demo, engine)
+    again = small.evaluate_many(calls + calls[:50])  # the first calls again, their routes long dropped
+    assert len(small.idle._routes) < 20
+    assert calls_fingerprint(again.iloc[:400]) == calls_fingerprint(kept)
+    assert calls_fingerprint(again.iloc[400:].reset_index(drop=True)) == calls_fingerprint(kept.iloc[:50])

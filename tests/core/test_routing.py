@@ -48,6 +48,19 @@ def validate_route(
     assert (route.lat[0], route.lon[0]) == (src.lat[0], src.lon[0])
     assert (route.lat[-1], route.lon[-1]) == (tgt.lat[0], tgt.lon[0])
     assert len(route.lat) >= len(arcs) + 1
+    # the polyline follows the road shapes: each arc's interior vertices, then its head node
+    drawn = [(src.lat[0], src.lon[0])] if src.snap_m[0] > 0 else []
+    drawn.append((net.node_lat[src.node_idx[0]], net.node_lon[src.node_idx[0]]))
+    for a in arcs:
+        inner = slice(net.shape_ptr[a], net.shape_ptr[a + 1])
+        drawn += list(zip(net.shape_lat[inner], net.shape_lon[inner], strict=True))
+        drawn.append((net.node_lat[net.arc_head[a]], net.node_lon[net.arc_head[a]]))
+    drawn += [(tgt.lat[0], tgt.lon[0])] if tgt.snap_m[0] > 0 else []
+    assert list(zip(route.lat, route.lon, strict=True)) == drawn
+    # and its steps are the straight distances between its consecutive points, to the bit
+    assert np.array_equal(
+        route.step_m, haversine_m(route.lat[:-1], route.lon[:-1], route.lat[1:], route.lon[1:])
+    )
 
 
 @pytest.mark.parametrize("profile", ["blue-light", "civilian"])

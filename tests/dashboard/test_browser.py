@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from dash import Dash
@@ -81,12 +82,22 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         for _ in range(2):
             driver.find_element(By.CSS_SELECTOR, ".leaflet-control-zoom-out").click()
         time.sleep(1)
-        point = driver.execute_script(
+        single = (
             "return [...document.querySelectorAll('path.call.ready')].find(p => { const r = p.getBoundingClientRect();"
             " return r.width > 0 && document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2) === p; });"
         )
-        assert point is not None, "no single call on the map"
-        ActionChains(driver).move_to_element(point).click().perform()
+
+        def click_a_single_call(d: Any) -> bool:
+            """Find and click one; the layer may be redrawn in between (the steps' updates still arriving)."""
+            point = d.execute_script(single)
+            if point is None:
+                return False
+            ActionChains(d).move_to_element(point).click().perform()
+            return True
+
+        WebDriverWait(driver, 30, ignored_exceptions=[StaleElementReferenceException]).until(
+            click_a_single_call, "no single call on the map"
+        )
         wait.until(lambda d: incident not in d.find_element(By.ID, ids.DETAIL).text)
         severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
         assert not severe, severe

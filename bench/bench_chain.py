@@ -1,0 +1,143 @@
+"""The whole chain in one run: generate a synthetic span, evaluate its Category A calls in one process, then through
+real workers; one table, dated and with the commit, that the README's throughput numbers are copied from.
+
+    python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR]
+
+Each stage runs in its own process, so its peak memory is its own. Targets (issue 16, this 2-core machine, the
+whole year): generation <= 600 s; the evaluation <= 120 s in one process (>= 3,700 calls/s) with peak memory
+<= 2.5 GB; through 2 workers <= 75 s including their start-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import resource
+import subprocess
+import tempfile
+import time
+from datetime import date, datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+from core.categories import CATEGORY_A
+
+START = date(2016, 1, 1)
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def generate(out: Path, days: int, seed: int) -> dict[str, Any]:
+    """Stage 1: the synthetic span, written as Parquet."""
+    from core.io.dataset import write_dataset
+    from core.io.network import load_london
+    from core.routing import RoutingEngine
+    from core.synth import generate_dataset
+
+    engine = RoutingEngine(load_london())
+    t0 = time.perf_counter()
+    ds = generate_dataset(engine, start=START, days=days, seed=seed)
+    seconds = time.perf_counter() - t0
+    write_dataset(ds, out)
+    return {"seconds": seconds, "n": len(ds.incidents), "peak_mb": _peak_mb()}
+
+
+def evaluate(data: Path) -> dict[str, Any]:
+    """Stage 2: every Category A call in this process, from reading the data to the calls table."""
+    from core.evaluation import CallEvaluator, calls_fingerprint
+    from core.io import load_london, read_dataset
+    from core.routing import RoutingEngine
+
+    t0 = time.perf_counter()
+    ds = read_dataset(data)
+    evaluator = CallEvaluator(ds, RoutingEngine(load_london()))
+    ids = _category_a(ds)
+    t1 = time.perf_counter()
+    calls = evaluator.evaluate_many(ids)
+    t2 = time.perf_counter()
+    return {"seconds": t2 - t1, "setup_s": t1 - t0, "n": len(calls), "peak_mb": _peak_mb(),
+            "fingerprint": calls_fingerprint(calls)}  # fmt: skip
+
+
+def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
+    """Stage 3: the same calls through ``n_workers`` real rq workers on a private Redis, start-up included."""
+    from core.io import read_dataset
+    from workers.embedded import private_redis, spawn_workers
+    from workers.queue import connect, submit_calls, wait
+    from workers.results import read_progress
+
+    ds = read_dataset(data)
+    ids, fingerprint = _category_a(ds), ds.fingerprint()
+    with private_redis() as url:
+        conn = connect(url)
+        t0 = time.perf_counter()
+        with spawn_workers(url, n_workers, data_dir=data):
+            run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="chain", chunk_size=500)
+            assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2), read_progress(conn, run.run_id)
+            seconds = time.perf_counter() - t0
+    return {"seconds": seconds, "n": len(ids), "peak_mb": float("nan")}
+
+
+def _category_a(ds: Any) -> list[str]:
+    inc = ds.incidents.sort_values("call_time", kind="stable")
+    return inc.loc[inc["category"].isin([c.value for c in CATEGORY_A]), "incident_id"].astype(str).tolist()
+
+
+def _in_child(fn: Any, *args: Any) -> dict[str, Any]:
+    with mp.get_context("spawn").Pool(1) as pool:
+        result: dict[str, Any] = pool.apply(fn, args)
+    return result
+
+
+def _commit() -> str:
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        )
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, check=True)  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--days", type=int, default=366)
+    ap.add_argument("--seed", type=int, default=2016)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--out", type=Path, default=None, help="where the generated data set goes (default: a temp dir)"
+    )
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.out or Path(tmp) / "data"
+        gen = _in_child(generate, data, args.days, args.seed)
+        one = _in_child(evaluate, data)
+        many = _in_child(through_workers, data, args.workers)
+    year = args.days >= 365
+    end = START + timedelta(days=args.days - 1)
+    print(f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {_commit()}, this machine; "
+          f"SYNTHETIC {START} to {end} (seed {args.seed})")  # fmt: skip
+    rows = [
+        ("generate (simulate)", gen, "incidents", "<= 600 s" if year else "", gen["seconds"] <= 600),
+        ("evaluate, one process", one, "calls", "<= 120 s, >= 3,700/s" if year else "", one["seconds"] <= 120),
+        (f"evaluate, {args.workers} workers (start-up included)", many, "calls", "<= 75 s" if year else "",
+         many["seconds"] <= 75),
+    ]  # fmt: skip
+    print(f"| stage | items | seconds | per second | peak memory | target | {'met' if year else ''} |")
+    print("|---|---|---|---|---|---|---|")
+    for label, m, unit, target, met in rows:
+        peak = "" if m["peak_mb"] != m["peak_mb"] else f"{m['peak_mb']:,.0f} MB"
+        verdict = ("met" if met else "MISSED") if target else ""
+        print(f"| {label} | {m['n']:,} {unit} | {m['seconds']:,.1f} | {m['n'] / m['seconds']:,.0f} | {peak} | "
+              f"{target} | {verdict} |")  # fmt: skip
+    print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
+          f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
+          f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
