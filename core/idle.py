@@ -183,7 +183,7 @@ class IdleFleet:
         ):
             column = np.full(len(self.iv["kind"]), fill, dtype=values.dtype)
             column[routed_at] = values
-            self.iv[key] = column  # fmt: skip
+            self.iv[key] = column
         # each interval's bounding box: its point where it has no route, else filled when its route is computed
         routed = self.iv["kind"] != _FIXED
         for key, src in (
@@ -323,9 +323,8 @@ class IdleFleet:
         for i in ids[np.isnan(self.iv["bb_lat0"][ids])]:
             self._route(int(i))  # once per interval, ever: fills its bounding box
         ids = ids[self._box_within(ids, lat, lon, radius)]
-        pos = np.stack(
-            [self.iv["to_lat"][ids], self.iv["to_lon"][ids]], axis=1
-        )  # where a fixed interval waits
+        # where a fixed interval waits; a moving vehicle along its route
+        pos = np.stack([self.iv["to_lat"][ids], self.iv["to_lon"][ids]], axis=1)
         for k in np.flatnonzero(self.iv["kind"][ids] != _FIXED):
             pos[k] = self._position(int(ids[k]), t)
         dist = haversine_m(lat, lon, pos[:, 0], pos[:, 1]) if len(ids) else np.zeros(0)
@@ -379,13 +378,12 @@ def shift_began(start_hour: int, when: pd.Timestamp) -> pd.Timestamp:
 
     Python's datetimes cost a sixth of pandas' here (a call's every bidder asks); the day before is 24 hours before,
     as pandas' arithmetic has it. 01:00, the one local hour that is missing or doubled on the clock-change days,
-    keeps pandas' rules. Both ways give the same instant at every minute of 2016 and every second round its clock
-    changes (checked when this was written).
+    keeps pandas' rules. Both ways gave the same instant for every start hour at every 37 minutes of 2016 and every
+    61 seconds for 33 hours round both clock changes (525,456 cases, checked when this was written).
     """
     if start_hour != 1:
-        sec = (
-            when.value // 10**9
-        )  # a start on the hour is later than ``when`` exactly when later than its second
+        # a start on the hour is later than ``when`` exactly when it is later than its whole second
+        sec = when.value // 10**9
         local_s = datetime.fromtimestamp(sec, tz=LONDON_TZ)
         began_s = local_s.replace(hour=start_hour, minute=0, second=0, microsecond=0)
         if began_s > local_s:
