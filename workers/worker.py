@@ -49,22 +49,40 @@ def run_worker(
         if conn is None:
             logger.warning("stop requested while waiting for Redis; stopping")
             return
-        worker = SimpleWorker(
+        worker = _Worker(
             names, connection=conn, serializer=JSONSerializer, maintenance_interval=MAINTENANCE_INTERVAL_S
         )
+        worker.stop_event = stop
         logger.info("worker %s on %s serving data set %s", worker.name, names, fingerprint)
         try:
             worker.work(
                 burst=burst, logging_level="WARNING", with_scheduler=True
             )  # the scheduler runs delayed retries
         except (RedisConnectionError, RedisTimeoutError) as err:
+            if stop.is_set():  # told to stop as Redis went away: rq could not say goodbye to it, and need not
+                logger.warning("stopping; Redis at %s is gone (%s)", url, err)
+                return
             logger.warning("lost Redis at %s (%s); reconnecting", url, err)
             continue
         if (
-            burst or worker._stop_requested or worker._shutdown_requested_date is not None
-        ):  # rq's SIGTERM/SIGINT marks
+            burst or stop.is_set() or worker._shutdown_requested_date is not None
+        ):  # a stop, a signal or rq's command
             return
         logger.warning("rq worker stopped (Redis lost?); reconnecting to %s", url)
+
+
+class _Worker(SimpleWorker):
+    """rq's worker, whose stop request (SIGTERM, SIGINT) is also ours.
+
+    rq handles the signal while it works, and then tells Redis it is stopping. With Redis gone that fails, the
+    worker's loop sees only a lost connection, and without this it would wait for Redis again instead of stopping.
+    """
+
+    stop_event: threading.Event
+
+    def request_stop(self, signum: int, frame: FrameType | None) -> None:
+        self.stop_event.set()
+        super().request_stop(signum, frame)  # type: ignore[no-untyped-call]
 
 
 def _stop_on_signals(stop: threading.Event) -> None:

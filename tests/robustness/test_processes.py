@@ -121,3 +121,41 @@ def test_serve_stops_with_a_message_when_its_embedded_redis_dies(tmp_path: Path)
         assert proc.wait(timeout=15) is not None
         rest = proc.stderr.read()
     assert "the embedded Redis stopped unexpectedly" in rest and "Traceback" not in rest
+
+
+def test_a_worker_stops_on_one_sigterm_when_redis_died_under_it() -> None:
+    """rq answers the signal by telling Redis it stops; with Redis gone that fails, and the worker must stop still."""
+    from rq import Worker
+
+    from workers.queue import connect
+
+    port = free_port()
+    redis = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "",
+                              "--appendonly", "no"], stdout=subprocess.DEVNULL)  # fmt: skip
+    url = f"redis://127.0.0.1:{port}/0"
+    worker = None
+    try:
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                conn = connect(url)
+                break
+            except Exception:
+                assert time.monotonic() < deadline, "redis-server did not start"
+                time.sleep(0.1)
+        worker = subprocess.Popen([sys.executable, "-m", "bluelight", "worker", "--url", url],
+                                  stderr=subprocess.DEVNULL)  # fmt: skip
+        deadline = time.monotonic() + 90
+        while Worker.count(connection=conn) < 1:  # registered: working the queue
+            assert time.monotonic() < deadline and worker.poll() is None, "the worker did not start"
+            time.sleep(0.1)
+        redis.kill()
+        redis.wait()
+        time.sleep(1.0)  # the worker notices and retries
+        worker.send_signal(signal.SIGTERM)
+        assert worker.wait(timeout=15) == 0
+    finally:
+        for proc in (worker, redis):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
