@@ -284,8 +284,9 @@ def show_call(
     world = _world(world_ready)
     cards, lines, sent = review_cards(detail), route_lines(detail), []
     if world:
-        cards = html.Div([cards, world_card(world, incident_id)])
-        sent = world_marker(world, incident_id)
+        jobs = world.jobs_of(incident_id)  # once: a week's responses are scanned for it
+        cards = html.Div([cards, world_card(world, incident_id, jobs)])
+        sent = world_marker(jobs)
     return (
         cards,
         lines + sent,

@@ -109,10 +109,9 @@ def _clock(t: pd.Timestamp) -> str:
     return "–" if pd.isna(t) else f"{t.tz_convert(LONDON_TZ):%H:%M:%S}"
 
 
-def world_card(world: ClosedLoopWorld, incident_id: str) -> html.Div:
-    """What the closed-loop world did with the call: every vehicle it sent, how decided, and both response times."""
+def world_card(world: ClosedLoopWorld, incident_id: str, jobs: pd.DataFrame) -> html.Div:
+    """What the closed-loop world did with the call: every vehicle it sent (``jobs``), how, and both response times."""
     title = f"Closed loop ({world.config}, SYNTHETIC)"
-    jobs = world.jobs_of(incident_id)
     if incident_id not in world.outcome.index or jobs.empty:
         return html.Div([html.H4(title), html.P("sent no vehicle (hear and treat, or closed while it waited)")],
                         className="card closed-loop")  # fmt: skip
@@ -135,9 +134,8 @@ def world_card(world: ClosedLoopWorld, incident_id: str) -> html.Div:
     )
 
 
-def world_marker(world: ClosedLoopWorld, incident_id: str) -> list[Any]:
-    """Where the closed loop's first vehicle was when it was sent to the call (orange), for the map."""
-    jobs = world.jobs_of(incident_id)
+def world_marker(jobs: pd.DataFrame) -> list[Any]:
+    """Where the closed loop's first vehicle (``jobs``, first sent first) was when sent to the call: an orange ring."""
     if jobs.empty or pd.isna(jobs["dispatch_lat"].iloc[0]):
         return []
     first = jobs.iloc[0]
