@@ -153,6 +153,16 @@
     },
     hospitalMarker: function (feature, latlng) {
       return L.circleMarker(latlng, { radius: 5, color: "#c2185b", weight: 2, fillColor: "#fff", fillOpacity: 1 });
+    },
+    /* The offline basemap's roads (under the tiles: seen only where tiles are off or did not load). */
+    roadStyle: function (feature) {
+      if (feature.properties.layer === "river") {
+        return { color: "#7fa7c9", weight: 1, fillColor: "#cfe2f3", fillOpacity: 1 };
+      }
+      var c = feature.properties.road_class;
+      if (c === "motorway") { return { color: "#a48fc4", weight: 3, opacity: 0.9 }; }
+      if (c === "a_road") { return { color: "#c9a25b", weight: 2, opacity: 0.8 }; }
+      return { color: "#b0b0b0", weight: 1, opacity: 0.8 };
     }
   };
 })();

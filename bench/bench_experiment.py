@@ -36,7 +36,7 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
         ("core/auctions/bids.py", "compute_bids"),
         ("core/auctions/mechanisms.py", "allocate"),
     ),
-    "workload (jobs on shift)": (("core/evaluation.py", "_jobs_done"),),
+    "workload (jobs on shift)": (("core/evaluation.py", "jobs_done"),),
 }
 """The breakdown's parts: the cumulative time of these functions. The idle lookup is ``IdleFleet.at`` less the
 routes and positions it asks for; snapping is the bidders' (the calls' and the intervals' ends are snapped at once

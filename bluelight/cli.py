@@ -127,4 +127,4 @@ def demo(network: Path | None) -> None:
 
 
 # the commands by topic attach themselves to ``main``
-from bluelight import cli_data, cli_experiments, cli_journeys, cli_workers  # noqa: E402,F401
+from bluelight import cli_data, cli_experiments, cli_journeys, cli_live, cli_workers  # noqa: E402,F401

@@ -137,16 +137,17 @@ def _journey(
     }
 
 
-def explain(ev: CallEvaluator, e: CallEvaluation) -> CallDetail:
+def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] | None = None) -> CallDetail:
     """The evaluated call ``e``, its historical vehicle, the winner and every bidder, as plain data.
 
     ``historical`` is the first vehicle dispatched, routed from its recorded dispatch point at its dispatch time
     (plus ``observed_s``, its recorded arrival - dispatch); ``winner`` is routed from its estimated position at the
     call time. Either is ``None`` when there is none (no response recorded; no idle vehicle in the neighbourhood).
-    ``bidders`` are in bid order, each with its factor values and weighted contributions.
+    ``bidders`` are in bid order, each with its factor values and weighted contributions. ``point`` is the call's
+    place (lat, lon) for a call that is not in the data set (a live one).
     """
-    incident_id = e.incident_id
-    when, lat, lon, _, _ = ev.call(incident_id)
+    incident_id, when = e.incident_id, e.call_time
+    lat, lon = point if point is not None else ev.call(incident_id)[1:3]
     target = ev.engine.snap([lat], [lon])
     historical = None
     if e.historical_vehicle is not None:

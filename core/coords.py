@@ -3,10 +3,16 @@
 Ambulance data often arrives as easting/northing quantised to a 100 m grid, and snapping needs planar metres, so
 the network keeps both. pyproj's default WGS84 -> BNG transform (a Helmert fit, a few metres) is used everywhere:
 it needs no grid file, and because nodes and queries go through the same transform, snapping stays consistent.
+
+Every transform runs on one thread of its own: a pyproj transformer belongs to the thread that made it, and one
+used from another thread is built again there, which takes tens of milliseconds. A web server that answers each
+request on a new thread (the live API checks each call's place) would pay that on every request.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 
 import numpy as np
@@ -21,10 +27,30 @@ EARTH_RADIUS_M = 6_371_008.8
 FloatArray = npt.NDArray[np.float64]
 
 
+_PROJECTING = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pyproj")
+"""The one thread that owns the transformers (module docstring); a forked child starts its own."""
+
+
+def _after_fork() -> None:
+    global _PROJECTING
+    _PROJECTING = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pyproj")
+
+
+os.register_at_fork(after_in_child=_after_fork)
+
+
 @lru_cache(maxsize=2)
 def _transformer(inverse: bool) -> Transformer:
     src, dst = ("EPSG:27700", "EPSG:4326") if inverse else ("EPSG:4326", "EPSG:27700")
     return Transformer.from_crs(src, dst, always_xy=True)
+
+
+def _transform(inverse: bool, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def run() -> tuple[FloatArray, FloatArray]:
+        x, y = _transformer(inverse).transform(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        return np.atleast_1d(np.asarray(x, dtype=float)), np.atleast_1d(np.asarray(y, dtype=float))
+
+    return _PROJECTING.submit(run).result()
 
 
 def to_bng(lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -34,14 +60,13 @@ def to_bng(lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[FloatArray, FloatArr
     >>> round(float(x[0]), -2), round(float(y[0]), -2)
     (530300.0, 179600.0)
     """
-    x, y = _transformer(False).transform(np.asarray(lon, dtype=float), np.asarray(lat, dtype=float))
-    return np.atleast_1d(np.asarray(x, dtype=float)), np.atleast_1d(np.asarray(y, dtype=float))
+    return _transform(False, lon, lat)
 
 
 def to_wgs84(x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Inverse of :func:`to_bng`: easting/northing in metres to latitude and longitude in degrees."""
-    lon, lat = _transformer(True).transform(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
-    return np.atleast_1d(np.asarray(lat, dtype=float)), np.atleast_1d(np.asarray(lon, dtype=float))
+    lon, lat = _transform(True, x_m, y_m)
+    return lat, lon
 
 
 def haversine_m(

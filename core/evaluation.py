@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.auctions import (
@@ -191,7 +192,7 @@ class CallEvaluator:
             cats.groupby(cats).apply(lambda s: float(np.mean([i in conveyed for i in s.index]))).to_dict()
         )
 
-    def _jobs_done(self, vehicle: str, t: pd.Timestamp) -> int:
+    def jobs_done(self, vehicle: str, t: pd.Timestamp) -> int:
         """Jobs ``vehicle`` was sent to on its shift before ``t`` (the last 12 h where no shift is known)."""
         times = self.dispatches.get(vehicle)
         if times is None:
@@ -255,18 +256,8 @@ class CallEvaluator:
         if len(idle) == 0:
             return CallEvaluation(incident_id, when, category, ccg, hist_vehicle, hist_travel, hist_observed, None,
                                   float("inf"), 0, None, oracle=no_oracle)  # fmt: skip
-        bidders = Bidders(
-            vehicle_id=idle.vehicle_id,
-            vehicle_type=idle.vehicle_type,
-            position=self.engine.net.on_road(idle.lat, idle.lon),
-            home_ccg=[self.home_ccg.get(v) for v in idle.vehicle_id],
-            jobs_done=np.array([self._jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64),
-        )
-        call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6))
-        table = compute_bids(bidders, call, self._context(when, idle), self.weights)
         hist_idx = idle.vehicle_id.index(hist_vehicle) if hist_vehicle in idle.vehicle_id else -1
-        costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[hist_idx])
-        pick = allocate(self.mechanism, costs).winner[0]
+        table, pick = self.auction(incident_id, when, target, category, ccg, idle, historical=hist_idx)
         travel = table.values[:, table.factors.index("travel_time")]
         return CallEvaluation(
             incident_id=incident_id,
@@ -286,6 +277,38 @@ class CallEvaluator:
             winner_type=None if pick is None else idle.vehicle_type[pick],
             oracle=no_oracle if pick is None else self._oracle(idle, pick, target, when),
         )
+
+    def auction(
+        self,
+        incident_id: str,
+        when: pd.Timestamp,
+        target: Snapped,
+        category: str,
+        ccg: str | None,
+        idle: IdlePositions,
+        *,
+        jobs_done: npt.NDArray[np.int64] | None = None,
+        historical: int = -1,
+    ) -> tuple[BidTable, int | None]:
+        """The bids of the vehicles ``idle`` for a call, and the mechanism's pick (an index into ``idle``, or None).
+
+        The one auction of every path: the replay's evaluation and the live recommendation (:mod:`core.live`).
+        ``jobs_done`` is each bidder's workload, the record's when not given; ``historical`` the index of the
+        vehicle the dispatcher sent (-1: none), which the mechanism ``historical`` picks.
+        """
+        if jobs_done is None:
+            jobs_done = np.array([self.jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64)
+        bidders = Bidders(
+            vehicle_id=idle.vehicle_id,
+            vehicle_type=idle.vehicle_type,
+            position=self.engine.net.on_road(idle.lat, idle.lon),
+            home_ccg=[self.home_ccg.get(v) for v in idle.vehicle_id],
+            jobs_done=jobs_done,
+        )
+        call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6))
+        table = compute_bids(bidders, call, self._context(when, idle), self.weights)
+        costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[historical])
+        return table, allocate(self.mechanism, costs).winner[0]
 
     def _oracle(
         self, idle: IdlePositions, pick: int, target: Snapped, when: pd.Timestamp

@@ -1,14 +1,17 @@
 """Dispatcher training: a trainee picks a vehicle for a call, then sees the auction's and the historical choice.
 
 A session is plain data (it lives in the trainee's browser tab, so trainees never see each other's): the calls
-drawn for it, the answers so far and the call being revealed. Calls come from a day's Category A calls, drawn
-with a seed; a call with fewer than :data:`MIN_CHOICES` idle vehicles nearby offers no choice and is skipped. The
-score is the time lost against the auction: the trainee's vehicle's simulated travel time minus the winner's.
+drawn for it, the answers so far and the call being revealed. A trainee who joins a class (a short code from the
+trainer) also leaves a copy server-side, which the trainer's view reads (:func:`class_scores`). Calls come from a
+day's Category A calls, drawn with a seed; a call with fewer than :data:`MIN_CHOICES` idle vehicles nearby offers
+no choice and is skipped. The score is the time lost against the auction: the trainee's vehicle's simulated travel
+time minus the winner's.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from datetime import date
 from typing import TypedDict, cast
 
@@ -26,6 +29,8 @@ __all__ = [
     "Answer",
     "Session",
     "answer",
+    "class_answers",
+    "class_scores",
     "current_call",
     "draw_calls",
     "new_session",
@@ -195,3 +200,23 @@ def score(session: Session) -> dict[str, float]:
         "mean_lost_s": float(lost.mean()),
         "matched": float(answers["matched_auction"].mean()),
     }
+
+
+def class_scores(sessions: Mapping[str, Session]) -> pd.DataFrame:
+    """One row per trainee of a class (``sessions``: trainee -> session), best first: what a trainer watches.
+
+    Columns ``trainee, answered, of, mean_lost_s, lost_s, matched`` (:func:`score`; ``of`` the session's length).
+    """
+    rows = [{"trainee": name, **score(s), "of": s["length"]} for name, s in sessions.items()]
+    table = pd.DataFrame(rows, columns=["trainee", "answered", "of", "mean_lost_s", "lost_s", "matched"])
+    return table.sort_values(["mean_lost_s", "trainee"], na_position="last", ignore_index=True)
+
+
+def class_answers(sessions: Mapping[str, Session]) -> pd.DataFrame:
+    """Every answer of a class, one row each with its trainee and session id (the trainer's CSV)."""
+    rows = [
+        {"trainee": name, "session": s["id"], **a}
+        for name, s in sorted(sessions.items())
+        for a in s["answers"]
+    ]
+    return pd.DataFrame(rows, columns=["trainee", "session", *Answer.__annotations__])

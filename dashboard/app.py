@@ -9,15 +9,18 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 
 from dash import Dash
 from flask import Flask, Response
 from redis import Redis
+from redis.exceptions import RedisError
 
 from core.incidents import Dataset
 from core.io.geography import ccg_outlines
-from dashboard.layout.map import CCG_URL
+from dashboard.api import attach_api
+from dashboard.layout.map import BASEMAP_URL, CCG_URL
 from dashboard.layout.shell import shell
 from dashboard.registry import attach
 from dashboard.services import EXTENSION, Services
@@ -45,7 +48,14 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
     services = Services(
         conn=conn, redis_url=redis_url, ds=ds, fingerprint=ds.fingerprint(), settings=settings
     )
+    if settings.api_token is None:
+        try:
+            print(f"live API token (generated; set BLUELIGHT_API_TOKEN to choose one): {services.api_token()}",
+                  file=sys.stderr)  # fmt: skip
+        except RedisError as err:
+            logger.warning("no live API token yet: Redis at %s cannot be reached (%s)", redis_url, err)
     app.server.extensions[EXTENSION] = services
+    attach_api(app.server, settings.api_rate_limit)
     app.layout = shell(services)
     attach(app)
     outlines = json.dumps(ccg_outlines(), separators=(",", ":"))
@@ -54,6 +64,7 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
         return Response(outlines, mimetype="application/geo+json", headers={"Cache-Control": "max-age=86400"})
 
     app.server.add_url_rule(CCG_URL, "bluelight_ccgs", ccgs)
+    app.server.add_url_rule(BASEMAP_URL, "bluelight_basemap", services.basemap_response)
 
     logger.info("dashboard for %s, Redis %s, tiles %s", ds.meta.label, redis_url, settings.tile_url or "off")
     return app

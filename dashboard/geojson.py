@@ -8,6 +8,7 @@ the clock passes them. Coordinates are ``[lon, lat]`` (GeoJSON order); times are
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -15,6 +16,7 @@ import pandas as pd
 
 from core.call_detail import CallDetail, vehicle_of
 from core.incidents import epoch_ns
+from core.live import StatusUpdate
 from core.profiles import LONDON_TZ
 
 __all__ = [
@@ -22,6 +24,7 @@ __all__ = [
     "bidders_collection",
     "day_calls",
     "fleet_collection",
+    "live_fleet_collection",
     "places_collection",
     "ready_flags",
 ]
@@ -92,7 +95,7 @@ def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
                 id=str(v),
                 status=str(s),
                 colour=VEHICLE_COLOUR[str(s)],
-                tooltip=f"{v} ({t}) · {s}" + (f" at {j}" if s == "busy" else ""),
+                tooltip=f"{v} ({t}) · {s}" + (f" on {j}" if s == "busy" else ""),
             )
             for v, t, s, la, lo, j in zip(
                 fleet["vehicle_id"],
@@ -105,6 +108,21 @@ def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
             )
         ]
     )
+
+
+LIVE_STATUS_COLOUR = {"available": "#2ca02c", "dispatched": "#ff7f0e", "on_scene": "#d62728",
+                      "conveying": "#9467bd", "at_hospital": "#8c564b", "off_duty": "#c7c7c7"}  # fmt: skip
+"""The live fleet by reported status: available green, going orange, on scene red, conveying and at hospital
+purple and brown, off duty light grey."""
+
+
+def live_fleet_collection(statuses: Iterable[StatusUpdate]) -> dict[str, Any]:
+    """Each reported vehicle at its latest reported place (those that gave none are left off), coloured by status."""
+    return _collection([
+        _point(u.lat, u.lon, id=u.vehicle_id, status=u.status, colour=LIVE_STATUS_COLOUR[u.status],
+               tooltip=f"{u.vehicle_id} · {u.status.replace('_', ' ')} since {u.time.tz_convert(LONDON_TZ):%H:%M:%S}")
+        for u in statuses if math.isfinite(u.lat)
+    ])  # fmt: skip
 
 
 ROLE_COLOUR = {"winner": "#2ca02c", "chosen": "#6a1b9a", "bidder": "#9e9ac8"}

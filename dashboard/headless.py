@@ -18,12 +18,27 @@ from werkzeug.serving import make_server
 from core.errors import ConfigError
 from workers.embedded import free_port
 
-__all__ = ["CHROMIUM_FLAGS", "browser", "chromium_paths", "serve_in_thread"]
+__all__ = ["CHROMIUM_FLAGS", "LIVE_SEEN_JS", "LIVE_WATCH_JS", "browser", "chromium_paths", "serve_in_thread"]
 
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
     "--disable-sync", "--no-first-run", "--window-size=1600,1000",
 ]  # fmt: skip
+
+
+LIVE_WATCH_JS = """
+window.__seen = window.__seen || {};
+const mark = () => document.querySelectorAll('#live-list button[data-incident]').forEach(b => {
+  const t = b.innerText;
+  if (!(b.dataset.incident in window.__seen) && (t.includes('→') || t.includes('no idle vehicle'))) {
+    window.__seen[b.dataset.incident] = Date.now();
+  }
+});
+new MutationObserver(mark).observe(document.body, {subtree: true, childList: true, characterData: true});
+mark();
+"""
+"""Installed in the live page: records when (ms since the epoch) each call first shows its recommendation."""
+LIVE_SEEN_JS = "return window.__seen || {};"
 
 
 def chromium_paths() -> tuple[str, str] | None:

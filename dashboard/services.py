@@ -7,19 +7,24 @@ callbacks need no globals and tests give the app their own Redis and data. Work 
 
 from __future__ import annotations
 
+import gzip
+import json
+import secrets
 import threading
 from dataclasses import dataclass, field
 from datetime import date
+from functools import cached_property
 from typing import Any
 
 import pandas as pd
-from flask import current_app
+from flask import Response, current_app, request
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import RedisError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Worker
 
+from core.basemap import basemap_geojson
 from core.call_detail import CallDetail, parse_detail
 from core.errors import BluelightError
 from core.fleet_status import FleetStatus
@@ -27,11 +32,15 @@ from core.geography import CCG_SECTOR
 from core.idle import IdleFleet
 from core.incidents import Dataset, first_sent
 from core.io import load_london
+from core.io.geography import thames_outline
+from core.live import TimeWindow
 from core.replay_world import ClosedLoopWorld
 from core.routing import RoutingEngine
 from dashboard.settings import DashboardSettings
+from workers.live import LiveRecord, read_live
 from workers.queue import (
     Run,
+    live_run_id,
     submit_benchmark,
     submit_calls,
     submit_closed_loop_comparison,
@@ -58,6 +67,8 @@ __all__ = ["EXTENSION", "Services", "services", "user_message"]
 
 EXTENSION = "bluelight"
 """Key of the :class:`Services` in ``flask.Flask.extensions``."""
+TOKEN_KEY = "bluelight:live:token"
+"""Where a generated live API token is kept."""
 
 
 def user_message(err: Exception, redis_url: str) -> str:
@@ -90,6 +101,48 @@ class Services:
     _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
     _calls: dict[tuple[date, str, tuple[str, ...]], pd.DataFrame] = field(default_factory=dict, repr=False)
     _first_sent: pd.Series | None = field(default=None, repr=False)
+    _token: str | None = field(default=None, repr=False)
+    _basemap: tuple[bytes, bytes] | None = field(default=None, repr=False)
+
+    def api_token(self) -> str:
+        """The live API's token: the configured one, else the one generated once and kept in this Redis.
+
+        Kept in Redis, so that every web process of one Redis (gunicorn's, a restarted one) accepts the same.
+        """
+        if self._token is None:
+            if self.settings.api_token:
+                self._token = self.settings.api_token
+            else:
+                self.conn.set(TOKEN_KEY, secrets.token_urlsafe(24), nx=True)
+                stored = self.conn.get(TOKEN_KEY)
+                self._token = stored.decode() if isinstance(stored, bytes) else str(stored)
+        return self._token
+
+    @cached_property
+    def live_window(self) -> TimeWindow:
+        """The times a live message may carry: about now, or inside this data set (:class:`core.live.TimeWindow`)."""
+        times = self.ds.incidents["call_time"]
+        return TimeWindow(times.min().tz_convert("UTC"), times.max().tz_convert("UTC"))
+
+    @cached_property
+    def fleet_ids(self) -> frozenset[str]:
+        """The data set's vehicle ids: the fleet a live status may speak of."""
+        return frozenset(self.ds.vehicles["vehicle_id"].astype(str))
+
+    def basemap_response(self) -> Response:
+        """The offline basemap (:func:`core.basemap.basemap_geojson`), built on first use and compressed once."""
+        with self._lock:
+            if self._basemap is None:
+                doc = basemap_geojson(self._idle_fleet().engine.net, river=thames_outline())
+                text = json.dumps(doc, separators=(",", ":"))
+                self._basemap = (text.encode(), gzip.compress(text.encode(), compresslevel=6))
+            plain, packed = self._basemap
+        headers = {"Cache-Control": "max-age=86400", "Vary": "Accept-Encoding"}
+        if "gzip" in request.headers.get("Accept-Encoding", ""):
+            return Response(
+                packed, mimetype="application/geo+json", headers={**headers, "Content-Encoding": "gzip"}
+            )
+        return Response(plain, mimetype="application/geo+json", headers=headers)
 
     def area_ccgs(self, area: str | None) -> list[str] | None:
         """A CCG slug, or ``sector:NE`` for all CCGs of a sector, as a list of CCGs (None: all London)."""
@@ -197,6 +250,12 @@ class Services:
         """The negative control's evaluated calls, or None until done."""
         return read_table_result(self.conn, run_id, CONTROL_KEY)
 
+    def live(self, incident_ids: list[str], *, detail: bool = True) -> dict[str, LiveRecord | None]:
+        """Live calls' records (:func:`workers.live.read_live`), one round trip."""
+        return read_live(
+            self.conn, {i: live_run_id(self.fingerprint, i) for i in incident_ids}, detail=detail
+        )
+
     def workers_running(self) -> int:
         """How many rq workers are registered with this Redis."""
         return int(Worker.count(connection=self.conn))
@@ -254,7 +313,8 @@ class Services:
         """
         with self._lock:
             if self._fleet is None:
-                self._fleet = FleetStatus(self.ds, self._idle_fleet())
+                idle = self._idle_fleet()
+                self._fleet = FleetStatus(self.ds, idle, idle.engine)
             return self._fleet
 
     def idle(self) -> IdleFleet:

@@ -28,13 +28,25 @@ class DashboardSettings:
     """Calls in one training session."""
     poll_ms: int = 1000
     """How often a page asks the server for progress, KPIs and the fleet, milliseconds."""
+    live_poll_ms: int = 300
+    """How often the live page asks for new calls and recommendations, milliseconds (it gets only what is new)."""
+    api_token: str | None = None
+    """The live API's token (``BLUELIGHT_API_TOKEN``); None: one is generated and printed once."""
+    api_rate_limit: str = "200/second"
+    """Requests one client address may make to the live API (``BLUELIGHT_API_RATE_LIMIT``, Flask-Limiter syntax)."""
 
     @classmethod
     def from_env(cls) -> DashboardSettings:
-        """``BLUELIGHT_TILE_URL`` (``off`` or empty: no tiles), ``BLUELIGHT_TILE_ATTRIBUTION``, ``BLUELIGHT_QUEUE``."""
+        """The settings from the environment (unset: the defaults).
+
+        ``BLUELIGHT_TILE_URL`` (``off`` or empty: no tiles), ``BLUELIGHT_TILE_ATTRIBUTION``, ``BLUELIGHT_QUEUE``,
+        ``BLUELIGHT_API_TOKEN`` and ``BLUELIGHT_API_RATE_LIMIT``.
+        """
         tiles = os.environ.get("BLUELIGHT_TILE_URL", OSM_TILES).strip()
         return cls(
             tile_url=None if tiles.lower() in ("", "off", "none") else tiles,
             tile_attribution=os.environ.get("BLUELIGHT_TILE_ATTRIBUTION", OSM_ATTRIBUTION),
             queue=os.environ.get("BLUELIGHT_QUEUE", DEFAULT_QUEUE),
+            api_token=os.environ.get("BLUELIGHT_API_TOKEN") or None,
+            api_rate_limit=os.environ.get("BLUELIGHT_API_RATE_LIMIT", cls.api_rate_limit),
         )

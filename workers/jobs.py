@@ -21,18 +21,22 @@ import pandas as pd
 from rq import get_current_job
 
 from core import experiments
+from core.auctions import read_weights
 from core.call_detail import explain
 from core.comparison import CASES, Config, compare
 from core.errors import BluelightError, DataError
 from core.evaluation import CallEvaluator
+from core.idle import DEFAULT_AREA_KM2
 from core.incidents import Dataset
 from core.io import load_london, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.live import recommend, recommendation
 from core.negative_control import control_of, evaluate_control
 from core.replay_world import world_tables
 from core.routing import RoutingEngine
 from core.synth import SyntheticWorld
+from workers import live
 from workers.results import (
     BENCHMARK_KEY,
     COMPARISON_KEY,
@@ -40,6 +44,7 @@ from workers.results import (
     LEASE_S,
     LFB_KEY,
     WORLD_KEY,
+    key,
     lease_key,
     record_failure,
     renew_lease,
@@ -53,6 +58,7 @@ __all__ = [
     "closed_loop_world",
     "evaluate_calls",
     "lfb_experiment",
+    "live_call",
     "negative_control",
     "serve",
 ]
@@ -77,6 +83,8 @@ class _Warm:
 
 
 _WARM: _Warm | None = None
+_LIVE = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, True)
+"""The evaluator of live calls, which is also the replay's (details on): the study's engine, mechanism, weights."""
 
 
 def serve(data_dir: Path | None = None) -> str:
@@ -251,18 +259,7 @@ def evaluate_calls(
     breakdown a reviewer reads is real; experiments over a year leave both out.
     """
     warm = _warm_for(run_id, dataset)
-    params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}|{detail}"
-    evaluator = warm.evaluators.get(params)
-    if evaluator is None:
-        shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
-        try:
-            evaluator = warm.evaluators[params] = CallEvaluator(
-                warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
-                idle=shared_idle, coverage=True if detail else None,
-            )  # fmt: skip
-        except BluelightError as err:  # bad parameters fail the same way every time: no retries
-            _fail(run_id, str(err))
-            raise
+    evaluator = _evaluator(warm, run_id, engine, mechanism, weights, area_km2, detail)
     started = time.perf_counter()
     job = get_current_job()
     written = 0
@@ -287,6 +284,65 @@ def evaluate_calls(
         "calls": written,
         "seconds": round(time.perf_counter() - started, 3),
         "worker_jobs": warm.jobs_done,
+    }
+
+
+def _evaluator(
+    warm: _Warm,
+    run_id: str,
+    engine: str,
+    mechanism: str,
+    weights: dict[str, float] | None,
+    area_km2: float,
+    detail: bool,
+) -> CallEvaluator:
+    """The process's evaluator for these parameters, built on first use (every one shares the idle fleet)."""
+    params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}|{detail}"
+    evaluator = warm.evaluators.get(params)
+    if evaluator is None:
+        shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
+        try:
+            evaluator = warm.evaluators[params] = CallEvaluator(
+                warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
+                idle=shared_idle, coverage=True if detail else None,
+            )  # fmt: skip
+        except BluelightError as err:  # bad parameters fail the same way every time: no retries
+            _fail(run_id, str(err))
+            raise
+    return evaluator
+
+
+def live_call(run_id: str, dataset: str, incident_id: str) -> dict[str, Any]:
+    """Recommend a vehicle for a live call (:func:`core.live.recommend`) with the fleet as reported at its time.
+
+    The study's parameters (blue-light engine, SSI, the study's weights), with the breakdown's live coverage, as
+    the replay's details, and the same evaluator (a worker's first such job builds it: 0.4 s for the demo week);
+    the first evaluation stored is kept (:func:`workers.live.store_recommendation`), and a call already evaluated
+    is not evaluated again.
+    """
+    warm = _warm_for(run_id, dataset)
+    job = get_current_job()
+    if job is None:
+        msg = "live_call runs as an rq job: it reads the call from the job's Redis"
+        raise BluelightError(msg)
+    conn = job.connection
+    if conn.hexists(key(run_id, "results"), incident_id):
+        # a worker killed after storing it, before rq heard it finish: rq retries the "abandoned" job
+        return {"kept": False, "bidders": None, "seconds": 0.0}
+    call = live.read_call(conn, incident_id)
+    if call is None:
+        msg = f"live call {incident_id} is not in the store"
+        _fail(run_id, msg)
+        raise DataError(msg)
+    started = time.perf_counter()
+    evaluator = _evaluator(warm, run_id, *_LIVE)
+    detail = recommend(evaluator, call, live.reported_at(conn, call.call_time))
+    rec = recommendation(detail, pd.Timestamp.now(tz="UTC"))
+    kept = live.store_recommendation(conn, run_id, call, detail, rec)
+    return {
+        "kept": kept,
+        "bidders": len(detail["bidders"]),
+        "seconds": round(time.perf_counter() - started, 4),
     }
 
 

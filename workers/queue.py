@@ -58,12 +58,14 @@ __all__ = [
     "check_parameters",
     "check_url",
     "connect",
+    "live_run_id",
     "reconcile",
     "submit_benchmark",
     "submit_calls",
     "submit_closed_loop_comparison",
     "submit_closed_loop_world",
     "submit_lfb_experiment",
+    "submit_live_call",
     "submit_negative_control",
     "wait",
 ]
@@ -264,6 +266,22 @@ def submit_closed_loop_world(conn: Redis, *, dataset: str, config: str, queue: s
     return _submit(conn, params, [[WORLD_KEY]], f"closed-loop world ({name})", queue)
 
 
+def _live_params(dataset: str, incident_id: str) -> dict[str, Any]:
+    return {"dataset": dataset, "job": "live_call", "live_incident": incident_id}
+
+
+def live_run_id(dataset: str, incident_id: str) -> str:
+    """The run that evaluates a live call (:func:`submit_live_call`): where its recommendation is stored."""
+    return _run_id(_live_params(dataset, incident_id))
+
+
+def submit_live_call(conn: Redis, *, dataset: str, incident_id: str, queue: str = DEFAULT_QUEUE) -> Run:
+    """Submit the recommendation for a live call already stored (:mod:`workers.live`) as one job; idempotent."""
+    return _submit(
+        conn, _live_params(dataset, incident_id), [[incident_id]], f"live call {incident_id}", queue
+    )
+
+
 def submit_negative_control(
     conn: Redis,
     *,
@@ -307,6 +325,9 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
     if meta.get("job") == "closed_loop_world":
         return "workers.jobs.closed_loop_world", {"run_id": run_id, "dataset": meta["dataset"],
                                                   "config": meta["config"]}  # fmt: skip
+    if meta.get("job") == "live_call":
+        return "workers.jobs.live_call", {"run_id": run_id, "dataset": meta["dataset"],
+                                          "incident_id": meta["live_incident"]}  # fmt: skip
     if meta.get("job") == "lfb_experiment":
         return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
                                                "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip
@@ -372,6 +393,8 @@ def reconcile(conn: Redis, run_id: str) -> int:
             continue  # a retry waiting for its time (a scheduler enqueues it)
         if status == JobStatus.STARTED and (conn.exists(lease_key(job_id)) or _just_started(job)):
             continue  # its worker is alive (or has not had the time to take a lease yet)
+        if status == JobStatus.FINISHED and all(conn.hmget(key(run_id, "results"), chunk)):
+            continue  # it finished after ``done`` was read: its results are stored before it says "finished"
         if status is not None:
             job.delete()  # failed, finished without results (data lost), or abandoned by a dead worker
         enqueued += _enqueue(conn, run_id, k, meta, chunk)

@@ -32,6 +32,13 @@ def load_geography() -> Geography:
         )
 
 
+def thames_outline() -> dict[str, Any]:
+    """The tidal Thames as a GeoJSON polygon (WGS84), traced from the borough boundaries (scripts/build_thames.py)."""
+    doc = json.loads(_data("london_thames.geojson").read_text())
+    geometry: dict[str, Any] = doc["features"][0]["geometry"]
+    return geometry
+
+
 def ccg_outlines() -> dict[str, Any]:
     """The CCG outlines as GeoJSON (WGS84, simplified to 10 m), with ``ccg``, ``name`` and ``sector`` properties."""
     doc: dict[str, Any] = json.loads(_data("london_ccgs_2016.geojson").read_text())

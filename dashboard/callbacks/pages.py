@@ -9,7 +9,9 @@ from dash import Input, Output, State, html
 
 from dashboard import ids
 from dashboard.layout.experiments import experiments_page
+from dashboard.layout.live import live_page
 from dashboard.layout.replay import replay_page
+from dashboard.layout.trainer import trainer_page
 from dashboard.layout.training import training_page
 from dashboard.registry import callback
 from dashboard.services import services
@@ -19,7 +21,11 @@ __all__ = ["display_page"]
 
 @callback(Output(ids.PAGE, "children"), Input(ids.URL, "pathname"), State(ids.URL, "search"))
 def display_page(pathname: str | None, search: str | None) -> Any:
-    """``/`` the replay (``?date=YYYY-MM-DD`` opens that day), ``/experiments``, ``/training``."""
+    """The page of a path.
+
+    ``/`` the replay (``?date=YYYY-MM-DD`` opens that day), ``/experiments``, ``/training``, ``/live``, and
+    ``/trainer`` (``?code=`` opens a class).
+    """
     query = parse_qs((search or "").lstrip("?"))
     day = query.get("date", [None])[0]
     s = services()
@@ -29,6 +35,10 @@ def display_page(pathname: str | None, search: str | None) -> Any:
         return experiments_page(s)
     if pathname == "/training":
         return training_page(s)
+    if pathname == "/live":
+        return live_page(s)
+    if pathname == "/trainer":
+        return trainer_page(s, query.get("code", [None])[0])
     return html.Div(
         [html.H2("Page not found"), html.P(f"There is no page {pathname}.")], className="experiments"
     )

@@ -9,15 +9,18 @@ import dash_leaflet as dl
 from dashboard.geojson import places_collection
 from dashboard.services import Services
 
-__all__ = ["CCG_URL", "DATA_ATTRIBUTION", "base_map", "point_layer", "review_pane"]
+__all__ = ["BASEMAP_URL", "CCG_URL", "DATA_ATTRIBUTION", "base_map", "point_layer", "review_pane"]
 
 CCG_URL = "/bluelight/ccgs.geojson"
 """Where the app serves the CCG outlines (the browser caches them, so a page load does not carry 177 kB)."""
+BASEMAP_URL = "/bluelight/basemap.geojson"
+"""Where the app serves the offline basemap's roads (:mod:`core.basemap`; cached by the browser)."""
 
 DATA_ATTRIBUTION = (
-    "Roads: contains OS data &copy; Crown copyright and database right, TfL (OGL v3) · CCGs: London Datastore "
-    "(OGL v2) · Stations: &copy; OpenStreetMap contributors (ODbL) · EDs: NHS Choices (OGL v3) · Real journeys "
-    "(blue-light profile, LFB-2009 experiment): London Fire Brigade Incident Records, London Datastore (OGL v3)"
+    "Roads: contains OS data &copy; Crown copyright and database right, TfL (OGL v3) · CCGs and the Thames: "
+    "London Datastore (OGL v2) · Stations: &copy; OpenStreetMap contributors (ODbL) · EDs: NHS Choices (OGL v3) · "
+    "Real journeys (blue-light profile, LFB-2009 experiment): London Fire Brigade Incident Records, London Datastore "
+    "(OGL v3)"
 )
 LONDON_VIEW = {"center": [51.5074, -0.1278], "zoom": 10}
 
@@ -38,9 +41,13 @@ def review_pane(children: list[Any]) -> dl.Pane:
 
 
 def base_map(map_id: str, services: Services, overlays: list[Any]) -> dl.Map:
-    """London with its CCG outlines, LAS stations and type-1 emergency departments, under ``overlays``."""
+    """London's roads, tiles if configured, its CCG outlines, LAS stations and type-1 EDs, under ``overlays``."""
     settings, ds = services.settings, services.ds
-    layers: list[Any] = []
+    # the roads sit in a pane under the tiles' (z-index 200): tiles that load hide them, tiles that fail do not
+    roads = dl.GeoJSON(
+        url=BASEMAP_URL, id=f"{map_id}-roads", interactive=False, style={"variable": "bluelight.roadStyle"}
+    )
+    layers: list[Any] = [dl.Pane(roads, name="basemap", style={"zIndex": 150})]
     if settings.tile_url:
         layers.append(dl.TileLayer(url=settings.tile_url, attribution=settings.tile_attribution, maxZoom=18))
     layers += [

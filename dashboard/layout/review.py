@@ -11,17 +11,21 @@ import pandas as pd
 from dash import dcc, html
 
 from core.call_detail import CallDetail, Journey, vehicle_of
+from core.categories import CATEGORY_A
 from core.kpis import AuctionKPIs, ResponseSummary
 from core.profiles import LONDON_TZ
 from core.replay_world import ClosedLoopWorld
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
+from workers.live import LiveRecord
 
 __all__ = [
     "bid_table",
     "call_list",
     "detail_viewport",
     "kpi_panel",
+    "live_cards",
+    "live_item",
     "review_cards",
     "route_lines",
     "seconds",
@@ -103,6 +107,53 @@ def review_cards(detail: CallDetail) -> html.Div:
                         none="none: hear and treat, or closed on a welfare callback while it waited"),
                   _card("Auction's choice", detail["winner"], "auction", [])], className="cards"),
     ])  # fmt: skip
+
+
+def live_cards(detail: CallDetail, sent: dict[str, str] | None) -> html.Div:
+    """A live call: the auction's recommendation (green) with its runners-up, beside what the dispatcher sent."""
+    when = pd.Timestamp(detail["call_time"]).tz_convert(LONDON_TZ).strftime("%a %d %b %Y %H:%M:%S")
+    winner = vehicle_of(detail["winner"])
+    others = [b for b in detail["bidders"] if b["vehicle_id"] != winner][:3]
+    runners = ", ".join(f"{b['vehicle_id']} ({seconds(b['bid'])})" for b in others) or "none"
+    n = len(detail["bidders"])
+    if sent is None:
+        marked = html.Div(
+            [html.H4("Sent (dispatcher)"), html.P("not marked yet")], className="card historical"
+        )
+    else:
+        agree = (
+            "as recommended" if sent["vehicle_id"] == winner else f"not the recommended {winner or 'none'}"
+        )
+        at = pd.Timestamp(sent["at"]).tz_convert(LONDON_TZ).strftime("%H:%M:%S")
+        marked = html.Div([html.H4("Sent (dispatcher)"), html.P(f"{sent['vehicle_id']}, marked {at}: {agree}")],
+                          className="card historical")  # fmt: skip
+    return html.Div([
+        html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+        html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()}"
+               + ("" if n else " · no idle vehicle in the neighbourhood")),
+        html.Div([_card("Recommended", detail["winner"], "auction", [("Runners-up (bid)", runners)],
+                        none="none: no idle vehicle in the neighbourhood"), marked], className="cards"),
+    ])  # fmt: skip
+
+
+def live_item(record: LiveRecord) -> html.Button:
+    """One row of the live list: the call, and its recommendation (or that it is pending) and what was sent."""
+    call, rec = record.call, record.recommendation
+    if not record.ready:
+        status = "recommending…"
+    elif rec is None:
+        status = "no idle vehicle near"
+    else:
+        status = f"→ {rec['vehicle_id']} in {seconds(rec['eta_s'])}"
+    if record.sent is not None:
+        status += f" · sent {record.sent['vehicle_id']}"
+    urgent = " cat-a" if call.category in CATEGORY_A or call.category == "C1" else ""
+    css = f"call-item cat-{call.category}{urgent}" + ("" if record.ready else " pending")
+    label = f"{call.call_time.tz_convert(LONDON_TZ):%H:%M:%S}  {call.category}  {call.incident_id}\n{status}"
+    data: dict[str, Any] = {"data-incident": call.incident_id}
+    return html.Button(
+        label, id={"type": ids.LIVE_ITEM, "index": call.incident_id}, n_clicks=0, className=css, **data
+    )
 
 
 def _clock(t: pd.Timestamp) -> str:

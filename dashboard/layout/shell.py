@@ -10,7 +10,13 @@ from dashboard.services import Services
 
 __all__ = ["PAGES", "shell"]
 
-PAGES = {"/": "Replay", "/experiments": "Experiments", "/training": "Training"}
+PAGES = {
+    "/": "Replay",
+    "/experiments": "Experiments",
+    "/training": "Training",
+    "/live": "Live",
+    "/trainer": "Trainer",
+}
 
 
 def shell(services: Services) -> html.Div:

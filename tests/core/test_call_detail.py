@@ -77,6 +77,6 @@ def test_workload_counts_the_jobs_of_the_shift_so_far(evaluator: CallEvaluator, 
             began = local.floor("D") + pd.Timedelta(hours=start_h)  # no clock change in January
             began = began if began <= local else began - pd.Timedelta(days=1)
             expected = int(((times < when) & (times >= began)).sum())
-            assert evaluator._jobs_done(vehicle, when) == expected, (vehicle, when)
+            assert evaluator.jobs_done(vehicle, when) == expected, (vehicle, when)
             checked += expected > 1
     assert checked > 20  # most checks count several jobs of one shift

@@ -19,7 +19,9 @@ from dash._callback_context import context_value
 from dash._utils import AttributeDict
 from rq import Worker
 
+from core.evaluation import CallEvaluator
 from core.incidents import Dataset
+from core.routing import RoutingEngine
 from dashboard.app import create_app
 from dashboard.settings import DashboardSettings
 from workers.embedded import private_redis, spawn_workers
@@ -48,6 +50,14 @@ def workers(redis_url: str) -> Iterator[None]:
 @pytest.fixture(scope="session")
 def app(redis_url: str, demo: Dataset) -> Dash:
     return create_app(SETTINGS, conn=connect(redis_url), redis_url=redis_url, ds=demo)
+
+
+@pytest.fixture(scope="session")
+def served(demo: Dataset, engine: RoutingEngine) -> list[int]:
+    """Rows (of the demo week's red1 calls) with at least two idle vehicles near them by the record's estimate."""
+    ev = CallEvaluator(demo, engine)
+    red = demo.incidents[demo.incidents["category"] == "red1"]
+    return [k for k in range(400, 700) if ev.evaluate(str(red["incident_id"].iloc[k])).n_bidders >= 2][:10]
 
 
 @contextmanager

@@ -7,16 +7,20 @@ CI installs Chromium and sets ``BLUELIGHT_REQUIRE_BROWSER=1``, so there this tes
 
 from __future__ import annotations
 
+import json
 import os
 import time
+import urllib.request
+import uuid
 from pathlib import Path
 from typing import Any
 
 import pytest
 from dash import Dash
 
+from core.incidents import Dataset
 from dashboard import ids
-from dashboard.headless import browser, chromium_paths, serve_in_thread
+from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser, chromium_paths, serve_in_thread
 from tests.dashboard.conftest import SETTINGS
 
 if chromium_paths() is None and not os.environ.get("BLUELIGHT_REQUIRE_BROWSER"):
@@ -114,3 +118,53 @@ def expected_waiting(app: Dash, local_clock: str) -> int:
     calls = ds.calls_on(pd.Timestamp("2016-01-05").date())
     sent = calls["incident_id"].map(first_sent(ds.responses).set_index("incident_id")["dispatch_time"])
     return int(((calls["call_time"] <= now) & (sent > now)).sum())
+
+
+def test_the_live_page_shows_each_call_with_its_recommendation(
+    app: Dash, workers: None, demo: Dataset, served: list[int], tmp_path: Path
+) -> None:
+    """Calls posted to the API appear on /live with their recommendation; the latency is printed (the target lives
+    in ``bench/bench_live.py --browser``)."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    token = app.server.extensions["bluelight"].api_token()
+    red = demo.incidents[demo.incidents["category"] == "red1"].iloc[served[:6]]
+    with serve_in_thread(app) as url, browser() as driver:
+        driver.get(url + "/live")
+        WebDriverWait(driver, 120).until(ec.presence_of_element_located((By.ID, ids.LIVE_COUNTS)))
+        WebDriverWait(driver, 60).until(lambda d: "received" in d.find_element(By.ID, ids.LIVE_COUNTS).text)
+        driver.execute_script(LIVE_WATCH_JS)
+        posted: dict[str, float] = {}
+        for row in red.itertuples(index=False):
+            iid = f"B{uuid.uuid4().hex[:10]}"
+            body = {"incident_id": iid, "call_time": row.call_time.isoformat(), "lat": float(row.lat),
+                    "lon": float(row.lon), "category": "red1"}  # fmt: skip
+            request = urllib.request.Request(url + "/api/v1/calls", data=json.dumps(body).encode(), method="POST",
+                                             headers={"Authorization": f"Bearer {token}",
+                                                      "Content-Type": "application/json"})  # fmt: skip
+            posted[iid] = time.time() * 1000
+            assert urllib.request.urlopen(request, timeout=10).status == 202
+            time.sleep(0.5)
+
+        def all_shown(d: Any) -> dict[str, float] | bool:
+            shown: dict[str, float] = d.execute_script(LIVE_SEEN_JS)
+            return shown if set(posted) <= set(shown) else False
+
+        seen = WebDriverWait(driver, 60).until(all_shown)
+        latency = sorted(seen[i] - posted[i] for i in posted)
+        print(
+            f"live page: call shown with its recommendation {latency[0]:.0f}-{latency[-1]:.0f} ms after its POST"
+        )
+        first = driver.find_element(By.CSS_SELECTOR, "#live-list button[data-incident]")
+        assert first.get_attribute("data-incident") == list(posted)[-1], "newest first"
+        assert "cat-a" in first.get_attribute("class")
+        first.click()
+        WebDriverWait(driver, 30).until(
+            ec.text_to_be_present_in_element((By.ID, ids.LIVE_DETAIL), "Recommended")
+        )
+        WebDriverWait(driver, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-winner"))
+        shot = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path) / "live.png"
+        shot.parent.mkdir(parents=True, exist_ok=True)
+        assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000

@@ -23,6 +23,7 @@ from dashboard.callbacks.replay import (
     show_call,
     start_day,
 )
+from dashboard.layout.map import BASEMAP_URL, CCG_URL
 from dashboard.services import Services
 from tests.dashboard.conftest import SETTINGS, find, finish, serving, text
 from workers.embedded import free_port, private_redis
@@ -54,7 +55,9 @@ def test_no_tiles_when_switched_off_and_the_ccgs_served_locally(app: Dash) -> No
     with serving(app):
         page = display_page("/", "")
         assert not find(page, dl.TileLayer)
-        (outlines,) = [g for g in find(page, dl.GeoJSON) if getattr(g, "url", None)]
+        served = {g.url: g for g in find(page, dl.GeoJSON) if getattr(g, "url", None)}
+        assert set(served) == {CCG_URL, BASEMAP_URL}  # CCGs, and the roads and the Thames under them
+        outlines = served[CCG_URL]
     answer = app.server.test_client().get(outlines.url)  # the map still has London without tiles
     assert answer.status_code == 200 and "max-age" in answer.headers["Cache-Control"]
     assert len(answer.get_json()["features"]) == len(ccg_outlines()["features"]) == 32

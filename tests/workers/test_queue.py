@@ -227,3 +227,18 @@ def _connect_soon(url: str) -> Redis:
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.05)
+
+
+def test_a_job_that_finished_while_reconcile_looked_is_not_run_again(
+    conn: Redis, redis_url: str, demo: Dataset, fingerprint: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``reconcile`` reads the stored results, then each job's status: a job may finish in between (it stores its
+    results, then says "finished"). It must not take that for "finished without results" and run it again."""
+    ids = day_calls(demo, 20)
+    run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="race", chunk_size=20)
+    with spawn_workers(redis_url, 1):
+        assert wait(conn, run.run_id, timeout_s=120)
+    hkeys = conn.hkeys
+    monkeypatch.setattr(conn, "hkeys", lambda name: [] if str(name).endswith(":results") else hkeys(name))
+    assert reconcile(conn, run.run_id) == 0
+    assert Job.fetch(run.job_ids[0], connection=conn, serializer=JSONSerializer).get_status() == "finished"
