@@ -63,8 +63,10 @@ def feed(
         click.echo(
             f"{len(report.unanswered)} call(s) had no recommendation in time: {', '.join(report.unanswered[:5])}"
         )
-    for path, why in list(report.refused.items())[:10]:
+    for path, why in report.refused[:10]:
         click.echo(f"refused {path}: {why}", err=True)
+    if len(report.refused) > 10:
+        click.echo(f"… and {len(report.refused) - 10:,} more refused", err=True)
     if json_out is not None:
         summary = {"sent": report.sent, "calls": report.calls, "wall_s": report.wall_s, "lag_s": report.lag_s,
                    "retries": report.retries, "percentiles_s": p, "latency_s": report.latency_s,

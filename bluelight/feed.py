@@ -91,8 +91,8 @@ class FeedReport:
 
     sent: int = 0
     calls: int = 0
-    refused: dict[str, str] = field(default_factory=dict)
-    """Path -> the API's answer, for every 4xx other than 429."""
+    refused: list[tuple[str, str]] = field(default_factory=list)
+    """(path, the API's answer) of every message refused (a 4xx other than 429), in the order sent."""
     latency_s: dict[str, float] = field(default_factory=dict)
     """Incident id -> seconds from its POST to its recommendation being readable."""
     posted_at: dict[str, float] = field(default_factory=dict)
@@ -195,7 +195,9 @@ def play(
         if on_sent is not None:
             on_sent(1)
         if status >= 400:
-            report.refused[m.path] = f"{status}: {body.get('error') if isinstance(body, dict) else body}"
+            report.refused.append(
+                (m.path, f"{status}: {body.get('error') if isinstance(body, dict) else body}")
+            )
             continue
         if m.incident_id is not None:
             report.calls += 1
