@@ -13,11 +13,7 @@ shows its recommendation there (target: p95 <= 1.5 s after the POST).
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
 import time
-import urllib.request
 from contextlib import ExitStack
 from datetime import date
 from pathlib import Path
@@ -31,27 +27,10 @@ from core.io import read_dataset
 from core.io.dataset import bundled_demo_path
 from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser
-from workers.embedded import free_port, private_redis, spawn_workers
+from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect
 
 TOKEN = "bench-live-token"
-
-
-def _serve(url: str, port: int, data: Path) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "BLUELIGHT_API_TOKEN": TOKEN, "BLUELIGHT_API_RATE_LIMIT": "1000/second"}
-    cmd = [sys.executable, "-m", "bluelight", "serve", "--url", url, "--port", str(port), "--tiles", "off",
-           "--data", str(data)]  # fmt: skip
-    web = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while True:
-        try:
-            urllib.request.urlopen(f"http://127.0.0.1:{port}/api/v1/openapi.json", timeout=2).read()
-            return web
-        except OSError:
-            if time.monotonic() > deadline or web.poll() is not None:
-                web.kill()
-                raise SystemExit("the web process did not start") from None
-            time.sleep(0.3)
 
 
 def main() -> None:
@@ -76,10 +55,9 @@ def main() -> None:
             assert time.monotonic() < deadline, "the workers did not start"
             time.sleep(0.2)
         port = free_port()
-        web = _serve(url, port, args.data)
+        env = {"BLUELIGHT_API_TOKEN": TOKEN, "BLUELIGHT_API_RATE_LIMIT": "1000/second"}
         with ExitStack() as stack:
-            stack.callback(web.wait, timeout=30)
-            stack.callback(web.terminate)
+            stack.enter_context(web_process(url, port, data_dir=args.data, env=env))
             page = None
             if args.browser:
                 page = stack.enter_context(browser())

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,7 +27,7 @@ from pathlib import Path
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 
-__all__ = ["free_port", "private_redis", "spawn_workers"]
+__all__ = ["free_port", "private_redis", "spawn_workers", "web_process"]
 
 logger = logging.getLogger(__name__)
 
@@ -138,3 +139,43 @@ def spawn_workers(
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+@contextmanager
+def web_process(
+    url: str,
+    port: int,
+    *,
+    data_dir: Path | None = None,
+    env: dict[str, str] | None = None,
+    timeout_s: float = 120,
+) -> Iterator[subprocess.Popen[bytes]]:
+    """``bluelight serve`` on 127.0.0.1:``port`` against ``url``'s Redis, its API answering when this yields.
+
+    Its workers are the caller's. It stops when the context ends, and with this process if that dies. For the live
+    benchmark and the fault tests, which restart the web process under a feed.
+    """
+    cmd = [sys.executable, "-m", "bluelight", "serve", "--url", url, "--port", str(port), "--tiles", "off"]
+    if data_dir is not None:
+        cmd += ["--data", str(data_dir)]
+    proc = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent())  # fmt: skip
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/v1/openapi.json", timeout=2).read()
+                break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    msg = f"bluelight serve did not answer on port {port} within {timeout_s:.0f} s"
+                    raise RuntimeError(msg) from None
+                time.sleep(0.2)
+        yield proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()

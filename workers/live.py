@@ -131,9 +131,14 @@ def store_status(conn: Redis, update: StatusUpdate) -> bool:
     return bool(added)
 
 
+def _reporting(conn: Redis) -> list[str]:
+    """Every vehicle that ever reported, in id order."""
+    return sorted(_text(v) for v in conn.smembers(_REPORTED))
+
+
 def reported_at(conn: Redis, when: pd.Timestamp) -> dict[str, Reported]:
     """Every vehicle that reported by ``when``: its latest status then, and its dispatches in the 12 h before."""
-    vehicles = sorted(_text(v) for v in conn.smembers(_REPORTED))
+    vehicles = _reporting(conn)
     t = when.timestamp()
     pipe = conn.pipeline(transaction=False)
     for v in vehicles:
@@ -151,7 +156,7 @@ def reported_at(conn: Redis, when: pd.Timestamp) -> dict[str, Reported]:
 
 def latest_statuses(conn: Redis) -> list[StatusUpdate]:
     """Each reported vehicle's newest status (for the live map)."""
-    vehicles = sorted(_text(v) for v in conn.smembers(_REPORTED))
+    vehicles = _reporting(conn)
     pipe = conn.pipeline(transaction=False)
     for v in vehicles:
         pipe.zrange(_vehicle_key(v), -1, -1)

@@ -7,6 +7,7 @@ from dash import dcc, html
 
 from dashboard import ids
 from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.layout.review import bid_chart
 from dashboard.services import Services
 
 __all__ = ["live_page"]
@@ -55,12 +56,7 @@ def live_page(services: Services) -> html.Div:
                         ],
                         className="sent-controls",
                     ),
-                    dcc.Graph(
-                        id=ids.LIVE_BID_CHART,
-                        figure={"data": [], "layout": {"height": 300}},
-                        config={"displayModeBar": False},
-                        style={"display": "none"},
-                    ),
+                    bid_chart(ids.LIVE_BID_CHART),
                     html.Div(id=ids.LIVE_BID_TABLE),
                 ],
                 className="review",

@@ -10,6 +10,7 @@ from dash import dcc, html
 from core.geography import CCG_SECTOR, SECTORS
 from dashboard import ids
 from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.layout.review import bid_chart
 from dashboard.services import Services
 
 __all__ = ["SPEEDS", "WORLDS", "area_options", "date_picker", "replay_page", "world_options"]
@@ -121,12 +122,7 @@ def _detail() -> html.Div:
     return html.Div(
         [
             html.Div("Select a call on the map or in the list.", id=ids.DETAIL, className="detail"),
-            dcc.Graph(
-                id=ids.BID_CHART,
-                figure={"data": [], "layout": {"height": 300}},
-                config={"displayModeBar": False},
-                style={"display": "none"},
-            ),
+            bid_chart(ids.BID_CHART),
             html.Div(id=ids.BID_TABLE),
         ],
         className="review",

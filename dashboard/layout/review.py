@@ -20,6 +20,7 @@ from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COL
 from workers.live import LiveRecord
 
 __all__ = [
+    "bid_chart",
     "bid_table",
     "call_list",
     "detail_viewport",
@@ -259,6 +260,12 @@ def detail_viewport(
     zoom = int(min(max(math.floor(min(fit_x, fit_y) - 0.25), 10), 15))
     centre = [(min(lats) + max(lats)) / 2, (min(lons) + max(lons)) / 2]
     return {"center": centre, "zoom": zoom, "transition": "setView"}
+
+
+def bid_chart(graph_id: str) -> dcc.Graph:
+    """Where a selected call's bid chart (:func:`dashboard.figures.bid_breakdown_figure`) goes, hidden until then."""
+    return dcc.Graph(id=graph_id, figure={"data": [], "layout": {"height": 300}}, config={"displayModeBar": False},
+                     style={"display": "none"})  # fmt: skip
 
 
 def bid_table(detail: CallDetail) -> dcc.Markdown:

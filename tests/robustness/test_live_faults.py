@@ -4,15 +4,9 @@ evaluates none twice."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import threading
 import time
-import urllib.request
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import date
 
 import pytest
@@ -23,10 +17,11 @@ from rq.registry import StartedJobRegistry
 from bluelight.feed import FeedReport, Message, play, timeline
 from core.incidents import Dataset
 from workers import live
-from workers.embedded import free_port, private_redis, spawn_workers
+from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect
 
 TOKEN = "fault-test-token"
+ENV = {"BLUELIGHT_API_TOKEN": TOKEN}
 
 
 @pytest.fixture(scope="module")
@@ -34,27 +29,6 @@ def messages(demo: Dataset) -> list[Message]:
     found = timeline(demo, date(2016, 1, 5), start_hour=8, hours=0.5)
     assert sum(m.incident_id is not None for m in found) >= 50
     return found
-
-
-@contextmanager
-def web(url: str, port: int) -> Iterator[subprocess.Popen[bytes]]:
-    """``bluelight serve`` on ``port`` against ``url`` (no embedded workers), up when this yields."""
-    env = {**os.environ, "BLUELIGHT_API_TOKEN": TOKEN}
-    cmd = [sys.executable, "-m", "bluelight", "serve", "--url", url, "--port", str(port), "--tiles", "off"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/v1/openapi.json", timeout=2).read()
-                break
-            except OSError:
-                assert proc.poll() is None and time.monotonic() < deadline, "the web process did not start"
-                time.sleep(0.2)
-        yield proc
-    finally:
-        proc.terminate()
-        proc.wait(timeout=30)
 
 
 def workers_up(conn: Redis, n: int) -> None:
@@ -93,7 +67,7 @@ def test_a_worker_killed_during_a_feed_loses_no_call_and_evaluates_none_twice(
 ) -> None:
     with private_redis() as url:
         conn, port, sent = connect(url), free_port(), []
-        with web(url, port):
+        with web_process(url, port, env=ENV):
             with spawn_workers(url, 1) as first:
                 workers_up(conn, 1)
                 thread, report = feed_in_thread(messages, port, sent)
@@ -115,14 +89,14 @@ def test_the_web_process_restarted_during_a_feed_loses_no_call(messages: list[Me
         conn, port, sent = connect(url), free_port(), []
         with spawn_workers(url, 1):
             workers_up(conn, 1)
-            with web(url, port) as first:
+            with web_process(url, port, env=ENV) as first:
                 thread, report = feed_in_thread(messages, port, sent)
                 while len(sent) < len(messages) // 3:
                     time.sleep(0.01)
                 first.send_signal(signal.SIGKILL)
                 first.wait()
             restarted_at = len(sent)
-            with web(url, port):
+            with web_process(url, port, env=ENV):
                 thread.join(timeout=240)
         assert report, "the feed did not finish"
         assert 0 < restarted_at < len(messages) and report[0].retries > 0, "the feed saw the web process go"
