@@ -24,9 +24,10 @@ from core.io import load_london, read_dataset
 from core.routing import RoutingEngine
 
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
-    "idle-interval routes (path + geometry)": (("core/idle.py", "_route"),),
-    "idle positions (interpolation)": (("core/idle.py", "_position"),),
-    "idle-interval lookup (candidates, bounds)": (("core/idle.py", "at"),),
+    "idle-interval routes (path + shape)": (("core/idle.py", "_route"),),
+    "idle-interval travel times (sweeps)": (("core/idle.py", "_durations"),),
+    "idle positions along routes": (("core/routing.py", "point_at"),),
+    "idle query (hours, bounds, order)": (("core/idle.py", "at_many"),),
     "routing the call (historical + bidders)": (
         ("core/routing.py", "one_to_one"),
         ("core/routing.py", "many_to_one"),
@@ -38,9 +39,9 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     ),
     "workload (jobs on shift)": (("core/evaluation.py", "jobs_done"),),
 }
-"""The breakdown's parts: the cumulative time of these functions. The idle lookup is ``IdleFleet.at`` less the
-routes and positions it asks for; snapping is the bidders' (the calls' and the intervals' ends are snapped at once
-when the evaluator is built); bookkeeping is the rest of ``evaluate``."""
+"""The breakdown's parts: the cumulative time of these functions. The idle query is ``IdleFleet.at_many`` less the
+routes, times and positions it asks for; the bids are less the bidders' many-to-one query (a part of routing the
+call); bookkeeping is the rest of ``evaluate_batch``."""
 
 
 def _cumulative(stats: pstats.Stats, file: str, name: str) -> float:
@@ -55,11 +56,10 @@ def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) 
     prof.runcall(evaluator.evaluate_many, ids)
     stats = pstats.Stats(prof)
     parts = {label: sum(_cumulative(stats, f, n) for f, n in fns) for label, fns in PARTS.items()}
-    total = _cumulative(stats, "core/evaluation.py", "evaluate")
-    parts["idle-interval lookup (candidates, bounds)"] -= (
-        parts["idle-interval routes (path + geometry)"] + parts["idle positions (interpolation)"]
-    )
-    parts["bookkeeping (the rest of evaluate)"] = total - sum(parts.values())
+    parts["idle query (hours, bounds, order)"] -= sum(parts[k] for k in list(PARTS)[:3])
+    parts["bids and allocation"] -= _cumulative(stats, "core/routing.py", "many_to_one")
+    total = _cumulative(stats, "core/evaluation.py", "evaluate_batch")
+    parts["bookkeeping (the rest of evaluate_batch)"] = total - sum(parts.values())
     parts["total"] = total
     return parts
 

@@ -11,6 +11,7 @@ request on a new thread (the live API checks each call's place) would pay that o
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
@@ -19,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 from pyproj import Transformer
 
-__all__ = ["EARTH_RADIUS_M", "haversine_m", "to_bng", "to_wgs84"]
+__all__ = ["EARTH_RADIUS_M", "haversine_m", "haversine_one_m", "to_bng", "to_wgs84"]
 
 EARTH_RADIUS_M = 6_371_008.8
 """Mean Earth radius in metres (IUGG), for great-circle distances."""
@@ -67,6 +68,16 @@ def to_wgs84(x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> tuple[FloatArray, FloatA
     """Inverse of :func:`to_bng`: easting/northing in metres to latitude and longitude in degrees."""
     lon, lat = _transform(True, x_m, y_m)
     return lat, lon
+
+
+def haversine_one_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """:func:`haversine_m` of one pair of points, in plain floats: a tenth of the array call's cost."""
+    p1, p2 = math.radians(lat1), math.radians(lat2)
+    a = (
+        math.sin((p2 - p1) / 2) ** 2
+        + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2 - lon1) / 2) ** 2
+    )
+    return 2 * EARTH_RADIUS_M * math.asin(math.sqrt(a))
 
 
 def haversine_m(

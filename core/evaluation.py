@@ -29,6 +29,7 @@ from core.auctions import (
     CallInfo,
     TaskCosts,
     allocate,
+    check_weights,
     compute_bids,
     read_weights,
 )
@@ -150,13 +151,16 @@ class CallEvaluator:
         self.ds, self.engine, self.mechanism, self.area_km2 = ds, engine, mechanism, area_km2
         self.box_km, self.truth = box_km, truth
         self.router = engine.router(profile)
-        self.weights = weights if weights is not None else read_weights("study")
+        self.weights = check_weights(weights if weights is not None else read_weights("study"), "bid weights")
+        self._weighed = frozenset(n for n, w in self.weights.items() if w > 0)
+        """The factors whose weight is positive: the only ones that can change a pick."""
         live = coverage if coverage is not None else self.weights.get("coverage_loss", 0.0) > 0
         self.demand = DemandSurface.of(ds) if live else None
         """The demand surface for live coverage, or None (coverage_loss is then 0)."""
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         inc = ds.incidents
-        self._target_rows = pd.Index(inc["incident_id"].astype(str))
+        self._target_rows = pd.Index(inc["incident_id"].astype(str).to_numpy(object), dtype=object)
+        """Incident id -> row, of Python strings: an Arrow-string index converts itself on every lookup."""
         t_lat, t_lon = inc["lat"].to_numpy(float), inc["lon"].to_numpy(float)
         t_dist, t_node = engine.net.nearest_nodes(t_lat, t_lon)
         self._targets = Snapped(t_lat, t_lon, t_node, t_dist)
@@ -167,7 +171,7 @@ class CallEvaluator:
         r = ds.responses.sort_values("dispatch_time", kind="stable")
         self.first = first_sent(r).set_index("incident_id")
         f = self.first
-        self._first_rows = pd.Index(f.index.astype(str))
+        self._first_rows = pd.Index(f.index.astype(str).to_numpy(object), dtype=object)
         self._first_vehicle = f["vehicle_id"].astype(str).to_numpy(object)
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
@@ -233,50 +237,82 @@ class CallEvaluator:
             self._call_ccg[k],
         )
 
-    def _target(self, incident_id: str) -> Snapped:
-        """The call's point snapped (as :meth:`core.routing.RoutingEngine.snap`, which raises beyond its limit)."""
-        target = self._targets[cast(int, self._target_rows.get_loc(incident_id))]
-        if not target.snap_m[0] <= self.engine.max_snap_m:
-            return self.engine.snap(target.lat, target.lon)  # raises OutsideNetworkError, naming the distance
-        return target
+    def _rows(self, incident_ids: list[str]) -> npt.NDArray[np.int64]:
+        """The calls' rows of the incidents table.
+
+        Raises
+        ------
+        KeyError
+            Naming the first incident that is not in the data set.
+        OutsideNetworkError
+            For a call farther from the roads than the engine's limit (as :meth:`core.routing.RoutingEngine.snap`).
+        """
+        k = self._target_rows.get_indexer(pd.Index(incident_ids))
+        if (k < 0).any():
+            raise KeyError(incident_ids[int(np.flatnonzero(k < 0)[0])])
+        far = np.flatnonzero(~(self._targets.snap_m[k] <= self.engine.max_snap_m))
+        if len(far):
+            self.engine.snap(self._targets.lat[k[far]], self._targets.lon[k[far]])
+        return np.asarray(k, dtype=np.int64)
 
     def evaluate(self, incident_id: str) -> CallEvaluation:
-        """Evaluate one call (module docstring)."""
-        when, lat, lon, category, ccg = self.call(incident_id)
-        target = self._target(incident_id)
-        hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
-        if incident_id in self._first_rows:  # the historical vehicle: from where and when it was sent
-            k = cast(int, self._first_rows.get_loc(incident_id))
-            hist_vehicle, hist_observed = str(self._first_vehicle[k]), float(self._first_observed[k])
-            hist_travel = self.router.one_to_one(
-                self._first_start[k], target, depart=int(self._first_hour[k])
-            )
-        idle = self.idle.at(when, lat, lon, area_km2=self.area_km2, box_km=self.box_km)
+        """Evaluate one call (module docstring), with every factor of its bids (the breakdown a reviewer reads)."""
+        return self.evaluate_batch([incident_id], breakdown=True)[0]
+
+    def evaluate_batch(self, incident_ids: list[str], *, breakdown: bool = False) -> list[CallEvaluation]:
+        """Evaluate calls together: their idle fleets in one query, their bidders snapped at once.
+
+        The same evaluation as one call at a time, which would cost more in Python than in routing. Without
+        ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick.
+        """
+        k = self._rows(incident_ids)
+        times = self._call_time[k]
+        when = list(times)
+        targets = self._targets[k]
+        idle = self.idle.at_many(times, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km)
+        position = self.engine.net.on_road(idle.lat, idle.lon)
+        first = self._first_rows.get_indexer(pd.Index(incident_ids))
         no_oracle = None if self.truth is None else (float("nan"), float("nan"))
-        if len(idle) == 0:
-            return CallEvaluation(incident_id, when, category, ccg, hist_vehicle, hist_travel, hist_observed, None,
-                                  float("inf"), 0, None, oracle=no_oracle)  # fmt: skip
-        hist_idx = idle.vehicle_id.index(hist_vehicle) if hist_vehicle in idle.vehicle_id else -1
-        table, pick = self.auction(incident_id, when, target, category, ccg, idle, historical=hist_idx)
-        travel = table.values[:, table.factors.index("travel_time")]
-        return CallEvaluation(
-            incident_id=incident_id,
-            call_time=when,
-            category=category,
-            ccg=ccg,
-            historical_vehicle=hist_vehicle,
-            historical_travel_s=hist_travel,
-            historical_observed_s=hist_observed,
-            winner_vehicle=None if pick is None else idle.vehicle_id[pick],
-            winner_travel_s=float("inf") if pick is None else float(travel[pick]),
-            n_bidders=len(idle),
-            bids=table,
-            idle=idle,
-            historical_bidder=hist_idx >= 0,
-            historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
-            winner_type=None if pick is None else idle.vehicle_type[pick],
-            oracle=no_oracle if pick is None else self._oracle(idle, pick, target, when),
-        )
+        out = []
+        for c, (iid, j, f) in enumerate(zip(incident_ids, k, first, strict=True)):
+            category, ccg, target = self._call_category[j], self._call_ccg[j], targets[c : c + 1]
+            hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
+            if f >= 0:  # the historical vehicle: from where and when it was sent
+                hist_vehicle, hist_observed = str(self._first_vehicle[f]), float(self._first_observed[f])
+                hist_travel = self.router.one_to_one(
+                    self._first_start[f], target, depart=int(self._first_hour[f])
+                )
+            a, b = int(idle.ptr[c]), int(idle.ptr[c + 1])
+            if a == b:
+                out.append(CallEvaluation(iid, when[c], category, ccg, hist_vehicle, hist_travel, hist_observed, None,
+                                          float("inf"), 0, None, oracle=no_oracle))  # fmt: skip
+                continue
+            bidders = idle.of(c)
+            hist_idx = bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
+            table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
+                                       position=position[a:b], breakdown=breakdown)  # fmt: skip
+            travel = table.values[:, table.factors.index("travel_time")]
+            out.append(
+                CallEvaluation(
+                    incident_id=iid,
+                    call_time=when[c],
+                    category=category,
+                    ccg=ccg,
+                    historical_vehicle=hist_vehicle,
+                    historical_travel_s=hist_travel,
+                    historical_observed_s=hist_observed,
+                    winner_vehicle=None if pick is None else bidders.vehicle_id[pick],
+                    winner_travel_s=float("inf") if pick is None else float(travel[pick]),
+                    n_bidders=len(bidders),
+                    bids=table,
+                    idle=bidders,
+                    historical_bidder=hist_idx >= 0,
+                    historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
+                    winner_type=None if pick is None else bidders.vehicle_type[pick],
+                    oracle=no_oracle if pick is None else self._oracle(bidders, pick, target, when[c]),
+                )
+            )
+        return out
 
     def auction(
         self,
@@ -289,24 +325,30 @@ class CallEvaluator:
         *,
         jobs_done: npt.NDArray[np.int64] | None = None,
         historical: int = -1,
+        position: Snapped | None = None,
+        breakdown: bool = True,
     ) -> tuple[BidTable, int | None]:
         """The bids of the vehicles ``idle`` for a call, and the mechanism's pick (an index into ``idle``, or None).
 
         The one auction of every path: the replay's evaluation and the live recommendation (:mod:`core.live`).
         ``jobs_done`` is each bidder's workload, the record's when not given; ``historical`` the index of the
-        vehicle the dispatcher sent (-1: none), which the mechanism ``historical`` picks.
+        vehicle the dispatcher sent (-1: none), which the mechanism ``historical`` picks. ``position``: the bidders
+        already on the road (:meth:`core.network.RoadNetwork.on_road`); ``breakdown=False`` computes only the
+        factors that weigh (:func:`core.auctions.compute_bids`).
         """
+        only = None if breakdown else self._weighed
         if jobs_done is None:
-            jobs_done = np.array([self.jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64)
+            jobs_done = (np.array([self.jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64)
+                         if only is None or "workload" in only else np.zeros(len(idle), dtype=np.int64))  # fmt: skip
         bidders = Bidders(
             vehicle_id=idle.vehicle_id,
             vehicle_type=idle.vehicle_type,
-            position=self.engine.net.on_road(idle.lat, idle.lon),
+            position=self.engine.net.on_road(idle.lat, idle.lon) if position is None else position,
             home_ccg=[self.home_ccg.get(v) for v in idle.vehicle_id],
             jobs_done=jobs_done,
         )
         call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6))
-        table = compute_bids(bidders, call, self._context(when, idle), self.weights)
+        table = compute_bids(bidders, call, self._context(when, idle), self.weights, only=only)
         costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[historical])
         return table, allocate(self.mechanism, costs).winner[0]
 
@@ -327,7 +369,7 @@ class CallEvaluator:
         Built :data:`ROWS_AT_ONCE` calls at a time: a year's rows as Python dictionaries would hold a few hundred MB
         more at once.
         """
-        parts = [pd.DataFrame([self.evaluate(iid).record() for iid in incident_ids[k : k + ROWS_AT_ONCE]])
+        parts = [pd.DataFrame([e.record() for e in self.evaluate_batch(incident_ids[k : k + ROWS_AT_ONCE])])
                  for k in range(0, len(incident_ids), ROWS_AT_ONCE)]  # fmt: skip
         return (
             pd.concat(parts, ignore_index=True) if len(parts) > 1 else (parts[0] if parts else pd.DataFrame())

@@ -14,8 +14,11 @@ its station. Where the vehicles table gives shifts (``07-19``, local hours), onl
 Which model is closer to the truth is measured on the synthetic world, where the truth is known
 (:func:`core.negative_control.idle_position_errors`); the default is the closer one.
 
-Each idle interval's route is computed on first use and kept (the latest :data:`ROUTES_KEPT` of them: a day's calls
-reuse them; a year's would not fit in memory).
+Queries are answered for many calls at once (:meth:`IdleFleet.at_many`, one pass per hour of calls): a call's own
+Python work would cost more than its routing. A vehicle on its way home needs its route only while it is still
+driving: once the route's travel time (one many-to-one sweep for all the intervals ending at the same station, in
+the same speed band) has elapsed, it is at the station. Each route needed is computed on first use and kept (the
+latest :data:`ROUTES_KEPT` of them: a day's calls reuse them; a year's would not fit in memory).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from core.errors import ConfigError
 from core.incidents import Dataset, epoch_ns
 from core.network import Snapped
 from core.profiles import LONDON_TZ
-from core.routing import Router, RoutingEngine
+from core.routing import NetworkRouter, Router, RouteShape, RoutingEngine
 
 __all__ = [
     "DEFAULT_AREA_KM2",
@@ -42,6 +45,7 @@ __all__ = [
     "IDLE_MODELS",
     "LONDON_CENTRE",
     "IdleFleet",
+    "IdleMatches",
     "IdlePositions",
     "shift_began",
     "shift_bounds",
@@ -73,6 +77,9 @@ DETOUR_BOUND = 2.0
 _FIXED, _SPREAD, _GO_HOME = 0, 1, 2
 """Interval kinds: at one point; spread uniformly along a route over the interval; along the route home at its
 own pace, then at the station."""
+_BOUND_SLACK_M = 1.0
+"""Metres added to a bound proving a vehicle out of reach: a point interpolated in degrees is not exactly on the
+great circle the route's lengths are measured along."""
 _FAR = 1e12
 """Seconds standing for "before all data" / "after all data" (not inf: interval ends are bucketed by hour)."""
 
@@ -90,6 +97,35 @@ class IdlePositions:
 
     def __len__(self) -> int:
         return len(self.vehicle_id)
+
+
+@dataclass(frozen=True)
+class IdleMatches:
+    """Many calls' idle vehicles at once, columnar: call ``k``'s are rows ``ptr[k]:ptr[k + 1]``, nearest first."""
+
+    ptr: npt.NDArray[np.int64]
+    vehicle: npt.NDArray[np.int64]
+    """Index into the fleet's ``vehicle_id``."""
+    lat: npt.NDArray[np.float64]
+    lon: npt.NDArray[np.float64]
+    distance_m: npt.NDArray[np.float64]
+    fleet_ids: list[str]
+    fleet_types: list[str]
+
+    def __len__(self) -> int:
+        return len(self.ptr) - 1
+
+    def of(self, k: int) -> IdlePositions:
+        """Call ``k``'s idle vehicles."""
+        a, b = int(self.ptr[k]), int(self.ptr[k + 1])
+        veh = self.vehicle[a:b]
+        return IdlePositions(
+            vehicle_id=[self.fleet_ids[v] for v in veh],
+            vehicle_type=[self.fleet_types[v] for v in veh],
+            lat=self.lat[a:b],
+            lon=self.lon[a:b],
+            distance_m=self.distance_m[a:b],
+        )
 
 
 class IdleFleet:
@@ -116,10 +152,10 @@ class IdleFleet:
         self.home_lon = veh["home_station_id"].map(stations["lon"]).to_numpy(float)
         self._shift = shift_hours(veh)
         self._build(ds.responses, {v: i for i, v in enumerate(self.vehicle_id)})
-        self._routes: dict[
-            int, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]
-        ] = {}
+        self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
+        self._kappa: dict[int, float] = {}
+        """Speed band -> the most metres of road an arc has per millisecond of its time."""
 
     def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
         r = responses.assign(v=responses["vehicle_id"].map(index)).sort_values(
@@ -184,15 +220,14 @@ class IdleFleet:
             column = np.full(len(self.iv["kind"]), fill, dtype=values.dtype)
             column[routed_at] = values
             self.iv[key] = column
-        # each interval's bounding box: its point where it has no route, else filled when its route is computed
-        routed = self.iv["kind"] != _FIXED
-        for key, src in (
-            ("bb_lat0", "to_lat"),
-            ("bb_lat1", "to_lat"),
-            ("bb_lon0", "to_lon"),
-            ("bb_lon1", "to_lon"),
-        ):
-            self.iv[key] = np.where(routed, np.nan, self.iv[src])
+        # a route departs at the interval's start (its hour of week picks the speeds); its travel time is computed
+        # when first needed (:meth:`_durations`)
+        departs = pd.to_datetime(np.maximum(self.iv["start"], 0.0), unit="s", utc=True).tz_convert(LONDON_TZ)
+        self.iv["depart_hour"] = np.asarray(departs.day_of_week * 24 + departs.hour, dtype=np.int64)
+        self.iv["duration"] = np.full(len(self.iv["kind"]), np.nan)
+        self.iv["length_m"] = np.full(len(self.iv["kind"]), np.nan)
+        self.iv["reach_m"] = np.full(len(self.iv["kind"]), np.nan)
+        """An upper bound of each route's length, known with its duration (:meth:`_durations`)."""
         # bucket intervals by hour for fast lookup; open-ended ones are checked on every query
         t_lo = float(np.min(disp)) if len(disp) else 0.0
         t_hi = float(np.max(clear)) if len(clear) else 0.0
@@ -221,15 +256,49 @@ class IdleFleet:
             self._route(i)
         return len(todo)
 
-    def _candidates(self, t: float) -> npt.NDArray[np.int64]:
-        h = int(np.clip((t - self._t0) // 3600, 0, len(self._bucket_ptr) - 2))
-        ids = self._bucket_ids[self._bucket_ptr[h] : self._bucket_ptr[h + 1]]
-        iv = self.iv
-        return ids[(iv["start"][ids] <= t) & (t < iv["end"][ids])]
+    def _durations(self, ids: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """The travel times of the routes of intervals ``ids``, NaN where only :meth:`_route` can tell (it raises).
 
-    def _route(
-        self, i: int
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
+        Computed once per interval, in one many-to-one sweep per (speed band, destination) for those not known
+        yet: the time is the route's own (:meth:`core.routing.NetworkRouter.route`), to the bit, without its path.
+        """
+        iv = self.iv
+        todo = np.unique(ids[np.isnan(iv["duration"][ids])])
+        todo = todo[
+            (iv["from_snap_m"][todo] <= self.engine.max_snap_m)
+            & (iv["to_snap_m"][todo] <= self.engine.max_snap_m)
+        ]
+        router = self.router
+        if len(todo) and isinstance(router, NetworkRouter):
+            band = router.band_of_hour[iv["depart_hour"][todo]]
+            to_node = iv["to_node"][todo]
+            order = np.lexsort((to_node, band))
+            todo, band, to_node = todo[order], band[order], to_node[order]
+            cut = np.flatnonzero((np.diff(band) != 0) | (np.diff(to_node) != 0)) + 1
+            offroad = router.profile.offroad_time_s
+            net = self.engine.net
+            for group in np.split(np.arange(len(todo)), cut):
+                i = todo[group]
+                hour = int(iv["depart_hour"][i[0]])
+                ms = router.path_ms(iv["from_node"][i], int(to_node[group[0]]), depart=hour)
+                iv["duration"][i] = ms / 1000 + (offroad(iv["from_snap_m"][i]) + offroad(iv["to_snap_m"][i]))
+                # no arc has more than kappa metres of road a millisecond of its time: the route is at most this long
+                kappa = self._kappa.get(int(band[group[0]]))
+                if kappa is None:
+                    kappa = float(np.max(net.arc_polyline_m / router.arc_weights_ms(hour)))
+                    self._kappa[int(band[group[0]])] = kappa
+                f_node, t_node = iv["from_node"][i], iv["to_node"][i]
+                legs = haversine_m(
+                    iv["from_lat"][i], iv["from_lon"][i], net.node_lat[f_node], net.node_lon[f_node]
+                )
+                legs += haversine_m(
+                    net.node_lat[t_node], net.node_lon[t_node], iv["to_lat"][i], iv["to_lon"][i]
+                )
+                iv["reach_m"][i] = kappa * ms + legs
+        return iv["duration"][ids]
+
+    def _route(self, i: int) -> RouteShape:
+        """Interval ``i``'s route (its time is the interval's duration from then on)."""
         cached = self._routes.get(i)
         if cached is None:
             iv = self.iv
@@ -242,10 +311,11 @@ class IdleFleet:
                 pts = Snapped(lat, lon, np.array([iv["from_node"][i], iv["to_node"][i]]), snap_m)
             else:
                 pts = self.engine.snap(lat, lon)  # raises OutsideNetworkError, naming the distance
-            depart = datetime.fromtimestamp(max(float(iv["start"][i]), 0.0), tz=LONDON_TZ)
-            route = self.router.route(pts[0], pts[1], depart=depart)
-            cum = np.concatenate([[0.0], np.cumsum(route.step_m)])
-            cached = (route.lat, route.lon, cum, route.travel_time_s)
+            depart = int(iv["depart_hour"][i])
+            cached = self.router.shape(pts[0], pts[1], depart=depart)
+            iv["length_m"][i] = cached.cum_m[-1]
+            if np.isnan(iv["duration"][i]):  # not a network route (:meth:`_durations` had none)
+                iv["duration"][i] = self.router.route(pts[0], pts[1], depart=depart).travel_time_s
             # a view's threads share the fleet (the replay prepares a day in one); when the cache is full its
             # oldest half goes: a year's routes would not fit in memory
             with self._routes_lock:
@@ -253,28 +323,151 @@ class IdleFleet:
                     for old in list(itertools.islice(self._routes, ROUTES_KEPT // 2)):
                         del self._routes[old]
                 self._routes[i] = cached
-            iv["bb_lat0"][i], iv["bb_lat1"][i] = route.lat.min(), route.lat.max()
-            iv["bb_lon0"][i], iv["bb_lon1"][i] = route.lon.min(), route.lon.max()
         return cached
 
-    def _position(self, i: int, t: float) -> tuple[float, float]:
+    def _positions(
+        self,
+        ids: npt.NDArray[np.int64],
+        t: npt.NDArray[np.float64],
+        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float] | None = None,
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Where the vehicle of interval ``ids[k]`` is at ``t[k]`` (module docstring).
+
+        ``near`` (lat, lon, radius_m): NaN for a vehicle on the road that is certainly farther than ``radius_m``
+        from its point (:meth:`_out_of_reach`), first by the longest its route can be, then by its length: most
+        vehicles on the road near a call are never placed, and many never routed.
+        """
         iv = self.iv
-        kind = int(iv["kind"][i])
-        if kind == _FIXED:
-            return float(iv["to_lat"][i]), float(iv["to_lon"][i])
-        lat, lon, cum, duration = self._route(i)
-        if cum[-1] <= 0:
-            return float(lat[-1]), float(lon[-1])
-        elapsed = t - float(iv["start"][i])
-        span = float(iv["end"][i] - iv["start"][i]) if kind == _SPREAD else max(duration, 1e-9)
-        frac = min(max(elapsed / span, 0.0), 1.0)
-        d = frac * cum[-1]
-        return float(np.interp(d, cum, lat)), float(np.interp(d, cum, lon))
+        lat, lon = iv["to_lat"][ids].copy(), iv["to_lon"][ids].copy()  # where a fixed interval waits
+        moving = np.flatnonzero(iv["kind"][ids] != _FIXED)
+        m_ids = ids[moving]
+        duration = self._durations(m_ids)  # NaN: a time only the route can tell
+        span = iv["end"][m_ids] - iv["start"][m_ids]
+        home = iv["kind"][m_ids] == _GO_HOME
+        span[home] = np.maximum(duration[home], 1e-9)
+        frac = np.minimum(np.maximum((t[moving] - iv["start"][m_ids]) / span, 0.0), 1.0)
+        # arrived home: the route's last point (the station, or its node when the station is on the road)
+        arrived = moving[frac == 1.0]
+        to_node, on_road = iv["to_node"][ids[arrived]], iv["to_snap_m"][ids[arrived]] <= 0
+        lat[arrived[on_road]] = self.engine.net.node_lat[to_node[on_road]]
+        lon[arrived[on_road]] = self.engine.net.node_lon[to_node[on_road]]
+        driving, frac = moving[frac != 1.0], frac[frac != 1.0]
+        for length in ("reach_m", "length_m"):
+            if near is not None:
+                far = self._out_of_reach(ids[driving], frac, near, driving, iv[length])
+                lat[driving[far]], lon[driving[far]] = np.nan, np.nan
+                driving, frac = driving[~far], frac[~far]
+            if length == "reach_m":
+                for i in np.unique(ids[driving]):
+                    self._route(
+                        int(i)
+                    )  # its length, and its time where only the route could tell (or why not)
+                unknown = np.flatnonzero(np.isnan(frac))
+                elapsed = t[driving[unknown]] - iv["start"][ids[driving[unknown]]]
+                frac[unknown] = np.minimum(
+                    np.maximum(elapsed / np.maximum(iv["duration"][ids[driving[unknown]]], 1e-9), 0.0), 1.0
+                )
+        for k, f in zip(driving, frac, strict=True):
+            lat[k], lon[k] = self._route(int(ids[k])).point_at(float(f))
+        return lat, lon
+
+    def _out_of_reach(
+        self,
+        ids: npt.NDArray[np.int64],
+        frac: npt.NDArray[np.float64],
+        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float],
+        rows: npt.NDArray[np.int64],
+        length_m: npt.NDArray[np.float64],
+    ) -> npt.NDArray[np.bool_]:
+        """Whether the vehicle of route ``ids[k]`` is certainly farther than the radius from its point.
+
+        It is at share ``frac[k]`` of a route at most ``length_m[ids[k]]`` long; its point is ``near`` at
+        ``rows[k]``; False where the share or the length is unknown. A point ``d`` along a route is within ``d``
+        of its start and within the rest of the route of its end.
+        """
+        iv, (n_lat, n_lon, radius_m) = self.iv, near
+        length = length_m[ids]
+        along = frac * length
+        from_start = haversine_m(n_lat[rows], n_lon[rows], iv["from_lat"][ids], iv["from_lon"][ids]) - along
+        from_end = haversine_m(n_lat[rows], n_lon[rows], iv["to_lat"][ids], iv["to_lon"][ids]) - (
+            length - along
+        )
+        return np.asarray(np.maximum(from_start, from_end) > radius_m + _BOUND_SLACK_M)
+
+    def at_many(
+        self,
+        when: list[pd.Timestamp] | list[datetime] | pd.DatetimeIndex | pd.api.extensions.ExtensionArray,
+        lat: npt.ArrayLike,
+        lon: npt.ArrayLike,
+        *,
+        area_km2: float = DEFAULT_AREA_KM2,
+        box_km: float | None = None,
+    ) -> IdleMatches:
+        """The idle vehicles of many calls, each as :meth:`at` gives them, in one pass per hour of calls."""
+        times = pd.DatetimeIndex(when).as_unit("ns")
+        ns = times.asi8
+        t = ns / 1e9  # as Timestamp.timestamp() has it, which rounds to the microsecond
+        finer = np.flatnonzero(ns % 1000 != 0)
+        t[finer] = [round(int(v) / 1e9, 6) for v in ns[finer]]
+        c_lat, c_lon = np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
+        radius = np.sqrt(area_km2 / np.pi) * 1000 if box_km is None else box_km * 1000 / np.sqrt(2)
+        iv = self.iv
+        hour = np.clip((t - self._t0) // 3600, 0, len(self._bucket_ptr) - 2).astype(np.int64)
+        local_h = None
+        if self._shift is not None:
+            local_h = np.asarray(
+                (times.tz_convert(LONDON_TZ) if times.tz is not None else times).hour, dtype=np.int64
+            )
+        by_hour = np.argsort(hour, kind="stable")
+        pair_call, pair_iv = [], []
+        for calls in np.split(by_hour, np.flatnonzero(np.diff(hour[by_hour])) + 1):
+            if not len(calls):
+                continue
+            h = int(hour[calls[0]])
+            ids = self._bucket_ids[self._bucket_ptr[h] : self._bucket_ptr[h + 1]]
+            tc = t[calls][:, None]
+            valid = (iv["start"][ids][None, :] <= tc) & (tc < iv["end"][ids][None, :])
+            if local_h is not None and self._shift is not None:
+                valid &= self._shift[iv["vehicle"][ids]][:, local_h[calls]].T
+            row, col = np.nonzero(valid)
+            pair_call.append(calls[row])
+            pair_iv.append(ids[col])
+        pc = np.concatenate(pair_call) if pair_call else np.zeros(0, dtype=np.int64)
+        pi = np.concatenate(pair_iv) if pair_iv else np.zeros(0, dtype=np.int64)
+        order = np.argsort(pc, kind="stable")  # call by call, each in its hour's order
+        pc, pi = pc[order], pi[order]
+        near = self._may_be_within(pi, c_lat[pc], c_lon[pc], radius)
+        pc, pi = pc[near], pi[near]
+        p_lat, p_lon = self._positions(pi, t[pc], near=(c_lat[pc], c_lon[pc], radius))
+        dist = haversine_m(c_lat[pc], c_lon[pc], p_lat, p_lon)
+        if box_km is None:
+            inside = dist <= radius
+        else:
+            half = box_km * 500
+            dy = (p_lat - c_lat[pc]) * _M_PER_DEG
+            dx = (p_lon - c_lon[pc]) * _M_PER_DEG * np.cos(np.radians(c_lat[pc]))
+            inside = (np.abs(dx) <= half) & (np.abs(dy) <= half)
+        keep = np.flatnonzero(inside)
+        keep = keep[np.argsort(dist[keep], kind="stable")]
+        keep = keep[np.argsort(pc[keep], kind="stable")]  # by call, nearest first (ties: the hour's order)
+        return IdleMatches(
+            ptr=np.searchsorted(pc[keep], np.arange(len(t) + 1)),
+            vehicle=iv["vehicle"][pi[keep]],
+            lat=p_lat[keep],
+            lon=p_lon[keep],
+            distance_m=dist[keep],
+            fleet_ids=self.vehicle_id,
+            fleet_types=self.vehicle_type,
+        )
 
     def _may_be_within(
-        self, ids: npt.NDArray[np.int64], lat: float, lon: float, radius_m: float
+        self,
+        ids: npt.NDArray[np.int64],
+        lat: npt.NDArray[np.float64],
+        lon: npt.NDArray[np.float64],
+        radius_m: float,
     ) -> npt.NDArray[np.bool_]:
-        """Whether each interval's vehicle can be within ``radius_m`` of the point.
+        """Whether each interval's vehicle can be within ``radius_m`` of its call's point.
 
         A point on a route of length ``L`` is within ``L`` of both its ends, so an interval whose nearer end is
         farther than ``radius + L`` is out.
@@ -285,15 +478,6 @@ class IdleFleet:
         d_from = haversine_m(lat, lon, iv["from_lat"][ids], iv["from_lon"][ids])
         d_to = haversine_m(lat, lon, iv["to_lat"][ids], iv["to_lon"][ids])
         return np.asarray(np.minimum(d_from, d_to) <= radius_m + DETOUR_BOUND * iv["crow_m"][ids] + 1000.0)
-
-    def _box_within(
-        self, ids: npt.NDArray[np.int64], lat: float, lon: float, radius_m: float
-    ) -> npt.NDArray[np.bool_]:
-        """Whether each interval's route (its bounding box) comes within ``radius_m`` of the point."""
-        iv = self.iv
-        near_lat = np.clip(lat, iv["bb_lat0"][ids], iv["bb_lat1"][ids])
-        near_lon = np.clip(lon, iv["bb_lon0"][ids], iv["bb_lon1"][ids])
-        return np.asarray(haversine_m(lat, lon, near_lat, near_lon) <= radius_m)
 
     def at(
         self,
@@ -309,41 +493,7 @@ class IdleFleet:
         ``box_km`` reads the study's "within 20 km²" the other way: a square of ``box_km`` × ``box_km`` centred on
         the call (``area_km2`` is then unused).
         """
-        t = pd.Timestamp(when).timestamp()
-        ids = self._candidates(t)
-        if self._shift is not None:
-            local_h = (
-                pd.Timestamp(when).tz_convert(LONDON_TZ).hour
-                if pd.Timestamp(when).tzinfo
-                else pd.Timestamp(when).hour
-            )
-            ids = ids[self._shift[self.iv["vehicle"][ids], local_h]]
-        radius = np.sqrt(area_km2 / np.pi) * 1000 if box_km is None else box_km * 1000 / np.sqrt(2)
-        ids = ids[self._may_be_within(ids, lat, lon, radius)]
-        for i in ids[np.isnan(self.iv["bb_lat0"][ids])]:
-            self._route(int(i))  # once per interval, ever: fills its bounding box
-        ids = ids[self._box_within(ids, lat, lon, radius)]
-        # where a fixed interval waits; a moving vehicle along its route
-        pos = np.stack([self.iv["to_lat"][ids], self.iv["to_lon"][ids]], axis=1)
-        for k in np.flatnonzero(self.iv["kind"][ids] != _FIXED):
-            pos[k] = self._position(int(ids[k]), t)
-        dist = haversine_m(lat, lon, pos[:, 0], pos[:, 1]) if len(ids) else np.zeros(0)
-        if box_km is None:
-            inside = np.flatnonzero(dist <= radius)
-        else:
-            half = box_km * 500
-            dy = (pos[:, 0] - lat) * _M_PER_DEG
-            dx = (pos[:, 1] - lon) * _M_PER_DEG * np.cos(np.radians(lat))
-            inside = np.flatnonzero((np.abs(dx) <= half) & (np.abs(dy) <= half))
-        inside = inside[np.argsort(dist[inside], kind="stable")]
-        veh = self.iv["vehicle"][ids[inside]]
-        return IdlePositions(
-            vehicle_id=[self.vehicle_id[k] for k in veh],
-            vehicle_type=[self.vehicle_type[k] for k in veh],
-            lat=pos[inside, 0],
-            lon=pos[inside, 1],
-            distance_m=dist[inside],
-        )
+        return self.at_many([when], [lat], [lon], area_km2=area_km2, box_km=box_km).of(0)
 
     def everywhere(self, when: datetime | pd.Timestamp) -> IdlePositions:
         """Every idle vehicle at ``when``, wherever it is (nearest Charing Cross first)."""

@@ -177,6 +177,12 @@ class RoadNetwork:
         return ptr, lat, lon, haversine_m(prev_lat, prev_lon, lat, lon)
 
     @cached_property
+    def arc_polyline_m(self) -> FloatArray:
+        """Each arc's length along its shape: the sum of its :attr:`arc_points` steps."""
+        ptr, _, _, step = self.arc_points
+        return np.add.reduceat(step, ptr[:-1]) if len(step) else np.zeros(0)
+
+    @cached_property
     def node_is_junction(self) -> npt.NDArray[np.bool_]:
         """Whether each node joins three or more neighbouring nodes (a junction, not a bend or a dead end)."""
         pairs = np.unique(np.sort(np.c_[self.arc_tail, self.arc_head], axis=1), axis=0)

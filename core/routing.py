@@ -28,13 +28,21 @@ import numpy as np
 import numpy.typing as npt
 import routingkit_cch as rk
 
-from core.coords import haversine_m
+from core.coords import haversine_m, haversine_one_m
 from core.errors import NoRouteError
 from core.io.profiles import read_profile
 from core.network import RoadNetwork, Snapped
 from core.profiles import NetworkProfile, Profile, StraightLineProfile, hour_of_week
 
-__all__ = ["NetworkRouter", "Route", "Router", "RoutingEngine", "StraightLineRouter", "contraction_order"]
+__all__ = [
+    "NetworkRouter",
+    "Route",
+    "RouteShape",
+    "Router",
+    "RoutingEngine",
+    "StraightLineRouter",
+    "contraction_order",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -55,6 +63,45 @@ class Route:
     """Off-road legs at the start and at the end, in metres (included in time and distance)."""
     step_m: FloatArray
     """Straight distance from each point of the polyline to the next (one fewer than the points), in metres."""
+
+
+@dataclass(frozen=True)
+class RouteShape:
+    """A route's geometry read at a share of its length, without its polyline being built point by point.
+
+    Its *pieces* join the points ``lat``/``lon`` (the start point, the start node, each arc's head node, the end
+    point): a straight leg where ``arc`` is -1, else along that arc's shape (``net``). Finding where a vehicle is
+    along its route costs a search of its few dozen pieces and one arc's vertices, where the whole polyline costs
+    several times that; both agree to rounding.
+    """
+
+    lat: FloatArray
+    lon: FloatArray
+    arc: npt.NDArray[np.int64]
+    """The arc of each piece (one fewer than the points), -1 for a straight leg."""
+    cum_m: FloatArray
+    """Length along the route at each point, from 0 to the route's length."""
+    net: RoadNetwork | None = None
+
+    def point_at(self, frac: float) -> tuple[float, float]:
+        """The point at share ``frac`` (0-1) of the route's length (its end when it has none)."""
+        total = float(self.cum_m[-1])
+        if total <= 0:
+            return float(self.lat[-1]), float(self.lon[-1])
+        d = frac * total
+        j = min(int(np.searchsorted(self.cum_m, d, side="right")) - 1, len(self.arc) - 1)
+        a, into = int(self.arc[j]), d - float(self.cum_m[j])
+        if a < 0 or self.net is None:
+            piece = float(self.cum_m[j + 1] - self.cum_m[j])
+            f = into / piece if piece > 0 else 1.0
+            return (float(self.lat[j] + f * (self.lat[j + 1] - self.lat[j])),
+                    float(self.lon[j] + f * (self.lon[j + 1] - self.lon[j])))  # fmt: skip
+        ptr, p_lat, p_lon, p_step = self.net.arc_points
+        lo, hi = int(ptr[a]), int(ptr[a + 1])
+        cum = np.concatenate([[0.0], np.cumsum(p_step[lo:hi])])
+        lat = np.concatenate([self.lat[j : j + 1], p_lat[lo:hi]])
+        lon = np.concatenate([self.lon[j : j + 1], p_lon[lo:hi]])
+        return float(np.interp(into, cum, lat)), float(np.interp(into, cum, lon))
 
 
 class Router(Protocol):
@@ -83,6 +130,10 @@ class Router(Protocol):
 
     def route(self, source: Snapped, target: Snapped, *, depart: Departure) -> Route:
         """The fastest route from source to target, with its geometry."""
+        ...
+
+    def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
+        """The fastest route's geometry, to be read at a share of its length."""
         ...
 
 
@@ -142,7 +193,8 @@ class NetworkRouter:
         self.net = net
         self.profile = profile
         self._cch = cch
-        self._band_of_hour = profile.band_of_hour
+        self.band_of_hour = profile.band_of_hour
+        """Hour of week -> speed band: hours of one band share one metric."""
         self._bands: dict[int, _Band] = {}
         self._lock = threading.Lock()
         self._local = threading.local()
@@ -153,12 +205,12 @@ class NetworkRouter:
 
     def prepare(self) -> None:
         """Customise every band now rather than on first use (a worker's warm-up)."""
-        for hour in range(len(self._band_of_hour)):
+        for hour in range(len(self.band_of_hour)):
             self._band(hour)
 
     def _band(self, depart: Departure) -> _Band:
         hour = hour_of_week(depart)
-        key = int(self._band_of_hour[hour])
+        key = int(self.band_of_hour[hour])
         band = self._bands.get(key)
         if band is None:
             with self._lock:
@@ -228,6 +280,17 @@ class NetworkRouter:
             return float("inf")
         return ms * 0.001 + self.profile.offroad_time_s(float(source.snap_m[0]) + float(target.snap_m[0]))
 
+    def path_ms(
+        self, source_nodes: npt.NDArray[np.int64], target_node: int, *, depart: Departure
+    ) -> npt.NDArray[np.float64]:
+        """The network part of the fastest paths from many nodes to one, in integer milliseconds (NaN: none).
+
+        The sum of the path's arc times, as :meth:`route` adds them, without unpacking the path.
+        """
+        q = self._queries(depart).many_to_one
+        q.repin_sources(source_nodes.tolist())
+        return np.array(q.distances_to(target_node), dtype=float)
+
     def path_arcs(self, source: Snapped, target: Snapped, *, depart: Departure) -> npt.NDArray[np.int64]:
         """The arcs of the fastest path between the snapped nodes, in order.
 
@@ -259,6 +322,27 @@ class NetworkRouter:
             snap_m=snap,
             step_m=step,
         )
+
+    def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
+        """The fastest route's pieces (:class:`RouteShape`), off-road legs included at both ends."""
+        arcs = self.path_arcs(source, target, depart=depart)
+        net = self.net
+        s = int(source.node_idx[0])
+        nodes = np.concatenate([[s], net.arc_head[arcs]])
+        head, tail = int(source.snap_m[0] > 0), int(target.snap_m[0] > 0)
+        lat = np.concatenate([source.lat[:head], net.node_lat[nodes], target.lat[:tail]])
+        lon = np.concatenate([source.lon[:head], net.node_lon[nodes], target.lon[:tail]])
+        piece_m = np.concatenate([np.zeros(head), net.arc_polyline_m[arcs], np.zeros(tail)])
+        if head:  # the off-road legs: start point -> start node, end node -> end point
+            piece_m[0] = haversine_one_m(
+                float(source.lat[0]), float(source.lon[0]), float(lat[1]), float(lon[1])
+            )
+        if tail:
+            piece_m[-1] = haversine_one_m(
+                float(lat[-2]), float(lon[-2]), float(target.lat[0]), float(target.lon[0])
+            )
+        arc = np.concatenate([np.full(head, -1), arcs, np.full(tail, -1)])
+        return RouteShape(lat, lon, arc, np.concatenate([[0.0], np.cumsum(piece_m)]), net)
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped
@@ -322,6 +406,11 @@ class StraightLineRouter:
             snap_m=(0.0, 0.0),
             step_m=haversine_m(source.lat[:1], source.lon[:1], target.lat[:1], target.lon[:1]),
         )
+
+    def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
+        """The straight segment as one leg."""
+        route = self.route(source, target, depart=depart)
+        return RouteShape(route.lat, route.lon, np.array([-1]), np.concatenate([[0.0], route.step_m]))
 
 
 class RoutingEngine:

@@ -52,6 +52,7 @@ from workers.results import (
 )
 
 __all__ = [
+    "BATCH_CALLS",
     "LEASE_EVERY",
     "benchmark_engines",
     "closed_loop_comparison",
@@ -64,7 +65,11 @@ __all__ = [
 ]
 
 LEASE_EVERY = 10
-"""Calls between renewals of a running job's lease (:data:`workers.results.LEASE_S`)."""
+"""Calls with details between renewals of a running job's lease (:data:`workers.results.LEASE_S`), each batch
+stored as it is done."""
+BATCH_CALLS = 500
+"""The same for calls without details: evaluated together (:meth:`core.evaluation.CallEvaluator.evaluate_batch`,
+about 0.3 s) and stored at once."""
 
 logger = logging.getLogger(__name__)
 
@@ -263,12 +268,13 @@ def evaluate_calls(
     started = time.perf_counter()
     job = get_current_job()
     written = 0
-    for k in range(0, len(incident_ids), LEASE_EVERY):
+    every = LEASE_EVERY if detail else BATCH_CALLS
+    for k in range(0, len(incident_ids), every):
         if job is not None:
             renew_lease(job.connection, job.id)
-        batch = incident_ids[k : k + LEASE_EVERY]
+        batch = incident_ids[k : k + every]
         try:
-            evaluations = [evaluator.evaluate(iid) for iid in batch]
+            evaluations = evaluator.evaluate_batch(batch, breakdown=detail)
         except KeyError as err:
             msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
             _fail(run_id, msg)

@@ -4,7 +4,16 @@ Bids are weighted factors with breakdowns; the mechanisms (SSI, OSI, PSI, RR and
 interface, chosen by name.
 """
 
-from core.auctions.bids import FACTORS, BidContext, Bidders, BidTable, CallInfo, compute_bids, read_weights
+from core.auctions.bids import (
+    FACTORS,
+    BidContext,
+    Bidders,
+    BidTable,
+    CallInfo,
+    check_weights,
+    compute_bids,
+    read_weights,
+)
 from core.auctions.mechanisms import (
     MECHANISMS,
     ONE_CALL_MECHANISMS,
@@ -28,6 +37,7 @@ __all__ = [
     "Mechanism",
     "TaskCosts",
     "allocate",
+    "check_weights",
     "compute_bids",
     "read_weights",
 ]

@@ -166,22 +166,33 @@ class BidTable:
         return int(np.argmin(bids)) if len(bids) and np.isfinite(bids).any() else None
 
 
-def compute_bids(bidders: Bidders, call: CallInfo, ctx: BidContext, weights: Mapping[str, float]) -> BidTable:
+def compute_bids(
+    bidders: Bidders,
+    call: CallInfo,
+    ctx: BidContext,
+    weights: Mapping[str, float],
+    *,
+    only: frozenset[str] | None = None,
+) -> BidTable:
     """Every bidder's bid for ``call``; factors with weight 0 are still computed, so the breakdown shows them.
+
+    ``only`` computes those factors alone and leaves the others 0: the same bids when it holds every factor that
+    weighs (an evaluation of many calls that shows no breakdown, whose weights were checked once, not per call).
 
     Raises
     ------
     ConfigError
         For a weight naming no factor, or when every weight is zero.
     """
-    check_weights(weights, "bid weights")
+    if only is None:
+        check_weights(weights, "bid weights")
     started = time.perf_counter()
     names = list(FACTORS)
-    values = (
-        np.column_stack([FACTORS[n](bidders, call, ctx) for n in names])
-        if len(bidders)
-        else np.zeros((0, len(names)))
-    )
+    values = np.zeros((len(bidders), len(names)))
+    if len(bidders):
+        for j, n in enumerate(names):
+            if only is None or n in only:
+                values[:, j] = FACTORS[n](bidders, call, ctx)
     w = np.array([float(weights.get(n, 0.0)) for n in names])
     # an unreachable bidder's travel time is inf; 0 × inf must not turn other factors' columns into NaN
     values = np.where(np.isinf(values) & (w[None, :] == 0), 0.0, values)

@@ -184,7 +184,7 @@ def _psi(costs: TaskCosts, _capacity: int | None) -> Allocation:
     for t in range(costs.n_tasks):
         col = costs.start[:, t]
         if costs.n_vehicles and np.isfinite(col).any():
-            v = int(np.argmin(col))
+            v = int(np.argmin(np.where(np.isfinite(col), col, np.inf)))  # a NaN bid is no bid
             a.give(v, t, float(col[v]))
     return a.result()
 
@@ -261,4 +261,25 @@ def allocate(mechanism: Mechanism | str, costs: TaskCosts, *, capacity: int | No
     except ValueError as err:
         msg = f"unknown mechanism {mechanism!r} (known: {', '.join(m.value for m in Mechanism)})"
         raise ConfigError(msg) from err
+    if costs.n_tasks == 1 and mech in _LOWEST_BID_WINS and (capacity is None or capacity >= 1):
+        return _one_task(costs)
     return MECHANISMS[mech](costs, capacity)
+
+
+_LOWEST_BID_WINS = (Mechanism.SSI, Mechanism.OSI, Mechanism.PSI)
+"""The mechanisms that award one task to its lowest finite bid (ties: the lower vehicle), agendas being empty."""
+
+
+def _one_task(costs: TaskCosts) -> Allocation:
+    """One task to its lowest finite bid: what SSI, OSI and PSI all do with it, without their rounds.
+
+    The evaluation of a year auctions 440,000 single calls, and the rounds' Python cost more than the bids.
+    """
+    bids = costs.start[:, 0]
+    finite = np.isfinite(bids)
+    if not finite.any():
+        return Allocation([None], [[] for _ in range(costs.n_vehicles)], [None])
+    v = int(np.argmin(np.where(finite, bids, np.inf)))
+    agendas: list[list[int]] = [[] for _ in range(costs.n_vehicles)]
+    agendas[v].append(0)
+    return Allocation([v], agendas, [float(bids[v])])

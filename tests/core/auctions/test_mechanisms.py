@@ -2,8 +2,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from core.auctions import Mechanism, TaskCosts, allocate
+from core.auctions import MECHANISMS, Mechanism, TaskCosts, allocate
 
 RNG = np.random.default_rng(5)
 RANDOM = TaskCosts(
@@ -97,3 +99,21 @@ def test_unreachable_bidders_never_win() -> None:
     for mech in ("ssi", "osi", "psi"):
         assert allocate(mech, costs).winner == [1]
     assert allocate("ssi", TaskCosts(start=np.array([[np.inf]]))).winner == [None]
+
+
+@given(
+    bids=st.lists(
+        st.one_of(st.sampled_from([60.0, 120.0, np.inf, np.nan]), st.floats(0, 2000, allow_nan=False)),
+        min_size=0,
+        max_size=8,
+    ),
+    capacity=st.sampled_from([None, 1, 2]),
+)
+@pytest.mark.parametrize("mechanism", [Mechanism.SSI, Mechanism.OSI, Mechanism.PSI])
+def test_one_call_takes_the_short_cut_to_what_the_rounds_award(
+    mechanism: Mechanism, bids: list[float], capacity: int | None
+) -> None:
+    """The one-task short cut (a year's 440,000 auctions) awards what the mechanism's own rounds do, ties included."""
+    costs = TaskCosts(start=np.array(bids, dtype=float).reshape(-1, 1))
+    rounds = MECHANISMS[mechanism](costs, capacity)
+    assert allocate(mechanism, costs, capacity=capacity) == rounds
