@@ -157,6 +157,7 @@ class CallEvaluator:
         live = coverage if coverage is not None else self.weights.get("coverage_loss", 0.0) > 0
         self.demand = DemandSurface.of(ds) if live else None
         """The demand surface for live coverage, or None (coverage_loss is then 0)."""
+        self._plain_context = BidContext(router=self.router)
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         inc = ds.incidents
         self._target_rows = pd.Index(inc["incident_id"].astype(str).to_numpy(object), dtype=object)
@@ -166,6 +167,10 @@ class CallEvaluator:
         self._targets = Snapped(t_lat, t_lon, t_node, t_dist)
         """Every call's point snapped at once (one KD-tree query, not one a call); :meth:`_target` checks the limit."""
         self._call_time = inc["call_time"].array  # its own unit and zone, as the table has them
+        local = pd.DatetimeIndex(self._call_time)
+        local = local.tz_convert(LONDON_TZ) if local.tz is not None else local
+        self._call_hour = np.asarray(local.day_of_week * 24 + local.hour, dtype=np.int64)
+        """Each call's hour of week (:func:`core.profiles.hour_of_week`), the router's band."""
         self._call_category = inc["category"].astype(str).to_numpy(object)
         self._call_ccg = inc["ccg"].astype(object).where(inc["ccg"].notna(), None).to_numpy(object)
         r = ds.responses.sort_values("dispatch_time", kind="stable")
@@ -208,7 +213,7 @@ class CallEvaluator:
     def _context(self, when: pd.Timestamp, bidders: IdlePositions) -> BidContext:
         """What the factors consult: the router, and with live coverage the hour's demand and London's idle fleet."""
         if self.demand is None:
-            return BidContext(router=self.router)
+            return self._plain_context
         everyone = self.idle.everywhere(when)
         bidding = set(bidders.vehicle_id)
         other = np.array([v not in bidding for v in everyone.vehicle_id], dtype=bool)
@@ -290,7 +295,8 @@ class CallEvaluator:
             bidders = idle.of(c)
             hist_idx = bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
             table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
-                                       position=position[a:b], breakdown=breakdown)  # fmt: skip
+                                       position=position[a:b], breakdown=breakdown,
+                                       hour_of_week=int(self._call_hour[j]))  # fmt: skip
             travel = table.values[:, table.factors.index("travel_time")]
             out.append(
                 CallEvaluation(
@@ -327,6 +333,7 @@ class CallEvaluator:
         historical: int = -1,
         position: Snapped | None = None,
         breakdown: bool = True,
+        hour_of_week: int | None = None,
     ) -> tuple[BidTable, int | None]:
         """The bids of the vehicles ``idle`` for a call, and the mechanism's pick (an index into ``idle``, or None).
 
@@ -334,7 +341,7 @@ class CallEvaluator:
         ``jobs_done`` is each bidder's workload, the record's when not given; ``historical`` the index of the
         vehicle the dispatcher sent (-1: none), which the mechanism ``historical`` picks. ``position``: the bidders
         already on the road (:meth:`core.network.RoadNetwork.on_road`); ``breakdown=False`` computes only the
-        factors that weigh (:func:`core.auctions.compute_bids`).
+        factors that weigh (:func:`core.auctions.compute_bids`); ``hour_of_week`` is ``when``'s, where known.
         """
         only = None if breakdown else self._weighed
         if jobs_done is None:
@@ -347,7 +354,8 @@ class CallEvaluator:
             home_ccg=[self.home_ccg.get(v) for v in idle.vehicle_id],
             jobs_done=jobs_done,
         )
-        call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6))
+        call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6),
+                        hour_of_week)  # fmt: skip
         table = compute_bids(bidders, call, self._context(when, idle), self.weights, only=only)
         costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[historical])
         return table, allocate(self.mechanism, costs).winner[0]

@@ -302,20 +302,22 @@ class IdleFleet:
         cached = self._routes.get(i)
         if cached is None:
             iv = self.iv
-            lat, lon = (
-                np.array([iv["from_lat"][i], iv["to_lat"][i]]),
-                np.array([iv["from_lon"][i], iv["to_lon"][i]]),
-            )
-            snap_m = np.array([iv["from_snap_m"][i], iv["to_snap_m"][i]])
-            if (snap_m <= self.engine.max_snap_m).all():  # as engine.snap would give, snapped when built
-                pts = Snapped(lat, lon, np.array([iv["from_node"][i], iv["to_node"][i]]), snap_m)
-            else:
-                pts = self.engine.snap(lat, lon)  # raises OutsideNetworkError, naming the distance
+            one = slice(i, i + 1)
+            ends = [Snapped(iv[f"{e}_lat"][one], iv[f"{e}_lon"][one], iv[f"{e}_node"][one], iv[f"{e}_snap_m"][one])
+                    for e in ("from", "to")]  # fmt: skip
+            if (
+                not max(iv["from_snap_m"][i], iv["to_snap_m"][i]) <= self.engine.max_snap_m
+            ):  # snapped when built
+                pts = self.engine.snap(  # raises OutsideNetworkError, naming the distance
+                    np.array([iv["from_lat"][i], iv["to_lat"][i]]),
+                    np.array([iv["from_lon"][i], iv["to_lon"][i]]),
+                )
+                ends = [pts[0], pts[1]]
             depart = int(iv["depart_hour"][i])
-            cached = self.router.shape(pts[0], pts[1], depart=depart)
+            cached = self.router.shape(ends[0], ends[1], depart=depart)
             iv["length_m"][i] = cached.cum_m[-1]
             if np.isnan(iv["duration"][i]):  # not a network route (:meth:`_durations` had none)
-                iv["duration"][i] = self.router.route(pts[0], pts[1], depart=depart).travel_time_s
+                iv["duration"][i] = self.router.route(ends[0], ends[1], depart=depart).travel_time_s
             # a view's threads share the fleet (the replay prepares a day in one); when the cache is full its
             # oldest half goes: a year's routes would not fit in memory
             with self._routes_lock:

@@ -17,6 +17,7 @@ Weights come from ``core/data/auctions/weights.json`` (presets ``study`` and ``b
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import time
@@ -73,6 +74,9 @@ class CallInfo:
     ccg: str | None
     convey_probability: float
     """Chance the patient will need taking to hospital (from the category or complaint)."""
+    hour_of_week: int | None = None
+    """``when``'s hour of week (:func:`core.profiles.hour_of_week`) where the caller knows it: the router's speed
+    band without converting ``when`` again."""
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,9 @@ Factor = Callable[[Bidders, CallInfo, BidContext], FloatArray]
 
 def travel_time(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
     """Seconds from each bidder to the call (one many-to-one query)."""
-    return ctx.router.many_to_one(b.position, call.target, depart=call.when)
+    return ctx.router.many_to_one(
+        b.position, call.target, depart=call.when if call.hour_of_week is None else call.hour_of_week
+    )
 
 
 def coverage_loss(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
@@ -193,10 +199,19 @@ def compute_bids(
         for j, n in enumerate(names):
             if only is None or n in only:
                 values[:, j] = FACTORS[n](bidders, call, ctx)
-    w = np.array([float(weights.get(n, 0.0)) for n in names])
+    w = _weight_vector(tuple(weights.get(n, 0.0) for n in names))
     # an unreachable bidder's travel time is inf; 0 × inf must not turn other factors' columns into NaN
-    values = np.where(np.isinf(values) & (w[None, :] == 0), 0.0, values)
+    if not np.isfinite(values).all():
+        values = np.where(np.isinf(values) & (w[None, :] == 0), 0.0, values)
     return BidTable(list(bidders.vehicle_id), names, values, w, time.perf_counter() - started)
+
+
+@functools.lru_cache(maxsize=64)
+def _weight_vector(weights: tuple[float, ...]) -> FloatArray:
+    """The weights in factor order, as an array made once (an evaluation bids 440,000 times with the same)."""
+    w = np.array(weights, dtype=float)
+    w.flags.writeable = False
+    return w
 
 
 def check_weights(weights: object, where: str) -> dict[str, float]:

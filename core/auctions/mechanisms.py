@@ -276,10 +276,10 @@ def _one_task(costs: TaskCosts) -> Allocation:
     The evaluation of a year auctions 440,000 single calls, and the rounds' Python cost more than the bids.
     """
     bids = costs.start[:, 0]
-    finite = np.isfinite(bids)
-    if not finite.any():
-        return Allocation([None], [[] for _ in range(costs.n_vehicles)], [None])
-    v = int(np.argmin(np.where(finite, bids, np.inf)))
+    low = np.where(np.isfinite(bids), bids, np.inf)  # a NaN bid is no bid
+    v = int(np.argmin(low)) if len(low) else -1
     agendas: list[list[int]] = [[] for _ in range(costs.n_vehicles)]
+    if v < 0 or low[v] == np.inf:
+        return Allocation([None], agendas, [None])
     agendas[v].append(0)
     return Allocation([v], agendas, [float(bids[v])])
