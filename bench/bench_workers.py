@@ -2,8 +2,9 @@
 
     python bench/bench_workers.py [--data DIR] [--year-data DIR] [--date 2016-01-05]
 
-1. A whole day of calls (the demo day's full volume) through 2 warm workers: submission to last result
-   (target <= 20 s), in chunks of 50 and with one job per call.
+1. A whole day of calls (the demo day's full volume) through 2 warm workers (started, data loaded, the day's
+   routes not yet made): submission to last result, in the default chunks (target <= 1 s, issue 16) and with one
+   job per call (target <= 20 s).
 2. The per-job overhead of RQ + Redis: the same chunks through 1 worker vs the job function called directly.
 3. With ``--year-data``: every Category A call of the year through 1 and then 2 workers: calls/s, the speed-up
    (target >= 1.8x) and the total with 2 workers (target <= 300 s, including the workers' start-up).
@@ -22,7 +23,7 @@ from core.io.dataset import bundled_demo_path
 from core.profiles import LONDON_TZ
 from workers import jobs
 from workers.embedded import private_redis, spawn_workers
-from workers.queue import connect, submit_calls, wait
+from workers.queue import PLAIN_CHUNK_SIZE, connect, submit_calls, wait
 from workers.results import read_progress
 
 
@@ -55,11 +56,12 @@ def main() -> None:
     with private_redis() as url:
         with spawn_workers(url, 2, data_dir=args.data):
             warm_up(url, fingerprint, day)
-            chunked = run_through(url, fingerprint, day, 50, "day-chunks")
+            chunked = run_through(url, fingerprint, day, PLAIN_CHUNK_SIZE, "day-chunks")
             single = run_through(url, fingerprint, day, 1, "day-single")
         print(
-            f"1. whole day through 2 workers: chunks of 50 {chunked:.1f} s, one job per call {single:.1f} s   "
-            f"target <= 20 s: {'met' if min(chunked, single) <= 20 else 'MISSED'}"
+            f"1. whole day through 2 warm workers: chunks of {PLAIN_CHUNK_SIZE} {chunked:.2f} s (target <= 1 s: "
+            f"{'met' if chunked <= 1 else 'MISSED'}), one job per call {single:.1f} s (target <= 20 s: "
+            f"{'met' if single <= 20 else 'MISSED'})"
         )
         sample = day[:1000]
         jobs.serve(args.data)

@@ -45,7 +45,9 @@ def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path
 @click.option(
     "--wait/--no-wait", default=True, show_default=True, help="Wait for the results and print a summary."
 )
-@click.option("--chunk-size", type=click.IntRange(min=1), default=50, show_default=True)
+@click.option(
+    "--chunk-size", type=click.IntRange(min=1), default=200, show_default=True, help="Calls per worker job."
+)
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1), default=1800, show_default=True)
 @data_option
 def replay(

@@ -51,6 +51,7 @@ __all__ = [
     "CHUNK_SIZE",
     "DEFAULT_QUEUE",
     "JOB_TIMEOUT_S",
+    "PLAIN_CHUNK_SIZE",
     "STRANDED_S",
     "RedisUnavailable",
     "Run",
@@ -75,6 +76,10 @@ logger = logging.getLogger(__name__)
 DEFAULT_QUEUE = "dispatch"
 """The queue name when none is configured."""
 CHUNK_SIZE = 50
+"""Calls per job of a run with details (a replay's map): each job's calls appear together."""
+PLAIN_CHUNK_SIZE = 200
+"""Calls per job without details: RQ and Redis cost about 7 ms a job, and 200 calls take about 0.1 s (a day of
+3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks of 50, bench/bench_workers.py)."""
 """Calls per job: one job per call costs more in RQ and Redis overhead than the evaluation itself."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
@@ -163,14 +168,16 @@ def submit_calls(
     mechanism: str = "ssi",
     weights: dict[str, float] | None = None,
     area_km2: float = 20.0,
-    chunk_size: int = CHUNK_SIZE,
+    chunk_size: int | None = None,
     queue: str = DEFAULT_QUEUE,
     detail: bool = False,
 ) -> Run:
     """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs.
 
     ``detail`` also stores each call's routes and bid breakdown (:func:`workers.results.read_detail`).
+    ``chunk_size``: calls per job (:data:`CHUNK_SIZE` with details, else :data:`PLAIN_CHUNK_SIZE`).
     """
+    chunk_size = chunk_size or (CHUNK_SIZE if detail else PLAIN_CHUNK_SIZE)
     weights = (
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with

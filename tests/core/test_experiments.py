@@ -140,3 +140,22 @@ def test_rows_gathered_in_parts_make_the_same_table(
     monkeypatch.setattr(core.evaluation, "ROWS_AT_ONCE", 300)
     pd.testing.assert_frame_equal(evaluator.evaluate_many(ids), whole)
     assert evaluator.evaluate_many([]).empty
+
+
+@pytest.mark.parametrize(
+    ("preset", "mechanism"), [("study", "ssi"), ("balanced", "ssi"), ("study", "closest")]
+)
+def test_a_call_alone_with_its_breakdown_is_the_row_of_the_batch(
+    evaluator: CallEvaluator, preset: str, mechanism: str
+) -> None:
+    """evaluate() (every factor, for the reviewer) and evaluate_many() (the factors that weigh) agree call by call."""
+    from core.auctions import read_weights
+    from core.evaluation import CallEvaluator as Evaluator
+
+    ev = Evaluator(evaluator.ds, evaluator.engine, weights=read_weights(preset), mechanism=mechanism,
+                   idle=evaluator.idle)  # fmt: skip
+    ids = calls_in(ev.ds, CONDITIONS["1W-nC"])["incident_id"].tolist()[::60]
+    table = ev.evaluate_many(ids)
+    alone = pd.DataFrame([ev.evaluate(i).record() for i in ids])
+    pd.testing.assert_frame_equal(alone, table)
+    assert table["n_bidders"].sum() > 200

@@ -218,3 +218,60 @@ def test_routes_dropped_from_a_full_cache_are_routed_again_the_same(
     assert len(small.idle._routes) < 20
     assert calls_fingerprint(again.iloc[:400]) == calls_fingerprint(kept)
     assert calls_fingerprint(again.iloc[400:].reset_index(drop=True)) == calls_fingerprint(kept.iloc[:50])
+
+
+@pytest.fixture(scope="module")
+def demo_fleet(engine: RoutingEngine, demo: Dataset) -> IdleFleet:
+    return IdleFleet(demo, engine)
+
+
+def demo_calls(demo: Dataset, n: int, seed: int) -> pd.DataFrame:
+    return demo.incidents.sample(n, random_state=seed)
+
+
+def test_a_batch_of_calls_gets_what_each_call_gets_alone(demo_fleet: IdleFleet, demo: Dataset) -> None:
+    calls = demo_calls(demo, 120, 1)
+    for box in (None, 6.0):
+        batch = demo_fleet.at_many(calls["call_time"].array, calls["lat"], calls["lon"], box_km=box)
+        assert len(batch) == len(calls)
+        for k, (_, c) in enumerate(calls.iterrows()):
+            alone, together = demo_fleet.at(c["call_time"], c["lat"], c["lon"], box_km=box), batch.of(k)
+            assert alone.vehicle_id == together.vehicle_id
+            np.testing.assert_array_equal(alone.distance_m, together.distance_m)
+    assert sum(len(batch.of(k)) for k in range(len(calls))) > 100  # the calls had bidders to compare
+
+
+def test_travel_times_from_the_sweeps_are_the_routes_to_the_bit(
+    demo_fleet: IdleFleet, engine: RoutingEngine
+) -> None:
+    """An interval's duration (many-to-one, grouped by band and station) is its route's travel time."""
+    iv = demo_fleet.iv
+    ids = np.flatnonzero(iv["kind"] != 0)[::97]
+    got = demo_fleet._durations(ids)
+    router = engine.router("civilian")
+    for i, d in zip(ids[:60], got[:60], strict=False):
+        ends = engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
+        assert d == router.route(ends[0], ends[1], depart=int(iv["depart_hour"][i])).travel_time_s
+    # and the bound on each route's length holds
+    for i in ids[:60]:
+        assert demo_fleet._route(int(i)).cum_m[-1] <= iv["reach_m"][i] + 1e-6
+
+
+def test_a_vehicle_left_unplaced_is_truly_out_of_reach(demo_fleet: IdleFleet, demo: Dataset) -> None:
+    """The bounds that skip placing (and routing) a vehicle on the road never skip one within the radius."""
+    calls = demo_calls(demo, 300, 2)
+    t = np.array([c.timestamp() for c in calls["call_time"]])
+    iv = demo_fleet.iv
+    skipped = placed = 0
+    for radius in (2523.0, 6000.0):
+        for k in range(len(calls)):
+            ids = np.flatnonzero((iv["start"] <= t[k]) & (t[k] < iv["end"]) & (iv["kind"] != 0))
+            when = np.full(len(ids), t[k])
+            lat, lon = np.full(len(ids), calls["lat"].iloc[k]), np.full(len(ids), calls["lon"].iloc[k])
+            bounded = demo_fleet._positions(ids, when, near=(lat, lon, radius))
+            exact = demo_fleet._positions(ids, when)
+            out = np.isnan(bounded[0])
+            assert (haversine_m(lat[out], lon[out], exact[0][out], exact[1][out]) > radius).all()
+            np.testing.assert_array_equal(bounded[0][~out], exact[0][~out])
+            skipped, placed = skipped + int(out.sum()), placed + int((~out).sum())
+    assert skipped > 1000 and placed > 100  # both branches were exercised

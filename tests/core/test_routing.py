@@ -229,3 +229,37 @@ def test_a_snapped_point_is_a_view_and_out_of_range_is_an_index_error(london: Ro
     assert (int(a.node_idx[0]), int(b.node_idx[0]), int(pts[-1].node_idx[0])) == (3, 5, 5)
     with pytest.raises(IndexError):
         pts[2]
+
+
+@pytest.mark.parametrize("profile", ["civilian", "straight-line"])
+def test_a_route_shape_reads_the_point_the_polyline_has_at_every_share(
+    london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator, profile: str
+) -> None:
+    """RouteShape.point_at (the idle fleet's positions) against np.interp along the whole polyline."""
+    router = engine.router(profile)
+    for _ in range(15):
+        i, j = rng.choice(london.n_nodes, 2, replace=False)
+        pts = engine.snap(london.node_lat[[i, j]] + rng.normal(0, 0.002, 2),
+                          london.node_lon[[i, j]] + rng.normal(0, 0.002, 2))  # fmt: skip
+        route, shape = (router.route(pts[0], pts[1], depart=8), router.shape(pts[0], pts[1], depart=8))
+        cum = np.concatenate([[0.0], np.cumsum(route.step_m)])
+        assert shape.cum_m[-1] == pytest.approx(cum[-1], rel=1e-9)
+        for frac in [0.0, 1.0, *rng.uniform(0, 1, 8)]:
+            expect = np.interp(frac * cum[-1], cum, route.lat), np.interp(frac * cum[-1], cum, route.lon)
+            assert haversine_m(*shape.point_at(frac), *expect) < 1e-3  # a millimetre
+
+
+def test_path_times_are_the_routes_own_to_the_bit(
+    london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator
+) -> None:
+    """path_ms (one sweep for many starts) gives each route's network time exactly, and NaN where there is none."""
+    router = engine.router("civilian")
+    assert isinstance(router, NetworkRouter)
+    target = int(rng.integers(london.n_nodes))
+    sources = rng.choice(london.n_nodes, 40, replace=False)
+    for hour in (3, 8, 17):
+        ms = router.path_ms(sources, target, depart=hour)
+        weights = router.arc_weights_ms(hour)
+        for s, m in zip(sources, ms, strict=True):
+            arcs = router.path_arcs(at_nodes(london, [s]), at_nodes(london, [target]), depart=hour)
+            assert m == weights[arcs].sum()
