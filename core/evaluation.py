@@ -23,6 +23,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from core.auctions import (
+    LOWEST_BID_WINS,
     BidContext,
     Bidders,
     BidTable,
@@ -31,6 +32,7 @@ from core.auctions import (
     allocate,
     check_weights,
     compute_bids,
+    lowest_bid,
     read_weights,
 )
 from core.coords import haversine_m
@@ -154,6 +156,14 @@ class CallEvaluator:
         self.weights = check_weights(weights if weights is not None else read_weights("study"), "bid weights")
         self._weighed = frozenset(n for n, w in self.weights.items() if w > 0)
         """The factors whose weight is positive: the only ones that can change a pick."""
+        self._travel_weight = (
+            self.weights["travel_time"]
+            if self._weighed == {"travel_time"} and mechanism in LOWEST_BID_WINS
+            else None
+        )
+        """Where travel time alone weighs and the lowest bid wins (the study's auction), its weight: a call's bids
+        are then its bidders' travel times times it (:func:`core.auctions.compute_bids` adds the other factors'
+        zeros), and its pick :func:`core.auctions.lowest_bid`, so a batch needs neither tables nor rounds."""
         live = coverage if coverage is not None else self.weights.get("coverage_loss", 0.0) > 0
         self.demand = DemandSurface.of(ds) if live else None
         """The demand surface for live coverage, or None (coverage_loss is then 0)."""
@@ -268,7 +278,8 @@ class CallEvaluator:
         """Evaluate calls together: their idle fleets in one query, their bidders snapped at once.
 
         The same evaluation as one call at a time, which would cost more in Python than in routing. Without
-        ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick.
+        ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick, and
+        where travel time alone weighs there is no bid table at all (``bids`` is None).
         """
         k = self._rows(incident_ids)
         times = self._call_time[k]
@@ -294,10 +305,15 @@ class CallEvaluator:
                 continue
             bidders = idle.of(c)
             hist_idx = bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
-            table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
-                                       position=position[a:b], breakdown=breakdown,
-                                       hour_of_week=int(self._call_hour[j]))  # fmt: skip
-            travel = table.values[:, table.factors.index("travel_time")]
+            table: BidTable | None = None
+            if not breakdown and self._travel_weight is not None:
+                travel = self.router.many_to_one(position[a:b], target, depart=int(self._call_hour[j]))
+                pick = lowest_bid(travel * self._travel_weight)
+            else:
+                table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
+                                           position=position[a:b], breakdown=breakdown,
+                                           hour_of_week=int(self._call_hour[j]))  # fmt: skip
+                travel = table.values[:, table.factors.index("travel_time")]
             out.append(
                 CallEvaluation(
                     incident_id=iid,

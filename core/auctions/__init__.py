@@ -15,6 +15,7 @@ from core.auctions.bids import (
     read_weights,
 )
 from core.auctions.mechanisms import (
+    LOWEST_BID_WINS,
     MECHANISMS,
     ONE_CALL_MECHANISMS,
     ONE_CALL_NOTE,
@@ -22,10 +23,12 @@ from core.auctions.mechanisms import (
     Mechanism,
     TaskCosts,
     allocate,
+    lowest_bid,
 )
 
 __all__ = [
     "FACTORS",
+    "LOWEST_BID_WINS",
     "MECHANISMS",
     "ONE_CALL_MECHANISMS",
     "ONE_CALL_NOTE",
@@ -39,5 +42,6 @@ __all__ = [
     "allocate",
     "check_weights",
     "compute_bids",
+    "lowest_bid",
     "read_weights",
 ]

@@ -33,6 +33,7 @@ import numpy.typing as npt
 from core.errors import ConfigError
 
 __all__ = [
+    "LOWEST_BID_WINS",
     "MECHANISMS",
     "ONE_CALL_MECHANISMS",
     "ONE_CALL_NOTE",
@@ -40,6 +41,7 @@ __all__ = [
     "Mechanism",
     "TaskCosts",
     "allocate",
+    "lowest_bid",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -261,12 +263,12 @@ def allocate(mechanism: Mechanism | str, costs: TaskCosts, *, capacity: int | No
     except ValueError as err:
         msg = f"unknown mechanism {mechanism!r} (known: {', '.join(m.value for m in Mechanism)})"
         raise ConfigError(msg) from err
-    if costs.n_tasks == 1 and mech in _LOWEST_BID_WINS and (capacity is None or capacity >= 1):
+    if costs.n_tasks == 1 and mech in LOWEST_BID_WINS and (capacity is None or capacity >= 1):
         return _one_task(costs)
     return MECHANISMS[mech](costs, capacity)
 
 
-_LOWEST_BID_WINS = (Mechanism.SSI, Mechanism.OSI, Mechanism.PSI)
+LOWEST_BID_WINS = (Mechanism.SSI, Mechanism.OSI, Mechanism.PSI)
 """The mechanisms that award one task to its lowest finite bid (ties: the lower vehicle), agendas being empty."""
 
 
@@ -276,10 +278,16 @@ def _one_task(costs: TaskCosts) -> Allocation:
     The evaluation of a year auctions 440,000 single calls, and the rounds' Python cost more than the bids.
     """
     bids = costs.start[:, 0]
-    low = np.where(np.isfinite(bids), bids, np.inf)  # a NaN bid is no bid
-    v = int(np.argmin(low)) if len(low) else -1
+    v = lowest_bid(bids)
     agendas: list[list[int]] = [[] for _ in range(costs.n_vehicles)]
-    if v < 0 or low[v] == np.inf:
+    if v is None:
         return Allocation([None], agendas, [None])
     agendas[v].append(0)
     return Allocation([v], agendas, [float(bids[v])])
+
+
+def lowest_bid(bids: FloatArray) -> int | None:
+    """The bidder with the lowest finite bid (ties: the first), or None: who wins one call under SSI, OSI or PSI."""
+    low = np.where(np.isfinite(bids), bids, np.inf)  # a NaN bid is no bid
+    v = int(np.argmin(low)) if len(low) else -1
+    return None if v < 0 or low[v] == np.inf else v
