@@ -40,13 +40,17 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "workload (jobs on shift)": (("core/evaluation.py", "jobs_done"),),
 }
 """The breakdown's parts: the cumulative time of these functions. The idle query is ``IdleFleet.at_many`` less the
-routes, times and positions it asks for; the bids are less the bidders' many-to-one query (a part of routing the
-call); bookkeeping is the rest of ``evaluate_batch``."""
+routes, times and positions it asks for; the bids are less their travel-time factor (the bidders' many-to-one query,
+a part of routing the call), plus the study auction's pick in a batch; bookkeeping is the rest of ``evaluate_batch``."""
 
 
-def _cumulative(stats: pstats.Stats, file: str, name: str) -> float:
+def _cumulative(stats: pstats.Stats, file: str, name: str, *, by: str | None = None) -> float:
+    """The cumulative seconds of ``file``'s function ``name``; only of its calls from file ``by`` if given."""
     raw = stats.stats  # type: ignore[attr-defined]
-    return sum(v[3] for (f, _, n), v in raw.items() if f.endswith(file) and n == name)
+    found = [v for (f, _, n), v in raw.items() if f.endswith(file) and n == name]
+    if by is None:
+        return sum(v[3] for v in found)
+    return sum(c[3] for v in found for (cf, _, _), c in v[4].items() if cf.endswith(by))
 
 
 def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) -> dict[str, float]:
@@ -57,7 +61,10 @@ def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) 
     stats = pstats.Stats(prof)
     parts = {label: sum(_cumulative(stats, f, n) for f, n in fns) for label, fns in PARTS.items()}
     parts["idle query (hours, bounds, order)"] -= sum(parts[k] for k in list(PARTS)[:3])
-    parts["bids and allocation"] -= _cumulative(stats, "core/routing.py", "many_to_one")
+    parts["bids and allocation"] -= _cumulative(stats, "core/auctions/bids.py", "travel_time")
+    parts["bids and allocation"] += _cumulative(
+        stats, "core/auctions/mechanisms.py", "lowest_bid", by="evaluation.py"
+    )
     total = _cumulative(stats, "core/evaluation.py", "evaluate_batch")
     parts["bookkeeping (the rest of evaluate_batch)"] = total - sum(parts.values())
     parts["total"] = total

@@ -107,6 +107,22 @@ class CallEvaluation:
         }  # fmt: skip
 
 
+class _Labels:
+    """A column of few distinct strings (categories, CCGs, vehicles) kept as codes.
+
+    A year's calls hold a million, and a Python string each would cost 60 bytes; ``labels[k]`` is the string, or
+    None where the column has none.
+    """
+
+    def __init__(self, column: pd.Series) -> None:
+        codes, uniques = pd.factorize(column, use_na_sentinel=True)
+        self._codes = codes.astype(np.int32)
+        self._labels: list[str | None] = [*(str(u) for u in uniques), None]  # code -1: the last, None
+
+    def __getitem__(self, k: int) -> str | None:
+        return self._labels[int(self._codes[k])]
+
+
 def calls_fingerprint(calls: pd.DataFrame) -> str:
     """A short id of an evaluated calls table's content (:meth:`CallEvaluator.evaluate_many`), order included.
 
@@ -181,13 +197,17 @@ class CallEvaluator:
         local = local.tz_convert(LONDON_TZ) if local.tz is not None else local
         self._call_hour = np.asarray(local.day_of_week * 24 + local.hour, dtype=np.int64)
         """Each call's hour of week (:func:`core.profiles.hour_of_week`), the router's band."""
-        self._call_category = inc["category"].astype(str).to_numpy(object)
-        self._call_ccg = inc["ccg"].astype(object).where(inc["ccg"].notna(), None).to_numpy(object)
-        r = ds.responses.sort_values("dispatch_time", kind="stable")
-        self.first = first_sent(r).set_index("incident_id")
+        self._call_category = _Labels(inc["category"].astype(str))
+        self._call_ccg = _Labels(inc["ccg"])
+        needed = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon",
+                  "conveyed", "first_responder"]  # fmt: skip
+        r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
+        kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
+        self.first = first_sent(r)[kept].set_index("incident_id")
+        """Each call's historical vehicle, where and when it was sent and when it arrived (:func:`first_sent`)."""
         f = self.first
         self._first_rows = pd.Index(f.index.astype(str).to_numpy(object), dtype=object)
-        self._first_vehicle = f["vehicle_id"].astype(str).to_numpy(object)
+        self._first_vehicle = _Labels(f["vehicle_id"].astype(str))
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
         )
@@ -202,7 +222,13 @@ class CallEvaluator:
         shifts = vehicles["shift"] if "shift" in vehicles else pd.Series(dtype=object)
         self.shift_start = {str(k): b[0] for k, s in shifts.items() if (b := shift_bounds(s)) is not None}
         """Vehicle -> the local hour its daily shift starts, where the vehicles table says."""
-        self.dispatches = {v: epoch_ns(g["dispatch_time"]) for v, g in r.groupby("vehicle_id")}
+        codes, vehicles_sent = pd.factorize(r["vehicle_id"].astype(str))
+        order = np.argsort(codes, kind="stable")  # stable: each vehicle's in dispatch order
+        times, cut = (
+            epoch_ns(r["dispatch_time"])[order],
+            np.searchsorted(codes[order], np.arange(len(vehicles_sent) + 1)),
+        )
+        self.dispatches = {str(v): times[cut[k] : cut[k + 1]] for k, v in enumerate(vehicles_sent)}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
         attended = self.first.index
         conveyed = set(r.loc[r["conveyed"].astype(bool), "incident_id"])
@@ -248,7 +274,7 @@ class CallEvaluator:
             when,
             float(self._targets.lat[k]),
             float(self._targets.lon[k]),
-            self._call_category[k],
+            cast(str, self._call_category[k]),
             self._call_ccg[k],
         )
 
@@ -291,7 +317,7 @@ class CallEvaluator:
         no_oracle = None if self.truth is None else (float("nan"), float("nan"))
         out = []
         for c, (iid, j, f) in enumerate(zip(incident_ids, k, first, strict=True)):
-            category, ccg, target = self._call_category[j], self._call_ccg[j], targets[c : c + 1]
+            category, ccg, target = cast(str, self._call_category[j]), self._call_ccg[j], targets[c : c + 1]
             hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
             if f >= 0:  # the historical vehicle: from where and when it was sent
                 hist_vehicle, hist_observed = str(self._first_vehicle[f]), float(self._first_observed[f])

@@ -158,9 +158,22 @@ class IdleFleet:
         """Speed band -> the most metres of road an arc has per millisecond of its time."""
 
     def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
-        r = responses.assign(v=responses["vehicle_id"].map(index)).sort_values(
-            ["v", "dispatch_time", "clear_time"],
-            kind="stable",  # a job stood down as it was sent: first
+        cols = [
+            "vehicle_id",
+            "dispatch_time",
+            "clear_time",
+            "dispatch_lat",
+            "dispatch_lon",
+            "clear_lat",
+            "clear_lon",
+        ]
+        r = (
+            responses[cols]
+            .assign(v=responses["vehicle_id"].map(index))
+            .sort_values(
+                ["v", "dispatch_time", "clear_time"],
+                kind="stable",  # a job stood down as it was sent: first
+            )
         )
         v = r["v"].to_numpy(np.int64)
         disp = epoch_ns(r["dispatch_time"]) / 1e9

@@ -97,6 +97,10 @@ class BuildReport:
         )
 
 
+_PARALLEL_QUERY = 100_000
+"""Points from which a nearest-node query uses every core (the same answers; below it threads cost more)."""
+
+
 @dataclass(frozen=True)
 class Snapped:
     """Points snapped to their nearest network node.
@@ -219,13 +223,14 @@ class RoadNetwork:
 
     def _nearest(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], IntArray]:
         xy = self.project_m(lat, lon)
+        workers = -1 if len(xy) >= _PARALLEL_QUERY else 1  # a data set's points at once: every core
         if np.isfinite(xy.sum()):  # the usual case, without the masking (a NaN or inf makes the sum one)
-            dist, idx = self._tree.query(xy)
+            dist, idx = self._tree.query(xy, workers=workers)
             return dist, idx.astype(np.int64, copy=False)
         ok = np.isfinite(xy).all(axis=1)
         dist, idx = np.full(len(xy), np.inf), np.zeros(len(xy), dtype=np.int64)
         if ok.any():
-            dist[ok], idx[ok] = self._tree.query(xy[ok])
+            dist[ok], idx[ok] = self._tree.query(xy[ok], workers=workers)
         return dist, idx
 
     def nearest_nodes(

@@ -53,12 +53,17 @@ class Comparison:
         return self.mean_a_s - self.mean_b_s
 
 
+DRAWS_AT_ONCE = 8_000_000
+"""Bootstrap draws made at once (:func:`bootstrap_mean_ci`): 128 MB of indices and as much of values."""
+
+
 def bootstrap_mean_ci(
     values: npt.ArrayLike, *, seed: int = 0, resamples: int = BOOTSTRAP_RESAMPLES
 ) -> tuple[float, float]:
     """Percentile bootstrap 95% CI of the mean of ``values`` (NaN, NaN with fewer than 2 values).
 
-    Resampled in batches, so that a year of calls (440,000) needs about 100 MB, not gigabytes.
+    Resampled in batches of 8 million draws (about 130 MB), so that a year of calls (440,000) needs no more; the
+    draws, and so the interval, are the same whatever the batch.
 
     >>> lo, hi = bootstrap_mean_ci(np.arange(100.0), seed=1)
     >>> 43 < lo < 49.5 < hi < 56
@@ -68,7 +73,7 @@ def bootstrap_mean_ci(
     if len(x) < 2:
         return _NAN, _NAN
     rng = np.random.default_rng(seed)
-    batch = max(1, min(resamples, 30_000_000 // len(x)))
+    batch = max(1, min(resamples, DRAWS_AT_ONCE // len(x)))
     means = np.empty(resamples)
     for start in range(0, resamples, batch):
         k = min(batch, resamples - start)

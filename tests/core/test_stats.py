@@ -76,3 +76,12 @@ def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
     assert k.historical.within_target == 0.5 and k.auction.within_target == 1.0
     assert k.share_different == 0.5
     assert auction_kpis(results.iloc[:0]).calls == 0
+
+
+def test_the_bootstrap_is_the_same_whatever_its_batches(monkeypatch: pytest.MonkeyPatch) -> None:
+    import core.stats
+
+    x = np.random.default_rng(3).normal(300, 60, 4_001)
+    whole = bootstrap_mean_ci(x, seed=4)
+    monkeypatch.setattr(core.stats, "DRAWS_AT_ONCE", 4_001 * 7)  # 7 resamples a batch, not all 2,000 at once
+    assert bootstrap_mean_ci(x, seed=4) == whole
