@@ -15,6 +15,7 @@ __all__ = [
     "NoRouteError",
     "OutsideNetworkError",
     "SimulationError",
+    "UnknownIncidentError",
 ]
 
 
@@ -40,6 +41,10 @@ class SimulationError(BluelightError, RuntimeError):
 
 class NoRouteError(BluelightError, LookupError):
     """No path joins two points on the road network."""
+
+
+class UnknownIncidentError(BluelightError, KeyError):
+    """An incident id that is not in the data set (``args[0]`` is the id), as a KeyError would say."""
 
 
 class OutsideNetworkError(DataError):

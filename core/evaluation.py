@@ -37,6 +37,7 @@ from core.auctions import (
 )
 from core.coords import haversine_m
 from core.coverage import DemandSurface
+from core.errors import UnknownIncidentError
 from core.idle import (
     DEFAULT_AREA_KM2,
     DEFAULT_IDLE_MODEL,
@@ -283,14 +284,14 @@ class CallEvaluator:
 
         Raises
         ------
-        KeyError
-            Naming the first incident that is not in the data set.
+        UnknownIncidentError
+            Naming the first incident that is not in the data set (a KeyError).
         OutsideNetworkError
             For a call farther from the roads than the engine's limit (as :meth:`core.routing.RoutingEngine.snap`).
         """
         k = self._target_rows.get_indexer(pd.Index(incident_ids))
         if (k < 0).any():
-            raise KeyError(incident_ids[int(np.flatnonzero(k < 0)[0])])
+            raise UnknownIncidentError(incident_ids[int(np.flatnonzero(k < 0)[0])])
         far = np.flatnonzero(~(self._targets.snap_m[k] <= self.engine.max_snap_m))
         if len(far):
             self.engine.snap(self._targets.lat[k[far]], self._targets.lon[k[far]])

@@ -69,7 +69,7 @@ _ALL_LONDON_KM2 = np.pi * 45.0**2
 """A circle of 45 km radius round Charing Cross holds every point of Greater London."""
 
 ROUTES_KEPT = 40_000
-"""Idle-interval routes kept (about 5 KB each): a replay or an evaluation in time order needs only the recent ones,
+"""Idle-interval routes kept (about 2 KB each): a replay or an evaluation in time order needs only the recent ones,
 and a route dropped is routed again, the same, if asked for."""
 DETOUR_BOUND = 2.0
 """Upper bound of route length / straight distance assumed by the neighbourhood prefilter."""
