@@ -31,7 +31,7 @@ import pandas as pd
 from core.categories import CATEGORY_A
 from core.coords import EARTH_RADIUS_M
 from core.incidents import Dataset
-from core.profiles import HOURS_PER_WEEK, LONDON_TZ
+from core.profiles import HOURS_PER_WEEK, LONDON_TZ, hours_of_week
 
 __all__ = [
     "CELL_M",
@@ -133,7 +133,7 @@ class DemandSurface:
         self.grid = _Grid(lat0, lon0, x0, y0, nx, ny)
         cell = self.grid.cell(a["lat"].to_numpy(float), a["lon"].to_numpy(float))
         self._day = np.asarray([d.toordinal() for d in local.dt.date], dtype=np.int64)
-        self._hour = np.asarray(local.dt.day_of_week * 24 + local.dt.hour, dtype=np.int64)
+        self._hour = hours_of_week(local)
         self._cell = cell
         self._snapshots: dict[tuple[int, int], CoverageSnapshot] = {}
 

@@ -48,7 +48,7 @@ from core.idle import (
 )
 from core.incidents import Dataset, epoch_ns, first_sent
 from core.network import Snapped
-from core.profiles import LONDON_TZ
+from core.profiles import hours_of_week
 from core.routing import RoutingEngine
 from core.true_positions import TruePositions
 
@@ -194,9 +194,7 @@ class CallEvaluator:
         self._targets = Snapped(t_lat, t_lon, t_node, t_dist)
         """Every call's point snapped at once (one KD-tree query, not one a call); :meth:`_target` checks the limit."""
         self._call_time = inc["call_time"].array  # its own unit and zone, as the table has them
-        local = pd.DatetimeIndex(self._call_time)
-        local = local.tz_convert(LONDON_TZ) if local.tz is not None else local
-        self._call_hour = np.asarray(local.day_of_week * 24 + local.hour, dtype=np.int64)
+        self._call_hour = hours_of_week(self._call_time)
         """Each call's hour of week (:func:`core.profiles.hour_of_week`), the router's band."""
         self._call_category = _Labels(inc["category"].astype(str))
         self._call_ccg = _Labels(inc["ccg"])
@@ -212,8 +210,7 @@ class CallEvaluator:
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
         )
-        sent = f["dispatch_time"].dt.tz_convert(LONDON_TZ)
-        self._first_hour = (sent.dt.day_of_week * 24 + sent.dt.hour).to_numpy(np.int64)
+        self._first_hour = hours_of_week(f["dispatch_time"])
         """The hour of week of each historical dispatch (:func:`core.profiles.hour_of_week`), the router's band."""
         self._first_observed = (f["arrival_time"] - f["dispatch_time"]).dt.total_seconds().to_numpy(float)
         stations = ds.stations.set_index("station_id")["ccg"]

@@ -36,7 +36,7 @@ from core.coords import haversine_m
 from core.errors import ConfigError
 from core.incidents import Dataset, epoch_ns
 from core.network import Snapped
-from core.profiles import LONDON_TZ
+from core.profiles import LONDON_TZ, hours_of_week
 from core.routing import NetworkRouter, Router, RouteShape, RoutingEngine
 
 __all__ = [
@@ -154,8 +154,7 @@ class IdleFleet:
         self._build(ds.responses, {v: i for i, v in enumerate(self.vehicle_id)})
         self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
-        self._kappa: dict[int, float] = {}
-        """Speed band -> the most metres of road an arc has per millisecond of its time."""
+        self._kappa_of: dict[int, float] = {}
 
     def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
         cols = [
@@ -235,8 +234,8 @@ class IdleFleet:
             self.iv[key] = column
         # a route departs at the interval's start (its hour of week picks the speeds); its travel time is computed
         # when first needed (:meth:`_durations`)
-        departs = pd.to_datetime(np.maximum(self.iv["start"], 0.0), unit="s", utc=True).tz_convert(LONDON_TZ)
-        self.iv["depart_hour"] = np.asarray(departs.day_of_week * 24 + departs.hour, dtype=np.int64)
+        departs = pd.to_datetime(np.maximum(self.iv["start"], 0.0), unit="s", utc=True)
+        self.iv["depart_hour"] = hours_of_week(departs)
         self.iv["duration"] = np.full(len(self.iv["kind"]), np.nan)
         self.iv["length_m"] = np.full(len(self.iv["kind"]), np.nan)
         self.iv["reach_m"] = np.full(len(self.iv["kind"]), np.nan)
@@ -295,11 +294,7 @@ class IdleFleet:
                 hour = int(iv["depart_hour"][i[0]])
                 ms = router.path_ms(iv["from_node"][i], int(to_node[group[0]]), depart=hour)
                 iv["duration"][i] = ms / 1000 + (offroad(iv["from_snap_m"][i]) + offroad(iv["to_snap_m"][i]))
-                # no arc has more than kappa metres of road a millisecond of its time: the route is at most this long
-                kappa = self._kappa.get(int(band[group[0]]))
-                if kappa is None:
-                    kappa = float(np.max(net.arc_polyline_m / router.arc_weights_ms(hour)))
-                    self._kappa[int(band[group[0]])] = kappa
+                kappa = self._kappa(router, hour)
                 f_node, t_node = iv["from_node"][i], iv["to_node"][i]
                 legs = haversine_m(
                     iv["from_lat"][i], iv["from_lon"][i], net.node_lat[f_node], net.node_lon[f_node]
@@ -310,20 +305,28 @@ class IdleFleet:
                 iv["reach_m"][i] = kappa * ms + legs
         return iv["duration"][ids]
 
+    def _kappa(self, router: NetworkRouter, hour: int) -> float:
+        """The most metres of road an arc has per millisecond of its time in ``hour``'s speed band.
+
+        A route of ``ms`` milliseconds on the network is then at most ``kappa * ms`` metres long.
+        """
+        band = int(router.band_of_hour[hour])
+        if band not in self._kappa_of:
+            self._kappa_of[band] = float(np.max(self.engine.net.arc_polyline_m / router.arc_weights_ms(hour)))
+        return self._kappa_of[band]
+
     def _route(self, i: int) -> RouteShape:
         """Interval ``i``'s route (its time is the interval's duration from then on)."""
         cached = self._routes.get(i)
         if cached is None:
             iv = self.iv
-            one = slice(i, i + 1)
-            ends = [Snapped(iv[f"{e}_lat"][one], iv[f"{e}_lon"][one], iv[f"{e}_node"][one], iv[f"{e}_snap_m"][one])
-                    for e in ("from", "to")]  # fmt: skip
-            if (
-                not max(iv["from_snap_m"][i], iv["to_snap_m"][i]) <= self.engine.max_snap_m
-            ):  # snapped when built
-                pts = self.engine.snap(  # raises OutsideNetworkError, naming the distance
-                    np.array([iv["from_lat"][i], iv["to_lat"][i]]),
-                    np.array([iv["from_lon"][i], iv["to_lon"][i]]),
+            if max(iv["from_snap_m"][i], iv["to_snap_m"][i]) <= self.engine.max_snap_m:  # snapped when built
+                one = slice(i, i + 1)
+                ends = [Snapped(iv[f"{e}_lat"][one], iv[f"{e}_lon"][one], iv[f"{e}_node"][one],
+                                iv[f"{e}_snap_m"][one]) for e in ("from", "to")]  # fmt: skip
+            else:  # raises OutsideNetworkError, naming the distance
+                pts = self.engine.snap(
+                    [iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]]
                 )
                 ends = [pts[0], pts[1]]
             depart = int(iv["depart_hour"][i])
@@ -349,7 +352,7 @@ class IdleFleet:
         """Where the vehicle of interval ``ids[k]`` is at ``t[k]`` (module docstring).
 
         ``near`` (lat, lon, radius_m): NaN for a vehicle on the road that is certainly farther than ``radius_m``
-        from its point (:meth:`_out_of_reach`), first by the longest its route can be, then by its length: most
+        from its point (:meth:`_drop_out_of_reach`), first by the longest its route can be, then by its length: most
         vehicles on the road near a call are never placed, and many never routed.
         """
         iv = self.iv
@@ -367,47 +370,45 @@ class IdleFleet:
         lat[arrived[on_road]] = self.engine.net.node_lat[to_node[on_road]]
         lon[arrived[on_road]] = self.engine.net.node_lon[to_node[on_road]]
         driving, frac = moving[frac != 1.0], frac[frac != 1.0]
-        for length in ("reach_m", "length_m"):
-            if near is not None:
-                far = self._out_of_reach(ids[driving], frac, near, driving, iv[length])
-                lat[driving[far]], lon[driving[far]] = np.nan, np.nan
-                driving, frac = driving[~far], frac[~far]
-            if length == "reach_m":
-                for i in np.unique(ids[driving]):
-                    self._route(
-                        int(i)
-                    )  # its length, and its time where only the route could tell (or why not)
-                unknown = np.flatnonzero(np.isnan(frac))
-                elapsed = t[driving[unknown]] - iv["start"][ids[driving[unknown]]]
-                frac[unknown] = np.minimum(
-                    np.maximum(elapsed / np.maximum(iv["duration"][ids[driving[unknown]]], 1e-9), 0.0), 1.0
-                )
+        if near is not None:  # out of reach even on the longest route its time allows: not routed at all
+            driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["reach_m"], lat, lon)
+        for i in np.unique(ids[driving]):
+            self._route(int(i))  # its length, and its time where only the route could tell (or why not)
+        unknown = np.flatnonzero(np.isnan(frac))
+        elapsed = t[driving[unknown]] - iv["start"][ids[driving[unknown]]]
+        frac[unknown] = np.minimum(
+            np.maximum(elapsed / np.maximum(iv["duration"][ids[driving[unknown]]], 1e-9), 0.0), 1.0
+        )
+        if near is not None:  # out of reach on its route as it is: not placed
+            driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["length_m"], lat, lon)
         for k, f in zip(driving, frac, strict=True):
             lat[k], lon[k] = self._route(int(ids[k])).point_at(float(f))
         return lat, lon
 
-    def _out_of_reach(
+    def _drop_out_of_reach(
         self,
         ids: npt.NDArray[np.int64],
+        driving: npt.NDArray[np.int64],
         frac: npt.NDArray[np.float64],
         near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float],
-        rows: npt.NDArray[np.int64],
         length_m: npt.NDArray[np.float64],
-    ) -> npt.NDArray[np.bool_]:
-        """Whether the vehicle of route ``ids[k]`` is certainly farther than the radius from its point.
+        lat: npt.NDArray[np.float64],
+        lon: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """Mark NaN in ``lat``/``lon`` the vehicles of ``driving`` certainly out of reach; return the others.
 
-        It is at share ``frac[k]`` of a route at most ``length_m[ids[k]]`` long; its point is ``near`` at
-        ``rows[k]``; False where the share or the length is unknown. A point ``d`` along a route is within ``d``
-        of its start and within the rest of the route of its end.
+        The vehicle of row ``k = driving[j]`` is at share ``frac[j]`` of route ``ids[k]``, at most
+        ``length_m[ids[k]]`` long (unknown: kept), and its call's point is ``near`` at ``k``. A point ``d`` along
+        a route is within ``d`` of its start and within the rest of the route of its end.
         """
-        iv, (n_lat, n_lon, radius_m) = self.iv, near
-        length = length_m[ids]
-        along = frac * length
-        from_start = haversine_m(n_lat[rows], n_lon[rows], iv["from_lat"][ids], iv["from_lon"][ids]) - along
-        from_end = haversine_m(n_lat[rows], n_lon[rows], iv["to_lat"][ids], iv["to_lon"][ids]) - (
-            length - along
-        )
-        return np.asarray(np.maximum(from_start, from_end) > radius_m + _BOUND_SLACK_M)
+        iv, (n_lat, n_lon, radius_m), i = self.iv, near, ids[driving]
+        along = frac * length_m[i]
+        from_start = haversine_m(n_lat[driving], n_lon[driving], iv["from_lat"][i], iv["from_lon"][i]) - along
+        from_end = haversine_m(n_lat[driving], n_lon[driving], iv["to_lat"][i], iv["to_lon"][i])
+        from_end -= length_m[i] - along
+        far = np.maximum(from_start, from_end) > radius_m + _BOUND_SLACK_M
+        lat[driving[far]], lon[driving[far]] = np.nan, np.nan
+        return driving[~far], frac[~far]
 
     def at_many(
         self,
@@ -442,7 +443,7 @@ class IdleFleet:
             ids = self._bucket_ids[self._bucket_ptr[h] : self._bucket_ptr[h + 1]]
             tc = t[calls][:, None]
             valid = (iv["start"][ids][None, :] <= tc) & (tc < iv["end"][ids][None, :])
-            if local_h is not None and self._shift is not None:
+            if self._shift is not None and local_h is not None:  # (both or neither)
                 valid &= self._shift[iv["vehicle"][ids]][:, local_h[calls]].T
             row, col = np.nonzero(valid)
             pair_call.append(calls[row])

@@ -26,6 +26,7 @@ from zoneinfo import ZoneInfo
 
 import numpy as np
 import numpy.typing as npt
+import pandas as pd
 
 from core.errors import ConfigError
 from core.network import RoadNetwork
@@ -42,6 +43,7 @@ __all__ = [
     "Profile",
     "StraightLineProfile",
     "hour_of_week",
+    "hours_of_week",
     "time_band_of_hour",
 ]
 
@@ -116,6 +118,21 @@ def hour_of_week(when: datetime | int) -> int:
         return int(when)
     local = when.replace(tzinfo=LONDON_TZ) if when.tzinfo is None else when.astimezone(LONDON_TZ)
     return local.weekday() * 24 + local.hour
+
+
+def hours_of_week(
+    times: pd.Series | pd.DatetimeIndex | pd.api.extensions.ExtensionArray,
+) -> npt.NDArray[np.int64]:
+    """:func:`hour_of_week` of many times at once (anything ``pd.DatetimeIndex`` takes; naive = London time).
+
+    >>> hours_of_week(pd.to_datetime(["2016-01-04 08:30", "2016-01-05 00:10"])).tolist()  # a Monday, a Tuesday
+    [8, 24]
+    >>> hours_of_week(pd.to_datetime(["2016-07-04 07:30"]).tz_localize("UTC")).tolist()  # 08:30 BST
+    [8]
+    """
+    index = pd.DatetimeIndex(times)
+    local = index.tz_convert(LONDON_TZ) if index.tz is not None else index
+    return np.asarray(local.day_of_week * 24 + local.hour, dtype=np.int64)
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)

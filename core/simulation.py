@@ -52,7 +52,7 @@ from core.coords import haversine_m
 from core.coverage import DemandSurface, coverage_loss_per_hour
 from core.errors import ConfigError, SimulationError
 from core.network import Snapped
-from core.profiles import HOURS_PER_WEEK, LONDON_TZ
+from core.profiles import HOURS_PER_WEEK, hours_of_week
 from core.relocation import RelocationRules, compliance_ranking, compliance_targets, move_values
 from core.routing import Router, RoutingEngine
 from core.stack import StackRules, stack_order, stack_pick
@@ -435,8 +435,7 @@ class _Simulation:
         if epoch != epoch.floor("h"):
             msg = f"the simulation epoch {epoch} must be on the hour"
             raise ConfigError(msg)
-        hours = pd.date_range(epoch, periods=int(horizon_s // 3600) + 49, freq="h").tz_convert(LONDON_TZ)
-        return np.asarray(hours.day_of_week * 24 + hours.hour, dtype=np.int64)
+        return hours_of_week(pd.date_range(epoch, periods=int(horizon_s // 3600) + 49, freq="h"))
 
     def hour(self, t: float) -> int:
         """Hour of week, London time, at ``t`` seconds after the epoch."""
