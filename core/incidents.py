@@ -50,14 +50,19 @@ def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
     return order.drop_duplicates("incident_id").drop(columns="_second")
 
 
-def _column_hash(values: pd.Series) -> npt.NDArray[np.uint64]:
-    """Per-row hashes of a column, independent of how it was read (time units, string dtypes)."""
+def _column_hash(values: pd.Series) -> bytes:
+    """A digest of a column's values in order, independent of how it was read (time units, string dtypes).
+
+    Text is hashed as its distinct values, in order of first appearance, and each row's number among them: hashing
+    every row's string on its own cost five times as long (seven seconds for a year of London).
+    """
     if isinstance(values.dtype, pd.DatetimeTZDtype) or pd.api.types.is_datetime64_any_dtype(values):
-        return np.asarray(pd.util.hash_array(epoch_ns(values)), dtype=np.uint64)
+        return np.asarray(pd.util.hash_array(epoch_ns(values)), dtype=np.uint64).tobytes()
     if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
-        return np.asarray(pd.util.hash_array(values.to_numpy(float)), dtype=np.uint64)
-    text = values.astype("string").fillna("\x00missing")
-    return np.asarray(pd.util.hash_array(text.to_numpy(dtype=object)), dtype=np.uint64)
+        return np.asarray(pd.util.hash_array(values.to_numpy(float)), dtype=np.uint64).tobytes()
+    codes, uniques = pd.factorize(values, use_na_sentinel=True)
+    labels = "\x1f".join(map(str, uniques)).encode("utf-8", "surrogatepass")
+    return hashlib.sha1(np.asarray(codes, dtype=np.int64).tobytes() + labels).digest()
 
 
 class VehicleType(StrEnum):
@@ -188,14 +193,14 @@ class Dataset:
         A job names its data set by this id, never by a path; a worker refuses a job for another one, and stored
         results are keyed by it, so a folder edited in place (a dispatch point moved) gets new results, not old
         ones. Times are hashed as instants and text as text, so the same data read from CSV or Parquet has the same
-        fingerprint. About a second for a year of London.
+        fingerprint. About two seconds for a year of London.
         """
         digest = hashlib.sha1(f"{self.meta.name}|{self.meta.synthetic}|{self.meta.seed}".encode())
         for name in TABLES:
             frame = self.table(name)
             digest.update(f"{name}:{len(frame)}:{','.join(map(str, frame.columns))}".encode())
             for col in frame.columns:
-                digest.update(_column_hash(frame[col]).tobytes())
+                digest.update(_column_hash(frame[col]))
         return digest.hexdigest()[:16]
 
     def days(self) -> list[date]:

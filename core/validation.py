@@ -118,15 +118,29 @@ def check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) 
         )
 
 
-def _check_refs(log: ProblemLog, tables: dict[str, pd.DataFrame]) -> None:
+def _referred_rows(tables: dict[str, pd.DataFrame], table: str, column: str) -> npt.NDArray[np.int64]:
+    """For each row of ``table``, the row of the table its ``column`` refers to with that id (the first, if the id
+    is repeated there), -1 where there is none."""
+    referred = next(c.refers_to for c in TABLES[table] if c.name == column)
+    assert referred is not None
+    ids = _ids(tables[referred], TABLES[referred][0].name)
+    first = np.flatnonzero((~ids.duplicated(keep="first") & ids.notna()).to_numpy())
+    at = pd.Index(ids.iloc[first]).get_indexer(_ids(tables[table], column))
+    return np.where(at >= 0, first[np.maximum(at, 0)] if len(first) else -1, -1)
+
+
+def _check_refs(
+    log: ProblemLog, tables: dict[str, pd.DataFrame]
+) -> dict[tuple[str, str], npt.NDArray[np.int64]]:
+    """Log every reference to an id that does not exist; return each reference's :func:`_referred_rows`."""
+    found = {}
     for table, columns in TABLES.items():
         for col in columns:
             if col.refers_to is None or col.name not in tables[table]:
                 continue
-            key = TABLES[col.refers_to][0].name
-            known = pd.Index(_ids(tables[col.refers_to], key).dropna().unique())
             values = _ids(tables[table], col.name)
-            bad = values.notna() & (known.get_indexer(values) < 0)
+            found[table, col.name] = _referred_rows(tables, table, col.name)
+            bad = values.notna() & (found[table, col.name] < 0)
             rows = np.flatnonzero(bad.to_numpy())
             log.add(
                 table,
@@ -134,6 +148,7 @@ def _check_refs(log: ProblemLog, tables: dict[str, pd.DataFrame]) -> None:
                 rows,
                 [f"{values.iloc[r]!r} is not in {log.file(col.refers_to)}" for r in rows],
             )
+    return found
 
 
 def _later(
@@ -150,10 +165,10 @@ def _later(
     )
 
 
-def _check_times(log: ProblemLog, incidents: pd.DataFrame, responses: pd.DataFrame) -> None:
-    call = responses["incident_id"].map(
-        incidents.drop_duplicates("incident_id").set_index("incident_id")["call_time"]
-    )
+def _check_times(
+    log: ProblemLog, incidents: pd.DataFrame, responses: pd.DataFrame, incident_row: npt.NDArray[np.int64]
+) -> None:
+    call = pd.Series(incidents["call_time"].array.take(incident_row, allow_fill=True), index=responses.index)
     _later(log, "responses", "dispatch_time", responses, call, "the call")
     _later(log, "responses", "arrival_time", responses, responses["dispatch_time"], "the dispatch")
     start = responses["arrival_time"].fillna(responses["dispatch_time"])
@@ -199,10 +214,11 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
     for table, columns in TABLES.items():
         if table != "responses":  # a response has no id of its own
             check_unique(log, table, tables[table], columns[0].name)
-    _check_refs(log, tables)
+    referred = _check_refs(log, tables)
     incidents, responses, vehicles = tables["incidents"], tables["responses"], tables["vehicles"]
-    vtype = responses["vehicle_id"].map(
-        vehicles.drop_duplicates("vehicle_id").set_index("vehicle_id")["vehicle_type"]
+    vtype = pd.Series(
+        vehicles["vehicle_type"].array.take(referred["responses", "vehicle_id"], allow_fill=True),
+        index=responses.index,
     )
     bad = (
         vtype.notna() & responses["vehicle_type"].notna() & (vtype != responses["vehicle_type"])
@@ -211,7 +227,7 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
     log.add("responses", "vehicle_type", rows, [
         f"{responses['vehicle_type'].iloc[r]!r} but {log.file('vehicles')} says {vtype.iloc[r]!r}" for r in rows
     ])  # fmt: skip
-    _check_times(log, incidents, responses)
+    _check_times(log, incidents, responses, referred["responses", "incident_id"])
     for table, prefix, field in (
         ("incidents", "", "lat/lon"),
         ("stations", "", "lat/lon"),

@@ -158,6 +158,12 @@ _PARSERS: dict[str, tuple[Callable[[pd.Series, pd.Series], pd.Series], str]] = {
 """Column kind -> (raw and stripped text -> values, NaN/None where unparseable; what an unparseable value is)."""
 
 
+_FEW_DISTINCT = frozenset({"category", "vehicle_type", "bool", "text"})
+_SMALL_TABLES = frozenset({"vehicles", "stations", "hospitals"})
+"""Columns of these kinds, and references to these tables, hold few distinct values: a year's 1.7 million responses
+name 459 vehicles and 27 hospitals, and parsing each distinct value once is ten times faster than each row."""
+
+
 def _native(series: pd.Series, col: Column) -> pd.Series | None:
     """The canonical values of an already-typed column (times, flags), or None if it must be parsed as text."""
     if col.kind == "time" and pd.api.types.is_datetime64_any_dtype(series.dtype):
@@ -197,12 +203,20 @@ def _parse_column(
             _log_bad(log, table, col.name, native.isna(), "is empty")
         out[col.name] = native
         return
-    text = _text(raw[col.name])
+    parse, problem = _PARSERS.get(col.kind, (_as_text, ""))
+    if col.kind in _FEW_DISTINCT or col.refers_to in _SMALL_TABLES:  # each distinct value parsed once
+        codes, distinct = pd.factorize(raw[col.name], use_na_sentinel=False)
+        d_raw = pd.Series(distinct)
+        d_text = _text(d_raw)
+        text = pd.Series(d_text.iloc[codes].to_numpy(), index=raw.index, dtype=d_text.dtype)
+        d_values = parse(d_raw, d_text)
+        values = pd.Series(d_values.iloc[codes].to_numpy(), index=raw.index, dtype=d_values.dtype)
+    else:
+        text = _text(raw[col.name])
+        values = parse(raw[col.name], text)
     blank = text.isna()
     if col.required:
         _log_bad(log, table, col.name, blank, "is empty")
-    parse, problem = _PARSERS.get(col.kind, (_as_text, ""))
-    values = parse(raw[col.name], text)
     rows = np.flatnonzero((values.isna() & ~blank).to_numpy())
     log.add(table, col.name, rows, [f"{text.iloc[r]!r} {problem}" for r in rows])
     out[col.name] = values
@@ -219,12 +233,13 @@ def parse_table(
 
 
 def _fill_ccg(log: ProblemLog, geo: Geography, table: str, frame: pd.DataFrame) -> None:
-    derived = pd.Series([None] * len(frame), dtype=object)
-    known = frame["lat"].notna() & frame["lon"].notna()
-    if known.any():
-        idx = geo.ccg_index(frame.loc[known, "lat"].to_numpy(), frame.loc[known, "lon"].to_numpy())
-        derived[known] = [geo.ccg_codes[i] if i >= 0 else None for i in idx]
+    """Check the given CCG codes and derive the missing ones from the location (None outside London)."""
     given = frame["ccg"]
+    derived = pd.Series([None] * len(frame), dtype=object)
+    todo = (frame["lat"].notna() & frame["lon"].notna() & given.isna()).to_numpy()
+    if todo.any():
+        idx = geo.ccg_index(frame["lat"].to_numpy(float)[todo], frame["lon"].to_numpy(float)[todo])
+        derived[todo] = np.array([*geo.ccg_codes, None], dtype=object)[idx]  # -1, outside London: None
     bad = given.notna() & ~given.isin(geo.ccg_codes)
     rows = np.flatnonzero(bad.to_numpy())
     log.add(
