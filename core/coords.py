@@ -13,19 +13,50 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import pandas as pd
 from pyproj import Transformer
 
-__all__ = ["EARTH_RADIUS_M", "haversine_m", "haversine_one_m", "to_bng", "to_wgs84"]
+__all__ = ["EARTH_RADIUS_M", "haversine_m", "haversine_one_m", "on_distinct_points", "to_bng", "to_wgs84"]
 
 EARTH_RADIUS_M = 6_371_008.8
 """Mean Earth radius in metres (IUGG), for great-circle distances."""
 
 FloatArray = npt.NDArray[np.float64]
+
+
+DISTINCT_FROM = 10_000
+"""Points from which :func:`on_distinct_points` looks for repeats."""
+
+
+def on_distinct_points(
+    fn: Callable[[FloatArray, FloatArray], tuple[npt.NDArray[Any], ...]],
+    lat: npt.ArrayLike,
+    lon: npt.ArrayLike,
+) -> tuple[npt.NDArray[Any], ...]:
+    """``fn(lat, lon)``, a function computed point by point, computed once for each distinct point.
+
+    A data set's points repeat: a year's 3.4 million response positions are 300,000 places (stations, hospitals,
+    scenes) and its 1.1 million incidents 115,000. Points with a NaN coordinate may share one answer, which ``fn``
+    must give the same for all of them (inf, -1).
+    """
+    lat_a, lon_a = np.atleast_1d(np.asarray(lat, dtype=float)), np.atleast_1d(np.asarray(lon, dtype=float))
+    if len(lat_a) < DISTINCT_FROM:
+        return fn(lat_a, lon_a)
+    points = np.empty(len(lat_a), dtype=complex)
+    points.real, points.imag = lat_a, lon_a
+    codes, places = pd.factorize(points, use_na_sentinel=False)
+    if len(places) > len(points) // 2:
+        return fn(lat_a, lon_a)
+    return tuple(
+        values[codes] for values in fn(np.ascontiguousarray(places.real), np.ascontiguousarray(places.imag))
+    )
 
 
 _PROJECTING = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pyproj")

@@ -228,12 +228,10 @@ class CallEvaluator:
         )
         self.dispatches = {str(v): times[cut[k] : cut[k + 1]] for k, v in enumerate(vehicles_sent)}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
-        attended = self.first.index
-        conveyed = set(r.loc[r["conveyed"].astype(bool), "incident_id"])
-        cats = inc.set_index("incident_id").loc[attended, "category"]
-        self.convey_p = (
-            cats.groupby(cats).apply(lambda s: float(np.mean([i in conveyed for i in s.index]))).to_dict()
-        )
+        conveyed = self._first_rows.isin(r.loc[r["conveyed"].astype(bool).to_numpy(), "incident_id"].unique())
+        category = inc["category"].to_numpy(object)[self._target_rows.get_indexer(self._first_rows)]
+        self.convey_p = {str(c): float(p) for c, p in pd.Series(conveyed).groupby(category).mean().items()}
+        """Category -> the share of its attended incidents whose patient was conveyed."""
 
     def jobs_done(self, vehicle: str, t: pd.Timestamp) -> int:
         """Jobs ``vehicle`` was sent to on its shift before ``t`` (the last 12 h where no shift is known)."""

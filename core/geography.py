@@ -17,9 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
-from core.coords import to_bng
+from core.coords import on_distinct_points, to_bng
 
 __all__ = ["BOUNDARY_TOLERANCE_M", "CCG_SECTOR", "SECTORS", "Geography"]
 
@@ -49,9 +48,6 @@ CCG_SECTOR: dict[str, str] = {
 }  # fmt: skip
 """Each CCG's sector. CCG codes are slugs of the borough names ("city-and-hackney" for the merged one)."""
 
-_DEDUPLICATE_FROM = 10_000
-"""Points from which :meth:`Geography.ccg_index` projects each distinct one once."""
-
 BOUNDARY_TOLERANCE_M = 500.0
 """Points outside every CCG polygon but this close to one belong to the nearest CCG."""
 
@@ -71,16 +67,10 @@ class Geography:
     def ccg_index(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> npt.NDArray[np.int64]:
         """Index into ``ccg_codes`` of each point's CCG, -1 where it is outside London (internal form).
 
-        Each distinct point is projected once: a year's responses are 3.4 million points at 300,000 places (stations,
-        hospitals, scenes), and projecting is the slow part.
+        Each distinct point is projected once (:func:`core.coords.on_distinct_points`): projecting is the slow part.
         """
-        lat_a, lon_a = np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
-        if lat_a.ndim != 1 or len(lat_a) < _DEDUPLICATE_FROM:
-            x, y = to_bng(lat_a, lon_a)
-            return self.ccg_index_bng(x, y)
-        codes, places = pd.factorize(lat_a + 1j * lon_a, use_na_sentinel=False)
-        x, y = to_bng(places.real, places.imag)
-        return self.ccg_index_bng(x, y)[codes]
+        (index,) = on_distinct_points(lambda la, lo: (self.ccg_index_bng(*to_bng(la, lo)),), lat, lon)
+        return index
 
     def ccg_index_bng(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike) -> npt.NDArray[np.int64]:
         """As :meth:`ccg_index`, for British National Grid easting/northing in metres."""

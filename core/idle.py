@@ -151,32 +151,18 @@ class IdleFleet:
         self.home_lat = veh["home_station_id"].map(stations["lat"]).to_numpy(float)
         self.home_lon = veh["home_station_id"].map(stations["lon"]).to_numpy(float)
         self._shift = shift_hours(veh)
-        self._build(ds.responses, {v: i for i, v in enumerate(self.vehicle_id)})
+        self._build(ds.responses)
         self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
         self._kappa_of: dict[int, float] = {}
 
-    def _build(self, responses: pd.DataFrame, index: dict[str, int]) -> None:
-        cols = [
-            "vehicle_id",
-            "dispatch_time",
-            "clear_time",
-            "dispatch_lat",
-            "dispatch_lon",
-            "clear_lat",
-            "clear_lon",
-        ]
-        r = (
-            responses[cols]
-            .assign(v=responses["vehicle_id"].map(index))
-            .sort_values(
-                ["v", "dispatch_time", "clear_time"],
-                kind="stable",  # a job stood down as it was sent: first
-            )
-        )
-        v = r["v"].to_numpy(np.int64)
-        disp = epoch_ns(r["dispatch_time"]) / 1e9
-        clear = epoch_ns(r["clear_time"]) / 1e9
+    def _build(self, responses: pd.DataFrame) -> None:
+        v = pd.Index(self.vehicle_id, dtype=object).get_indexer(responses["vehicle_id"].astype(str))
+        disp_ns, clear_ns = epoch_ns(responses["dispatch_time"]), epoch_ns(responses["clear_time"])
+        order = np.lexsort((clear_ns, disp_ns, v))  # stable: a job stood down as it was sent comes first
+        v = v[order].astype(np.int64)
+        disp, clear = disp_ns[order] / 1e9, clear_ns[order] / 1e9
+        r = responses[["dispatch_lat", "dispatch_lon", "clear_lat", "clear_lon"]].iloc[order]
         change = v[1:] != v[:-1]
         first = np.r_[True, change] if len(v) else np.zeros(0, dtype=bool)
         last = np.r_[change, True] if len(v) else np.zeros(0, dtype=bool)

@@ -45,9 +45,12 @@ def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
     the record marks ``first_responder``, then the first to arrive. Sorting by time alone would let the vehicle id
     break the tie.
     """
-    order = responses.assign(_second=~responses["first_responder"].fillna(False).astype(bool))
-    order = order.sort_values(["dispatch_time", "_second", "arrival_time"], kind="stable", na_position="last")
-    return order.drop_duplicates("incident_id").drop(columns="_second")
+    second = (~responses["first_responder"].fillna(False).astype(bool)).to_numpy()
+    arrival = epoch_ns(responses["arrival_time"]).copy()
+    arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max  # never arrived: last
+    order = np.lexsort((arrival, second, epoch_ns(responses["dispatch_time"])))  # stable, as sort_values
+    ordered = responses.iloc[order]
+    return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
 
 
 def _column_hash(values: pd.Series) -> bytes:

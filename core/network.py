@@ -35,7 +35,7 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from core.coords import EARTH_RADIUS_M, haversine_m
+from core.coords import EARTH_RADIUS_M, haversine_m, on_distinct_points
 from core.errors import DataError, OutsideNetworkError
 
 __all__ = ["ROAD_CLASSES", "BuildReport", "RawNetwork", "RoadNetwork", "Snapped", "build_network"]
@@ -222,6 +222,11 @@ class RoadNetwork:
         return np.asarray(self._tree.query_ball_point(self.project_m(lat, lon)[0], radius_m), dtype=np.int64)
 
     def _nearest(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], IntArray]:
+        """Each point's distance to its nearest node and that node, one query per distinct point."""
+        dist, idx = on_distinct_points(self._nearest_each, lat, lon)
+        return dist, idx
+
+    def _nearest_each(self, lat: FloatArray, lon: FloatArray) -> tuple[FloatArray, IntArray]:
         xy = self.project_m(lat, lon)
         workers = -1 if len(xy) >= _PARALLEL_QUERY else 1  # a data set's points at once: every core
         if np.isfinite(xy.sum()):  # the usual case, without the masking (a NaN or inf makes the sum one)

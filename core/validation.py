@@ -119,8 +119,7 @@ def check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) 
 
 
 def _referred_rows(tables: dict[str, pd.DataFrame], table: str, column: str) -> npt.NDArray[np.int64]:
-    """For each row of ``table``, the row of the table its ``column`` refers to with that id (the first, if the id
-    is repeated there), -1 where there is none."""
+    """For each row of ``table``, the row its ``column`` refers to (the id's first there), -1 where there is none."""
     referred = next(c.refers_to for c in TABLES[table] if c.name == column)
     assert referred is not None
     ids = _ids(tables[referred], TABLES[referred][0].name)
