@@ -49,7 +49,7 @@ from core.idle import (
 from core.incidents import Dataset, epoch_ns, first_sent
 from core.network import Snapped
 from core.profiles import hours_of_week
-from core.routing import RoutingEngine
+from core.routing import NetworkRouter, RoutingEngine
 from core.true_positions import TruePositions
 
 __all__ = ["CallEvaluation", "CallEvaluator", "calls_fingerprint", "has_bidder"]
@@ -308,8 +308,31 @@ class CallEvaluator:
         when = list(times)
         targets = self._targets[k]
         idle = self.idle.at_many(times, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km)
-        position = self.engine.net.on_road(idle.lat, idle.lon)
         first = self._first_rows.get_indexer(pd.Index(incident_ids))
+        fast = not breakdown and self._travel_weight is not None
+        # with the study's auction, the historical vehicle is routed in its bidders' sweep where it departs in the
+        # same speed band: a many-to-one query's times are each source's own shortest path, to the millisecond
+        band = self.router.band_of_hour if fast and isinstance(self.router, NetworkRouter) else None
+        with_hist = np.zeros(len(k), dtype=bool) if band is None else (first >= 0)
+        if band is not None:
+            with_hist[with_hist] = (
+                band[self._first_hour[first[with_hist]]] == band[self._call_hour[k[with_hist]]]
+            )
+        with_hist &= idle.ptr[1:] > idle.ptr[:-1]
+        # the sweeps' sources: each call's bidders on the road, then its historical vehicle where it shares the sweep
+        position = self.engine.net.on_road(idle.lat, idle.lon)
+        hist_start = self._first_start[first[with_hist]]
+        extra = np.r_[0, np.cumsum(with_hist)]
+        at = np.arange(len(position)) + np.repeat(extra[:-1], np.diff(idle.ptr))
+        hist_at = (idle.ptr[1:] + extra[:-1])[with_hist]
+        sources = Snapped(*(np.empty(len(position) + len(hist_start), dtype=getattr(position, f).dtype)
+                            for f in ("lat", "lon", "node_idx", "snap_m")))  # fmt: skip
+        for f in ("lat", "lon", "node_idx", "snap_m"):
+            getattr(sources, f)[at], getattr(sources, f)[hist_at] = (
+                getattr(position, f),
+                getattr(hist_start, f),
+            )
+        start = idle.ptr[:-1] + extra[:-1]
         no_oracle = None if self.truth is None else (float("nan"), float("nan"))
         out = []
         for c, (iid, j, f) in enumerate(zip(incident_ids, k, first, strict=True)):
@@ -317,9 +340,10 @@ class CallEvaluator:
             hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
             if f >= 0:  # the historical vehicle: from where and when it was sent
                 hist_vehicle, hist_observed = str(self._first_vehicle[f]), float(self._first_observed[f])
-                hist_travel = self.router.one_to_one(
-                    self._first_start[f], target, depart=int(self._first_hour[f])
-                )
+                if not with_hist[c]:
+                    hist_travel = self.router.one_to_one(
+                        self._first_start[f], target, depart=int(self._first_hour[f])
+                    )
             a, b = int(idle.ptr[c]), int(idle.ptr[c + 1])
             if a == b:
                 out.append(CallEvaluation(iid, when[c], category, ccg, hist_vehicle, hist_travel, hist_observed, None,
@@ -328,8 +352,13 @@ class CallEvaluator:
             bidders = idle.of(c)
             hist_idx = bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
             table: BidTable | None = None
-            if not breakdown and self._travel_weight is not None:
-                travel = self.router.many_to_one(position[a:b], target, depart=int(self._call_hour[j]))
+            if fast and self._travel_weight is not None:  # (the same: for the type checker)
+                s = int(start[c])
+                travel = self.router.many_to_one(
+                    sources[s : s + b - a + int(with_hist[c])], target, depart=int(self._call_hour[j])
+                )
+                if with_hist[c]:
+                    travel, hist_travel = travel[:-1], float(travel[-1])
                 pick = lowest_bid(travel * self._travel_weight)
             else:
                 table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,

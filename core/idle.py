@@ -157,7 +157,7 @@ class IdleFleet:
         self._kappa_of: dict[int, float] = {}
 
     def _build(self, responses: pd.DataFrame) -> None:
-        v = pd.Index(self.vehicle_id, dtype=object).get_indexer(responses["vehicle_id"].astype(str))
+        v = pd.Index(self.vehicle_id, dtype=object).get_indexer(pd.Index(responses["vehicle_id"].astype(str)))
         disp_ns, clear_ns = epoch_ns(responses["dispatch_time"]), epoch_ns(responses["clear_time"])
         order = np.lexsort((clear_ns, disp_ns, v))  # stable: a job stood down as it was sent comes first
         v = v[order].astype(np.int64)
