@@ -66,18 +66,31 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
     from core.io import read_dataset
     from workers.embedded import private_redis, spawn_workers
     from workers.queue import connect, submit_calls, wait
-    from workers.results import read_progress
+    from workers.results import Progress, read_progress
 
     ds = read_dataset(data)
     ids, fingerprint = _category_a(ds), ds.fingerprint()
+    first: list[float] = []
+
+    def note_first(progress: Progress) -> None:
+        if progress.done and not first:
+            first.append(time.perf_counter() - t0)
+
     with private_redis() as url:
         conn = connect(url)
         t0 = time.perf_counter()
         with spawn_workers(url, n_workers, data_dir=data):
             run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="chain", chunk_size=500)
-            assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2), read_progress(conn, run.run_id)
+            assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2, on_progress=note_first), read_progress(
+                conn, run.run_id
+            )
             seconds = time.perf_counter() - t0
-    return {"seconds": seconds, "n": len(ids), "peak_mb": float("nan")}
+    return {
+        "seconds": seconds,
+        "n": len(ids),
+        "peak_mb": float("nan"),
+        "first_s": first[0] if first else seconds,
+    }
 
 
 def _category_a(ds: Any) -> list[str]:
@@ -136,7 +149,8 @@ def main() -> None:
               f"{target} | {verdict} |")  # fmt: skip
     print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
           f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
-          f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}")  # fmt: skip
+          f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
+          f"{many['first_s']:.1f} s after they were started (start-up and one chunk of 500 calls)")  # fmt: skip
 
 
 if __name__ == "__main__":

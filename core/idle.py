@@ -71,8 +71,6 @@ _ALL_LONDON_KM2 = np.pi * 45.0**2
 ROUTES_KEPT = 40_000
 """Idle-interval routes kept (about 2 KB each): a replay or an evaluation in time order needs only the recent ones,
 and a route dropped is routed again, the same, if asked for."""
-DETOUR_BOUND = 2.0
-"""Upper bound of route length / straight distance assumed by the neighbourhood prefilter."""
 
 _FIXED, _SPREAD, _GO_HOME = 0, 1, 2
 """Interval kinds: at one point; spread uniformly along a route over the interval; along the route home at its
@@ -200,9 +198,6 @@ class IdleFleet:
             idle[a] = np.concatenate([idle[a], b[never]])
         keep = idle["end"] > idle["start"]
         self.iv = {k: a[keep] for k, a in idle.items()}
-        self.iv["crow_m"] = haversine_m(
-            self.iv["from_lat"], self.iv["from_lon"], self.iv["to_lat"], self.iv["to_lon"]
-        )
         # the ends of every interval with a route, snapped in one KD-tree query (not two points a route)
         routed_at = np.flatnonzero(self.iv["kind"] != _FIXED)
         ends_lat = np.concatenate([self.iv["from_lat"][routed_at], self.iv["to_lat"][routed_at]])
@@ -438,8 +433,6 @@ class IdleFleet:
         pi = np.concatenate(pair_iv) if pair_iv else np.zeros(0, dtype=np.int64)
         order = np.argsort(pc, kind="stable")  # call by call, each in its hour's order
         pc, pi = pc[order], pi[order]
-        near = self._may_be_within(pi, c_lat[pc], c_lon[pc], radius)
-        pc, pi = pc[near], pi[near]
         p_lat, p_lon = self._positions(pi, t[pc], near=(c_lat[pc], c_lon[pc], radius))
         dist = haversine_m(c_lat[pc], c_lon[pc], p_lat, p_lon)
         if box_km is None:
@@ -461,25 +454,6 @@ class IdleFleet:
             fleet_ids=self.vehicle_id,
             fleet_types=self.vehicle_type,
         )
-
-    def _may_be_within(
-        self,
-        ids: npt.NDArray[np.int64],
-        lat: npt.NDArray[np.float64],
-        lon: npt.NDArray[np.float64],
-        radius_m: float,
-    ) -> npt.NDArray[np.bool_]:
-        """Whether each interval's vehicle can be within ``radius_m`` of its call's point.
-
-        A point on a route of length ``L`` is within ``L`` of both its ends, so an interval whose nearer end is
-        farther than ``radius + L`` is out.
-        ``L`` is bounded by :data:`DETOUR_BOUND` x the straight distance + 1 km (routes longer than that are
-        not expected on a connected city network).
-        """
-        iv = self.iv
-        d_from = haversine_m(lat, lon, iv["from_lat"][ids], iv["from_lon"][ids])
-        d_to = haversine_m(lat, lon, iv["to_lat"][ids], iv["to_lon"][ids])
-        return np.asarray(np.minimum(d_from, d_to) <= radius_m + DETOUR_BOUND * iv["crow_m"][ids] + 1000.0)
 
     def at(
         self,

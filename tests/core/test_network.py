@@ -125,3 +125,19 @@ def test_snap_distance_agrees_with_great_circle(london: RoadNetwork, rng: np.ran
     far_enough = exact > 20
     assert far_enough.sum() > 300
     assert np.abs(s.snap_m[far_enough] / exact[far_enough] - 1).max() < 0.005
+
+
+def test_many_points_at_few_places_snap_as_each_alone(london: RoadNetwork, rng: np.random.Generator) -> None:
+    """A data set's points repeat (stations, hospitals, scenes): snapped once per place, each as it would be alone."""
+    places_lat, places_lon = rng.uniform(51.30, 51.68, 400), rng.uniform(-0.50, 0.30, 400)
+    places_lat[:3] = np.nan
+    pick = rng.integers(0, 400, 25_000)
+    dist, node = london.nearest_nodes(places_lat[pick], places_lon[pick])
+    one_lat, one_lon = places_lat[pick[:300]], places_lon[pick[:300]]
+    alone = [london.nearest_nodes(one_lat[k : k + 1], one_lon[k : k + 1]) for k in range(300)]
+    np.testing.assert_array_equal(dist[:300], [d[0] for d, _ in alone])
+    np.testing.assert_array_equal(node[:300], [n[0] for _, n in alone])
+    assert (
+        np.isinf(dist[np.isnan(places_lat[pick])]).all()
+        and np.isfinite(dist[~np.isnan(places_lat[pick])]).all()
+    )
