@@ -30,6 +30,11 @@ from core.experiments import CONDITIONS
 from core.relocation import RELOCATIONS
 
 
+def _shown(item: str | None) -> str | None:
+    """What a progress bar shows of its latest item: the item, as the step told it."""
+    return item
+
+
 @main.command()
 @click.option(
     "--condition",
@@ -330,7 +335,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     output_folder(out)
     sweep = settings()
     with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
-                           item_show_func=lambda s: s) as bar:  # fmt: skip
+                           item_show_func=_shown) as bar:  # fmt: skip
 
         def step(s: Any) -> None:
             bar.update(1, f"{s.assumption}: {s.value}")
@@ -520,7 +525,7 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
     output_folder(out)
     runs = len(chosen) * seeds * len(ways)
     with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
-                           item_show_func=lambda s: s) as bar:  # fmt: skip
+                           item_show_func=_shown) as bar:  # fmt: skip
         table = compare(road_engine(None), cases=chosen, configs=ways, seeds=range(1, seeds + 1),
                         progress=lambda what: bar.update(1, what))  # fmt: skip
     table.to_csv(out / "comparison.csv", index=False, float_format="%.6g")
@@ -564,7 +569,7 @@ def tune_weights_command(seeds: int, batch_s: float, out: Path) -> None:
     output_folder(out)
     runs = (len(TRAIN) * len(list(itertools.product(*GRID.values()))) + 2 * len(TEST)) * seeds
     with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
-                           item_show_func=lambda s: s) as bar:  # fmt: skip
+                           item_show_func=_shown) as bar:  # fmt: skip
         found = search_weights(road_engine(None), grid=GRID, train=TRAIN, test=TEST, seeds=range(1, seeds + 1),
                                batch_s=batch_s, progress=lambda w: bar.update(1, w))  # fmt: skip
     found.training.to_csv(out / "training.csv", index=False, float_format="%.6g")

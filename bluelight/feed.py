@@ -74,7 +74,8 @@ def timeline(ds: Dataset, day: date, *, start_hour: float = 0.0, hours: float = 
     for row in r.to_dict("records"):
         steps = [(row["dispatch_time"], "dispatched", row["dispatch_lat"], row["dispatch_lon"])]
         if pd.notna(row["arrival_time"]):
-            steps.append((row["arrival_time"], "on_scene", *where.loc[row["incident_id"]]))
+            scene_lat, scene_lon = where.loc[row["incident_id"]]
+            steps.append((row["arrival_time"], "on_scene", scene_lat, scene_lon))
         steps.append((row["clear_time"], "available", row["clear_lat"], row["clear_lon"]))
         for t, status, lat, lon in steps:
             if pd.isna(t) or not begin <= t < end or not (np.isfinite(lat) and np.isfinite(lon)):

@@ -178,7 +178,7 @@ class DemandSurface:
             london = float(per_hour[hour_of_week % HOURS_PER_WEEK])
         else:  # less than a week: the hour of day's rate over the days seen
             london = float(np.sum(hours % 24 == hour_of_week % 24)) / len(days)
-        return share * london, source
+        return np.asarray(share * london, dtype=np.float64), source
 
     def snapshot(self, day: date, hour_of_week: int) -> CoverageSnapshot:
         """The rates of ``day`` at ``hour_of_week`` with the reach table (kept: a day asks for 24 of them)."""

@@ -127,7 +127,8 @@ def _choose(keys: list[str], probs: list[float], n: int, rng: np.random.Generato
 def _lognormal(
     rng: np.random.Generator, median: npt.ArrayLike, sigma: float, n: int
 ) -> npt.NDArray[np.float64]:
-    return np.asarray(median, dtype=float) * np.exp(sigma * rng.standard_normal(n))
+    draws: npt.NDArray[np.float64] = np.asarray(median, dtype=float) * np.exp(sigma * rng.standard_normal(n))
+    return draws
 
 
 def make_calls(
