@@ -1,11 +1,12 @@
 """The whole chain in one run: generate a synthetic span, evaluate its Category A calls in one process, then through
 real workers; one table, dated and with the commit, that the README's throughput numbers are copied from.
 
-    python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR]
+    python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR | --data DIR]
 
-Each stage runs in its own process, so its peak memory is its own. Targets (issue 16, this 2-core machine, the
-whole year): generation <= 600 s; the evaluation <= 120 s in one process (>= 3,700 calls/s) with peak memory
-<= 2.5 GB; through 2 workers <= 75 s including their start-up.
+Each stage runs in its own process, so its peak memory is its own. ``--data`` evaluates a span generated earlier
+(by ``--out``) without generating it again, so that the evaluation's runs can be repeated in minutes. Targets
+(issue 16, this 2-core machine, the whole year): generation <= 600 s; the evaluation <= 120 s in one process
+(>= 3,700 calls/s) with peak memory <= 2.5 GB; through 2 workers <= 75 s including their start-up.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ def evaluate(data: Path) -> dict[str, Any]:
     calls = evaluator.evaluate_many(ids)
     t2 = time.perf_counter()
     return {"seconds": t2 - t1, "setup_s": t1 - t0, "n": len(calls), "peak_mb": _peak_mb(),
-            "fingerprint": calls_fingerprint(calls)}  # fmt: skip
+            "fingerprint": calls_fingerprint(calls), "label": ds.meta.label,
+            "days": ds.incidents["call_time"].dt.normalize().nunique()}  # fmt: skip
 
 
 def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
@@ -121,21 +123,27 @@ def main() -> None:
     ap.add_argument("--days", type=int, default=366)
     ap.add_argument("--seed", type=int, default=2016)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument(
-        "--out", type=Path, default=None, help="where the generated data set goes (default: a temp dir)"
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, help="where the generated data set goes (default: a temp dir)")
+    where.add_argument(
+        "--data", type=Path, help="a data set generated earlier: evaluate it, generate nothing"
     )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        data = args.out or Path(tmp) / "data"
-        gen = _in_child(generate, data, args.days, args.seed)
+        data = args.data or args.out or Path(tmp) / "data"
+        gen = None if args.data else _in_child(generate, data, args.days, args.seed)
         one = _in_child(evaluate, data)
         many = _in_child(through_workers, data, args.workers)
-    year = args.days >= 365
-    end = START + timedelta(days=args.days - 1)
-    print(f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {_commit()}, this machine; "
-          f"SYNTHETIC {START} to {end} (seed {args.seed})")  # fmt: skip
+    year = one["days"] >= 365
+    span = f"{args.data}: {one['label']}" if args.data else (
+        f"SYNTHETIC {START} to {START + timedelta(days=args.days - 1)} (seed {args.seed})")  # fmt: skip
+    print(
+        f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {_commit()}, this machine; {span}"
+    )
     rows = [
         ("generate (simulate)", gen, "incidents", "<= 600 s" if year else "", gen["seconds"] <= 600),
+    ] if gen else []  # fmt: skip
+    rows += [
         ("evaluate, one process", one, "calls", "<= 120 s, >= 3,700/s" if year else "", one["seconds"] <= 120),
         (f"evaluate, {args.workers} workers (start-up included)", many, "calls", "<= 75 s" if year else "",
          many["seconds"] <= 75),

@@ -44,6 +44,7 @@ __all__ = [
     "DEFAULT_IDLE_MODEL",
     "IDLE_MODELS",
     "LONDON_CENTRE",
+    "SWEPT_AHEAD_S",
     "IdleFleet",
     "IdleMatches",
     "IdlePositions",
@@ -71,6 +72,9 @@ _ALL_LONDON_KM2 = np.pi * 45.0**2
 ROUTES_KEPT = 40_000
 """Idle-interval routes kept (about 2 KB each): a replay or an evaluation in time order needs only the recent ones,
 and a route dropped is routed again, the same, if asked for."""
+
+SWEPT_AHEAD_S = 24 * 3600.0
+"""How far past a query's calls the routes' travel times join its sweeps (:meth:`IdleFleet._durations`), seconds."""
 
 _FIXED, _SPREAD, _GO_HOME = 0, 1, 2
 """Interval kinds: at one point; spread uniformly along a route over the interval; along the route home at its
@@ -218,6 +222,8 @@ class IdleFleet:
         departs = pd.to_datetime(np.maximum(self.iv["start"], 0.0), unit="s", utc=True)
         self.iv["depart_hour"] = hours_of_week(departs)
         self.iv["duration"] = np.full(len(self.iv["kind"]), np.nan)
+        self.iv["swept"] = np.zeros(len(self.iv["kind"]), dtype=bool)
+        """Whether the interval's duration was looked for in a sweep (found or not: NaN stays NaN)."""
         self.iv["length_m"] = np.full(len(self.iv["kind"]), np.nan)
         self.iv["reach_m"] = np.full(len(self.iv["kind"]), np.nan)
         """An upper bound of each route's length, known with its duration (:meth:`_durations`)."""
@@ -249,14 +255,25 @@ class IdleFleet:
             self._route(i)
         return len(todo)
 
-    def _durations(self, ids: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    def _durations(
+        self, ids: npt.NDArray[np.int64], t: npt.NDArray[np.float64] | None = None
+    ) -> npt.NDArray[np.float64]:
         """The travel times of the routes of intervals ``ids``, NaN where only :meth:`_route` can tell (it raises).
 
         Computed once per interval, in one many-to-one sweep per (speed band, destination) for those not known
         yet: the time is the route's own (:meth:`core.routing.NetworkRouter.route`), to the bit, without its path.
+        With the times ``t`` they are asked at, the intervals on the road in the :data:`SWEPT_AHEAD_S` after them
+        join the sweeps too: a worker's job of 500 calls would otherwise sweep again what the next job needs.
         """
-        iv = self.iv
-        todo = np.unique(ids[np.isnan(iv["duration"][ids])])
+        iv, swept = self.iv, self.iv["swept"]
+        todo = ids[~swept[ids]]
+        if len(todo) and t is not None and len(t):
+            todo = np.concatenate(
+                [todo, self._on_road_between(float(np.min(t)), float(np.max(t)) + SWEPT_AHEAD_S)]
+            )
+            todo = todo[~swept[todo]]
+        todo = np.unique(todo)
+        swept[todo] = True
         todo = todo[
             (iv["from_snap_m"][todo] <= self.engine.max_snap_m)
             & (iv["to_snap_m"][todo] <= self.engine.max_snap_m)
@@ -285,6 +302,14 @@ class IdleFleet:
                 )
                 iv["reach_m"][i] = kappa * ms + legs
         return iv["duration"][ids]
+
+    def _on_road_between(self, t0: float, t1: float) -> npt.NDArray[np.int64]:
+        """The intervals with a route that overlap the hours of ``[t0, t1]`` (repeats included)."""
+        last = len(self._bucket_ptr) - 2
+        h0, h1 = (int(np.clip((v - self._t0) // 3600, 0, last)) for v in (t0, t1))
+        ids = self._bucket_ids[self._bucket_ptr[h0] : self._bucket_ptr[h1 + 1]]
+        routed: npt.NDArray[np.int64] = ids[self.iv["kind"][ids] != _FIXED]
+        return routed
 
     def _kappa(self, router: NetworkRouter, hour: int) -> float:
         """The most metres of road an arc has per millisecond of its time in ``hour``'s speed band.
@@ -340,7 +365,7 @@ class IdleFleet:
         lat, lon = iv["to_lat"][ids].copy(), iv["to_lon"][ids].copy()  # where a fixed interval waits
         moving = np.flatnonzero(iv["kind"][ids] != _FIXED)
         m_ids = ids[moving]
-        duration = self._durations(m_ids)  # NaN: a time only the route can tell
+        duration = self._durations(m_ids, t[moving])  # NaN: a time only the route can tell
         span = iv["end"][m_ids] - iv["start"][m_ids]
         home = iv["kind"][m_ids] == _GO_HOME
         span[home] = np.maximum(duration[home], 1e-9)

@@ -130,6 +130,17 @@ def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluat
     assert calls_fingerprint(calls) == DEMO_WEEK_CALLS
 
 
+def test_the_demo_week_in_a_workers_chunks_is_the_same_table(evaluator: CallEvaluator) -> None:
+    """A worker evaluates 500 calls a job with a fresh evaluator: its routes are timed ahead of its calls."""
+    from core.evaluation import calls_fingerprint
+    from core.experiments import experiment_calls
+
+    fresh = CallEvaluator(evaluator.ds, evaluator.engine)
+    ids = experiment_calls(fresh.ds, CONDITIONS["1W-nC"], sample=None, seed=0)
+    rows = [e.record() for k in range(0, len(ids), 500) for e in fresh.evaluate_batch(ids[k : k + 500])]
+    assert calls_fingerprint(pd.DataFrame(rows)) == DEMO_WEEK_CALLS
+
+
 def test_rows_gathered_in_parts_make_the_same_table(
     evaluator: CallEvaluator, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -11,7 +11,7 @@ import pytest
 
 from core.coords import haversine_m
 from core.errors import ConfigError
-from core.idle import IdleFleet
+from core.idle import SWEPT_AHEAD_S, IdleFleet
 from core.incidents import Dataset
 from core.io.dataset import read_dataset
 from core.routing import RoutingEngine
@@ -255,6 +255,27 @@ def test_travel_times_from_the_sweeps_are_the_routes_to_the_bit(
     # and the bound on each route's length holds
     for i in ids[:60]:
         assert demo_fleet._route(int(i)).cum_m[-1] <= iv["reach_m"][i] + 1e-6
+
+
+def test_the_routes_swept_ahead_of_a_query_get_their_own_times(engine: RoutingEngine, demo: Dataset) -> None:
+    """A query also times the routes on the road in the day after its calls, each as its route has it."""
+    fleet = IdleFleet(demo, engine)
+    iv = fleet.iv
+    asked = np.flatnonzero((iv["kind"] != 0) & np.isfinite(iv["start"]))[:5]
+    t = iv["start"][asked] + 1.0
+    fleet._durations(asked, t)
+    ahead = np.setdiff1d(np.flatnonzero(~np.isnan(iv["duration"])), asked)
+    assert len(ahead) > 100 and iv["start"][ahead].max() > t.max()  # routes after the calls were timed ...
+    assert (iv["end"][ahead] >= t.min() - 3600).all()  # ... only those on the road in the hours of the window
+    assert (iv["start"][ahead] < t.max() + SWEPT_AHEAD_S + 3600).all()
+    router = engine.router("civilian")
+    for i in ahead[:: max(1, len(ahead) // 40)]:
+        ends = engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
+        assert (
+            iv["duration"][i]
+            == router.route(ends[0], ends[1], depart=int(iv["depart_hour"][i])).travel_time_s
+        )
+        assert fleet._route(int(i)).cum_m[-1] <= iv["reach_m"][i] + 1e-6
 
 
 def test_a_vehicle_left_unplaced_is_truly_out_of_reach(demo_fleet: IdleFleet, demo: Dataset) -> None:
