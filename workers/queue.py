@@ -384,7 +384,9 @@ def reconcile(conn: Redis, run_id: str) -> int:
         job_id = f"{run_id}-c{k:05d}"
         try:
             job = Job.fetch(job_id, connection=conn, serializer=JSONSerializer)
-            status = job.get_status()
+            # the status of the same read as the rest: a fresh one could say "started" beside a start time not
+            # read yet, and the job, starting right then, would pass for one abandoned long ago
+            status = job.get_status(refresh=False)
         except NoSuchJobError:
             status = None
         if status == JobStatus.QUEUED:

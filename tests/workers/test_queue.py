@@ -4,6 +4,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -227,6 +228,29 @@ def _connect_soon(url: str) -> Redis:
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.05)
+
+
+def test_a_job_that_started_while_reconcile_looked_is_not_run_again(
+    conn: Redis, fingerprint: str, demo: Dataset, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker may start a job between ``reconcile`` reading it and reading its status: "started", with no start
+    time read yet, is a job starting, not one whose worker died. (Seen in CI: a live call evaluated twice.)"""
+    run = submit_calls(conn, dataset=fingerprint, incident_ids=day_calls(demo, 5), label="start-race")
+    fetch = Job.fetch
+
+    def fetch_then_start(job_id: str, **kw: Any) -> Job:
+        job = fetch(job_id, **kw)  # read while queued ...
+        with conn.pipeline() as pipe:  # ... and started by a worker right after, as rq starts a job
+            fetch(job_id, **kw).prepare_for_execution("a-worker", pipeline=pipe)
+            pipe.execute()
+        return job
+
+    monkeypatch.setattr(
+        Job, "fetch", staticmethod(fetch_then_start)
+    )  # rq's class, which reconcile reads with
+    assert reconcile(conn, run.run_id) == 0
+    monkeypatch.undo()
+    assert Job.fetch(run.job_ids[0], connection=conn, serializer=JSONSerializer).get_status() == "started"
 
 
 def test_a_job_that_finished_while_reconcile_looked_is_not_run_again(
