@@ -18,6 +18,7 @@ from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import SimpleWorker
+from rq.exceptions import StopRequested
 from rq.serializers import JSONSerializer
 
 from workers import jobs
@@ -81,8 +82,18 @@ class _Worker(SimpleWorker):
     stop_event: threading.Event
 
     def request_stop(self, signum: int, frame: FrameType | None) -> None:
+        """The warm stop of rq, with an idle worker's stop raised as SystemExit, which no ``except Exception`` takes.
+
+        rq stops an idle worker by raising StopRequested (an Exception) from the signal handler, wherever the main
+        thread is. With Redis gone, rq's dequeue retries, logging each failure; a signal landing inside logging's
+        emit has its StopRequested caught there (logging reports its own errors and goes on), and the worker
+        retries forever. A SystemExit reaches rq's work loop, which tears down as for StopRequested.
+        """
         self.stop_event.set()
-        super().request_stop(signum, frame)  # type: ignore[no-untyped-call]
+        try:
+            super().request_stop(signum, frame)  # type: ignore[no-untyped-call]
+        except StopRequested:
+            raise SystemExit(0) from None
 
 
 def _stop_on_signals(stop: threading.Event) -> None:

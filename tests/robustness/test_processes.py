@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -121,6 +122,37 @@ def test_serve_stops_with_a_message_when_its_embedded_redis_dies(tmp_path: Path)
         assert proc.wait(timeout=15) is not None
         rest = proc.stderr.read()
     assert "the embedded Redis stopped unexpectedly" in rest and "Traceback" not in rest
+
+
+def test_an_idle_workers_stop_is_not_lost_in_code_that_catches_every_error() -> None:
+    """The stop a signal raises in an idle worker gets through an ``except Exception`` it lands in (logging's emit,
+    where a worker whose Redis died spends its retries), instead of being swallowed there."""
+    import logging
+
+    from workers.queue import connect
+    from workers.worker import _Worker
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}  # rq's stop replaces them
+    worker = _Worker(["stop-test"], connection=connect("redis://127.0.0.1:6379/0"))
+    worker.stop_event = threading.Event()
+
+    class SignalledWhileEmitting(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            try:  # as logging.StreamHandler.emit guards its write
+                worker.request_stop(signal.SIGTERM, None)
+            except Exception:
+                self.handleError(record)
+
+    log = logging.getLogger("test-stop-while-logging")
+    log.addHandler(SignalledWhileEmitting())
+    log.propagate = False
+    try:
+        with pytest.raises(SystemExit):
+            log.error("could not connect to Redis, retrying")
+        assert worker.stop_event.is_set()
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
 
 
 def test_a_worker_stops_on_one_sigterm_when_redis_died_under_it() -> None:
