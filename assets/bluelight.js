@@ -38,6 +38,10 @@
     return new Date(t * 1000).toLocaleTimeString("en-GB", { timeZone: "Europe/London", hour12: false });
   }
 
+  /* What called a callback: every trigger, as a busy browser merges several changes into one call. */
+  function triggers() { return window.dash_clientside.callback_context.triggered || []; }
+  function source(trigger) { return trigger.prop_id.slice(0, trigger.prop_id.lastIndexOf(".")); }
+
   var shown = { day: null, count: -1, ready: null, sent: -1 };
 
   /* The record's first dispatches in time order (made once per day): how many calls were sent by t. */
@@ -65,42 +69,53 @@
 
   window.dash_clientside = Object.assign({}, window.dash_clientside, {
     bluelight: {
-      /* The simulated clock: {t (epoch s), playing, speed, wall (ms of the last tick)}. */
-      clock: function (_tick, _play, _step, speedIndex, run, clock, dayCalls) {
-        var trigger = (window.dash_clientside.callback_context.triggered[0] || {}).prop_id || "";
+      /* The simulated clock: {t (epoch s), playing, speed, wall (ms of the last tick), day, and the clicks
+         of play and step counted so far}. A busy browser merges a tick and clicks into one call (several
+         triggers at once), so clicks are counted from n_clicks, not read from the first trigger: none is lost. */
+      clock: function (_tick, play, step, speedIndex, run, clock, dayCalls) {
         var c = Object.assign({ t: null, playing: false, speed: 600, wall: null }, clock || {});
         var label = function (x) { return x.playing ? "❚❚ Pause" : "▶ Play"; };
         var now = Date.now();
+        play = play || 0;
+        step = step || 0;
         if (!run) { return [noUpdate(), noUpdate()]; }
-        if (trigger.indexOf("replay-run") === 0 || c.t === null || c.day !== run.day) {
-          c = { t: run.start, playing: false, speed: SPEEDS[speedIndex] || 600, wall: null, day: run.day };
+        var newRun = triggers().some(function (t) { return source(t) === "replay-run"; });
+        if (newRun || c.t === null || c.day !== run.day) {
+          c = { t: run.start, playing: false, speed: SPEEDS[speedIndex] || 600, wall: null, day: run.day,
+                play: play, step: step };
           return [c, label(c)];
         }
-        if (trigger.indexOf("replay-speed") === 0) { c.speed = SPEEDS[speedIndex] || c.speed; return [c, noUpdate()]; }
-        if (trigger.indexOf("replay-play") === 0) { c.playing = !c.playing; c.wall = now; return [c, label(c)]; }
-        if (trigger.indexOf("replay-step") === 0) {
-          var times = (dayCalls && dayCalls.t) || [];
+        var before = JSON.stringify(c), wasPlaying = c.playing;
+        if (c.playing) {  /* the time played until now, at the speed it was played at */
+          c.t = Math.min(run.end, c.t + c.speed * (now - (c.wall || now)) / 1000);
+          c.wall = now;
+        }
+        c.speed = SPEEDS[speedIndex] || c.speed;
+        if ((play - (c.play || 0)) % 2 === 1) { c.playing = !c.playing; c.wall = now; }
+        var times = (dayCalls && dayCalls.t) || [];
+        for (var n = step - (c.step || 0); n > 0; n -= 1) {
           var k = upperBound(times, c.t);
           if (k < times.length) { c.t = times[k]; }
-          return [c, noUpdate()];
         }
-        if (!c.playing) { return [noUpdate(), noUpdate()]; }
-        c.t = Math.min(run.end, c.t + c.speed * (now - (c.wall || now)) / 1000);
-        c.wall = now;
-        if (c.t >= run.end) { c.playing = false; return [c, label(c)]; }
-        return [c, noUpdate()];
+        c.play = play;
+        c.step = step;
+        if (c.t >= run.end) { c.t = run.end; c.playing = false; }
+        if (JSON.stringify(c) === before) { return [noUpdate(), noUpdate()]; }
+        return [c, c.playing !== wasPlaying ? label(c) : noUpdate()];
       },
-      /* A call clicked on the map (a point: a cluster zooms in instead) or in the list (not a redraw of it). */
+      /* A call clicked on the map (a point: a cluster zooms in instead) or in the list (not a redraw of
+         it); of several at once, the last. */
       selectCall: function (feature) {
-        var t = window.dash_clientside.callback_context.triggered[0];
-        if (!t) { return noUpdate(); }
-        var cut = t.prop_id.lastIndexOf(".");
-        var source = t.prop_id.slice(0, cut);
-        if (source === "replay-calls-layer") {
-          var p = (feature && feature.properties) || {};
-          return (p.id && !p.cluster) ? p.id : noUpdate();
-        }
-        return t.value ? JSON.parse(source).index : noUpdate();
+        var chosen = noUpdate();
+        triggers().forEach(function (t) {
+          if (source(t) === "replay-calls-layer") {
+            var p = (feature && feature.properties) || {};
+            if (p.id && !p.cluster) { chosen = p.id; }
+          } else if (t.value) {
+            chosen = JSON.parse(source(t)).index;
+          }
+        });
+        return chosen;
       },
       /* The calls the clock has passed; the layer is redrawn only when that set or their readiness changes. */
       visibleCalls: function (clock, dayCalls, ready) {

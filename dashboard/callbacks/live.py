@@ -140,7 +140,8 @@ def show_live_call(incident_id: str | None, changed: list[str] | None) -> tuple[
         raise PreventUpdate
     from dash import ctx
 
-    if ctx.triggered_id == ids.LIVE_CHANGED and incident_id not in (changed or []):
+    selected = f"{ids.LIVE_SELECTED}.data" in ctx.triggered_prop_ids  # also when merged with a poll's changes
+    if not selected and incident_id not in (changed or []):
         raise PreventUpdate
     s = services()
     hidden = {"display": "none"}

@@ -70,12 +70,21 @@ def serving(app: Dash) -> Iterator[None]:
 @contextmanager
 def triggered(component: str | dict[str, Any], prop: str, value: Any = 1) -> Iterator[None]:
     """As if ``component.prop`` (now ``value``) had triggered the callback."""
-    cid = (
-        component
-        if isinstance(component, str)
-        else json.dumps(component, sort_keys=True, separators=(",", ":"))
-    )
-    token = context_value.set(AttributeDict(triggered_inputs=[{"prop_id": f"{cid}.{prop}", "value": value}]))
+    with triggered_together((component, prop, value)):
+        yield
+
+
+@contextmanager
+def triggered_together(*changes: tuple[str | dict[str, Any], str, Any]) -> Iterator[None]:
+    """As if the browser had merged several changes, each ``(component, prop, value)``, into one call."""
+    inputs = [
+        {
+            "prop_id": f"{c if isinstance(c, str) else json.dumps(c, sort_keys=True, separators=(',', ':'))}.{prop}",
+            "value": value,
+        }
+        for c, prop, value in changes
+    ]
+    token = context_value.set(AttributeDict(triggered_inputs=inputs))
     try:
         yield
     finally:

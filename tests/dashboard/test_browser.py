@@ -120,6 +120,46 @@ def expected_waiting(app: Dash, local_clock: str) -> int:
     return int(((calls["call_time"] <= now) & (sent > now)).sum())
 
 
+CLOCK_JS = """
+const NO = window.dash_clientside.no_update;
+const call = (fn, triggers, ...args) => {
+  window.dash_clientside.callback_context = {triggered: triggers.map(([id, value]) => ({prop_id: id, value}))};
+  const out = window.dash_clientside.bluelight[fn](...args);
+  return Array.isArray(out) ? out.map(x => x === NO ? "no update" : x) : (out === NO ? "no update" : out);
+};
+const run = {day: "2016-01-05", start: 1000, end: 90000};
+const day = {t: [1100, 1200, 1300]};
+const [fresh] = call("clock", [["replay-run.data", run]], 0, 0, 0, 3, run, null, day);
+const [playing] = call("clock", [["replay-play.n_clicks", 1]], 0, 1, 0, 3, run, fresh, day);
+return {
+  pausedWithATick: call("clock", [["replay-tick.n_intervals", 9], ["replay-play.n_clicks", 2]],
+                        9, 2, 0, 3, run, playing, day),
+  tickWhilePaused: call("clock", [["replay-tick.n_intervals", 9]], 9, 0, 0, 3, run, fresh, day),
+  twoStepsAtOnce: call("clock", [["replay-step.n_clicks", 2]], 0, 0, 2, 3, run, fresh, day),
+  pastTheEnd: call("clock", [["replay-step.n_clicks", 9]], 0, 0, 9, 3, run, fresh, day),
+  clickedDuringARedraw: call("selectCall", [['{"index":"A1","type":"replay-call-item"}.n_clicks', null],
+                                            ['{"index":"B2","type":"replay-call-item"}.n_clicks', 1]], null),
+};
+"""
+
+
+def test_the_replay_clock_loses_no_click_that_the_browser_merges_with_others() -> None:
+    """A busy browser calls a callback once for several changes: a pause clicked on a tick is still a pause
+    (seen in CI: the clock played on to the day's end), two steps are two, and a list click during a redraw
+    selects its call. The page's own script, run in Chromium."""
+    script = (Path(__file__).parents[2] / "assets" / "bluelight.js").read_text()
+    with browser() as driver:
+        driver.get("data:text/html,<html></html>")
+        driver.execute_script("window.dash_clientside = {no_update: {}}; " + script)
+        got = driver.execute_script(CLOCK_JS)
+    paused, label = got["pausedWithATick"]
+    assert paused["playing"] is False and label == "▶ Play"
+    assert got["tickWhilePaused"] == ["no update", "no update"]
+    assert got["twoStepsAtOnce"][0]["t"] == 1200  # the second call of the day, not the first
+    assert got["pastTheEnd"][0]["t"] == 1300  # the last call: a step past it stays there
+    assert got["clickedDuringARedraw"] == "B2"
+
+
 def test_the_live_page_shows_each_call_with_its_recommendation(
     app: Dash, workers: None, demo: Dataset, served: list[int], tmp_path: Path
 ) -> None:

@@ -27,7 +27,7 @@ from dashboard.callbacks.live import live_poll, mark_sent, show_live_call
 from dashboard.headless import serve_in_thread
 from dashboard.services import Services
 from tests.cli.runner import run
-from tests.dashboard.conftest import SETTINGS, serving, text, triggered
+from tests.dashboard.conftest import SETTINGS, serving, text, triggered, triggered_together
 from workers import live
 from workers.queue import connect
 
@@ -218,6 +218,12 @@ def test_the_live_page_lists_new_calls_first_and_redraws_only_what_changed(
         with triggered(ids.LIVE_CHANGED, "data", changed3):
             again = show_live_call(body["incident_id"], changed3)
         assert f"{other}, marked" in text(again[0]) and "not the recommended" in text(again[0])
+        # a selection the browser merged with a poll's changes of other calls is still shown
+        with triggered_together(
+            (ids.LIVE_CHANGED, "data", ["X1"]), (ids.LIVE_SELECTED, "data", body["incident_id"])
+        ):
+            merged = show_live_call(body["incident_id"], ["X1"])
+        assert "Recommended" in text(merged[0])
     assert client.get(f"/api/v1/calls/{body['incident_id']}").get_json()["sent"]["vehicle_id"] == other
 
 
