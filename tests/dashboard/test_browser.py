@@ -55,6 +55,7 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         driver.find_element(By.ID, ids.PLAY).click()
         wait.until(lambda d: d.execute_script(find_call))  # calls arrive as the clock runs
         driver.find_element(By.ID, ids.PLAY).click()  # pause: the list stops changing after the next poll
+        wait.until(ec.text_to_be_present_in_element((By.ID, ids.PLAY), "Play"))  # and the clock has stopped
         time.sleep(3 * SETTINGS.poll_ms / 1000)
         incident = wait.until(lambda d: d.execute_script(find_call))
         WebDriverWait(driver, 30, ignored_exceptions=[StaleElementReferenceException]).until(
@@ -76,10 +77,13 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         shot = folder / "replay.png"
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
         # a call clicked on the map (a single point, not a cluster, not under another marker) is selected too
-        for _ in range(150):
-            driver.find_element(By.ID, ids.STEP).click()  # more calls of the day on the map
+        # more calls of the day on the map: "Next call" clicked 150 times, 20 ms apart (clicks the page may merge)
+        before = driver.find_element(By.ID, ids.CLOCK_TEXT).text
+        driver.execute_async_script(STEPS_JS, ids.STEP, 150)
         # the stack: the clock says how many calls wait for a vehicle, as the record has it at that second
-        clock = driver.find_element(By.ID, ids.CLOCK_TEXT).text  # "HH:MM:SS · N calls · W waiting"
+        clock = wait.until(settled(ids.CLOCK_TEXT))
+        print(f"150 steps: {before} -> {clock}")
+        assert calls_passed(clock) > calls_passed(before), (before, clock)
         waiting = int(clock.split("·")[2].split()[0].replace(",", ""))
         assert waiting == expected_waiting(app, clock.split()[0])
         assert driver.find_elements(By.CSS_SELECTOR, f"#{ids.STACK_CHART} .scatterlayer path")
@@ -105,6 +109,33 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         wait.until(lambda d: incident not in d.find_element(By.ID, ids.DETAIL).text)
         severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
         assert not severe, severe
+
+
+STEPS_JS = """
+const [id, n, done] = arguments, button = document.getElementById(id);
+let k = 0;
+const next = () => { if (k++ === n) { done(); return; } button.click(); setTimeout(next, 20); };
+next();
+"""
+
+
+def settled(element_id: str) -> Any:
+    """A wait condition: the element's text once it reads the same twice, half a second apart (the last
+    clicks' updates in)."""
+    seen: list[str] = []
+
+    def check(driver: Any) -> str | None:
+        text: str = driver.find_element("id", element_id).text
+        same, seen[:] = seen == [text], [text]
+        time.sleep(0.5)
+        return text if same else None
+
+    return check
+
+
+def calls_passed(clock: str) -> int:
+    """The clock line's "N calls"."""
+    return int(clock.split("·")[1].split()[0].replace(",", ""))
 
 
 def expected_waiting(app: Dash, local_clock: str) -> int:
