@@ -77,13 +77,16 @@ def triggered(component: str | dict[str, Any], prop: str, value: Any = 1) -> Ite
 @contextmanager
 def triggered_together(*changes: tuple[str | dict[str, Any], str, Any]) -> Iterator[None]:
     """As if the browser had merged several changes, each ``(component, prop, value)``, into one call."""
-    inputs = [
-        {
-            "prop_id": f"{c if isinstance(c, str) else json.dumps(c, sort_keys=True, separators=(',', ':'))}.{prop}",
-            "value": value,
-        }
-        for c, prop, value in changes
-    ]
+
+    def prop_id(component: str | dict[str, Any], prop: str) -> str:  # a pattern-matching id as Dash writes it
+        cid = (
+            component
+            if isinstance(component, str)
+            else json.dumps(component, sort_keys=True, separators=(",", ":"))
+        )
+        return f"{cid}.{prop}"
+
+    inputs = [{"prop_id": prop_id(c, prop), "value": value} for c, prop, value in changes]
     token = context_value.set(AttributeDict(triggered_inputs=inputs))
     try:
         yield

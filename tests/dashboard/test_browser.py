@@ -83,8 +83,8 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         # the stack: the clock says how many calls wait for a vehicle, as the record has it at that second
         clock = wait.until(settled(ids.CLOCK_TEXT))
         print(f"150 steps: {before} -> {clock}")
-        assert calls_passed(clock) > calls_passed(before), (before, clock)
-        waiting = int(clock.split("·")[2].split()[0].replace(",", ""))
+        assert clock_counts(clock)[0] > clock_counts(before)[0], (before, clock)
+        waiting = clock_counts(clock)[1]
         assert waiting == expected_waiting(app, clock.split()[0])
         assert driver.find_elements(By.CSS_SELECTOR, f"#{ids.STACK_CHART} .scatterlayer path")
         for _ in range(2):
@@ -133,9 +133,10 @@ def settled(element_id: str) -> Any:
     return check
 
 
-def calls_passed(clock: str) -> int:
-    """The clock line's "N calls"."""
-    return int(clock.split("·")[1].split()[0].replace(",", ""))
+def clock_counts(clock: str) -> tuple[int, int]:
+    """The clock line's "N calls" and "W waiting" ("HH:MM:SS · N calls · W waiting")."""
+    _, calls, waiting = clock.split("·")
+    return int(calls.split()[0].replace(",", "")), int(waiting.split()[0].replace(",", ""))
 
 
 def expected_waiting(app: Dash, local_clock: str) -> int:
