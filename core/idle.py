@@ -285,22 +285,24 @@ class IdleFleet:
             order = np.lexsort((to_node, band))
             todo, band, to_node = todo[order], band[order], to_node[order]
             cut = np.flatnonzero((np.diff(band) != 0) | (np.diff(to_node) != 0)) + 1
-            offroad = router.profile.offroad_time_s
-            net = self.engine.net
+            ms, kappa = np.empty(len(todo)), np.empty(len(todo))
+            # one sweep a group; the rest of the arithmetic for all of them at once, after
             for group in np.split(np.arange(len(todo)), cut):
-                i = todo[group]
-                hour = int(iv["depart_hour"][i[0]])
-                ms = router.path_ms(iv["from_node"][i], int(to_node[group[0]]), depart=hour)
-                iv["duration"][i] = ms / 1000 + (offroad(iv["from_snap_m"][i]) + offroad(iv["to_snap_m"][i]))
-                kappa = self._kappa(router, hour)
-                f_node, t_node = iv["from_node"][i], iv["to_node"][i]
-                legs = haversine_m(
-                    iv["from_lat"][i], iv["from_lon"][i], net.node_lat[f_node], net.node_lon[f_node]
-                )
-                legs += haversine_m(
-                    net.node_lat[t_node], net.node_lon[t_node], iv["to_lat"][i], iv["to_lon"][i]
-                )
-                iv["reach_m"][i] = kappa * ms + legs
+                hour = int(iv["depart_hour"][todo[group[0]]])
+                ms[group] = router.path_ms(iv["from_node"][todo[group]], int(to_node[group[0]]), depart=hour)
+                kappa[group] = self._kappa(router, hour)
+            offroad, net = router.profile.offroad_time_s, self.engine.net
+            iv["duration"][todo] = ms / 1000 + (
+                offroad(iv["from_snap_m"][todo]) + offroad(iv["to_snap_m"][todo])
+            )
+            f_node, t_node = iv["from_node"][todo], iv["to_node"][todo]
+            legs = haversine_m(
+                iv["from_lat"][todo], iv["from_lon"][todo], net.node_lat[f_node], net.node_lon[f_node]
+            )
+            legs += haversine_m(
+                net.node_lat[t_node], net.node_lon[t_node], iv["to_lat"][todo], iv["to_lon"][todo]
+            )
+            iv["reach_m"][todo] = kappa * ms + legs
         return iv["duration"][ids]
 
     def _on_road_between(self, t0: float, t1: float) -> npt.NDArray[np.int64]:

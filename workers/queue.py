@@ -80,7 +80,6 @@ CHUNK_SIZE = 50
 PLAIN_CHUNK_SIZE = 200
 """Calls per job without details: RQ and Redis cost about 7 ms a job, and 200 calls take about 0.1 s (a day of
 3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks of 50, bench/bench_workers.py)."""
-"""Calls per job: one job per call costs more in RQ and Redis overhead than the evaluation itself."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
 RESULT_TTL_S = 7 * 24 * 3600
