@@ -24,8 +24,9 @@ SUMMARY_KEYS = {
 
 def test_experiment_writes_text_tables_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "exp"
+    # without the method's bias, the default on synthetic data (test_a_synthetic_experiment_shows_the_methods_...)
     code, stdout, stderr = run(
-        "experiment", "--condition", "1W-nC", "--sample", "30", "--seed", "2", "--out", out
+        "experiment", "--condition", "1W-nC", "--sample", "30", "--seed", "2", "--no-bias", "--out", out
     )
     assert code == 0, stderr
     assert "SYNTHETIC" in stdout and "paired two-tailed t-test" in stdout and "different vehicle" in stdout
@@ -96,7 +97,7 @@ def test_closed_loop_command(tmp_path: Path) -> None:
 def test_every_sampled_call_is_counted_and_the_studys_test_recomputes(tmp_path: Path) -> None:
     out = tmp_path / "exp"
     code, stdout, stderr = run(
-        "experiment", "--condition", "1W-nC", "--sample", "80", "--seed", "5", "--out", out
+        "experiment", "--condition", "1W-nC", "--sample", "80", "--seed", "5", "--no-bias", "--out", out
     )
     assert code == 0, stderr
     summary = json.loads((out / "summary.json").read_text())  # valid JSON: no bare NaN
@@ -243,10 +244,11 @@ def test_closed_loop_compare_command(tmp_path: Path) -> None:
     assert code == 1 and "--cases: unknown monday (cases: week, surge, heatwave)" in stderr
 
 
-@pytest.mark.parametrize(("batch_s", "study"), [(0, "ssi"), (60, "ssi/60s")])
 def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, batch_s: int, study: str
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """With decision epochs (``--batch-s``), which must reach every configuration; the one-call auction's
+    ``ssi`` is the epochs' case at 0 s (:class:`core.comparison.Config`, named and parsed in test_comparison)."""
     from datetime import date
 
     import core.weight_search as ws
@@ -255,6 +257,7 @@ def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
     monkeypatch.setattr(ws, "GRID", {"workload": (0.0, 30.0)})  # a small grid, so that the test is quick
     monkeypatch.setattr(ws, "TRAIN", (Case("training", date(2016, 1, 5)),))
     monkeypatch.setattr(ws, "TEST", (Case("test", date(2016, 1, 6)),))
+    batch_s, study = 60, "ssi/60s"
     code, stdout, stderr = run("tune-weights", "--seeds", "2", "--batch-s", str(batch_s), "--out", tmp_path)
     assert code == 0, stderr
     training = pd.read_csv(tmp_path / "training.csv")
