@@ -24,7 +24,8 @@ SUMMARY_KEYS = {
 
 def test_experiment_writes_text_tables_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "exp"
-    # without the method's bias, the default on synthetic data (test_a_synthetic_experiment_shows_the_methods_...)
+    # --no-bias: the method's bias (on by default on synthetic data) regenerates the week; its own test is
+    # test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls
     code, stdout, stderr = run(
         "experiment", "--condition", "1W-nC", "--sample", "30", "--seed", "2", "--no-bias", "--out", out
     )
