@@ -56,16 +56,52 @@ def _die_with_parent() -> Callable[[], None] | None:
     return arm
 
 
-def _wait_for(url: str, timeout_s: float = 10.0) -> None:
+def _wait_for(url: str, timeout_s: float = 10.0, alive: subprocess.Popen[bytes] | None = None) -> None:
+    """Until ``url`` answers a ping; raises at the deadline, or at once when the server ``alive`` has exited."""
     deadline = time.monotonic() + timeout_s
     while True:
         try:
             Redis.from_url(url, socket_connect_timeout=0.5).ping()
             return
         except (RedisConnectionError, OSError):
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline or (alive is not None and alive.poll() is not None):
                 raise
             time.sleep(0.05)
+
+
+_PORT_TRIES = 5
+
+
+def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
+    """A ``redis-server`` on a free port, and its URL, once it answers there as itself.
+
+    Between :func:`free_port` and the server's bind another process may take the port (tests run side by side
+    each start their own Redis); the server then exits, and a ping would be answered by the other's. So the
+    answer must come from our process id, and a lost port is tried again with another.
+    """
+    for _ in range(_PORT_TRIES):
+        port = free_port()
+        url = f"redis://127.0.0.1:{port}/0"
+        proc = subprocess.Popen(
+            [binary, "--bind", "127.0.0.1", "--port", str(port), "--save", "", "--appendonly", "no",
+             "--protected-mode", "yes"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent(),
+        )  # fmt: skip
+        try:
+            _wait_for(url, alive=proc)
+            with Redis.from_url(url) as probe:
+                if probe.info("server")["process_id"] == proc.pid:
+                    return proc, url
+        except (RedisConnectionError, OSError):
+            if proc.poll() is None:  # alive, yet not answering in time: a real failure
+                proc.terminate()
+                proc.wait(timeout=10)
+                raise
+        proc.terminate()
+        proc.wait(timeout=10)
+        logger.info("port %d was taken before redis-server bound it; trying another", port)
+    msg = f"redis-server lost its port to another process {_PORT_TRIES} times in a row"
+    raise OSError(msg)
 
 
 @contextmanager
@@ -77,15 +113,9 @@ def private_redis(
     ``on_exit(returncode)`` is called (from a watcher thread) if the ``redis-server`` dies while the context is
     still open: everything stored is gone with it, so the caller should stop rather than carry on.
     """
-    port = free_port()
-    url = f"redis://127.0.0.1:{port}/0"
     binary = shutil.which("redis-server") if prefer_binary else None
     if binary:
-        proc = subprocess.Popen(
-            [binary, "--bind", "127.0.0.1", "--port", str(port), "--save", "", "--appendonly", "no",
-             "--protected-mode", "yes"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent(),
-        )  # fmt: skip
+        proc, url = _own_redis_server(binary)
         closing = threading.Event()
 
         def watch() -> None:
@@ -94,7 +124,6 @@ def private_redis(
                 on_exit(code)
 
         try:
-            _wait_for(url)
             logger.info("embedded redis-server on %s", url)
             threading.Thread(target=watch, name="redis-watch", daemon=True).start()
             yield url
@@ -105,7 +134,9 @@ def private_redis(
         return
     from fakeredis import TcpFakeServer  # the fallback only: no redis-server on this machine
 
-    server = TcpFakeServer(("127.0.0.1", port))
+    port = free_port()
+    url = f"redis://127.0.0.1:{port}/0"
+    server = TcpFakeServer(("127.0.0.1", port))  # a port taken meanwhile fails here, loudly
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:

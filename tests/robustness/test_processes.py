@@ -191,3 +191,25 @@ def test_a_worker_stops_on_one_sigterm_when_redis_died_under_it() -> None:
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.wait()
+
+
+def test_a_private_redis_whose_port_was_taken_meanwhile_is_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Tests side by side each start a Redis: one that finds its port taken must not use the other's."""
+    import shutil
+
+    from redis import Redis
+
+    from workers import embedded
+
+    if shutil.which("redis-server") is None:
+        pytest.skip("no redis-server binary")
+    with embedded.private_redis() as other:
+        taken = int(other.rsplit(":", 1)[1].split("/")[0])
+        ports = iter([taken, free_port()])
+        monkeypatch.setattr(embedded, "free_port", lambda: next(ports))
+        with embedded.private_redis() as mine:
+            assert mine != other
+            with Redis.from_url(mine) as a, Redis.from_url(other) as b:
+                a.set("owner", "mine")
+                assert b.get("owner") is None
+                assert a.info("server")["process_id"] != b.info("server")["process_id"]
