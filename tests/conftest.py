@@ -18,6 +18,20 @@ TINY_NETWORKS = sorted(p.name for p in NETWORKS.iterdir() if (p / "edges.csv").e
 WESTMINSTER = DATA / "westminster_drive_osmnx.graphml"
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (``--dist loadgroup``, as ``.ci/run`` runs the suite): each file's tests stay in one
+    process, so a module's fixtures are built once, and every dashboard test shares one process, so their two
+    session-wide rq workers are started once (spread by file, four workers on two cores: the browser test took 176 s,
+    not 143 s).
+    """
+    if not hasattr(config, "workerinput"):  # not an xdist worker: the suite runs in this one process
+        return
+    dashboard = Path(__file__).parent / "dashboard"
+    for item in items:
+        group = "dashboard" if item.path.is_relative_to(dashboard) else str(item.path)
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(scope="session")
 def london() -> RoadNetwork:
     return load_london()
