@@ -69,6 +69,11 @@ def _wait_for(url: str, timeout_s: float = 10.0, alive: subprocess.Popen[bytes] 
             time.sleep(0.05)
 
 
+def _stop(server: subprocess.Popen[bytes]) -> None:
+    server.terminate()
+    server.wait(timeout=10)
+
+
 _PORT_TRIES = 5
 
 
@@ -94,11 +99,9 @@ def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
                     return proc, url
         except (RedisConnectionError, OSError):
             if proc.poll() is None:  # alive, yet not answering in time: a real failure
-                proc.terminate()
-                proc.wait(timeout=10)
+                _stop(proc)
                 raise
-        proc.terminate()
-        proc.wait(timeout=10)
+        _stop(proc)
         logger.info("port %d was taken before redis-server bound it; trying another", port)
     msg = f"redis-server lost its port to another process {_PORT_TRIES} times in a row"
     raise OSError(msg)
@@ -129,8 +132,7 @@ def private_redis(
             yield url
         finally:
             closing.set()
-            proc.terminate()
-            proc.wait(timeout=10)
+            _stop(proc)
         return
     from fakeredis import TcpFakeServer  # the fallback only: no redis-server on this machine
 
