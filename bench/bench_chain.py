@@ -6,7 +6,9 @@ real workers; one table, dated and with the commit, that the README's throughput
 Each stage runs in its own process, so its peak memory is its own. ``--data`` evaluates a span generated earlier
 (by ``--out``) without generating it again, so that the evaluation's runs can be repeated in minutes. Targets
 (issue 16, this 2-core machine, the whole year): generation <= 600 s; the evaluation <= 120 s in one process
-(>= 3,700 calls/s) with peak memory <= 2.5 GB; through 2 workers <= 75 s including their start-up.
+(>= 3,700 calls/s) with peak memory <= 2.5 GB; through 2 workers <= 75 s including their start-up. The machine's
+speed is printed beside them (:mod:`speed_probe`: a fixed workload's time before and after, and the share of CPU time
+the hypervisor took during each stage), since it alone has changed these times by up to 3x.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from core.categories import CATEGORY_A
+from speed_probe import Steal, probe_s
 
 START = date(2016, 1, 1)
 
@@ -101,9 +104,11 @@ def _category_a(ds: Any) -> list[str]:
 
 
 def _in_child(fn: Any, *args: Any) -> dict[str, Any]:
+    """``fn(*args)`` in a process of its own, with the share of CPU time the hypervisor took meanwhile."""
+    steal = Steal()
     with mp.get_context("spawn").Pool(1) as pool:
         result: dict[str, Any] = pool.apply(fn, args)
-    return result
+    return {**result, "steal": steal.share()}
 
 
 def _commit() -> str:
@@ -129,17 +134,21 @@ def main() -> None:
         "--data", type=Path, help="a data set generated earlier: evaluate it, generate nothing"
     )
     args = ap.parse_args()
+    probe_before = probe_s()
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data or args.out or Path(tmp) / "data"
         gen = None if args.data else _in_child(generate, data, args.days, args.seed)
         one = _in_child(evaluate, data)
         many = _in_child(through_workers, data, args.workers)
+    probe_after = probe_s()
     year = one["days"] >= 365
     span = f"{args.data}: {one['label']}" if args.data else (
         f"SYNTHETIC {START} to {START + timedelta(days=args.days - 1)} (seed {args.seed})")  # fmt: skip
     print(
         f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {_commit()}, this machine; {span}"
     )
+    print(f"machine speed (bench/speed_probe.py, lower is faster): {probe_before:.2f} s before, "
+          f"{probe_after:.2f} s after")  # fmt: skip
     rows = [
         ("generate (simulate)", gen, "incidents", "<= 600 s" if year else "", gen["seconds"] <= 600),
     ] if gen else []  # fmt: skip
@@ -148,13 +157,15 @@ def main() -> None:
         (f"evaluate, {args.workers} workers (start-up included)", many, "calls", "<= 75 s" if year else "",
          many["seconds"] <= 75),
     ]  # fmt: skip
-    print(f"| stage | items | seconds | per second | peak memory | target | {'met' if year else ''} |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        f"| stage | items | seconds | per second | peak memory | CPU stolen | target | {'met' if year else ''} |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for label, m, unit, target, met in rows:
         peak = "" if m["peak_mb"] != m["peak_mb"] else f"{m['peak_mb']:,.0f} MB"
         verdict = ("met" if met else "MISSED") if target else ""
         print(f"| {label} | {m['n']:,} {unit} | {m['seconds']:,.1f} | {m['n'] / m['seconds']:,.0f} | {peak} | "
-              f"{target} | {verdict} |")  # fmt: skip
+              f"{m['steal']:.0%} | {target} | {verdict} |")  # fmt: skip
     print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
           f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
           f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "

@@ -46,7 +46,7 @@ from core.idle import (
     shift_began,
     shift_bounds,
 )
-from core.incidents import Dataset, epoch_ns, first_sent
+from core.incidents import Dataset, epoch_ns, first_row_of, first_sent
 from core.network import Snapped
 from core.profiles import hours_of_week
 from core.routing import NetworkRouter, RoutingEngine
@@ -187,7 +187,8 @@ class CallEvaluator:
         self._plain_context = BidContext(router=self.router)
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         inc = ds.incidents
-        self._target_rows = pd.Index(inc["incident_id"].astype(str).to_numpy(object), dtype=object)
+        incident_ids = inc["incident_id"].astype(str).to_numpy(object)
+        self._target_rows = pd.Index(incident_ids, dtype=object)
         """Incident id -> row, of Python strings: an Arrow-string index converts itself on every lookup."""
         t_lat, t_lon = inc["lat"].to_numpy(float), inc["lon"].to_numpy(float)
         t_dist, t_node = engine.net.nearest_nodes(t_lat, t_lon)
@@ -201,11 +202,21 @@ class CallEvaluator:
         needed = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon",
                   "conveyed", "first_responder"]  # fmt: skip
         r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
+        r = r.reset_index(drop=True)
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
-        self.first = first_sent(r)[kept].set_index("incident_id")
+        first = first_sent(r)
+        self.first = first[kept].set_index("incident_id")
         """Each call's historical vehicle, where and when it was sent and when it arrived (:func:`first_sent`)."""
         f = self.first
-        self._first_rows = pd.Index(f.index.astype(str).to_numpy(object), dtype=object)
+        # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
+        incident_of = first_row_of(r["incident_id"].astype(str), incident_ids)
+        first_incident = incident_of[first.index.to_numpy()]
+        self._first_of = np.full(len(inc) + 1, -1, dtype=np.int64)
+        """Incident row -> its historical vehicle's row of :attr:`first`, -1 where none was sent (the last: spare)."""
+        self._first_of[first_incident] = np.arange(len(first_incident))
+        self._first_of[
+            -1
+        ] = -1  # (a response to an incident not in the table, only in an unvalidated data set)
         self._first_vehicle = _Labels(f["vehicle_id"].astype(str))
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
@@ -228,8 +239,10 @@ class CallEvaluator:
         )
         self.dispatches = {str(v): times[cut[k] : cut[k + 1]] for k, v in enumerate(vehicles_sent)}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
-        conveyed = self._first_rows.isin(r.loc[r["conveyed"].astype(bool).to_numpy(), "incident_id"].unique())
-        category = inc["category"].to_numpy(object)[self._target_rows.get_indexer(self._first_rows)]
+        conveyed_at = np.zeros(len(inc) + 1, dtype=bool)
+        conveyed_at[incident_of[r["conveyed"].astype(bool).to_numpy()]] = True
+        conveyed = conveyed_at[first_incident]
+        category = inc["category"].to_numpy(object)[first_incident]
         self.convey_p = {str(c): float(p) for c, p in pd.Series(conveyed).groupby(category).mean().items()}
         """Category -> the share of its attended incidents whose patient was conveyed."""
 
@@ -308,7 +321,7 @@ class CallEvaluator:
         when = list(times)
         targets = self._targets[k]
         idle = self.idle.at_many(times, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km)
-        first = self._first_rows.get_indexer(pd.Index(incident_ids))
+        first = self._first_of[k]
         fast = not breakdown and self._travel_weight is not None
         # with the study's auction, the historical vehicle is routed in its bidders' sweep where it departs in the
         # same speed band: a many-to-one query's times are each source's own shortest path, to the millisecond

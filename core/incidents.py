@@ -26,7 +26,16 @@ from core.categories import Category
 from core.errors import DataError
 from core.profiles import LONDON_TZ
 
-__all__ = ["TABLES", "Column", "Dataset", "DatasetMeta", "VehicleType", "epoch_ns", "first_sent"]
+__all__ = [
+    "TABLES",
+    "Column",
+    "Dataset",
+    "DatasetMeta",
+    "VehicleType",
+    "epoch_ns",
+    "first_row_of",
+    "first_sent",
+]
 
 
 def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
@@ -36,6 +45,25 @@ def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
     format; a missing time becomes the smallest int64.
     """
     return np.asarray(times.dt.as_unit("ns").astype("int64").to_numpy(), dtype=np.int64)
+
+
+def first_row_of(values: npt.ArrayLike, among: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """For each of ``values``, the position of its first occurrence in ``among``; -1 where it has none or is missing.
+
+    What ``pd.Index(among).get_indexer(values)`` gives for unique ids, and the row a reference refers to: one
+    factorisation of both together, which costs a third of building the index and looking up in it (a year's 1.7
+    million responses' incidents: 0.7 s against 1.7 s).
+    """
+    keys, wanted = np.asarray(among, dtype=object), np.asarray(values, dtype=object)
+    codes, _ = pd.factorize(np.concatenate([keys, wanted]), use_na_sentinel=True)
+    k_codes = codes[: len(keys)]
+    # codes are numbered in order of first appearance: a key's first occurrence is where its code exceeds all before
+    before = np.maximum.accumulate(np.r_[-1, k_codes[:-1]]) if len(keys) else k_codes
+    first = np.flatnonzero(k_codes > before)
+    position = np.full(len(first) + 1, -1, dtype=np.int64)  # the last: any value not among the keys
+    position[k_codes[first]] = first
+    v_codes = codes[len(keys) :]
+    return position[np.where((v_codes >= 0) & (v_codes < len(first)), v_codes, len(first))]
 
 
 def first_sent(responses: pd.DataFrame) -> pd.DataFrame:

@@ -20,7 +20,7 @@ import pandas as pd
 
 from core.errors import DataError
 from core.geography import Geography
-from core.incidents import TABLES, epoch_ns
+from core.incidents import TABLES, epoch_ns, first_row_of
 
 __all__ = ["MAX_PER_CHECK", "Problem", "ProblemLog", "check_dataset", "check_unique"]
 
@@ -122,10 +122,7 @@ def _referred_rows(tables: dict[str, pd.DataFrame], table: str, column: str) -> 
     """For each row of ``table``, the row its ``column`` refers to (the id's first there), -1 where there is none."""
     referred = next(c.refers_to for c in TABLES[table] if c.name == column)
     assert referred is not None
-    ids = _ids(tables[referred], TABLES[referred][0].name)
-    first = np.flatnonzero((~ids.duplicated(keep="first") & ids.notna()).to_numpy())
-    at = pd.Index(ids.iloc[first]).get_indexer(_ids(tables[table], column))
-    return np.where(at >= 0, first[np.maximum(at, 0)] if len(first) else -1, -1)
+    return first_row_of(_ids(tables[table], column), _ids(tables[referred], TABLES[referred][0].name))
 
 
 def _check_refs(

@@ -8,9 +8,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from core.coords import to_bng
 from core.errors import DataError
+from core.incidents import first_row_of
 from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
 from tests.conftest import DATA
 
@@ -243,3 +246,16 @@ def test_synthetic_as_text_is_read_as_what_it_says(tmp_path: Path) -> None:
     assert read_dataset(folder).meta.synthetic is False  # a string "false" is not SYNTHETIC
     (folder / "dataset.json").write_text('{"name": "x", "synthetic": "true"}')
     assert read_dataset(folder).meta.synthetic is True
+
+
+_IDS = st.one_of(st.none(), st.just(float("nan")), st.sampled_from(["a", "b", "c", "1", ""]), st.just(1))
+
+
+@given(st.lists(_IDS, max_size=12), st.lists(_IDS, max_size=12))
+def test_first_row_of_is_the_first_occurrence_or_minus_one(values: list[object], among: list[object]) -> None:
+    def missing(x: object) -> bool:
+        return x is None or x != x
+
+    want = [-1 if missing(v) else next((i for i, a in enumerate(among) if not missing(a) and a == v), -1)
+            for v in values]  # fmt: skip
+    assert first_row_of(values, among).tolist() == want

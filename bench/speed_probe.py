@@ -1,0 +1,89 @@
+"""How fast this machine runs right now, for the benchmarks to print beside their seconds.
+
+The same code on the same data has taken from 1x to 3x as long on this machine from one hour or day to the next
+(README, "Performance"): it is a virtual machine, and its hypervisor at times gives a third of its CPU time to
+others (*steal*, counted by the kernel in ``/proc/stat``). So a benchmark's seconds mean little without the
+machine's speed beside them. Two measures:
+
+- :func:`probe_s`, one fixed piece of Bluelight's own kind of work, timed: many-to-one sweeps of the bundled
+  network from fixed random vehicles, and pandas factorising a million fixed strings (the start-up's kind). Its
+  best of three runs is reported: slower runs are the machine being slow, never the probe doing more.
+- :class:`Steal`, the share of the CPU time this machine's processes wanted while a stage ran that the hypervisor
+  gave to others (stolen over stolen and used: an idle core steals nothing).
+
+    python bench/speed_probe.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+
+from core.io import load_london
+from core.routing import RoutingEngine
+
+__all__ = ["Steal", "probe_s"]
+
+SWEEPS = 4_000
+"""Many-to-one queries of 50 vehicles each (about a tenth of a second apiece on a fast day: 0.07 ms each)."""
+STRINGS = 1_000_000
+
+
+def _work(engine: RoutingEngine, rng_seed: int = 0) -> float:
+    rng = np.random.default_rng(rng_seed)
+    net, router = engine.net, engine.router("blue-light")
+    nodes = rng.integers(0, len(net.node_lat), size=(SWEEPS, 51))
+    started = time.perf_counter()
+    for row in nodes:
+        points = net.on_road(net.node_lat[row], net.node_lon[row])
+        router.many_to_one(points[:-1], points[-1:], depart=int(row[0] % 168))
+    ids = pd.Series([f"INC-{k:07d}" for k in rng.integers(0, 10**7, size=STRINGS)])
+    pd.factorize(ids.to_numpy(object))
+    return time.perf_counter() - started
+
+
+class Steal:
+    """The share of wanted CPU time (used or stolen, every core's) stolen between :meth:`start` and :meth:`share`."""
+
+    def __init__(self) -> None:
+        self._at = _cpu_jiffies()
+
+    def start(self) -> None:
+        """Count from now."""
+        self._at = _cpu_jiffies()
+
+    def share(self) -> float:
+        """Stolen over stolen and used jiffies since :meth:`start` (NaN where the kernel does not say)."""
+        now = _cpu_jiffies()
+        if now is None or self._at is None:
+            return float("nan")
+        steal, used = (b - a for a, b in zip(self._at, now, strict=True))
+        return steal / (steal + used) if steal + used else float("nan")
+
+
+def _cpu_jiffies() -> tuple[int, int] | None:
+    """(stolen, used) jiffies of every core since boot, from ``/proc/stat``'s ``cpu`` line; None off Linux."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = [int(v) for v in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    # user nice system idle iowait irq softirq steal [guest guest_nice, already counted in user and nice]
+    if len(fields) < 8:
+        return None
+    return fields[7], sum(fields[:3]) + fields[5] + fields[6]
+
+
+def probe_s(engine: RoutingEngine | None = None) -> float:
+    """Seconds the fixed work takes here now: the best of three runs (lower is a faster machine)."""
+    engine = engine or RoutingEngine(load_london())
+    return min(_work(engine) for _ in range(3))
+
+
+if __name__ == "__main__":
+    steal = Steal()
+    seconds = probe_s()
+    print(f"speed probe: {seconds:.2f} s (the best of three runs of the same fixed work; lower is faster); "
+          f"the hypervisor took {steal.share():.0%} of the CPU time it wanted meanwhile")  # fmt: skip
