@@ -85,7 +85,7 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
         conn = connect(url)
         t0 = time.perf_counter()
         with spawn_workers(url, n_workers, data_dir=data):
-            run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="chain", chunk_size=500)
+            run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="chain")
             assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2, on_progress=note_first), read_progress(
                 conn, run.run_id
             )
@@ -95,6 +95,7 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
         "n": len(ids),
         "peak_mb": float("nan"),
         "first_s": first[0] if first else seconds,
+        "jobs": len(run.job_ids),
     }
 
 
@@ -169,7 +170,8 @@ def main() -> None:
     print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
           f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
           f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
-          f"{many['first_s']:.1f} s after they were started (start-up and one chunk of 500 calls)")  # fmt: skip
+          f"{many['first_s']:.1f} s after they were started (start-up and a job's first 500 calls), in "
+          f"{many['jobs']} jobs")  # fmt: skip
 
 
 if __name__ == "__main__":

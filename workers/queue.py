@@ -51,13 +51,16 @@ __all__ = [
     "CHUNK_SIZE",
     "DEFAULT_QUEUE",
     "JOB_TIMEOUT_S",
+    "MAX_PLAIN_CHUNK_SIZE",
     "PLAIN_CHUNK_SIZE",
+    "PLAIN_JOBS",
     "STRANDED_S",
     "RedisUnavailable",
     "Run",
     "RunLost",
     "check_parameters",
     "check_url",
+    "chunk_size_for",
     "connect",
     "live_run_id",
     "reconcile",
@@ -78,8 +81,15 @@ DEFAULT_QUEUE = "dispatch"
 CHUNK_SIZE = 50
 """Calls per job of a run with details (a replay's map): each job's calls appear together."""
 PLAIN_CHUNK_SIZE = 200
-"""Calls per job without details: RQ and Redis cost about 7 ms a job, and 200 calls take about 0.1 s (a day of
-3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks of 50, bench/bench_workers.py)."""
+"""The fewest calls per job without details: RQ and Redis cost about 7 ms a job, and 200 calls take about 0.1 s (a
+day of 3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks of 50, bench/bench_workers.py)."""
+PLAIN_JOBS = 100
+"""A longer run without details is cut into about this many jobs (:func:`chunk_size_for`): each worker then meets
+fewer of the routes and sweeps another worker also made (a year through 2 workers, 21 Dec, paired twice: 110.0 and
+106.4 s in chunks of 5,000 against 118.7 and 113.8 s in chunks of 500), and 100 jobs still share 2 or 8 workers
+evenly."""
+MAX_PLAIN_CHUNK_SIZE = 10_000
+"""The most calls per job without details: a few seconds of work (results are stored every 500 calls as it goes)."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
 RESULT_TTL_S = 7 * 24 * 3600
@@ -174,9 +184,9 @@ def submit_calls(
     """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs.
 
     ``detail`` also stores each call's routes and bid breakdown (:func:`workers.results.read_detail`).
-    ``chunk_size``: calls per job (:data:`CHUNK_SIZE` with details, else :data:`PLAIN_CHUNK_SIZE`).
+    ``chunk_size``: calls per job (default: :func:`chunk_size_for`).
     """
-    chunk_size = chunk_size or (CHUNK_SIZE if detail else PLAIN_CHUNK_SIZE)
+    chunk_size = chunk_size or chunk_size_for(len(incident_ids), detail=detail)
     weights = (
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with
@@ -185,6 +195,17 @@ def submit_calls(
               "weights": weights, "area_km2": area_km2, "chunk_size": chunk_size, "detail": detail}  # fmt: skip
     chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
     return _submit(conn, params, chunks, label, queue)
+
+
+def chunk_size_for(n_calls: int, *, detail: bool = False) -> int:
+    """Calls per job of a run of ``n_calls``: with details :data:`CHUNK_SIZE`; without, as constants below say.
+
+    :data:`PLAIN_CHUNK_SIZE`, or for a long run about :data:`PLAIN_JOBS` jobs of at most :data:`MAX_PLAIN_CHUNK_SIZE`
+    calls each.
+    """
+    if detail:
+        return CHUNK_SIZE
+    return min(max(PLAIN_CHUNK_SIZE, -(-n_calls // PLAIN_JOBS)), MAX_PLAIN_CHUNK_SIZE)
 
 
 def check_parameters(engine: str, mechanism: str, weights: dict[str, float] | None = None) -> None:

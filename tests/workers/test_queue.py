@@ -17,12 +17,39 @@ from core.evaluation import CallEvaluator
 from core.incidents import Dataset
 from core.routing import RoutingEngine
 from workers.embedded import spawn_workers
-from workers.queue import STRANDED_S, RedisUnavailable, connect, reconcile, submit_calls, wait
+from workers.queue import (
+    CHUNK_SIZE,
+    MAX_PLAIN_CHUNK_SIZE,
+    PLAIN_CHUNK_SIZE,
+    PLAIN_JOBS,
+    STRANDED_S,
+    RedisUnavailable,
+    chunk_size_for,
+    connect,
+    reconcile,
+    submit_calls,
+    wait,
+)
 from workers.results import read_progress, read_results
 
 
 def day_calls(demo: Dataset, n: int, offset: int = 0) -> list[str]:
     return demo.incidents["incident_id"].tolist()[offset : offset + n]
+
+
+def test_a_day_goes_in_small_jobs_and_a_year_in_about_a_hundred() -> None:
+    assert chunk_size_for(3_338) == PLAIN_CHUNK_SIZE  # a day: 17 jobs of 200, for the dashboard's second
+    assert chunk_size_for(3_338, detail=True) == CHUNK_SIZE
+    year = chunk_size_for(439_557)
+    assert year == 4_396 and -(-439_557 // year) == PLAIN_JOBS  # every call in a job, about 100 jobs
+    assert chunk_size_for(10**8) == MAX_PLAIN_CHUNK_SIZE  # never more than a few seconds of work in one job
+    assert chunk_size_for(0) == PLAIN_CHUNK_SIZE
+
+
+def test_a_long_run_is_submitted_in_the_default_chunks(conn: Redis, demo: Dataset, fingerprint: str) -> None:
+    ids = demo.incidents["incident_id"].tolist()
+    run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="long")
+    assert len(run.job_ids) == -(-len(ids) // chunk_size_for(len(ids)))
 
 
 def test_a_run_through_real_workers_matches_the_core(
