@@ -17,7 +17,6 @@ is ``inf``. A router serialises its own queries with a lock, so threads may shar
 
 from __future__ import annotations
 
-import bisect
 import logging
 import threading
 import time
@@ -90,8 +89,7 @@ class RouteShape:
         if total <= 0:
             return float(self.lat[-1]), float(self.lon[-1])
         d = frac * total
-        # (bisect is searchsorted(side="right") without NumPy's per-call cost: most routes have a few dozen pieces)
-        j = min(bisect.bisect_right(self.cum_m, d) - 1, len(self.arc) - 1)
+        j = min(int(np.searchsorted(self.cum_m, d, side="right")) - 1, len(self.arc) - 1)
         a, into = int(self.arc[j]), d - float(self.cum_m[j])
         if a < 0 or self.net is None:
             piece = float(self.cum_m[j + 1] - self.cum_m[j])
@@ -100,12 +98,10 @@ class RouteShape:
                     float(self.lon[j] + f * (self.lon[j + 1] - self.lon[j])))  # fmt: skip
         ptr, p_lat, p_lon, p_step = self.net.arc_points
         lo, hi = int(ptr[a]), int(ptr[a + 1])
-        # the piece's vertices from its first point, and their lengths along it (the same sums as a cumsum of all)
-        cum, along = np.empty(hi - lo + 1), np.empty((2, hi - lo + 1))
-        cum[0], along[0, 0], along[1, 0] = 0.0, self.lat[j], self.lon[j]
-        p_step[lo:hi].cumsum(out=cum[1:])
-        along[0, 1:], along[1, 1:] = p_lat[lo:hi], p_lon[lo:hi]
-        return float(np.interp(into, cum, along[0])), float(np.interp(into, cum, along[1]))
+        cum = np.concatenate([[0.0], np.cumsum(p_step[lo:hi])])
+        lat = np.concatenate([self.lat[j : j + 1], p_lat[lo:hi]])
+        lon = np.concatenate([self.lon[j : j + 1], p_lon[lo:hi]])
+        return float(np.interp(into, cum, lat)), float(np.interp(into, cum, lon))
 
 
 class Router(Protocol):
@@ -330,26 +326,23 @@ class NetworkRouter:
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The fastest route's pieces (:class:`RouteShape`), off-road legs included at both ends."""
         arcs = self.path_arcs(source, target, depart=depart)
-        net, n = self.net, len(arcs)
+        net = self.net
+        s = int(source.node_idx[0])
+        nodes = np.concatenate([[s], net.arc_head[arcs]])
         head, tail = int(source.snap_m[0] > 0), int(target.snap_m[0] > 0)
-        # points: [start point,] start node, each arc's head, [end point]; filled in place (a route is built for
-        # nearly every vehicle placed on the road, and small arrays cost more to join than to fill)
-        nodes = np.empty(n + 1, dtype=np.int64)
-        nodes[0], nodes[1:] = int(source.node_idx[0]), net.arc_head[arcs]
-        lat, lon = np.empty(head + n + 1 + tail), np.empty(head + n + 1 + tail)
-        lat[head : head + n + 1], lon[head : head + n + 1] = net.node_lat[nodes], net.node_lon[nodes]
-        arc = np.full(head + n + tail, -1, dtype=np.int64)
-        arc[head : head + n] = arcs
-        cum_m = np.empty(head + n + tail + 1)  # 0, then each piece's length, summed in place below
-        cum_m[0], cum_m[1 + head : 1 + head + n] = 0.0, net.arc_polyline_m[arcs]
+        lat = np.concatenate([source.lat[:head], net.node_lat[nodes], target.lat[:tail]])
+        lon = np.concatenate([source.lon[:head], net.node_lon[nodes], target.lon[:tail]])
+        piece_m = np.concatenate([np.zeros(head), net.arc_polyline_m[arcs], np.zeros(tail)])
         if head:  # the off-road legs: start point -> start node, end node -> end point
-            lat[0], lon[0] = source.lat[0], source.lon[0]
-            cum_m[1] = haversine_one_m(float(lat[0]), float(lon[0]), float(lat[1]), float(lon[1]))
+            piece_m[0] = haversine_one_m(
+                float(source.lat[0]), float(source.lon[0]), float(lat[1]), float(lon[1])
+            )
         if tail:
-            lat[-1], lon[-1] = target.lat[0], target.lon[0]
-            cum_m[-1] = haversine_one_m(float(lat[-2]), float(lon[-2]), float(lat[-1]), float(lon[-1]))
-        cum_m.cumsum(out=cum_m)
-        return RouteShape(lat, lon, arc, cum_m, net)
+            piece_m[-1] = haversine_one_m(
+                float(lat[-2]), float(lon[-2]), float(target.lat[0]), float(target.lon[0])
+            )
+        arc = np.concatenate([np.full(head, -1), arcs, np.full(tail, -1)])
+        return RouteShape(lat, lon, arc, np.concatenate([[0.0], np.cumsum(piece_m)]), net)
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped
