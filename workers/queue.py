@@ -84,10 +84,9 @@ PLAIN_CHUNK_SIZE = 200
 """The fewest calls per job without details: RQ and Redis cost about 7 ms a job, and 200 calls take about 0.1 s (a
 day of 3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks of 50, bench/bench_workers.py)."""
 PLAIN_JOBS = 100
-"""A longer run without details is cut into about this many jobs (:func:`chunk_size_for`): each worker then meets
-fewer of the routes and sweeps another worker also made (a year through 2 workers, 21 Dec, paired twice: 110.0 and
-106.4 s in chunks of 5,000 against 118.7 and 113.8 s in chunks of 500), and 100 jobs still share 2 or 8 workers
-evenly."""
+"""A longer run without details is cut into about this many jobs (:func:`chunk_size_for`), which still share 2 or 8
+workers evenly: a year in 100 jobs instead of 880 of 500 calls saves 780 jobs' RQ and Redis overhead (about 11 ms
+each, bench/bench_workers.py), and each worker meets fewer routes another worker also made."""
 MAX_PLAIN_CHUNK_SIZE = 10_000
 """The most calls per job without details: a few seconds of work (results are stored every 500 calls as it goes)."""
 JOB_TIMEOUT_S = 600
