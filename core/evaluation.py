@@ -202,7 +202,7 @@ class CallEvaluator:
         needed = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon",
                   "conveyed", "first_responder"]  # fmt: skip
         r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
-        r = r.reset_index(drop=True)
+        r = r.reset_index(drop=True)  # labels are positions: first_sent's rows are then positions in r
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
         first = first_sent(r)
         self.first = first[kept].set_index("incident_id")
@@ -214,9 +214,8 @@ class CallEvaluator:
         self._first_of = np.full(len(inc) + 1, -1, dtype=np.int64)
         """Incident row -> its historical vehicle's row of :attr:`first`, -1 where none was sent (the last: spare)."""
         self._first_of[first_incident] = np.arange(len(first_incident))
-        self._first_of[
-            -1
-        ] = -1  # (a response to an incident not in the table, only in an unvalidated data set)
+        # the spare, where a response to an incident not in the table (only in an unvalidated data set) wrote
+        self._first_of[-1] = -1
         self._first_vehicle = _Labels(f["vehicle_id"].astype(str))
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)

@@ -52,7 +52,7 @@ def first_row_of(values: npt.ArrayLike, among: npt.ArrayLike) -> npt.NDArray[np.
 
     What ``pd.Index(among).get_indexer(values)`` gives for unique ids, and the row a reference refers to: one
     factorisation of both together, which costs a third of building the index and looking up in it (a year's 1.7
-    million responses' incidents: 0.7 s against 1.7 s).
+    million responses' incidents: 0.66 s against 1.68 s, best of three in one process).
     """
     keys, wanted = np.asarray(among, dtype=object), np.asarray(values, dtype=object)
     codes, _ = pd.factorize(np.concatenate([keys, wanted]), use_na_sentinel=True)
