@@ -23,7 +23,7 @@ from core.io.dataset import bundled_demo_path
 from core.profiles import LONDON_TZ
 from workers import jobs
 from workers.embedded import private_redis, spawn_workers
-from workers.queue import PLAIN_CHUNK_SIZE, connect, submit_calls, wait
+from workers.queue import chunk_size_for, connect, submit_calls, wait
 from workers.results import read_progress
 
 
@@ -56,10 +56,11 @@ def main() -> None:
     with private_redis() as url:
         with spawn_workers(url, 2, data_dir=args.data):
             warm_up(url, fingerprint, day)
-            chunked = run_through(url, fingerprint, day, PLAIN_CHUNK_SIZE, "day-chunks")
+            chunk = chunk_size_for(len(day))  # the product's default for a run of this size
+            chunked = run_through(url, fingerprint, day, chunk, "day-chunks")
             single = run_through(url, fingerprint, day, 1, "day-single")
         print(
-            f"1. whole day through 2 warm workers: chunks of {PLAIN_CHUNK_SIZE} {chunked:.2f} s (target <= 1 s: "
+            f"1. whole day through 2 warm workers: chunks of {chunk} {chunked:.2f} s (target <= 1 s: "
             f"{'met' if chunked <= 1 else 'MISSED'}), one job per call {single:.1f} s (target <= 20 s: "
             f"{'met' if single <= 20 else 'MISSED'})"
         )

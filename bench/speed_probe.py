@@ -27,8 +27,9 @@ from core.routing import RoutingEngine
 __all__ = ["Steal", "probe_s"]
 
 SWEEPS = 4_000
-"""Many-to-one queries of 50 vehicles each (about a tenth of a second apiece on a fast day: 0.07 ms each)."""
+"""Times 51 random nodes are put on the road and 50 of them routed to the other in one sweep (about 1.3 s in all)."""
 STRINGS = 1_000_000
+"""Fixed random incident ids made and factorised (about 0.9 s)."""
 
 
 def _work(engine: RoutingEngine, rng_seed: int = 0) -> float:
@@ -45,17 +46,13 @@ def _work(engine: RoutingEngine, rng_seed: int = 0) -> float:
 
 
 class Steal:
-    """The share of wanted CPU time (used or stolen, every core's) stolen between :meth:`start` and :meth:`share`."""
+    """The share of wanted CPU time (used or stolen, every core's) stolen since it was made, when :meth:`share` asks."""
 
     def __init__(self) -> None:
         self._at = _cpu_jiffies()
 
-    def start(self) -> None:
-        """Count from now."""
-        self._at = _cpu_jiffies()
-
     def share(self) -> float:
-        """Stolen over stolen and used jiffies since :meth:`start` (NaN where the kernel does not say)."""
+        """Stolen over stolen and used jiffies since this was made (NaN where the kernel does not say)."""
         now = _cpu_jiffies()
         if now is None or self._at is None:
             return float("nan")

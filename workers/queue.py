@@ -197,10 +197,10 @@ def submit_calls(
 
 
 def chunk_size_for(n_calls: int, *, detail: bool = False) -> int:
-    """Calls per job of a run of ``n_calls``: with details :data:`CHUNK_SIZE`; without, as constants below say.
+    """Calls per job of a run of ``n_calls``: :data:`CHUNK_SIZE` with details.
 
-    :data:`PLAIN_CHUNK_SIZE`, or for a long run about :data:`PLAIN_JOBS` jobs of at most :data:`MAX_PLAIN_CHUNK_SIZE`
-    calls each.
+    Without: :data:`PLAIN_CHUNK_SIZE`, or for a long run about :data:`PLAIN_JOBS` jobs of at most
+    :data:`MAX_PLAIN_CHUNK_SIZE` calls each.
     """
     if detail:
         return CHUNK_SIZE
