@@ -181,6 +181,27 @@ class RoadNetwork:
         return ptr, lat, lon, haversine_m(prev_lat, prev_lon, lat, lon)
 
     @cached_property
+    def arc_walk(self) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+        """(ptr, lat, lon, cum_m): each arc's points from its tail to its head, and the length along it at each.
+
+        Arc ``a``'s are ``lat[ptr[a]:ptr[a + 1]]``, ``cum_m`` from 0 there: the arrays a point along one arc is
+        interpolated in, ready rather than joined for every point (the idle fleet reads tens of thousands). Each
+        arc's lengths are its :attr:`arc_points` steps summed one after the other, as a cumsum of that arc's steps
+        would have them, to the bit.
+        """
+        ptr, p_lat, p_lon, step = self.arc_points
+        n = ptr[1:] - ptr[:-1]
+        w_ptr = np.concatenate([[0], np.cumsum(n + 1)]).astype(np.int64)
+        lat, lon, cum = np.empty(int(w_ptr[-1])), np.empty(int(w_ptr[-1])), np.zeros(int(w_ptr[-1]))
+        lat[w_ptr[:-1]], lon[w_ptr[:-1]] = self.node_lat[self.arc_tail], self.node_lon[self.arc_tail]
+        for k in range(int(n.max()) if len(n) else 0):  # the k-th point of every arc that has one, at once
+            has = np.flatnonzero(n > k)
+            at = w_ptr[has] + k + 1
+            lat[at], lon[at] = p_lat[ptr[has] + k], p_lon[ptr[has] + k]
+            cum[at] = cum[at - 1] + step[ptr[has] + k]
+        return w_ptr, lat, lon, cum
+
+    @cached_property
     def arc_polyline_m(self) -> FloatArray:
         """Each arc's length along its shape: the sum of its :attr:`arc_points` steps."""
         ptr, _, _, step = self.arc_points

@@ -69,39 +69,51 @@ class Route:
 class RouteShape:
     """A route's geometry read at a share of its length, without its polyline being built point by point.
 
-    Its *pieces* join the points ``lat``/``lon`` (the start point, the start node, each arc's head node, the end
-    point): a straight leg where ``arc`` is -1, else along that arc's shape (``net``). Finding where a vehicle is
-    along its route costs a search of its few dozen pieces and one arc's vertices, where the whole polyline costs
-    several times that; both agree to rounding.
+    Its *pieces* run from ``start`` through the network's nodes to ``end``: a straight leg where ``arc`` is -1 (off
+    the road at either end, or a whole crow-flies route), else along that arc's shape (``net``). Finding where a
+    vehicle is along its route costs a search of its few dozen pieces and one arc's vertices; the pieces' corners
+    are looked up only for the piece it is on, since many routes are drawn only to learn their length (the idle
+    fleet's bound, :meth:`core.idle.IdleFleet._drop_out_of_reach`). Both agree with the whole polyline to rounding.
     """
 
-    lat: FloatArray
-    lon: FloatArray
     arc: npt.NDArray[np.int64]
-    """The arc of each piece (one fewer than the points), -1 for a straight leg."""
+    """The arc of each piece, -1 for a straight leg."""
     cum_m: FloatArray
-    """Length along the route at each point, from 0 to the route's length."""
+    """Length along the route where each piece starts, then its end: from 0 to the route's length."""
+    start: tuple[float, float]
+    """The route's first point (lat, lon): the start point, or the start node where the point is on it."""
+    end: tuple[float, float]
+    """Its last point: the end point, or the end node where the point is on it."""
+    first_node: int = -1
+    """The node its network part starts at (-1: none)."""
     net: RoadNetwork | None = None
+
+    def _corner(self, i: int) -> tuple[float, float]:
+        """Where piece ``i`` starts (``i`` = the number of pieces: the end)."""
+        if i == 0:
+            return self.start
+        if i == len(self.arc) or self.net is None:
+            return self.end
+        before = int(self.arc[i - 1])
+        node = int(self.net.arc_head[before]) if before >= 0 else self.first_node
+        return float(self.net.node_lat[node]), float(self.net.node_lon[node])
 
     def point_at(self, frac: float) -> tuple[float, float]:
         """The point at share ``frac`` (0-1) of the route's length (its end when it has none)."""
         total = float(self.cum_m[-1])
         if total <= 0:
-            return float(self.lat[-1]), float(self.lon[-1])
+            return self.end
         d = frac * total
         j = min(int(np.searchsorted(self.cum_m, d, side="right")) - 1, len(self.arc) - 1)
         a, into = int(self.arc[j]), d - float(self.cum_m[j])
         if a < 0 or self.net is None:
             piece = float(self.cum_m[j + 1] - self.cum_m[j])
             f = into / piece if piece > 0 else 1.0
-            return (float(self.lat[j] + f * (self.lat[j + 1] - self.lat[j])),
-                    float(self.lon[j] + f * (self.lon[j + 1] - self.lon[j])))  # fmt: skip
-        ptr, p_lat, p_lon, p_step = self.net.arc_points
+            (lat0, lon0), (lat1, lon1) = self._corner(j), self._corner(j + 1)
+            return lat0 + f * (lat1 - lat0), lon0 + f * (lon1 - lon0)
+        ptr, lat, lon, cum = self.net.arc_walk
         lo, hi = int(ptr[a]), int(ptr[a + 1])
-        cum = np.concatenate([[0.0], np.cumsum(p_step[lo:hi])])
-        lat = np.concatenate([self.lat[j : j + 1], p_lat[lo:hi]])
-        lon = np.concatenate([self.lon[j : j + 1], p_lon[lo:hi]])
-        return float(np.interp(into, cum, lat)), float(np.interp(into, cum, lon))
+        return float(np.interp(into, cum[lo:hi], lat[lo:hi])), float(np.interp(into, cum[lo:hi], lon[lo:hi]))
 
 
 class Router(Protocol):
@@ -326,23 +338,26 @@ class NetworkRouter:
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The fastest route's pieces (:class:`RouteShape`), off-road legs included at both ends."""
         arcs = self.path_arcs(source, target, depart=depart)
-        net = self.net
+        net, n = self.net, len(arcs)
         s = int(source.node_idx[0])
-        nodes = np.concatenate([[s], net.arc_head[arcs]])
+        last = int(net.arc_head[arcs[-1]]) if n else s
+        at_s = float(net.node_lat[s]), float(net.node_lon[s])
+        at_last = float(net.node_lat[last]), float(net.node_lon[last])
         head, tail = int(source.snap_m[0] > 0), int(target.snap_m[0] > 0)
-        lat = np.concatenate([source.lat[:head], net.node_lat[nodes], target.lat[:tail]])
-        lon = np.concatenate([source.lon[:head], net.node_lon[nodes], target.lon[:tail]])
-        piece_m = np.concatenate([np.zeros(head), net.arc_polyline_m[arcs], np.zeros(tail)])
+        start = (float(source.lat[0]), float(source.lon[0])) if head else at_s
+        end = (float(target.lat[0]), float(target.lon[0])) if tail else at_last
+        arc = np.full(head + n + tail, -1, dtype=np.int64)
+        arc[head : head + n] = arcs
+        piece_m = np.empty(head + n + tail)
+        piece_m[head : head + n] = net.arc_polyline_m[arcs]
         if head:  # the off-road legs: start point -> start node, end node -> end point
-            piece_m[0] = haversine_one_m(
-                float(source.lat[0]), float(source.lon[0]), float(lat[1]), float(lon[1])
-            )
+            piece_m[0] = haversine_one_m(*start, *at_s)
         if tail:
-            piece_m[-1] = haversine_one_m(
-                float(lat[-2]), float(lon[-2]), float(target.lat[0]), float(target.lon[0])
-            )
-        arc = np.concatenate([np.full(head, -1), arcs, np.full(tail, -1)])
-        return RouteShape(lat, lon, arc, np.concatenate([[0.0], np.cumsum(piece_m)]), net)
+            piece_m[-1] = haversine_one_m(*at_last, *end)
+        cum_m = np.empty(len(piece_m) + 1)
+        cum_m[0] = 0.0
+        np.cumsum(piece_m, out=cum_m[1:])
+        return RouteShape(arc, cum_m, start, end, s, net)
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped
@@ -410,7 +425,8 @@ class StraightLineRouter:
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The straight segment as one leg."""
         route = self.route(source, target, depart=depart)
-        return RouteShape(route.lat, route.lon, np.array([-1]), np.concatenate([[0.0], route.step_m]))
+        start, end = ((float(route.lat[k]), float(route.lon[k])) for k in (0, -1))
+        return RouteShape(np.array([-1]), np.concatenate([[0.0], route.step_m]), start, end)
 
 
 class RoutingEngine:

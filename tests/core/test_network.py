@@ -61,6 +61,23 @@ def test_bundled_shapes_follow_each_arc(london: RoadNetwork) -> None:
     validate_shapes(london, tolerance=0.02)
 
 
+def test_an_arcs_walk_is_its_tail_then_its_points_with_their_lengths_summed_in_order(
+    london: RoadNetwork, rng: np.random.Generator
+) -> None:
+    """arc_walk (what an idle vehicle is placed along) against arc_points, built arc by arc the plain way."""
+    ptr, p_lat, p_lon, step = london.arc_points
+    w_ptr, lat, lon, cum = london.arc_walk
+    assert len(w_ptr) == london.n_arcs + 1
+    longest = int(np.argmax(ptr[1:] - ptr[:-1]))
+    for a in [0, london.n_arcs - 1, longest, *rng.integers(0, london.n_arcs, 300)]:
+        lo, hi, w_lo, w_hi = ptr[a], ptr[a + 1], w_ptr[a], w_ptr[a + 1]
+        tail = london.arc_tail[a]
+        assert np.array_equal(lat[w_lo:w_hi], np.r_[london.node_lat[tail], p_lat[lo:hi]])
+        assert np.array_equal(lon[w_lo:w_hi], np.r_[london.node_lon[tail], p_lon[lo:hi]])
+        assert np.array_equal(cum[w_lo:w_hi], np.r_[0.0, np.cumsum(step[lo:hi])])  # to the bit
+        assert cum[w_hi - 1] == pytest.approx(london.arc_polyline_m[a], rel=1e-12)
+
+
 def test_build_drops_and_reports_junk() -> None:
     net = open_network(NETWORKS / "parallel-roads-and-junk")
     validate_network(net)
