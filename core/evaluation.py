@@ -78,7 +78,8 @@ class CallEvaluation:
     n_bidders: int
     bids: BidTable | None
     idle: IdlePositions | None = None
-    """The bidders' estimated positions at the call time, in the order of ``bids``."""
+    """The bidders' estimated positions at the call time, in the order of ``bids``; None where ``bids`` is, without
+    the truth (:meth:`CallEvaluator.evaluate_batch`)."""
     historical_bidder: bool = False
     """Whether the historical vehicle was among the bidders (idle in the neighbourhood by the estimate)."""
     historical_type: str | None = None
@@ -217,6 +218,11 @@ class CallEvaluator:
         # the spare, where a response to an incident not in the table (only in an unvalidated data set) wrote
         self._first_of[-1] = -1
         self._first_vehicle = _Labels(f["vehicle_id"].astype(str))
+        fleet = self.idle.vehicle_id
+        self._fleet_id_row = first_row_of(fleet, fleet)
+        """Idle fleet row -> the first row with its vehicle id: rows compared as ids (a repeated id is one vehicle)."""
+        self._first_fleet_row = first_row_of(f["vehicle_id"].astype(str), fleet)
+        """Each historical vehicle's first row of the idle fleet (-1: not in the vehicles table, never a bidder)."""
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
         )
@@ -313,7 +319,8 @@ class CallEvaluator:
 
         The same evaluation as one call at a time, which would cost more in Python than in routing. Without
         ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick, and
-        where travel time alone weighs there is no bid table at all (``bids`` is None).
+        where travel time alone weighs there is no bid table at all (``bids`` is None) and, without the truth, no
+        bidders' positions (``idle``): a year's calls would build a list of ids for each.
         """
         k = self._rows(incident_ids)
         times = self._call_time[k]
@@ -361,8 +368,8 @@ class CallEvaluator:
                 out.append(CallEvaluation(iid, when[c], category, ccg, hist_vehicle, hist_travel, hist_observed, None,
                                           float("inf"), 0, None, oracle=no_oracle))  # fmt: skip
                 continue
-            bidders = idle.of(c)
-            hist_idx = bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
+            fleet_rows = idle.vehicle[a:b]
+            bidders = None if fast and self.truth is None else idle.of(c)
             table: BidTable | None = None
             if fast and self._travel_weight is not None:  # (the same: for the type checker)
                 s = int(start[c])
@@ -372,11 +379,23 @@ class CallEvaluator:
                 if with_hist[c]:
                     travel, hist_travel = travel[:-1], float(travel[-1])
                 pick = lowest_bid(travel * self._travel_weight)
+                hist_bidder = bool(f >= 0) and bool(
+                    (self._fleet_id_row[fleet_rows] == self._first_fleet_row[f]).any()
+                )
             else:
+                assert bidders is not None  # (built where not fast)
+                hist_idx = (
+                    bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
+                )
                 table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
                                            position=position[a:b], breakdown=breakdown,
                                            hour_of_week=int(self._call_hour[j]))  # fmt: skip
                 travel = table.values[:, table.factors.index("travel_time")]
+                hist_bidder = hist_idx >= 0
+            winner = None if pick is None else int(fleet_rows[pick])
+            oracle = (
+                no_oracle if pick is None or bidders is None else self._oracle(bidders, pick, target, when[c])
+            )
             out.append(
                 CallEvaluation(
                     incident_id=iid,
@@ -386,15 +405,15 @@ class CallEvaluator:
                     historical_vehicle=hist_vehicle,
                     historical_travel_s=hist_travel,
                     historical_observed_s=hist_observed,
-                    winner_vehicle=None if pick is None else bidders.vehicle_id[pick],
+                    winner_vehicle=None if winner is None else self.idle.vehicle_id[winner],
                     winner_travel_s=float("inf") if pick is None else float(travel[pick]),
-                    n_bidders=len(bidders),
+                    n_bidders=b - a,
                     bids=table,
                     idle=bidders,
-                    historical_bidder=hist_idx >= 0,
+                    historical_bidder=hist_bidder,
                     historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
-                    winner_type=None if pick is None else bidders.vehicle_type[pick],
-                    oracle=no_oracle if pick is None else self._oracle(bidders, pick, target, when[c]),
+                    winner_type=None if winner is None else self.idle.vehicle_type[winner],
+                    oracle=oracle,
                 )
             )
         return out
