@@ -46,7 +46,7 @@ from core.idle import (
     shift_began,
     shift_bounds,
 )
-from core.incidents import Dataset, epoch_ns, first_row_of, first_sent
+from core.incidents import Dataset, as_text, epoch_ns, first_row_of, first_sent
 from core.network import Snapped
 from core.profiles import hours_of_week
 from core.routing import NetworkRouter, RoutingEngine
@@ -116,13 +116,17 @@ class _Labels:
     None where the column has none.
     """
 
-    def __init__(self, column: pd.Series) -> None:
+    def __init__(self, column: pd.Series | npt.NDArray[np.object_]) -> None:
         codes, uniques = pd.factorize(column, use_na_sentinel=True)
         self._codes = codes.astype(np.int32)
         self._labels: list[str | None] = [*(str(u) for u in uniques), None]  # code -1: the last, None
 
     def __getitem__(self, k: int) -> str | None:
         return self._labels[int(self._codes[k])]
+
+    def rows_in(self, among: list[str]) -> npt.NDArray[np.int64]:
+        """Each value's first row in ``among`` (-1: none or missing), one lookup per distinct value."""
+        return first_row_of(np.array(self._labels, dtype=object), among)[self._codes]
 
 
 def calls_fingerprint(calls: pd.DataFrame) -> str:
@@ -188,7 +192,7 @@ class CallEvaluator:
         self._plain_context = BidContext(router=self.router)
         self.idle = idle or IdleFleet(ds, engine, model=idle_model)
         inc = ds.incidents
-        incident_ids = inc["incident_id"].astype(str).to_numpy(object)
+        incident_ids = as_text(inc["incident_id"])
         self._target_rows = pd.Index(incident_ids, dtype=object)
         """Incident id -> row, of Python strings: an Arrow-string index converts itself on every lookup."""
         t_lat, t_lon = inc["lat"].to_numpy(float), inc["lon"].to_numpy(float)
@@ -198,7 +202,7 @@ class CallEvaluator:
         self._call_time = inc["call_time"].array  # its own unit and zone, as the table has them
         self._call_hour = hours_of_week(self._call_time)
         """Each call's hour of week (:func:`core.profiles.hour_of_week`), the router's band."""
-        self._call_category = _Labels(inc["category"].astype(str))
+        self._call_category = _Labels(as_text(inc["category"]))
         self._call_ccg = _Labels(inc["ccg"])
         needed = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon",
                   "conveyed", "first_responder"]  # fmt: skip
@@ -210,18 +214,18 @@ class CallEvaluator:
         """Each call's historical vehicle, where and when it was sent and when it arrived (:func:`first_sent`)."""
         f = self.first
         # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
-        incident_of = first_row_of(r["incident_id"].astype(str), incident_ids)
+        incident_of = first_row_of(as_text(r["incident_id"]), incident_ids)
         first_incident = incident_of[first.index.to_numpy()]
         self._first_of = np.full(len(inc) + 1, -1, dtype=np.int64)
         """Incident row -> its historical vehicle's row of :attr:`first`, -1 where none was sent (the last: spare)."""
         self._first_of[first_incident] = np.arange(len(first_incident))
         # the spare, where a response to an incident not in the table (only in an unvalidated data set) wrote
         self._first_of[-1] = -1
-        self._first_vehicle = _Labels(f["vehicle_id"].astype(str))
+        self._first_vehicle = _Labels(as_text(f["vehicle_id"]))
         fleet = self.idle.vehicle_id
         self._fleet_id_row = first_row_of(fleet, fleet)
         """Idle fleet row -> the first row with its vehicle id: rows compared as ids (a repeated id is one vehicle)."""
-        self._first_fleet_row = first_row_of(f["vehicle_id"].astype(str), fleet)
+        self._first_fleet_row = self._first_vehicle.rows_in(fleet)
         """Each historical vehicle's first row of the idle fleet (-1: not in the vehicles table, never a bidder)."""
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
@@ -236,7 +240,7 @@ class CallEvaluator:
         shifts = vehicles["shift"] if "shift" in vehicles else pd.Series(dtype=object)
         self.shift_start = {str(k): b[0] for k, s in shifts.items() if (b := shift_bounds(s)) is not None}
         """Vehicle -> the local hour its daily shift starts, where the vehicles table says."""
-        codes, vehicles_sent = pd.factorize(r["vehicle_id"].astype(str))
+        codes, vehicles_sent = pd.factorize(as_text(r["vehicle_id"]))
         order = np.argsort(codes, kind="stable")  # stable: each vehicle's in dispatch order
         times, cut = (
             epoch_ns(r["dispatch_time"])[order],

@@ -34,7 +34,7 @@ import pandas as pd
 
 from core.coords import haversine_m
 from core.errors import ConfigError
-from core.incidents import Dataset, epoch_ns, first_row_of
+from core.incidents import Dataset, as_text, epoch_ns, first_row_of
 from core.network import Snapped
 from core.profiles import LONDON_TZ, hours_of_week
 from core.routing import NetworkRouter, Router, RouteShape, RoutingEngine
@@ -159,7 +159,7 @@ class IdleFleet:
         self._kappa_of: dict[int, float] = {}
 
     def _build(self, responses: pd.DataFrame) -> None:
-        v = first_row_of(responses["vehicle_id"].astype(str), self.vehicle_id)
+        v = first_row_of(as_text(responses["vehicle_id"]), self.vehicle_id)
         disp_ns, clear_ns = epoch_ns(responses["dispatch_time"]), epoch_ns(responses["clear_time"])
         order = np.lexsort((clear_ns, disp_ns, v))  # stable: a job stood down as it was sent comes first
         v = v[order].astype(np.int64)

@@ -32,6 +32,7 @@ __all__ = [
     "Dataset",
     "DatasetMeta",
     "VehicleType",
+    "as_text",
     "epoch_ns",
     "first_row_of",
     "first_sent",
@@ -45,6 +46,18 @@ def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
     format; a missing time becomes the smallest int64.
     """
     return np.asarray(times.dt.as_unit("ns").astype("int64").to_numpy(), dtype=np.int64)
+
+
+def as_text(column: pd.Series) -> npt.NDArray[np.object_]:
+    """A column's values as Python strings, as ``column.astype(str)`` has them, not copied where they already are.
+
+    Ids read from a file already are: converting them anyway, to pandas' Arrow strings and back for a lookup, cost
+    a worker's start-up about a second for a year (seven columns of a million or more).
+    """
+    values = column.to_numpy(dtype=object)
+    if pd.api.types.infer_dtype(values, skipna=False) == "string":
+        return values
+    return column.astype(str).to_numpy(dtype=object)
 
 
 def first_row_of(values: npt.ArrayLike, among: npt.ArrayLike) -> npt.NDArray[np.int64]:

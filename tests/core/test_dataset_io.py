@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from core.coords import to_bng
 from core.errors import DataError
-from core.incidents import first_row_of
+from core.incidents import as_text, first_row_of
 from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
 from tests.conftest import DATA
 
@@ -259,3 +259,16 @@ def test_first_row_of_is_the_first_occurrence_or_minus_one(values: list[object],
     want = [-1 if missing(v) else next((i for i, a in enumerate(among) if not missing(a) and a == v), -1)
             for v in values]  # fmt: skip
     assert first_row_of(values, among).tolist() == want
+
+
+@given(st.lists(_IDS, max_size=12), st.sampled_from([object, "str"]))
+def test_ids_as_text_are_what_astype_str_gives(values: list[object], dtype: object) -> None:
+    """as_text skips astype(str) only where it would change nothing: the same strings, the same missing values."""
+    column = pd.Series(values, dtype=object)
+    if dtype == "str":
+        column = column.astype(str)
+    want = column.astype(str).to_numpy(dtype=object)
+    got = as_text(column)
+    assert got.dtype == object
+    assert [type(x) for x in got] == [type(x) for x in want]
+    assert [x if x == x else "NaN" for x in got] == [x if x == x else "NaN" for x in want]
