@@ -67,9 +67,10 @@ __all__ = [
 LEASE_EVERY = 10
 """Calls with details between renewals of a running job's lease (:data:`workers.results.LEASE_S`), each batch
 stored as it is done."""
-BATCH_CALLS = 500
+BATCH_CALLS = 5_000
 """The same for calls without details: evaluated together (:meth:`core.evaluation.CallEvaluator.evaluate_batch`,
-about 0.3 s) and stored at once."""
+1-3 s for 5,000 of the year) and stored at once, so a year's job of 4,396 calls is one batch. Batches of 500 cost
+a worker's share of the year 3% and 11% more CPU (two runs side by side, 61,500 calls)."""
 
 logger = logging.getLogger(__name__)
 
