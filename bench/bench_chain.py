@@ -170,7 +170,7 @@ def main() -> None:
     print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
           f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
           f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
-          f"{many['first_s']:.1f} s after they were started (start-up and a job's first 500 calls), in "
+          f"{many['first_s']:.1f} s after they were started (start-up and a job's first batch), in "
           f"{many['jobs']} jobs")  # fmt: skip
 
 
