@@ -51,8 +51,8 @@ def epoch_ns(times: pd.Series) -> npt.NDArray[np.int64]:
 def as_text(column: pd.Series) -> npt.NDArray[np.object_]:
     """A column's values as Python strings, as ``column.astype(str)`` has them, not copied where they already are.
 
-    Ids read from a file already are: converting them anyway, to pandas' Arrow strings and back for a lookup, cost
-    a worker's start-up about a second for a year (seven columns of a million or more).
+    Ids read from a file already are: converting them anyway, to pandas' Arrow strings and back for a lookup (0.3 s
+    a column of 1.7 million on a slow hour), cost the evaluator's set-up on a year about 15% (README, Performance).
     """
     values = column.to_numpy(dtype=object)
     if pd.api.types.infer_dtype(values, skipna=False) == "string":
