@@ -106,10 +106,11 @@ def _ids(frame: pd.DataFrame, column: str) -> pd.Series:
 def check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) -> None:
     """Log every row whose ``column`` value already appeared in an earlier row."""
     ids = _ids(frame, column)
-    dup = ids.duplicated(keep="first") & ids.notna()
-    if dup.any():
-        first = ids[~ids.duplicated(keep="first")].reset_index().set_index(column)["index"]
-        rows = np.flatnonzero(dup.to_numpy())
+    again = ids.duplicated(keep="first").to_numpy()
+    rows = np.flatnonzero(again)
+    rows = rows[ids.iloc[rows].notna().to_numpy()]  # a missing id is no repeat (tested on the repeats only)
+    if len(rows):
+        first = ids[~again].reset_index().set_index(column)["index"]
         log.add(
             table,
             column,
@@ -136,8 +137,8 @@ def _check_refs(
                 continue
             values = _ids(tables[table], col.name)
             found[table, col.name] = _referred_rows(tables, table, col.name)
-            bad = values.notna() & (found[table, col.name] < 0)
-            rows = np.flatnonzero(bad.to_numpy())
+            rows = np.flatnonzero(found[table, col.name] < 0)  # none there, or none given (tested only these)
+            rows = rows[values.iloc[rows].notna().to_numpy()]
             log.add(
                 table,
                 col.name,

@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.coords import to_wgs84
@@ -126,8 +127,10 @@ def _location(log: ProblemLog, table: str, raw: pd.DataFrame, col: Column, out: 
     out[f"{prefix}lat"], out[f"{prefix}lon"] = lat, lon
 
 
-def _log_bad(log: ProblemLog, table: str, field: str, mask: pd.Series, message: str) -> None:
-    log.add(table, field, np.flatnonzero(mask.to_numpy(dtype=bool)), message)
+def _log_bad(
+    log: ProblemLog, table: str, field: str, mask: pd.Series | npt.NDArray[np.bool_], message: str
+) -> None:
+    log.add(table, field, np.flatnonzero(np.asarray(mask, dtype=bool)), message)
 
 
 def _as_text(_raw: pd.Series, text: pd.Series) -> pd.Series:
@@ -211,13 +214,19 @@ def _parse_column(
         text = pd.Series(d_text.iloc[codes].to_numpy(), index=raw.index, dtype=d_text.dtype)
         d_values = parse(d_raw, d_text)
         values = pd.Series(d_values.iloc[codes].to_numpy(), index=raw.index, dtype=d_values.dtype)
+        # which are blank or unparseable, also per distinct value: a column of objects is slow to test row by row
+        d_blank = d_text.isna().to_numpy()
+        blank, unparsed = d_blank[codes], (d_values.isna().to_numpy() & ~d_blank)[codes]
     else:
         text = _text(raw[col.name])
         values = parse(raw[col.name], text)
-    blank = text.isna()
+        blank = text.isna().to_numpy()
+        unparsed = (
+            np.zeros(len(blank), dtype=bool) if parse is _as_text else values.isna().to_numpy() & ~blank
+        )
     if col.required:
         _log_bad(log, table, col.name, blank, "is empty")
-    rows = np.flatnonzero((values.isna() & ~blank).to_numpy())
+    rows = np.flatnonzero(unparsed)
     log.add(table, col.name, rows, [f"{text.iloc[r]!r} {problem}" for r in rows])
     out[col.name] = values
 
