@@ -173,14 +173,23 @@ def _check_times(
 
 
 def _check_inside(
-    log: ProblemLog, geo: Geography, table: str, frame: pd.DataFrame, prefix: str, field: str
+    log: ProblemLog, geo: Geography, tables: dict[str, pd.DataFrame], where: tuple[tuple[str, str, str], ...]
 ) -> None:
-    lat, lon = frame[f"{prefix}lat"].to_numpy(dtype=float), frame[f"{prefix}lon"].to_numpy(dtype=float)
+    """Log every point outside London, for each (table, column prefix, field) of ``where``.
+
+    Every table's points are looked up in one call: they repeat across tables (a year's 4.5 million incident,
+    dispatch and clear points are 174,000 places, 411,000 counted table by table).
+    """
+    lats = [tables[t][f"{prefix}lat"].to_numpy(dtype=float) for t, prefix, _ in where]
+    lons = [tables[t][f"{prefix}lon"].to_numpy(dtype=float) for t, prefix, _ in where]
+    lat, lon = np.concatenate(lats), np.concatenate(lons)
     known = np.isfinite(lat) & np.isfinite(lon)
-    outside = np.zeros(len(frame), dtype=bool)
+    outside = np.zeros(len(lat), dtype=bool)
     outside[known] = geo.ccg_index(lat[known], lon[known]) < 0
-    rows = np.flatnonzero(outside)
-    log.add(table, field, rows, [f"({lat[r]:.5f}, {lon[r]:.5f}) is outside London" for r in rows])
+    ends = np.cumsum([0, *map(len, lats)])
+    for (table, _, field), t_lat, t_lon, a, b in zip(where, lats, lons, ends[:-1], ends[1:], strict=True):
+        rows = np.flatnonzero(outside[a:b])
+        log.add(table, field, rows, [f"({t_lat[r]:.5f}, {t_lon[r]:.5f}) is outside London" for r in rows])
 
 
 def _check_overlaps(log: ProblemLog, responses: pd.DataFrame) -> None:
@@ -225,14 +234,13 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
         f"{responses['vehicle_type'].iloc[r]!r} but {log.file('vehicles')} says {vtype.iloc[r]!r}" for r in rows
     ])  # fmt: skip
     _check_times(log, incidents, responses, referred["responses", "incident_id"])
-    for table, prefix, field in (
+    _check_inside(log, geo, tables, (
         ("incidents", "", "lat/lon"),
         ("stations", "", "lat/lon"),
         ("hospitals", "", "lat/lon"),
         ("responses", "dispatch_", "dispatch_lat/lon"),
         ("responses", "clear_", "clear_lat/lon"),
-    ):
-        _check_inside(log, geo, table, tables[table], prefix, field)
+    ))  # fmt: skip
     missing = (responses["conveyed"].fillna(False).astype(bool) & responses["hospital_id"].isna()).to_numpy()
     log.add("responses", "hospital_id", np.flatnonzero(missing), "is empty but the patient was conveyed")
     _check_overlaps(log, responses)
