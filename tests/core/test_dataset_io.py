@@ -194,6 +194,19 @@ def test_each_bad_input_names_file_row_and_field(
     assert "nothing was loaded" in str(err.value)
 
 
+def test_a_missing_id_is_empty_not_a_repeat_nor_a_dangling_reference(tiny_dir: Path) -> None:
+    """Repeats and references are tested on the candidate rows only: blanks must still be just "is empty"."""
+    edit(tiny_dir, "incidents", lambda df: df.assign(incident_id=["", ""]))
+    edit(tiny_dir, "responses", lambda df: df.assign(vehicle_id=["", "A1", ""]))
+    with pytest.raises(DataError) as err:
+        read_dataset(tiny_dir)
+    text = str(err.value)
+    assert text.count("field 'incident_id': is empty") == 2
+    assert text.count("field 'vehicle_id': is empty") == 2
+    assert "already appears" not in text
+    assert "'vehicle_id': None" not in text and "None is not in" not in text
+
+
 def test_every_problem_is_reported_at_once(tiny_dir: Path) -> None:
     edit(tiny_dir, "incidents", lambda df: df.assign(category=["red9", "purple"]))
     edit(tiny_dir, "vehicles", lambda df: df.assign(vehicle_type=["AEU", "BIKE"]))
