@@ -225,8 +225,9 @@ class CallEvaluator:
         fleet = self.idle.vehicle_id
         self._fleet_id_row = first_row_of(fleet, fleet)
         """Idle fleet row -> the first row with its vehicle id: rows compared as ids (a repeated id is one vehicle)."""
-        self._first_fleet_row = self._first_vehicle.rows_in(fleet)
-        """Each historical vehicle's first row of the idle fleet (-1: not in the vehicles table, never a bidder)."""
+        self._first_fleet_row = np.r_[self._first_vehicle.rows_in(fleet), -1]
+        """Each historical vehicle's first row of the idle fleet (-1: not in the vehicles table, never a bidder; the
+        last, a spare for a call with none, row -1 of :attr:`first`)."""
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
         )
@@ -374,6 +375,9 @@ class CallEvaluator:
                 continue
             fleet_rows = idle.vehicle[a:b]
             bidders = None if fast and self.truth is None else idle.of(c)
+            # the historical vehicle among the bidders, by fleet rows (a repeated id is one vehicle): -1 where not
+            hits = np.flatnonzero(self._fleet_id_row[fleet_rows] == self._first_fleet_row[f])
+            hist_idx = int(hits[0]) if len(hits) else -1
             table: BidTable | None = None
             if fast and self._travel_weight is not None:  # (the same: for the type checker)
                 s = int(start[c])
@@ -383,19 +387,12 @@ class CallEvaluator:
                 if with_hist[c]:
                     travel, hist_travel = travel[:-1], float(travel[-1])
                 pick = lowest_bid(travel * self._travel_weight)
-                hist_bidder = bool(f >= 0) and bool(
-                    (self._fleet_id_row[fleet_rows] == self._first_fleet_row[f]).any()
-                )
             else:
                 assert bidders is not None  # (built where not fast)
-                hist_idx = (
-                    bidders.vehicle_id.index(hist_vehicle) if hist_vehicle in bidders.vehicle_id else -1
-                )
                 table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
                                            position=position[a:b], breakdown=breakdown,
                                            hour_of_week=int(self._call_hour[j]))  # fmt: skip
                 travel = table.values[:, table.factors.index("travel_time")]
-                hist_bidder = hist_idx >= 0
             winner = None if pick is None else int(fleet_rows[pick])
             oracle = (
                 no_oracle if pick is None or bidders is None else self._oracle(bidders, pick, target, when[c])
@@ -414,7 +411,7 @@ class CallEvaluator:
                     n_bidders=b - a,
                     bids=table,
                     idle=bidders,
-                    historical_bidder=hist_bidder,
+                    historical_bidder=hist_idx >= 0,
                     historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
                     winner_type=None if winner is None else self.idle.vehicle_type[winner],
                     oracle=oracle,

@@ -137,8 +137,8 @@ def _check_refs(
                 continue
             values = _ids(tables[table], col.name)
             found[table, col.name] = _referred_rows(tables, table, col.name)
-            rows = np.flatnonzero(found[table, col.name] < 0)  # none there, or none given (tested only these)
-            rows = rows[values.iloc[rows].notna().to_numpy()]
+            rows = np.flatnonzero(found[table, col.name] < 0)  # -1: no such id, or no id given
+            rows = rows[values.iloc[rows].notna().to_numpy()]  # (only these rows are asked which)
             log.add(
                 table,
                 col.name,

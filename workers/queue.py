@@ -86,9 +86,10 @@ day of 3,338 calls through 2 warm workers: 0.9-1.0 s against 1.2-1.3 s in chunks
 PLAIN_JOBS = 100
 """A longer run without details is cut into about this many jobs (:func:`chunk_size_for`), which still share 2 or 8
 workers evenly: a year in 100 jobs instead of 880 of 500 calls saves 780 jobs' RQ and Redis overhead (about 11 ms
-each, bench/bench_workers.py), and each worker meets fewer routes another worker also made."""
+each, bench/bench_workers.py)."""
 MAX_PLAIN_CHUNK_SIZE = 10_000
-"""The most calls per job without details: a few seconds of work (results are stored every 500 calls as it goes)."""
+"""The most calls per job without details: a few seconds of work (results are stored every
+:data:`workers.jobs.BATCH_CALLS` calls as it goes)."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
 RESULT_TTL_S = 7 * 24 * 3600
