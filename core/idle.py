@@ -263,7 +263,7 @@ class IdleFleet:
         Computed once per interval, in one many-to-one sweep per (speed band, destination) for those not known
         yet: the time is the route's own (:meth:`core.routing.NetworkRouter.route`), to the bit, without its path.
         With the times ``t`` they are asked at, the intervals on the road in the :data:`SWEPT_AHEAD_S` after them
-        join the sweeps too: a worker's job of 500 calls would otherwise sweep again what the next job needs.
+        join the sweeps too: a worker's batch (a day's job is 200 calls) would otherwise sweep again the next one's.
         """
         iv, swept = self.iv, self.iv["swept"]
         todo = ids[~swept[ids]]
