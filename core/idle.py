@@ -156,7 +156,6 @@ class IdleFleet:
         self._build(ds.responses)
         self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
-        self._kappa_of: dict[int, float] = {}
 
     def _build(self, responses: pd.DataFrame) -> None:
         v = first_row_of(as_text(responses["vehicle_id"]), self.vehicle_id)
@@ -285,12 +284,16 @@ class IdleFleet:
             order = np.lexsort((to_node, band))
             todo, band, to_node = todo[order], band[order], to_node[order]
             cut = np.flatnonzero((np.diff(band) != 0) | (np.diff(to_node) != 0)) + 1
-            ms, kappa = np.empty(len(todo)), np.empty(len(todo))
-            # one sweep a group; the rest of the arithmetic for all of them at once, after
+            ms, road_m = np.empty(len(todo)), np.empty(len(todo))
+            # two sweeps a group (times, then a bound of the lengths); the rest for all of them at once, after
             for group in np.split(np.arange(len(todo)), cut):
-                hour = int(iv["depart_hour"][todo[group[0]]])
-                ms[group] = router.path_ms(iv["from_node"][todo[group]], int(to_node[group[0]]), depart=hour)
-                kappa[group] = self._kappa(router, hour)
+                hour, sources, to = (
+                    int(iv["depart_hour"][todo[group[0]]]),
+                    iv["from_node"][todo[group]],
+                    int(to_node[group[0]]),
+                )
+                ms[group] = router.path_ms(sources, to, depart=hour)
+                road_m[group] = router.path_length_bound_m(sources, to, ms[group], depart=hour)
             offroad, net = router.profile.offroad_time_s, self.engine.net
             iv["duration"][todo] = ms / 1000 + (
                 offroad(iv["from_snap_m"][todo]) + offroad(iv["to_snap_m"][todo])
@@ -302,7 +305,7 @@ class IdleFleet:
             legs += haversine_m(
                 net.node_lat[t_node], net.node_lon[t_node], iv["to_lat"][todo], iv["to_lon"][todo]
             )
-            iv["reach_m"][todo] = kappa * ms + legs
+            iv["reach_m"][todo] = road_m + legs
         return iv["duration"][ids]
 
     def _on_road_between(self, t0: float, t1: float) -> npt.NDArray[np.int64]:
@@ -312,16 +315,6 @@ class IdleFleet:
         ids = self._bucket_ids[self._bucket_ptr[h0] : self._bucket_ptr[h1 + 1]]
         routed: npt.NDArray[np.int64] = ids[self.iv["kind"][ids] != _FIXED]
         return routed
-
-    def _kappa(self, router: NetworkRouter, hour: int) -> float:
-        """The most metres of road an arc has per millisecond of its time in ``hour``'s speed band.
-
-        A route of ``ms`` milliseconds on the network is then at most ``kappa * ms`` metres long.
-        """
-        band = int(router.band_of_hour[hour])
-        if band not in self._kappa_of:
-            self._kappa_of[band] = float(np.max(self.engine.net.arc_polyline_m / router.arc_weights_ms(hour)))
-        return self._kappa_of[band]
 
     def _route(self, i: int) -> RouteShape:
         """Interval ``i``'s route (its time is the interval's duration from then on)."""

@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -178,11 +178,15 @@ def _cap(times: FloatArray, limit_s: float | None) -> FloatArray:
 
 
 class _Band:
-    """One metric (shareable between threads) and its arc weights."""
+    """One metric (shareable between threads) and its arc weights; its slack metric, made on first use."""
 
     def __init__(self, cch: rk.CCH, weights_ms: npt.NDArray[np.int64]) -> None:
         self.weights_ms = weights_ms
         self.metric = rk.CCHMetric(cch, weights_ms.tolist())
+        self.speed_mm_per_ms = float("nan")
+        """At least the most millimetres of road any arc has per millisecond of its time (with the slack metric)."""
+        self.slack: rk.CCHMetric | None = None
+        """Per arc, at most how many mm short of ``speed_mm_per_ms`` times its time its road is (floored)."""
 
 
 class _Queries:
@@ -196,6 +200,7 @@ class _Queries:
         self.many_to_one = rk.CCHManyToOne(metric, [0])
         self.one_to_many = rk.CCHOneToMany(metric, [0])
         self.query = rk.CCHQuery(metric)
+        self.slack_many_to_one: rk.CCHManyToOne | None = None
 
 
 class NetworkRouter:
@@ -302,6 +307,39 @@ class NetworkRouter:
         q = self._queries(depart).many_to_one
         q.repin_sources(source_nodes.tolist())
         return np.array(q.distances_to(target_node), dtype=float)
+
+    def path_length_bound_m(
+        self, source_nodes: npt.NDArray[np.int64], target_node: int, ms: FloatArray, *, depart: Departure
+    ) -> FloatArray:
+        """An upper bound of the road length (m) of every fastest path from many nodes to one, given their ``ms``.
+
+        A path of time ``T`` on arcs of at most ``v`` mm/ms is at most ``v * T`` long, less what its arcs fall
+        short of ``v``: at least the least any path there falls short (one sweep on the slack metric). Far tighter
+        than ``v * T`` alone where every way out is slow, and it needs no path: whoever only wants to know that a
+        route is too short to matter need not unpack it.
+        """
+        band = self._slack_band(depart)
+        queries = self._queries(depart)
+        if queries.slack_many_to_one is None:
+            queries.slack_many_to_one = rk.CCHManyToOne(cast(rk.CCHMetric, band.slack), [0])
+        q = queries.slack_many_to_one
+        q.repin_sources(source_nodes.tolist())
+        short_mm = np.array(q.distances_to(target_node), dtype=float)
+        return np.asarray((band.speed_mm_per_ms * ms - short_mm) / 1000, dtype=float)
+
+    def _slack_band(self, depart: Departure) -> _Band:
+        """``depart``'s band with its slack metric (:meth:`path_length_bound_m`)."""
+        band = self._band(depart)
+        if band.slack is None:
+            with self._lock:
+                if band.slack is None:
+                    road_mm = self.net.arc_polyline_m * 1000
+                    speed = float(np.max(road_mm / band.weights_ms)) * (1 + 1e-9)
+                    # floored (and a hair less): a path's slack may only be underestimated
+                    short = np.floor(speed * band.weights_ms - road_mm - 1e-6)
+                    band.speed_mm_per_ms = speed
+                    band.slack = rk.CCHMetric(self._cch, np.maximum(short, 0).astype(np.int64).tolist())
+        return band
 
     def path_arcs(self, source: Snapped, target: Snapped, *, depart: Departure) -> npt.NDArray[np.int64]:
         """The arcs of the fastest path between the snapped nodes, in order.

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import concurrent.futures
+import itertools
 from datetime import UTC, datetime
 
 import networkx as nx
@@ -263,3 +264,51 @@ def test_path_times_are_the_routes_own_to_the_bit(
         for s, m in zip(sources, ms, strict=True):
             arcs = router.path_arcs(at_nodes(london, [s]), at_nodes(london, [target]), depart=hour)
             assert m == weights[arcs].sum()
+
+
+@pytest.mark.parametrize("profile", ["blue-light", "civilian"])
+def test_a_path_length_bound_holds_for_every_fastest_path_of_a_tiny_network(
+    tiny: RoadNetwork, profile: str
+) -> None:
+    """Every pair's bound is at least the longest of all its fastest paths (networkx lists them all)."""
+    router = RoutingEngine(tiny).router(profile)
+    assert isinstance(router, NetworkRouter)
+    w = router.arc_weights_ms(MONDAY_0830)
+    g = nx_graph(tiny, w)  # the fastest of parallel arcs: the longest of those as fast
+    hop_m: dict[tuple[int, int], float] = {}
+    for a, b, ms_ab in zip(tiny.arc_tail, tiny.arc_head, w, strict=True):
+        g.add_edge(int(a), int(b), weight=min(int(ms_ab), g.edges[a, b]["weight"]))
+    for a, b, ms_ab, m in zip(tiny.arc_tail, tiny.arc_head, w, tiny.arc_polyline_m, strict=True):
+        if ms_ab == g.edges[a, b]["weight"]:
+            hop_m[int(a), int(b)] = max(float(m), hop_m.get((int(a), int(b)), 0.0))
+    everyone = np.arange(tiny.n_nodes)
+    for t in range(tiny.n_nodes):
+        ms = router.path_ms(everyone, t, depart=MONDAY_0830)
+        bound = router.path_length_bound_m(everyone, t, ms, depart=MONDAY_0830)
+        for s in np.flatnonzero(np.isfinite(ms)):
+            longest = max(
+                sum(hop_m[a, b] for a, b in itertools.pairwise(path))
+                for path in nx.all_shortest_paths(g, int(s), t, weight="weight")
+            )
+            assert bound[s] >= longest, (s, t)
+        assert np.isnan(bound[~np.isfinite(ms)]).all()  # no path: no bound
+
+
+@pytest.mark.parametrize("profile", ["blue-light", "civilian"])
+def test_a_path_length_bound_holds_on_london_and_is_close(
+    london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator, profile: str
+) -> None:
+    """The bound is at least each fastest path's length and, in the median, within 15% of it.
+
+    Without the slack sweep (the fastest arc's speed times the path's time) the median length is 34-78% of the bound.
+    """
+    router = engine.router(profile)
+    assert isinstance(router, NetworkRouter)
+    for hour in (3, 8, 17):
+        target, sources = int(rng.integers(london.n_nodes)), rng.choice(london.n_nodes, 60, replace=False)
+        ms = router.path_ms(sources, target, depart=hour)
+        bound = router.path_length_bound_m(sources, target, ms, depart=hour)
+        length = np.array([london.arc_polyline_m[router.path_arcs(at_nodes(london, [s]), at_nodes(london, [target]),
+                                                                  depart=hour)].sum() for s in sources])  # fmt: skip
+        assert (bound >= length).all()
+        assert np.median(length / bound) >= 0.85, hour
