@@ -32,7 +32,7 @@ from core.auctions import (
     allocate,
     check_weights,
     compute_bids,
-    lowest_bid,
+    lowest_bids,
     read_weights,
 )
 from core.coords import haversine_m
@@ -42,6 +42,7 @@ from core.idle import (
     DEFAULT_AREA_KM2,
     DEFAULT_IDLE_MODEL,
     IdleFleet,
+    IdleMatches,
     IdlePositions,
     shift_began,
     shift_bounds,
@@ -109,6 +110,45 @@ class CallEvaluation:
         }  # fmt: skip
 
 
+@dataclass(frozen=True)
+class _Batch:
+    """A batch of calls before its auctions (:meth:`CallEvaluator._gather`)."""
+
+    incident_ids: list[str]
+    k: npt.NDArray[np.int64]
+    """The calls' rows of the incidents table."""
+    times: pd.api.extensions.ExtensionArray
+    targets: Snapped
+    idle: IdleMatches
+    first: npt.NDArray[np.int64]
+    """Each call's historical vehicle's row of :attr:`CallEvaluator.first` (-1: none)."""
+    position: Snapped
+    """The bidders on the road, in the order of ``idle``."""
+    sources: Snapped
+    """The sweeps' sources: each call's bidders, then its historical vehicle where it shares their sweep."""
+    sweep_ptr: npt.NDArray[np.int64]
+    """Call ``c``'s sweep sources are ``sources[sweep_ptr[c]:sweep_ptr[c + 1]]``."""
+    at: npt.NDArray[np.int64]
+    """Where each bidder is among ``sources``."""
+    hist_at: npt.NDArray[np.int64]
+    """Where the historical vehicle is among ``sources``, for the calls ``with_hist``."""
+    with_hist: npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class _Picks:
+    """The study's auctions of a batch (:meth:`CallEvaluator._study_auctions`), a value per call."""
+
+    pick: npt.NDArray[np.int64]
+    """The winner's index among the call's bidders (-1: none)."""
+    winner: npt.NDArray[np.int64]
+    """Its row of the idle fleet (-1: none)."""
+    winner_travel_s: npt.NDArray[np.float64]
+    historical_travel_s: npt.NDArray[np.float64]
+    historical_bidder: npt.NDArray[np.int64]
+    """Where the historical vehicle is among the call's bidders (-1: not there)."""
+
+
 class _Labels:
     """A column of few distinct strings (categories, CCGs, vehicles) kept as codes.
 
@@ -120,9 +160,14 @@ class _Labels:
         codes, uniques = pd.factorize(column, use_na_sentinel=True)
         self._codes = codes.astype(np.int32)
         self._labels: list[str | None] = [*(str(u) for u in uniques), None]  # code -1: the last, None
+        self._label_array = np.array(self._labels, dtype=object)
 
     def __getitem__(self, k: int) -> str | None:
         return self._labels[int(self._codes[k])]
+
+    def take(self, k: npt.NDArray[np.int64]) -> list[str | None]:
+        """The labels of rows ``k``."""
+        return cast(list[str | None], self._label_array[self._codes[k]].tolist())
 
     def rows_in(self, among: list[str]) -> npt.NDArray[np.int64]:
         """Each value's first row in ``among`` (-1: none or missing), one lookup per distinct value."""
@@ -319,21 +364,13 @@ class CallEvaluator:
         """Evaluate one call (module docstring), with every factor of its bids (the breakdown a reviewer reads)."""
         return self.evaluate_batch([incident_id], breakdown=True)[0]
 
-    def evaluate_batch(self, incident_ids: list[str], *, breakdown: bool = False) -> list[CallEvaluation]:
-        """Evaluate calls together: their idle fleets in one query, their bidders snapped at once.
-
-        The same evaluation as one call at a time, which would cost more in Python than in routing. Without
-        ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick, and
-        where travel time alone weighs there is no bid table at all (``bids`` is None) and, without the truth, no
-        bidders' positions (``idle``): a year's calls would build a list of ids for each.
-        """
+    def _gather(self, incident_ids: list[str], fast: bool) -> _Batch:
+        """The calls' rows, idle fleets (one query) and sweep sources (bidders snapped at once)."""
         k = self._rows(incident_ids)
         times = self._call_time[k]
-        when = list(times)
         targets = self._targets[k]
         idle = self.idle.at_many(times, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km)
         first = self._first_of[k]
-        fast = not breakdown and self._travel_weight is not None
         # with the study's auction, the historical vehicle is routed in its bidders' sweep where it departs in the
         # same speed band: a many-to-one query's times are each source's own shortest path, to the millisecond
         band = self.router.band_of_hour if fast and isinstance(self.router, NetworkRouter) else None
@@ -356,68 +393,152 @@ class CallEvaluator:
                 getattr(position, f),
                 getattr(hist_start, f),
             )
-        start = idle.ptr[:-1] + extra[:-1]
+        sweep_ptr = np.r_[idle.ptr[:-1] + extra[:-1], len(sources)].astype(np.int64)
+        return _Batch(incident_ids, k, times, targets, idle, first, position, sources, sweep_ptr, at, hist_at,
+                      with_hist)  # fmt: skip
+
+    def _historical_travel(
+        self, b: _Batch, travel: npt.NDArray[np.float64] | None = None
+    ) -> npt.NDArray[np.float64]:
+        """Each call's historical vehicle's time from where and when it was sent (NaN: none was).
+
+        ``travel``: the batch's sweeps, which hold it where it shared its call's (:meth:`_gather`).
+        """
+        out = np.full(len(b.k), np.nan)
+        if travel is not None:
+            out[b.with_hist] = travel[b.hist_at]
+        for c in np.flatnonzero((b.first >= 0) & ~b.with_hist).tolist():
+            f = int(b.first[c])
+            out[c] = self.router.one_to_one(
+                self._first_start[f], b.targets[c], depart=int(self._first_hour[f])
+            )
+        return out
+
+    def _historical_bidder(self, b: _Batch) -> npt.NDArray[np.int64]:
+        """Where the historical vehicle is among each call's bidders (-1: not there).
+
+        Found by fleet rows: a repeated id is one vehicle.
+        """
+        n = np.diff(b.idle.ptr)
+        want = np.repeat(self._first_fleet_row[b.first], n)
+        at = np.flatnonzero(self._fleet_id_row[b.idle.vehicle] == want)
+        call = np.repeat(np.arange(len(n)), n)[at]
+        calls, first_at = np.unique(call, return_index=True)
+        out = np.full(len(n), -1, dtype=np.int64)
+        out[calls] = at[first_at] - b.idle.ptr[calls]
+        return out
+
+    def _study_auctions(self, b: _Batch) -> _Picks:
+        """The study's auction (travel time alone weighs, the lowest bid wins) for every call of a batch at once."""
+        assert self._travel_weight is not None  # (only then)
+        travel = self.router.many_to_one_each(b.sources, b.sweep_ptr, b.targets, self._call_hour[b.k])
+        bidders = travel[b.at]
+        pick = lowest_bids(bidders * self._travel_weight, b.idle.ptr)
+        row = np.where(pick >= 0, b.idle.ptr[:-1] + pick, len(bidders))  # the last: a spare for no winner
+        return _Picks(
+            pick=pick,
+            winner=np.r_[b.idle.vehicle, -1][row],
+            winner_travel_s=np.r_[bidders, np.inf][row],
+            historical_travel_s=self._historical_travel(b, travel),
+            historical_bidder=self._historical_bidder(b),
+        )
+
+    def evaluate_batch(self, incident_ids: list[str], *, breakdown: bool = False) -> list[CallEvaluation]:
+        """Evaluate calls together: their idle fleets in one query, their bidders snapped at once.
+
+        The same evaluation as one call at a time, which would cost more in Python than in routing. Without
+        ``breakdown`` the bids hold only the factors that weigh (the others are 0), which makes the same pick, and
+        where travel time alone weighs all the batch's auctions are run at once (:meth:`_study_auctions`): there
+        is no bid table (``bids`` is None) and, without the truth, no bidders' positions (``idle``).
+        """
+        fast = not breakdown and self._travel_weight is not None
+        b = self._gather(incident_ids, fast)
+        picks = self._study_auctions(b) if fast else None
+        hist_travel = picks.historical_travel_s if picks is not None else self._historical_travel(b)
+        hist_idx = picks.historical_bidder if picks is not None else self._historical_bidder(b)
         no_oracle = None if self.truth is None else (float("nan"), float("nan"))
         out = []
-        for c, (iid, j, f) in enumerate(zip(incident_ids, k, first, strict=True)):
-            category, ccg, target = cast(str, self._call_category[j]), self._call_ccg[j], targets[c : c + 1]
-            hist_vehicle, hist_travel, hist_observed = None, float("nan"), float("nan")
-            if f >= 0:  # the historical vehicle: from where and when it was sent
-                hist_vehicle, hist_observed = str(self._first_vehicle[f]), float(self._first_observed[f])
-                if not with_hist[c]:
-                    hist_travel = self.router.one_to_one(
-                        self._first_start[f], target, depart=int(self._first_hour[f])
-                    )
-            a, b = int(idle.ptr[c]), int(idle.ptr[c + 1])
-            if a == b:
-                out.append(CallEvaluation(iid, when[c], category, ccg, hist_vehicle, hist_travel, hist_observed, None,
-                                          float("inf"), 0, None, oracle=no_oracle))  # fmt: skip
+        for c, (iid, j, f) in enumerate(zip(incident_ids, b.k, b.first, strict=True)):
+            category, ccg, target, when = (
+                cast(str, self._call_category[j]),
+                self._call_ccg[j],
+                b.targets[c],
+                b.times[c],
+            )
+            hist_vehicle = None if f < 0 else str(self._first_vehicle[f])
+            hist_observed = float("nan") if f < 0 else float(self._first_observed[f])
+            a, z = int(b.idle.ptr[c]), int(b.idle.ptr[c + 1])
+            if a == z:
+                out.append(CallEvaluation(iid, when, category, ccg, hist_vehicle, float(hist_travel[c]), hist_observed,
+                                          None, float("inf"), 0, None, oracle=no_oracle))  # fmt: skip
                 continue
-            fleet_rows = idle.vehicle[a:b]
-            bidders = None if fast and self.truth is None else idle.of(c)
-            # the historical vehicle among the bidders, by fleet rows (a repeated id is one vehicle): -1 where not
-            hits = np.flatnonzero(self._fleet_id_row[fleet_rows] == self._first_fleet_row[f])
-            hist_idx = int(hits[0]) if len(hits) else -1
+            bidders = None if fast and self.truth is None else b.idle.of(c)
             table: BidTable | None = None
-            if fast and self._travel_weight is not None:  # (the same: for the type checker)
-                s = int(start[c])
-                travel = self.router.many_to_one(
-                    sources[s : s + b - a + int(with_hist[c])], target, depart=int(self._call_hour[j])
-                )
-                if with_hist[c]:
-                    travel, hist_travel = travel[:-1], float(travel[-1])
-                pick = lowest_bid(travel * self._travel_weight)
+            if picks is not None:
+                pick = None if picks.pick[c] < 0 else int(picks.pick[c])
+                winner_travel = float(picks.winner_travel_s[c])
             else:
                 assert bidders is not None  # (built where not fast)
-                table, pick = self.auction(iid, when[c], target, category, ccg, bidders, historical=hist_idx,
-                                           position=position[a:b], breakdown=breakdown,
+                table, pick = self.auction(iid, when, target, category, ccg, bidders, historical=int(hist_idx[c]),
+                                           position=b.position[a:z], breakdown=breakdown,
                                            hour_of_week=int(self._call_hour[j]))  # fmt: skip
                 travel = table.values[:, table.factors.index("travel_time")]
-            winner = None if pick is None else int(fleet_rows[pick])
+                winner_travel = float("inf") if pick is None else float(travel[pick])
+            winner = None if pick is None else int(b.idle.vehicle[a + pick])
             oracle = (
-                no_oracle if pick is None or bidders is None else self._oracle(bidders, pick, target, when[c])
+                no_oracle if pick is None or bidders is None else self._oracle(bidders, pick, target, when)
             )
             out.append(
                 CallEvaluation(
                     incident_id=iid,
-                    call_time=when[c],
+                    call_time=when,
                     category=category,
                     ccg=ccg,
                     historical_vehicle=hist_vehicle,
-                    historical_travel_s=hist_travel,
+                    historical_travel_s=float(hist_travel[c]),
                     historical_observed_s=hist_observed,
                     winner_vehicle=None if winner is None else self.idle.vehicle_id[winner],
-                    winner_travel_s=float("inf") if pick is None else float(travel[pick]),
-                    n_bidders=b - a,
+                    winner_travel_s=winner_travel,
+                    n_bidders=z - a,
                     bids=table,
                     idle=bidders,
-                    historical_bidder=hist_idx >= 0,
+                    historical_bidder=bool(hist_idx[c] >= 0),
                     historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
                     winner_type=None if winner is None else self.idle.vehicle_type[winner],
                     oracle=oracle,
                 )
             )
         return out
+
+    def _table(self, b: _Batch, picks: _Picks) -> pd.DataFrame:
+        """The rows :meth:`CallEvaluation.record` gives, built as columns: a year's calls make no object a call."""
+        n = np.diff(b.idle.ptr)
+        sent = np.flatnonzero(b.first >= 0)
+        hist_vehicle: list[str | None] = [None] * len(b.k)
+        for c, v in zip(sent.tolist(), self._first_vehicle.take(b.first[sent]), strict=True):
+            hist_vehicle[c] = str(v)
+        hist_type = [
+            self.vehicle_type.get(v) if v and m else None for v, m in zip(hist_vehicle, n > 0, strict=True)
+        ]
+        winner_vehicle = np.array([*self.idle.vehicle_id, None], dtype=object)[picks.winner]
+        return pd.DataFrame(
+            {
+                "incident_id": b.incident_ids,
+                "call_time": b.times,
+                "category": self._call_category.take(b.k),
+                "ccg": self._call_ccg.take(b.k),
+                "historical_vehicle": hist_vehicle,
+                "historical_travel_s": picks.historical_travel_s,
+                "historical_observed_s": np.where(b.first >= 0, self._first_observed[b.first], np.nan),
+                "winner_vehicle": winner_vehicle.tolist(),
+                "winner_travel_s": picks.winner_travel_s,
+                "n_bidders": n,
+                "different": winner_vehicle != np.array(hist_vehicle, dtype=object),
+                "historical_bidder": picks.historical_bidder >= 0,
+                "historical_type": hist_type,
+                "winner_type": np.array([*self.idle.vehicle_type, None], dtype=object)[picks.winner].tolist(),
+            }
+        )
 
     def auction(
         self,
@@ -473,11 +594,19 @@ class CallEvaluator:
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
         """One row per call (:meth:`CallEvaluation.record`).
 
-        Built :data:`ROWS_AT_ONCE` calls at a time: a year's rows as Python dictionaries would hold a few hundred MB
-        more at once.
+        Built :data:`ROWS_AT_ONCE` calls at a time: a year's idle fleets at once would hold a few hundred MB more.
+        The study's auction without the truth makes its rows as columns (:meth:`_table`), the others from the calls'
+        evaluations.
         """
-        parts = [pd.DataFrame([e.record() for e in self.evaluate_batch(incident_ids[k : k + ROWS_AT_ONCE])])
-                 for k in range(0, len(incident_ids), ROWS_AT_ONCE)]  # fmt: skip
+        columns = self._travel_weight is not None and self.truth is None
+
+        def rows(ids: list[str]) -> pd.DataFrame:
+            if columns:
+                b = self._gather(ids, True)
+                return self._table(b, self._study_auctions(b))
+            return pd.DataFrame([e.record() for e in self.evaluate_batch(ids)])
+
+        parts = [rows(incident_ids[k : k + ROWS_AT_ONCE]) for k in range(0, len(incident_ids), ROWS_AT_ONCE)]
         return (
             pd.concat(parts, ignore_index=True) if len(parts) > 1 else (parts[0] if parts else pd.DataFrame())
         )

@@ -140,6 +140,15 @@ class Router(Protocol):
         """Travel time from source to target, in seconds."""
         ...
 
+    def many_to_one_each(
+        self, sources: Snapped, ptr: npt.NDArray[np.int64], targets: Snapped, departs: npt.NDArray[np.int64]
+    ) -> FloatArray:
+        """Travel times (s) from each group of sources to its target: :meth:`many_to_one` for every group, to the bit.
+
+        Group ``g`` is ``sources[ptr[g]:ptr[g + 1]]``, to ``targets[g]``, departing in hour of week ``departs[g]``.
+        """
+        ...
+
     def route(self, source: Snapped, target: Snapped, *, depart: Departure) -> Route:
         """The fastest route from source to target, with its geometry."""
         ...
@@ -297,6 +306,24 @@ class NetworkRouter:
             return float("inf")
         return ms * 0.001 + self.profile.offroad_time_s(float(source.snap_m[0]) + float(target.snap_m[0]))
 
+    def many_to_one_each(
+        self, sources: Snapped, ptr: npt.NDArray[np.int64], targets: Snapped, departs: npt.NDArray[np.int64]
+    ) -> FloatArray:
+        """:meth:`Router.many_to_one_each`: one sweep a group, and the rest for all groups at once.
+
+        A batch of calls each with its bidders (the study's auction) pays one query a call and no arrays of its own.
+        """
+        ms: list[int | None] = []
+        nodes, target_nodes = sources.node_idx.tolist(), targets.node_idx.tolist()
+        bounds = ptr.tolist()
+        for g, hour in enumerate(departs.tolist()):
+            a, b = bounds[g], bounds[g + 1]
+            if a < b:
+                q = self._queries(hour).many_to_one
+                q.repin_sources(nodes[a:b])
+                ms.extend(q.distances_to(target_nodes[g]))
+        return _seconds(ms, self._offroad(sources.snap_m + np.repeat(targets.snap_m, np.diff(ptr))))
+
     def path_ms(
         self, source_nodes: npt.NDArray[np.int64], target_node: int, *, depart: Departure
     ) -> npt.NDArray[np.float64]:
@@ -447,6 +474,13 @@ class StraightLineRouter:
     def one_to_one(self, source: Snapped, target: Snapped, *, depart: Departure) -> float:
         """Travel time from ``source`` to ``target``, in seconds."""
         return float(self.many_to_one(source[0], target, depart=depart)[0])
+
+    def many_to_one_each(
+        self, sources: Snapped, ptr: npt.NDArray[np.int64], targets: Snapped, departs: npt.NDArray[np.int64]
+    ) -> FloatArray:
+        """:meth:`Router.many_to_one_each` (no time of day)."""
+        n = np.diff(ptr)
+        return self._times(sources, targets[np.repeat(np.arange(len(n)), n)])
 
     def route(self, source: Snapped, target: Snapped, *, depart: Departure) -> Route:
         """The straight segment; its distance already includes the detour factor."""

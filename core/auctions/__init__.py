@@ -24,6 +24,7 @@ from core.auctions.mechanisms import (
     TaskCosts,
     allocate,
     lowest_bid,
+    lowest_bids,
 )
 
 __all__ = [
@@ -43,5 +44,6 @@ __all__ = [
     "check_weights",
     "compute_bids",
     "lowest_bid",
+    "lowest_bids",
     "read_weights",
 ]

@@ -42,6 +42,7 @@ __all__ = [
     "TaskCosts",
     "allocate",
     "lowest_bid",
+    "lowest_bids",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -291,3 +292,22 @@ def lowest_bid(bids: FloatArray) -> int | None:
     low = np.where(np.isfinite(bids), bids, np.inf)  # a NaN bid is no bid
     v = int(np.argmin(low)) if len(low) else -1
     return None if v < 0 or low[v] == np.inf else v
+
+
+def lowest_bids(bids: FloatArray, ptr: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """:func:`lowest_bid` of each call's bids ``bids[ptr[c]:ptr[c + 1]]`` at once: its index there, -1 for None.
+
+    A batch of the study's auctions (:meth:`core.evaluation.CallEvaluator.evaluate_batch`) without a call at a time.
+    """
+    low = np.where(np.isfinite(bids), bids, np.inf)
+    n = np.diff(ptr)
+    some = np.flatnonzero(n > 0)
+    least = np.full(len(n), np.inf)
+    if len(some):  # (reduceat over the non-empty calls only: each then runs to the next one's first bid)
+        least[some] = np.minimum.reduceat(low, ptr[some])
+    call = np.repeat(np.arange(len(n)), n)
+    at = np.flatnonzero((low == least[call]) & (low < np.inf))
+    first_call, first_at = np.unique(call[at], return_index=True)  # the first of ties (``at`` is sorted)
+    pick = np.full(len(n), -1, dtype=np.int64)
+    pick[first_call] = at[first_at] - ptr[first_call]
+    return pick

@@ -153,6 +153,25 @@ def test_rows_gathered_in_parts_make_the_same_table(
     assert evaluator.evaluate_many([]).empty
 
 
+@pytest.mark.parametrize("profile", ["blue-light", "straight-line"])
+def test_the_study_auctions_table_is_its_calls_rows(evaluator: CallEvaluator, profile: str) -> None:
+    """evaluate_many() makes the study auction's rows as columns: the same table as the calls' own records, also for
+    a call alone without bidders, one with, and calls without a historical vehicle."""
+    ev = CallEvaluator(evaluator.ds, evaluator.engine, profile=profile, idle=evaluator.idle)
+    ids = calls_in(ev.ds, CONDITIONS["1W-nC"])["incident_id"].tolist()[::7]
+    table = ev.evaluate_many(ids)
+    pd.testing.assert_frame_equal(table, pd.DataFrame([e.record() for e in ev.evaluate_batch(ids)]))
+    lonely, crowded = table[table["n_bidders"] == 0], table[table["n_bidders"] > 2]
+    assert len(lonely) and len(crowded) and table["different"].any() and not table["different"].all()
+    for one in (lonely["incident_id"].iloc[0], crowded["incident_id"].iloc[0]):
+        pd.testing.assert_frame_equal(ev.evaluate_many([one]), pd.DataFrame([ev.evaluate(one).record()]))
+    unsent = sorted(set(ev.ds.incidents["incident_id"]) - set(ev.ds.responses["incident_id"]))[:40]
+    assert unsent  # (the demo week has calls no vehicle was sent to)
+    rows = ev.evaluate_many(unsent)
+    pd.testing.assert_frame_equal(rows, pd.DataFrame([e.record() for e in ev.evaluate_batch(unsent)]))
+    assert rows["historical_vehicle"].isna().all() and rows["historical_travel_s"].isna().all()
+
+
 @pytest.mark.parametrize(
     ("preset", "mechanism"), [("study", "ssi"), ("balanced", "ssi"), ("study", "closest")]
 )

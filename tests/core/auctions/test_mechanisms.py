@@ -117,3 +117,18 @@ def test_one_call_takes_the_short_cut_to_what_the_rounds_award(
     costs = TaskCosts(start=np.array(bids, dtype=float).reshape(-1, 1))
     rounds = MECHANISMS[mechanism](costs, capacity)
     assert allocate(mechanism, costs, capacity=capacity) == rounds
+
+
+@given(
+    st.lists(
+        st.lists(st.sampled_from([0.0, 1.5, 2.0, 2.0, 7.25, np.inf, -np.inf, np.nan]), max_size=6), max_size=8
+    )
+)
+def test_the_lowest_bids_of_a_batch_are_each_calls_lowest_bid(calls: list[list[float]]) -> None:
+    """Ties (the first), NaN and infinite bids (none), calls without bids: call by call as lowest_bid has it."""
+    from core.auctions import lowest_bid, lowest_bids
+
+    bids = np.array([b for c in calls for b in c], dtype=float)
+    ptr = np.r_[0, np.cumsum([len(c) for c in calls])].astype(np.int64)
+    want = [lowest_bid(np.array(c, dtype=float)) for c in calls]
+    assert lowest_bids(bids, ptr).tolist() == [-1 if w is None else w for w in want]
