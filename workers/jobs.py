@@ -48,6 +48,7 @@ from workers.results import (
     lease_key,
     record_failure,
     renew_lease,
+    result_rows,
     store_results,
 )
 
@@ -68,7 +69,7 @@ LEASE_EVERY = 10
 """Calls with details between renewals of a running job's lease (:data:`workers.results.LEASE_S`), each batch
 stored as it is done."""
 BATCH_CALLS = 5_000
-"""The same for calls without details: evaluated together (:meth:`core.evaluation.CallEvaluator.evaluate_batch`,
+"""The same for calls without details: evaluated together (:meth:`core.evaluation.CallEvaluator.evaluate_many`,
 1-3 s for 5,000 of the year) and stored at once, so a year's job of 4,396 calls is one batch. Batches of 500 cost
 a worker's share of the year 3% and 11% more CPU (two runs side by side, 61,500 calls)."""
 
@@ -274,13 +275,16 @@ def evaluate_calls(
         if job is not None:
             renew_lease(job.connection, job.id)
         batch = incident_ids[k : k + every]
-        try:
-            evaluations = evaluator.evaluate_batch(batch, breakdown=detail)
+        try:  # with details, each call's evaluation explains it; without, the table is made as columns
+            evaluations = evaluator.evaluate_batch(batch, breakdown=True) if detail else []
+            table = (
+                pd.DataFrame([e.record() for e in evaluations]) if detail else evaluator.evaluate_many(batch)
+            )
         except KeyError as err:
             msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
             _fail(run_id, msg)
             raise DataError(msg) from err
-        rows = [{**e.record(), "call_time": str(e.call_time)} for e in evaluations]
+        rows = result_rows(table)
         details = [explain(evaluator, e) for e in evaluations] if detail else None
         if job is not None:
             written += store_results(job.connection, run_id, rows, details)

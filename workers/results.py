@@ -34,6 +34,7 @@ __all__ = [
     "read_table_result",
     "record_failure",
     "renew_lease",
+    "result_rows",
     "store_results",
 ]
 
@@ -78,6 +79,24 @@ class Progress:
     def complete(self) -> bool:
         """Every call has its result."""
         return self.total > 0 and self.done >= self.total
+
+
+def result_rows(calls: pd.DataFrame) -> list[dict[str, Any]]:
+    """An evaluated calls table (:meth:`core.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
+
+    As :meth:`core.evaluation.CallEvaluation.record` has them: plain values, None where a text is missing, and the
+    call time as its text.
+    """
+    columns: dict[str, list[Any]] = {}
+    for name in calls.columns:
+        values = calls[name].tolist()
+        if name == "call_time":
+            columns[name] = [str(t) for t in values]
+        elif calls[name].dtype.kind in "biuf":
+            columns[name] = values
+        else:  # a missing text is NaN in a column of texts
+            columns[name] = [None if v is None or v != v else v for v in values]
+    return [dict(zip(columns, row, strict=True)) for row in zip(*columns.values(), strict=True)]
 
 
 def store_results(
