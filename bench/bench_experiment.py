@@ -31,6 +31,7 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "routing the call (historical + bidders)": (
         ("core/routing.py", "one_to_one"),
         ("core/routing.py", "many_to_one"),
+        ("core/routing.py", "many_to_one_each"),
     ),
     "snapping (bidders on the road)": (("core/network.py", "on_road"),),
     "bids and allocation": (
@@ -41,7 +42,7 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
 }
 """The breakdown's parts: the cumulative time of these functions. The idle query is ``IdleFleet.at_many`` less the
 routes, times and positions it asks for; the bids are less their travel-time factor (the bidders' many-to-one query,
-a part of routing the call), plus the study auction's pick in a batch; bookkeeping is the rest of ``evaluate_batch``."""
+a part of routing the call), plus the study auctions' picks of a batch; bookkeeping is the rest of ``evaluate_many``."""
 
 
 def _cumulative(stats: pstats.Stats, file: str, name: str, *, by: str | None = None) -> float:
@@ -63,10 +64,10 @@ def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) 
     parts["idle query (hours, bounds, order)"] -= sum(parts[k] for k in list(PARTS)[:3])
     parts["bids and allocation"] -= _cumulative(stats, "core/auctions/bids.py", "travel_time")
     parts["bids and allocation"] += _cumulative(
-        stats, "core/auctions/mechanisms.py", "lowest_bid", by="evaluation.py"
+        stats, "core/auctions/mechanisms.py", "lowest_bids", by="evaluation.py"
     )
-    total = _cumulative(stats, "core/evaluation.py", "evaluate_batch")
-    parts["bookkeeping (the rest of evaluate_batch)"] = total - sum(parts.values())
+    total = _cumulative(stats, "core/evaluation.py", "evaluate_many")
+    parts["bookkeeping (the rest of evaluate_many)"] = total - sum(parts.values())
     parts["total"] = total
     return parts
 
