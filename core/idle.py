@@ -17,8 +17,9 @@ Which model is closer to the truth is measured on the synthetic world, where the
 Queries are answered for many calls at once (:meth:`IdleFleet.at_many`, one pass per hour of calls): a call's own
 Python work would cost more than its routing. A vehicle on its way home needs its route only while it is still
 driving: once the route's travel time (one many-to-one sweep for all the intervals ending at the same station, in
-the same speed band) has elapsed, it is at the station. Each route needed is computed on first use and kept (the
-latest :data:`ROUTES_KEPT` of them: a day's calls reuse them; a year's would not fit in memory).
+the same speed band) has elapsed, it is at the station; one that is certainly too far from a call (by a bound of
+its route's length from a second sweep) is not routed at all. Each route needed is computed on first use and kept
+(the latest :data:`ROUTES_KEPT` of them: a day's calls reuse them; a year's would not fit in memory).
 """
 
 from __future__ import annotations
@@ -260,7 +261,8 @@ class IdleFleet:
         """The travel times of the routes of intervals ``ids``, NaN where only :meth:`_route` can tell (it raises).
 
         Computed once per interval, in one many-to-one sweep per (speed band, destination) for those not known
-        yet: the time is the route's own (:meth:`core.routing.NetworkRouter.route`), to the bit, without its path.
+        yet: the time is the route's own (:meth:`core.routing.NetworkRouter.route`), to the bit, without its path;
+        a second sweep bounds the route's length (``reach_m``, :meth:`core.routing.NetworkRouter.path_length_bound_m`).
         With the times ``t`` they are asked at, the intervals on the road in the :data:`SWEPT_AHEAD_S` after them
         join the sweeps too: a worker's batch (a day's job is 200 calls) would otherwise sweep again the next one's.
         """
