@@ -26,7 +26,7 @@ from core.routing import RoutingEngine
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "idle-interval routes (path + shape)": (("core/idle.py", "_route"),),
     "idle-interval travel times (sweeps)": (("core/idle.py", "_durations"),),
-    "idle positions along routes": (("core/routing.py", "point_at"),),
+    "idle positions along routes": (("core/routing.py", "points_at"),),
     "idle query (hours, bounds, order)": (("core/idle.py", "at_many"),),
     "routing the call (historical + bidders)": (
         ("core/routing.py", "one_to_one"),

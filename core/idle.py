@@ -38,7 +38,7 @@ from core.errors import ConfigError
 from core.incidents import Dataset, as_text, epoch_ns, first_row_of
 from core.network import Snapped
 from core.profiles import LONDON_TZ, hours_of_week
-from core.routing import NetworkRouter, Router, RouteShape, RoutingEngine
+from core.routing import NetworkRouter, Router, RouteShape, RoutingEngine, points_at
 
 __all__ = [
     "DEFAULT_AREA_KM2",
@@ -384,8 +384,7 @@ class IdleFleet:
         )
         if near is not None:  # out of reach on its route as it is: not placed
             driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["length_m"], lat, lon)
-        for k, f in zip(driving, frac, strict=True):
-            lat[k], lon[k] = self._route(int(ids[k])).point_at(float(f))
+        lat[driving], lon[driving] = points_at([self._route(int(i)) for i in ids[driving]], frac)
         return lat, lon
 
     def _drop_out_of_reach(

@@ -42,6 +42,7 @@ __all__ = [
     "RoutingEngine",
     "StraightLineRouter",
     "contraction_order",
+    "points_at",
 ]
 
 logger = logging.getLogger(__name__)
@@ -67,7 +68,7 @@ class Route:
 
 @dataclass(frozen=True)
 class RouteShape:
-    """A route's geometry read at a share of its length, without its polyline being built point by point.
+    """A route's geometry read at a share of its length (:func:`points_at`), without its polyline built point by point.
 
     Its *pieces* run from ``start`` through the network's nodes to ``end``: a straight leg where ``arc`` is -1 (off
     the road at either end, or a whole crow-flies route), else along that arc's shape (``net``). Finding where a
@@ -97,23 +98,6 @@ class RouteShape:
         before = int(self.arc[i - 1])
         node = int(self.net.arc_head[before]) if before >= 0 else self.first_node
         return float(self.net.node_lat[node]), float(self.net.node_lon[node])
-
-    def point_at(self, frac: float) -> tuple[float, float]:
-        """The point at share ``frac`` (0-1) of the route's length (its end when it has none)."""
-        total = float(self.cum_m[-1])
-        if total <= 0:
-            return self.end
-        d = frac * total
-        j = min(int(np.searchsorted(self.cum_m, d, side="right")) - 1, len(self.arc) - 1)
-        a, into = int(self.arc[j]), d - float(self.cum_m[j])
-        if a < 0 or self.net is None:
-            piece = float(self.cum_m[j + 1] - self.cum_m[j])
-            f = into / piece if piece > 0 else 1.0
-            (lat0, lon0), (lat1, lon1) = self._corner(j), self._corner(j + 1)
-            return lat0 + f * (lat1 - lat0), lon0 + f * (lon1 - lon0)
-        ptr, lat, lon, cum = self.net.arc_walk
-        lo, hi = int(ptr[a]), int(ptr[a + 1])
-        return float(np.interp(into, cum[lo:hi], lat[lo:hi])), float(np.interp(into, cum[lo:hi], lon[lo:hi]))
 
 
 class Router(Protocol):
@@ -545,3 +529,84 @@ class RoutingEngine:
             if keep:
                 self._routers[key] = router
             return router
+
+
+def _last_at_most(
+    values: FloatArray, start: npt.NDArray[np.int64], n: npt.NDArray[np.int64], x: FloatArray
+) -> npt.NDArray[np.int64]:
+    """For each ``k``, the last ``i`` with ``values[start[k] + i] <= x[k]`` among its ``n[k]`` values (-1: none).
+
+    ``searchsorted(..., side="right") - 1`` of every segment at once, by bisection (exact comparisons).
+    """
+    lo, hi = np.zeros(len(x), dtype=np.int64), n.astype(np.int64)
+    while True:
+        active = lo < hi
+        if not active.any():
+            return lo - 1
+        mid = (lo + hi) // 2
+        at = np.where(active, start + mid, 0)
+        go = values[at] <= x
+        lo = np.where(active & go, mid + 1, lo)
+        hi = np.where(active & ~go, mid, hi)
+
+
+def points_at(shapes: list[RouteShape], frac: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The point at share ``frac[k]`` (0-1) of the length of route ``shapes[k]`` (its end if it has none), all at once.
+
+    The piece by bisection of its route's lengths, then a straight leg's share, or the point along the arc's walk
+    as ``np.interp`` of it would have it, to the bit (its ends, else the slope from the knot before): the idle fleet
+    places tens of thousands of vehicles a query, and a point at a time cost more than its route.
+    """
+    m = len(shapes)
+    lat, lon = np.empty(m), np.empty(m)
+    if not m:
+        return lat, lon
+    n_cum = np.array([len(s.cum_m) for s in shapes], dtype=np.int64)
+    cum = np.concatenate([s.cum_m for s in shapes])
+    arc = np.concatenate([s.arc for s in shapes])
+    c0 = np.r_[0, np.cumsum(n_cum)[:-1]]
+    a0 = c0 - np.arange(m)  # each route has one arc fewer than lengths
+    total = cum[c0 + n_cum - 1]
+    end_lat = np.array([s.end[0] for s in shapes])
+    end_lon = np.array([s.end[1] for s in shapes])
+    lat[:], lon[:] = end_lat, end_lon  # a route of no length: its end
+    some = np.flatnonzero(total > 0)
+    d = frac[some] * total[some]
+    n_arcs = n_cum[some] - 1
+    j = np.minimum(_last_at_most(cum, c0[some], n_cum[some], d), n_arcs - 1)
+    a = arc[a0[some] + j]
+    into = d - cum[c0[some] + j]
+    leg = np.flatnonzero(a < 0)
+    if len(leg):  # a straight piece: between its two corners
+        r, jl = some[leg], j[leg]
+        piece = cum[c0[r] + jl + 1] - cum[c0[r] + jl]
+        f = np.where(piece > 0, into[leg] / np.where(piece > 0, piece, 1.0), 1.0)
+        (lat0, lon0), (lat1, lon1) = (_corners(shapes, r, jl + e) for e in (0, 1))
+        lat[r], lon[r] = lat0 + f * (lat1 - lat0), lon0 + f * (lon1 - lon0)
+    on = np.flatnonzero(a >= 0)
+    if len(on):  # along an arc's walk, as np.interp reads it
+        net = shapes[int(some[on[0]])].net
+        assert net is not None  # (an arc piece belongs to a network route)
+        ptr, w_lat, w_lon, w_cum = net.arc_walk
+        r, x, lo = some[on], into[on], ptr[a[on]]
+        n = ptr[a[on] + 1] - lo
+        k = _last_at_most(w_cum, lo, n, x)
+        last = lo + n - 1
+        for out, fp in ((lat, w_lat), (lon, w_lon)):
+            value = np.where(k < 0, fp[lo], fp[last])  # before the first knot, or at or after the last
+            inside = np.flatnonzero((k >= 0) & (k < n - 1))
+            at = lo[inside] + k[inside]  # (the last knot at most x: the next one is beyond it, never at it)
+            slope = (fp[at + 1] - fp[at]) / (w_cum[at + 1] - w_cum[at])
+            value[inside] = slope * (x[inside] - w_cum[at]) + fp[at]
+            out[r] = value
+    return lat, lon
+
+
+def _corners(
+    shapes: list[RouteShape], r: npt.NDArray[np.int64], i: npt.NDArray[np.int64]
+) -> tuple[FloatArray, FloatArray]:
+    """Where piece ``i[k]`` of route ``shapes[r[k]]`` starts, for all ``k`` (few: the straight legs)."""
+    at = np.array([shapes[rk]._corner(ik) for rk, ik in zip(r.tolist(), i.tolist(), strict=True)]).reshape(
+        -1, 2
+    )
+    return at[:, 0], at[:, 1]

@@ -12,7 +12,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from core.coords import haversine_m
 from core.network import RoadNetwork, Snapped
-from core.routing import NetworkRouter, RoutingEngine, StraightLineRouter
+from core.routing import NetworkRouter, RouteShape, RoutingEngine, StraightLineRouter, points_at
 
 MONDAY_0830 = datetime(2016, 1, 4, 8, 30)
 MONDAY_0300 = datetime(2016, 1, 4, 3, 0)
@@ -236,7 +236,7 @@ def test_a_snapped_point_is_a_view_and_out_of_range_is_an_index_error(london: Ro
 def test_a_route_shape_reads_the_point_the_polyline_has_at_every_share(
     london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator, profile: str
 ) -> None:
-    """RouteShape.point_at (the idle fleet's positions) against np.interp along the whole polyline."""
+    """points_at (the idle fleet's positions) against np.interp along the whole polyline."""
     router = engine.router(profile)
     for _ in range(15):
         i, j = rng.choice(london.n_nodes, 2, replace=False)
@@ -245,9 +245,53 @@ def test_a_route_shape_reads_the_point_the_polyline_has_at_every_share(
         route, shape = (router.route(pts[0], pts[1], depart=8), router.shape(pts[0], pts[1], depart=8))
         cum = np.concatenate([[0.0], np.cumsum(route.step_m)])
         assert shape.cum_m[-1] == pytest.approx(cum[-1], rel=1e-9)
-        for frac in [0.0, 1.0, *rng.uniform(0, 1, 8)]:
-            expect = np.interp(frac * cum[-1], cum, route.lat), np.interp(frac * cum[-1], cum, route.lon)
-            assert haversine_m(*shape.point_at(frac), *expect) < 1e-3  # a millimetre
+        fracs = np.array([0.0, 1.0, *rng.uniform(0, 1, 8)])
+        got = points_at([shape] * len(fracs), fracs)
+        expect = np.interp(fracs * cum[-1], cum, route.lat), np.interp(fracs * cum[-1], cum, route.lon)
+        assert (haversine_m(*got, *expect) < 1e-3).all()  # a millimetre
+
+
+def _point_at(shape: RouteShape, frac: float) -> tuple[float, float]:
+    """One point the plain way: the piece by searchsorted, then the leg's share or np.interp along the arc's walk."""
+    total = float(shape.cum_m[-1])
+    if total <= 0:
+        return shape.end
+    d = frac * total
+    j = min(int(np.searchsorted(shape.cum_m, d, side="right")) - 1, len(shape.arc) - 1)
+    a, into = int(shape.arc[j]), d - float(shape.cum_m[j])
+    if a < 0 or shape.net is None:
+        piece = float(shape.cum_m[j + 1] - shape.cum_m[j])
+        f = into / piece if piece > 0 else 1.0
+        (lat0, lon0), (lat1, lon1) = shape._corner(j), shape._corner(j + 1)
+        return lat0 + f * (lat1 - lat0), lon0 + f * (lon1 - lon0)
+    ptr, lat, lon, cum = shape.net.arc_walk
+    lo, hi = int(ptr[a]), int(ptr[a + 1])
+    return float(np.interp(into, cum[lo:hi], lat[lo:hi])), float(np.interp(into, cum[lo:hi], lon[lo:hi]))
+
+
+def test_points_along_many_routes_at_once_are_each_ones_point_to_the_bit(
+    london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator
+) -> None:
+    """At random shares, at the routes' exact knots, at both ends, on and off the road, crow-flies and of no length."""
+    shapes, fracs = [], []
+    for profile, n in (("civilian", 150), ("straight-line", 20)):
+        router = engine.router(profile)
+        for _ in range(n):
+            i, j = rng.integers(london.n_nodes, size=2)
+            off = rng.normal(0, 0.002, (2, 2)) * (rng.random() < 0.5)
+            pts = engine.snap(london.node_lat[[i, j]] + off[0], london.node_lon[[i, j]] + off[1])
+            shape = router.shape(pts[0], pts[1], depart=int(rng.integers(168)))
+            knots = shape.cum_m[rng.integers(len(shape.cum_m), size=3)] / max(shape.cum_m[-1], 1e-9)
+            for f in [0.0, 1.0, *rng.uniform(0, 1, 5), *knots.clip(0, 1)]:
+                shapes.append(shape)
+                fracs.append(float(f))
+    here = engine.snap(london.node_lat[[5, 5]], london.node_lon[[5, 5]])
+    shapes += [engine.router("civilian").shape(here[0], here[1], depart=3)] * 2
+    fracs += [0.0, 0.7]
+    lat, lon = points_at(shapes, np.array(fracs))
+    want = np.array([_point_at(s, f) for s, f in zip(shapes, fracs, strict=True)])
+    np.testing.assert_array_equal(np.c_[lat, lon], want)
+    assert points_at([], np.zeros(0))[0].shape == (0,)
 
 
 def test_path_times_are_the_routes_own_to_the_bit(
