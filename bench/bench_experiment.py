@@ -24,7 +24,7 @@ from core.io import load_london, read_dataset
 from core.routing import RoutingEngine
 
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
-    "idle-interval routes (path + shape)": (("core/idle.py", "_route"),),
+    "idle-interval routes (path + shape)": (("core/idle.py", "_routes_of"),),
     "idle-interval travel times (sweeps)": (("core/idle.py", "_durations"),),
     "idle positions along routes": (("core/routing.py", "points_at"),),
     "idle query (hours, bounds, order)": (("core/idle.py", "at_many"),),

@@ -28,6 +28,7 @@ import itertools
 import threading
 from dataclasses import dataclass
 from datetime import datetime
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -320,31 +321,48 @@ class IdleFleet:
 
     def _route(self, i: int) -> RouteShape:
         """Interval ``i``'s route (its time is the interval's duration from then on)."""
-        cached = self._routes.get(i)
-        if cached is None:
+        return self._routes_of(np.array([i]))[0]
+
+    def _routes_of(self, ids: npt.NDArray[np.int64]) -> list[RouteShape]:
+        """The routes of intervals ``ids`` (:meth:`_route`): those not kept yet routed together, and kept.
+
+        Raises
+        ------
+        OutsideNetworkError
+            For an interval whose end is farther from the roads than the engine's limit, naming the distance.
+        """
+        kept = self._routes
+        found = {i: kept.get(i) for i in ids.tolist()}
+        todo = np.array([i for i, route in found.items() if route is None], dtype=np.int64)
+        if len(todo):
             iv = self.iv
-            if max(iv["from_snap_m"][i], iv["to_snap_m"][i]) <= self.engine.max_snap_m:  # snapped when built
-                one = slice(i, i + 1)
-                ends = [Snapped(iv[f"{e}_lat"][one], iv[f"{e}_lon"][one], iv[f"{e}_node"][one],
-                                iv[f"{e}_snap_m"][one]) for e in ("from", "to")]  # fmt: skip
-            else:  # raises OutsideNetworkError, naming the distance
-                pts = self.engine.snap(
-                    [iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]]
-                )
-                ends = [pts[0], pts[1]]
-            depart = int(iv["depart_hour"][i])
-            cached = self.router.shape(ends[0], ends[1], depart=depart)
-            iv["length_m"][i] = cached.cum_m[-1]
-            if np.isnan(iv["duration"][i]):  # not a network route (:meth:`_durations` had none)
-                iv["duration"][i] = self.router.route(ends[0], ends[1], depart=depart).travel_time_s
+            far = todo[np.maximum(iv["from_snap_m"][todo], iv["to_snap_m"][todo]) > self.engine.max_snap_m]
+            if len(far):  # (snapped when built; snapping again says why it is too far)
+                i = int(far[0])
+                self.engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
+            ends = [Snapped(iv[f"{e}_lat"][todo], iv[f"{e}_lon"][todo], iv[f"{e}_node"][todo],
+                            iv[f"{e}_snap_m"][todo]) for e in ("from", "to")]  # fmt: skip
+            departs = iv["depart_hour"][todo].tolist()
+            routed = self.router.shapes(ends[0], ends[1], departs)
+            iv["length_m"][todo] = [r.cum_m[-1] for r in routed]
+            unswept = np.flatnonzero(
+                np.isnan(iv["duration"][todo])
+            )  # not network routes: no sweep timed them
+            for k in unswept.tolist():
+                one = slice(k, k + 1)
+                iv["duration"][todo[k]] = self.router.route(
+                    ends[0][one], ends[1][one], depart=departs[k]
+                ).travel_time_s
             # a view's threads share the fleet (the replay prepares a day in one); when the cache is full its
             # oldest half goes: a year's routes would not fit in memory
             with self._routes_lock:
-                if len(self._routes) >= ROUTES_KEPT:
-                    for old in list(itertools.islice(self._routes, ROUTES_KEPT // 2)):
-                        del self._routes[old]
-                self._routes[i] = cached
-        return cached
+                for i, route in zip(todo.tolist(), routed, strict=True):
+                    if len(kept) >= ROUTES_KEPT:
+                        for old in list(itertools.islice(kept, ROUTES_KEPT // 2)):
+                            del kept[old]
+                    kept[i] = route
+            found.update(zip(todo.tolist(), routed, strict=True))
+        return [cast(RouteShape, found[i]) for i in ids.tolist()]
 
     def _positions(
         self,
@@ -375,8 +393,10 @@ class IdleFleet:
         driving, frac = moving[frac != 1.0], frac[frac != 1.0]
         if near is not None:  # out of reach even on the longest route its time allows: not routed at all
             driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["reach_m"], lat, lon)
-        for i in np.unique(ids[driving]):
-            self._route(int(i))  # its length, and its time where only the route could tell (or why not)
+        routed = np.unique(
+            ids[driving]
+        )  # their lengths, and their times where only the route could tell (or why not)
+        routes = dict(zip(routed.tolist(), self._routes_of(routed), strict=True))
         unknown = np.flatnonzero(np.isnan(frac))
         elapsed = t[driving[unknown]] - iv["start"][ids[driving[unknown]]]
         frac[unknown] = np.minimum(
@@ -384,7 +404,7 @@ class IdleFleet:
         )
         if near is not None:  # out of reach on its route as it is: not placed
             driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["length_m"], lat, lon)
-        lat[driving], lon[driving] = points_at([self._route(int(i)) for i in ids[driving]], frac)
+        lat[driving], lon[driving] = points_at([routes[i] for i in ids[driving].tolist()], frac)
         return lat, lon
 
     def _drop_out_of_reach(

@@ -17,6 +17,7 @@ is ``inf``. A router serialises its own queries with a lock, so threads may shar
 
 from __future__ import annotations
 
+import itertools
 import logging
 import threading
 import time
@@ -139,6 +140,10 @@ class Router(Protocol):
 
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The fastest route's geometry, to be read at a share of its length."""
+        ...
+
+    def shapes(self, sources: Snapped, targets: Snapped, departs: list[Departure]) -> list[RouteShape]:
+        """:meth:`shape` from each source to its target, departing at its own time."""
         ...
 
 
@@ -360,14 +365,19 @@ class NetworkRouter:
         NoRouteError
             If the target cannot be reached from the source.
         """
-        s, t = int(source.node_idx[0]), int(target.node_idx[0])
+        return np.asarray(
+            self._arc_path(int(source.node_idx[0]), int(target.node_idx[0]), depart), dtype=np.int64
+        )
+
+    def _arc_path(self, s: int, t: int, depart: Departure) -> list[int]:
+        """:meth:`path_arcs` from node ``s`` to node ``t``, as RoutingKit lists them."""
         result = self._queries(depart).query.run(s, t)
         found, arcs = result.distance is not None, result.arc_path
         del result  # RoutingKit: a result must be dropped before its query runs again
         if not found:
             msg = f"no route on {self.net.name} from node {self.net.node_id[s]} to node {self.net.node_id[t]}"
             raise NoRouteError(msg)
-        return np.asarray(arcs, dtype=np.int64)
+        return arcs
 
     def route(self, source: Snapped, target: Snapped, *, depart: Departure) -> Route:
         """The fastest route with its polyline along the road shapes (off-road legs included at both ends)."""
@@ -386,27 +396,52 @@ class NetworkRouter:
 
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The fastest route's pieces (:class:`RouteShape`), off-road legs included at both ends."""
-        arcs = self.path_arcs(source, target, depart=depart)
-        net, n = self.net, len(arcs)
-        s = int(source.node_idx[0])
-        last = int(net.arc_head[arcs[-1]]) if n else s
-        at_s = float(net.node_lat[s]), float(net.node_lon[s])
-        at_last = float(net.node_lat[last]), float(net.node_lon[last])
-        head, tail = int(source.snap_m[0] > 0), int(target.snap_m[0] > 0)
-        start = (float(source.lat[0]), float(source.lon[0])) if head else at_s
-        end = (float(target.lat[0]), float(target.lon[0])) if tail else at_last
-        arc = np.full(head + n + tail, -1, dtype=np.int64)
-        arc[head : head + n] = arcs
-        piece_m = np.empty(head + n + tail)
-        piece_m[head : head + n] = net.arc_polyline_m[arcs]
-        if head:  # the off-road legs: start point -> start node, end node -> end point
-            piece_m[0] = haversine_one_m(*start, *at_s)
-        if tail:
-            piece_m[-1] = haversine_one_m(*at_last, *end)
-        cum_m = np.empty(len(piece_m) + 1)
-        cum_m[0] = 0.0
-        np.cumsum(piece_m, out=cum_m[1:])
-        return RouteShape(arc, cum_m, start, end, s, net)
+        return self.shapes(source[0], target[0], [depart])[0]
+
+    def shapes(self, sources: Snapped, targets: Snapped, departs: list[Departure]) -> list[RouteShape]:
+        """:meth:`shape` of each pair: one path query a route, the rest for all of them at once.
+
+        Each route's lengths are the cumsum of its pieces, one row of a table of the routes with as many pieces,
+        which is that route's own cumsum to the bit (the idle fleet routes thousands a query).
+        """
+        net = self.net
+        pairs = zip(sources.node_idx.tolist(), targets.node_idx.tolist(), departs, strict=True)
+        paths = [self._arc_path(s, t, d) for s, t, d in pairs]
+        n = np.array([len(p) for p in paths], dtype=np.int64)
+        arcs = np.fromiter(itertools.chain.from_iterable(paths), dtype=np.int64, count=int(n.sum()))
+        head, tail = (sources.snap_m > 0).astype(np.int64), (targets.snap_m > 0).astype(np.int64)
+        size = head + n + tail
+        at = np.r_[0, np.cumsum(size)]  # route r's pieces are at[r]:at[r + 1]
+        place = np.repeat(at[:-1] + head - (np.cumsum(n) - n), n) + np.arange(len(arcs))
+        arc = np.full(int(at[-1]), -1, dtype=np.int64)
+        arc[place] = arcs
+        piece = np.empty(int(at[-1]))
+        piece[place] = net.arc_polyline_m[arcs]
+        first = sources.node_idx
+        last = np.where(n > 0, net.arc_head[np.r_[arcs, 0][np.cumsum(n) - 1]], first)
+        at_first, at_last = (
+            _points(net.node_lat[first], net.node_lon[first]),
+            _points(net.node_lat[last], net.node_lon[last]),
+        )
+        # the start point, or the start node where the point is on it; the end point, or the last node
+        points = _points(sources.lat, sources.lon)
+        starts = [p if h else q for p, q, h in zip(points, at_first, head.tolist(), strict=True)]
+        points = _points(targets.lat, targets.lon)
+        ends = [p if h else q for p, q, h in zip(points, at_last, tail.tolist(), strict=True)]
+        # the off-road legs: start point -> start node, end node -> end point
+        for r in np.flatnonzero(head).tolist():
+            piece[at[r]] = haversine_one_m(*starts[r], *at_first[r])
+        for r in np.flatnonzero(tail).tolist():
+            piece[at[r + 1] - 1] = haversine_one_m(*at_last[r], *ends[r])
+        cum = np.zeros(int(at[-1]) + len(paths))
+        c_at = at[:-1] + np.arange(len(paths))  # route r's lengths: 0, then one after each piece
+        for m in np.unique(size).tolist():
+            rows = np.flatnonzero(size == m)
+            cum[(c_at[rows] + 1)[:, None] + np.arange(m)] = np.cumsum(
+                piece[at[rows][:, None] + np.arange(m)], axis=1
+            )
+        return [RouteShape(arc[at[r] : at[r + 1]], cum[c_at[r] : c_at[r] + size[r] + 1], starts[r], ends[r],
+                           int(first[r]), net) for r in range(len(paths))]  # fmt: skip
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped
@@ -429,6 +464,10 @@ class NetworkRouter:
         lat = np.concatenate([source.lat[:head], net.node_lat[s : s + 1], points_lat[idx], target.lat[:tail]])
         lon = np.concatenate([source.lon[:head], net.node_lon[s : s + 1], points_lon[idx], target.lon[:tail]])
         return lat, lon, np.concatenate([legs[:head], points_step[idx], legs[2 - tail :]])
+
+
+def _points(lat: FloatArray, lon: FloatArray) -> list[tuple[float, float]]:
+    return list(zip(lat.tolist(), lon.tolist(), strict=True))
 
 
 class StraightLineRouter:
@@ -477,6 +516,10 @@ class StraightLineRouter:
             snap_m=(0.0, 0.0),
             step_m=haversine_m(source.lat[:1], source.lon[:1], target.lat[:1], target.lon[:1]),
         )
+
+    def shapes(self, sources: Snapped, targets: Snapped, departs: list[Departure]) -> list[RouteShape]:
+        """:meth:`shape` of each pair."""
+        return [self.shape(sources[k], targets[k], depart=d) for k, d in enumerate(departs)]
 
     def shape(self, source: Snapped, target: Snapped, *, depart: Departure) -> RouteShape:
         """The straight segment as one leg."""

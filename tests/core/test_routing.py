@@ -356,3 +356,25 @@ def test_a_path_length_bound_holds_on_london_and_is_close(
                                                                   depart=hour)].sum() for s in sources])  # fmt: skip
         assert (bound >= length).all()
         assert np.median(length / bound) >= 0.85, hour
+
+
+@pytest.mark.parametrize("profile", ["civilian", "straight-line"])
+def test_routes_shaped_together_are_each_routes_own_shape_to_the_bit(
+    london: RoadNetwork, engine: RoutingEngine, rng: np.random.Generator, profile: str
+) -> None:
+    """shapes() of many pairs (the idle fleet's, lengths as rows of a table) against shape() of each alone."""
+    router = engine.router(profile)
+    i, j = rng.integers(london.n_nodes, size=(2, 300))
+    j[:10] = i[:10]  # routes of no length
+    off = rng.normal(0, 0.002, (4, 300)) * (rng.random(300) < 0.5)
+    src = engine.snap(london.node_lat[i] + off[0], london.node_lon[i] + off[1])
+    dst = engine.snap(london.node_lat[j] + off[2], london.node_lon[j] + off[3])
+    departs = rng.integers(168, size=300).tolist()
+    together = router.shapes(src, dst, departs)
+    for k, shape in enumerate(together):
+        alone = router.shape(src[k], dst[k], depart=departs[k])
+        np.testing.assert_array_equal(shape.arc, alone.arc)
+        np.testing.assert_array_equal(shape.cum_m, alone.cum_m)
+        assert (shape.start, shape.end, shape.first_node) == (alone.start, alone.end, alone.first_node)
+    if profile == "civilian":  # (a crow-flies route is one leg)
+        assert len({len(s.arc) for s in together}) > 50  # many lengths of route, so many tables
