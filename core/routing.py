@@ -604,15 +604,19 @@ def points_at(shapes: list[RouteShape], frac: FloatArray) -> tuple[FloatArray, F
     lat, lon = np.empty(m), np.empty(m)
     if not m:
         return lat, lon
-    n_cum = np.array([len(s.cum_m) for s in shapes], dtype=np.int64)
-    cum = np.concatenate([s.cum_m for s in shapes])
-    arc = np.concatenate([s.arc for s in shapes])
+    index: dict[int, int] = {}  # each route's arrays joined once, however many points are on it
+    which = np.array([index.setdefault(id(s), len(index)) for s in shapes], dtype=np.int64)
+    routes = list({id(s): s for s in shapes}.values())
+    n_cum = np.array([len(s.cum_m) for s in routes], dtype=np.int64)
+    cum = np.concatenate([s.cum_m for s in routes])
+    arc = np.concatenate([s.arc for s in routes])
     c0 = np.r_[0, np.cumsum(n_cum)[:-1]]
-    a0 = c0 - np.arange(m)  # each route has one arc fewer than lengths
+    a0 = (c0 - np.arange(len(routes)))[which]  # each route has one arc fewer than lengths
+    c0, n_cum = c0[which], n_cum[which]
     total = cum[c0 + n_cum - 1]
-    end_lat = np.array([s.end[0] for s in shapes])
-    end_lon = np.array([s.end[1] for s in shapes])
-    lat[:], lon[:] = end_lat, end_lon  # a route of no length: its end
+    lat[:], lon[:] = (
+        np.array([s.end for s in routes]).reshape(-1, 2)[which].T
+    )  # a route of no length: its end
     some = np.flatnonzero(total > 0)
     d = frac[some] * total[some]
     n_arcs = n_cum[some] - 1
