@@ -345,10 +345,8 @@ class IdleFleet:
             departs = iv["depart_hour"][todo].tolist()
             routed = self.router.shapes(ends[0], ends[1], departs)
             iv["length_m"][todo] = [r.cum_m[-1] for r in routed]
-            unswept = np.flatnonzero(
-                np.isnan(iv["duration"][todo])
-            )  # not network routes: no sweep timed them
-            for k in unswept.tolist():
+            # not network routes, which no sweep timed: their routes' times
+            for k in np.flatnonzero(np.isnan(iv["duration"][todo])).tolist():
                 one = slice(k, k + 1)
                 iv["duration"][todo[k]] = self.router.route(
                     ends[0][one], ends[1][one], depart=departs[k]

@@ -467,6 +467,7 @@ class NetworkRouter:
 
 
 def _points(lat: FloatArray, lon: FloatArray) -> list[tuple[float, float]]:
+    """Points as (lat, lon) tuples of plain floats, as :class:`RouteShape` keeps its ends."""
     return list(zip(lat.tolist(), lon.tolist(), strict=True))
 
 
@@ -614,9 +615,8 @@ def points_at(shapes: list[RouteShape], frac: FloatArray) -> tuple[FloatArray, F
     a0 = (c0 - np.arange(len(routes)))[which]  # each route has one arc fewer than lengths
     c0, n_cum = c0[which], n_cum[which]
     total = cum[c0 + n_cum - 1]
-    lat[:], lon[:] = (
-        np.array([s.end for s in routes]).reshape(-1, 2)[which].T
-    )  # a route of no length: its end
+    ends = np.array([s.end for s in routes]).reshape(-1, 2)[which]
+    lat[:], lon[:] = ends[:, 0], ends[:, 1]  # a route of no length: its end
     some = np.flatnonzero(total > 0)
     d = frac[some] * total[some]
     n_arcs = n_cum[some] - 1
@@ -653,7 +653,6 @@ def _corners(
     shapes: list[RouteShape], r: npt.NDArray[np.int64], i: npt.NDArray[np.int64]
 ) -> tuple[FloatArray, FloatArray]:
     """Where piece ``i[k]`` of route ``shapes[r[k]]`` starts, for all ``k`` (few: the straight legs)."""
-    at = np.array([shapes[rk]._corner(ik) for rk, ik in zip(r.tolist(), i.tolist(), strict=True)]).reshape(
-        -1, 2
-    )
+    corners = [shapes[rk]._corner(ik) for rk, ik in zip(r.tolist(), i.tolist(), strict=True)]
+    at = np.array(corners, dtype=float).reshape(-1, 2)
     return at[:, 0], at[:, 1]
