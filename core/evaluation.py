@@ -171,7 +171,7 @@ class _Labels:
 
     def rows_in(self, among: list[str]) -> npt.NDArray[np.int64]:
         """Each value's first row in ``among`` (-1: none or missing), one lookup per distinct value."""
-        return first_row_of(np.array(self._labels, dtype=object), among)[self._codes]
+        return first_row_of(self._label_array, among)[self._codes]
 
 
 def calls_fingerprint(calls: pd.DataFrame) -> str:
@@ -419,14 +419,11 @@ class CallEvaluator:
 
         Found by fleet rows: a repeated id is one vehicle.
         """
-        n = np.diff(b.idle.ptr)
-        want = np.repeat(self._first_fleet_row[b.first], n)
-        at = np.flatnonzero(self._fleet_id_row[b.idle.vehicle] == want)
-        call = np.repeat(np.arange(len(n)), n)[at]
-        calls, first_at = np.unique(call, return_index=True)
-        out = np.full(len(n), -1, dtype=np.int64)
-        out[calls] = at[first_at] - b.idle.ptr[calls]
-        return out
+        want = np.repeat(self._first_fleet_row[b.first], np.diff(b.idle.ptr))
+        hit = self._fleet_id_row[b.idle.vehicle] == want
+        return lowest_bids(
+            np.where(hit, 0.0, np.inf), b.idle.ptr
+        )  # the first hit of each call, as its lowest bid
 
     def _study_auctions(self, b: _Batch) -> _Picks:
         """The study's auction (travel time alone weighs, the lowest bid wins) for every call of a batch at once."""

@@ -251,9 +251,8 @@ class IdleFleet:
         t0, t1 = pd.Timestamp(start).timestamp(), pd.Timestamp(end).timestamp()
         iv = self.iv
         need = (iv["start"] < t1) & (iv["end"] > t0) & (iv["kind"] != _FIXED)
-        todo = [int(i) for i in np.flatnonzero(need) if int(i) not in self._routes]
-        for i in todo:
-            self._route(i)
+        todo = np.array([i for i in np.flatnonzero(need).tolist() if i not in self._routes], dtype=np.int64)
+        self._routes_of(todo)
         return len(todo)
 
     def _durations(

@@ -25,7 +25,7 @@ from core.auctions import read_weights
 from core.call_detail import explain
 from core.comparison import CASES, Config, compare
 from core.errors import BluelightError, DataError
-from core.evaluation import CallEvaluator
+from core.evaluation import CallEvaluation, CallEvaluator
 from core.idle import DEFAULT_AREA_KM2
 from core.incidents import Dataset
 from core.io import load_london, read_dataset
@@ -275,11 +275,13 @@ def evaluate_calls(
         if job is not None:
             renew_lease(job.connection, job.id)
         batch = incident_ids[k : k + every]
+        evaluations: list[CallEvaluation] = []
         try:  # with details, each call's evaluation explains it; without, the table is made as columns
-            evaluations = evaluator.evaluate_batch(batch, breakdown=True) if detail else []
-            table = (
-                pd.DataFrame([e.record() for e in evaluations]) if detail else evaluator.evaluate_many(batch)
-            )
+            if detail:
+                evaluations = evaluator.evaluate_batch(batch, breakdown=True)
+                table = pd.DataFrame([e.record() for e in evaluations])
+            else:
+                table = evaluator.evaluate_many(batch)
         except KeyError as err:
             msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
             _fail(run_id, msg)
