@@ -352,13 +352,14 @@ class IdleFleet:
                 ).travel_time_s
             # a view's threads share the fleet (the replay prepares a day in one); when the cache is full its
             # oldest half goes: a year's routes would not fit in memory
+            fresh = dict(zip(todo.tolist(), routed, strict=True))
             with self._routes_lock:
-                for i, route in zip(todo.tolist(), routed, strict=True):
+                for i, route in fresh.items():
                     if len(kept) >= ROUTES_KEPT:
                         for old in list(itertools.islice(kept, ROUTES_KEPT // 2)):
                             del kept[old]
                     kept[i] = route
-            found.update(zip(todo.tolist(), routed, strict=True))
+            found.update(fresh)
         return [cast(RouteShape, found[i]) for i in ids.tolist()]
 
     def _positions(
@@ -390,9 +391,8 @@ class IdleFleet:
         driving, frac = moving[frac != 1.0], frac[frac != 1.0]
         if near is not None:  # out of reach even on the longest route its time allows: not routed at all
             driving, frac = self._drop_out_of_reach(ids, driving, frac, near, iv["reach_m"], lat, lon)
-        routed = np.unique(
-            ids[driving]
-        )  # their lengths, and their times where only the route could tell (or why not)
+        # their lengths, and their times where only the route could tell (or why not)
+        routed = np.unique(ids[driving])
         routes = dict(zip(routed.tolist(), self._routes_of(routed), strict=True))
         unknown = np.flatnonzero(np.isnan(frac))
         elapsed = t[driving[unknown]] - iv["start"][ids[driving[unknown]]]
