@@ -4,9 +4,9 @@
                                 [--configs ssi,ssi/60s,osi/60s,psi/60s,rr/60s]
     python bench/bench_batch.py --configs closest,ssi/60s,ssi/60s+none,ssi/60s+auction,ssi/60s+compliance
 
-SYNTHETIC. :func:`core.comparison.compare` on one-day cases (its docstring says how the effects and their CIs are
-made; n = seeds). Configurations are ``MECHANISM[/EPOCHs][+RELOCATION]``: ``ssi`` one call at a time (the study),
-``closest`` nearest-available, ``ssi/60s`` decision epochs every 60 s, ``+auction`` move-up.
+SYNTHETIC. :func:`core.closed_loop.comparison.compare` on one-day cases (its docstring says how the effects
+and their CIs are made; n = seeds). Configurations are ``MECHANISM[/EPOCHs][+RELOCATION]``: ``ssi`` one call
+at a time (the study), ``closest`` nearest-available, ``ssi/60s`` decision epochs every 60 s, ``+auction`` move-up.
 
 Targets (issue 14): a closed-loop day with epochs every 60 s and move-up in <= 2 minutes (each configuration's
 simulated day is timed; an epoch's cost is the time beyond the one-call ``ssi`` run per epoch).
@@ -20,9 +20,8 @@ from datetime import date
 
 import numpy as np
 
-from core.comparison import KPIS, Case, Config, compare
-from core.io.network import load_london
-from core.routing import RoutingEngine
+from core.closed_loop.comparison import KPIS, Case, Config, compare
+from core.io import open_engine
 
 
 def main() -> None:
@@ -33,7 +32,7 @@ def main() -> None:
     args = ap.parse_args()
     configs = [Config.parse(c) for c in args.configs.split(",")]
     cases = [Case(d, date.fromisoformat(d)) for d in args.days.split(",")]
-    table = compare(RoutingEngine(load_london()), cases=cases, configs=configs, seeds=range(1, args.seeds + 1),
+    table = compare(open_engine(), cases=cases, configs=configs, seeds=range(1, args.seeds + 1),
                     progress=lambda what: print(what, file=sys.stderr))  # fmt: skip
     names = [c.name for c in configs]
     for case in cases:

@@ -23,7 +23,7 @@ from datetime import date, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from core.categories import CATEGORY_A
+from core.records.categories import CATEGORY_A
 from speed_probe import Steal, probe_s
 
 START = date(2016, 1, 1)
@@ -35,12 +35,11 @@ def _peak_mb() -> float:
 
 def generate(out: Path, days: int, seed: int) -> dict[str, Any]:
     """Stage 1: the synthetic span, written as Parquet."""
+    from core.io import open_engine
     from core.io.dataset import write_dataset
-    from core.io.network import load_london
-    from core.routing import RoutingEngine
-    from core.synth import generate_dataset
+    from core.simulation.synth import generate_dataset
 
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
     t0 = time.perf_counter()
     ds = generate_dataset(engine, start=START, days=days, seed=seed)
     seconds = time.perf_counter() - t0
@@ -50,13 +49,12 @@ def generate(out: Path, days: int, seed: int) -> dict[str, Any]:
 
 def evaluate(data: Path) -> dict[str, Any]:
     """Stage 2: every Category A call in this process, from reading the data to the calls table."""
-    from core.evaluation import CallEvaluator, calls_fingerprint
-    from core.io import load_london, read_dataset
-    from core.routing import RoutingEngine
+    from core.io import open_engine, read_dataset
+    from core.study.evaluation import CallEvaluator, calls_fingerprint
 
     t0 = time.perf_counter()
     ds = read_dataset(data)
-    evaluator = CallEvaluator(ds, RoutingEngine(load_london()))
+    evaluator = CallEvaluator(ds, open_engine())
     ids = _category_a(ds)
     t1 = time.perf_counter()
     calls = evaluator.evaluate_many(ids)

@@ -21,7 +21,9 @@ import numpy as np
 from scipy import stats
 
 from bluelight.cli_journeys import accuracy_table
-from core.engine_accuracy import (
+from core.io import open_engine, read_profile
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.routing.accuracy import (
     AccuracyReport,
     cross_validate,
     noise_floor,
@@ -29,11 +31,8 @@ from core.engine_accuracy import (
     score_profile,
     travel_times,
 )
-from core.io import load_london, read_profile
-from core.io.lfb import bundled_lfb_paths, read_lfb_records
-from core.profile_fit import fit_profile, profile_fit_model
-from core.profiles import NetworkProfile
-from core.routing import RoutingEngine
+from core.routing.fit import fit_profile, profile_fit_model
+from core.routing.profiles import NetworkProfile
 
 PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
 
@@ -73,7 +72,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--folds", type=int, default=5)
     args = ap.parse_args()
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
     t0 = time.perf_counter()
     journeys = read_lfb_records(*bundled_lfb_paths()).journeys()
     prepared = prepare_journeys(engine, journeys, folds=args.folds)

@@ -17,28 +17,28 @@ import resource
 import time
 from pathlib import Path
 
-from core.evaluation import CallEvaluator, calls_fingerprint
-from core.experiments import CONDITIONS, experiment_calls, run_experiment
-from core.incidents import Dataset
-from core.io import load_london, read_dataset
-from core.routing import RoutingEngine
+from core.io import open_engine, read_dataset
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator, calls_fingerprint
+from core.study.experiments import CONDITIONS, experiment_calls, run_experiment
 
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
-    "idle-interval routes (path + shape)": (("core/idle.py", "_routes_of"),),
-    "idle-interval travel times (sweeps)": (("core/idle.py", "_durations"),),
-    "idle positions along routes": (("core/routing.py", "points_at"),),
-    "idle query (hours, bounds, order)": (("core/idle.py", "at_many"),),
+    "idle-interval routes (path + shape)": (("core/study/idle.py", "_routes_of"),),
+    "idle-interval travel times (sweeps)": (("core/study/idle.py", "_durations"),),
+    "idle positions along routes": (("core/routing/engine.py", "points_at"),),
+    "idle query (hours, bounds, order)": (("core/study/idle.py", "at_many"),),
     "routing the call (historical + bidders)": (
-        ("core/routing.py", "one_to_one"),
-        ("core/routing.py", "many_to_one"),
-        ("core/routing.py", "many_to_one_each"),
+        ("core/routing/engine.py", "one_to_one"),
+        ("core/routing/engine.py", "many_to_one"),
+        ("core/routing/engine.py", "many_to_one_each"),
     ),
-    "snapping (bidders on the road)": (("core/network.py", "on_road"),),
+    "snapping (bidders on the road)": (("core/routing/network.py", "on_road"),),
     "bids and allocation": (
-        ("core/auctions/bids.py", "compute_bids"),
-        ("core/auctions/mechanisms.py", "allocate"),
+        ("core/dispatch/bids.py", "compute_bids"),
+        ("core/dispatch/mechanisms.py", "allocate"),
     ),
-    "workload (jobs on shift)": (("core/evaluation.py", "jobs_done"),),
+    "workload (jobs on shift)": (("core/study/evaluation.py", "jobs_done"),),
 }
 """The breakdown's parts: the cumulative time of these functions. The idle query is ``IdleFleet.at_many`` less the
 routes, times and positions it asks for; the bids are less their travel-time factor (the bidders' many-to-one query,
@@ -62,11 +62,11 @@ def breakdown(ds: Dataset, engine: RoutingEngine, ids: list[str], profile: str) 
     stats = pstats.Stats(prof)
     parts = {label: sum(_cumulative(stats, f, n) for f, n in fns) for label, fns in PARTS.items()}
     parts["idle query (hours, bounds, order)"] -= sum(parts[k] for k in list(PARTS)[:3])
-    parts["bids and allocation"] -= _cumulative(stats, "core/auctions/bids.py", "travel_time")
+    parts["bids and allocation"] -= _cumulative(stats, "core/dispatch/bids.py", "travel_time")
     parts["bids and allocation"] += _cumulative(
-        stats, "core/auctions/mechanisms.py", "lowest_bids", by="evaluation.py"
+        stats, "core/dispatch/mechanisms.py", "lowest_bids", by="evaluation.py"
     )
-    total = _cumulative(stats, "core/evaluation.py", "evaluate_many")
+    total = _cumulative(stats, "core/study/evaluation.py", "evaluate_many")
     parts["bookkeeping (the rest of evaluate_many)"] = total - sum(parts.values())
     parts["total"] = total
     return parts
@@ -84,7 +84,7 @@ def main() -> None:
     t0 = time.perf_counter()
     ds = read_dataset(args.data)
     t1 = time.perf_counter()
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
     evaluator = CallEvaluator(ds, engine, profile=args.engine)
     t2 = time.perf_counter()
     result = run_experiment(evaluator, CONDITIONS[args.condition], sample=None, engine=args.engine)

@@ -15,11 +15,10 @@ import time
 from datetime import date
 from pathlib import Path
 
-from core.calibration import calibration_report
+from core.io import open_engine
 from core.io.dataset import read_dataset, write_dataset
-from core.io.network import load_london
-from core.routing import RoutingEngine
-from core.synth import generate_dataset
+from core.records.calibration import calibration_report
+from core.simulation.synth import generate_dataset
 
 
 def main() -> None:
@@ -34,7 +33,7 @@ def main() -> None:
     out = args.out or Path(tempfile.mkdtemp(prefix="bluelight-year-"))
 
     t0 = time.perf_counter()
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
     t1 = time.perf_counter()
     ds = generate_dataset(engine, start=start, days=days, seed=args.seed)
     t2 = time.perf_counter()

@@ -12,10 +12,9 @@ import argparse
 import time
 from datetime import date
 
-from core.io import load_london
-from core.negative_control import run_negative_control
-from core.routing import RoutingEngine
-from core.sensitivity import run_sensitivity, settings
+from core.io import open_engine
+from core.study.negative_control import run_negative_control
+from core.study.sensitivity import run_sensitivity, settings
 
 
 def main() -> None:
@@ -24,7 +23,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2016)
     ap.add_argument("--skip-sweep", action="store_true", help="only the negative control")
     args = ap.parse_args()
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
 
     t0 = time.perf_counter()
     control = run_negative_control(engine, start=args.start, days=1, seed=args.seed)

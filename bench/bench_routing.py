@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from core.io import load_london
-from core.network import Snapped
-from core.routing import NetworkRouter, RoutingEngine
+from core.io import load_london, open_engine
+from core.routing.engine import NetworkRouter, RoutingEngine
+from core.routing.network import Snapped
 
 DEPARTURES = {
     "Mon 03:00": datetime(2016, 1, 4, 3, 0),
@@ -82,7 +82,7 @@ def main() -> None:
     t0 = time.perf_counter()
     net = load_london()
     t1 = time.perf_counter()
-    engine = RoutingEngine(net)
+    engine = open_engine(net)
     t2 = time.perf_counter()
     routers = {name: engine.router(name) for name in ("blue-light", "civilian", "straight-line")}
     for r in routers.values():

@@ -17,10 +17,10 @@ import time
 from datetime import date
 from pathlib import Path
 
-from core.categories import CATEGORY_A
+from core.clock import LONDON_TZ
 from core.io import read_dataset
 from core.io.dataset import bundled_demo_path
-from core.profiles import LONDON_TZ
+from core.records.categories import CATEGORY_A
 from workers import jobs
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import chunk_size_for, connect, submit_calls, wait

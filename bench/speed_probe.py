@@ -21,8 +21,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from core.io import load_london
-from core.routing import RoutingEngine
+from core.io import open_engine
+from core.routing.engine import RoutingEngine
 
 __all__ = ["Steal", "probe_s"]
 
@@ -75,7 +75,7 @@ def _cpu_jiffies() -> tuple[int, int] | None:
 
 def probe_s(engine: RoutingEngine | None = None) -> float:
     """Seconds the fixed work takes here now: the best of three runs (lower is a faster machine)."""
-    engine = engine or RoutingEngine(load_london())
+    engine = engine or open_engine()
     return min(_work(engine) for _ in range(3))
 
 

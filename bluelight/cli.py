@@ -16,7 +16,7 @@ import click
 
 from bluelight.options import network_option, output_folder, parse_at, road_engine
 from core.errors import BluelightError
-from core.profiles import PROFILE_NAMES
+from core.routing.profiles import PROFILE_NAMES
 
 ATTRIBUTION = (
     "Road network: Ordnance Survey road centre-lines (2001), contains OS data (c) Crown copyright and database "
@@ -84,8 +84,8 @@ def eta(
     network: Path | None,
 ) -> None:
     """Travel times from every source to every target: target_id,source_id,eta_s,distance_m,snap_m."""
-    from core.eta import eta_table
     from core.io.points import read_points
+    from core.routing.eta import eta_table
 
     src, tgt = read_points(sources), read_points(targets)
     if out is not None:
@@ -117,11 +117,13 @@ def network_info(network: Path | None) -> None:
 @network_option
 def demo(network: Path | None) -> None:
     """Show the routing engine at work: the nearest ambulance station to a few London calls, by profile and hour."""
-    from core.demo import DEMO_CALLS, nearest_stations
+    from core.io.geography import load_geography
+    from core.io.reference import las_stations
+    from core.routing.demo import DEMO_CALLS, nearest_stations
 
     engine = road_engine(network)
     click.echo("Nearest London Ambulance Service station to each call, by profile (minutes:seconds)\n")
-    table = nearest_stations(engine, DEMO_CALLS)
+    table = nearest_stations(engine, DEMO_CALLS, las_stations(load_geography()))
     click.echo(table.to_string(index=False))
     click.echo(f"\n{ATTRIBUTION}")
 

@@ -54,10 +54,9 @@ def generate(
     from datetime import date
 
     from core.errors import ConfigError
+    from core.io import open_engine
     from core.io.dataset import write_dataset
-    from core.io.network import load_london
-    from core.routing import RoutingEngine
-    from core.synth import generate_dataset, read_synth_config
+    from core.simulation.synth import generate_dataset, read_synth_config
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
@@ -68,7 +67,7 @@ def generate(
     output_folder(out, force=force)
     first = start.date() if start else date(year, 1, 1)
     n_days = days or (date(year + 1, 1, 1) - first).days
-    engine = RoutingEngine(load_london())
+    engine = open_engine()
     expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
     with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
         ds = generate_dataset(
@@ -128,7 +127,7 @@ def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: 
     Every category's mean, 90th centile and share within target is set beside LAS's AmbSYS figures (a stated proxy).
     """
     from bluelight.export import write_figure, write_json
-    from core.calibration import calibration_document, calibration_report
+    from core.records.calibration import calibration_document, calibration_report
     from dashboard.figures import waiting_calls_figure
 
     if json_path is not None:

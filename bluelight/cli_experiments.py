@@ -23,11 +23,11 @@ from bluelight.options import (
     stations_option,
     weights_of,
 )
-from core.auctions.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
-from core.batch_dispatch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT
+from core.dispatch.batch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT
+from core.dispatch.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
+from core.dispatch.relocation import RELOCATIONS
 from core.errors import ConfigError
-from core.experiments import CONDITIONS
-from core.relocation import RELOCATIONS
+from core.study.experiments import CONDITIONS
 
 
 def _shown(item: str | None) -> str | None:
@@ -127,9 +127,9 @@ def experiment(
     On synthetic data the method's own bias on the same calls (the negative control) is measured beside it.
     """
     from bluelight.export import write_figure, write_json
-    from core.evaluation import CallEvaluator
-    from core.experiments import CONDITIONS, run_experiment
-    from core.synth import truth_of
+    from core.simulation.synth import truth_of
+    from core.study.evaluation import CallEvaluator
+    from core.study.experiments import CONDITIONS, run_experiment
     from dashboard.figures import experiment_figure
 
     if (condition is None) == (observed_lfb is None):
@@ -180,7 +180,7 @@ def _method_bias(
 ) -> list[str]:
     """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
     from core.errors import DataError
-    from core.negative_control import beyond_bias, bias_for
+    from core.study.negative_control import beyond_bias, bias_for
 
     try:
         control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, **options)
@@ -251,7 +251,7 @@ def benchmark_engines_command(
         observed_benchmark(observed, profiles or OBSERVED_PROFILES, folds, out, delay=delay)
         return
     from bluelight.export import write_figure
-    from core.experiments import benchmark_engines
+    from core.study.experiments import benchmark_engines
     from dashboard.figures import engine_benchmark_figure
 
     ds = read_data(data_dir)
@@ -290,7 +290,7 @@ def negative_control_command(
 ) -> None:
     """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
-    from core.negative_control import run_negative_control
+    from core.study.negative_control import run_negative_control
 
     output_folder(out)
     control = run_negative_control(
@@ -328,8 +328,8 @@ def negative_control_command(
 def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
     """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
     from bluelight.export import write_figure, write_json
-    from core.experiments import share_text
-    from core.sensitivity import run_sensitivity, settings
+    from core.study.experiments import share_text
+    from core.study.sensitivity import run_sensitivity, settings
     from dashboard.figures import sensitivity_figure
 
     output_folder(out)
@@ -377,7 +377,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     help="How the auction allocates. With --batch-s 0 every auction sells one call: "
     + ONE_CALL_NOTE
     + " With --batch-s N the waiting calls of each decision epoch are allocated together, and ssi, osi, psi and "
-    "rr genuinely differ (core/batch_dispatch.py).",
+    "rr genuinely differ (core/dispatch/batch.py).",
 )
 @click.option(
     "--batch-s",
@@ -395,7 +395,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
     show_default=True,
     help="Where the closed loop's idle ambulances wait: home (their station), none (where they cleared), auction "
     "(move-up: they bid to move to posts where coverage dropped) or compliance (a compliance table; "
-    "core/relocation.py).",
+    "core/dispatch/relocation.py).",
 )
 @click.option(
     "--posts",
@@ -439,12 +439,12 @@ def closed_loop_command(
 ) -> None:
     """Historical vs independent auction (the study) vs closed-loop auction on the same synthetic calls."""
     from bluelight.export import write_json
-    from core.auctions.conveyance import read_conveyance_model
-    from core.batch_dispatch import BatchRules
-    from core.closed_loop import run_closed_loop
+    from core.closed_loop.loop import run_closed_loop
+    from core.dispatch.batch import BatchRules
+    from core.dispatch.conveyance import read_conveyance_model
+    from core.dispatch.relocation import RelocationRules, read_posts
     from core.io.dataset import write_dataset
     from core.io.geography import load_geography
-    from core.relocation import RelocationRules, read_posts
 
     # checked before any run
     batch = None if batch_s == 0 else BatchRules(every_s=batch_s, mechanism=mechanism)
@@ -513,7 +513,7 @@ def closed_loop_command(
 def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out: Path) -> None:
     """SYNTHETIC: mechanisms × relocation against the historical model, over seeds (a table and a figure)."""
     from bluelight.export import write_figure, write_json
-    from core.comparison import CASES, DEFAULT_CONFIGS, SHOWN, Config, compare, effect_texts
+    from core.closed_loop.comparison import CASES, DEFAULT_CONFIGS, SHOWN, Config, compare, effect_texts
     from dashboard.figures import comparison_figure
 
     unknown = [c for c in cases.split(",") if c.strip() not in CASES]
@@ -563,8 +563,8 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
 def tune_weights_command(seeds: int, batch_s: float, out: Path) -> None:
     """SYNTHETIC: bid weights chosen by a grid search on closed-loop KPIs over training days, tested on others."""
     from bluelight.export import write_json
-    from core.comparison import SHOWN, effect_texts
-    from core.weight_search import GRID, TEST, TRAIN, search_weights
+    from core.closed_loop.comparison import SHOWN, effect_texts
+    from core.closed_loop.weight_search import GRID, TEST, TRAIN, search_weights
 
     output_folder(out)
     runs = (len(TRAIN) * len(list(itertools.product(*GRID.values()))) + 2 * len(TEST)) * seeds

@@ -95,14 +95,14 @@ def observed_benchmark(
     import pandas as pd
 
     from bluelight.export import write_figure, write_json
-    from core.engine_accuracy import (
+    from core.io.journeys import read_journeys
+    from core.routing.accuracy import (
         benchmark_document,
         noise_floor,
         prepare_journeys,
         score_profile,
         travel_times,
     )
-    from core.io.journeys import read_journeys
     from dashboard.figures import observed_benchmark_figure
 
     output_folder(out)
@@ -178,12 +178,12 @@ def calibrate_profile(
 
     import numpy as np
 
-    from core.engine_accuracy import cross_validate, prepare_journeys, score_profile
     from core.errors import ConfigError
     from core.io.journeys import read_journeys
     from core.io.profiles import write_profile
-    from core.profile_fit import derivation, fit_profile, profile_fit_model
-    from core.profiles import NetworkProfile
+    from core.routing.accuracy import cross_validate, prepare_journeys, score_profile
+    from core.routing.fit import derivation, fit_profile, profile_fit_model
+    from core.routing.profiles import NetworkProfile
 
     engine = road_engine(None)
     base_profile = engine.router(base).profile
@@ -209,7 +209,7 @@ def calibrate_profile(
         "journeys_fingerprint": prepared.journeys.fingerprint,
         "folds": folds,
         "date": datetime.now(UTC).strftime("%Y-%m-%d"),
-        "method": "core.profile_fit (route, decompose, robust least squares, repeat); scored on held-out date blocks",
+        "method": "core.routing.fit (route, decompose, robust least squares, repeat); scored on held-out date blocks",
         "base": base_profile.name,
         "cross_validated": {before.name: before.summary(), f"{name} (fitted)": after.summary()},
         "parameters": fitted.parameters,
@@ -236,7 +236,8 @@ def lfb_experiment(
 ) -> None:
     """``experiment --observed-lfb``: the study's question on real dispatches (``fastest_station_calls``)."""
     from bluelight.export import write_figure, write_json
-    from core.experiments import (
+    from core.io.lfb import LFB_ATTRIBUTION
+    from core.study.experiments import (
         LFB_CONDITION,
         LFB_NAMES,
         LFB_WHAT,
@@ -244,7 +245,6 @@ def lfb_experiment(
         fastest_station_calls,
         own_ground_split,
     )
-    from core.io.lfb import LFB_ATTRIBUTION
     from dashboard.figures import experiment_figure
 
     recs = read_records(records, stations)

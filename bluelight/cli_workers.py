@@ -125,8 +125,8 @@ def _replay(
 
 
 def _print_day_summary(results: Any, ds: Any) -> None:
-    from core.evaluation import has_bidder
-    from core.stats import compare
+    from core.study.evaluation import has_bidder
+    from core.study.stats import compare
 
     cat_a = results[results["category"].isin(["red1", "red2"])]
     bid = cat_a[has_bidder(cat_a)]

@@ -24,8 +24,8 @@ from urllib.parse import urlsplit
 import numpy as np
 import pandas as pd
 
-from core.incidents import Dataset
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
+from core.records.incidents import Dataset
 
 __all__ = ["POLL_S", "FeedReport", "Message", "play", "timeline"]
 

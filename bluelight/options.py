@@ -13,8 +13,8 @@ from typing import Any, TypeVar
 
 import click
 
-from core.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
+from core.study.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -43,10 +43,9 @@ network_option = click.option(
 
 def road_engine(network: Path | None) -> Any:
     """The routing engine on ``--network`` (default: the bundled Greater London network)."""
-    from core.io.network import open_network
-    from core.routing import RoutingEngine
+    from core.io import open_engine, open_network
 
-    return RoutingEngine(open_network(network))
+    return open_engine(open_network(network))
 
 
 data_option = click.option(
@@ -95,7 +94,7 @@ def output_folder(out: Path, *, force: bool = False) -> Path:
 
     Commands call it before their work starts, so that a year's run is never lost to a path it cannot write.
     """
-    from core.incidents import TABLES
+    from core.records.incidents import TABLES
 
     if out.exists() and not out.is_dir():
         raise click.ClickException(f"--out {out}: a file is in the way (a folder is written there)")
@@ -121,7 +120,7 @@ stations_option = click.option(
 
 def weights_of(spec: str) -> dict[str, float]:
     """``--weights``: a preset of the bundled weights file, or a JSON file of the same shape (preset ``study``)."""
-    from core.auctions import read_weights
+    from core.dispatch import read_weights
 
     return read_weights(path=Path(spec)) if spec.endswith(".json") else read_weights(spec)
 

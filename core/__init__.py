@@ -1,30 +1,11 @@
-"""Bluelight's domain: road network, routing, (later) incidents, auctions, simulation and statistics.
+"""Bluelight's domain, grouped by role so that the folders read as the data flow.
 
-No web framework and no Redis here; every other package imports ``core``, never the reverse.
+No web framework and no Redis here; every other package imports ``core``, never the reverse. Inside ``core`` the
+subpackages import one way only (``tests/test_layering.py`` checks it)::
+
+    base (errors, coords, clock, bundled)
+      <- records <- routing <- io <- dispatch <- simulation <- study <- closed_loop <- live
+
+Importing ``core`` itself loads nothing: callers name the subpackage they use (``core.routing``,
+``core.study`` ...), so ``bluelight --help`` and the web app pay only for what they touch.
 """
-
-from core.errors import BluelightError, ConfigError, DataError, NoRouteError, OutsideNetworkError
-from core.idle import IdleFleet
-from core.incidents import Dataset
-from core.io import load_london, open_network, read_dataset, read_profile
-from core.network import RoadNetwork, Snapped
-from core.routing import Route, Router, RoutingEngine
-
-__all__ = [
-    "BluelightError",
-    "ConfigError",
-    "DataError",
-    "Dataset",
-    "IdleFleet",
-    "NoRouteError",
-    "OutsideNetworkError",
-    "RoadNetwork",
-    "Route",
-    "Router",
-    "RoutingEngine",
-    "Snapped",
-    "load_london",
-    "open_network",
-    "read_dataset",
-    "read_profile",
-]

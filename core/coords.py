@@ -23,10 +23,22 @@ import numpy.typing as npt
 import pandas as pd
 from pyproj import Transformer
 
-__all__ = ["EARTH_RADIUS_M", "haversine_m", "haversine_one_m", "on_distinct_points", "to_bng", "to_wgs84"]
+__all__ = [
+    "EARTH_RADIUS_M",
+    "METRES_PER_DEGREE",
+    "haversine_m",
+    "haversine_one_m",
+    "on_distinct_points",
+    "to_bng",
+    "to_wgs84",
+]
 
 EARTH_RADIUS_M = 6_371_008.8
 """Mean Earth radius in metres (IUGG), for great-circle distances."""
+
+METRES_PER_DEGREE = 111_195.0
+"""A degree of latitude (and of longitude at the equator) on that sphere, to the metre: for flat-earth
+distances over a few kilometres, where a cosine of the latitude scales longitude."""
 
 FloatArray = npt.NDArray[np.float64]
 

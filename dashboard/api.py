@@ -3,7 +3,7 @@
 It is a Flask blueprint on Dash's own server: one process, one port and one bind address (127.0.0.1 by default)
 for the page and the API, and the page reads what the API stored without another hop. Flask's routing, JSON
 errors and per-request body limit are all it needs; Flask-Limiter rate-limits it, jsonschema checks the bodies
-(:mod:`core.live`). Every request but the OpenAPI description needs ``Authorization: Bearer <token>``.
+(:mod:`core.live.shadow`). Every request but the OpenAPI description needs ``Authorization: Bearer <token>``.
 
 A call is stored in Redis (:mod:`workers.live`) before it is answered 202, and its evaluation is submitted as a
 run (:func:`workers.queue.submit_live_call`): a web process restarted, a worker killed or a call posted twice loses
@@ -25,7 +25,7 @@ from redis.exceptions import RedisError
 from rq import Queue, Worker
 
 from core.io.geography import load_geography
-from core.live import CALL_SCHEMA, STATUS_SCHEMA, LiveInputError, parse_call, parse_status
+from core.live.shadow import CALL_SCHEMA, STATUS_SCHEMA, LiveInputError, parse_call, parse_status
 from dashboard.services import services
 from workers import live
 from workers.queue import live_run_id, reconcile, submit_live_call

@@ -17,8 +17,8 @@ from flask import Flask, Response
 from redis import Redis
 from redis.exceptions import RedisError
 
-from core.incidents import Dataset
 from core.io.geography import ccg_outlines
+from core.records.incidents import Dataset
 from dashboard.api import attach_api
 from dashboard.layout.map import BASEMAP_URL, CCG_URL
 from dashboard.layout.shell import shell

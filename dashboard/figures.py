@@ -10,9 +10,9 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from core.auctions.bids import FACTOR_UNITS
-from core.call_detail import CallDetail, vehicle_of
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
+from core.dispatch.bids import FACTOR_UNITS
+from core.study.call_detail import CallDetail, vehicle_of
 
 __all__ = [
     "bid_breakdown_figure",
@@ -132,7 +132,7 @@ def observed_benchmark_figure(
 
 
 def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
-    """The gain with its 95% CI for each setting of :func:`core.sensitivity.run_sensitivity` (SYNTHETIC)."""
+    """The gain with its 95% CI for each setting of :func:`core.study.sensitivity.run_sensitivity` (SYNTHETIC)."""
     labels = [f"{a}: {v}" if a != "baseline" else "baseline" for a, v in zip(table["assumption"], table["value"],
                                                                            strict=True)]  # fmt: skip
     gain = table["gain_s"]
@@ -155,11 +155,11 @@ def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
 
 
 def comparison_figure(table: pd.DataFrame, kpis: tuple[str, ...] | None = None) -> go.Figure:
-    """A closed-loop comparison (:func:`core.comparison.compare`), SYNTHETIC: KPIs by row, cases by column.
+    """A closed-loop comparison (:func:`core.closed_loop.comparison.compare`), SYNTHETIC: KPIs by row, cases by column.
 
     A bar per configuration with its 95% CI: green where the CI lies wholly on the better side, red on the worse.
     """
-    from core.comparison import HIGHER_IS_BETTER, KPIS
+    from core.closed_loop.comparison import HIGHER_IS_BETTER, KPIS
 
     kpis = kpis or (KPIS[0], *KPIS[2:5])
     cases = list(dict.fromkeys(table["case"]))
@@ -185,7 +185,7 @@ def comparison_figure(table: pd.DataFrame, kpis: tuple[str, ...] | None = None) 
 
 
 def waiting_calls_figure(by_hour: list[float], *, title: str, synthetic: bool) -> go.Figure:
-    """The stack: calls waiting for a first vehicle, mean by hour (:func:`core.calibration.waiting_calls_by_hour`)."""
+    """Calls waiting for a first vehicle, mean by hour (:func:`core.records.calibration.waiting_calls_by_hour`)."""
     fig = go.Figure(
         go.Bar(x=list(range(24)), y=by_hour, marker_color=HISTORICAL_COLOUR, name="waiting calls")
     )
@@ -208,7 +208,7 @@ FACTOR_COLOURS = {
 def stack_sparkline(
     at: pd.DatetimeIndex, waiting: npt.NDArray[np.int64], *, synthetic: bool
 ) -> dict[str, Any]:
-    """Calls waiting for a vehicle over a day (:func:`core.kpis.calls_waiting`): a small line for the replay page."""
+    """Calls waiting for a vehicle over a day (:func:`core.records.kpis.calls_waiting`), for the replay page."""
     local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
     peak = int(waiting.max(initial=0))
     fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines",
@@ -225,7 +225,7 @@ def stack_sparkline(
 def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     """One bar per bidder (lowest bid first), stacked by each factor's weighted contribution (seconds-equivalent).
 
-    ``detail`` is a call's explanation (:func:`core.call_detail.explain`). The winner's label is starred and the
+    ``detail`` is a call's explanation (:func:`core.study.call_detail.explain`). The winner's label is starred and the
     historical vehicle's is marked "(sent)" when it was among the bidders. A plain figure dict: building a
     ``go.Figure`` (with its validation and template) costs 20 ms, a seventh of the budget for showing a call; a
     fixed size and left margin spare plotly.js a measuring pass.

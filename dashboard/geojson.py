@@ -14,10 +14,10 @@ from typing import Any
 
 import pandas as pd
 
-from core.call_detail import CallDetail, vehicle_of
-from core.incidents import epoch_ns
-from core.live import StatusUpdate
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
+from core.live.shadow import StatusUpdate
+from core.records.incidents import epoch_ns
+from core.study.call_detail import CallDetail, vehicle_of
 
 __all__ = [
     "CATEGORY_COLOUR",
@@ -86,7 +86,7 @@ def ready_flags(incident_ids: list[str], ready: Iterable[str]) -> list[int]:
 
 
 def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
-    """Vehicles at one moment (:meth:`core.fleet_status.FleetStatus.at`), idle green, busy grey."""
+    """Vehicles at one moment (:meth:`core.closed_loop.fleet_status.FleetStatus.at`), idle green, busy grey."""
     return _collection(
         [
             _point(

@@ -24,18 +24,17 @@ from redis.exceptions import RedisError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Worker
 
-from core.basemap import basemap_geojson
-from core.call_detail import CallDetail, parse_detail
+from core.closed_loop.fleet_status import FleetStatus
+from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
-from core.fleet_status import FleetStatus
-from core.geography import CCG_SECTOR
-from core.idle import IdleFleet
-from core.incidents import Dataset, first_sent
-from core.io import load_london
+from core.io import open_engine
 from core.io.geography import thames_outline
-from core.live import TimeWindow
-from core.replay_world import ClosedLoopWorld
-from core.routing import RoutingEngine
+from core.live.shadow import TimeWindow
+from core.records.geography import CCG_SECTOR
+from core.records.incidents import Dataset, first_sent
+from core.routing.basemap import basemap_geojson
+from core.study.call_detail import CallDetail, parse_detail
+from core.study.idle import IdleFleet
 from dashboard.settings import DashboardSettings
 from workers.live import LiveRecord, read_live
 from workers.queue import (
@@ -120,7 +119,7 @@ class Services:
 
     @cached_property
     def live_window(self) -> TimeWindow:
-        """The times a live message may carry: about now, or inside this data set (:class:`core.live.TimeWindow`)."""
+        """The times a live message may carry: now-ish or inside the data set (:class:`core.live.shadow.TimeWindow`)."""
         times = self.ds.incidents["call_time"]
         return TimeWindow(times.min().tz_convert("UTC"), times.max().tz_convert("UTC"))
 
@@ -130,7 +129,7 @@ class Services:
         return frozenset(self.ds.vehicles["vehicle_id"].astype(str))
 
     def basemap_response(self) -> Response:
-        """The offline basemap (:func:`core.basemap.basemap_geojson`), built on first use and compressed once."""
+        """The offline basemap (:func:`core.routing.basemap.basemap_geojson`), built and compressed on first use."""
         with self._lock:
             if self._basemap is None:
                 doc = basemap_geojson(self._idle_fleet().engine.net, river=thames_outline())
@@ -324,7 +323,7 @@ class Services:
 
     def _idle_fleet(self) -> IdleFleet:
         if self._idle is None:
-            self._idle = IdleFleet(self.ds, RoutingEngine(load_london()))
+            self._idle = IdleFleet(self.ds, open_engine())
         return self._idle
 
 

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from core.coords import to_bng, to_wgs84  # noqa: E402
-from core.geography import BOUNDARY_TOLERANCE_M, CCG_SECTOR  # noqa: E402
+from core.records.geography import BOUNDARY_TOLERANCE_M, CCG_SECTOR  # noqa: E402
 
 CELL_M = 50.0
 MERGED = {"City of London": "City and Hackney", "Hackney": "City and Hackney"}

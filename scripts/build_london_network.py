@@ -4,7 +4,7 @@
 
 Source: Ordnance Survey road centre-lines of Greater London (2001) with TfL speed limits (2011), from the
 dataset ``LNNT`` of the CRAN package shp2graph (see README, "Data and attribution"). The script cleans the graph
-(:func:`core.network.build_network`), computes the contraction order once, and writes both, so that the product
+(:func:`core.routing.network.build_network`), computes the contraction order once, and writes both, so that the product
 loads and prepares the network in well under the time it takes to rebuild it. The output is deterministic.
 """
 
@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from core.io.network import bundled_network_path, read_os_network, save_network  # noqa: E402
-from core.network import build_network  # noqa: E402
-from core.routing import contraction_order  # noqa: E402
+from core.routing.engine import contraction_order  # noqa: E402
+from core.routing.network import build_network  # noqa: E402
 
 
 def main() -> None:

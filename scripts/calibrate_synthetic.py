@@ -3,7 +3,7 @@
 Reads the search's inputs (``core/data/synth/calibration_search.json``: grid, weeks, seed, targets), generates
 the weeks at every grid point (``--jobs`` processes), prints the table and writes every row and the best point
 to ``core/data/synth/calibration_result.json``. ``--apply`` also writes the best values into
-``london_2016.json``, so that what was chosen is exactly what was searched. See :mod:`core.synth.calibrate`.
+``london_2016.json``, so that what was chosen is exactly what was searched. See :mod:`core.simulation.synth.calibrate`.
 
 Run: ``python scripts/calibrate_synthetic.py [--search FILE] [--out FILE] [--jobs 2] [--apply]``
 """
@@ -20,12 +20,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from core.calibration import AMBSYS_MONTH, published_arp
-from core.io import load_london
-from core.routing import RoutingEngine
-from core.stack import PRIORITY
-from core.synth import generate_dataset, read_synth_config
-from core.synth.calibrate import apply_parameters, grid_search, pooled_figures
+from core.dispatch.stack import PRIORITY
+from core.io import open_engine
+from core.records.calibration import AMBSYS_MONTH, published_arp
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import generate_dataset, read_synth_config
+from core.simulation.synth.calibrate import apply_parameters, grid_search, pooled_figures
 
 SYNTH = Path(str(resources.files("core") / "data" / "synth"))
 _ENGINE: list[RoutingEngine] = []
@@ -33,7 +33,7 @@ _SEARCH: dict[str, Any] = {}
 
 
 def _start(search: dict[str, Any]) -> None:
-    _ENGINE.append(RoutingEngine(load_london()))
+    _ENGINE.append(open_engine())
     _SEARCH.update(search)
 
 
@@ -70,7 +70,7 @@ def apply_to_config(best: dict[str, float], path: Path) -> None:
     """Write the chosen values into the calibration file (each field must occur exactly once there).
 
     A field the file gives as a category (``"divert_from": "green2"``) is a stack rank: it gets the name of the
-    category at that rank (:data:`core.stack.PRIORITY`).
+    category at that rank (:data:`core.dispatch.stack.PRIORITY`).
     """
     text = path.read_text()
     for name, value in best.items():

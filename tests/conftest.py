@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.incidents import Dataset
-from core.io import bundled_demo_path, load_london, open_network, read_dataset
-from core.network import RoadNetwork
-from core.routing import RoutingEngine
+from core.io import bundled_demo_path, load_london, open_engine, open_network, read_dataset
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.routing.network import RoadNetwork
 
 DATA = Path(__file__).parent / "data"
 NETWORKS = DATA / "networks"
@@ -39,7 +39,7 @@ def london() -> RoadNetwork:
 
 @pytest.fixture(scope="session")
 def engine(london: RoadNetwork) -> RoutingEngine:
-    return RoutingEngine(london)
+    return open_engine(london)
 
 
 @pytest.fixture(scope="session")

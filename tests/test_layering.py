@@ -16,6 +16,69 @@ def test_core_imports_without_web_or_redis() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
+LAYERS = ("base", "records", "routing", "io", "dispatch", "simulation", "study", "closed_loop", "live")
+"""``core``'s subpackages, lowest first: a module may import its own layer and the layers before it, never one
+after it (the base is ``core``'s top-level modules: errors, coords, clock, bundled)."""
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] in LAYERS) else "base"
+
+
+def _core_imports(path: Path) -> list[tuple[int, str]]:
+    """Every ``core`` module a file imports, wherever the import stands (a function's lazy import counts too)."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        found += [(node.lineno, n) for n in names if n == "core" or n.startswith("core.")]
+    return found
+
+
+def test_core_subpackages_import_one_way() -> None:
+    """base <- records <- routing <- io <- dispatch <- simulation <- study <- closed_loop <- live."""
+    root = Path(__file__).parents[1]
+    modules = sorted((root / "core").rglob("*.py"))
+    assert len(modules) > 50, "the walk found too few modules: the pattern is stale"
+    breaks = []
+    for path in modules:
+        here = ".".join(path.relative_to(root).with_suffix("").parts).removesuffix(".__init__")
+        for line, target in _core_imports(path):
+            if target != "core" and LAYERS.index(_layer(target)) > LAYERS.index(_layer(here)):
+                breaks.append(f"{here}:{line} imports {target}")
+    assert not breaks, breaks
+
+
+def test_the_layer_rule_catches_an_upward_import(tmp_path: Path) -> None:
+    """The check above is not vacuous: routing importing the study is caught, and a sibling import is not."""
+    bad = tmp_path / "m.py"
+    bad.write_text("from core.study.idle import IdleFleet\nfrom core.routing.network import Snapped\n")
+    layers = [_layer(t) for _, t in _core_imports(bad)]
+    assert layers == ["study", "routing"]
+    assert LAYERS.index("study") > LAYERS.index(_layer("core.routing.engine"))
+    assert _layer("core.errors") == "base" and _layer("core.clock") == "base"
+
+
+def test_core_stays_small_enough_to_read() -> None:
+    """No module of ``core`` passes 800 lines, and at most 8 modules stand at its top level (the style guide)."""
+    root = Path(__file__).parents[1] / "core"
+    long = {
+        str(p.relative_to(root)): n
+        for p in root.rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 800
+    }
+    assert not long, long
+    top = sorted(p.name for p in root.glob("*.py"))
+    assert len(top) <= 8, top
+
+
 def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
     """The web app enqueues jobs and reads results; it never loads the workers' job code (or their warm state)."""
     code = "import sys, dashboard.app\nassert 'workers.jobs' not in sys.modules\n"
@@ -24,7 +87,7 @@ def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
 
 def test_readme_documents_every_column() -> None:
     """The README's data-set tables stay true to the schema."""
-    from core.incidents import TABLES
+    from core.records.incidents import TABLES
 
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     for table, columns in TABLES.items():

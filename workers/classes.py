@@ -2,7 +2,7 @@
 
 Keys: ``bluelight:class:<code>`` (hash: trainee name -> the trainee's session as JSON, the latest one), with the
 code's creation time under the field ``""`` so that an empty class exists. Classes expire a week after their last
-change. Sessions stay per browser tab (:mod:`core.training`); this is only the copy a trainer sees.
+change. Sessions stay per browser tab (:mod:`core.live.training`); this is only the copy a trainer sees.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import time
 
 from redis import Redis
 
-from core import training
 from core.errors import BluelightError, DataError
+from core.live import training
 
 __all__ = ["CODE_ALPHABET", "check_code", "check_trainee", "new_class", "save_session", "sessions_of"]
 

@@ -20,22 +20,22 @@ from typing import Any
 import pandas as pd
 from rq import get_current_job
 
-from core import experiments
-from core.auctions import read_weights
-from core.call_detail import explain
-from core.comparison import CASES, Config, compare
+from core.closed_loop.comparison import CASES, Config, compare
+from core.closed_loop.replay_world import world_tables
+from core.dispatch import read_weights
 from core.errors import BluelightError, DataError
-from core.evaluation import CallEvaluation, CallEvaluator
-from core.idle import DEFAULT_AREA_KM2
-from core.incidents import Dataset
-from core.io import load_london, read_dataset
+from core.io import open_engine, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
-from core.live import recommend, recommendation
-from core.negative_control import control_of, evaluate_control
-from core.replay_world import world_tables
-from core.routing import RoutingEngine
-from core.synth import SyntheticWorld
+from core.live.shadow import recommend, recommendation
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import SyntheticWorld
+from core.study import experiments
+from core.study.call_detail import explain
+from core.study.evaluation import CallEvaluation, CallEvaluator
+from core.study.idle import DEFAULT_AREA_KM2
+from core.study.negative_control import control_of, evaluate_control
 from workers import live
 from workers.results import (
     BENCHMARK_KEY,
@@ -69,7 +69,7 @@ LEASE_EVERY = 10
 """Calls with details between renewals of a running job's lease (:data:`workers.results.LEASE_S`), each batch
 stored as it is done."""
 BATCH_CALLS = 5_000
-"""The same for calls without details: evaluated together (:meth:`core.evaluation.CallEvaluator.evaluate_many`,
+"""The same for calls without details: evaluated together (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`,
 1-3 s for 5,000 of the year) and stored at once, so a year's job of 4,396 calls is one batch. Batches of 500 cost
 a worker's share of the year 3% and 11% more CPU (two runs side by side, 61,500 calls)."""
 
@@ -99,7 +99,7 @@ def serve(data_dir: Path | None = None) -> str:
     global _WARM
     started = time.perf_counter()
     ds = read_dataset(data_dir or bundled_demo_path())
-    _WARM = _Warm(ds=ds, engine=RoutingEngine(load_london()), fingerprint=ds.fingerprint())
+    _WARM = _Warm(ds=ds, engine=open_engine(), fingerprint=ds.fingerprint())
     logger.info(
         "serving %s (%s) after %.1f s", ds.meta.label, _WARM.fingerprint, time.perf_counter() - started
     )
@@ -133,7 +133,7 @@ def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int
 
 
 def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], seeds: int) -> dict[str, Any]:
-    """The closed-loop comparison (:func:`core.comparison.compare`) stored as the run's one result.
+    """The closed-loop comparison (:func:`core.closed_loop.comparison.compare`) stored as the run's one result.
 
     SYNTHETIC whatever this worker serves: it generates its own days with this worker's engine. It runs for
     minutes, so its lease is renewed from a thread while it does (a lapsed lease would have it run twice).
@@ -148,7 +148,7 @@ def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], se
 
 
 def closed_loop_world(run_id: str, dataset: str, config: str) -> dict[str, Any]:
-    """The worker's data set dispatched by ``config`` (:func:`core.replay_world.world_tables`), as one result.
+    """The data set dispatched by ``config``, one result (:func:`core.closed_loop.replay_world.world_tables`).
 
     SYNTHETIC: it fails for good, saying why, on data Bluelight did not generate. A week takes a minute or two, so
     its lease is renewed from a thread.
@@ -198,7 +198,7 @@ def _lease_kept() -> Iterator[None]:
 def negative_control(
     run_id: str, dataset: str, incident_ids: list[str], engine: str = "blue-light", mechanism: str = "ssi"
 ) -> dict[str, Any]:
-    """The negative control on an experiment's calls (:func:`core.negative_control.bias_for`), as one table.
+    """The negative control on an experiment's calls (:func:`core.study.negative_control.bias_for`), as one table.
 
     Fails for good, saying why, on data that is not Bluelight's synthetic data.
     """
@@ -261,7 +261,7 @@ def evaluate_calls(
 ) -> dict[str, Any]:
     """Evaluate calls the study's way and store one result per call under the run; return a small summary.
 
-    ``detail`` also stores each call's explanation (:func:`core.call_detail.explain`: routes, bidders, bid
+    ``detail`` also stores each call's explanation (:func:`core.study.call_detail.explain`: routes, bidders, bid
     breakdown) for the dashboard, with the live coverage factor computed whatever its weight, so that the
     breakdown a reviewer reads is real; experiments over a year leave both out.
     """
@@ -326,7 +326,7 @@ def _evaluator(
 
 
 def live_call(run_id: str, dataset: str, incident_id: str) -> dict[str, Any]:
-    """Recommend a vehicle for a live call (:func:`core.live.recommend`) with the fleet as reported at its time.
+    """Recommend a vehicle for a live call (:func:`core.live.shadow.recommend`) with the fleet as reported at its time.
 
     The study's parameters (blue-light engine, SSI, the study's weights), with the breakdown's live coverage, as
     the replay's details, and the same evaluator (a worker's first such job builds it: 0.4 s for the demo week);

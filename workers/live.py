@@ -25,9 +25,9 @@ import pandas as pd
 from redis import Redis
 from redis.exceptions import WatchError
 
-from core.call_detail import CallDetail, parse_detail
 from core.errors import BluelightError
-from core.live import LiveCall, Reported, StatusUpdate
+from core.live.shadow import LiveCall, Reported, StatusUpdate
+from core.study.call_detail import CallDetail, parse_detail
 from workers.results import key
 
 __all__ = [

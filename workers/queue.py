@@ -27,12 +27,12 @@ from rq.job import Job, JobStatus
 from rq.registry import ScheduledJobRegistry
 from rq.serializers import JSONSerializer
 
-from core.auctions import read_weights
-from core.auctions.bids import check_weights
-from core.auctions.mechanisms import Mechanism
-from core.comparison import CASES, Config
+from core.closed_loop.comparison import CASES, Config
+from core.dispatch import read_weights
+from core.dispatch.bids import check_weights
+from core.dispatch.mechanisms import Mechanism
 from core.errors import BluelightError, ConfigError
-from core.profiles import PROFILE_NAMES
+from core.routing.profiles import PROFILE_NAMES
 from workers.results import (
     BENCHMARK_KEY,
     COMPARISON_KEY,
@@ -229,7 +229,7 @@ def check_parameters(engine: str, mechanism: str, weights: dict[str, float] | No
 def submit_benchmark(
     conn: Redis, *, dataset: str, journeys: int = 2000, seed: int = 0, queue: str = DEFAULT_QUEUE
 ) -> Run:
-    """Submit the engine benchmark (:func:`core.experiments.benchmark_engines`) as one job; idempotent."""
+    """Submit the engine benchmark (:func:`core.study.experiments.benchmark_engines`) as one job; idempotent."""
     params = {"dataset": dataset, "job": "benchmark_engines", "journeys": journeys, "seed": seed}
     return _submit(conn, params, [[BENCHMARK_KEY]], f"engine benchmark ({journeys} journeys)", queue)
 
@@ -251,7 +251,9 @@ def submit_lfb_experiment(
 def submit_closed_loop_comparison(
     conn: Redis, *, dataset: str, cases: list[str], configs: list[str], seeds: int, queue: str = DEFAULT_QUEUE
 ) -> Run:
-    """Submit a closed-loop comparison (:func:`core.comparison.compare`, SYNTHETIC days) as one job; idempotent.
+    """Submit a closed-loop comparison as one job; idempotent (:func:`core.closed_loop.comparison.compare`).
+
+    SYNTHETIC days only.
 
     Raises
     ------
@@ -281,7 +283,9 @@ def submit_closed_loop_comparison(
 
 
 def submit_closed_loop_world(conn: Redis, *, dataset: str, config: str, queue: str = DEFAULT_QUEUE) -> Run:
-    """Submit the closed-loop world of the worker's data set (:mod:`core.replay_world`) as one job; idempotent.
+    """Submit the closed-loop world of the worker's data set as one job; idempotent.
+
+    The world is :mod:`core.closed_loop.replay_world`'s.
 
     Raises
     ------

@@ -15,7 +15,7 @@ from typing import Any
 import pandas as pd
 from redis import Redis
 
-from core.call_detail import CallDetail, parse_detail
+from core.study.call_detail import CallDetail, parse_detail
 
 __all__ = [
     "BENCHMARK_KEY",
@@ -82,9 +82,9 @@ class Progress:
 
 
 def result_rows(calls: pd.DataFrame) -> list[dict[str, Any]]:
-    """An evaluated calls table (:meth:`core.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
+    """An evaluated calls table (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
 
-    As :meth:`core.evaluation.CallEvaluation.record` has them: plain values, None where a text is missing, and the
+    As :meth:`core.study.evaluation.CallEvaluation.record` has them: plain values, None where a text is missing, and the
     call time as its text.
     """
     columns: dict[str, list[Any]] = {}

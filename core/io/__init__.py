@@ -1,6 +1,7 @@
 """Every file reader and writer of Bluelight (I/O stays at the edges; the domain modules never open files)."""
 
 from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
+from core.io.engine import open_engine
 from core.io.network import (
     bundled_network_path,
     load_london,
@@ -19,6 +20,7 @@ __all__ = [
     "bundled_profile_path",
     "load_london",
     "load_network",
+    "open_engine",
     "open_network",
     "read_csv_network",
     "read_dataset",

@@ -1,4 +1,4 @@
-"""Reading and writing data sets: a folder with one file per table (see :mod:`core.incidents`).
+"""Reading and writing data sets: a folder with one file per table (see :mod:`core.records.incidents`).
 
 Each table is ``<table>.parquet``, ``<table>.csv`` or ``<table>.csv.gz``. Locations are ``lat``/``lon`` (WGS84)
 or ``easting``/``northing`` (British National Grid metres), prefixed ``dispatch_``/``clear_`` in responses.
@@ -6,7 +6,7 @@ Times are ISO 8601; a time without an offset is London local time (an hour repea
 as the second, GMT one). Categories and vehicle types are matched without regard to case; flags are
 ``0``/``1`` (or ``true``/``false``, ``yes``/``no``).
 
-:func:`read_dataset` parses every column of every table, then runs :func:`core.validation.check_dataset`, and
+:func:`read_dataset` parses every column of every table, then runs :func:`core.records.validation.check_dataset`, and
 returns only if there was no problem at all: nothing is ever loaded half-way.
 """
 
@@ -22,14 +22,14 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.clock import LONDON_TZ
 from core.coords import to_wgs84
 from core.errors import ConfigError, DataError
-from core.geography import Geography
-from core.incidents import CATEGORY_VALUES, TABLES, VEHICLE_TYPE_VALUES, Column, Dataset, DatasetMeta
 from core.io._tables import read_table
 from core.io.geography import load_geography
-from core.profiles import LONDON_TZ
-from core.validation import ProblemLog, check_dataset
+from core.records.geography import Geography
+from core.records.incidents import CATEGORY_VALUES, TABLES, VEHICLE_TYPE_VALUES, Column, Dataset, DatasetMeta
+from core.records.validation import ProblemLog, check_dataset
 
 __all__ = ["bundled_demo_path", "find_table", "parse_table", "read_dataset", "read_raw", "write_dataset"]
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from core.geography import Geography
+from core.records.geography import Geography
 
 __all__ = ["ccg_outlines", "load_geography"]
 

@@ -1,4 +1,4 @@
-"""Reading and writing observed-journeys files (format: :mod:`core.journeys`).
+"""Reading and writing observed-journeys files (format: :mod:`core.routing.journeys`).
 
 Every problem of a file is reported at once, one line each with the file, the row and the field, and nothing is
 returned unless the whole file is valid.
@@ -15,11 +15,11 @@ import numpy.typing as npt
 import pandas as pd
 
 from core.errors import DataError
-from core.geography import Geography
 from core.io.dataset import parse_table, read_raw
 from core.io.geography import load_geography
-from core.journeys import INCLUDES, JOURNEY_COLUMNS, MAX_OBSERVED_S, ObservedJourneys
-from core.validation import ProblemLog, check_unique
+from core.records.geography import Geography
+from core.records.validation import ProblemLog, check_unique
+from core.routing.journeys import INCLUDES, JOURNEY_COLUMNS, MAX_OBSERVED_S, ObservedJourneys
 
 __all__ = ["check_journeys", "read_journeys", "write_journeys"]
 

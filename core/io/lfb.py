@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from core.clock import LONDON_TZ
 from core.coords import to_wgs84
 from core.errors import DataError
-from core.geography import Geography
 from core.io._tables import read_table, where
 from core.io.geography import load_geography
-from core.journeys import MAX_OBSERVED_S, ObservedJourneys
-from core.profiles import LONDON_TZ
+from core.records.geography import Geography
+from core.routing.journeys import MAX_OBSERVED_S, ObservedJourneys
 
 __all__ = ["LFB_ATTRIBUTION", "LfbRecords", "bundled_lfb_paths", "read_lfb_records", "read_lfb_stations"]
 

@@ -7,7 +7,7 @@
 - :func:`read_csv_network`: the plain format a service can bring its own network in (README, "Network CSV").
 - :func:`save_network` / :func:`load_network`: the compact ``.npz`` artefact of a built network.
 
-Readers return a :class:`~core.network.RawNetwork`; :func:`open_network` also builds it.
+Readers return a :class:`~core.routing.network.RawNetwork`; :func:`open_network` also builds it.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import pandas as pd
 from core.coords import haversine_m, to_wgs84
 from core.errors import DataError
 from core.io._tables import numeric_column, read_table, require_columns, where
-from core.network import ROAD_CLASSES, BuildReport, RawNetwork, RoadNetwork, build_network
+from core.routing.network import ROAD_CLASSES, BuildReport, RawNetwork, RoadNetwork, build_network
 
 __all__ = [
     "bundled_network_path",

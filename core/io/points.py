@@ -36,7 +36,7 @@ class PointTable:
 def parse_time(text: str) -> datetime:
     """An ISO 8601 date-time (``2016-01-04T08:30``, optionally with an offset or ``Z``).
 
-    Naive values mean London local time (see :func:`core.profiles.hour_of_week`).
+    Naive values mean London local time (see :func:`core.clock.hour_of_week`).
     """
     return datetime.fromisoformat(text.strip())
 

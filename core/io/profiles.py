@@ -11,9 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from core.clock import HOURS_PER_WEEK
 from core.errors import ConfigError
-from core.network import ROAD_CLASSES
-from core.profiles import HOURS_PER_WEEK, PROFILE_NAMES, NetworkProfile, Profile, StraightLineProfile
+from core.routing.network import ROAD_CLASSES
+from core.routing.profiles import PROFILE_NAMES, NetworkProfile, Profile, StraightLineProfile
 
 __all__ = ["bundled_profile_path", "profile_document", "read_profile", "write_profile"]
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from core.geography import Geography
+from core.records.geography import Geography
 
 __all__ = ["LAS_STATION_ROLES", "las_stations", "type1_hospitals"]
 

@@ -8,7 +8,7 @@ import pandas as pd
 from dash import Input, Output, State, dcc, html, no_update
 from redis.exceptions import RedisError
 
-from core.comparison import SHOWN, effect_texts
+from core.closed_loop.comparison import SHOWN, effect_texts
 from core.errors import BluelightError
 from dashboard import ids
 from dashboard.figures import comparison_figure

@@ -10,7 +10,7 @@ from dash import Input, Output, State, ctx, dcc, html, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
-from core.experiments import (
+from core.study.experiments import (
     CONDITIONS,
     LFB_CONDITION,
     LFB_NAMES,

@@ -16,7 +16,7 @@ from dash import ALL, Input, Output, Patch, State, html, no_update
 from dash.exceptions import PreventUpdate
 from redis.exceptions import RedisError
 
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure
 from dashboard.geojson import bidders_collection, live_fleet_collection

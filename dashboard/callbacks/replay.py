@@ -16,10 +16,11 @@ import pandas as pd
 from dash import ALL, Input, Output, State, html, no_update
 from redis.exceptions import RedisError
 
+from core.clock import LONDON_TZ
+from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
-from core.kpis import auction_kpis, calls_waiting
-from core.profiles import LONDON_TZ
-from core.replay_world import ClosedLoopWorld
+from core.records.kpis import calls_waiting
+from core.study.evaluation import auction_kpis
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags

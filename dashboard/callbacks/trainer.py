@@ -8,8 +8,8 @@ from typing import Any
 from dash import Input, Output, State, ctx, dcc, no_update
 from redis.exceptions import RedisError
 
-from core import training
 from core.errors import BluelightError
+from core.live import training
 from dashboard import ids
 from dashboard.layout.review import seconds
 from dashboard.registry import callback

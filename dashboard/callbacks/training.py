@@ -1,7 +1,7 @@
 """Training page callbacks: a session per browser tab (a session-storage ``dcc.Store``), scored against the auction.
 
 The session's calls are evaluated by the workers like any replay (one run, with details); the logic of a session
-(drawing calls, skipping those without a choice, scoring) is :mod:`core.training`.
+(drawing calls, skipping those without a choice, scoring) is :mod:`core.live.training`.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import pandas as pd
 from dash import Input, Output, State, ctx, html, no_update
 from redis.exceptions import RedisError
 
-from core import training
-from core.call_detail import CallDetail
 from core.errors import BluelightError
+from core.live import training
+from core.study.call_detail import CallDetail
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
 from dashboard.geojson import bidders_collection

@@ -1,6 +1,6 @@
 """The replay's closed-loop world: simulate it in a worker when chosen, and say when the map can draw it.
 
-The world is the whole data set's span dispatched by a configuration (:mod:`core.replay_world`), so choosing
+The world is the whole data set's span dispatched by a configuration (:mod:`core.closed_loop.replay_world`), so choosing
 another day replays the same world; choosing the record again draws the record's fleet. The replay's own callbacks
 (:mod:`dashboard.callbacks.replay`) draw the world's fleet and review cards once :data:`ids.WORLD_READY` names it.
 """

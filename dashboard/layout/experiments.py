@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dash import dcc, html
 
-from core.auctions.mechanisms import ONE_CALL_NOTE
-from core.comparison import CASES, DEFAULT_CONFIGS
-from core.experiments import CONDITIONS, LFB_CONDITION
+from core.closed_loop.comparison import CASES, DEFAULT_CONFIGS
+from core.dispatch.mechanisms import ONE_CALL_NOTE
+from core.study.experiments import CONDITIONS, LFB_CONDITION
 from dashboard import ids
 from dashboard.services import Services
 

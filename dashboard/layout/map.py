@@ -14,7 +14,7 @@ __all__ = ["BASEMAP_URL", "CCG_URL", "DATA_ATTRIBUTION", "base_map", "point_laye
 CCG_URL = "/bluelight/ccgs.geojson"
 """Where the app serves the CCG outlines (the browser caches them, so a page load does not carry 177 kB)."""
 BASEMAP_URL = "/bluelight/basemap.geojson"
-"""Where the app serves the offline basemap's roads (:mod:`core.basemap`; cached by the browser)."""
+"""Where the app serves the offline basemap's roads (:mod:`core.routing.basemap`; cached by the browser)."""
 
 DATA_ATTRIBUTION = (
     "Roads: contains OS data &copy; Crown copyright and database right, TfL (OGL v3) · CCGs and the Thames: "

@@ -7,7 +7,7 @@ from datetime import timedelta
 import dash_leaflet as dl
 from dash import dcc, html
 
-from core.geography import CCG_SECTOR, SECTORS
+from core.records.geography import CCG_SECTOR, SECTORS
 from dashboard import ids
 from dashboard.layout.map import base_map, point_layer, review_pane
 from dashboard.layout.review import bid_chart
@@ -26,7 +26,7 @@ WORLDS = {
     "ssi/60s+auction": "SSI epochs and the move-up auction",
     "ssi/60s+compliance": "SSI epochs and the compliance table",
 }
-"""The closed-loop worlds the replay offers (configurations of :mod:`core.comparison`) and how they read."""
+"""The closed-loop worlds the replay offers (configurations of :mod:`core.closed_loop.comparison`) and how they read."""
 
 
 def world_options(synthetic: bool) -> list[dict[str, object]]:

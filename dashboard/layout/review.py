@@ -10,11 +10,12 @@ import dash_leaflet as dl
 import pandas as pd
 from dash import dcc, html
 
-from core.call_detail import CallDetail, Journey, vehicle_of
-from core.categories import CATEGORY_A
-from core.kpis import AuctionKPIs, ResponseSummary
-from core.profiles import LONDON_TZ
-from core.replay_world import ClosedLoopWorld
+from core.clock import LONDON_TZ
+from core.closed_loop.replay_world import ClosedLoopWorld
+from core.records.categories import CATEGORY_A
+from core.records.kpis import ResponseSummary
+from core.study.call_detail import CallDetail, Journey, vehicle_of
+from core.study.evaluation import AuctionKPIs
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
 from workers.live import LiveRecord
@@ -41,7 +42,7 @@ DECIDED = {
     "stack": "the stack (the next waiting call)",
     "diversion": "a diversion (a nearer call on its way)",
 }
-"""How the closed loop's dispatches read (:data:`core.simulation.DECIDED_BY`)."""
+"""How the closed loop's dispatches read (:data:`core.simulation.model.DECIDED_BY`)."""
 
 
 def seconds(value: float | None) -> str:

@@ -8,9 +8,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from core.calibration import waiting_calls_by_hour
 from core.io import bundled_demo_path, read_dataset
-from core.kpis import response_times, summarise
+from core.records.calibration import waiting_calls_by_hour
+from core.records.kpis import response_times, summarise
 from tests.cli.runner import run
 from tests.conftest import DATA
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from core.eta import ETA_COLUMNS
+from core.routing.eta import ETA_COLUMNS
 from tests.cli.runner import run
 
 SOURCES = "id,lat,lon\nwaterloo,51.5033,-0.1131\nbank,51.5133,-0.0890\nwestminster,51.4995,-0.1248\n"

@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from core.categories import CATEGORY_A
-from core.comparison import KPIS
+from core.closed_loop.comparison import KPIS
 from core.io import bundled_demo_path, read_dataset, write_dataset
-from core.kpis import response_times
+from core.records.categories import CATEGORY_A
+from core.records.kpis import response_times
 from tests.cli.runner import run
 
 SUMMARY_KEYS = {
@@ -200,7 +200,7 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_pat
 
 
 def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) -> None:
-    from core.sensitivity import SENSITIVITY_COLUMNS, settings
+    from core.study.sensitivity import SENSITIVITY_COLUMNS, settings
 
     out = tmp_path / "sens"
     code, stdout, stderr = run("sensitivity", "--days", "1", "--out", out)
@@ -249,11 +249,12 @@ def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """With decision epochs (``--batch-s``), which must reach every configuration; the one-call auction's
-    ``ssi`` is the epochs' case at 0 s (:class:`core.comparison.Config`, named and parsed in test_comparison)."""
+    ``ssi`` is the epochs' case at 0 s (:class:`core.closed_loop.comparison.Config`, named and parsed in
+    test_comparison)."""
     from datetime import date
 
-    import core.weight_search as ws
-    from core.comparison import Case
+    import core.closed_loop.weight_search as ws
+    from core.closed_loop.comparison import Case
 
     monkeypatch.setattr(ws, "GRID", {"workload": (0.0, 30.0)})  # a small grid, so that the test is quick
     monkeypatch.setattr(ws, "TRAIN", (Case("training", date(2016, 1, 5)),))

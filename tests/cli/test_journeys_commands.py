@@ -10,7 +10,7 @@ import pytest
 
 from core.io import read_profile
 from core.io.lfb import bundled_lfb_paths
-from core.profiles import NetworkProfile
+from core.routing.profiles import NetworkProfile
 from tests.cli.runner import run
 
 RECORDS, STATIONS = bundled_lfb_paths()

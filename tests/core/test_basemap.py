@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 
-from core.basemap import BASEMAP_CLASSES, basemap_geojson, road_chains, simplify
 from core.coords import haversine_m
 from core.io.geography import thames_outline
-from core.network import ROAD_CLASSES, RoadNetwork
+from core.routing.basemap import BASEMAP_CLASSES, basemap_geojson, road_chains, simplify
+from core.routing.network import ROAD_CLASSES, RoadNetwork
 
 
 def test_simplify_keeps_the_ends_and_corners_and_drops_wiggles_within_tolerance() -> None:

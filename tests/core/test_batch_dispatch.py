@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.auctions import TaskCosts, allocate
-from core.batch_dispatch import BatchRules, assign
+from core.dispatch import TaskCosts, allocate
+from core.dispatch.batch import BatchRules, assign
 from core.errors import ConfigError
 
 INF = np.inf

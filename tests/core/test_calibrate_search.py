@@ -1,4 +1,5 @@
-"""The calibration search (core.synth.calibrate): on a tiny world it finds the parameter that made the targets."""
+"""The calibration search (core.simulation.synth.calibrate): on a tiny world it finds the parameter that made
+the targets."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ from datetime import date
 import pytest
 
 from core.errors import ConfigError
-from core.routing import RoutingEngine
-from core.synth import generate_dataset, read_synth_config
-from core.synth.calibrate import apply_parameters, grid_points, grid_search, loss, pooled_figures
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import generate_dataset, read_synth_config
+from core.simulation.synth.calibrate import apply_parameters, grid_points, grid_search, loss, pooled_figures
 
 TINY = {"demand.incidents_per_day": 400.0, "fleet.min_aeu_per_station": 0, "fleet.fru_units": 12}
 """A London with a seventh of the calls and cars (and no per-station minimum), so a day generates in a second."""

@@ -7,12 +7,12 @@ import json
 import pandas as pd
 import pytest
 
-from core.call_detail import explain
 from core.coords import haversine_m
-from core.evaluation import CallEvaluator
-from core.experiments import CONDITIONS, calls_in
-from core.incidents import Dataset
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.call_detail import explain
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import CONDITIONS, calls_in
 
 
 @pytest.fixture(scope="module")

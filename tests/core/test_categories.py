@@ -2,7 +2,14 @@ from __future__ import annotations
 
 import pandas as pd
 
-from core.categories import ARP_FROM_PRE2017, CATEGORY_A, PRE2017_FROM_ARP, TARGET_S, Category, clock_start
+from core.records.categories import (
+    ARP_FROM_PRE2017,
+    CATEGORY_A,
+    PRE2017_FROM_ARP,
+    TARGET_S,
+    Category,
+    clock_start,
+)
 
 
 def _t(*times: str) -> pd.Series:

@@ -7,20 +7,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.auctions import Bidders, CallInfo, read_weights
-from core.auctions.bids import coverage_loss
-from core.batch_dispatch import BatchRules
-from core.closed_loop import ClosedLoopResult, run_closed_loop
-from core.coverage import DemandSurface
-from core.dispatchers import AuctionPolicy
-from core.idle import shift_began
-from core.incidents import Dataset
+from core.closed_loop.loop import ClosedLoopResult, run_closed_loop
+from core.dispatch import Bidders, CallInfo, read_weights
+from core.dispatch.batch import BatchRules
+from core.dispatch.bids import coverage_loss
+from core.dispatch.coverage import DemandSurface
+from core.dispatch.policies import AuctionPolicy
+from core.dispatch.policy import Candidates, Request
 from core.io import read_dataset, write_dataset
 from core.io.geography import load_geography
-from core.kpis import response_times
-from core.routing import RoutingEngine
-from core.simulation import Candidates, Request
-from core.synth import generate_dataset
+from core.records.incidents import Dataset
+from core.records.kpis import response_times
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import generate_dataset
+from core.study.idle import shift_began
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def test_closed_loop_never_dispatches_a_busy_vehicle(result: ClosedLoopResult, t
 
 
 def test_conveyance_auction_in_the_simulation_takes_strokes_to_stroke_units(engine: RoutingEngine) -> None:
-    from core.auctions.conveyance import read_conveyance_model
+    from core.dispatch.conveyance import read_conveyance_model
 
     model = read_conveyance_model()
     plain = generate_dataset(engine, start=date(2016, 1, 8), days=1, seed=12)

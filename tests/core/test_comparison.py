@@ -3,7 +3,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from core.comparison import DEFAULT_CONFIGS, KPIS, Config
+from core.closed_loop.comparison import DEFAULT_CONFIGS, KPIS, Config
 from core.errors import ConfigError
 from dashboard.figures import AUCTION_COLOUR, comparison_figure
 

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.coverage import DemandSurface, coverage_loss_per_hour, reach_m
-from core.evaluation import CallEvaluator
-from core.incidents import Dataset
-from core.profiles import LONDON_TZ
-from core.routing import RoutingEngine
+from core.clock import LONDON_TZ
+from core.dispatch.coverage import DemandSurface, coverage_loss_per_hour, reach_m
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
 
 # two places 12 km apart (much more than the 3.8 km reach): A in the City, B out west
 A = (51.5155, -0.0922)

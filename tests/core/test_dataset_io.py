@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from core.coords import to_bng
 from core.errors import DataError
-from core.incidents import as_text, first_row_of
 from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
+from core.records.incidents import as_text, first_row_of
 from tests.conftest import DATA
 
 TINY = DATA / "datasets" / "tiny"

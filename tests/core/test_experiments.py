@@ -4,12 +4,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.auctions import read_weights
+from core.dispatch import read_weights
 from core.errors import DataError
-from core.evaluation import CallEvaluator
-from core.experiments import CONDITIONS, benchmark_engines, calls_in, run_experiment
-from core.incidents import Dataset, first_sent
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset, first_sent
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import CONDITIONS, benchmark_engines, calls_in, run_experiment
 
 
 @pytest.fixture(scope="module")
@@ -115,14 +115,14 @@ def test_the_historical_vehicle_is_the_first_sent_and_ties_go_to_the_marked_firs
 
 
 DEMO_WEEK_CALLS = "8c5913c03fd59e64"
-""":func:`core.evaluation.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
+""":func:`core.study.evaluation.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
 (blue-light, SSI, study weights) by the code before the evaluation's speed work (issue 16). A faster evaluation must
 give the same table; a deliberate change of the method changes this constant, in its own commit, saying why."""
 
 
 def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluator: CallEvaluator) -> None:
-    from core.evaluation import calls_fingerprint
-    from core.experiments import experiment_calls
+    from core.study.evaluation import calls_fingerprint
+    from core.study.experiments import experiment_calls
 
     ids = experiment_calls(evaluator.ds, CONDITIONS["1W-nC"], sample=None, seed=0)
     calls = evaluator.evaluate_many(ids)
@@ -132,8 +132,8 @@ def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluat
 
 def test_the_demo_week_in_a_workers_chunks_is_the_same_table(evaluator: CallEvaluator) -> None:
     """A worker evaluates 500 calls a job with a fresh evaluator: its routes are timed ahead of its calls."""
-    from core.evaluation import calls_fingerprint
-    from core.experiments import experiment_calls
+    from core.study.evaluation import calls_fingerprint
+    from core.study.experiments import experiment_calls
 
     fresh = CallEvaluator(evaluator.ds, evaluator.engine)
     ids = experiment_calls(fresh.ds, CONDITIONS["1W-nC"], sample=None, seed=0)
@@ -144,11 +144,11 @@ def test_the_demo_week_in_a_workers_chunks_is_the_same_table(evaluator: CallEval
 def test_rows_gathered_in_parts_make_the_same_table(
     evaluator: CallEvaluator, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import core.evaluation
+    import core.study.evaluation
 
     ids = calls_in(evaluator.ds, CONDITIONS["1W-nC"])["incident_id"].tolist()[:700]
     whole = evaluator.evaluate_many(ids)
-    monkeypatch.setattr(core.evaluation, "ROWS_AT_ONCE", 300)
+    monkeypatch.setattr(core.study.evaluation, "ROWS_AT_ONCE", 300)
     pd.testing.assert_frame_equal(evaluator.evaluate_many(ids), whole)
     assert evaluator.evaluate_many([]).empty
 
@@ -179,8 +179,8 @@ def test_a_call_alone_with_its_breakdown_is_the_row_of_the_batch(
     evaluator: CallEvaluator, preset: str, mechanism: str
 ) -> None:
     """evaluate() (every factor, for the reviewer) and evaluate_many() (the factors that weigh) agree call by call."""
-    from core.auctions import read_weights
-    from core.evaluation import CallEvaluator as Evaluator
+    from core.dispatch import read_weights
+    from core.study.evaluation import CallEvaluator as Evaluator
 
     ev = Evaluator(evaluator.ds, evaluator.engine, weights=read_weights(preset), mechanism=mechanism,
                    idle=evaluator.idle)  # fmt: skip

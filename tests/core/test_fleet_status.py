@@ -5,11 +5,11 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
+from core.closed_loop.fleet_status import FleetStatus, fleet_at
 from core.coords import haversine_m
-from core.fleet_status import FleetStatus, fleet_at
-from core.idle import IdleFleet
-from core.incidents import Dataset
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.idle import IdleFleet
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ from collections import Counter
 
 import numpy as np
 
-from core.geography import CCG_SECTOR, SECTORS
 from core.io.geography import ccg_outlines, load_geography
 from core.io.reference import las_stations, type1_hospitals
+from core.records.geography import CCG_SECTOR, SECTORS
 
 
 def test_32_ccgs_in_five_sectors() -> None:

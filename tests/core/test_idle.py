@@ -11,10 +11,10 @@ import pytest
 
 from core.coords import haversine_m
 from core.errors import ConfigError
-from core.idle import SWEPT_AHEAD_S, IdleFleet
-from core.incidents import Dataset
 from core.io.dataset import read_dataset
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.idle import SWEPT_AHEAD_S, IdleFleet
 from tests.conftest import DATA
 
 HORNSEY = (51.5904, -0.1097)
@@ -207,12 +207,12 @@ def test_a_job_stood_down_in_the_second_it_was_sent_keeps_the_vehicle_busy(
 def test_routes_dropped_from_a_full_cache_are_routed_again_the_same(
     engine: RoutingEngine, demo: Dataset, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import core.idle
-    from core.evaluation import CallEvaluator, calls_fingerprint
+    import core.study.idle
+    from core.study.evaluation import CallEvaluator, calls_fingerprint
 
     calls = demo.incidents[demo.incidents["category"].isin(["red1", "red2"])]["incident_id"].tolist()[:400]
     kept = CallEvaluator(demo, engine).evaluate_many(calls)
-    monkeypatch.setattr(core.idle, "ROUTES_KEPT", 20)
+    monkeypatch.setattr(core.study.idle, "ROUTES_KEPT", 20)
     small = CallEvaluator(demo, engine)
     again = small.evaluate_many(calls + calls[:50])  # the first calls again, their routes long dropped
     assert len(small.idle._routes) < 20
@@ -246,36 +246,36 @@ def test_travel_times_from_the_sweeps_are_the_routes_to_the_bit(
 ) -> None:
     """An interval's duration (many-to-one, grouped by band and station) is its route's travel time."""
     iv = demo_fleet.iv
-    ids = np.flatnonzero(iv["kind"] != 0)[::97]
+    ids = np.flatnonzero(iv.kind != 0)[::97]
     got = demo_fleet._durations(ids)
     router = engine.router("civilian")
     for i, d in zip(ids[:60], got[:60], strict=False):
-        ends = engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
-        assert d == router.route(ends[0], ends[1], depart=int(iv["depart_hour"][i])).travel_time_s
+        ends = engine.snap([iv.from_lat[i], iv.to_lat[i]], [iv.from_lon[i], iv.to_lon[i]])
+        assert d == router.route(ends[0], ends[1], depart=int(iv.depart_hour[i])).travel_time_s
     # and the bound on each route's length holds
     for i in ids[:60]:
-        assert demo_fleet._route(int(i)).cum_m[-1] <= iv["reach_m"][i] + 1e-6
+        assert demo_fleet._route(int(i)).cum_m[-1] <= iv.reach_m[i] + 1e-6
 
 
 def test_the_routes_swept_ahead_of_a_query_get_their_own_times(engine: RoutingEngine, demo: Dataset) -> None:
     """A query also times the routes on the road in the day after its calls, each as its route has it."""
     fleet = IdleFleet(demo, engine)
     iv = fleet.iv
-    asked = np.flatnonzero((iv["kind"] != 0) & np.isfinite(iv["start"]))[:5]
-    t = iv["start"][asked] + 1.0
+    asked = np.flatnonzero((iv.kind != 0) & np.isfinite(iv.start))[:5]
+    t = iv.start[asked] + 1.0
     fleet._durations(asked, t)
-    ahead = np.setdiff1d(np.flatnonzero(~np.isnan(iv["duration"])), asked)
-    assert len(ahead) > 100 and iv["start"][ahead].max() > t.max()  # routes after the calls were timed ...
-    assert (iv["end"][ahead] >= t.min() - 3600).all()  # ... only those on the road in the hours of the window
-    assert (iv["start"][ahead] < t.max() + SWEPT_AHEAD_S + 3600).all()
+    ahead = np.setdiff1d(np.flatnonzero(~np.isnan(iv.duration)), asked)
+    assert len(ahead) > 100 and iv.start[ahead].max() > t.max()  # routes after the calls were timed ...
+    assert (iv.end[ahead] >= t.min() - 3600).all()  # ... only those on the road in the hours of the window
+    assert (iv.start[ahead] < t.max() + SWEPT_AHEAD_S + 3600).all()
     router = engine.router("civilian")
     for i in ahead[:: max(1, len(ahead) // 40)]:
-        ends = engine.snap([iv["from_lat"][i], iv["to_lat"][i]], [iv["from_lon"][i], iv["to_lon"][i]])
+        ends = engine.snap([iv.from_lat[i], iv.to_lat[i]], [iv.from_lon[i], iv.to_lon[i]])
         assert (
-            iv["duration"][i]
-            == router.route(ends[0], ends[1], depart=int(iv["depart_hour"][i])).travel_time_s
+            iv.duration[i]
+            == router.route(ends[0], ends[1], depart=int(iv.depart_hour[i])).travel_time_s
         )
-        assert fleet._route(int(i)).cum_m[-1] <= iv["reach_m"][i] + 1e-6
+        assert fleet._route(int(i)).cum_m[-1] <= iv.reach_m[i] + 1e-6
 
 
 def test_a_vehicle_left_unplaced_is_truly_out_of_reach(demo_fleet: IdleFleet, demo: Dataset) -> None:
@@ -286,7 +286,7 @@ def test_a_vehicle_left_unplaced_is_truly_out_of_reach(demo_fleet: IdleFleet, de
     skipped = placed = 0
     for radius in (2523.0, 6000.0):
         for k in range(len(calls)):
-            ids = np.flatnonzero((iv["start"] <= t[k]) & (t[k] < iv["end"]) & (iv["kind"] != 0))
+            ids = np.flatnonzero((iv.start <= t[k]) & (t[k] < iv.end) & (iv.kind != 0))
             when = np.full(len(ids), t[k])
             lat, lon = np.full(len(ids), calls["lat"].iloc[k]), np.full(len(ids), calls["lon"].iloc[k])
             bounded = demo_fleet._positions(ids, when, near=(lat, lon, radius))

@@ -9,7 +9,7 @@ import pytest
 from core.errors import DataError
 from core.io import load_network, open_network, read_csv_network, read_graphml, read_os_network, save_network
 from core.io.network import osm_road_class, parse_maxspeed_kph
-from core.network import ROAD_CLASSES, RoadNetwork, build_network
+from core.routing.network import ROAD_CLASSES, RoadNetwork, build_network
 from tests.conftest import DATA, NETWORKS, WESTMINSTER
 from tests.core.test_network import validate_network, validate_shapes
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from core.errors import DataError
 from core.io.journeys import read_journeys, write_journeys
-from core.journeys import INCLUDES, MAX_OBSERVED_S, ObservedJourneys, date_block_folds
+from core.routing.journeys import INCLUDES, MAX_OBSERVED_S, ObservedJourneys, date_block_folds
 
 HEADER = "journey_id,origin_lat,origin_lon,dest_lat,dest_lon,depart_time,observed_s,includes"
 GOOD = [

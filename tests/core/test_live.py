@@ -12,11 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.evaluation import CallEvaluator
-from core.idle import IdlePositions
-from core.incidents import Dataset
 from core.io.geography import load_geography
-from core.live import (
+from core.live.shadow import (
     LiveCall,
     LiveInputError,
     Reported,
@@ -28,7 +25,10 @@ from core.live import (
     recommend,
     recommendation,
 )
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
+from core.study.idle import IdlePositions
 
 NOW = pd.Timestamp("2026-12-18T12:00:00Z")
 WINDOW = TimeWindow(pd.Timestamp("2016-01-04T00:00:00Z"), pd.Timestamp("2016-01-10T23:59:00Z"))

@@ -9,12 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.evaluation import CallEvaluator
-from core.experiments import experiment_result
-from core.incidents import Dataset
 from core.io.dataset import read_dataset
-from core.routing import RoutingEngine
-from core.true_positions import TruePositions
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.simulation.true_positions import TruePositions
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import experiment_result
 from tests.conftest import DATA
 
 STATIONS = {"hornsey": (51.5904, -0.1097), "bank": (51.5155, -0.0922), "islington": (51.5362, -0.1033)}

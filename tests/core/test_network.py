@@ -6,7 +6,7 @@ import pytest
 from core.coords import haversine_m
 from core.errors import DataError, OutsideNetworkError
 from core.io import open_network
-from core.network import ROAD_CLASSES, RawNetwork, RoadNetwork, build_network
+from core.routing.network import ROAD_CLASSES, RawNetwork, RoadNetwork, build_network
 from tests.conftest import NETWORKS
 
 

@@ -6,7 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.engine_accuracy import (
+from core.clock import HOURS_PER_WEEK
+from core.errors import CalibrationError
+from core.io import read_profile
+from core.routing.accuracy import (
     FittedModel,
     PreparedJourneys,
     cross_validate,
@@ -16,13 +19,11 @@ from core.engine_accuracy import (
     score_profile,
     travel_times,
 )
-from core.errors import CalibrationError
-from core.io import read_profile
-from core.journeys import ObservedJourneys
-from core.network import ROAD_CLASSES
-from core.profile_fit import fit_profile, profile_fit_model
-from core.profiles import HOURS_PER_WEEK, TIME_BANDS, NetworkProfile, time_band_of_hour
-from core.routing import RoutingEngine
+from core.routing.engine import RoutingEngine
+from core.routing.fit import fit_profile, profile_fit_model
+from core.routing.journeys import ObservedJourneys
+from core.routing.network import ROAD_CLASSES
+from core.routing.profiles import TIME_BANDS, NetworkProfile, time_band_of_hour
 
 # a made-up "true" profile: speeds per class, a junction delay and slower weekday PM peaks
 TRUE_SPEED_KPH = np.array([80.0, 60.0, 50.0, 40.0])
@@ -174,6 +175,6 @@ def test_a_fit_that_does_not_converge_says_so(engine: RoutingEngine, monkeypatch
         message = "The maximum number of function evaluations is exceeded."
         x = np.zeros(1)
 
-    monkeypatch.setattr("core.profile_fit.optimize.least_squares", lambda *a, **k: Stalled())
+    monkeypatch.setattr("core.routing.fit.optimize.least_squares", lambda *a, **k: Stalled())
     with pytest.raises(CalibrationError, match=r"did not converge .*maximum number.*nothing was fitted"):
         fit_profile(engine, base, prepared, np.arange(len(prepared)))

@@ -8,11 +8,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from core.clock import hour_of_week
 from core.errors import ConfigError
 from core.io import bundled_profile_path, read_profile
 from core.io.profiles import write_profile
-from core.network import ROAD_CLASSES, RoadNetwork
-from core.profiles import TIME_BANDS, NetworkProfile, StraightLineProfile, hour_of_week
+from core.routing.network import ROAD_CLASSES, RoadNetwork
+from core.routing.profiles import TIME_BANDS, NetworkProfile, StraightLineProfile
 
 
 def test_bundled_profiles_load_with_their_sources() -> None:

@@ -10,20 +10,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.coverage import CoverageSnapshot, DemandSurface, _Grid
-from core.dispatchers import AuctionPolicy
-from core.errors import ConfigError, DataError
-from core.io.geography import load_geography
-from core.relocation import (
+from core.dispatch.coverage import CoverageSnapshot, DemandSurface, _Grid
+from core.dispatch.policies import AuctionPolicy
+from core.dispatch.relocation import (
     RelocationRules,
     compliance_ranking,
     compliance_targets,
     move_values,
     read_posts,
 )
-from core.routing import RoutingEngine
-from core.synth.generate import SyntheticWorld, demand_history, generate_world
-from core.true_positions import TruePositions
+from core.errors import ConfigError, DataError
+from core.io.geography import load_geography
+from core.routing.engine import RoutingEngine
+from core.simulation.synth.generate import SyntheticWorld, demand_history, generate_world
+from core.simulation.true_positions import TruePositions
 
 
 def snapshot(covers: np.ndarray, rate: np.ndarray) -> CoverageSnapshot:

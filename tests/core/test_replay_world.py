@@ -8,16 +8,16 @@ from datetime import date
 import pandas as pd
 import pytest
 
-from core.comparison import Config
+from core.clock import LONDON_TZ
+from core.closed_loop.comparison import Config
+from core.closed_loop.replay_world import ClosedLoopWorld, world_tables
 from core.errors import ConfigError, DataError
-from core.idle import shift_hours
-from core.incidents import Dataset
-from core.kpis import response_times
-from core.profiles import LONDON_TZ
-from core.replay_world import ClosedLoopWorld, world_tables
-from core.routing import RoutingEngine
-from core.simulation import DECIDED_BY
-from core.synth import generate_dataset
+from core.records.incidents import Dataset
+from core.records.kpis import response_times
+from core.routing.engine import RoutingEngine
+from core.simulation.model import DECIDED_BY
+from core.simulation.synth import generate_dataset
+from core.study.idle import shift_hours
 
 CONFIG = "ssi/60s+compliance"
 """Epochs and a relocation that moves crews to posts that are not their stations: the truth is not the estimate."""

@@ -11,8 +11,9 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import dijkstra
 
 from core.coords import haversine_m
-from core.network import RoadNetwork, Snapped
-from core.routing import NetworkRouter, RouteShape, RoutingEngine, StraightLineRouter, points_at
+from core.io import open_engine
+from core.routing.engine import NetworkRouter, RouteShape, RoutingEngine, StraightLineRouter, points_at
+from core.routing.network import RoadNetwork, Snapped
 
 MONDAY_0830 = datetime(2016, 1, 4, 8, 30)
 MONDAY_0300 = datetime(2016, 1, 4, 3, 0)
@@ -67,7 +68,7 @@ def validate_route(
 @pytest.mark.parametrize("profile", ["blue-light", "civilian"])
 def test_tiny_networks_match_networkx_all_pairs(tiny: RoadNetwork, profile: str) -> None:
     """JEMSS's oracle: on every tiny network, every pair's time equals a plain Dijkstra's on the same weights."""
-    router = RoutingEngine(tiny).router(profile)
+    router = open_engine(tiny).router(profile)
     assert isinstance(router, NetworkRouter)
     w = router.arc_weights_ms(MONDAY_0830)
     expected = dict(nx.all_pairs_dijkstra_path_length(nx_graph(tiny, w)))
@@ -85,7 +86,7 @@ def test_one_way_triangle_goes_round() -> None:
     from tests.conftest import NETWORKS
 
     tri = open_network(NETWORKS / "one-way-triangle")
-    router = RoutingEngine(tri).router("civilian")
+    router = open_engine(tri).router("civilian")
     nodes = at_nodes(tri, np.arange(3))
     a_to_b = router.one_to_one(nodes[0], nodes[1], depart=MONDAY_0830)
     b_to_a = router.one_to_one(nodes[1], nodes[0], depart=MONDAY_0830)
@@ -139,7 +140,7 @@ def test_one_to_many_agrees_with_many_to_one(
 
 
 def test_one_way_respected_on_westminster(westminster: RoadNetwork) -> None:
-    router = RoutingEngine(westminster).router("civilian")
+    router = open_engine(westminster).router("civilian")
     rng = np.random.default_rng(7)
     asym = 0
     for _ in range(40):
@@ -315,7 +316,7 @@ def test_a_path_length_bound_holds_for_every_fastest_path_of_a_tiny_network(
     tiny: RoadNetwork, profile: str
 ) -> None:
     """Every pair's bound is at least the longest of all its fastest paths (networkx lists them all)."""
-    router = RoutingEngine(tiny).router(profile)
+    router = open_engine(tiny).router(profile)
     assert isinstance(router, NetworkRouter)
     w = router.arc_weights_ms(MONDAY_0830)
     g = nx_graph(tiny, w)  # the fastest of parallel arcs: the longest of those as fast

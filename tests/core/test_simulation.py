@@ -4,26 +4,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.batch_dispatch import BatchRules
 from core.coords import haversine_m
-from core.coverage import DemandSurface
-from core.dispatchers import FastestPolicy
+from core.dispatch.batch import BatchRules
+from core.dispatch.coverage import DemandSurface
+from core.dispatch.policies import FastestPolicy
+from core.dispatch.policy import Candidates, Request, VehicleType
 from core.errors import ConfigError
-from core.routing import RoutingEngine
-from core.simulation import (
-    AEU,
-    FRU,
-    Calls,
-    Candidates,
-    Fleet,
-    Hospitals,
-    JobCycle,
-    Request,
-    SimulationResult,
-    simulate,
-)
-from core.true_positions import TruePositions
+from core.routing.engine import RoutingEngine
+from core.simulation.events import simulate
+from core.simulation.model import Calls, Fleet, Hospitals, JobCycle, SimulationResult
+from core.simulation.true_positions import TruePositions
 
+AEU, FRU = VehicleType.AEU, VehicleType.FRU
 EPOCH = pd.Timestamp("2016-01-04 00:00", tz="UTC")
 HORNSEY = (51.5904, -0.1097)
 NO_NOISE = JobCycle(

@@ -1,4 +1,4 @@
-"""The stack's rules (core.stack): the pure choice, and the simulation following it on a scarce synthetic day."""
+"""The stack's rules (core.dispatch.stack): the pure choice, and the simulation following it on a scarce day."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import core.simulation as simulation
+import core.simulation.events as simulation
 from core.coords import haversine_m
+from core.dispatch.policy import VehicleType
+from core.dispatch.stack import PRIORITY, StackRules, stack_order, stack_pick
 from core.errors import ConfigError
-from core.routing import RoutingEngine
-from core.simulation import FRU
-from core.stack import PRIORITY, StackRules, stack_order, stack_pick
-from core.synth import SyntheticWorld, generate_world
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import SyntheticWorld, generate_world
 
 RULES = StackRules(reach_m=(10_000.0,) * 6)
 
@@ -86,7 +86,7 @@ def test_impossible_rules_are_refused(settings: dict[str, Any]) -> None:
 def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, Any]]]:
     """A synthetic winter day (scarce by calibration) with every dispatch's stack state logged."""
     log: list[dict[str, Any]] = []
-    original = simulation._Simulation.dispatch
+    original = simulation.Simulation.dispatch
 
     def logged(self: Any, v: int, call: int, t: float, start: Any, *, at_station: bool, **how: Any) -> None:
         log.append({
@@ -99,7 +99,7 @@ def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, An
         original(self, v, call, t, start, at_station=at_station, **how)
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(simulation._Simulation, "dispatch", logged)
+    mp.setattr(simulation.Simulation, "dispatch", logged)
     try:
         world = generate_world(engine, start=date(2016, 1, 5), days=1, seed=11)
     finally:
@@ -123,7 +123,7 @@ def test_no_call_is_sent_while_a_more_urgent_one_the_vehicle_could_reach_waited_
         for prio, ready, call in d["queue"]:
             if call == d["call"] or (prio, ready) >= (d["priority"], d["ready"]):
                 continue
-            if d["vtype"] == FRU and (prio > rules.fru_up_to or d["unit_sent"][call]):
+            if d["vtype"] == VehicleType.FRU and (prio > rules.fru_up_to or d["unit_sent"][call]):
                 continue  # a car may not take it (rule 2)
             gap = haversine_m(d["lat"], d["lon"], d["lats"][call], d["lons"][call])
             assert gap > rules.reach_m[prio], (d["t"], d["call"], call)
@@ -151,8 +151,8 @@ def test_diverted_ambulances_only_go_to_more_urgent_calls(
 
 
 def test_breaks_and_vehicles_off_the_road_cost_hours(engine: RoutingEngine) -> None:
-    from core.synth import read_synth_config
-    from core.synth.calibrate import apply_parameters
+    from core.simulation.synth import read_synth_config
+    from core.simulation.synth.calibrate import apply_parameters
 
     config = read_synth_config()
     plain = apply_parameters(config, {"fleet.off_road_share": 0.0, "fleet.break_minutes": 0.0})

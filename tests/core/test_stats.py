@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from core.stats import bootstrap_mean_ci, compare, wasserstein
+from core.study.stats import bootstrap_mean_ci, compare, wasserstein
 
 A = np.array([396.0, 512, 288, 441, 605, 350, 377, 468, 290, 520])
 B = np.array([205.0, 180, 240, 150, 310, 199, 220, 160, 175, 260])
@@ -61,7 +61,7 @@ def test_wasserstein_matches_scipy_and_a_hand_case() -> None:
 def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
     import pandas as pd
 
-    from core.kpis import auction_kpis
+    from core.study.evaluation import auction_kpis
 
     results = pd.DataFrame({
         "category": ["red1", "red2", "red2", "green3"],
@@ -79,9 +79,11 @@ def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
 
 
 def test_the_bootstrap_is_the_same_whatever_its_batches(monkeypatch: pytest.MonkeyPatch) -> None:
-    import core.stats
+    import core.study.stats
 
     x = np.random.default_rng(3).normal(300, 60, 4_001)
     whole = bootstrap_mean_ci(x, seed=4)
-    monkeypatch.setattr(core.stats, "DRAWS_AT_ONCE", 4_001 * 7)  # 7 resamples a batch, not all 2,000 at once
+    monkeypatch.setattr(
+        core.study.stats, "DRAWS_AT_ONCE", 4_001 * 7
+    )  # 7 resamples a batch, not all 2,000 at once
     assert bootstrap_mean_ci(x, seed=4) == whole

@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 from core.errors import ConfigError
-from core.incidents import Dataset
 from core.io.dataset import read_dataset, write_dataset
-from core.kpis import response_times, summarise
-from core.routing import RoutingEngine
-from core.synth import generate_dataset, read_synth_config
+from core.records.incidents import Dataset
+from core.records.kpis import response_times, summarise
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import generate_dataset, read_synth_config
 
 START = date(2016, 10, 30)  # a Sunday, when the clocks go back: 25 local hours
 
@@ -181,8 +181,8 @@ def test_a_calibration_file_error_names_the_field(tmp_path: Path, edit: Any, mes
 
 def _waiting(ds: Dataset, local_day: str, hours: range) -> float:
     """Mean calls waiting for a first vehicle over those London hours of that day (the record's stack)."""
-    from core.incidents import first_sent
-    from core.kpis import calls_waiting
+    from core.records.incidents import first_sent
+    from core.records.kpis import calls_waiting
 
     sent = ds.incidents["incident_id"].map(first_sent(ds.responses).set_index("incident_id")["dispatch_time"])
     start = pd.Timestamp(f"{local_day} {hours.start:02d}:00", tz="Europe/London")
@@ -223,10 +223,10 @@ def test_the_roster_follows_the_demand_forecast() -> None:
     """
     import dataclasses
 
+    from core.dispatch.policy import VehicleType
     from core.io.geography import load_geography
     from core.io.reference import las_stations
-    from core.simulation import AEU
-    from core.synth.fleet import make_fleet
+    from core.simulation.synth.fleet import make_fleet
 
     config = read_synth_config()
     geo = load_geography()
@@ -240,7 +240,9 @@ def test_the_roster_follows_the_demand_forecast() -> None:
             epoch = pd.Timestamp(day.isoformat(), tz="Europe/London").tz_convert("UTC")
             _, fleet = make_fleet(plan, las_stations(geo), geo, lat, lon, day, 1, epoch,
                                   np.random.default_rng(seed), config.demand)  # fmt: skip
-            seven = np.isclose(fleet.shift_start_s, 7 * 3600) & (fleet.vtype[fleet.shift_vehicle] == AEU)
+            seven = np.isclose(fleet.shift_start_s, 7 * 3600) & (
+                fleet.vtype[fleet.shift_vehicle] == VehicleType.AEU
+            )
             counts.append(seven.sum())
         return float(np.mean(counts))
 

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from core import training
-from core.categories import CATEGORY_A
 from core.errors import DataError
-from core.incidents import Dataset
-from core.training import new_session, parse_session
+from core.live import training
+from core.live.training import new_session, parse_session
+from core.records.categories import CATEGORY_A
+from core.records.incidents import Dataset
 
 
 def detail(iid: str, bidders: list[tuple[str, float]], winner: str | None) -> dict[str, Any]:

@@ -19,9 +19,9 @@ from dash._callback_context import context_value
 from dash._utils import AttributeDict
 from rq import Worker
 
-from core.evaluation import CallEvaluator
-from core.incidents import Dataset
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
 from dashboard.app import create_app
 from dashboard.settings import DashboardSettings
 from workers.embedded import private_redis, spawn_workers

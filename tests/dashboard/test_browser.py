@@ -18,7 +18,7 @@ from typing import Any
 import pytest
 from dash import Dash
 
-from core.incidents import Dataset
+from core.records.incidents import Dataset
 from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser, chromium_paths, serve_in_thread
 from tests.dashboard.conftest import SETTINGS
@@ -143,7 +143,7 @@ def expected_waiting(app: Dash, local_clock: str) -> int:
     """Calls of 5 Jan 2016 answered by the London time ``local_clock`` that the record had not yet sent a vehicle."""
     import pandas as pd
 
-    from core.incidents import first_sent
+    from core.records.incidents import first_sent
 
     ds = app.server.extensions["bluelight"].ds
     now = pd.Timestamp(f"2016-01-05 {local_clock}", tz="Europe/London")

@@ -7,17 +7,17 @@ import io
 import pandas as pd
 from dash import Dash, dcc, html, no_update
 
-from core.evaluation import CallEvaluator
-from core.experiments import (
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import (
     CONDITIONS,
     LFB_CONDITION,
     experiment_result,
     fastest_station_calls,
     run_experiment,
 )
-from core.io.lfb import bundled_lfb_paths, read_lfb_records
-from core.negative_control import bias_for
-from core.routing import RoutingEngine
+from core.study.negative_control import bias_for
 from dashboard import ids
 from dashboard.callbacks.experiments import download_results, poll_experiments, submit_experiments
 from tests.dashboard.conftest import find, finish, serving, text, triggered

@@ -18,9 +18,9 @@ from flask.testing import FlaskClient
 from rq import Queue
 from rq.serializers import JSONSerializer
 
-from core.incidents import Dataset
 from core.io.geography import load_geography
-from core.live import parse_call
+from core.live.shadow import parse_call
+from core.records.incidents import Dataset
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.live import live_poll, mark_sent, show_live_call

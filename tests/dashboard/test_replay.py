@@ -10,9 +10,9 @@ import pytest
 from dash import Dash, dcc, html, no_update
 from redis import Redis
 
-from core.incidents import epoch_ns
 from core.io.geography import ccg_outlines
-from core.kpis import auction_kpis
+from core.records.incidents import epoch_ns
+from core.study.evaluation import auction_kpis
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.pages import display_page

@@ -8,7 +8,7 @@ from typing import Any
 import pandas as pd
 from dash import Dash
 
-from core import training
+from core.live import training
 from dashboard import ids
 from dashboard.callbacks.trainer import class_table, export_class, new_class_code, share_session
 from tests.dashboard.conftest import serving, text, triggered

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from dash import Dash, no_update
 
-from core import training
+from core.live import training
 from dashboard import ids
 from dashboard.callbacks.training import export_session, pick_on_map, show_question, update_session
 from tests.dashboard.conftest import finish, serving, text, triggered

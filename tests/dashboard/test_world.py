@@ -8,7 +8,7 @@ import dash_leaflet as dl
 import pandas as pd
 from dash import Dash, no_update
 
-from core.profiles import LONDON_TZ
+from core.clock import LONDON_TZ
 from dashboard.callbacks.replay import day_so_far, show_call, start_day
 from dashboard.callbacks.world import READY, SIMULATING, choose_world, poll_world
 from dashboard.layout.replay import WORLDS, world_options

@@ -15,7 +15,7 @@ from rq import Worker
 from rq.registry import StartedJobRegistry
 
 from bluelight.feed import FeedReport, Message, play, timeline
-from core.incidents import Dataset
+from core.records.incidents import Dataset
 from workers import live
 from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 import pytest
 from redis import Redis
 
-from core.incidents import Dataset
+from core.records.incidents import Dataset
 from workers.embedded import private_redis
 from workers.queue import connect
 

@@ -8,12 +8,12 @@ import json
 import pytest
 from redis import Redis
 
-from core.call_detail import explain
-from core.evaluation import CallEvaluator
-from core.experiments import benchmark_engines, fastest_station_calls
-from core.incidents import Dataset
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.call_detail import explain
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import benchmark_engines, fastest_station_calls
 from workers.embedded import spawn_workers
 from workers.queue import submit_benchmark, submit_calls, submit_lfb_experiment, wait
 from workers.results import BENCHMARK_KEY, LFB_KEY, key, read_detail, read_progress, read_table_result

@@ -13,9 +13,9 @@ from rq import Queue
 from rq.job import Job
 from rq.serializers import JSONSerializer
 
-from core.evaluation import CallEvaluator
-from core.incidents import Dataset
-from core.routing import RoutingEngine
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
 from workers.embedded import spawn_workers
 from workers.queue import (
     CHUNK_SIZE,

@@ -4,11 +4,11 @@ import json
 
 import pandas as pd
 
-from core.auctions import read_weights
-from core.evaluation import CallEvaluator
-from core.experiments import CONDITIONS, calls_in
-from core.incidents import Dataset
-from core.routing import RoutingEngine
+from core.dispatch import read_weights
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import CONDITIONS, calls_in
 from workers.results import result_rows
 
 

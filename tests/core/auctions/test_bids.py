@@ -12,11 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.auctions import BidContext, Bidders, CallInfo, compute_bids, read_weights
-from core.auctions.bids import FACTORS
-from core.coverage import DemandSurface
+from core.dispatch import BidContext, Bidders, CallInfo, compute_bids, read_weights
+from core.dispatch.bids import FACTORS
+from core.dispatch.coverage import DemandSurface
 from core.errors import ConfigError
-from core.routing import RoutingEngine
+from core.routing.engine import RoutingEngine
 
 WHEN = datetime(2016, 1, 4, 8, 30)
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.auctions.conveyance import conveyance_auction, read_conveyance_model
+from core.dispatch.conveyance import conveyance_auction, read_conveyance_model
 from core.errors import ConfigError
 from core.io.reference import type1_hospitals
-from core.routing import RoutingEngine
+from core.routing.engine import RoutingEngine
 
 WHEN = datetime(2016, 1, 4, 10, 0)
 # Whittington Health (no stroke unit) is the nearest type-1 department to Archway; UCH (a HASU) is farther

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from core.auctions import MECHANISMS, Mechanism, TaskCosts, allocate
+from core.dispatch import MECHANISMS, Mechanism, TaskCosts, allocate
 
 RNG = np.random.default_rng(5)
 RANDOM = TaskCosts(
@@ -126,7 +126,7 @@ def test_one_call_takes_the_short_cut_to_what_the_rounds_award(
 )
 def test_the_lowest_bids_of_a_batch_are_each_calls_lowest_bid(calls: list[list[float]]) -> None:
     """Ties (the first), NaN and infinite bids (none), calls without bids: call by call as lowest_bid has it."""
-    from core.auctions import lowest_bid, lowest_bids
+    from core.dispatch import lowest_bid, lowest_bids
 
     bids = np.array([b for c in calls for b in c], dtype=float)
     ptr = np.r_[0, np.cumsum([len(c) for c in calls])].astype(np.int64)

@@ -1,0 +1,222 @@
+"""Dispatcher training: a trainee picks a vehicle for a call, then sees the auction's and the historical choice.
+
+A session is plain data (it lives in the trainee's browser tab, so trainees never see each other's): the calls
+drawn for it, the answers so far and the call being revealed. A trainee who joins a class (a short code from the
+trainer) also leaves a copy server-side, which the trainer's view reads (:func:`class_scores`). Calls come from a
+day's Category A calls, drawn with a seed; a call with fewer than :data:`MIN_CHOICES` idle vehicles nearby offers
+no choice and is skipped. The score is the time lost against the auction: the trainee's vehicle's simulated travel
+time minus the winner's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from datetime import date
+from typing import TypedDict, cast
+
+import numpy as np
+import pandas as pd
+
+from core.errors import DataError
+from core.records.categories import CATEGORY_A
+from core.records.incidents import Dataset
+from core.study.call_detail import CallDetail, vehicle_of
+
+__all__ = [
+    "DRAW_PER_QUESTION",
+    "MIN_CHOICES",
+    "Answer",
+    "Session",
+    "answer",
+    "class_answers",
+    "class_scores",
+    "current_call",
+    "draw_calls",
+    "new_session",
+    "parse_session",
+    "score",
+    "usable",
+]
+
+MIN_CHOICES = 2
+"""Idle vehicles a call needs to be worth asking about."""
+
+DRAW_PER_QUESTION = 10
+"""Calls drawn per question of a session, for the ones without a choice: in the synthetic demo week only about a
+quarter of Category A calls have two idle vehicles within 20 km² (26%), so a session draws ten per question."""
+
+
+class Answer(TypedDict):
+    """One answered question: the trainee's vehicle beside the auction's and the historical one (seconds)."""
+
+    incident_id: str
+    call_time: str
+    category: str
+    chosen_vehicle: str
+    chosen_s: float
+    auction_vehicle: str
+    auction_s: float
+    historical_vehicle: str | None
+    historical_s: float | None
+    lost_s: float
+    matched_auction: bool
+
+
+class Session(TypedDict):
+    """A training session as it lives in the trainee's browser tab (plain JSON)."""
+
+    id: str
+    day: str
+    run_id: str
+    calls: list[str]
+    length: int
+    answers: list[Answer]
+    skipped: list[str]
+    revealed: str | None
+
+
+_SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "id": str, "day": str, "run_id": str, "calls": list, "length": int, "answers": list, "skipped": list,
+    "revealed": (str, type(None)),
+}  # fmt: skip
+
+
+def parse_session(raw: object) -> Session:
+    """A session as it comes back from the browser, checked: the browser may hold (or send) anything.
+
+    Raises
+    ------
+    DataError
+        Naming the first field that is missing or of the wrong type.
+    """
+    if not isinstance(raw, dict):
+        msg = f"the training session is {type(raw).__name__}, not an object; start a new session"
+        raise DataError(msg)
+    for name, kind in _SESSION_FIELDS.items():
+        if name not in raw or not isinstance(raw[name], kind) or isinstance(raw[name], bool):
+            msg = f"the training session's field {name!r} is missing or malformed; start a new session"
+            raise DataError(msg)
+    if not all(isinstance(c, str) for c in raw["calls"]) or not all(
+        isinstance(a, dict) for a in raw["answers"]
+    ):
+        msg = "the training session's calls or answers are malformed; start a new session"
+        raise DataError(msg)
+    return cast(Session, raw)
+
+
+def draw_calls(ds: Dataset, day: date, n: int, seed: int) -> list[str]:
+    """``n`` Category A calls of ``day`` drawn with ``seed``, in call order."""
+    calls = ds.calls_on(day, categories=[c.value for c in CATEGORY_A])
+    ids = calls["incident_id"].tolist()
+    if len(ids) > n:
+        picked = set(np.random.default_rng(seed).choice(len(ids), size=n, replace=False).tolist())
+        ids = [iid for k, iid in enumerate(ids) if k in picked]
+    return ids
+
+
+def new_session(session_id: str, day: date, calls: list[str], run_id: str, length: int) -> Session:
+    """A fresh session of ``length`` questions over ``calls`` (more than ``length``, for the ones skipped)."""
+    return {
+        "id": session_id,
+        "day": str(day),
+        "run_id": run_id,
+        "calls": calls,
+        "length": length,
+        "answers": [],
+        "skipped": [],
+        "revealed": None,
+    }
+
+
+def usable(detail: CallDetail) -> bool:
+    """Whether a call offers a real choice (and a winner to compare with)."""
+    return len(detail["bidders"]) >= MIN_CHOICES and detail["winner"] is not None
+
+
+def current_call(session: Session, details: dict[str, CallDetail | None]) -> tuple[str | None, list[str]]:
+    """The next unanswered call (None when the session is over or its call is still pending) and newly skipped ones.
+
+    ``details`` maps incident ids to their evaluations (None while pending).
+    """
+    if len(session["answers"]) >= session["length"]:
+        return None, []
+    done = {a["incident_id"] for a in session["answers"]} | set(session["skipped"])
+    skipped: list[str] = []
+    for iid in session["calls"]:
+        if iid in done:
+            continue
+        detail = details.get(iid)
+        if detail is None:
+            return None, skipped
+        if usable(detail):
+            return iid, skipped
+        skipped.append(iid)
+    return None, skipped
+
+
+def _travel(detail: CallDetail, vehicle_id: str) -> float:
+    k = detail["factors"].index("travel_time")
+    for b in detail["bidders"]:
+        if b["vehicle_id"] == vehicle_id:
+            v = b["values"][k]
+            return float("inf") if v is None else float(v)
+    msg = f"vehicle {vehicle_id!r} was not idle near call {detail['incident_id']}"
+    raise DataError(msg)
+
+
+def answer(session: Session, detail: CallDetail, chosen: str) -> Session:
+    """The session with the trainee's choice for ``detail``'s call recorded and revealed."""
+    winner, hist = detail["winner"], detail["historical"]
+    if winner is None or winner["travel_s"] is None:
+        msg = f"call {detail['incident_id']} has no auction winner to compare the choice with"
+        raise DataError(msg)
+    chosen_s = _travel(detail, chosen)
+    row: Answer = {
+        "incident_id": detail["incident_id"],
+        "call_time": detail["call_time"],
+        "category": detail["category"],
+        "chosen_vehicle": chosen,
+        "chosen_s": chosen_s,
+        "auction_vehicle": winner["vehicle_id"],
+        "auction_s": winner["travel_s"],
+        "historical_vehicle": vehicle_of(hist),
+        "historical_s": None if hist is None else hist["travel_s"],
+        "lost_s": chosen_s - winner["travel_s"],
+        "matched_auction": chosen == winner["vehicle_id"],
+    }
+    return {**session, "answers": [*session["answers"], row], "revealed": detail["incident_id"]}
+
+
+def score(session: Session) -> dict[str, float]:
+    """Questions answered, total and mean time lost against the auction (s), share matching the auction."""
+    answers = pd.DataFrame(session["answers"])
+    if answers.empty:
+        return {"answered": 0, "lost_s": 0.0, "mean_lost_s": math.nan, "matched": math.nan}
+    lost = answers["lost_s"].astype(float)
+    return {
+        "answered": len(answers),
+        "lost_s": float(lost.sum()),
+        "mean_lost_s": float(lost.mean()),
+        "matched": float(answers["matched_auction"].mean()),
+    }
+
+
+def class_scores(sessions: Mapping[str, Session]) -> pd.DataFrame:
+    """One row per trainee of a class (``sessions``: trainee -> session), best first: what a trainer watches.
+
+    Columns ``trainee, answered, of, mean_lost_s, lost_s, matched`` (:func:`score`; ``of`` the session's length).
+    """
+    rows = [{"trainee": name, **score(s), "of": s["length"]} for name, s in sessions.items()]
+    table = pd.DataFrame(rows, columns=["trainee", "answered", "of", "mean_lost_s", "lost_s", "matched"])
+    return table.sort_values(["mean_lost_s", "trainee"], na_position="last", ignore_index=True)
+
+
+def class_answers(sessions: Mapping[str, Session]) -> pd.DataFrame:
+    """Every answer of a class, one row each with its trainee and session id (the trainer's CSV)."""
+    rows = [
+        {"trainee": name, "session": s["id"], **a}
+        for name, s in sorted(sessions.items())
+        for a in s["answers"]
+    ]
+    return pd.DataFrame(rows, columns=["trainee", "session", *Answer.__annotations__])

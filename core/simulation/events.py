@@ -1,0 +1,783 @@
+"""The fleet simulation: one discrete-event engine, with a pluggable dispatch policy, for a day or a year.
+
+The generator runs it with the historical-dispatcher model (:mod:`core.dispatch.policies`) to write a synthetic year;
+an auction plugs in as another :class:`DispatchPolicy` to replay the same calls closed-loop. There is one
+simulation, not one per use.
+
+Model
+-----
+- Time is seconds since the simulation's start (``epoch``, UTC). Vehicles work shifts (on-shift intervals); a
+  vehicle whose shift ends during a job finishes the job first.
+- A call becomes ready for dispatch ``ready_s`` after it was answered. Its plan asks for an FRU, an AEU, both
+  (FRU first) or neither; with ``first_unit_any_type`` the first unit is offered from idle vehicles of both types
+  (an AEU sent first stands for one of the plan's units). For each unit the simulation offers the policy the
+  ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
+  are); the policy picks one or none. An AEU request that cannot be met waits on the stack, served by the
+  documented rules of :mod:`core.dispatch.stack` (order, offer to freed vehicles, diversion, welfare callbacks); an FRU
+  request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU. With ``batch``
+  every AEU request joins the stack and decision epochs allocate the whole stack at once instead
+  (:mod:`core.dispatch.batch`); diversion and welfare callbacks still apply.
+- Crews take a meal break when it falls due (``Fleet.break_due_s``): at once if idle, else when they next clear;
+  the break is protected (taken at the station, unavailable for ``Fleet.break_s``).
+- A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
+  urgent calls, civilian otherwise, times multiplied by lognormal noise so that "observed" times differ from any
+  estimate), spends its scene time, and an AEU that conveys drives to a hospital (the nearest, or the second
+  nearest with a set probability) and hands over: the call's drawn handover time times the hospital's factor and
+  the hour's (``Hospitals.handover_factor``, ``JobCycle.handover_by_hour``). Then it is clear: it is offered the
+  stack, or drives back to its station at civilian speed. Only the stack's diversion rule stands a vehicle down.
+- Where an idle ambulance waits is ``relocation``'s (:mod:`core.dispatch.relocation`): its station by default, where it
+  cleared with ``none``, or a post that move-up sends it to (never while on a job, at most so often an hour). A
+  crew waiting anywhere but its own station mobilises as on the road.
+- Idle vehicles on the way are at the straight-line interpolation between where they left and where they will wait,
+  on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
+  ``avl_lag_s`` behind. Every such move is recorded (``SimulationResult.moves``): the ground truth of where idle
+  vehicles were, which the study's method has to estimate.
+"""
+
+from __future__ import annotations
+
+import functools
+import heapq
+import logging
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from core.clock import HOURS_PER_WEEK, hours_of_week
+from core.coords import haversine_m
+from core.dispatch.batch import BatchRules
+from core.dispatch.coverage import DemandSurface
+from core.dispatch.policy import Candidates, DispatchPolicy, Request, VehicleType
+from core.dispatch.relocation import RelocationRules
+from core.dispatch.stack import StackRules, stack_pick
+from core.errors import ConfigError, SimulationError
+from core.routing.engine import Router, RoutingEngine
+from core.routing.network import Snapped
+from core.simulation.epochs import auction_stack
+from core.simulation.model import (
+    Calls,
+    DecidedBy,
+    Dispatched,
+    Event,
+    Fleet,
+    Hospitals,
+    JobCycle,
+    Moved,
+    SimulationResult,
+)
+from core.simulation.move_up import book_relocation, relocate
+from core.simulation.state import FleetState, progress_home
+
+__all__ = ["Dispatched", "Moved", "simulate"]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+HOSPITAL_SHORTLIST = 4
+"""Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
+
+
+def _lognormal(rng: np.random.Generator, median: float, sigma: float) -> float:
+    return float(median * np.exp(sigma * rng.standard_normal()))
+
+
+class Simulation:
+    """One run; :func:`simulate` is the public entry point."""
+
+    def __init__(
+        self,
+        engine: RoutingEngine,
+        calls: Calls,
+        fleet: Fleet,
+        hospitals: Hospitals,
+        policy: DispatchPolicy,
+        cycle: JobCycle,
+        epoch: pd.Timestamp,
+        rng: np.random.Generator,
+        progress: Callable[[int], None] | None,
+        choose_hospital: Callable[[int, Snapped, int], int] | None = None,
+        *,
+        first_unit_any_type: bool = False,
+        stack: StackRules | None = None,
+        batch: BatchRules | None = None,
+        relocation: RelocationRules | None = None,
+        demand: DemandSurface | None = None,
+    ) -> None:
+        self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
+        self.batch = batch
+        self.relocation = relocation or RelocationRules()
+        if self.relocation.moves and demand is None:
+            msg = f"relocation {self.relocation.mode!r} needs a demand surface"
+            raise ConfigError(msg)
+        if batch is not None and batch.bid_weights.get("coverage_loss", 0.0) > 0 and demand is None:
+            msg = "decision epochs that bid coverage loss need a demand surface"
+            raise ConfigError(msg)
+        self.demand, self.epoch = demand, epoch
+        self.relocation_booked, self.last_relocation = False, -np.inf
+        self.batches = self.batches_several = self.epoch_bids = 0
+        self.driving_s = 0.0
+        self.epoch_sums: dict[str, float] = {"travel_time": 0.0, "stack_priority": 0.0}
+        """Each factor's sum over the epochs' bids (:attr:`SimulationResult.epoch_factor_sums`)."""
+        self.first_unit_any_type = first_unit_any_type
+        self.rules = stack or StackRules()
+        self.priority = calls.priority.copy()
+        """Each call's place on the stack now (a welfare callback may raise it)."""
+        self.hospital_factor = (
+            np.ones(len(hospitals.lat)) if hospitals.handover_factor is None else hospitals.handover_factor
+        )
+        self.policy, self.cycle, self.rng, self.progress = policy, cycle, rng, progress
+        self.choose_hospital = choose_hospital
+        self.blue: Router = engine.router("blue-light")
+        self.civilian: Router = engine.router("civilian")
+        self.state = FleetState(fleet)
+        self.of_type = {
+            VehicleType.AEU: fleet.vtype == VehicleType.AEU,
+            VehicleType.FRU: fleet.vtype == VehicleType.FRU,
+            VehicleType.ANY: np.ones(len(fleet), dtype=bool),
+        }
+        """Which vehicles are of each requested type (:data:`ANY`: all)."""
+        self.call_pts = engine.snap(calls.lat, calls.lon)
+        self.call_pt = functools.lru_cache(maxsize=8192)(self.call_pts.__getitem__)
+        """One call's snapped point: kept for the calls in hand (each is asked for several times, and building the
+        one-point view cost 4% of a year), not for all of them (a year's would take half a gigabyte)."""
+        self.station_pts = engine.snap(fleet.station_lat, fleet.station_lon)
+        self.hosp_pts = engine.snap(hospitals.lat, hospitals.lon)
+        self.station_pt = [self.station_pts[v] for v in range(len(fleet))]
+        sp = self.station_pts
+        self.dest_pts = Snapped(sp.lat.copy(), sp.lon.copy(), sp.node_idx.copy(), sp.snap_m.copy())
+        """Each vehicle's waiting place on the road network (its station unless relocated): arrays, one row each."""
+        posts = self.relocation.posts
+        if posts is None:  # the default posts: every station (once) and every hospital
+            stations = np.unique(np.c_[fleet.station_lat, fleet.station_lon], axis=0)
+            self.post_lat = np.r_[stations[:, 0], hospitals.lat]
+            self.post_lon = np.r_[stations[:, 1], hospitals.lon]
+        else:
+            self.post_lat, self.post_lon = posts.lat, posts.lon
+        if self.relocation.moves:
+            self.post_pts = engine.snap(self.post_lat, self.post_lon)
+        self.move_times = np.full((len(fleet), self.relocation.max_moves_per_hour), -np.inf)
+        """Each vehicle's latest relocation moves (the cap counts those in the last hour)."""
+        self._rankings: dict[int, IntArray] = {}
+        self.hosp_pt = [self.hosp_pts[h] for h in range(len(hospitals.lat))]
+        self._shortlist: IntArray | None = None
+        """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
+        self._home_trip: dict[tuple[int, int, int], float] = {}
+        """(hospital, station node, speed band) -> civilian drive home: hospitals repeat, scenes do not."""
+        bands = getattr(self.civilian.profile, "band_of_hour", None)
+        self._home_band = np.arange(HOURS_PER_WEEK) if bands is None else np.asarray(bands)
+        """The civilian router's speed band of each hour of week: its times change only from band to band."""
+        horizon_s = float(max(calls.t_s.max(initial=0), fleet.shift_end_s.max(initial=0)))
+        self.horizon_s = horizon_s
+        self._hour_of_week = self._hours(epoch, horizon_s)
+        self.events: list[tuple[float, int, int, int]] = []
+        self.seq = 0
+        self.queue: list[tuple[int, float, int]] = []
+        """The stack: (priority, ready time, call), one entry per AEU still wanted."""
+        self._arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
+        """The stack as arrays (calls, priority, ready time, lat, lon) while it is unchanged."""
+        n = len(fleet)
+        self.job_seq = np.full(n, -1, dtype=np.int64)
+        """Sequence number of each busy vehicle's clear event (a stood-down job's event is then stale)."""
+        self.job_call = np.full(n, -1, dtype=np.int64)
+        self.job_row = np.full(n, -1, dtype=np.int64)
+        self.job_depart = np.zeros(n)
+        self.job_arrival = np.zeros(n)
+        """Moving off and arriving on scene: a vehicle between the two (or before moving off) can be diverted."""
+        self.job_from = np.zeros((n, 2))
+        self.diverted = self.cancelled = self.upgraded = 0
+        self.welfare_at = np.full(len(calls), np.nan)
+        """When each waiting call's next welfare callback is due (one chain per call)."""
+        self.jobs_on_shift = np.zeros(n, dtype=np.int64)
+        self.first_sent = np.zeros(len(calls), dtype=bool)
+        self.conveyed = np.zeros(len(calls), dtype=bool)
+        self.clear_pt: list[Snapped] = list(self.station_pt)
+        """Where each vehicle last cleared (or its station), snapped: the start of its next trip."""
+        self.clear_hospital = np.full(len(fleet), -1, dtype=np.int64)
+        """The hospital each vehicle last cleared at, or -1."""
+        self.rows: list[Dispatched] = []
+        self.moves: list[Moved] = []
+
+    @staticmethod
+    def _hours(epoch: pd.Timestamp, horizon_s: float) -> IntArray:
+        """The London hour of week of every hour since the (hour-aligned) epoch, across clock changes."""
+        if epoch != epoch.floor("h"):
+            msg = f"the simulation epoch {epoch} must be on the hour"
+            raise ConfigError(msg)
+        return hours_of_week(pd.date_range(epoch, periods=int(horizon_s // 3600) + 49, freq="h"))
+
+    def hour(self, t: float) -> int:
+        """Hour of week, London time, at ``t`` seconds after the epoch."""
+        return int(self._hour_of_week[int(t // 3600)])
+
+    def push(self, t: float, kind: Event, arg: int) -> int:
+        self.seq += 1
+        heapq.heappush(self.events, (t, kind, self.seq, arg))
+        return self.seq
+
+    def run(self) -> SimulationResult:
+        f = self.fleet
+        for s in range(len(f.shift_start_s)):
+            self.push(float(f.shift_start_s[s]), Event.SHIFT_START, int(f.shift_vehicle[s]))
+            self.push(float(f.shift_end_s[s]), Event.SHIFT_END, int(f.shift_vehicle[s]))
+            if f.break_due_s is not None and np.isfinite(f.break_due_s[s]):
+                self.push(float(f.break_due_s[s]), Event.BREAK, int(f.shift_vehicle[s]))
+        c = self.calls
+        for i in range(len(c)):
+            self.push(float(c.t_s[i] + c.ready_s[i]), Event.CALL, i)
+        if self.batch is not None and len(c):
+            self.push(float(c.t_s[0]) + self.batch.every_s, Event.EPOCH, -1)
+        done = 0
+        while self.events:
+            t, kind, seq, arg = heapq.heappop(self.events)
+            if kind == Event.CALL:
+                self.on_call(arg, t)
+                done += 1
+                if self.progress is not None and done % 1000 == 0:
+                    self.progress(1000)
+            elif kind == Event.CLEAR:
+                if seq == self.job_seq[arg]:
+                    self.on_clear(arg, t)
+            elif kind == Event.SHIFT_START:
+                self.on_shift_start(arg, t)
+            elif kind == Event.SHIFT_END:
+                self.on_shift_end(arg)
+            elif kind == Event.WELFARE:
+                self.on_welfare(arg, t)
+            elif kind == Event.BREAK:
+                self.on_break_due(arg, t)
+            elif kind == Event.EPOCH:
+                auction_stack(self, t)
+                if self.batch is not None and t < self.horizon_s:
+                    self.push(t + self.batch.every_s, Event.EPOCH, -1)
+            elif kind == Event.RELOCATE:
+                relocate(self, t)
+            else:
+                self.on_break_end(arg, t)
+        if self.progress is not None:
+            self.progress(done % 1000)
+        moves = pd.DataFrame(self.moves, columns=Moved._fields)
+        return SimulationResult(
+            responses=pd.DataFrame(self.rows, columns=Dispatched._fields),
+            unserved_calls=len({q[2] for q in self.queue}),
+            moves=moves,
+            diverted=self.diverted,
+            welfare_cancelled=self.cancelled,
+            welfare_upgraded=self.upgraded,
+            relocations=int(moves["relocated"].sum()),
+            batches=self.batches,
+            batches_several=self.batches_several,
+            driving_s=self.driving_s,
+            epoch_bids=self.epoch_bids,
+            epoch_factor_sums=dict(self.epoch_sums) if self.batch is not None else {},
+        )
+
+    # --- events ---------------------------------------------------------------------------------------------
+    def on_call(self, call: int, t: float) -> None:
+        c = self.calls
+        aeu_wanted, want_fru = int(c.n_aeu[call]), bool(c.want_fru[call])
+        if self.first_unit_any_type and (want_fru or aeu_wanted):
+            sent = self.request(call, t, VehicleType.ANY)
+            if sent is not None:
+                want_fru = False  # the first unit went; an AEU also counts as one of the plan's AEUs
+                aeu_wanted = max(aeu_wanted - 1, 0) if sent == VehicleType.AEU else aeu_wanted
+        if want_fru and self.request(call, t, VehicleType.FRU) is None and aeu_wanted == 0:
+            aeu_wanted = 1  # no car free: an ambulance instead
+        if self.batch is not None:  # the ambulances wanted join the stack for a decision epoch
+            for _ in range(aeu_wanted):
+                self.wait(call, t)
+            if aeu_wanted and self.priority[call] <= self.batch.immediate_up_to:
+                auction_stack(self, t)
+                for _ in range(sum(q[2] == call for q in self.queue)):
+                    self.divert_for(call, t)
+        else:
+            for _ in range(aeu_wanted):
+                if self.request(call, t, VehicleType.AEU) is None:
+                    self.wait(call, t)
+                    self.divert_for(call, t)
+        # no unit at all yet for an urgent call: a car goes first, as a freed car would (core.dispatch.stack, rule 2)
+        urgent = self.priority[call] <= self.rules.fru_up_to
+        if not self.first_sent[call] and (aeu_wanted or want_fru) and urgent:
+            self.request(call, t, VehicleType.FRU)
+
+    def wait(self, call: int, t: float) -> None:
+        """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
+        ready = float(self.calls.t_s[call] + self.calls.ready_s[call])
+        self.queue.append((int(self.priority[call]), ready, call))
+        self._arrays = None
+        r = self.rules
+        if self.priority[call] >= r.welfare_from:
+            waited = t - ready
+            due = ready + (r.welfare_after_s if waited < r.welfare_after_s else waited + r.welfare_every_s)
+            if due != self.welfare_at[call]:
+                self.welfare_at[call] = due
+                self.push(due, Event.WELFARE, call)
+
+    def off_if_shift_ended(self, v: int) -> bool:
+        """A vehicle just free whose shift ended while it was busy goes off duty; whether it did."""
+        st = self.state
+        if not st.off_after_job[v]:
+            return False
+        st.off_after_job[v] = False
+        st.on_shift[v] = False
+        return True
+
+    def on_clear(self, v: int, t: float) -> None:
+        st = self.state
+        st.busy[v] = False
+        self.job_seq[v] = -1
+        if self.off_if_shift_ended(v):
+            return
+        book_relocation(self, t)
+        if st.break_due[v]:
+            self.go_home(v, t)
+            self.start_break(v, max(t, st.t1[v]))
+            return
+        if (
+            self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU
+        ):  # on its way home unless the epoch sends it
+            self.after_job(v, t)
+            auction_stack(self, t)
+            return
+        if not self.offer_stack(v, t, self.clear_pt[v], at_station=False):
+            self.after_job(v, t)
+
+    def on_shift_start(self, v: int, t: float) -> None:
+        st = self.state
+        st.on_shift[v] = True
+        self.jobs_on_shift[v] = 0
+        st.off_after_job[v] = False
+        st.break_due[v] = False
+        if st.busy[v]:
+            return
+        self.stay(v, t, float(st.station_lat[v]), float(st.station_lon[v]), self.station_pt[v], home=True)
+        self.offer_stack(v, t, self.station_pt[v], at_station=True)
+
+    def on_shift_end(self, v: int) -> None:
+        st = self.state
+        st.break_due[v] = False
+        if st.busy[v]:
+            st.off_after_job[v] = True
+        else:
+            st.on_shift[v] = False
+
+    def on_break_due(self, v: int, t: float) -> None:
+        """A crew's break falls due: taken now if idle (at the station, driving back first), else at next clear."""
+        st = self.state
+        if not st.on_shift[v]:
+            return
+        if st.busy[v]:
+            st.break_due[v] = True
+            return
+        if not st.at_home[v]:  # waiting elsewhere (relocated, or where it cleared): back to the station first
+            lat, lon, _ = st.positions(np.array([v]), t)
+            where = self.engine.net.on_road(lat, lon)
+            self.drive_to(v, t, float(lat[0]), float(lon[0]), self.station_pt[v], home=True,
+                          trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
+                          relocated=False)  # fmt: skip
+        self.start_break(v, max(t, st.t1[v]))
+
+    def start_break(self, v: int, at: float) -> None:
+        """Vehicle ``v`` (idle or just clear, heading home) is unavailable until ``at`` + the break."""
+        st = self.state
+        st.busy[v] = True
+        st.break_due[v] = False
+        self.push(at + self.fleet.break_s, Event.BREAK_END, v)
+
+    def on_break_end(self, v: int, t: float) -> None:
+        st = self.state
+        st.busy[v] = False
+        self.clear_pt[v] = self.station_pt[v]
+        self.clear_hospital[v] = -1
+        if self.off_if_shift_ended(v):
+            return
+        self.offer_stack(v, t, self.station_pt[v], at_station=True)
+
+    def on_welfare(self, call: int, t: float) -> None:
+        """A welfare callback to a call still on the stack (:mod:`core.dispatch.stack`, rule 4)."""
+        if t != self.welfare_at[call] or not any(q[2] == call for q in self.queue):
+            return
+        r = self.rules
+        u = float(self.rng.random())
+        if u < r.welfare_cancel_share:
+            self.queue = [q for q in self.queue if q[2] != call]
+            self._arrays = None
+            self.cancelled += 1
+            return
+        if u < r.welfare_cancel_share + r.welfare_upgrade_share and self.priority[call] > 0:
+            self.priority[call] -= 1
+            self.upgraded += 1
+            self.queue = [(int(self.priority[call]), q[1], q[2]) if q[2] == call else q for q in self.queue]
+            self._arrays = None
+        self.welfare_at[call] = t + r.welfare_every_s
+        self.push(t + r.welfare_every_s, Event.WELFARE, call)
+
+    def offer_stack(self, v: int, t: float, where: Snapped, *, at_station: bool) -> bool:
+        """Offer a vehicle just free at ``where`` the stack (rule 2 of :mod:`core.dispatch.stack`); whether taken."""
+        if not self.queue:
+            return False
+        if self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU:
+            auction_stack(self, t)
+            return bool(self.state.busy[v])
+        c = self.calls
+        if self._arrays is None:  # the stack as arrays, rebuilt only when it changed
+            calls = np.array([q[2] for q in self.queue], dtype=np.int64)
+            self._arrays = (calls, np.array([q[0] for q in self.queue], dtype=np.int64),
+                            np.array([q[1] for q in self.queue]), c.lat[calls], c.lon[calls])  # fmt: skip
+        calls, priority, ready, lat, lon = self._arrays
+        d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
+        is_aeu = self.fleet.vtype[v] == VehicleType.AEU
+        eligible = None if is_aeu else (priority <= self.rules.fru_up_to) & ~self.first_sent[calls]
+        pick = stack_pick(priority, ready, d, self.rules, eligible=eligible, nearest_if_none=is_aeu)
+        if pick is None:
+            return False
+        call = int(calls[pick])
+        if is_aeu:
+            self.queue.pop(pick)
+            self._arrays = None
+        self.dispatch(v, call, t, where, at_station=at_station, decided_by=DecidedBy.STACK)
+        return True
+
+    def divert_for(self, call: int, t: float) -> bool:
+        """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
+        r, st, c = self.rules, self.state, self.calls
+        prio = int(self.priority[call])
+        if prio > r.divert_up_to:
+            return False
+        busy = (
+            st.busy
+            & st.on_shift
+            & self.of_type[VehicleType.AEU]
+            & (self.job_arrival > t)
+            & (self.job_seq >= 0)
+        ).nonzero()[0]
+        busy = busy[r.may_divert(prio, self.priority[self.job_call[busy]])]
+        if busy.size == 0:
+            return False
+        heading = self.job_call[busy]  # straight-line progress to the scene, as idle vehicles' progress home
+        lat, lon, _ = progress_home(self.job_from[busy, 0], self.job_from[busy, 1], c.lat[heading],
+                                    c.lon[heading], self.job_depart[busy], self.job_arrival[busy], t)  # fmt: skip
+        d = haversine_m(c.lat[call], c.lon[call], lat, lon)
+        j = int(d.argmin())
+        if d[j] > r.reach_m[prio]:
+            return False
+        v = int(busy[j])
+        where = self.engine.net.on_road(lat[j : j + 1], lon[j : j + 1])  # on a road, no off-road leg
+        self.stand_down(v, t, float(where.lat[0]), float(where.lon[0]))
+        self.clear_pt[v] = where
+        self.clear_hospital[v] = -1
+        if self.batch is not None:  # the diverted ambulance takes the call it was diverted for
+            k = next(i for i, q in enumerate(self.queue) if q[2] == call)
+            self.queue.pop(k)
+            self._arrays = None
+            self.dispatch(v, call, t, where, at_station=False, decided_by=DecidedBy.DIVERSION)
+        elif not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
+            self.go_home(v, t)
+        return True
+
+    def stand_down(self, v: int, t: float, lat: float, lon: float) -> None:
+        """Cancel vehicle ``v``'s job at ``t``, at (lat, lon): no arrival in the record; its call waits again."""
+        st = self.state
+        row = self.rows[self.job_row[v]]
+        call = row.call
+        if row.conveyed:
+            self.conveyed[call] = False
+        # still the first sent, if it was (the record's first_responder)
+        self.rows[self.job_row[v]] = row._replace(
+            arrival_s=float("nan"), clear_s=t, clear_lat=lat, clear_lon=lon, conveyed=False, hospital=-1
+        )
+        self.driving_s -= self.job_arrival[v] - max(t, self.job_depart[v])  # the rest of the way, not driven
+        self.job_seq[v] = -1
+        st.busy[v] = False
+        st.from_lat[v], st.from_lon[v] = lat, lon
+        st.t0[v] = st.t1[v] = t
+        self.diverted += 1
+        self.wait(call, t)
+
+    # --- dispatch -------------------------------------------------------------------------------------------
+    def request(self, call: int, t: float, vtype: VehicleType) -> int | None:
+        """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice; the type sent, or None."""
+        st, f, c = self.state, self.fleet, self.calls
+        idle = (st.on_shift & ~st.busy & self.of_type[vtype]).nonzero()[0]
+        if idle.size == 0:
+            return None
+        lat, lon, home = st.positions(idle, t)
+        dy = lat - c.lat[call]
+        dx = (lon - c.lon[call]) * np.cos(np.radians(c.lat[call]))
+        d2 = dx * dx + dy * dy
+        k = min(self.cycle.candidates_k, idle.size)
+        near = d2.argpartition(k - 1)[:k] if idle.size > k else np.arange(idle.size)
+        near = near[d2[near].argsort(kind="stable")]
+        vehicles = idle[near]
+        rep_lat, rep_lon, rep_home = st.positions(vehicles, t - self.cycle.avl_lag_s)
+        cat = np.concatenate
+        both = self.located(cat((vehicles, vehicles)), cat((lat[near], rep_lat)), cat((lon[near], rep_lon)),
+                            cat((home[near], rep_home)))  # fmt: skip
+        cands = Candidates(
+            vehicle=vehicles,
+            vtype=f.vtype[vehicles],
+            true=both[: len(vehicles)],
+            reported=both[len(vehicles) :],
+            home_ccg_idx=f.home_ccg_idx[vehicles],
+            at_station=home[near] & st.at_home[vehicles],
+            jobs_on_shift=self.jobs_on_shift[vehicles],
+            idle_lat=lat,
+            idle_lon=lon,
+            idle_pos=near,
+        )
+        req = Request(
+            call, t, self.hour(t), vtype, self.call_pt(call), int(c.ccg_idx[call]), bool(c.urgent[call])
+        )
+        pick = self.policy.choose(req, cands)
+        if pick is None:
+            return None
+        v = int(vehicles[pick])
+        if st.busy[v] or not st.on_shift[v]:
+            msg = f"policy chose vehicle {f.vehicle_id[v]}, which is not idle"
+            raise SimulationError(msg)
+        at_station = bool(cands.at_station[pick])
+        self.dispatch(
+            v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station,
+            decided_by=DecidedBy.POLICY,
+        )  # fmt: skip
+        return int(f.vtype[v])
+
+    def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, arrived: BoolArray) -> Snapped:
+        """Vehicles' positions on the road network, with no off-road leg.
+
+        Arrived where it waits (its station, say): that place's own snapped point. On the move: the road node
+        nearest the straight-line position (which may cross parks, rivers or the boundary, while a vehicle is on a
+        road).
+        """
+        sp = self.dest_pts
+        idx, snap = sp.node_idx[vehicles].copy(), sp.snap_m[vehicles].copy()
+        out_lat, out_lon = sp.lat[vehicles].copy(), sp.lon[vehicles].copy()
+        moving = (~arrived).nonzero()[0]
+        if moving.size:
+            road = self.engine.net.on_road(lat[moving], lon[moving])
+            idx[moving], out_lat[moving], out_lon[moving] = road.node_idx, road.lat, road.lon
+            snap[moving] = 0.0
+        return Snapped(out_lat, out_lon, idx, snap)
+
+    def travel_s(self, router: Router, src: Snapped, dst: Snapped, hour: int) -> float:
+        return self.noisy(router.one_to_one(src, dst, depart=hour))
+
+    def noisy(self, est: float) -> float:
+        """A trip's time as driven: the router's estimate times a mean-one lognormal draw."""
+        sigma = self.cycle.travel_sigma
+        return est * float(np.exp(sigma * self.rng.standard_normal() - sigma * sigma / 2))
+
+    def dispatch(
+        self,
+        v: int,
+        call: int,
+        t: float,
+        start: Snapped,
+        *,
+        at_station: bool,
+        decided_by: int,
+        batch: int = -1,
+        bid: float = float("nan"),
+        bids: int = -1,
+    ) -> None:
+        """Send vehicle ``v`` from ``start`` (where it really is) and book its whole job until clear."""
+        c, f, st, cyc = self.calls, self.fleet, self.state, self.cycle
+        hour = self.hour(t)
+        router = self.blue if c.urgent[call] else self.civilian
+        target = self.call_pt(call)
+        mobilise = _lognormal(
+            self.rng, cyc.mobilise_station_s if at_station else cyc.mobilise_road_s, cyc.mobilise_sigma
+        )
+        drive = self.travel_s(router, start, target, hour)
+        self.driving_s += drive - max(st.t1[v] - t, 0.0)  # sent on from its way home: the rest is not driven
+        book_relocation(self, t)
+        arrival = t + mobilise + drive
+        is_aeu = f.vtype[v] == VehicleType.AEU
+        hospital = None
+        if is_aeu and c.convey[call] and not self.conveyed[call]:
+            self.conveyed[call] = True
+            leave = arrival + c.scene_aeu_s[call]
+            hospital, to_hospital = self.hospital_for(call, self.hour(leave))
+            to_hospital = self.noisy(to_hospital)
+            self.driving_s += to_hospital
+            at_hospital = leave + to_hospital
+            handover = c.handover_s[call] * self.hospital_factor[hospital]
+            clear = at_hospital + handover * self.cycle.handover_by_hour[self.hour(at_hospital) % 24]
+            clear_lat, clear_lon = self.hospitals.lat[hospital], self.hospitals.lon[hospital]
+            self.clear_pt[v] = self.hosp_pt[hospital]
+            self.clear_hospital[v] = hospital
+        else:
+            clear = arrival + (c.scene_aeu_s[call] if is_aeu else c.scene_fru_s[call])
+            clear_lat, clear_lon = c.lat[call], c.lon[call]
+            self.clear_pt[v] = target
+            self.clear_hospital[v] = -1
+        first = not self.first_sent[call]
+        self.first_sent[call] = True
+        self.jobs_on_shift[v] += 1
+        self.job_row[v] = len(self.rows)
+        self.rows.append(
+            Dispatched(
+                call=call,
+                vehicle=v,
+                vtype=int(f.vtype[v]),
+                dispatch_s=t,
+                dispatch_lat=float(start.lat[0]),
+                dispatch_lon=float(start.lon[0]),
+                arrival_s=arrival,
+                clear_s=clear,
+                clear_lat=float(clear_lat),
+                clear_lon=float(clear_lon),
+                conveyed=hospital is not None,
+                hospital=-1 if hospital is None else hospital,
+                first_responder=first,
+                decided_by=int(decided_by),
+                batch=batch,
+                bid=bid,
+                n_bids=bids,
+            )
+        )
+        st.busy[v] = True
+        st.from_lat[v], st.from_lon[v] = clear_lat, clear_lon
+        st.t0[v] = st.t1[v] = clear  # at its clear location until it leaves (go_home sets the trip)
+        self.job_call[v], self.job_depart[v], self.job_arrival[v] = call, t + mobilise, arrival
+        self.job_from[v] = float(start.lat[0]), float(start.lon[0])
+        self.job_seq[v] = self.push(clear, Event.CLEAR, v)
+
+    def hospital_for(self, call: int, hour: int) -> tuple[int, float]:
+        """The nearest hospital by blue-light time, or the second nearest as drawn for the call; the time there.
+
+        Only the :data:`HOSPITAL_SHORTLIST` nearest by straight line are routed to. The time comes with the
+        choice because the choice already routed it (a second query for the same trip cost 3% of a year).
+        """
+        if self.choose_hospital is not None:
+            h = self.choose_hospital(call, self.call_pt(call), hour)
+            return h, self.blue.one_to_one(self.call_pt(call), self.hosp_pt[h], depart=hour)
+        if self._shortlist is None:
+            self._shortlist = self._nearest_hospitals()
+        short = self._shortlist[call]
+        times = self.blue.one_to_many(self.call_pt(call), self.hosp_pts[short], depart=hour)
+        order = times.argsort()
+        k = int(order[1] if self.calls.second_hospital[call] and len(order) > 1 else order[0])
+        return int(short[k]), float(times[k])
+
+    def _nearest_hospitals(self, chunk: int = 20_000) -> IntArray:
+        """Every call's :data:`HOSPITAL_SHORTLIST` nearest hospitals by straight line, nearest first.
+
+        Computed in one vectorised pass: call by call it cost more than the routing.
+        """
+        c, h = self.calls, self.hospitals
+        out = np.empty((len(c), min(HOSPITAL_SHORTLIST, len(h.lat))), dtype=np.int64)
+        for s in range(0, len(c), chunk):
+            crow = haversine_m(
+                c.lat[s : s + chunk, None], c.lon[s : s + chunk, None], h.lat[None], h.lon[None]
+            )
+            out[s : s + chunk] = np.argsort(crow, axis=1)[:, : out.shape[1]]
+        return out
+
+    def go_home(self, v: int, t: float) -> None:
+        st = self.state
+        hour = self.hour(t)
+        hospital = int(self.clear_hospital[v])
+        key = (hospital, int(self.station_pts.node_idx[v]), int(self._home_band[hour]))
+        trip = self._home_trip.get(key) if hospital >= 0 else None
+        if trip is None:
+            trip = self.civilian.one_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)
+            if hospital >= 0:
+                self._home_trip[key] = trip
+        self.drive_to(v, t, float(st.from_lat[v]), float(st.from_lon[v]), self.station_pt[v], trip=trip, home=True,
+                      relocated=False, dest=(float(st.station_lat[v]), float(st.station_lon[v])))  # fmt: skip
+
+    def after_job(self, v: int, t: float) -> None:
+        """A vehicle clear and not sent on: home, or (relocation ``none``) waiting where it cleared."""
+        if self.relocation.mode != "none":
+            self.go_home(v, t)
+            return
+        st = self.state
+        self.stay(v, t, float(st.from_lat[v]), float(st.from_lon[v]), self.clear_pt[v], home=False)
+
+    def stay(self, v: int, t: float, lat: float, lon: float, pt: Snapped, *, home: bool) -> None:
+        """Vehicle ``v`` waits from ``t`` where it is, at (lat, lon), on the network ``pt`` (a move of no length)."""
+        st = self.state
+        st.from_lat[v], st.from_lon[v] = lat, lon
+        st.t0[v] = st.t1[v] = t
+        self.wait_at(v, lat, lon, pt, home=home)
+        self.moves.append(Moved(v, t, t, lat, lon, lat, lon, relocated=False))
+
+    def wait_at(self, v: int, lat: float, lon: float, pt: Snapped, *, home: bool) -> None:
+        """Make (lat, lon), on the network ``pt``, where vehicle ``v`` waits once its current move ends."""
+        st, d = self.state, self.dest_pts
+        st.dest_lat[v], st.dest_lon[v], st.at_home[v] = lat, lon, home
+        d.lat[v], d.lon[v], d.node_idx[v], d.snap_m[v] = pt.lat[0], pt.lon[0], pt.node_idx[0], pt.snap_m[0]
+
+    def drive_to(
+        self,
+        v: int,
+        t: float,
+        lat: float,
+        lon: float,
+        pt: Snapped,
+        *,
+        home: bool,
+        trip: float,
+        relocated: bool,
+        dest: tuple[float, float] | None = None,
+    ) -> None:
+        """Send idle vehicle ``v``, now at (lat, lon), to wait at ``pt`` (``trip`` seconds away).
+
+        ``dest`` is where it waits, when not ``pt``'s own point (a station's true place, for the truth log).
+        """
+        st = self.state
+        self.driving_s += trip - max(st.t1[v] - t, 0.0)  # the rest of its current move is not driven
+        st.from_lat[v], st.from_lon[v] = lat, lon
+        st.t0[v], st.t1[v] = t, t + trip
+        to_lat, to_lon = dest or (float(pt.lat[0]), float(pt.lon[0]))
+        self.wait_at(v, to_lat, to_lon, pt, home=home)
+        self.moves.append(Moved(v, t, t + trip, lat, lon, to_lat, to_lon, relocated))
+
+
+def simulate(
+    engine: RoutingEngine,
+    calls: Calls,
+    fleet: Fleet,
+    hospitals: Hospitals,
+    policy: DispatchPolicy,
+    cycle: JobCycle,
+    *,
+    epoch: pd.Timestamp,
+    rng: np.random.Generator,
+    progress: Callable[[int], None] | None = None,
+    choose_hospital: Callable[[int, Snapped, int], int] | None = None,
+    first_unit_any_type: bool = False,
+    stack: StackRules | None = None,
+    batch: BatchRules | None = None,
+    relocation: RelocationRules | None = None,
+    demand: DemandSurface | None = None,
+) -> SimulationResult:
+    """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
+
+    ``progress`` is called with the number of calls handled since its last call (for a progress bar).
+    ``choose_hospital(call, scene, hour)`` replaces the nearest-hospital rule (a conveyance auction, say).
+    ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
+    dispatcher, which sends the fastest idle vehicle whatever the plan). ``stack`` sets the rules for waiting calls
+    (default: no diversion, no welfare callbacks, any reach). ``batch`` serves waiting ambulance requests by
+    decision epochs instead (:mod:`core.dispatch.batch`). ``relocation`` says where idle ambulances wait
+    (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the Category A demand surface.
+    Deterministic for a given ``rng`` state and inputs.
+    """
+    sim = Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
+                      first_unit_any_type=first_unit_any_type, stack=stack, batch=batch, relocation=relocation,
+                      demand=demand)  # fmt: skip
+    result = sim.run()
+    logger.info(
+        "simulated %d calls: %d responses, %d unserved, %d diversions, %d welfare cancellations",
+        len(calls),
+        len(result.responses),
+        result.unserved_calls,
+        result.diverted,
+        result.welfare_cancelled,
+    )
+    return result

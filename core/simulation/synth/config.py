@@ -1,0 +1,300 @@
+"""The synthetic year's calibration, read into typed sections.
+
+One JSON file (``core/data/synth/london_2016.json``), every number with its source or marked as an assumption.
+Reading it checks every number: none negative, every share and probability within [0, 1], and the handover
+distribution with support (a positive median and hour factors), each failure naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from datetime import date
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from core.dispatch.stack import PRIORITY, StackRules
+from core.errors import ConfigError
+from core.io.config import read_config
+
+__all__ = ["Demand", "FleetPlan", "Scenario", "Shift", "SynthConfig", "read_synth_config"]
+
+
+@dataclass(frozen=True)
+class Demand:
+    """How many calls, when, and where."""
+
+    incidents_per_day: float
+    month_factor: tuple[float, ...]
+    weekday_factor: tuple[float, ...]
+    hour_share_weekday: tuple[float, ...]
+    hour_share_weekend: tuple[float, ...]
+    overdispersion: float
+    spatial_fire_share: float
+    jitter_m: float
+    grid_m: float
+    surge_days: dict[str, tuple[float, ...]] = dataclasses.field(default_factory=dict)
+    """``MM-DD`` -> 24 multipliers of that day's demand by London hour of day (New Year's night)."""
+    factor: float = 1.0
+    """Every day's demand times this (a scenario's)."""
+
+    def forecast(self, day: date) -> float:
+        """The day's planned-for demand relative to an average day: month times weekday factor.
+
+        What a roster can follow: not the day's random effect, a surge or a scenario.
+        """
+        return self.month_factor[day.month - 1] * self.weekday_factor[day.weekday()]
+
+    @property
+    def forecast_peak(self) -> float:
+        """The largest :meth:`forecast` of any day of any year."""
+        return max(self.month_factor) * max(self.weekday_factor)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A documented what-if on top of the calibration: demand and handovers times a factor."""
+
+    demand_factor: float
+    handover_factor: float
+
+
+@dataclass(frozen=True)
+class Shift:
+    """A shift pattern: local start hour, length, and the share of units working it."""
+
+    start_hour: int
+    hours: int
+    share: float
+
+
+@dataclass(frozen=True)
+class FleetPlan:
+    """How many units of each type, and their shifts."""
+
+    aeu_units: int
+    fru_units: int
+    min_aeu_per_station: int
+    shifts: tuple[Shift, ...]
+    break_after_h: float = 0.0
+    """A crew's meal break falls due this long into its shift (0: no breaks)."""
+    break_minutes: float = 0.0
+    off_road_share: float = 0.0
+    """Each vehicle-shift is not staffed with this probability."""
+    roster_follows_demand: bool = False
+    """Staff each day's shifts in proportion to the day's forecast demand (:meth:`Demand.forecast`); the unit
+    counts are then those of an average day."""
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """The whole calibration (sections as in the file)."""
+
+    name: str
+    description: str
+    demand: Demand
+    category_share: dict[str, float]
+    urgent: frozenset[str]
+    chief_complaints: dict[str, dict[str, float]]
+    plans: dict[str, dict[str, float]]
+    job_cycle: dict[str, Any]
+    fleet: FleetPlan
+    source: Path
+    stack: StackRules = dataclasses.field(default_factory=StackRules)
+    stack_rank: dict[str, int] = dataclasses.field(default_factory=lambda: dict(PRIORITY))
+    """Each category's place on the stack (``stack.rank``; categories may share one)."""
+    scenarios: dict[str, Scenario] = dataclasses.field(default_factory=dict)
+
+    def with_scenario(self, name: str | None) -> SynthConfig:
+        """The calibration under scenario ``name`` (None: as it is).
+
+        Raises
+        ------
+        ConfigError
+            For a scenario the file does not define.
+        """
+        if name is None:
+            return self
+        if name not in self.scenarios:
+            msg = f"{self.source.name}: no scenario {name!r} (it has {', '.join(sorted(self.scenarios)) or 'none'})"
+            raise ConfigError(msg)
+        s = self.scenarios[name]
+        cycle = {
+            **self.job_cycle,
+            "handover_median_s": self.job_cycle["handover_median_s"] * s.handover_factor,
+        }
+        return dataclasses.replace(
+            self, demand=dataclasses.replace(self.demand, factor=self.demand.factor * s.demand_factor),
+            job_cycle=cycle,
+        )  # fmt: skip
+
+
+def _drop_notes(section: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in section.items() if not k.endswith("source")}
+
+
+def _is_share(name: str) -> bool:
+    return any(w in name for w in ("share", "probability")) or name.startswith(
+        ("plans.", "chief_complaints.")
+    )
+
+
+def _check_numbers(doc: Any, path: Path, name: str = "") -> None:
+    """Refuse negative numbers anywhere, and shares or probabilities outside [0, 1] (module docstring).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the dotted field.
+    """
+    if isinstance(doc, dict):
+        for k, v in dict.items(doc):
+            _check_numbers(v, path, f"{name}.{k}" if name else str(k))
+    elif isinstance(doc, list):
+        for k, v in enumerate(doc):
+            _check_numbers(v, path, f"{name}[{k}]")
+    elif isinstance(doc, (int, float)) and not isinstance(doc, bool):
+        problem = None
+        if not math.isfinite(doc):
+            problem = "not a finite number"
+        elif doc < 0:
+            problem = "negative"
+        elif _is_share(name) and doc > 1:
+            problem = "a share or probability, so at most 1"
+        if problem:
+            msg = f"{path.name}, field {name!r}: {problem} ({doc})"
+            raise ConfigError(msg)
+
+
+def _flag(doc: dict[str, Any], key: str, path: Path, section: str) -> bool:
+    """A true/false setting (absent: false); anything else is refused, as ``"false"`` would read as true."""
+    value = doc.get(key, False)
+    if not isinstance(value, bool):
+        msg = f"{path.name}, field '{section}.{key}': true or false, not {value!r}"
+        raise ConfigError(msg)
+    return value
+
+
+def _stack_rank(doc: dict[str, Any], path: Path) -> dict[str, int]:
+    """``stack.rank``: each category's place on the stack (0 first, at most one place per category)."""
+    ranks = {c: int(doc.get("rank", PRIORITY)[c]) for c in PRIORITY}
+    if any(not 0 <= r < len(PRIORITY) for r in ranks.values()):
+        msg = f"{path.name}, field 'stack.rank': places run from 0 to {len(PRIORITY) - 1}"
+        raise ConfigError(msg)
+    return ranks
+
+
+def _stack_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> StackRules:
+    """The ``stack`` section (categories at their ``ranks``); a rule switched off by ``null``."""
+
+    def rank(key: str, off: int) -> int:
+        value = doc.get(key)
+        if value is None:
+            return off
+        if value not in PRIORITY:
+            msg = f"{path.name}, field 'stack.{key}': {value!r} is not a category ({', '.join(PRIORITY)})"
+            raise ConfigError(msg)
+        return ranks[value]
+
+    reach_km = doc["reach_km"]
+    reach = [math.inf] * len(PRIORITY)
+    for c in PRIORITY:  # categories sharing a place share the shortest reach
+        reach[ranks[c]] = min(reach[ranks[c]], float(reach_km[c]) * 1000.0)
+    settings: dict[str, Any] = {
+        "reach_m": tuple(reach),
+        "fru_up_to": rank("fru_up_to", -1),
+        "divert_up_to": rank("divert_up_to", -1),
+        "divert_from": rank("divert_from", len(PRIORITY)),
+        "welfare_from": rank("welfare_from", len(PRIORITY)),
+        "welfare_after_s": float(doc["welfare_after_minutes"]) * 60.0,
+        "welfare_every_s": float(doc["welfare_every_minutes"]) * 60.0,
+        "welfare_cancel_share": float(doc["welfare_cancel_share"]),
+        "welfare_upgrade_share": float(doc["welfare_upgrade_share"]),
+    }
+    try:
+        return StackRules(**settings)
+    except ConfigError as err:
+        msg = f"{path.name}, field 'stack': {err}"
+        raise ConfigError(msg) from err
+
+
+def _check_handover(jc: dict[str, Any], path: Path) -> None:
+    hours = [float(x) for x in jc["handover_by_hour"]]
+    problem = None
+    if not float(jc["handover_median_s"]) > 0:
+        problem, key = "must be positive: the handover distribution needs support", "handover_median_s"
+    elif len(hours) != 24 or not all(h > 0 for h in hours):
+        problem, key = "24 positive factors, one per hour of day", "handover_by_hour"
+    if problem:
+        msg = f"{path.name}, field 'job_cycle.{key}': {problem}"
+        raise ConfigError(msg)
+
+
+def read_synth_config(path: Path | None = None) -> SynthConfig:
+    """Read the calibration file (default: the bundled London 2016 one).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the missing or malformed section.
+    """
+    path = path or Path(str(resources.files("core") / "data" / "synth" / "london_2016.json"))
+
+    def build(doc: dict[str, Any]) -> SynthConfig:
+        _check_numbers(doc, path)
+        d = doc["demand"]
+        f = doc["fleet"]
+        cats = doc["categories"]
+        _check_handover(doc["job_cycle"], path)
+        surge = {
+            str(day): tuple(float(x) for x in hours) for day, hours in dict.items(d.get("surge_days", {}))
+        }
+        if any(len(h) != 24 for h in surge.values()):
+            msg = f"{path.name}, field 'demand.surge_days': 24 factors a day, one per hour"
+            raise ConfigError(msg)
+        brk = f.get("meal_break") or {"after_hours": 0, "minutes": 0}
+        ranks = _stack_rank(doc["stack"], path) if "stack" in doc else dict(PRIORITY)
+        return SynthConfig(
+            name=str(doc["name"]),
+            description=str(doc.get("description", "")),
+            demand=Demand(
+                incidents_per_day=float(d["incidents_per_day"]),
+                month_factor=tuple(float(x) for x in d["month_factor"]),
+                weekday_factor=tuple(float(x) for x in d["weekday_factor"]),
+                hour_share_weekday=tuple(float(x) for x in d["hour_share_weekday"]),
+                hour_share_weekend=tuple(float(x) for x in d["hour_share_weekend"]),
+                overdispersion=float(d["overdispersion"]),
+                spatial_fire_share=float(d["spatial_fire_share"]),
+                jitter_m=float(d["jitter_m"]),
+                grid_m=float(d["grid_m"]),
+                surge_days=surge,
+            ),
+            category_share={k: float(v) for k, v in cats["share"].items()},
+            urgent=frozenset(cats["urgent"]),
+            chief_complaints={k: dict(v) for k, v in _drop_notes(doc["chief_complaints"]).items()},
+            plans={k: dict(v) for k, v in _drop_notes(doc["plans"]).items()},
+            job_cycle=_drop_notes(doc["job_cycle"]),
+            fleet=FleetPlan(
+                aeu_units=int(f["aeu_units"]),
+                fru_units=int(f["fru_units"]),
+                min_aeu_per_station=int(f["min_aeu_per_station"]),
+                shifts=tuple(
+                    Shift(int(s["start_hour"]), int(s["hours"]), float(s["share"])) for s in f["shifts"]
+                ),
+                break_after_h=float(brk["after_hours"]),
+                break_minutes=float(brk["minutes"]),
+                off_road_share=float(f.get("off_road_share", 0.0)),
+                roster_follows_demand=_flag(f, "roster_follows_demand", path, "fleet"),
+            ),
+            source=path,
+            stack=_stack_rules(doc["stack"], path, ranks) if "stack" in doc else StackRules(),
+            stack_rank=ranks,
+            scenarios={
+                str(k): Scenario(float(v["demand_factor"]), float(v["handover_factor"]))
+                for k, v in dict.items(d.get("scenarios", {}))
+            },
+        )
+
+    return read_config(path, "synthetic-data configuration", build)

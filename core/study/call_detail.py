@@ -1,0 +1,199 @@
+"""One call explained for a reviewer: both vehicles with their routes, every bidder and its bid breakdown.
+
+:func:`explain` turns a :class:`core.study.evaluation.CallEvaluator`'s verdict into plain data (JSON-ready dicts, lists,
+floats and strings), because it travels from a worker through Redis to the dashboard. Routes are polylines of
+``[lat, lon]`` pairs rounded to 5 decimals (about 1 m), with repeated points dropped: a day's details then stay a
+few megabytes. Travel times are seconds, distances metres; an unreachable time is ``None`` (JSON has no inf).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import NotRequired, TypedDict, cast
+
+import numpy as np
+import pandas as pd
+
+from core.coords import haversine_m
+from core.routing.network import Snapped
+from core.study.evaluation import CallEvaluation, CallEvaluator
+
+__all__ = [
+    "NEAR_PLACE_M",
+    "Bidder",
+    "CallDetail",
+    "Journey",
+    "describe_place",
+    "explain",
+    "parse_detail",
+    "vehicle_of",
+]
+
+NEAR_PLACE_M = 300.0
+"""A vehicle this close to a station or hospital is said to be *at* it, metres."""
+
+
+class Journey(TypedDict):
+    """A vehicle's drive to the call: where from, how long, the route (``[lat, lon]`` pairs)."""
+
+    vehicle_id: str
+    vehicle_type: str
+    travel_s: float | None
+    distance_m: float | None
+    origin: str
+    lat: float
+    lon: float
+    route: list[list[float]]
+    dispatch_time: NotRequired[str]
+    """The historical vehicle's only: when it was sent (ISO 8601)."""
+    observed_s: NotRequired[float | None]
+    """The historical vehicle's only: its recorded arrival - dispatch."""
+
+
+class Bidder(TypedDict):
+    """One idle vehicle's bid: its factor values and weighted contributions, in the detail's factor order."""
+
+    vehicle_id: str
+    vehicle_type: str
+    lat: float
+    lon: float
+    values: list[float | None]
+    contributions: list[float | None]
+    bid: float | None
+
+
+class CallDetail(TypedDict):
+    """One call explained (:func:`explain`): what a worker stores in Redis and the dashboard reads back."""
+
+    incident_id: str
+    call_time: str
+    category: str
+    ccg: str | None
+    lat: float
+    lon: float
+    mechanism: str
+    factors: list[str]
+    weights: list[float]
+    historical: Journey | None
+    winner: Journey | None
+    bidders: list[Bidder]
+    different: bool
+
+
+def vehicle_of(journey: Journey | None) -> str | None:
+    """The vehicle of a journey, or None when there is none (no historical vehicle, no winner)."""
+    return None if journey is None else journey["vehicle_id"]
+
+
+def parse_detail(raw: str | bytes) -> CallDetail:
+    """A stored :class:`CallDetail` read back (written by this code: its shape is trusted, its JSON parsed)."""
+    return cast(CallDetail, json.loads(raw))
+
+
+def _num(x: float) -> float | None:
+    return round(float(x), 1) if math.isfinite(x) else None
+
+
+def _polyline(lat: np.ndarray, lon: np.ndarray) -> list[list[float]]:
+    pts = np.round(np.column_stack([lat, lon]), 5)
+    if len(pts) > 1:
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+        pts = pts[keep]
+    return [[float(a), float(b)] for a, b in pts]
+
+
+def describe_place(ev: CallEvaluator, lat: float, lon: float) -> str:
+    """Where a vehicle was: at a named station or hospital, or "on the road"."""
+    for table in (ev.ds.stations, ev.ds.hospitals):
+        if len(table):
+            d = haversine_m(lat, lon, table["lat"].to_numpy(float), table["lon"].to_numpy(float))
+            k = int(np.argmin(d))
+            if d[k] <= NEAR_PLACE_M:
+                return f"at {table['name'].iloc[k]}"
+    return "on the road"
+
+
+def _journey(
+    ev: CallEvaluator,
+    start: Snapped,
+    target: Snapped,
+    depart: pd.Timestamp,
+    vehicle_id: str,
+    lat: float,
+    lon: float,
+) -> Journey:
+    route = ev.router.route(start, target, depart=depart.to_pydatetime())
+    return {
+        "vehicle_id": vehicle_id,
+        "vehicle_type": str(ev.vehicle_type.get(vehicle_id, "?")),
+        "travel_s": _num(route.travel_time_s),
+        "distance_m": _num(route.distance_m),
+        "origin": describe_place(ev, lat, lon),
+        "lat": round(lat, 5),
+        "lon": round(lon, 5),
+        "route": _polyline(route.lat, route.lon),
+    }
+
+
+def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] | None = None) -> CallDetail:
+    """The evaluated call ``e``, its historical vehicle, the winner and every bidder, as plain data.
+
+    ``historical`` is the first vehicle dispatched, routed from its recorded dispatch point at its dispatch time
+    (plus ``observed_s``, its recorded arrival - dispatch); ``winner`` is routed from its estimated position at the
+    call time. Either is ``None`` when there is none (no response recorded; no idle vehicle in the neighbourhood).
+    ``bidders`` are in bid order, each with its factor values and weighted contributions. ``point`` is the call's
+    place (lat, lon) for a call that is not in the data set (a live one).
+    """
+    incident_id, when = e.incident_id, e.call_time
+    lat, lon = point if point is not None else ev.call(incident_id)[1:3]
+    target = ev.engine.snap([lat], [lon])
+    historical = None
+    if e.historical_vehicle is not None:
+        h = ev.first.loc[incident_id]
+        hlat, hlon = cast(float, h["dispatch_lat"]), cast(float, h["dispatch_lon"])
+        dispatched = cast(pd.Timestamp, h["dispatch_time"])
+        start = ev.engine.net.on_road(np.array([hlat]), np.array([hlon]))
+        historical = _journey(ev, start, target, dispatched, e.historical_vehicle, hlat, hlon)
+        historical["dispatch_time"] = dispatched.isoformat()
+        historical["origin"] += " (recorded at dispatch)"
+        historical["observed_s"] = _num(e.historical_observed_s)
+    winner: Journey | None = None
+    bidders: list[Bidder] = []
+    if e.bids is not None and e.idle is not None:
+        t, idle = e.bids, e.idle
+        order = np.argsort(t.bids, kind="stable")
+        for k in order:
+            bidders.append(
+                {
+                    "vehicle_id": t.vehicle_id[k],
+                    "vehicle_type": idle.vehicle_type[k],
+                    "lat": round(float(idle.lat[k]), 5),
+                    "lon": round(float(idle.lon[k]), 5),
+                    "values": [_num(v) for v in t.values[k]],
+                    "contributions": [_num(v) for v in t.contributions[k]],
+                    "bid": _num(t.bids[k]),
+                }
+            )
+        if e.winner_vehicle is not None:
+            k = idle.vehicle_id.index(e.winner_vehicle)
+            start = ev.engine.net.on_road(idle.lat[k : k + 1], idle.lon[k : k + 1])
+            winner = _journey(
+                ev, start, target, when, e.winner_vehicle, float(idle.lat[k]), float(idle.lon[k])
+            )
+    return {
+        "incident_id": incident_id,
+        "call_time": when.isoformat(),
+        "category": e.category,
+        "ccg": e.ccg,
+        "lat": lat,
+        "lon": lon,
+        "mechanism": ev.mechanism,
+        "factors": [] if e.bids is None else list(e.bids.factors),
+        "weights": [] if e.bids is None else [float(w) for w in e.bids.weights],
+        "historical": historical,
+        "winner": winner,
+        "bidders": bidders,
+        "different": e.different,
+    }

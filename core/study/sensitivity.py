@@ -1,0 +1,134 @@
+"""The synthetic gain as a function of its assumptions, changed one at a time.
+
+The "historical" record of the synthetic world is written by a *model* of a dispatcher
+(:mod:`core.dispatch.policies`), and the study's method brings assumptions of its own; the gain the method reports
+depends on both. Each :class:`Setting` changes one assumption from the baseline
+(``core/data/synth/dispatcher.json``, the 20 km² circle, the default idle model), generates the same calls again
+(same seed: demand is on its own random streams) with that dispatcher where it changed, and evaluates every
+Category A call the study's way. The last settings replace the model by a dispatcher that sends the truly fastest
+vehicle: of the types the call's plan asks for (as the model does), and of either type first (the negative
+control, whose "gain" is the method's own bias).
+
+SYNTHETIC: a finding here is about the model, not about any ambulance service.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import date
+from typing import Literal
+
+import pandas as pd
+
+from core.dispatch.policies import DispatcherModel, FastestPolicy, read_dispatcher_model
+from core.records.incidents import Dataset
+from core.routing.engine import RoutingEngine
+from core.simulation.synth import generate_dataset
+from core.study.evaluation import CallEvaluator
+from core.study.experiments import category_a_ids, experiment_result
+from core.study.idle import DEFAULT_IDLE_MODEL, IdleFleet
+
+__all__ = ["SENSITIVITY_COLUMNS", "Setting", "run_sensitivity", "settings"]
+
+SENSITIVITY_COLUMNS = (
+    "assumption", "value", "calls", "n_with_bidders", "historical_mean_s", "auction_mean_s", "gain_s",
+    "gain_ci95_low_s", "gain_ci95_high_s", "all_calls_gain_s", "share_different", "paired_p",
+    "other_type_share_of_gain",
+)  # fmt: skip
+"""The columns of the sensitivity table, one row per setting."""
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One assumption changed from the baseline (or none: the baseline itself)."""
+
+    assumption: str
+    value: str
+    dispatcher: DispatcherModel
+    box_km: float | None = None
+    """The neighbourhood as a square of this side, instead of the 20 km² circle."""
+    idle_model: str = DEFAULT_IDLE_MODEL
+    fastest: Literal["either type", "plan's types"] | None = None
+    """The negative control's dispatcher instead of the model: the truly fastest vehicle, of either type first or
+    only of the types of the call's plan."""
+
+
+def settings(base: DispatcherModel | None = None) -> list[Setting]:
+    """The baseline, then each assumption set to "none" and to twice the baseline, and the method's choices."""
+    b = base or read_dispatcher_model()
+    r = dataclasses.replace
+    other_profile = "blue-light" if b.estimate_profile != "blue-light" else "civilian"
+    return [
+        Setting(
+            "baseline",
+            f"{b.estimate_profile} estimates, AVL lag {b.avl_lag_s:g} s, home-CCG "
+            f"{b.home_ccg_penalty_s:g} s, noise {b.choice_noise_s:g} s",
+            b,
+        ),
+        Setting("AVL lag", "0 s", r(b, avl_lag_s=0.0)),
+        Setting("AVL lag", f"{2 * b.avl_lag_s:g} s", r(b, avl_lag_s=2 * b.avl_lag_s)),
+        Setting("dispatcher's estimates", other_profile, r(b, estimate_profile=other_profile)),
+        Setting("home-CCG preference", "0 s", r(b, home_ccg_penalty_s=0.0)),
+        Setting(
+            "home-CCG preference",
+            f"{2 * b.home_ccg_penalty_s:g} s",
+            r(b, home_ccg_penalty_s=2 * b.home_ccg_penalty_s),
+        ),
+        Setting("choice noise", "0 s", r(b, choice_noise_s=0.0)),
+        Setting("choice noise", f"{2 * b.choice_noise_s:g} s", r(b, choice_noise_s=2 * b.choice_noise_s)),
+        Setting("neighbourhood", "20 × 20 km box", b, box_km=20.0),
+        Setting("idle model", "interpolate (the study's)", b, idle_model="interpolate"),
+        Setting(
+            "all four above",
+            "none (blue-light estimates, no lag, no preference, no noise)",
+            r(b, estimate_profile="blue-light", avl_lag_s=0.0, home_ccg_penalty_s=0.0, choice_noise_s=0.0),
+        ),
+        Setting("dispatcher", "truly fastest of the plan's types", b, fastest="plan's types"),
+        Setting("dispatcher", "truly fastest of either type (negative control)", b, fastest="either type"),
+    ]
+
+
+def run_sensitivity(
+    engine: RoutingEngine,
+    *,
+    start: date,
+    days: int,
+    seed: int,
+    sweep: list[Setting] | None = None,
+    progress: Callable[[Setting], None] | None = None,
+) -> pd.DataFrame:
+    """One row per setting (:data:`SENSITIVITY_COLUMNS`): the gain over every Category A call, with its CI.
+
+    ``other_type_share_of_gain`` is the share of the gain from calls whose winner has another type than the
+    historical vehicle (the study's bidders are idle vehicles of any type).
+
+    Settings with the same dispatcher share one generated record, and those with the same idle model too its idle
+    fleet (its routes). ``progress`` is called as each setting is done.
+    """
+    records: dict[tuple[DispatcherModel, str | None], Dataset] = {}
+    fleets: dict[tuple[DispatcherModel, str | None, str], IdleFleet] = {}
+    rows = []
+    for s in sweep if sweep is not None else settings():
+        key = (s.dispatcher, s.fastest)
+        if key not in records:
+            extra = {} if s.fastest is None else {"policy": FastestPolicy(engine),
+                                                   "first_unit_any_type": s.fastest == "either type"}  # fmt: skip
+            records[key] = generate_dataset(engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher,
+                                            **extra)  # fmt: skip
+        ds = records[key]
+        idle = fleets.get((*key, s.idle_model))
+        if idle is None:
+            idle = fleets[(*key, s.idle_model)] = IdleFleet(ds, engine, model=s.idle_model)
+        evaluator = CallEvaluator(ds, engine, box_km=s.box_km, idle=idle)
+        result = experiment_result(evaluator.evaluate_many(category_a_ids(ds)), s.assumption, engine="blue-light",
+                                   mechanism="ssi", seed=seed)  # fmt: skip
+        f, c = result.figures(), result.comparison
+        low, high = c.mean_difference_ci95_s
+        rows.append((s.assumption, s.value, f["calls"], f["n_with_bidders"], c.mean_a_s, c.mean_b_s,
+                     c.mean_difference_s, low, high, f["all_calls_mean_difference_s"], f["share_different"],
+                     c.paired_p, f["gain_other_type"]["share_of_gain"]))  # fmt: skip
+        if progress is not None:
+            progress(s)
+    return pd.DataFrame(rows, columns=list(SENSITIVITY_COLUMNS))
