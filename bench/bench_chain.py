@@ -1,5 +1,5 @@
 """The whole chain in one run: generate a synthetic span, evaluate its Category A calls in one process, then through
-real workers; one table, dated and with the commit, that the README's throughput numbers are copied from.
+real workers; one table, dated and with the commit, also written to bench/results/chain.json for the docs.
 
     python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR | --data DIR]
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import resource
-import subprocess
 import tempfile
 import time
 from datetime import date, datetime, timedelta
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from core.records.categories import CATEGORY_A
+from results import commit, write_result
 from speed_probe import Steal, probe_s
 
 START = date(2016, 1, 1)
@@ -110,18 +110,6 @@ def _in_child(fn: Any, *args: Any) -> dict[str, Any]:
     return {**result, "steal": steal.share()}
 
 
-def _commit() -> str:
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        )
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, check=True)  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return sha.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--days", type=int, default=366)
@@ -144,7 +132,7 @@ def main() -> None:
     span = f"{args.data}: {one['label']}" if args.data else (
         f"SYNTHETIC {START} to {START + timedelta(days=args.days - 1)} (seed {args.seed})")  # fmt: skip
     print(
-        f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {_commit()}, this machine; {span}"
+        f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {commit()}, this machine; {span}"
     )
     print(f"machine speed (bench/speed_probe.py, lower is faster): {probe_before:.2f} s before, "
           f"{probe_after:.2f} s after")  # fmt: skip
@@ -165,6 +153,17 @@ def main() -> None:
         verdict = ("met" if met else "MISSED") if target else ""
         print(f"| {label} | {m['n']:,} {unit} | {m['seconds']:,.1f} | {m['n'] / m['seconds']:,.0f} | {peak} | "
               f"{m['steal']:.0%} | {target} | {verdict} |")  # fmt: skip
+    write_result(
+        "chain",
+        "The chain: generate, then evaluate every Category A call in one process and through the workers",
+        [
+            {"what": label, "measured": m["seconds"], "unit": "s", "items": m["n"], "target": target,
+             "met": bool(met) if target else None, "n": 1}
+            for label, m, _unit, target, met in rows
+        ],
+        probe_s=probe_after,
+        data=span,
+    )  # fmt: skip
     print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
           f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
           f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "

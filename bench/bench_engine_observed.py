@@ -20,7 +20,7 @@ import time
 import numpy as np
 from scipy import stats
 
-from bluelight.cli_journeys import accuracy_table
+from bluelight.commands.journeys import accuracy_table
 from core.io import open_engine, read_profile
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.routing.accuracy import (

@@ -1,7 +1,8 @@
 """How fast this machine runs right now, for the benchmarks to print beside their seconds.
 
 The same code on the same data has taken from 1x to 3x as long on this machine from one hour or day to the next
-(README, "Performance"): it is a virtual machine, and its hypervisor at times gives a third of its CPU time to
+(CHANGELOG.md keeps the measurements): it is a virtual machine, and its hypervisor at times gives a third of its
+CPU time to
 others (*steal*, counted by the kernel in ``/proc/stat``). So a benchmark's seconds mean little without the
 machine's speed beside them. Two measures:
 

@@ -1,32 +1,92 @@
 """``bluelight``: one click group; each subcommand is a short function whose docstring is its help.
 
+The commands live in :mod:`bluelight.commands`, one module per topic, and are registered by one table,
+:data:`COMMANDS`. A command's module is imported only when that command runs (or shows its own help), so
+``bluelight --help`` reads the summaries from the modules' source instead and loads neither NumPy nor the domain.
+
 Domain errors (:class:`core.errors.BluelightError`) become a one-line message and exit code 1 here, at the edge,
 and nowhere else. Options fall back to ``BLUELIGHT_*`` environment variables.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
+import importlib.util
+import inspect
 import logging
 import sys
-from datetime import datetime
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import click
 
-from bluelight.options import network_option, output_folder, parse_at, road_engine
 from core.errors import BluelightError
-from core.routing.profiles import PROFILE_NAMES
 
-ATTRIBUTION = (
-    "Road network: Ordnance Survey road centre-lines (2001), contains OS data (c) Crown copyright and database "
-    "right, with TfL speed limits (2011), Open Government Licence; via the shp2graph R package. Stations: "
-    "(c) OpenStreetMap contributors, ODbL 1.0."
-)
+COMMANDS: dict[str, str] = {
+    "eta": "bluelight.commands.routing:eta",
+    "network": "bluelight.commands.routing:network_info",
+    "demo": "bluelight.commands.routing:demo",
+    "generate": "bluelight.commands.data:generate",
+    "validate": "bluelight.commands.data:validate",
+    "calibrate-report": "bluelight.commands.data:calibrate_report",
+    "journeys": "bluelight.commands.journeys:journeys",
+    "calibrate-profile": "bluelight.commands.journeys:calibrate_profile",
+    "experiment": "bluelight.commands.experiments:experiment",
+    "benchmark-engines": "bluelight.commands.experiments:benchmark_engines_command",
+    "negative-control": "bluelight.commands.experiments:negative_control_command",
+    "sensitivity": "bluelight.commands.experiments:sensitivity_command",
+    "closed-loop": "bluelight.commands.closed_loop:closed_loop_command",
+    "closed-loop-compare": "bluelight.commands.closed_loop:closed_loop_compare_command",
+    "tune-weights": "bluelight.commands.closed_loop:tune_weights_command",
+    "feed": "bluelight.commands.live:feed",
+    "worker": "bluelight.commands.workers:worker",
+    "replay": "bluelight.commands.workers:replay",
+    "serve": "bluelight.commands.workers:serve",
+}
+"""Every subcommand: its name and where its click command is (``module:attribute``)."""
 
 
-class _Group(click.Group):
-    """Turns a :class:`BluelightError` into ``Error: <message>`` and exit code 1."""
+@cache
+def summary(target: str) -> str:
+    """A command's help as its docstring gives it, read from its module's source without importing it.
+
+    Click takes a command's help from its function's docstring (cut at a form feed); this reads the same text with
+    :mod:`ast`, so listing the commands costs a parse, not the imports of nineteen commands.
+    """
+    module, attr = target.split(":")
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None, module
+    for node in ast.parse(Path(spec.origin).read_text()).body:
+        if isinstance(node, ast.FunctionDef) and node.name == attr:
+            return inspect.cleandoc(ast.get_docstring(node) or "").split("\f")[0]
+    msg = f"{target}: no such command function"
+    raise LookupError(msg)
+
+
+class _Commands(click.Group):
+    """The :data:`COMMANDS`, imported when used; a :class:`BluelightError` becomes ``Error: <message>``, exit 1."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        target = COMMANDS.get(cmd_name)
+        if target is None:
+            return None
+        module, attr = target.split(":")
+        command = getattr(importlib.import_module(module), attr)
+        assert isinstance(command, click.Command), target
+        return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """Click's own listing (:meth:`click.Group.format_commands`), from :func:`summary`."""
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = [(n, click.Command(n, help=summary(COMMANDS[n])).get_short_help_str(limit)) for n in names]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
@@ -36,7 +96,7 @@ class _Group(click.Group):
 
 
 @click.group(
-    cls=_Group, context_settings={"auto_envvar_prefix": "BLUELIGHT", "help_option_names": ["-h", "--help"]}
+    cls=_Commands, context_settings={"auto_envvar_prefix": "BLUELIGHT", "help_option_names": ["-h", "--help"]}
 )
 @click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug) on stderr.")
 def main(verbose: int) -> None:
@@ -45,88 +105,3 @@ def main(verbose: int) -> None:
     logging.basicConfig(
         level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr
     )
-
-
-@main.command()
-@click.option(
-    "--from",
-    "sources",
-    type=click.Path(path_type=Path, dir_okay=False),
-    required=True,
-    help="CSV of starting points: id,lat,lon.",
-)
-@click.option(
-    "--to",
-    "targets",
-    type=click.Path(path_type=Path, dir_okay=False),
-    required=True,
-    help="CSV of destinations: id,lat,lon and optionally time (ISO; overrides --at for that row).",
-)
-@click.option(
-    "--profile",
-    default="blue-light",
-    show_default=True,
-    help=f"{' | '.join(PROFILE_NAMES)}, or a profile JSON file.",
-)
-@click.option(
-    "--at", "depart", callback=parse_at, help="Departure time, ISO (naive = London time). Default: now."
-)
-@click.option("--nearest", is_flag=True, help="Only the fastest source for each target.")
-@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Output CSV (default: stdout).")
-@network_option
-def eta(
-    sources: Path,
-    targets: Path,
-    profile: str,
-    depart: datetime,
-    nearest: bool,
-    out: Path | None,
-    network: Path | None,
-) -> None:
-    """Travel times from every source to every target: target_id,source_id,eta_s,distance_m,snap_m."""
-    from core.io.points import read_points
-    from core.routing.eta import eta_table
-
-    src, tgt = read_points(sources), read_points(targets)
-    if out is not None:
-        output_folder(out.parent, force=True)  # one file among others: only the folder must be writable
-    engine = road_engine(network)
-    table = eta_table(engine, engine.router(profile), src, tgt, depart=depart, nearest=nearest)
-    text = table.to_csv(index=False, float_format="%.1f")
-    if out is None:
-        click.echo(text, nl=False)
-    else:
-        out.write_text(text)
-        click.echo(f"wrote {len(table):,} rows to {out}", err=True)
-
-
-@main.command("network")
-@network_option
-def network_info(network: Path | None) -> None:
-    """What a road network holds and what its import dropped."""
-    from core.io.network import open_network
-
-    net = open_network(network)
-    click.echo(
-        f"{net.name}: {net.n_nodes:,} nodes, {net.n_arcs:,} arcs, {net.arc_length_m.sum() / 2000:,.0f} km of road"
-    )
-    click.echo(net.report.summary())
-
-
-@main.command()
-@network_option
-def demo(network: Path | None) -> None:
-    """Show the routing engine at work: the nearest ambulance station to a few London calls, by profile and hour."""
-    from core.io.geography import load_geography
-    from core.io.reference import las_stations
-    from core.routing.demo import DEMO_CALLS, nearest_stations
-
-    engine = road_engine(network)
-    click.echo("Nearest London Ambulance Service station to each call, by profile (minutes:seconds)\n")
-    table = nearest_stations(engine, DEMO_CALLS, las_stations(load_geography()))
-    click.echo(table.to_string(index=False))
-    click.echo(f"\n{ATTRIBUTION}")
-
-
-# the commands by topic attach themselves to ``main``
-from bluelight import cli_data, cli_experiments, cli_journeys, cli_live, cli_workers  # noqa: E402,F401

@@ -19,6 +19,11 @@ from core.study.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def shown(item: str | None) -> str | None:
+    """What a progress bar shows of its latest item: the item, as the step told it."""
+    return item
+
+
 def parse_at(_ctx: click.Context, _param: click.Parameter, value: str | None) -> datetime:
     """``--at``: an ISO date-time (London time without an offset), or now."""
     if value is None:

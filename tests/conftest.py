@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,19 +17,31 @@ DATA = Path(__file__).parent / "data"
 NETWORKS = DATA / "networks"
 TINY_NETWORKS = sorted(p.name for p in NETWORKS.iterdir() if (p / "edges.csv").exists())
 WESTMINSTER = DATA / "westminster_drive_osmnx.graphml"
+DASHBOARD_TESTS = Path(__file__).parent / "dashboard"
+
+
+SLOW = os.environ.get("BLUELIGHT_SLOW") == "1"
+"""Run the tests marked slow (real worker processes, servers, a browser): ``.ci/run`` sets it, so CI skips none."""
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Under pytest-xdist (``--dist loadgroup``, as ``.ci/run`` runs the suite): each file's tests stay in one
+    """Slow tests: those marked so, and every test that uses the dashboard's real workers; skipped unless
+    ``BLUELIGHT_SLOW=1``.
+
+    Under pytest-xdist (``--dist loadgroup``, as ``.ci/run`` runs the suite): each file's tests stay in one
     process, so a module's fixtures are built once, and every dashboard test shares one process, so their two
     session-wide rq workers are started once (spread by file, four workers on two cores: the browser test took 176 s,
     not 143 s).
     """
+    for item in items:
+        if "workers" in getattr(item, "fixturenames", ()) and item.path.is_relative_to(DASHBOARD_TESTS):
+            item.add_marker(pytest.mark.slow)
+        if not SLOW and item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.skip(reason="slow: run with BLUELIGHT_SLOW=1 (CI does)"))
     if not hasattr(config, "workerinput"):  # not an xdist worker: the suite runs in this one process
         return
-    dashboard = Path(__file__).parent / "dashboard"
     for item in items:
-        group = "dashboard" if item.path.is_relative_to(dashboard) else str(item.path)
+        group = "dashboard" if item.path.is_relative_to(DASHBOARD_TESTS) else str(item.path)
         item.add_marker(pytest.mark.xdist_group(group))
 
 

@@ -85,11 +85,11 @@ def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
-def test_readme_documents_every_column() -> None:
-    """The README's data-set tables stay true to the schema."""
+def test_the_docs_document_every_column() -> None:
+    """The data-set format page's tables stay true to the schema."""
     from core.records.incidents import TABLES
 
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    readme = (Path(__file__).parents[1] / "docs" / "data" / "datasets.md").read_text()
     for table, columns in TABLES.items():
         assert f"`{table}`" in readme
         for col in columns:

@@ -9,9 +9,9 @@ fleet simulation (:func:`core.simulation.events.simulate`, ``relocation=``) does
   or a clear, idle ambulances bid to move to a *post* where coverage has dropped. A move's value is the Category A
   demand (calls per hour, :mod:`core.dispatch.coverage`) that it newly covers within 8 minutes, less what it leaves
   uncovered where it waits now, times :attr:`RelocationRules.value_s` seconds per call-per-hour; its cost is the
-  civilian drive to the post plus :attr:`RelocationRules.move_penalty_s`. The pair with the highest value less
+  civilian drive to the post plus ``RelocationRules.move_penalty_s``. The pair with the highest value less
   cost moves if that is positive, for up to :attr:`RelocationRules.rounds` rounds (a sequential single-item
-  auction over posts). No ambulance moves more than :attr:`RelocationRules.max_moves_per_hour` times in an hour.
+  auction over posts). No ambulance moves more than ``RelocationRules.max_moves_per_hour`` times in an hour.
 - ``compliance``: the published baseline, a compliance table (as control rooms keep on paper): for ``n`` idle
   ambulances, the first ``n`` posts of a nested greedy maximal-coverage ranking of the hour's demand should be
   manned; idle ambulances are assigned to those posts by the least total straight-line distance

@@ -59,7 +59,7 @@ def find_table(folder: Path, table: str) -> Path | None:
 
 
 def read_raw(path: Path) -> pd.DataFrame:
-    """A table file as read: CSV cells as text (blank as ""), Parquet columns as typed (:func:`read_table`)."""
+    """A table file as read: CSV cells as text (blank as ""), Parquet columns as typed (``_tables.read_table``)."""
     return read_table(path)
 
 

@@ -4,7 +4,8 @@
   source of the bundled network; it has no one-way data, so every edge is two-way.
 - :func:`read_graphml`: an OSMnx GraphML export of OpenStreetMap (``oneway``, ``maxspeed`` strings such as
   ``"20 mph"`` and lists of ``highway`` values are understood).
-- :func:`read_csv_network`: the plain format a service can bring its own network in (README, "Network CSV").
+- :func:`read_csv_network`: the plain format a service can bring its own network in
+  (``docs/data/networks.md``, "Network CSV").
 - :func:`save_network` / :func:`load_network`: the compact ``.npz`` artefact of a built network.
 
 Readers return a :class:`~core.routing.network.RawNetwork`; :func:`open_network` also builds it.
@@ -160,7 +161,7 @@ def read_os_network(nodes_csv: Path, edges_csv: Path, shapes_csv: Path | None = 
 
 
 def read_csv_network(nodes_csv: Path, edges_csv: Path) -> RawNetwork:
-    """Read a network in Bluelight's plain CSV format (README, "Network CSV").
+    """Read a network in Bluelight's plain CSV format (``docs/data/networks.md``, "Network CSV").
 
     ``nodes.csv``: ``node_id`` and either ``lat,lon`` (WGS84) or ``easting,northing`` (EPSG:27700 metres).
     ``edges.csv``: ``u, v, road_class, maxspeed_kph`` and optionally ``length_m`` (default: the great-circle

@@ -1,4 +1,4 @@
-"""Reading travel-time profiles from their JSON files (format: ``core/data/profiles/*.json`` and the README)."""
+"""Reading travel-time profiles from their JSON files (format: ``docs/data/profiles.md``)."""
 
 from __future__ import annotations
 

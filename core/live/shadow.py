@@ -72,6 +72,7 @@ CALL_SCHEMA: dict[str, Any] = {
     },
     "description": "The place is lat and lon (WGS84), or easting and northing (British National Grid, metres).",
 }
+"""The JSON Schema of a call (``POST /api/v1/calls``), served in the API's OpenAPI description."""
 STATUS_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "A vehicle's status (AVL) update",
@@ -85,6 +86,7 @@ STATUS_SCHEMA: dict[str, Any] = {
     },
     "description": "An available vehicle must say where it is (lat and lon, or easting and northing).",
 }
+"""The JSON Schema of a status update (``POST /api/v1/vehicles/{id}/status``)."""
 _CALL = Draft202012Validator(CALL_SCHEMA)
 _STATUS = Draft202012Validator(STATUS_SCHEMA)
 

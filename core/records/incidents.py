@@ -52,7 +52,8 @@ def as_text(column: pd.Series) -> npt.NDArray[np.object_]:
     """A column's values as Python strings, as ``column.astype(str)`` has them, not copied where they already are.
 
     Ids read from a file already are: converting them anyway, to pandas' Arrow strings and back for a lookup (0.3 s
-    a column of 1.7 million on a slow hour), cost the evaluator's set-up on a year about 15% (README, Performance).
+    a column of 1.7 million on a slow hour), cost the evaluator's set-up on a year about 15% (measured 22 Dec
+    2026; CHANGELOG.md).
     """
     values = column.to_numpy(dtype=object)
     if pd.api.types.infer_dtype(values, skipna=False) == "string":

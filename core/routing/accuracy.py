@@ -268,7 +268,7 @@ def score_profile(
 def benchmark_document(
     prepared: PreparedJourneys, reports: list[AccuracyReport], floor: tuple[int, float]
 ) -> dict[str, Any]:
-    """What ``summary.json`` of an observed-journeys benchmark holds (``profiles`` keys: :meth:`summary`)."""
+    """What ``summary.json`` of an observed-journeys benchmark holds (``profiles`` keys: ``summary()``)."""
     return {
         "data": prepared.journeys.description or prepared.journeys.source,
         "source": prepared.journeys.source,

@@ -20,6 +20,7 @@ from core.routing.network import ROAD_CLASSES, RoadNetwork
 __all__ = ["BASEMAP_CLASSES", "TOLERANCE_M", "basemap_geojson", "road_chains", "simplify"]
 
 BASEMAP_CLASSES = ("motorway", "a_road", "b_road")
+"""The road classes the basemap draws."""
 TOLERANCE_M = 15.0
 """Largest distance a simplified line strays from the road, metres."""
 

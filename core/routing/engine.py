@@ -534,7 +534,8 @@ class StraightLineRouter:
 class RoutingEngine:
     """The contraction hierarchy of one network and a router per profile, all prepared once and kept warm.
 
-    Routers are asked for by :class:`Profile`, or by name or path when the engine was given ``read_profile``
+    Routers are asked for by :data:`~core.routing.profiles.Profile`, or by name or path when the engine was
+    given ``read_profile``
     (routing reads no files: :func:`core.io.engine.open_engine` builds an engine that reads bundled and JSON profiles).
 
     >>> from core.io import load_london, read_profile
@@ -563,7 +564,10 @@ class RoutingEngine:
         logger.info("contraction hierarchy of %s built in %.2f s", net.name, time.perf_counter() - started)
 
     def snap(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> Snapped:
-        """Snap points to this network within the engine's ``max_snap_m`` (see :meth:`RoadNetwork.snap`)."""
+        """Snap points to this network within the engine's ``max_snap_m``.
+
+        See :meth:`core.routing.network.RoadNetwork.snap`.
+        """
         return self.net.snap(lat, lon, max_snap_m=self.max_snap_m)
 
     def _profile(self, name_or_path: str) -> Profile:
@@ -576,7 +580,7 @@ class RoutingEngine:
         return self._read_profile(name_or_path)
 
     def router(self, profile: str | Profile, *, keep: bool = True) -> Router:
-        """The router for a profile: a bundled name, a JSON path, or a :class:`Profile` object.
+        """The router for a profile: a bundled name, a JSON path, or a :data:`~core.routing.profiles.Profile` object.
 
         Routers are kept for the engine's life (each prepared band costs about 3 MB); ``keep=False`` builds one
         that is not, for short-lived profiles such as a calibration's trial speeds.

@@ -98,7 +98,8 @@ class ProfileFit:
 
     profile: NetworkProfile
     band_delay_s: FloatArray
-    """The fixed delay of attendance journeys (call handling + turnout) in each of :data:`TIME_BANDS`."""
+    """The fixed delay of attendance journeys (call handling + turnout) in each of
+    :data:`~core.routing.profiles.TIME_BANDS`."""
     fixed_delay_s: float
     """Its mean over the fitted attendance journeys."""
     parameters: dict[str, Any]

@@ -163,3 +163,4 @@ class StraightLineProfile:
 
 
 Profile = NetworkProfile | StraightLineProfile
+"""Either kind of profile: what a router is built from."""

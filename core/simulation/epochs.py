@@ -3,7 +3,7 @@
 With :class:`core.dispatch.batch.BatchRules`, every waiting ambulance request joins the stack and, every
 ``every_s``, :func:`auction_stack` routes each call's nearest idle ambulances, adds the weighted factors of
 :func:`epoch_factors` and lets :func:`core.dispatch.batch.assign` pair them. Functions of the running
-:class:`~core.simulation.events.Simulation`, kept apart because only batch mode uses them.
+simulation (``core.simulation.events._Simulation``), kept apart because only batch mode uses them.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from core.dispatch.stack import stack_order
 from core.simulation.model import DecidedBy
 
 if TYPE_CHECKING:
-    from core.simulation.events import Simulation
+    from core.simulation.events import _Simulation
 
 __all__ = ["auction_stack", "epoch_factors"]
 
@@ -30,7 +30,7 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 
-def auction_stack(sim: Simulation, t: float) -> None:
+def auction_stack(sim: _Simulation, t: float) -> None:
     """A decision epoch (:mod:`core.dispatch.batch`): every waiting AEU request auctioned among idle AEUs."""
     rules, st, c = sim.batch, sim.state, sim.calls
     if rules is None or not sim.queue:
@@ -95,7 +95,7 @@ def auction_stack(sim: Simulation, t: float) -> None:
 
 
 def epoch_factors(
-    sim: Simulation, idle: IntArray, calls: IntArray, lat: FloatArray, lon: FloatArray, t: float
+    sim: _Simulation, idle: IntArray, calls: IntArray, lat: FloatArray, lon: FloatArray, t: float
 ) -> dict[str, FloatArray]:
     """The weighted bid factors beyond travel time of an epoch's (ambulance, call) pairs, in their own units.
 

@@ -1,8 +1,8 @@
 """The fleet simulation: one discrete-event engine, with a pluggable dispatch policy, for a day or a year.
 
 The generator runs it with the historical-dispatcher model (:mod:`core.dispatch.policies`) to write a synthetic year;
-an auction plugs in as another :class:`DispatchPolicy` to replay the same calls closed-loop. There is one
-simulation, not one per use.
+an auction plugs in as another :class:`~core.dispatch.policy.DispatchPolicy` to replay the same calls
+closed-loop. There is one simulation, not one per use.
 
 Model
 -----
@@ -29,7 +29,8 @@ Model
   cleared with ``none``, or a post that move-up sends it to (never while on a job, at most so often an hour). A
   crew waiting anywhere but its own station mobilises as on the road.
 - Idle vehicles on the way are at the straight-line interpolation between where they left and where they will wait,
-  on the road nearest to it (:func:`progress_home`). What the CAD shows (``reported`` positions) lags
+  on the road nearest to it (:func:`~core.simulation.state.progress_home`). What the CAD shows (``reported``
+  positions) lags
   ``avl_lag_s`` behind. Every such move is recorded (``SimulationResult.moves``): the ground truth of where idle
   vehicles were, which the study's method has to estimate.
 """
@@ -70,7 +71,7 @@ from core.simulation.model import (
 from core.simulation.move_up import book_relocation, relocate
 from core.simulation.state import FleetState, progress_home
 
-__all__ = ["Dispatched", "Moved", "simulate"]
+__all__ = ["simulate"]
 
 logger = logging.getLogger(__name__)
 
@@ -86,7 +87,7 @@ def _lognormal(rng: np.random.Generator, median: float, sigma: float) -> float:
     return float(median * np.exp(sigma * rng.standard_normal()))
 
 
-class Simulation:
+class _Simulation:
     """One run; :func:`simulate` is the public entry point."""
 
     def __init__(
@@ -122,7 +123,8 @@ class Simulation:
         self.batches = self.batches_several = self.epoch_bids = 0
         self.driving_s = 0.0
         self.epoch_sums: dict[str, float] = {"travel_time": 0.0, "stack_priority": 0.0}
-        """Each factor's sum over the epochs' bids (:attr:`SimulationResult.epoch_factor_sums`)."""
+        """Each factor's sum over the epochs' bids
+        (:attr:`~core.simulation.model.SimulationResult.epoch_factor_sums`)."""
         self.first_unit_any_type = first_unit_any_type
         self.rules = stack or StackRules()
         self.priority = calls.priority.copy()
@@ -140,7 +142,7 @@ class Simulation:
             VehicleType.FRU: fleet.vtype == VehicleType.FRU,
             VehicleType.ANY: np.ones(len(fleet), dtype=bool),
         }
-        """Which vehicles are of each requested type (:data:`ANY`: all)."""
+        """Which vehicles are of each requested type (``VehicleType.ANY``: all)."""
         self.call_pts = engine.snap(calls.lat, calls.lon)
         self.call_pt = functools.lru_cache(maxsize=8192)(self.call_pts.__getitem__)
         """One call's snapped point: kept for the calls in hand (each is asked for several times, and building the
@@ -768,7 +770,7 @@ def simulate(
     (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the Category A demand surface.
     Deterministic for a given ``rng`` state and inputs.
     """
-    sim = Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
+    sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
                       first_unit_any_type=first_unit_any_type, stack=stack, batch=batch, relocation=relocation,
                       demand=demand)  # fmt: skip
     result = sim.run()

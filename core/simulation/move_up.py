@@ -3,7 +3,7 @@
 Relocation decisions are booked when the idle fleet changes (:func:`book_relocation`, at most one per
 ``every_s``) and made by :func:`relocate` with the rules of :mod:`core.dispatch.relocation`: the compliance table,
 or a sequential single-item auction of posts. Functions of the running
-:class:`~core.simulation.events.Simulation`, kept apart because only move-up uses them.
+simulation (``core.simulation.events._Simulation``), kept apart because only move-up uses them.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from core.dispatch.relocation import compliance_ranking, compliance_targets, mov
 from core.simulation.model import Event
 
 if TYPE_CHECKING:
-    from core.simulation.events import Simulation
+    from core.simulation.events import _Simulation
 
 __all__ = ["POST_RADIUS_M", "book_relocation", "move_up", "relocate"]
 
@@ -27,7 +27,7 @@ POST_RADIUS_M = 300.0
 """An ambulance waiting this close to a post is at it (the compliance table sends it nowhere)."""
 
 
-def book_relocation(sim: Simulation, t: float) -> None:
+def book_relocation(sim: _Simulation, t: float) -> None:
     """The idle fleet changed (a dispatch, a clear): book a relocation decision, at most one per ``every_s``."""
     r = sim.relocation
     if not r.moves or sim.relocation_booked:
@@ -36,7 +36,7 @@ def book_relocation(sim: Simulation, t: float) -> None:
     sim.push(max(t, sim.last_relocation + r.every_s), Event.RELOCATE, -1)
 
 
-def relocate(sim: Simulation, t: float) -> None:
+def relocate(sim: _Simulation, t: float) -> None:
     """A relocation decision: idle ambulances moved to posts (:mod:`core.dispatch.relocation`), none over its cap."""
     sim.relocation_booked, sim.last_relocation = False, t
     st, r = sim.state, sim.relocation
@@ -90,7 +90,7 @@ def relocate(sim: Simulation, t: float) -> None:
         free[i] = False
 
 
-def move_up(sim: Simulation, v: int, post: int, t: float, lat: float, lon: float, trip: float) -> None:
+def move_up(sim: _Simulation, v: int, post: int, t: float, lat: float, lon: float, trip: float) -> None:
     """Send idle ambulance ``v`` (now at lat, lon) to wait at ``post``; count it against its hourly cap."""
     st = sim.state
     home = haversine_m(sim.post_lat[post], sim.post_lon[post], st.station_lat[v], st.station_lon[v]) < 50.0

@@ -6,10 +6,11 @@ historical vehicle (the first one dispatched) is timed with the same routing eng
 location and time to the incident; the winner from its estimated position at the call time. Both are *simulated*
 travel times, as in the study, so the two engines can be compared on equal terms.
 
-On synthetic data the evaluator can also be given the simulation's truth (:class:`core.simulation.true_positions.
-TruePositions`): the winner is then also timed from where it really was (the *oracle* timing, SYNTHETIC only), and
-the distance between its estimated and its true position is recorded. The winner is still chosen from the
-estimates, as the method must; the difference between the two timings is the estimation bias.
+On synthetic data the evaluator can also be given the simulation's truth
+(:class:`~core.simulation.true_positions.TruePositions`): the winner is then also timed from where it really
+was (the *oracle* timing, SYNTHETIC only), and the distance between its estimated and its true position is
+recorded. The winner is still chosen from the estimates, as the method must; the difference between the two
+timings is the estimation bias.
 """
 
 from __future__ import annotations
@@ -297,7 +298,8 @@ class CallEvaluator:
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
         first = first_sent(r)
         self.first = first[kept].set_index("incident_id")
-        """Each call's historical vehicle, where and when it was sent and when it arrived (:func:`first_sent`)."""
+        """Each call's historical vehicle, where and when it was sent and when it arrived
+        (:func:`~core.records.incidents.first_sent`)."""
         f = self.first
         # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
         incident_of = first_row_of(as_text(r["incident_id"]), incident_ids)

@@ -121,7 +121,7 @@ class ExperimentResult:
     mechanism: str
     seed: int
     calls: pd.DataFrame
-    """One row per evaluated call (:meth:`CallEvaluator.evaluate_many` columns)."""
+    """One row per evaluated call (:meth:`~core.study.evaluation.CallEvaluator.evaluate_many` columns)."""
     comparison: Comparison
     """Historical vs auction travel times, over calls where the auction had a bidder."""
     what: str = "Category A"

@@ -65,7 +65,7 @@ IDLE_MODELS = ("home-then-wait", "interpolate")
 """Where an idle vehicle is taken to be (module docstring); ``interpolate`` is the study's."""
 
 DEFAULT_IDLE_MODEL = "home-then-wait"
-"""The model closer to the true positions of the synthetic world (README, "Results on SYNTHETIC data")."""
+"""The model closer to the true positions of the synthetic world (``docs/results.md``)."""
 
 
 LONDON_CENTRE = (51.5074, -0.1278)

@@ -2,7 +2,8 @@
 
 The world is the whole data set's span dispatched by a configuration (:mod:`core.closed_loop.replay_world`), so choosing
 another day replays the same world; choosing the record again draws the record's fleet. The replay's own callbacks
-(:mod:`dashboard.callbacks.replay`) draw the world's fleet and review cards once :data:`ids.WORLD_READY` names it.
+(:mod:`dashboard.callbacks.replay`) draw the world's fleet and review cards once
+:data:`dashboard.ids.WORLD_READY` names it.
 """
 
 from __future__ import annotations

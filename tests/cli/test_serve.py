@@ -19,6 +19,8 @@ from tests.cli.runner import run
 from workers.embedded import free_port, private_redis
 from workers.queue import connect
 
+pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

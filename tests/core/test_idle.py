@@ -271,10 +271,7 @@ def test_the_routes_swept_ahead_of_a_query_get_their_own_times(engine: RoutingEn
     router = engine.router("civilian")
     for i in ahead[:: max(1, len(ahead) // 40)]:
         ends = engine.snap([iv.from_lat[i], iv.to_lat[i]], [iv.from_lon[i], iv.to_lon[i]])
-        assert (
-            iv.duration[i]
-            == router.route(ends[0], ends[1], depart=int(iv.depart_hour[i])).travel_time_s
-        )
+        assert iv.duration[i] == router.route(ends[0], ends[1], depart=int(iv.depart_hour[i])).travel_time_s
         assert fleet._route(int(i)).cum_m[-1] <= iv.reach_m[i] + 1e-6
 
 

@@ -86,7 +86,7 @@ def test_impossible_rules_are_refused(settings: dict[str, Any]) -> None:
 def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, Any]]]:
     """A synthetic winter day (scarce by calibration) with every dispatch's stack state logged."""
     log: list[dict[str, Any]] = []
-    original = simulation.Simulation.dispatch
+    original = simulation._Simulation.dispatch
 
     def logged(self: Any, v: int, call: int, t: float, start: Any, *, at_station: bool, **how: Any) -> None:
         log.append({
@@ -99,7 +99,7 @@ def scarce_day(engine: RoutingEngine) -> tuple[SyntheticWorld, list[dict[str, An
         original(self, v, call, t, start, at_station=at_station, **how)
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(simulation.Simulation, "dispatch", logged)
+    mp.setattr(simulation._Simulation, "dispatch", logged)
     try:
         world = generate_world(engine, start=date(2016, 1, 5), days=1, seed=11)
     finally:

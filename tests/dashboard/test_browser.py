@@ -23,6 +23,8 @@ from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser, chromium_paths, serve_in_thread
 from tests.dashboard.conftest import SETTINGS
 
+pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
+
 if chromium_paths() is None and not os.environ.get("BLUELIGHT_REQUIRE_BROWSER"):
     pytest.skip("Chromium and chromedriver are not installed", allow_module_level=True)
 

@@ -20,6 +20,8 @@ from workers import live
 from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect
 
+pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
+
 TOKEN = "fault-test-token"
 ENV = {"BLUELIGHT_API_TOKEN": TOKEN}
 

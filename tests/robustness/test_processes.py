@@ -14,6 +14,8 @@ import pytest
 
 from workers.embedded import free_port
 
+pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
+
 
 def test_a_worker_waiting_for_redis_says_so_and_stops_on_one_sigterm() -> None:
     url = f"redis://127.0.0.1:{free_port()}/0"  # nothing listens there

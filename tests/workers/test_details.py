@@ -19,6 +19,7 @@ from workers.queue import submit_benchmark, submit_calls, submit_lfb_experiment,
 from workers.results import BENCHMARK_KEY, LFB_KEY, key, read_detail, read_progress, read_table_result
 
 
+@pytest.mark.slow
 def test_details_are_stored_with_their_results(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str, engine: RoutingEngine
 ) -> None:

@@ -52,6 +52,7 @@ def test_a_long_run_is_submitted_in_the_default_chunks(conn: Redis, demo: Datase
     assert len(run.job_ids) == -(-len(ids) // chunk_size_for(len(ids)))
 
 
+@pytest.mark.slow
 def test_a_run_through_real_workers_matches_the_core(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str, engine: RoutingEngine
 ) -> None:
@@ -74,6 +75,7 @@ def test_a_run_through_real_workers_matches_the_core(
     assert max(r["worker_jobs"] for r in results) >= 2
 
 
+@pytest.mark.slow
 def test_double_submission_at_once_gives_one_set_of_results(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
 ) -> None:
@@ -106,6 +108,7 @@ def test_double_submission_at_once_gives_one_set_of_results(
     assert len(read_results(conn, a.run_id)) == 60  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow
 def test_a_job_that_raises_fails_with_its_reason_and_others_finish(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
 ) -> None:
@@ -136,6 +139,7 @@ def test_a_job_that_raises_fails_with_its_reason_and_others_finish(
     assert "the job asks for not-this-one" in next(iter(read_progress(conn, other.run_id).failures.values()))
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_result_and_duplicates_none(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
 ) -> None:
@@ -157,6 +161,7 @@ def test_a_killed_worker_loses_no_result_and_duplicates_none(
     assert reconcile(conn, run.run_id) == 0
 
 
+@pytest.mark.slow
 def test_a_job_taken_by_a_worker_that_died_before_starting_it_is_run(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
 ) -> None:
@@ -200,6 +205,7 @@ def test_results_frame_is_plain_data(conn: Redis) -> None:
     assert len(frame) == 1 and isinstance(frame, pd.DataFrame)
 
 
+@pytest.mark.slow
 def test_redis_restarted_during_a_run(demo: Dataset, fingerprint: str) -> None:
     """A Redis without persistence restarts mid-run: the worker reconnects (warm), the submitter notices the run has
     gone and submits it again, and the run completes with exactly one result per call."""
@@ -280,6 +286,7 @@ def test_a_job_that_started_while_reconcile_looked_is_not_run_again(
     assert Job.fetch(run.job_ids[0], connection=conn, serializer=JSONSerializer).get_status() == "started"
 
 
+@pytest.mark.slow
 def test_a_job_that_finished_while_reconcile_looked_is_not_run_again(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -10,7 +10,6 @@ from typing import Any
 
 import click
 
-from bluelight.cli import main
 from bluelight.options import (
     chosen_redis_url,
     data_option,
@@ -20,7 +19,7 @@ from bluelight.options import (
 )
 
 
-@main.command()
+@click.command()
 @click.option("--url", default=None, help="Redis URL (default: REDIS_URL).")
 @click.option("--queue", "queues", multiple=True, help="Queue to work (repeatable; default: dispatch).")
 @click.option("--burst", is_flag=True, help="Stop when the queues are empty.")
@@ -37,7 +36,7 @@ def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path
     run_worker(redis_url, queues=list(queues) or None, data_dir=data_dir, burst=burst)
 
 
-@main.command()
+@click.command()
 @click.option("--date", "day", type=click.DateTime(["%Y-%m-%d"]), required=True, help="The day to replay.")
 @click.option("--ccg", default=None, help="Only calls in this CCG (e.g. haringey).")
 @embedded_url_option
@@ -140,7 +139,7 @@ def _print_day_summary(results: Any, ds: Any) -> None:
     click.echo(f"auction chose a different vehicle: {share:.1%}")
 
 
-@main.command()
+@click.command()
 @click.option(
     "--host",
     default="127.0.0.1",

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import click
 
-from bluelight.cli import main
 from bluelight.options import data_option, read_data
 
 
-@main.command()
+@click.command()
 @data_option
 @click.option("--date", "day", type=click.DateTime(["%Y-%m-%d"]), required=True, help="The day to play.")
 @click.option("--speed", type=click.FloatRange(min=0.01), default=10.0, show_default=True,

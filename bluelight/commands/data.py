@@ -8,7 +8,6 @@ from pathlib import Path
 
 import click
 
-from bluelight.cli import main
 from bluelight.options import (
     MAX_DAYS,
     YEARS,
@@ -19,7 +18,7 @@ from bluelight.options import (
 )
 
 
-@main.command()
+@click.command()
 @click.option(
     "--year",
     type=click.IntRange(*YEARS),
@@ -93,7 +92,7 @@ _data_argument = click.argument("positional", metavar="[DATA_DIR]", required=Fal
                                 type=click.Path(path_type=Path, file_okay=False))  # fmt: skip
 
 
-@main.command()
+@click.command()
 @_data_argument
 @data_option
 @click.option("--max-problems", type=click.IntRange(min=1), default=1000, show_default=True)
@@ -116,7 +115,7 @@ def validate(positional: Path | None, data_dir: Path | None, max_problems: int) 
     )
 
 
-@main.command("calibrate-report")
+@click.command("calibrate-report")
 @_data_argument
 @data_option
 @click.option("--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), default=None,

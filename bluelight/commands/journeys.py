@@ -12,7 +12,6 @@ from typing import Any
 
 import click
 
-from bluelight.cli import main
 from bluelight.options import output_folder, road_engine, stations_option
 
 REAL_LABEL = "REAL DATA"
@@ -50,7 +49,7 @@ def read_records(records: Path | None, stations: Path | None) -> Any:
     return recs
 
 
-@main.group()
+@click.group()
 def journeys() -> None:
     """Observed journeys (real vehicle journeys) for benchmarking and calibrating the routing engine."""
 
@@ -142,7 +141,7 @@ def observed_benchmark(
     )
 
 
-@main.command("calibrate-profile")
+@click.command("calibrate-profile")
 @click.option(
     "--observed",
     type=click.Path(path_type=Path, dir_okay=False),
