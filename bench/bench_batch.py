@@ -32,8 +32,13 @@ def main() -> None:
     args = ap.parse_args()
     configs = [Config.parse(c) for c in args.configs.split(",")]
     cases = [Case(d, date.fromisoformat(d)) for d in args.days.split(",")]
-    table = compare(open_engine(), cases=cases, configs=configs, seeds=range(1, args.seeds + 1),
-                    progress=lambda what: print(what, file=sys.stderr))  # fmt: skip
+    table = compare(
+        open_engine(),
+        cases=cases,
+        configs=configs,
+        seeds=range(1, args.seeds + 1),
+        progress=lambda what: print(what, file=sys.stderr),
+    )
     names = [c.name for c in configs]
     for case in cases:
         t = table[table["case"] == case.label]
@@ -53,9 +58,11 @@ def main() -> None:
                 if r["epochs"] and np.isfinite(base)
                 else "no epochs, or no one-call ssi run to compare with"
             )
-            print(f"  {name!s:22s} simulated day {r['simulate_s']:6.1f} s (target <= 120 s: "
-                  f"{'met' if r['simulate_s'] <= 120 else 'MISSED'}); {r['epochs']:,.0f} epochs, {epoch}; "
-                  f"{r['relocations']:,.0f} relocations")  # fmt: skip
+            print(
+                f"  {name!s:22s} simulated day {r['simulate_s']:6.1f} s (target <= 120 s: "
+                f"{'met' if r['simulate_s'] <= 120 else 'MISSED'}); {r['epochs']:,.0f} epochs, {epoch}; "
+                f"{r['relocations']:,.0f} relocations"
+            )
 
 
 if __name__ == "__main__":

@@ -59,9 +59,15 @@ def evaluate(data: Path) -> dict[str, Any]:
     t1 = time.perf_counter()
     calls = evaluator.evaluate_many(ids)
     t2 = time.perf_counter()
-    return {"seconds": t2 - t1, "setup_s": t1 - t0, "n": len(calls), "peak_mb": _peak_mb(),
-            "fingerprint": calls_fingerprint(calls), "label": ds.meta.label,
-            "days": ds.incidents["call_time"].dt.normalize().nunique()}  # fmt: skip
+    return {
+        "seconds": t2 - t1,
+        "setup_s": t1 - t0,
+        "n": len(calls),
+        "peak_mb": _peak_mb(),
+        "fingerprint": calls_fingerprint(calls),
+        "label": ds.meta.label,
+        "days": ds.incidents["call_time"].dt.normalize().nunique(),
+    }
 
 
 def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
@@ -129,21 +135,41 @@ def main() -> None:
         many = _in_child(through_workers, data, args.workers)
     probe_after = probe_s()
     year = one["days"] >= 365
-    span = f"{args.data}: {one['label']}" if args.data else (
-        f"SYNTHETIC {START} to {START + timedelta(days=args.days - 1)} (seed {args.seed})")  # fmt: skip
+    span = (
+        f"{args.data}: {one['label']}"
+        if args.data
+        else (f"SYNTHETIC {START} to {START + timedelta(days=args.days - 1)} (seed {args.seed})")
+    )
     print(
         f"bench_chain, {datetime.now().astimezone():%Y-%m-%d %H:%M %Z}, commit {commit()}, this machine; {span}"
     )
-    print(f"machine speed (bench/speed_probe.py, lower is faster): {probe_before:.2f} s before, "
-          f"{probe_after:.2f} s after")  # fmt: skip
-    rows = [
-        ("generate (simulate)", gen, "incidents", "<= 600 s" if year else "", gen["seconds"] <= 600),
-    ] if gen else []  # fmt: skip
+    print(
+        f"machine speed (bench/speed_probe.py, lower is faster): {probe_before:.2f} s before, "
+        f"{probe_after:.2f} s after"
+    )
+    rows = (
+        [
+            ("generate (simulate)", gen, "incidents", "<= 600 s" if year else "", gen["seconds"] <= 600),
+        ]
+        if gen
+        else []
+    )
     rows += [
-        ("evaluate, one process", one, "calls", "<= 120 s, >= 3,700/s" if year else "", one["seconds"] <= 120),
-        (f"evaluate, {args.workers} workers (start-up included)", many, "calls", "<= 75 s" if year else "",
-         many["seconds"] <= 75),
-    ]  # fmt: skip
+        (
+            "evaluate, one process",
+            one,
+            "calls",
+            "<= 120 s, >= 3,700/s" if year else "",
+            one["seconds"] <= 120,
+        ),
+        (
+            f"evaluate, {args.workers} workers (start-up included)",
+            many,
+            "calls",
+            "<= 75 s" if year else "",
+            many["seconds"] <= 75,
+        ),
+    ]
     print(
         f"| stage | items | seconds | per second | peak memory | CPU stolen | target | {'met' if year else ''} |"
     )
@@ -151,24 +177,35 @@ def main() -> None:
     for label, m, unit, target, met in rows:
         peak = "" if m["peak_mb"] != m["peak_mb"] else f"{m['peak_mb']:,.0f} MB"
         verdict = ("met" if met else "MISSED") if target else ""
-        print(f"| {label} | {m['n']:,} {unit} | {m['seconds']:,.1f} | {m['n'] / m['seconds']:,.0f} | {peak} | "
-              f"{m['steal']:.0%} | {target} | {verdict} |")  # fmt: skip
+        print(
+            f"| {label} | {m['n']:,} {unit} | {m['seconds']:,.1f} | {m['n'] / m['seconds']:,.0f} | {peak} | "
+            f"{m['steal']:.0%} | {target} | {verdict} |"
+        )
     write_result(
         "chain",
         "The chain: generate, then evaluate every Category A call in one process and through the workers",
         [
-            {"what": label, "measured": m["seconds"], "unit": "s", "items": m["n"], "target": target,
-             "met": bool(met) if target else None, "n": 1}
+            {
+                "what": label,
+                "measured": m["seconds"],
+                "unit": "s",
+                "items": m["n"],
+                "target": target,
+                "met": bool(met) if target else None,
+                "n": 1,
+            }
             for label, m, _unit, target, met in rows
         ],
         probe_s=probe_after,
         data=span,
-    )  # fmt: skip
-    print(f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
-          f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
-          f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
-          f"{many['first_s']:.1f} s after they were started (start-up and a job's first batch), in "
-          f"{many['jobs']} jobs")  # fmt: skip
+    )
+    print(
+        f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
+        f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
+        f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
+        f"{many['first_s']:.1f} s after they were started (start-up and a job's first batch), in "
+        f"{many['jobs']} jobs"
+    )
 
 
 if __name__ == "__main__":

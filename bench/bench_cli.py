@@ -36,9 +36,17 @@ def main() -> None:
     write_result(
         "cli",
         "bluelight --help, a fresh interpreter each run",
-        [{"what": "bluelight --help (median)", "measured": median, "unit": "s", "target": f"< {TARGET_S}",
-          "met": median < TARGET_S, "n": args.runs}],
-    )  # fmt: skip
+        [
+            {
+                "what": "bluelight --help (median)",
+                "measured": median,
+                "unit": "s",
+                "target": f"< {TARGET_S}",
+                "met": median < TARGET_S,
+                "n": args.runs,
+            }
+        ],
+    )
 
 
 if __name__ == "__main__":

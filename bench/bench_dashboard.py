@@ -73,10 +73,12 @@ setInterval(() => { const now = performance.now(); window.__bl.lag = Math.max(wi
 
 def selectable(driver: Any) -> list[str]:
     """Calls in the list whose result has a winner (their review has two routes), read in one go."""
-    return list(driver.execute_script(
-        "return [...document.querySelectorAll('.call-item')].filter(b => b.textContent.includes('→'))"
-        ".map(b => b.dataset.incident)"
-    ))  # fmt: skip
+    return list(
+        driver.execute_script(
+            "return [...document.querySelectorAll('.call-item')].filter(b => b.textContent.includes('→'))"
+            ".map(b => b.dataset.incident)"
+        )
+    )
 
 
 def select_times(driver: Any, n: int, poll_s: float) -> tuple[list[float], list[float]]:
@@ -120,8 +122,10 @@ def main() -> None:
         started = time.perf_counter()
         run, calls = services.submit_day(args.date, None, None)
         assert wait(conn, run.run_id, timeout_s=600, poll_s=0.1)
-        print(f"bench_dashboard: {ds.meta.label}; {args.date}: {len(calls):,} calls, all London; evaluated with "
-              f"details by 2 workers in {time.perf_counter() - started:.1f} s (incl. worker start-up)")  # fmt: skip
+        print(
+            f"bench_dashboard: {ds.meta.label}; {args.date}: {len(calls):,} calls, all London; evaluated with "
+            f"details by 2 workers in {time.perf_counter() - started:.1f} s (incl. worker start-up)"
+        )
         with serve_in_thread(app) as base, browser() as driver:
             page = f"{base}/?date={args.date}"
             driver.get(page)  # warm the server (first import of the idle fleet's routes)
@@ -134,8 +138,10 @@ def main() -> None:
                 while (ms := driver.execute_script(READY_JS, ids.PROGRESS_TEXT, ids.CLOCK_TEXT)) is None:
                     time.sleep(0.01)
                 loads.append(ms / 1000)
-            print(f"1. interactive after navigation: median {statistics.median(loads):.2f} s, worst {max(loads):.2f} s "
-                  f"over {len(loads)} loads (target <= 2 s): {'PASS' if max(loads) <= 2 else 'FAIL'}")  # fmt: skip
+            print(
+                f"1. interactive after navigation: median {statistics.median(loads):.2f} s, worst {max(loads):.2f} s "
+                f"over {len(loads)} loads (target <= 2 s): {'PASS' if max(loads) <= 2 else 'FAIL'}"
+            )
 
             for _ in range(40):
                 driver.find_element(By.ID, ids.STEP).click()
@@ -143,10 +149,12 @@ def main() -> None:
             times, answers = select_times(driver, args.selections, poll_s)
             paused = np.array(times)
             p95 = float(np.percentile(paused, 95))
-            print(f"2. select a call -> routes and bids: median {np.median(paused):.0f} ms, p95 {p95:.0f} ms, "
-                  f"max {paused.max():.0f} ms over {len(paused)} calls (target p95 <= 150 ms): "
-                  f"{'PASS' if p95 <= 150 else 'FAIL'}; the server's answers arrived after a median "
-                  f"{np.median(answers):.0f} ms, the rest is drawing")  # fmt: skip
+            print(
+                f"2. select a call -> routes and bids: median {np.median(paused):.0f} ms, p95 {p95:.0f} ms, "
+                f"max {paused.max():.0f} ms over {len(paused)} calls (target p95 <= 150 ms): "
+                f"{'PASS' if p95 <= 150 else 'FAIL'}; the server's answers arrived after a median "
+                f"{np.median(answers):.0f} ms, the rest is drawing"
+            )
 
             driver.execute_script(WATCH_JS)
             text0 = driver.find_element(By.ID, ids.CLOCK_TEXT).text
@@ -169,12 +177,14 @@ def main() -> None:
             play = np.array(playing) if playing else np.array([float("nan")])
             longest = max(stats["long"], default=0.0)
             ok = stats["maxGap"] < 1000 and float(np.nanpercentile(play, 95)) <= 150
-            print(f"3. playing at 600x for {wall:.0f} s: clock advanced {rate:.0f} sim-s per s "
-                  f"({text0} -> {text1}); {stats['frames'] / wall:.0f} frames/s, longest frame gap "
-                  f"{stats['maxGap']:.0f} ms, timer lag max "
-                  f"{stats['lag']:.0f} ms, {len(stats['long'])} long tasks (longest {longest:.0f} ms); selections "
-                  f"while playing: median {np.nanmedian(play):.0f} ms, p95 {np.nanpercentile(play, 95):.0f} ms over "
-                  f"{len(playing)}: {'PASS' if ok else 'FAIL'}")  # fmt: skip
+            print(
+                f"3. playing at 600x for {wall:.0f} s: clock advanced {rate:.0f} sim-s per s "
+                f"({text0} -> {text1}); {stats['frames'] / wall:.0f} frames/s, longest frame gap "
+                f"{stats['maxGap']:.0f} ms, timer lag max "
+                f"{stats['lag']:.0f} ms, {len(stats['long'])} long tasks (longest {longest:.0f} ms); selections "
+                f"while playing: median {np.nanmedian(play):.0f} ms, p95 {np.nanpercentile(play, 95):.0f} ms over "
+                f"{len(playing)}: {'PASS' if ok else 'FAIL'}"
+            )
 
 
 def _seconds(hms: str) -> int:

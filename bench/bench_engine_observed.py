@@ -64,8 +64,10 @@ def _uncertainty(
         print(
             f"  absolute error better than {other.name} by {gain.mean():.1f} s: {ci([gain[i].mean() for i in draws])}"
         )
-    print(f"  rho above straight-line by {fitted.spearman - line.spearman:.3f}: "
-          f"{ci([rho(fitted, i) - rho(line, i) for i in draws])}")  # fmt: skip
+    print(
+        f"  rho above straight-line by {fitted.spearman - line.spearman:.3f}: "
+        f"{ci([rho(fitted, i) - rho(line, i) for i in draws])}"
+    )
 
 
 def main() -> None:
@@ -77,8 +79,10 @@ def main() -> None:
     journeys = read_lfb_records(*bundled_lfb_paths()).journeys()
     prepared = prepare_journeys(engine, journeys, folds=args.folds)
     sizes = np.bincount(prepared.folds).tolist()
-    print(f"REAL DATA: {len(prepared):,} LFB first-pump journeys of 2009, {args.folds} folds of consecutive dates "
-          f"(sizes {sizes}); read and snapped in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+    print(
+        f"REAL DATA: {len(prepared):,} LFB first-pump journeys of 2009, {args.folds} folds of consecutive dates "
+        f"(sizes {sizes}); read and snapped in {time.perf_counter() - t0:.1f} s"
+    )
     by_delay = {
         d: [score_profile(engine, p, prepared, delay=d) for p in PROFILES] for d in ("band", "constant")
     }
@@ -91,8 +95,9 @@ def main() -> None:
     base = read_profile("blue-light-literature")
     assert isinstance(base, NetworkProfile)
     t1 = time.perf_counter()
-    fitted_cv = cross_validate("blue-light (refitted per fold)", prepared,
-                               profile_fit_model(engine, base, prepared, name="cv"))  # fmt: skip
+    fitted_cv = cross_validate(
+        "blue-light (refitted per fold)", prepared, profile_fit_model(engine, base, prepared, name="cv")
+    )
     t2 = time.perf_counter()
     final = fit_profile(engine, base, prepared, np.arange(len(prepared)), name="blue-light")
     t3 = time.perf_counter()
@@ -113,23 +118,39 @@ def main() -> None:
     print(f"refit vs bundled blue-light speeds: largest relative difference {drift:.2%}")
 
     line = {d: next(r for r in by_delay[d] if r.name == "straight-line") for d in by_delay}
-    _uncertainty(fitted_cv, line["band"], next(r for r in by_delay["band"] if r.name == "blue-light-literature"),
-                 journeys.observed_s)  # fmt: skip
+    _uncertainty(
+        fitted_cv,
+        line["band"],
+        next(r for r in by_delay["band"] if r.name == "blue-light-literature"),
+        journeys.observed_s,
+    )
     mae = fitted_cv.mae_s
     checks = [
         ("MAE ahead of straight-line (band delays)", mae, line["band"].mae_s, mae < line["band"].mae_s),
-        ("rho ahead of straight-line (band delays)", fitted_cv.spearman, line["band"].spearman,
-         fitted_cv.spearman > line["band"].spearman),
-        ("MAE ahead of straight-line (constant delay)", fitted_cv.mae_s, line["constant"].mae_s,
-         fitted_cv.mae_s < line["constant"].mae_s),
-        ("rho ahead of straight-line (constant delay)", fitted_cv.spearman, line["constant"].spearman,
-         fitted_cv.spearman > line["constant"].spearman),
+        (
+            "rho ahead of straight-line (band delays)",
+            fitted_cv.spearman,
+            line["band"].spearman,
+            fitted_cv.spearman > line["band"].spearman,
+        ),
+        (
+            "MAE ahead of straight-line (constant delay)",
+            fitted_cv.mae_s,
+            line["constant"].mae_s,
+            fitted_cv.mae_s < line["constant"].mae_s,
+        ),
+        (
+            "rho ahead of straight-line (constant delay)",
+            fitted_cv.spearman,
+            line["constant"].spearman,
+            fitted_cv.spearman > line["constant"].spearman,
+        ),
         ("cross-validated MAE <= 69 s", fitted_cv.mae_s, 69.0, fitted_cv.mae_s <= 69),
         ("cross-validated rho >= 0.65", fitted_cv.spearman, 0.65, fitted_cv.spearman >= 0.65),
         ("stretch: MAE <= 66 s", fitted_cv.mae_s, 66.0, fitted_cv.mae_s <= 66),
         ("stretch: rho >= 0.68", fitted_cv.spearman, 0.68, fitted_cv.spearman >= 0.68),
         ("calibration on the whole set <= 300 s", t3 - t1, 300.0, t3 - t1 <= 300),
-    ]  # fmt: skip
+    ]
     print(f"\n{'target':46s} {'measured':>9s} {'against':>9s}")
     for what, measured, against, ok in checks:
         print(f"{what:46s} {measured:9.3f} {against:9.3f}  {'met' if ok else 'NOT MET'}")

@@ -96,8 +96,10 @@ def main() -> None:
     print(f"  read + validate data     {t1 - t0:7.1f} s")
     print(f"  idle fleet + engine      {t2 - t1:7.1f} s")
     rate = n / (t3 - t2)
-    print(f"  evaluate {n:,} calls  {t3 - t2:7.1f} s   {rate:,.0f} calls/s (target >= 3,700: "
-          f"{'met' if rate >= 3700 else 'MISSED'})")  # fmt: skip
+    print(
+        f"  evaluate {n:,} calls  {t3 - t2:7.1f} s   {rate:,.0f} calls/s (target >= 3,700: "
+        f"{'met' if rate >= 3700 else 'MISSED'})"
+    )
     print(
         f"  total                    {total:7.1f} s   target <= 120 s: {'met' if total <= 120 else 'MISSED'}"
     )

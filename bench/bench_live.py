@@ -46,9 +46,11 @@ def main() -> None:
     messages = timeline(ds, args.date, start_hour=args.start_hour, hours=args.hours)
     calls = sum(m.incident_id is not None for m in messages)
     span = (messages[-1].time - messages[0].time).total_seconds()
-    print(f"bench_live: {ds.meta.label}; {args.date} from {args.start_hour:g} h for {args.hours:g} h: {calls:,} calls, "
-          f"{len(messages) - calls:,} statuses, at x{args.speed:g}: {calls / span * args.speed:.2f} calls/s, "
-          f"{len(messages) / span * args.speed:.2f} messages/s offered")  # fmt: skip
+    print(
+        f"bench_live: {ds.meta.label}; {args.date} from {args.start_hour:g} h for {args.hours:g} h: {calls:,} calls, "
+        f"{len(messages) - calls:,} statuses, at x{args.speed:g}: {calls / span * args.speed:.2f} calls/s, "
+        f"{len(messages) / span * args.speed:.2f} messages/s offered"
+    )
     with private_redis() as url, spawn_workers(url, 2, data_dir=args.data):
         conn, deadline = connect(url), time.monotonic() + 120
         while Worker.count(connection=conn) < 2:
@@ -73,9 +75,11 @@ def main() -> None:
                 seen = page.execute_script(LIVE_SEEN_JS)
                 time.sleep(0.1)
     p = report.percentiles()
-    print(f"sent {report.sent:,} messages in {report.wall_s:.1f} s ({report.sent / report.wall_s:.2f}/s); "
-          f"worst lag behind schedule {report.lag_s * 1000:.0f} ms; refused {len(report.refused)}; "
-          f"unanswered {len(report.unanswered)}; retries {report.retries}")  # fmt: skip
+    print(
+        f"sent {report.sent:,} messages in {report.wall_s:.1f} s ({report.sent / report.wall_s:.2f}/s); "
+        f"worst lag behind schedule {report.lag_s * 1000:.0f} ms; refused {len(report.refused)}; "
+        f"unanswered {len(report.unanswered)}; retries {report.retries}"
+    )
     print(f"{'POST -> readable recommendation':34s} n = {len(report.latency_s):,}")
     for k, v in p.items():
         print(f"  {k:5s} {v * 1000:8.0f} ms")

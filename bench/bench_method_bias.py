@@ -33,8 +33,10 @@ def main() -> None:
     half = (high - low) / 2
     print(f"bench_method_bias: negative control, {args.start} + 1 day, seed {args.seed} (SYNTHETIC)")
     print(f"  compared calls       {f['n_with_bidders']:,} of {f['calls']:,}")
-    print(f"  method bias          {f['method_bias_s']:.1f} s, 95% CI {low:.1f} to {high:.1f} (+-{half:.1f} s): "
-          f"target narrower than +-30 s: {'met' if half < 30 else 'MISSED'}")  # fmt: skip
+    print(
+        f"  method bias          {f['method_bias_s']:.1f} s, 95% CI {low:.1f} to {high:.1f} (+-{half:.1f} s): "
+        f"target narrower than +-30 s: {'met' if half < 30 else 'MISSED'}"
+    )
     print(f"  estimation bias      {f['estimation_bias_s']:.1f} s (oracle timing of the winner)")
     print(f"  time                 {took:.1f} s: target <= 180 s: {'met' if took <= 180 else 'MISSED'}")
     if args.skip_sweep:
@@ -46,8 +48,10 @@ def main() -> None:
     print(f"bench_method_bias: sensitivity, {len(sweep)} settings over {args.start} + 7 days")
     print(f"  time                 {took:.1f} s: target <= 900 s: {'met' if took <= 900 else 'MISSED'}")
     for row in table.to_dict(orient="records"):
-        print(f"  {row['assumption']:24s} {row['value']:60s} gain {row['gain_s']:6.1f} s "
-              f"({row['gain_ci95_low_s']:.1f} to {row['gain_ci95_high_s']:.1f})")  # fmt: skip
+        print(
+            f"  {row['assumption']:24s} {row['value']:60s} gain {row['gain_s']:6.1f} s "
+            f"({row['gain_ci95_low_s']:.1f} to {row['gain_ci95_high_s']:.1f})"
+        )
 
 
 if __name__ == "__main__":

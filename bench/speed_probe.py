@@ -83,5 +83,7 @@ def probe_s(engine: RoutingEngine | None = None) -> float:
 if __name__ == "__main__":
     steal = Steal()
     seconds = probe_s()
-    print(f"speed probe: {seconds:.2f} s (the best of three runs of the same fixed work; lower is faster); "
-          f"the hypervisor took {steal.share():.0%} of the CPU time it wanted meanwhile")  # fmt: skip
+    print(
+        f"speed probe: {seconds:.2f} s (the best of three runs of the same fixed work; lower is faster); "
+        f"the hypervisor took {steal.share():.0%} of the CPU time it wanted meanwhile"
+    )

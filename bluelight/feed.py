@@ -66,8 +66,13 @@ def timeline(ds: Dataset, day: date, *, start_hour: float = 0.0, hours: float = 
     out: list[tuple[pd.Timestamp, int, Message]] = []
     for call in calls.to_dict("records"):
         t = call["call_time"]
-        body = {"incident_id": str(call["incident_id"]), "call_time": _iso(t), "lat": float(call["lat"]),
-                "lon": float(call["lon"]), "category": str(call["category"])}  # fmt: skip
+        body = {
+            "incident_id": str(call["incident_id"]),
+            "call_time": _iso(t),
+            "lat": float(call["lat"]),
+            "lon": float(call["lon"]),
+            "category": str(call["category"]),
+        }
         out.append((t, 0, Message(t, "/api/v1/calls", body, str(call["incident_id"]))))
     r = ds.responses[(ds.responses["clear_time"] >= begin) & (ds.responses["dispatch_time"] < end)]
     where = inc.set_index("incident_id")[["lat", "lon"]]
@@ -110,8 +115,12 @@ class FeedReport:
         x = np.array(list(self.latency_s.values()), dtype=float)
         if not len(x):
             return {}
-        return {"p50": float(np.percentile(x, 50)), "p95": float(np.percentile(x, 95)),
-                "p99": float(np.percentile(x, 99)), "max": float(x.max())}  # fmt: skip
+        return {
+            "p50": float(np.percentile(x, 50)),
+            "p95": float(np.percentile(x, 95)),
+            "p99": float(np.percentile(x, 99)),
+            "max": float(x.max()),
+        }
 
 
 class _Client:

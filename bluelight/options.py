@@ -136,16 +136,25 @@ def simulated_days(days: int, max_days: int = MAX_DAYS) -> Callable[[F], F]:
     def add(f: F) -> F:
         f = click.option("--seed", type=int, default=2016, show_default=True)(f)
         f = click.option("--days", type=click.IntRange(1, max_days), default=days, show_default=True)(f)
-        return click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default="2016-01-04", show_default=True,
-                            callback=plausible_start)(f)  # fmt: skip
+        return click.option(
+            "--start",
+            type=click.DateTime(["%Y-%m-%d"]),
+            default="2016-01-04",
+            show_default=True,
+            callback=plausible_start,
+        )(f)
 
     return add
 
 
 def out_folder(name: str) -> Callable[[F], F]:
     """``--out``, a results folder defaulting to ``out/<name>``."""
-    return click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out") / name,
-                        show_default=True)  # fmt: skip
+    return click.option(
+        "--out",
+        type=click.Path(path_type=Path, file_okay=False),
+        default=Path("out") / name,
+        show_default=True,
+    )
 
 
 def chosen_redis_url(url: str | None) -> str | None:

@@ -131,16 +131,25 @@ def post_call() -> Response:
         s.conn, dataset=s.fingerprint, incident_id=call.incident_id, queue=s.settings.queue
     )
     url = _call_url(call.incident_id)
-    return _json(202, {"incident_id": call.incident_id, "url": url, "new": new, "run_id": run.run_id},
-                 headers={"Location": url})  # fmt: skip
+    return _json(
+        202,
+        {"incident_id": call.incident_id, "url": url, "new": new, "run_id": run.run_id},
+        headers={"Location": url},
+    )
 
 
 @api.post("/vehicles/<vehicle_id>/status")
 def post_status(vehicle_id: str) -> Response:
     """Take a vehicle's status (AVL) update: 202 (an identical repeat changes nothing)."""
     s = services()
-    update = parse_status(vehicle_id, _body(), fleet=s.fleet_ids, geography=load_geography(), window=s.live_window,
-                          now=pd.Timestamp.now(tz="UTC"))  # fmt: skip
+    update = parse_status(
+        vehicle_id,
+        _body(),
+        fleet=s.fleet_ids,
+        geography=load_geography(),
+        window=s.live_window,
+        now=pd.Timestamp.now(tz="UTC"),
+    )
     new = live.store_status(s.conn, update)
     return _json(202, {"vehicle_id": vehicle_id, "new": new})
 
@@ -182,8 +191,16 @@ def health() -> Response:
     except RedisError as err:
         return _json(503, {"redis": f"unreachable: {err}", "workers": None, "queue_depth": None})
     ok = workers > 0
-    return _json(200 if ok else 503, {"redis": "ok", "workers": workers, "queue_depth": depth,
-                                      "queue": s.settings.queue, "dataset": s.ds.meta.label})  # fmt: skip
+    return _json(
+        200 if ok else 503,
+        {
+            "redis": "ok",
+            "workers": workers,
+            "queue_depth": depth,
+            "queue": s.settings.queue,
+            "dataset": s.ds.meta.label,
+        },
+    )
 
 
 @api.get("/openapi.json")

@@ -50,8 +50,10 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
     )
     if settings.api_token is None:
         try:
-            print(f"live API token (generated; set BLUELIGHT_API_TOKEN to choose one): {services.api_token()}",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"live API token (generated; set BLUELIGHT_API_TOKEN to choose one): {services.api_token()}",
+                file=sys.stderr,
+            )
         except RedisError as err:
             logger.warning("no live API token yet: Redis at %s cannot be reached (%s)", redis_url, err)
     app.server.extensions[EXTENSION] = services

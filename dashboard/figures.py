@@ -117,12 +117,42 @@ def observed_benchmark_figure(
     top = float(observed_s.quantile(0.995))
     for k, (name, pred) in enumerate(predicted.items()):
         colour = _PROFILE_COLOURS[k % len(_PROFILE_COLOURS)]
-        fig.add_trace(go.Scattergl(x=pred, y=observed_s, mode="markers", name=name, legendgroup=name,
-                                   marker={"size": 3, "opacity": 0.35, "color": colour}), row=1, col=1)  # fmt: skip
-        fig.add_trace(go.Box(x=distance_km.round().clip(upper=6), y=pred - observed_s, name=name, legendgroup=name,
-                             showlegend=False, marker_color=colour, boxpoints=False), row=1, col=2)  # fmt: skip
-    fig.add_trace(go.Scatter(x=[0, top], y=[0, top], mode="lines", name="observed = predicted",
-                             line={"color": "#444444", "dash": "dash"}), row=1, col=1)  # fmt: skip
+        fig.add_trace(
+            go.Scattergl(
+                x=pred,
+                y=observed_s,
+                mode="markers",
+                name=name,
+                legendgroup=name,
+                marker={"size": 3, "opacity": 0.35, "color": colour},
+            ),
+            row=1,
+            col=1,
+        )
+        fig.add_trace(
+            go.Box(
+                x=distance_km.round().clip(upper=6),
+                y=pred - observed_s,
+                name=name,
+                legendgroup=name,
+                showlegend=False,
+                marker_color=colour,
+                boxpoints=False,
+            ),
+            row=1,
+            col=2,
+        )
+    fig.add_trace(
+        go.Scatter(
+            x=[0, top],
+            y=[0, top],
+            mode="lines",
+            name="observed = predicted",
+            line={"color": "#444444", "dash": "dash"},
+        ),
+        row=1,
+        col=1,
+    )
     fig.update_layout(title=title, height=520, width=1200, template="plotly_white", boxmode="group")
     fig.update_xaxes(title_text="predicted (s, held-out fold)", range=[0, top], row=1, col=1)
     fig.update_yaxes(title_text="observed (s)", range=[0, top], row=1, col=1)
@@ -133,22 +163,40 @@ def observed_benchmark_figure(
 
 def sensitivity_figure(table: pd.DataFrame, *, title: str) -> go.Figure:
     """The gain with its 95% CI for each setting of :func:`core.study.sensitivity.run_sensitivity` (SYNTHETIC)."""
-    labels = [f"{a}: {v}" if a != "baseline" else "baseline" for a, v in zip(table["assumption"], table["value"],
-                                                                           strict=True)]  # fmt: skip
+    labels = [
+        f"{a}: {v}" if a != "baseline" else "baseline"
+        for a, v in zip(table["assumption"], table["value"], strict=True)
+    ]
     gain = table["gain_s"]
-    fig = go.Figure(go.Scatter(
-        x=gain, y=labels, mode="markers", marker={"size": 9, "color": AUCTION_COLOUR}, name="gain",
-        error_x={"type": "data", "symmetric": False, "array": table["gain_ci95_high_s"] - gain,
-                 "arrayminus": gain - table["gain_ci95_low_s"]},
-    ))  # fmt: skip
+    fig = go.Figure(
+        go.Scatter(
+            x=gain,
+            y=labels,
+            mode="markers",
+            marker={"size": 9, "color": AUCTION_COLOUR},
+            name="gain",
+            error_x={
+                "type": "data",
+                "symmetric": False,
+                "array": table["gain_ci95_high_s"] - gain,
+                "arrayminus": gain - table["gain_ci95_low_s"],
+            },
+        )
+    )
     base = table.loc[table["assumption"] == "baseline", "gain_s"]
     if len(base):
         fig.add_vline(
             x=float(base.iloc[0]), line={"dash": "dash", "color": "#888888"}, annotation_text="baseline"
         )
     fig.add_vline(x=0.0, line={"color": "#444444"})
-    fig.update_layout(title=title + " (SYNTHETIC DATA)", height=120 + 36 * len(table), width=1000,
-                      template="plotly_white", showlegend=False, margin={"l": 360})  # fmt: skip
+    fig.update_layout(
+        title=title + " (SYNTHETIC DATA)",
+        height=120 + 36 * len(table),
+        width=1000,
+        template="plotly_white",
+        showlegend=False,
+        margin={"l": 360},
+    )
     fig.update_yaxes(autorange="reversed")
     fig.update_xaxes(title_text="mean gain, historical - auction (s), 95% bootstrap CI")
     return fig
@@ -163,24 +211,48 @@ def comparison_figure(table: pd.DataFrame, kpis: tuple[str, ...] | None = None) 
 
     kpis = kpis or (KPIS[0], *KPIS[2:5])
     cases = list(dict.fromkeys(table["case"]))
-    fig = make_subplots(rows=len(kpis), cols=len(cases), shared_xaxes=True, column_titles=cases,
-                        row_titles=list(kpis), vertical_spacing=0.05, horizontal_spacing=0.06)  # fmt: skip
+    fig = make_subplots(
+        rows=len(kpis),
+        cols=len(cases),
+        shared_xaxes=True,
+        column_titles=cases,
+        row_titles=list(kpis),
+        vertical_spacing=0.05,
+        horizontal_spacing=0.06,
+    )
     for i, k in enumerate(kpis, start=1):
         sign = 1.0 if k in HIGHER_IS_BETTER else -1.0
         for j, case in enumerate(cases, start=1):
             t = table[(table["kpi"] == k) & (table["case"] == case)]
             lo, hi = sign * t["ci_low"], sign * t["ci_high"]
-            colour = np.where(np.minimum(lo, hi) > 0, AUCTION_COLOUR, np.where(np.maximum(lo, hi) < 0, "#d62728",
-                                                                                "#999999"))  # fmt: skip
-            fig.add_trace(go.Bar(
-                x=t["config"], y=t["effect"], marker_color=colour, showlegend=False,
-                error_y={"type": "data", "symmetric": False, "array": t["ci_high"] - t["effect"],
-                         "arrayminus": t["effect"] - t["ci_low"]},
-                hovertemplate="%{x}: %{y:.1f}<extra></extra>",
-            ), row=i, col=j)  # fmt: skip
-    fig.update_layout(title="Closed loop, configuration minus the historical model: mean over seeds, 95% CI "
-                      "(SYNTHETIC DATA)", height=220 * len(kpis) + 180, width=max(420 * len(cases) + 200, 900),
-                      template="plotly_white", bargap=0.25)  # fmt: skip
+            colour = np.where(
+                np.minimum(lo, hi) > 0, AUCTION_COLOUR, np.where(np.maximum(lo, hi) < 0, "#d62728", "#999999")
+            )
+            fig.add_trace(
+                go.Bar(
+                    x=t["config"],
+                    y=t["effect"],
+                    marker_color=colour,
+                    showlegend=False,
+                    error_y={
+                        "type": "data",
+                        "symmetric": False,
+                        "array": t["ci_high"] - t["effect"],
+                        "arrayminus": t["effect"] - t["ci_low"],
+                    },
+                    hovertemplate="%{x}: %{y:.1f}<extra></extra>",
+                ),
+                row=i,
+                col=j,
+            )
+    fig.update_layout(
+        title="Closed loop, configuration minus the historical model: mean over seeds, 95% CI "
+        "(SYNTHETIC DATA)",
+        height=220 * len(kpis) + 180,
+        width=max(420 * len(cases) + 200, 900),
+        template="plotly_white",
+        bargap=0.25,
+    )
     return fig
 
 
@@ -189,8 +261,13 @@ def waiting_calls_figure(by_hour: list[float], *, title: str, synthetic: bool) -
     fig = go.Figure(
         go.Bar(x=list(range(24)), y=by_hour, marker_color=HISTORICAL_COLOUR, name="waiting calls")
     )
-    fig.update_layout(title=title + (" (SYNTHETIC DATA)" if synthetic else ""), height=420, width=900,
-                      template="plotly_white", showlegend=False)  # fmt: skip
+    fig.update_layout(
+        title=title + (" (SYNTHETIC DATA)" if synthetic else ""),
+        height=420,
+        width=900,
+        template="plotly_white",
+        showlegend=False,
+    )
     fig.update_xaxes(title_text="hour of day (London time)", dtick=1)
     fig.update_yaxes(title_text="calls answered, no vehicle sent yet (mean)")
     return fig
@@ -211,13 +288,27 @@ def stack_sparkline(
     """Calls waiting for a vehicle over a day (:func:`core.records.kpis.calls_waiting`), for the replay page."""
     local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
     peak = int(waiting.max(initial=0))
-    fig = go.Figure(go.Scatter(x=local, y=[int(w) for w in waiting], mode="lines",
-                               line={"color": "#d32f2f", "width": 1.5}, fill="tozeroy", fillcolor="rgba(211,47,47,.15)",
-                               hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>"))  # fmt: skip
+    fig = go.Figure(
+        go.Scatter(
+            x=local,
+            y=[int(w) for w in waiting],
+            mode="lines",
+            line={"color": "#d32f2f", "width": 1.5},
+            fill="tozeroy",
+            fillcolor="rgba(211,47,47,.15)",
+            hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>",
+        )
+    )
     fig.update_layout(
-        title={"text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""), "font": {"size": 12}},
-        height=110, margin={"l": 28, "r": 6, "t": 24, "b": 20}, template="plotly_white", showlegend=False,
-    )  # fmt: skip
+        title={
+            "text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""),
+            "font": {"size": 12},
+        },
+        height=110,
+        margin={"l": 28, "r": 6, "t": 24, "b": 20},
+        template="plotly_white",
+        showlegend=False,
+    )
     fig.update_xaxes(tickformat="%H:%M", nticks=5)
     return dict(fig.to_plotly_json())
 
@@ -240,18 +331,36 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
         for b in bidders
     ]
     data = [
-        {"type": "bar", "orientation": "h", "y": labels, "x": [b["contributions"][k] for b in bidders],
-         "customdata": [b["values"][k] for b in bidders],
-         "name": factor.replace("_", " "), "marker": {"color": FACTOR_COLOURS.get(factor, "#999")},
-         "hovertemplate": "%{y}<br>" + factor + ": %{customdata:.2f} " + FACTOR_UNITS.get(factor, "")
-                          + " → %{x:.0f} s<extra></extra>"}
+        {
+            "type": "bar",
+            "orientation": "h",
+            "y": labels,
+            "x": [b["contributions"][k] for b in bidders],
+            "customdata": [b["values"][k] for b in bidders],
+            "name": factor.replace("_", " "),
+            "marker": {"color": FACTOR_COLOURS.get(factor, "#999")},
+            "hovertemplate": "%{y}<br>"
+            + factor
+            + ": %{customdata:.2f} "
+            + FACTOR_UNITS.get(factor, "")
+            + " → %{x:.0f} s<extra></extra>",
+        }
         for k, factor in enumerate(detail["factors"])
-    ]  # fmt: skip
+    ]
     layout = {
-        "barmode": "relative", "autosize": False, "width": 480, "height": 150 + 26 * len(bidders),
+        "barmode": "relative",
+        "autosize": False,
+        "width": 480,
+        "height": 150 + 26 * len(bidders),
         "margin": {"l": 175, "r": 10, "t": 40, "b": 40},
-        "title": {"text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins", "font": {"size": 13}},
-        "legend": {"orientation": "h", "y": -0.25}, "yaxis": {"autorange": "reversed", "tickfont": {"size": 11}},
-        "xaxis": {"gridcolor": "#eee", "zerolinecolor": "#ccc"}, "plot_bgcolor": "#fff", "paper_bgcolor": "#fff",
-    }  # fmt: skip
+        "title": {
+            "text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins",
+            "font": {"size": 13},
+        },
+        "legend": {"orientation": "h", "y": -0.25},
+        "yaxis": {"autorange": "reversed", "tickfont": {"size": 11}},
+        "xaxis": {"gridcolor": "#eee", "zerolinecolor": "#ccc"},
+        "plot_bgcolor": "#fff",
+        "paper_bgcolor": "#fff",
+    }
     return {"data": data, "layout": layout}

@@ -110,19 +110,34 @@ def fleet_collection(fleet: pd.DataFrame) -> dict[str, Any]:
     )
 
 
-LIVE_STATUS_COLOUR = {"available": "#2ca02c", "dispatched": "#ff7f0e", "on_scene": "#d62728",
-                      "conveying": "#9467bd", "at_hospital": "#8c564b", "off_duty": "#c7c7c7"}  # fmt: skip
+LIVE_STATUS_COLOUR = {
+    "available": "#2ca02c",
+    "dispatched": "#ff7f0e",
+    "on_scene": "#d62728",
+    "conveying": "#9467bd",
+    "at_hospital": "#8c564b",
+    "off_duty": "#c7c7c7",
+}
 """The live fleet by reported status: available green, going orange, on scene red, conveying and at hospital
 purple and brown, off duty light grey."""
 
 
 def live_fleet_collection(statuses: Iterable[StatusUpdate]) -> dict[str, Any]:
     """Each reported vehicle at its latest reported place (those that gave none are left off), coloured by status."""
-    return _collection([
-        _point(u.lat, u.lon, id=u.vehicle_id, status=u.status, colour=LIVE_STATUS_COLOUR[u.status],
-               tooltip=f"{u.vehicle_id} · {u.status.replace('_', ' ')} since {u.time.tz_convert(LONDON_TZ):%H:%M:%S}")
-        for u in statuses if math.isfinite(u.lat)
-    ])  # fmt: skip
+    return _collection(
+        [
+            _point(
+                u.lat,
+                u.lon,
+                id=u.vehicle_id,
+                status=u.status,
+                colour=LIVE_STATUS_COLOUR[u.status],
+                tooltip=f"{u.vehicle_id} · {u.status.replace('_', ' ')} since {u.time.tz_convert(LONDON_TZ):%H:%M:%S}",
+            )
+            for u in statuses
+            if math.isfinite(u.lat)
+        ]
+    )
 
 
 ROLE_COLOUR = {"winner": "#2ca02c", "chosen": "#6a1b9a", "bidder": "#9e9ac8"}

@@ -21,9 +21,15 @@ from workers.embedded import free_port
 __all__ = ["CHROMIUM_FLAGS", "LIVE_SEEN_JS", "LIVE_WATCH_JS", "browser", "chromium_paths", "serve_in_thread"]
 
 CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--no-first-run", "--window-size=1600,1000",
-]  # fmt: skip
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--window-size=1600,1000",
+]
 
 
 LIVE_WATCH_JS = """

@@ -200,8 +200,14 @@ class Services:
 
     def submit_comparison(self, cases: list[str], configs: list[str], seeds: int) -> Run:
         """Enqueue a closed-loop comparison (one job; SYNTHETIC days the worker generates)."""
-        return submit_closed_loop_comparison(self.conn, dataset=self.fingerprint, cases=cases, configs=configs,
-                                             seeds=seeds, queue=self.settings.queue)  # fmt: skip
+        return submit_closed_loop_comparison(
+            self.conn,
+            dataset=self.fingerprint,
+            cases=cases,
+            configs=configs,
+            seeds=seeds,
+            queue=self.settings.queue,
+        )
 
     def comparison(self, run_id: str) -> pd.DataFrame | None:
         """A closed-loop comparison's table, or None until done."""
@@ -242,8 +248,14 @@ class Services:
 
     def submit_control(self, incident_ids: list[str], engine: str, mechanism: str) -> Run:
         """Enqueue the negative control on an experiment's calls (SYNTHETIC data; one job)."""
-        return submit_negative_control(self.conn, dataset=self.fingerprint, incident_ids=incident_ids,
-                                       engine=engine, mechanism=mechanism, queue=self.settings.queue)  # fmt: skip
+        return submit_negative_control(
+            self.conn,
+            dataset=self.fingerprint,
+            incident_ids=incident_ids,
+            engine=engine,
+            mechanism=mechanism,
+            queue=self.settings.queue,
+        )
 
     def control_calls(self, run_id: str) -> pd.DataFrame | None:
         """The negative control's evaluated calls, or None until done."""

@@ -69,19 +69,24 @@ def main() -> None:
     raster[near] = raster[ri[near], ci[near]]
     np.savez_compressed(
         args.out / "london_ccgs_2016.npz",
-        raster=raster, origin_m=np.array([x0, y0]), cell_m=np.array(CELL_M),
-        codes=np.array(codes), names=np.array(names),
-    )  # fmt: skip
+        raster=raster,
+        origin_m=np.array([x0, y0]),
+        cell_m=np.array(CELL_M),
+        codes=np.array(codes),
+        names=np.array(names),
+    )
     features = []
     for code, name, poly in zip(codes, names, polys, strict=True):
         simple = poly.simplify(10.0)
         wgs = shapely.transform(simple, lambda xy: np.column_stack(to_wgs84(xy[:, 0], xy[:, 1])[::-1]))
         wgs = shapely.set_precision(wgs, 1e-5)
-        features.append({
-            "type": "Feature",
-            "properties": {"ccg": code, "name": name, "sector": CCG_SECTOR[code]},
-            "geometry": mapping(wgs),
-        })  # fmt: skip
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"ccg": code, "name": name, "sector": CCG_SECTOR[code]},
+                "geometry": mapping(wgs),
+            }
+        )
     out = {
         "type": "FeatureCollection",
         "name": "London CCGs 2016 (OGL v2, contains OS data)",

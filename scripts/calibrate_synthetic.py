@@ -105,17 +105,35 @@ def main() -> None:
     with ProcessPoolExecutor(args.jobs, initializer=_start, initargs=(search,)) as pool:
         rows, best = grid_search(evaluate, search["grid"], targets, mapper=pool.map)
     keys = list(targets)
-    print(" ".join(f"{n.rsplit('.', 1)[-1]:>14s}" for n in search["grid"]) + " " +
-          " ".join(f"{k:>17s}" for k in keys) + f" {'loss':>8s}")  # fmt: skip
+    print(
+        " ".join(f"{n.rsplit('.', 1)[-1]:>14s}" for n in search["grid"])
+        + " "
+        + " ".join(f"{k:>17s}" for k in keys)
+        + f" {'loss':>8s}"
+    )
     for r in rows:
-        print(" ".join(f"{v:14g}" for v in r.parameters.values()) + " " +
-              " ".join(f"{r.figures[k]:17.3g}" for k in keys) + f" {r.loss:8.3f}")  # fmt: skip
+        print(
+            " ".join(f"{v:14g}" for v in r.parameters.values())
+            + " "
+            + " ".join(f"{r.figures[k]:17.3g}" for k in keys)
+            + f" {r.loss:8.3f}"
+        )
     print("targets " + " ".join(f"{k} {t['value']:g}" for k, t in targets.items()))
     print(f"best: {best.parameters} (loss {best.loss:.3f}); {time.perf_counter() - began:.0f} s")
-    args.out.write_text(json.dumps({
-        "search": args.search.name, "run": date.today().isoformat(), "runtime_s": round(time.perf_counter() - began),
-        "targets": targets, "rows": [r.__dict__ for r in rows], "best": best.__dict__,
-    }, indent=1) + "\n")  # fmt: skip
+    args.out.write_text(
+        json.dumps(
+            {
+                "search": args.search.name,
+                "run": date.today().isoformat(),
+                "runtime_s": round(time.perf_counter() - began),
+                "targets": targets,
+                "rows": [r.__dict__ for r in rows],
+                "best": best.__dict__,
+            },
+            indent=1,
+        )
+        + "\n"
+    )
     print(f"wrote {args.out}")
     if args.apply:
         config = read_synth_config()

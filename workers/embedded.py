@@ -88,10 +88,23 @@ def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
         port = free_port()
         url = f"redis://127.0.0.1:{port}/0"
         proc = subprocess.Popen(
-            [binary, "--bind", "127.0.0.1", "--port", str(port), "--save", "", "--appendonly", "no",
-             "--protected-mode", "yes"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent(),
-        )  # fmt: skip
+            [
+                binary,
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--protected-mode",
+                "yes",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent(),
+        )
         try:
             _wait_for(url, alive=proc)
             with Redis.from_url(url) as probe:
@@ -191,8 +204,13 @@ def web_process(
     cmd = [sys.executable, "-m", "bluelight", "serve", "--url", url, "--port", str(port), "--tiles", "off"]
     if data_dir is not None:
         cmd += ["--data", str(data_dir)]
-    proc = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent())  # fmt: skip
+    proc = subprocess.Popen(
+        cmd,
+        env={**os.environ, **(env or {})},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=_die_with_parent(),
+    )
     try:
         deadline = time.monotonic() + timeout_s
         while True:

@@ -33,7 +33,7 @@ from core.routing.engine import RoutingEngine
 from core.simulation.synth import SyntheticWorld
 from core.study import experiments
 from core.study.call_detail import explain
-from core.study.evaluation import CallEvaluation, CallEvaluator
+from core.study.evaluation import CallEvaluation, CallEvaluator, calls_table
 from core.study.idle import DEFAULT_AREA_KM2
 from core.study.negative_control import control_of, evaluate_control
 from workers import live
@@ -141,8 +141,12 @@ def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], se
     warm = _warm()
     started = time.perf_counter()
     with _lease_kept():
-        table = compare(warm.engine, cases=[CASES[c] for c in cases], configs=[Config.parse(c) for c in configs],
-                        seeds=range(1, seeds + 1))  # fmt: skip
+        table = compare(
+            warm.engine,
+            cases=[CASES[c] for c in cases],
+            configs=[Config.parse(c) for c in configs],
+            seeds=range(1, seeds + 1),
+        )
     _store_table(run_id, COMPARISON_KEY, table)
     return {"rows": len(table), "seconds": round(time.perf_counter() - started, 3)}
 
@@ -161,8 +165,10 @@ def closed_loop_world(run_id: str, dataset: str, config: str) -> dict[str, Any]:
     except BluelightError as err:
         _fail(run_id, str(err))
         raise
-    times = {c: responses[c].map(lambda t: None if pd.isna(t) else t.isoformat())
-             for c in ("dispatch_time", "arrival_time", "clear_time")}  # fmt: skip
+    times = {
+        c: responses[c].map(lambda t: None if pd.isna(t) else t.isoformat())
+        for c in ("dispatch_time", "arrival_time", "clear_time")
+    }
     _store_table(run_id, WORLD_KEY, responses.assign(**times), moves=moves)
     return {
         "responses": len(responses),
@@ -206,8 +212,15 @@ def negative_control(
     started = time.perf_counter()
     try:
         warm.control = warm.control or control_of(warm.ds, warm.engine)
-        control = evaluate_control(warm.control, warm.engine, incident_ids, seed=0, score_positions=False,
-                                   profile=engine, mechanism=mechanism)  # fmt: skip
+        control = evaluate_control(
+            warm.control,
+            warm.engine,
+            incident_ids,
+            seed=0,
+            score_positions=False,
+            profile=engine,
+            mechanism=mechanism,
+        )
     except DataError as err:
         _fail(run_id, str(err))
         raise
@@ -279,7 +292,7 @@ def evaluate_calls(
         try:  # with details, each call's evaluation explains it; without, the table is made as columns
             if detail:
                 evaluations = evaluator.evaluate_batch(batch, breakdown=True)
-                table = pd.DataFrame([e.record() for e in evaluations])
+                table = calls_table(evaluations)
             else:
                 table = evaluator.evaluate_many(batch)
         except KeyError as err:
@@ -316,9 +329,15 @@ def _evaluator(
         shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
         try:
             evaluator = warm.evaluators[params] = CallEvaluator(
-                warm.ds, warm.engine, profile=engine, mechanism=mechanism, weights=weights, area_km2=area_km2,
-                idle=shared_idle, coverage=True if detail else None,
-            )  # fmt: skip
+                warm.ds,
+                warm.engine,
+                profile=engine,
+                mechanism=mechanism,
+                weights=weights,
+                area_km2=area_km2,
+                idle=shared_idle,
+                coverage=True if detail else None,
+            )
         except BluelightError as err:  # bad parameters fail the same way every time: no retries
             _fail(run_id, str(err))
             raise

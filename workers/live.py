@@ -238,14 +238,18 @@ def read_live(conn: Redis, calls: Mapping[str, str], *, detail: bool = True) -> 
     for k, incident_id in enumerate(calls):
         call, result, *rest = raw[k * width : (k + 1) * width]
         expl, sent, evaluations = rest if detail else (None, *rest)
-        out[incident_id] = None if call is None else LiveRecord(
-            call=LiveCall.from_json(json.loads(call)),
-            ready=result is not None,
-            recommendation=None if result is None else json.loads(result)["recommendation"],
-            detail=None if expl is None or result is None else parse_detail(expl),
-            sent=None if sent is None else json.loads(sent),
-            evaluations=int(evaluations or 0),
-        )  # fmt: skip
+        out[incident_id] = (
+            None
+            if call is None
+            else LiveRecord(
+                call=LiveCall.from_json(json.loads(call)),
+                ready=result is not None,
+                recommendation=None if result is None else json.loads(result)["recommendation"],
+                detail=None if expl is None or result is None else parse_detail(expl),
+                sent=None if sent is None else json.loads(sent),
+                evaluations=int(evaluations or 0),
+            )
+        )
     return out
 
 

@@ -191,8 +191,16 @@ def submit_calls(
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with
     check_parameters(engine, mechanism, weights)
-    params = {"dataset": dataset, "incidents": incident_ids, "engine": engine, "mechanism": mechanism,
-              "weights": weights, "area_km2": area_km2, "chunk_size": chunk_size, "detail": detail}  # fmt: skip
+    params = {
+        "dataset": dataset,
+        "incidents": incident_ids,
+        "engine": engine,
+        "mechanism": mechanism,
+        "weights": weights,
+        "area_km2": area_km2,
+        "chunk_size": chunk_size,
+        "detail": detail,
+    }
     chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
     return _submit(conn, params, chunks, label, queue)
 
@@ -324,17 +332,27 @@ def submit_negative_control(
 ) -> Run:
     """Submit the negative control on an experiment's calls (SYNTHETIC data only) as one job; idempotent."""
     check_parameters(engine, mechanism)
-    params = {"dataset": dataset, "job": "negative_control", "control_incidents": incident_ids, "engine": engine,
-              "mechanism": mechanism}  # fmt: skip
+    params = {
+        "dataset": dataset,
+        "job": "negative_control",
+        "control_incidents": incident_ids,
+        "engine": engine,
+        "mechanism": mechanism,
+    }
     return _submit(conn, params, [[CONTROL_KEY]], f"negative control ({len(incident_ids)} calls)", queue)
 
 
 def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label: str, queue: str) -> Run:
     """Record a run (meta and chunks, first writer wins) and enqueue its chunks; see :func:`reconcile`."""
     run_id = _run_id(params)
-    meta: dict[str, Any] = {"label": label, "total": sum(len(c) for c in chunks), "created": time.time(),
-            "queue": queue, "job_ids": [f"{run_id}-c{k:05d}" for k in range(len(chunks))],
-            **{k: v for k, v in params.items() if k != "incidents"}}  # fmt: skip
+    meta: dict[str, Any] = {
+        "label": label,
+        "total": sum(len(c) for c in chunks),
+        "created": time.time(),
+        "queue": queue,
+        "job_ids": [f"{run_id}-c{k:05d}" for k in range(len(chunks))],
+        **{k: v for k, v in params.items() if k != "incidents"},
+    }
     conn.hsetnx(key(run_id, "meta"), "json", json.dumps(meta))
     for k, chunk in enumerate(chunks):
         conn.hsetnx(key(run_id, "chunks"), str(k), json.dumps(chunk))
@@ -344,29 +362,56 @@ def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label:
 def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict[str, Any]]:
     """The job function and its keyword arguments (plain JSON) for one chunk of a run."""
     if meta.get("job") == "benchmark_engines":
-        return "workers.jobs.benchmark_engines", {"run_id": run_id, "dataset": meta["dataset"],
-                                                  "journeys": meta["journeys"], "seed": meta["seed"]}  # fmt: skip
+        return "workers.jobs.benchmark_engines", {
+            "run_id": run_id,
+            "dataset": meta["dataset"],
+            "journeys": meta["journeys"],
+            "seed": meta["seed"],
+        }
     if meta.get("job") == "negative_control":
-        return "workers.jobs.negative_control", {"run_id": run_id, "dataset": meta["dataset"],
-                                                 "incident_ids": meta["control_incidents"], "engine": meta["engine"],
-                                                 "mechanism": meta["mechanism"]}  # fmt: skip
+        return "workers.jobs.negative_control", {
+            "run_id": run_id,
+            "dataset": meta["dataset"],
+            "incident_ids": meta["control_incidents"],
+            "engine": meta["engine"],
+            "mechanism": meta["mechanism"],
+        }
     if meta.get("job") == "closed_loop_comparison":
-        return "workers.jobs.closed_loop_comparison", {"run_id": run_id, "cases": meta["cases"],
-                                                       "configs": meta["configs"], "seeds": meta["seeds"]}  # fmt: skip
+        return "workers.jobs.closed_loop_comparison", {
+            "run_id": run_id,
+            "cases": meta["cases"],
+            "configs": meta["configs"],
+            "seeds": meta["seeds"],
+        }
     if meta.get("job") == "closed_loop_world":
-        return "workers.jobs.closed_loop_world", {"run_id": run_id, "dataset": meta["dataset"],
-                                                  "config": meta["config"]}  # fmt: skip
+        return "workers.jobs.closed_loop_world", {
+            "run_id": run_id,
+            "dataset": meta["dataset"],
+            "config": meta["config"],
+        }
     if meta.get("job") == "live_call":
-        return "workers.jobs.live_call", {"run_id": run_id, "dataset": meta["dataset"],
-                                          "incident_id": meta["live_incident"]}  # fmt: skip
+        return "workers.jobs.live_call", {
+            "run_id": run_id,
+            "dataset": meta["dataset"],
+            "incident_id": meta["live_incident"],
+        }
     if meta.get("job") == "lfb_experiment":
-        return "workers.jobs.lfb_experiment", {"run_id": run_id, "dataset": meta["dataset"],
-                                               "engine": meta["engine"], "mechanism": meta["mechanism"]}  # fmt: skip
+        return "workers.jobs.lfb_experiment", {
+            "run_id": run_id,
+            "dataset": meta["dataset"],
+            "engine": meta["engine"],
+            "mechanism": meta["mechanism"],
+        }
     return "workers.jobs.evaluate_calls", {
-        "run_id": run_id, "dataset": meta["dataset"], "incident_ids": chunk, "engine": meta["engine"],
-        "mechanism": meta["mechanism"], "weights": meta["weights"], "area_km2": meta["area_km2"],
+        "run_id": run_id,
+        "dataset": meta["dataset"],
+        "incident_ids": chunk,
+        "engine": meta["engine"],
+        "mechanism": meta["mechanism"],
+        "weights": meta["weights"],
+        "area_km2": meta["area_km2"],
         "detail": meta.get("detail", False),
-    }  # fmt: skip
+    }
 
 
 def _enqueue(conn: Redis, run_id: str, k: int, meta: dict[str, Any], chunk: list[str]) -> bool:
@@ -376,9 +421,14 @@ def _enqueue(conn: Redis, run_id: str, k: int, meta: dict[str, Any], chunk: list
         _queue(conn, meta["queue"]).enqueue_call(
             function,
             kwargs=kwargs,
-            job_id=job_id, unique=True, retry=RETRY, timeout=JOB_TIMEOUT_S, result_ttl=RESULT_TTL_S,
-            failure_ttl=RESULT_TTL_S, description=f"{meta['label']}: part {k + 1} of {len(meta['job_ids'])}",
-        )  # fmt: skip
+            job_id=job_id,
+            unique=True,
+            retry=RETRY,
+            timeout=JOB_TIMEOUT_S,
+            result_ttl=RESULT_TTL_S,
+            failure_ttl=RESULT_TTL_S,
+            description=f"{meta['label']}: part {k + 1} of {len(meta['job_ids'])}",
+        )
     except DuplicateJobError:
         return False
     return True

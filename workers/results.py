@@ -84,8 +84,8 @@ class Progress:
 def result_rows(calls: pd.DataFrame) -> list[dict[str, Any]]:
     """An evaluated calls table (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
 
-    As :meth:`core.study.evaluation.CallEvaluation.record` has them: plain values, None where a text is missing, and the
-    call time as its text.
+    Each row holds a call's fields as its evaluation has them (:data:`core.study.evaluation.CALL_COLUMNS`): plain
+    values, None where a text is missing, and the call time as its text.
     """
     columns: dict[str, list[Any]] = {}
     for name in calls.columns:

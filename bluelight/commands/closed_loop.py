@@ -111,8 +111,9 @@ def closed_loop_command(
     if posts is not None and relocation not in ("auction", "compliance"):
         msg = f"--posts is for --relocation auction or compliance, not {relocation}"
         raise ConfigError(msg)
-    moves = RelocationRules(relocation, None if posts is None else read_posts(posts, load_geography()),
-                            value_s=move_value_s)  # fmt: skip
+    moves = RelocationRules(
+        relocation, None if posts is None else read_posts(posts, load_geography()), value_s=move_value_s
+    )
     conveyance = read_conveyance_model() if conveyance_auction else None
     if out is not None:
         output_folder(out)
@@ -134,11 +135,20 @@ def closed_loop_command(
     )
     click.echo(result.table())
     if out is not None:
-        run = {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed, "mechanism": mechanism,
-               "batch_s": batch_s, "weights": weights, "bid_weights": w, "relocation": relocation,
-               "posts": "stations and hospitals" if posts is None else str(posts),
-               "move_value_s": move_value_s,
-               "conveyance_auction": conveyance_auction}  # fmt: skip
+        run = {
+            "synthetic": True,
+            "start": str(start.date()),
+            "days": days,
+            "seed": seed,
+            "mechanism": mechanism,
+            "batch_s": batch_s,
+            "weights": weights,
+            "bid_weights": w,
+            "relocation": relocation,
+            "posts": "stations and hospitals" if posts is None else str(posts),
+            "move_value_s": move_value_s,
+            "conveyance_auction": conveyance_auction,
+        }
         write_json(out / "summary.json", run | result.summary())
         result.dispatches.to_parquet(out / "dispatches.parquet", index=False)
         write_dataset(result.historical_data, out / "historical")
@@ -180,17 +190,30 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
     ways = DEFAULT_CONFIGS if configs is None else tuple(Config.parse(c) for c in configs.split(","))
     output_folder(out)
     runs = len(chosen) * seeds * len(ways)
-    with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
-                           item_show_func=shown) as bar:  # fmt: skip
-        table = compare(road_engine(None), cases=chosen, configs=ways, seeds=range(1, seeds + 1),
-                        progress=lambda what: bar.update(1, what))  # fmt: skip
+    with click.progressbar(
+        length=runs, label="closed-loop runs", file=sys.stderr, item_show_func=shown
+    ) as bar:
+        table = compare(
+            road_engine(None),
+            cases=chosen,
+            configs=ways,
+            seeds=range(1, seeds + 1),
+            progress=lambda what: bar.update(1, what),
+        )
     table.to_csv(out / "comparison.csv", index=False, float_format="%.6g")
-    summary = {"synthetic": True, "seeds": seeds, "cases": [c.label for c in chosen],
-               "configs": [w.name for w in ways], "rows": table.to_dict(orient="records")}  # fmt: skip
+    summary = {
+        "synthetic": True,
+        "seeds": seeds,
+        "cases": [c.label for c in chosen],
+        "configs": [w.name for w in ways],
+        "rows": table.to_dict(orient="records"),
+    }
     write_json(out / "summary.json", summary)
     files = write_figure(comparison_figure(table), out / "figure")
-    click.echo(f"SYNTHETIC: configuration minus the historical model on the same calls, mean over {seeds} seeds "
-               "(95% CI; n = seeds); study weights")  # fmt: skip
+    click.echo(
+        f"SYNTHETIC: configuration minus the historical model on the same calls, mean over {seeds} seeds "
+        "(95% CI; n = seeds); study weights"
+    )
     for case in chosen:
         click.echo(f"\n{case.label}")
         t = table[table["case"] == case.label]
@@ -224,20 +247,38 @@ def tune_weights_command(seeds: int, batch_s: float, out: Path) -> None:
 
     output_folder(out)
     runs = (len(TRAIN) * len(list(itertools.product(*GRID.values()))) + 2 * len(TEST)) * seeds
-    with click.progressbar(length=runs, label="closed-loop runs", file=sys.stderr,
-                           item_show_func=shown) as bar:  # fmt: skip
-        found = search_weights(road_engine(None), grid=GRID, train=TRAIN, test=TEST, seeds=range(1, seeds + 1),
-                               batch_s=batch_s, progress=lambda w: bar.update(1, w))  # fmt: skip
+    with click.progressbar(
+        length=runs, label="closed-loop runs", file=sys.stderr, item_show_func=shown
+    ) as bar:
+        found = search_weights(
+            road_engine(None),
+            grid=GRID,
+            train=TRAIN,
+            test=TEST,
+            seeds=range(1, seeds + 1),
+            batch_s=batch_s,
+            progress=lambda w: bar.update(1, w),
+        )
     found.training.to_csv(out / "training.csv", index=False, float_format="%.6g")
     found.test.to_csv(out / "test.csv", index=False, float_format="%.6g")
     scores = found.scores()
-    summary = {"synthetic": True, "seeds": seeds, "batch_s": batch_s, "grid": GRID, "objective": found.objective,
-               "training_cases": [c.label for c in TRAIN], "test_cases": [c.label for c in TEST],
-               "training_scores": scores.to_dict(), "chosen": found.chosen.bid_weights}  # fmt: skip
+    summary = {
+        "synthetic": True,
+        "seeds": seeds,
+        "batch_s": batch_s,
+        "grid": GRID,
+        "objective": found.objective,
+        "training_cases": [c.label for c in TRAIN],
+        "test_cases": [c.label for c in TEST],
+        "training_scores": scores.to_dict(),
+        "chosen": found.chosen.bid_weights,
+    }
     write_json(out / "summary.json", summary)
     how = f"SSI decision epochs every {batch_s:g} s" if batch_s else "one-call closed-loop auction"
-    click.echo(f"SYNTHETIC: {how}, {seeds} seeds; effect = configuration minus the historical "
-               f"model (95% CI over seeds); objective: {found.objective}, mean over the training days")  # fmt: skip
+    click.echo(
+        f"SYNTHETIC: {how}, {seeds} seeds; effect = configuration minus the historical "
+        f"model (95% CI over seeds); objective: {found.objective}, mean over the training days"
+    )
     click.echo(f"{'weights':42s} {'objective':>9s}")
     for name, score in scores.items():
         click.echo(f"{name!s:42s} {score:+9.2f}")

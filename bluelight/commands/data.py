@@ -33,12 +33,21 @@ from bluelight.options import (
 @click.option(
     "--seed", type=int, default=2016, show_default=True, help="Random seed (recorded in dataset.json)."
 )
-@click.option("--start", type=click.DateTime(["%Y-%m-%d"]), default=None, callback=plausible_start,
-              help="First day (YYYY-MM-DD).")  # fmt: skip
+@click.option(
+    "--start",
+    type=click.DateTime(["%Y-%m-%d"]),
+    default=None,
+    callback=plausible_start,
+    help="First day (YYYY-MM-DD).",
+)
 @click.option("--days", type=click.IntRange(1, MAX_DAYS), default=None, help="Number of days from --start.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default="parquet", show_default=True)
-@click.option("--scenario", default=None, metavar="NAME",
-              help="A what-if of the calibration file (heatwave: demand and handovers times its factors).")  # fmt: skip
+@click.option(
+    "--scenario",
+    default=None,
+    metavar="NAME",
+    help="A what-if of the calibration file (heatwave: demand and handovers times its factors).",
+)
 def generate(
     year: int,
     out: Path,
@@ -88,8 +97,9 @@ def _folder(positional: Path | None, option: Path | None, *, required: bool) -> 
     return folder
 
 
-_data_argument = click.argument("positional", metavar="[DATA_DIR]", required=False,
-                                type=click.Path(path_type=Path, file_okay=False))  # fmt: skip
+_data_argument = click.argument(
+    "positional", metavar="[DATA_DIR]", required=False, type=click.Path(path_type=Path, file_okay=False)
+)
 
 
 @click.command()
@@ -118,8 +128,13 @@ def validate(positional: Path | None, data_dir: Path | None, max_problems: int) 
 @click.command("calibrate-report")
 @_data_argument
 @data_option
-@click.option("--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), default=None,
-              help="Also write the report as JSON here, and the stack plot beside it (NAME_waiting.html).")  # fmt: skip
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="Also write the report as JSON here, and the stack plot beside it (NAME_waiting.html).",
+)
 def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: Path | None) -> None:
     """A data set's figures beside the published ones, per category, and the stack of waiting calls by hour.
 
@@ -139,8 +154,10 @@ def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: 
             f"{row.figure:34s} {row.text(row.value):>10s} {row.text(row.published):>10s}  {row.source}"
         )
     doc = calibration_document(ds)
-    click.echo(f"\n{'category':9s} {'n':>8s} {'mean (s)':>9s} {'p90 (s)':>8s} {'within':>7s}   published proxy "
-               f"(mean / p90 s)")  # fmt: skip
+    click.echo(
+        f"\n{'category':9s} {'n':>8s} {'mean (s)':>9s} {'p90 (s)':>8s} {'within':>7s}   published proxy "
+        f"(mean / p90 s)"
+    )
     for cat, c in doc["categories"].items():
         pub = c["published"]
         shown = (
@@ -157,6 +174,10 @@ def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: 
     if json_path is not None:
         write_json(json_path, doc)
         stem = json_path.with_name(json_path.stem + "_waiting")
-        files = write_figure(waiting_calls_figure(stack, title=f"Calls waiting by hour, {ds.meta.label}",
-                                                  synthetic=ds.meta.synthetic), stem)  # fmt: skip
+        files = write_figure(
+            waiting_calls_figure(
+                stack, title=f"Calls waiting by hour, {ds.meta.label}", synthetic=ds.meta.synthetic
+            ),
+            stem,
+        )
         click.echo(f"wrote {json_path}, " + ", ".join(str(f) for f in files))

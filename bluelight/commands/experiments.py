@@ -128,8 +128,14 @@ def experiment(
     if observed_lfb is not None:
         from bluelight.commands.journeys import lfb_experiment
 
-        lfb_experiment(Path(observed_lfb) if observed_lfb else None, stations, engine, mechanism, weights_of(weights),
-                       out)  # fmt: skip
+        lfb_experiment(
+            Path(observed_lfb) if observed_lfb else None,
+            stations,
+            engine,
+            mechanism,
+            weights_of(weights),
+            out,
+        )
         return
     assert condition is not None
     ds = read_data(data_dir)
@@ -148,16 +154,29 @@ def experiment(
     }
     out = output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
     evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
-    result = run_experiment(evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed,
-                            engine=engine)  # fmt: skip
+    result = run_experiment(
+        evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed, engine=engine
+    )
     result.calls.to_parquet(out / "calls.parquet", index=False)
-    summary = {"data": ds.meta.label, "synthetic": ds.meta.synthetic, "condition": condition, "engine": engine,
-               "mechanism": mechanism, "weights": w, "area_km2": area_km2, "idle_model": idle_model, "seed": seed,
-               **result.figures()}  # fmt: skip
+    summary = {
+        "data": ds.meta.label,
+        "synthetic": ds.meta.synthetic,
+        "condition": condition,
+        "engine": engine,
+        "mechanism": mechanism,
+        "weights": w,
+        "area_km2": area_km2,
+        "idle_model": idle_model,
+        "seed": seed,
+        **result.figures(),
+    }
     bias_lines = _method_bias(ds, road, result, seed, options, summary) if bias and ds.meta.synthetic else []
     write_json(out / "summary.json", summary)
-    fig = experiment_figure(result.calls, title=f"{condition}, {engine}, {mechanism}: historical vs auction",
-                            synthetic=ds.meta.synthetic)  # fmt: skip
+    fig = experiment_figure(
+        result.calls,
+        title=f"{condition}, {engine}, {mechanism}: historical vs auction",
+        synthetic=ds.meta.synthetic,
+    )
     files = write_figure(fig, out / "figure")
     click.echo(f"data: {ds.meta.label}")
     click.echo(result.summary())
@@ -180,8 +199,12 @@ def _method_bias(
         return [f"method bias: not measured ({err})"]
     c = control.result.comparison
     left = beyond_bias(result, control)
-    summary.update(method_bias_s=c.mean_difference_s, method_bias_ci95_s=c.mean_difference_ci95_s,
-                   method_bias_n=c.n, gain_beyond_bias=left)  # fmt: skip
+    summary.update(
+        method_bias_s=c.mean_difference_s,
+        method_bias_ci95_s=c.mean_difference_ci95_s,
+        method_bias_n=c.n,
+        gain_beyond_bias=left,
+    )
     (b0, b1), (g0, g1) = c.mean_difference_ci95_s, left["ci95_s"]
     return [
         f"method bias (SYNTHETIC negative control: the same calls, the truly fastest vehicle sent, evaluated the "
@@ -258,8 +281,12 @@ def benchmark_engines_command(
     click.echo(
         "study (LAS 2016): observed 426 s; emergency engine 441 s (40.9); civilian engine 768 s (336.4)"
     )
-    files = write_figure(engine_benchmark_figure(bench.journeys, title="Observed vs estimated travel times",
-                                                 synthetic=ds.meta.synthetic), out / "figure")  # fmt: skip
+    files = write_figure(
+        engine_benchmark_figure(
+            bench.journeys, title="Observed vs estimated travel times", synthetic=ds.meta.synthetic
+        ),
+        out / "figure",
+    )
     click.echo(f"wrote {out / 'journeys.parquet'}, " + ", ".join(str(f) for f in files))
 
 
@@ -294,8 +321,17 @@ def negative_control_command(
     )
     f = control.figures()
     control.result.calls.to_parquet(out / "calls.parquet", index=False)
-    write_json(out / "summary.json", {"data": control.data.meta.label, "synthetic": True, "start": str(start.date()),
-                                      "days": days, "seed": seed, **f})  # fmt: skip
+    write_json(
+        out / "summary.json",
+        {
+            "data": control.data.meta.label,
+            "synthetic": True,
+            "start": str(start.date()),
+            "days": days,
+            "seed": seed,
+            **f,
+        },
+    )
     click.echo(f"data: {control.data.meta.label}")
     click.echo(control.result.summary())
     low, high = f["method_bias_ci95_s"]
@@ -307,8 +343,10 @@ def negative_control_command(
     )
     click.echo("idle positions, estimated vs true, every idle vehicle at sampled call times (m):")
     for model, e in f["idle_position_error_m"].items():
-        click.echo(f"  {model:15s} n {e['n']:,}: median {e['p50']:,.0f}, mean {e['mean']:,.0f}, "
-                   f"p90 {e['p90']:,.0f}, p99 {e['p99']:,.0f}")  # fmt: skip
+        click.echo(
+            f"  {model:15s} n {e['n']:,}: median {e['p50']:,.0f}, mean {e['mean']:,.0f}, "
+            f"p90 {e['p90']:,.0f}, p99 {e['p99']:,.0f}"
+        )
     click.echo(f"  closer to the truth: {f['closer_idle_model']}")
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
 
@@ -325,8 +363,7 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
 
     output_folder(out)
     sweep = settings()
-    with click.progressbar(length=len(sweep), label="settings", file=sys.stderr,
-                           item_show_func=shown) as bar:  # fmt: skip
+    with click.progressbar(length=len(sweep), label="settings", file=sys.stderr, item_show_func=shown) as bar:
 
         def step(s: Any) -> None:
             bar.update(1, f"{s.assumption}: {s.value}")
@@ -335,24 +372,39 @@ def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> Non
             road_engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
         )
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
-    write_json(out / "summary.json", {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed,
-                                      "rows": table.to_dict(orient="records")})  # fmt: skip
-    files = write_figure(sensitivity_figure(table, title=f"Gain by assumption, {start.date()} + {days} days"),
-                         out / "figure")  # fmt: skip
-    click.echo(f"SYNTHETIC: {days} days from {start.date()}, seed {seed}; every Category A call; gain = mean "
-               f"historical - auction simulated travel time over the calls with a bidder (95% CI)")  # fmt: skip
+    write_json(
+        out / "summary.json",
+        {
+            "synthetic": True,
+            "start": str(start.date()),
+            "days": days,
+            "seed": seed,
+            "rows": table.to_dict(orient="records"),
+        },
+    )
+    files = write_figure(
+        sensitivity_figure(table, title=f"Gain by assumption, {start.date()} + {days} days"), out / "figure"
+    )
+    click.echo(
+        f"SYNTHETIC: {days} days from {start.date()}, seed {seed}; every Category A call; gain = mean "
+        f"historical - auction simulated travel time over the calls with a bidder (95% CI)"
+    )
     click.echo(
         f"{'assumption':26s} {'value':60s} {'compared':>8s} {'hist (s)':>8s} {'gain (s)':>8s} {'95% CI':>16s} "
         f"{'other type':>10s}"
     )
     for row in table.to_dict(orient="records"):
         ci = f"{row['gain_ci95_low_s']:.0f} to {row['gain_ci95_high_s']:.0f}"
-        click.echo(f"{row['assumption']:26s} {row['value']:60s} {row['n_with_bidders']:8,d} "
-                   f"{row['historical_mean_s']:8.0f} {row['gain_s']:8.1f} {ci:>16s} "
-                   f"{share_text(row['other_type_share_of_gain']):>10s}")  # fmt: skip
-    click.echo("the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
-               "bias; 'other type': the share of the gain where the winner's type differs from the historical "
-               "vehicle's")  # fmt: skip
+        click.echo(
+            f"{row['assumption']:26s} {row['value']:60s} {row['n_with_bidders']:8,d} "
+            f"{row['historical_mean_s']:8.0f} {row['gain_s']:8.1f} {ci:>16s} "
+            f"{share_text(row['other_type_share_of_gain']):>10s}"
+        )
+    click.echo(
+        "the synthetic gain is a function of these assumptions; the negative-control row is the method's own "
+        "bias; 'other type': the share of the gain where the winner's type differs from the historical "
+        "vehicle's"
+    )
     click.echo(
         f"wrote {out / 'sensitivity.csv'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files)
     )

@@ -248,22 +248,35 @@ def lfb_experiment(
 
     recs = read_records(records, stations)
     out = output_folder(out or Path("out") / "experiments" / f"{LFB_CONDITION.lower()}_{profile}_{mechanism}")
-    calls = fastest_station_calls(road_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism,
-                                  weights=weights)  # fmt: skip
+    calls = fastest_station_calls(
+        road_engine(None), recs.fires, recs.stations, profile=profile, mechanism=mechanism, weights=weights
+    )
     what = LFB_WHAT if records is None else f"fires (REAL DATA, {recs.source})"
     result = experiment_result(
         calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what, unit="station"
     )
     parts = own_ground_split(result)
     calls.to_parquet(out / "calls.parquet", index=False)
-    summary = {"label": REAL_LABEL, "data": recs.source, "condition": LFB_CONDITION, "engine": profile,
-               "mechanism": mechanism, "weights": weights, "skipped_rows": len(recs.skipped),
-               "attribution": LFB_ATTRIBUTION,
-               "assumption": "every station available at every call (the records hold no pump availability)",
-               **result.figures(), "split": {k: v.figures() for k, v in parts.items()}}  # fmt: skip
+    summary = {
+        "label": REAL_LABEL,
+        "data": recs.source,
+        "condition": LFB_CONDITION,
+        "engine": profile,
+        "mechanism": mechanism,
+        "weights": weights,
+        "skipped_rows": len(recs.skipped),
+        "attribution": LFB_ATTRIBUTION,
+        "assumption": "every station available at every call (the records hold no pump availability)",
+        **result.figures(),
+        "split": {k: v.figures() for k, v in parts.items()},
+    }
     write_json(out / "summary.json", summary)
-    fig = experiment_figure(calls, title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station "
-                            f"({profile})", synthetic=False, names=LFB_NAMES)  # fmt: skip
+    fig = experiment_figure(
+        calls,
+        title=f"{REAL_LABEL}: {recs.source}, first pump's station vs fastest station ({profile})",
+        synthetic=False,
+        names=LFB_NAMES,
+    )
     files = write_figure(fig, out / "figure")
     click.echo(result.summary())
     click.echo(

@@ -97,8 +97,13 @@ def _replay(
     label = f"replay {day.date()}" + (f" {ccg}" if ccg else "")
 
     def submit() -> Any:
-        return submit_calls(conn, dataset=fingerprint, incident_ids=calls["incident_id"].tolist(), label=label,
-                            chunk_size=chunk_size)  # fmt: skip
+        return submit_calls(
+            conn,
+            dataset=fingerprint,
+            incident_ids=calls["incident_id"].tolist(),
+            label=label,
+            chunk_size=chunk_size,
+        )
 
     run = submit()
 
@@ -169,13 +174,19 @@ def serve(
         raise KeyboardInterrupt  # SIGTERM too unwinds the embedded Redis and workers
 
     def redis_died(code: int) -> None:
-        click.echo(f"the embedded Redis stopped unexpectedly (exit code {code}) and took every stored result "
-                   f"with it; stopping. Start `bluelight serve` again.", err=True)  # fmt: skip
+        click.echo(
+            f"the embedded Redis stopped unexpectedly (exit code {code}) and took every stored result "
+            f"with it; stopping. Start `bluelight serve` again.",
+            err=True,
+        )
         os.kill(os.getpid(), signal.SIGTERM)
 
     if host not in ("127.0.0.1", "localhost", "::1"):
-        click.echo(f"warning: --host {host}: the dashboard has no login; anyone who can reach this machine on "
-                   f"port {port} can use it", err=True)  # fmt: skip
+        click.echo(
+            f"warning: --host {host}: the dashboard has no login; anyone who can reach this machine on "
+            f"port {port} can use it",
+            err=True,
+        )
     _port_free(host, port)
 
     if not logging.getLogger().isEnabledFor(logging.INFO):

@@ -155,10 +155,20 @@ class Config:
         weights = self.bid_weights
         epoch = pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
         covers = demand if weights.get("coverage_loss", 0.0) > 0 else None
-        policy = AuctionPolicy(engine, weights, ccg_codes=ccg_codes, demand=covers, epoch=epoch,
-                               mechanism=ONE_CALL_EQUIVALENT.get(self.mechanism, self.mechanism))  # fmt: skip
-        return {"policy": policy, "batch": batch, "relocation": relocation,
-                "demand": demand if self.needs_demand else None}  # fmt: skip
+        policy = AuctionPolicy(
+            engine,
+            weights,
+            ccg_codes=ccg_codes,
+            demand=covers,
+            epoch=epoch,
+            mechanism=ONE_CALL_EQUIVALENT.get(self.mechanism, self.mechanism),
+        )
+        return {
+            "policy": policy,
+            "batch": batch,
+            "relocation": relocation,
+            "demand": demand if self.needs_demand else None,
+        }
 
 
 CASES = {
@@ -219,8 +229,9 @@ def compare(
     for case in cases:
         effects: dict[Config, dict[str, list[float]]] = {c: {k: [] for k in KPIS} for c in configs}
         history: dict[str, list[float]] = {k: [] for k in KPIS}
-        extra: dict[Config, dict[str, list[float]]] = {c: {"relocations": [], "epochs": [], "simulate_s": []}
-                                                       for c in configs}  # fmt: skip
+        extra: dict[Config, dict[str, list[float]]] = {
+            c: {"relocations": [], "epochs": [], "simulate_s": []} for c in configs
+        }
         for seed in seeds:
             span = {"start": case.start, "days": case.days, "seed": seed, "scenario": case.scenario}
             historical = generate_dataset(engine, **span)
@@ -234,8 +245,11 @@ def compare(
                 if config.needs_demand and demand is None:
                     demand = demand_surface(engine, historical, start=case.start, seed=seed)
                 t0 = time.perf_counter()
-                ds = generate_dataset(engine, **span, **config.dispatching(engine, start=case.start, demand=demand,
-                                                                           ccg_codes=ccgs))  # fmt: skip
+                ds = generate_dataset(
+                    engine,
+                    **span,
+                    **config.dispatching(engine, start=case.start, demand=demand, ccg_codes=ccgs),
+                )
                 extra[config]["simulate_s"].append(time.perf_counter() - t0)
                 extra[config]["epochs"].append(float(str(ds.meta.extra.get("batches", 0))))
                 extra[config]["relocations"].append(float(str(ds.meta.extra.get("relocations", 0))))
@@ -246,9 +260,19 @@ def compare(
             means = {name: float(np.mean(v)) for name, v in extra[config].items()}
             for k in KPIS:
                 m, lo, hi = _ci(effects[config][k])
-                rows.append({"case": case.label, "config": config.name, "kpi": k,
-                             "historical": float(np.mean(history[k])), "effect": m, "ci_low": lo, "ci_high": hi,
-                             "n_seeds": len(seeds), **means})  # fmt: skip
+                rows.append(
+                    {
+                        "case": case.label,
+                        "config": config.name,
+                        "kpi": k,
+                        "historical": float(np.mean(history[k])),
+                        "effect": m,
+                        "ci_low": lo,
+                        "ci_high": hi,
+                        "n_seeds": len(seeds),
+                        **means,
+                    }
+                )
     return pd.DataFrame(rows)
 
 

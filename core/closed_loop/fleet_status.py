@@ -75,15 +75,27 @@ class FleetStatus:
             for k, job in enumerate(last.tolist()):
                 if self.arrival_ns[job] < 0 or t_ns < self.arrival_ns[job]:
                     lat[k], lon[k] = self._on_the_way(job, t_ns)
-        busy = pd.DataFrame({
-            "vehicle_id": self.vehicle_id[last], "vehicle_type": self.vehicle_type[last], "status": "busy",
-            "lat": lat, "lon": lon, "incident_id": self.incident_id[last],
-        })  # fmt: skip
+        busy = pd.DataFrame(
+            {
+                "vehicle_id": self.vehicle_id[last],
+                "vehicle_type": self.vehicle_type[last],
+                "status": "busy",
+                "lat": lat,
+                "lon": lon,
+                "incident_id": self.incident_id[last],
+            }
+        )
         free = self.idle.everywhere(t)
-        idle_rows = pd.DataFrame({
-            "vehicle_id": free.vehicle_id, "vehicle_type": free.vehicle_type, "status": "idle",
-            "lat": free.lat, "lon": free.lon, "incident_id": None,
-        })  # fmt: skip
+        idle_rows = pd.DataFrame(
+            {
+                "vehicle_id": free.vehicle_id,
+                "vehicle_type": free.vehicle_type,
+                "status": "idle",
+                "lat": free.lat,
+                "lon": free.lon,
+                "incident_id": None,
+            }
+        )
         idle_rows = idle_rows[~idle_rows["vehicle_id"].isin(busy["vehicle_id"])]
         return pd.concat([busy, idle_rows], ignore_index=True)
 

@@ -79,8 +79,13 @@ class ClosedLoopResult:
         """
 
         def kpis(s: ResponseSummary) -> dict[str, object]:
-            return {"n": s.n, "mean_s": s.mean_s, "p90_s": s.p90_s, "within_target": s.within_target,
-                    "target_s": s.target_s}  # fmt: skip
+            return {
+                "n": s.n,
+                "mean_s": s.mean_s,
+                "p90_s": s.p90_s,
+                "within_target": s.within_target,
+                "target_s": s.target_s,
+            }
 
         lower = self.lower_categories()
         extra = self.closed_loop_data.meta.extra
@@ -112,8 +117,11 @@ class ClosedLoopResult:
     def table(self) -> str:
         """The three summaries as text, then the lower categories' waits, historical beside closed loop."""
         lines = [f"{'Category A':28s} {'n':>7s} {'mean (s)':>9s} {'p90 (s)':>8s} {'within 8 min':>13s}"]
-        for name, s in (("historical", self.historical), ("independent auction (study)", self.independent),
-                        ("closed-loop auction", self.closed_loop)):  # fmt: skip
+        for name, s in (
+            ("historical", self.historical),
+            ("independent auction (study)", self.independent),
+            ("closed-loop auction", self.closed_loop),
+        ):
             lines.append(f"{name:28s} {s.n:7,d} {s.mean_s:9.0f} {s.p90_s:8.0f} {s.within_target:13.1%}")
         lines.append(
             f"{'lower categories':28s} {'n':>7s} {'mean (s)':>9s} {'p90 (s)':>8s} {'within target':>13s}"
@@ -160,15 +168,17 @@ def dispatches_table(world: SyntheticWorld, epoch: pd.Timestamp, policy: Auction
     rows = rows.merge(chosen, on=["call", "vehicle", "dispatch_s"], how="left", validate="many_to_one")
     by_policy = rows["decided_by"] == DECIDED_BY.index("policy")
     bids = rows["n_bids"].where(~by_policy, rows["policy_bids"])
-    out = pd.DataFrame({
-        "incident_id": data.incidents["incident_id"].to_numpy(object)[rows["call"].to_numpy()],
-        "vehicle_id": data.vehicles["vehicle_id"].to_numpy(object)[rows["vehicle"].to_numpy()],
-        "dispatch_time": epoch + pd.to_timedelta(np.round(rows["dispatch_s"].to_numpy(float)), unit="s"),
-        "decided_by": np.asarray(DECIDED_BY, dtype=object)[rows["decided_by"].to_numpy()],
-        "batch": rows["batch"].where(rows["batch"] >= 0).astype("Int64"),  # -1 (no epoch) becomes null
-        "bid_s": rows["bid"].where(~by_policy, rows["policy_bid"]),
-        "bids": bids.where(bids >= 0).astype("Int64"),
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "incident_id": data.incidents["incident_id"].to_numpy(object)[rows["call"].to_numpy()],
+            "vehicle_id": data.vehicles["vehicle_id"].to_numpy(object)[rows["vehicle"].to_numpy()],
+            "dispatch_time": epoch + pd.to_timedelta(np.round(rows["dispatch_s"].to_numpy(float)), unit="s"),
+            "decided_by": np.asarray(DECIDED_BY, dtype=object)[rows["decided_by"].to_numpy()],
+            "batch": rows["batch"].where(rows["batch"] >= 0).astype("Int64"),  # -1 (no epoch) becomes null
+            "bid_s": rows["bid"].where(~by_policy, rows["policy_bid"]),
+            "bids": bids.where(bids >= 0).astype("Int64"),
+        }
+    )
     return out.sort_values(["dispatch_time", "incident_id", "vehicle_id"], ignore_index=True)
 
 
@@ -182,8 +192,11 @@ def demand_surface(engine: RoutingEngine, historical: Dataset, *, start: date, s
     Those are the week before the run (:data:`HISTORY_DAYS` of the same seed's calls), then the run's own days.
     """
     before = demand_history(engine, start=start, days=HISTORY_DAYS, seed=seed)
-    return DemandSurface(pd.concat([before, historical.incidents], ignore_index=True),
-                         extra_lat=historical.stations["lat"], extra_lon=historical.stations["lon"])  # fmt: skip
+    return DemandSurface(
+        pd.concat([before, historical.incidents], ignore_index=True),
+        extra_lat=historical.stations["lat"],
+        extra_lon=historical.stations["lon"],
+    )
 
 
 def run_closed_loop(
@@ -217,12 +230,28 @@ def run_closed_loop(
     policy = AuctionPolicy(
         engine, weights, mechanism=mechanism, ccg_codes=load_geography().ccg_codes, demand=demand, epoch=epoch
     )
-    world = generate_world(engine, start=start, days=days, seed=seed, policy=policy, conveyance=conveyance,
-                           batch=batch, relocation=relocation, demand=demand)  # fmt: skip
+    world = generate_world(
+        engine,
+        start=start,
+        days=days,
+        seed=seed,
+        policy=policy,
+        conveyance=conveyance,
+        batch=batch,
+        relocation=relocation,
+        demand=demand,
+    )
     means, counts = _factor_means(policy, world.simulation)
-    auction = dataclasses.replace(world.data, meta=dataclasses.replace(
-        world.data.meta, name=world.data.meta.name + f", closed-loop auction ({mechanism}"
-        + ("" if batch is None else f"; {batch.mechanism} every {batch.every_s:g} s") + ")"))  # fmt: skip
+    auction = dataclasses.replace(
+        world.data,
+        meta=dataclasses.replace(
+            world.data.meta,
+            name=world.data.meta.name
+            + f", closed-loop auction ({mechanism}"
+            + ("" if batch is None else f"; {batch.mechanism} every {batch.every_s:g} s")
+            + ")",
+        ),
+    )
     hist_times = _category_a(response_times(historical)).set_index("incident_id")
     evaluator = CallEvaluator(historical, engine, mechanism=mechanism, weights=weights)
     evals = evaluator.evaluate_many(hist_times.index.tolist()).set_index("incident_id")

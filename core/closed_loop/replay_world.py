@@ -71,8 +71,12 @@ def world_tables(engine: RoutingEngine, ds: Dataset, config: Config) -> tuple[pd
     )
     moves = world.simulation.moves
     vehicle_ids = world.data.vehicles["vehicle_id"].astype(str).to_numpy(object)
-    log = pd.DataFrame({"vehicle_id": vehicle_ids[moves["vehicle"].to_numpy(np.int64)],
-                        **{c: moves[c].to_numpy(float) for c in MOVE_COLUMNS[1:]}})  # fmt: skip
+    log = pd.DataFrame(
+        {
+            "vehicle_id": vehicle_ids[moves["vehicle"].to_numpy(np.int64)],
+            **{c: moves[c].to_numpy(float) for c in MOVE_COLUMNS[1:]},
+        }
+    )
     return responses, log
 
 
@@ -126,14 +130,22 @@ class ClosedLoopWorld:
         cls, record: Dataset, config: str, responses: pd.DataFrame, moves: pd.DataFrame
     ) -> ClosedLoopWorld:
         """The world from :func:`world_tables`' tables (times as text or as times) and the record they belong to."""
-        responses = responses.assign(**{c: pd.to_datetime(responses[c], utc=True, format="ISO8601")
-                                        for c in ("dispatch_time", "arrival_time", "clear_time")})  # fmt: skip
+        responses = responses.assign(
+            **{
+                c: pd.to_datetime(responses[c], utc=True, format="ISO8601")
+                for c in ("dispatch_time", "arrival_time", "clear_time")
+            }
+        )
         data = dataclasses.replace(record, responses=responses)
         vehicles = record.vehicles.reset_index(drop=True)
         stations = record.stations.set_index("station_id")
         index = {v: k for k, v in enumerate(vehicles["vehicle_id"].astype(str))}
-        log = pd.DataFrame({"vehicle": moves["vehicle_id"].astype(str).map(index).to_numpy(np.int64),
-                            **{c: moves[c].to_numpy(float) for c in MOVE_COLUMNS[1:]}})  # fmt: skip
+        log = pd.DataFrame(
+            {
+                "vehicle": moves["vehicle_id"].astype(str).map(index).to_numpy(np.int64),
+                **{c: moves[c].to_numpy(float) for c in MOVE_COLUMNS[1:]},
+            }
+        )
         start = str(record.meta.extra.get("start", "1970-01-01"))
         truth = TruePositions(
             list(index),
@@ -159,13 +171,17 @@ class ClosedLoopWorld:
         """
         o = self.outcome.reindex(calls["incident_id"].astype(str))
         category = calls["category"].astype(str).to_numpy()
-        groups = {"Category A": (sorted(c.value for c in CATEGORY_A), CATEGORY_A_TARGET_S),
-                  **{g: (list(cats), TARGET_S[Category(cats[0])]) for g, cats in LOWER_GROUPS.items()}}  # fmt: skip
+        groups = {
+            "Category A": (sorted(c.value for c in CATEGORY_A), CATEGORY_A_TARGET_S),
+            **{g: (list(cats), TARGET_S[Category(cats[0])]) for g, cats in LOWER_GROUPS.items()},
+        }
         out = {}
         for name, (cats, target) in groups.items():
             rows = np.isin(category, cats)
-            out[name] = (ResponseSummary.of(o["record_response_s"].to_numpy(float)[rows], target),
-                         ResponseSummary.of(o["response_s"].to_numpy(float)[rows], target))  # fmt: skip
+            out[name] = (
+                ResponseSummary.of(o["record_response_s"].to_numpy(float)[rows], target),
+                ResponseSummary.of(o["response_s"].to_numpy(float)[rows], target),
+            )
         return out
 
 

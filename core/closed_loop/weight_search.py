@@ -67,14 +67,23 @@ def search_weights(
     auction's (the epochs bid with the same weights, :mod:`core.dispatch.batch`).
     """
     names = sorted(grid)
-    configs = [Config("ssi", batch_s, weights=tuple((n, float(w)) for n, w in zip(names, combo, strict=True) if w > 0))
-               for combo in itertools.product(*(grid[n] for n in names))]  # fmt: skip
+    configs = [
+        Config(
+            "ssi", batch_s, weights=tuple((n, float(w)) for n, w in zip(names, combo, strict=True) if w > 0)
+        )
+        for combo in itertools.product(*(grid[n] for n in names))
+    ]
     training = compare(engine, cases=train, configs=configs, seeds=seeds, progress=progress)
     per = _scores(training, objective)
     sign = -1.0 if objective in HIGHER_IS_BETTER else 1.0
     ranked = sorted(configs, key=lambda c: (sign * float(per[c.name]), sum(w for _, w in c.weights)))
     chosen = ranked[0]
     study = Config("ssi", batch_s)
-    tested = compare(engine, cases=test, configs=[study] if chosen == study else [study, chosen], seeds=seeds,
-                     progress=progress)  # fmt: skip
+    tested = compare(
+        engine,
+        cases=test,
+        configs=[study] if chosen == study else [study, chosen],
+        seeds=seeds,
+        progress=progress,
+    )
     return WeightSearch(training, tested, chosen, objective)

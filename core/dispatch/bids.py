@@ -24,12 +24,12 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
+from core.bundled import bundled_path
 from core.dispatch.coverage import CoverageSnapshot, coverage_loss_per_hour
 from core.errors import ConfigError
 from core.routing.engine import Router
@@ -239,8 +239,10 @@ def check_weights(weights: object, where: str) -> dict[str, float]:
             raise ConfigError(msg)
         out[str(name)] = float(w)
     if not any(out.values()):
-        msg = (f"{where}: every bid weight is zero: all bids would be 0 and the first bidder would win "
-               f"(use the study preset)")  # fmt: skip
+        msg = (
+            f"{where}: every bid weight is zero: all bids would be 0 and the first bidder would win "
+            f"(use the study preset)"
+        )
         raise ConfigError(msg)
     return out
 
@@ -256,7 +258,7 @@ def read_weights(preset: str = "study", path: Path | None = None) -> dict[str, f
     ConfigError
         For a missing preset or file, or a weight that is not a finite number >= 0 (:func:`check_weights`).
     """
-    path = path or Path(str(resources.files("core") / "data" / "auctions" / "weights.json"))
+    path = path or bundled_path("auctions", "weights.json")
     try:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -266,7 +268,9 @@ def read_weights(preset: str = "study", path: Path | None = None) -> dict[str, f
         return check_weights(doc, str(path))
     if not isinstance(doc, dict) or preset not in doc:
         presets = ", ".join(k for k in doc if k != "description") if isinstance(doc, dict) else "none"
-        msg = (f"{path}: no weights preset {preset!r} (has: {presets}); a weights file is "
-               f'{{"{preset}": {{"travel_time": 1.0, ...}}}} or a flat {{"travel_time": 1.0, ...}}')  # fmt: skip
+        msg = (
+            f"{path}: no weights preset {preset!r} (has: {presets}); a weights file is "
+            f'{{"{preset}": {{"travel_time": 1.0, ...}}}} or a flat {{"travel_time": 1.0, ...}}'
+        )
         raise ConfigError(msg)
     return check_weights(doc[preset], f"{path}, preset {preset!r}")

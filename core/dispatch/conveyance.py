@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from core.bundled import bundled_path
 from core.errors import ConfigError
 from core.io.config import read_config
 from core.routing.engine import Router
@@ -44,7 +44,7 @@ class ConveyanceModel:
 
 def read_conveyance_model(path: Path | None = None) -> ConveyanceModel:
     """The conveyance-auction parameters (default: the bundled ``conveyance.json``)."""
-    path = path or Path(str(resources.files("core") / "data" / "auctions" / "conveyance.json"))
+    path = path or bundled_path("auctions", "conveyance.json")
 
     def build(doc: dict[str, Any]) -> ConveyanceModel:
         weights = {k: float(doc["weights"][k]) for k in FACTORS}

@@ -22,16 +22,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.coords import haversine_m
-from core.dispatch.bids import BidContext, Bidders, CallInfo, compute_bids
+from core.dispatch.auction import bid_and_allocate
+from core.dispatch.bids import BidContext, Bidders, CallInfo
 from core.dispatch.coverage import DemandSurface
-from core.dispatch.mechanisms import TaskCosts, allocate
 from core.dispatch.policy import Candidates, Request, VehicleType
 from core.errors import ConfigError
 from core.io.config import read_config
@@ -59,14 +59,18 @@ class DispatcherModel:
 
 def read_dispatcher_model(path: Path | None = None) -> DispatcherModel:
     """The dispatcher parameters from ``path`` (default: the bundled ``dispatcher.json``)."""
-    path = path or Path(str(resources.files("core") / "data" / "synth" / "dispatcher.json"))
-    return read_config(path, "dispatcher model", lambda doc: DispatcherModel(
-        estimate_profile=str(doc["estimate_profile"]),
-        home_ccg_penalty_s=float(doc["home_ccg_penalty_s"]),
-        choice_noise_s=float(doc["choice_noise_s"]),
-        avl_lag_s=float(doc["avl_lag_s"]),
-        candidates_k=int(doc["candidates_k"]),
-    ))  # fmt: skip
+    path = path or bundled_path("synth", "dispatcher.json")
+    return read_config(
+        path,
+        "dispatcher model",
+        lambda doc: DispatcherModel(
+            estimate_profile=str(doc["estimate_profile"]),
+            home_ccg_penalty_s=float(doc["home_ccg_penalty_s"]),
+            choice_noise_s=float(doc["choice_noise_s"]),
+            avl_lag_s=float(doc["avl_lag_s"]),
+            candidates_k=int(doc["candidates_k"]),
+        ),
+    )
 
 
 class HistoricalDispatcher:
@@ -148,15 +152,16 @@ class AuctionPolicy:
         call = CallInfo(
             str(request.call), request.target, _hour_as_time(request.hour), self._ccg(request.ccg_idx), 0.6
         )
-        table = compute_bids(bidders, call, self._context(request, candidates), self.weights)
+        pos, target = candidates.true, request.target
+        crow = haversine_m(pos.lat, pos.lon, target.lat[0], target.lon[0])  # for the ``closest`` baseline
+        table, pick = bid_and_allocate(
+            bidders, call, self._context(request, candidates), self.weights, self.mechanism, crow_m=crow
+        )
         for k, name in enumerate(table.factors):
             values = table.values[:, k][np.isfinite(table.values[:, k])]
             self.factor_sums[name] = self.factor_sums.get(name, 0.0) + float(values.sum())
             self.factor_counts[name] = self.factor_counts.get(name, 0) + int(values.size)
-        pos, target = candidates.true, request.target
-        crow = haversine_m(pos.lat, pos.lon, target.lat[0], target.lon[0])  # for the ``closest`` baseline
         bids = table.bids
-        pick = allocate(self.mechanism, TaskCosts(start=bids[:, None], crow_m=crow[:, None])).winner[0]
         if pick is not None:
             self.decisions.append(
                 (request.call, int(candidates.vehicle[pick]), request.t_s, float(bids[pick]), len(bids))

@@ -74,8 +74,10 @@ def _refuse_extra_values(path: Path) -> None:
         width = len(next(rows, []))
         for k, row in enumerate(rows, start=1):
             if len(row) > width and any(cell.strip() for cell in row[width:]):
-                msg = (f"{path.name} row {k} (line {k + 1}): {len(row)} fields, but the header has {width}; "
-                       f"the extra value {row[width]!r} has no column")  # fmt: skip
+                msg = (
+                    f"{path.name} row {k} (line {k + 1}): {len(row)} fields, but the header has {width}; "
+                    f"the extra value {row[width]!r} has no column"
+                )
                 raise DataError(msg)
 
 

@@ -15,13 +15,13 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import asdict
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.clock import LONDON_TZ
 from core.coords import to_wgs84
 from core.errors import ConfigError, DataError
@@ -40,7 +40,7 @@ _FALSE = {"0", "false", "no", "n", "f"}
 
 def bundled_demo_path() -> Path:
     """The synthetic demo data set shipped with the package (one week of London)."""
-    return Path(str(resources.files("core") / "data" / "demo"))
+    return bundled_path("demo")
 
 
 def find_table(folder: Path, table: str) -> Path | None:
@@ -315,8 +315,11 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
     raws: dict[str, pd.DataFrame] = {}
     for table, path in paths.items():
         if path is None:
-            log.file_problem(table, ambiguous.get(table)
-                             or f"missing: no {' or '.join(table + s for s in _SUFFIXES)} in {folder}")  # fmt: skip
+            log.file_problem(
+                table,
+                ambiguous.get(table)
+                or f"missing: no {' or '.join(table + s for s in _SUFFIXES)} in {folder}",
+            )
             continue
         try:
             raws[table] = read_raw(path)

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import json
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from core.bundled import bundled_path
 from core.records.geography import Geography
 
 __all__ = ["ccg_outlines", "load_geography"]
 
 
 def _data(name: str) -> Path:
-    return Path(str(resources.files("core") / "data" / name))
+    return bundled_path(name)
 
 
 @lru_cache(maxsize=1)

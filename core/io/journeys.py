@@ -39,10 +39,16 @@ def check_journeys(log: ProblemLog, frame: pd.DataFrame, geo: Geography) -> None
 
     check_unique(log, _TABLE, frame, "journey_id")
     obs, includes = frame["observed_s"], frame["includes"]
-    flag("observed_s", obs.notna() & ~((obs > 0) & (obs <= MAX_OBSERVED_S)),
-         lambda r: f"{obs.iloc[r]:g} is not in (0, {MAX_OBSERVED_S:g}] seconds")  # fmt: skip
-    flag("includes", includes.notna() & ~includes.isin(INCLUDES),
-         lambda r: f"{includes.iloc[r]!r} is not {' or '.join(INCLUDES)}")  # fmt: skip
+    flag(
+        "observed_s",
+        obs.notna() & ~((obs > 0) & (obs <= MAX_OBSERVED_S)),
+        lambda r: f"{obs.iloc[r]:g} is not in (0, {MAX_OBSERVED_S:g}] seconds",
+    )
+    flag(
+        "includes",
+        includes.notna() & ~includes.isin(INCLUDES),
+        lambda r: f"{includes.iloc[r]!r} is not {' or '.join(INCLUDES)}",
+    )
     for end in ("origin", "dest"):
         lat, lon = frame[f"{end}_lat"].to_numpy(float), frame[f"{end}_lon"].to_numpy(float)
         outside = np.zeros(len(frame), dtype=bool)

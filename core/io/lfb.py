@@ -19,12 +19,12 @@ London) are skipped, each with one line naming the file, row and field, never si
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.clock import LONDON_TZ
 from core.coords import to_wgs84
 from core.errors import DataError
@@ -53,7 +53,7 @@ _RECORD_COLUMNS: dict[str, tuple[str, ...]] = {
 
 def bundled_lfb_paths() -> tuple[Path, Path]:
     """The bundled LFB dwelling fires of 2009 (first pumps) and the stations that deployed them."""
-    folder = Path(str(resources.files("core") / "data" / "lfb"))
+    folder = bundled_path("lfb")
     return folder / "lfb_dwelling_fires_2009_first_pump.csv.gz", folder / "lfb_fire_stations_2009.csv"
 
 
@@ -73,14 +73,18 @@ class LfbRecords:
     def journeys(self) -> ObservedJourneys:
         """Each fire as an attendance journey from its first pump's station."""
         at = self.stations.set_index("name").loc[self.fires["first_pump_station"]]
-        table = pd.DataFrame({
-            "journey_id": self.fires["incident_id"].to_numpy(),
-            "origin_lat": at["lat"].to_numpy(), "origin_lon": at["lon"].to_numpy(),
-            "dest_lat": self.fires["lat"].to_numpy(), "dest_lon": self.fires["lon"].to_numpy(),
-            "depart_time": self.fires["call_time"].to_numpy(),
-            "observed_s": self.fires["attendance_s"].to_numpy(dtype=float),
-            "includes": "attendance",
-        })  # fmt: skip
+        table = pd.DataFrame(
+            {
+                "journey_id": self.fires["incident_id"].to_numpy(),
+                "origin_lat": at["lat"].to_numpy(),
+                "origin_lon": at["lon"].to_numpy(),
+                "dest_lat": self.fires["lat"].to_numpy(),
+                "dest_lon": self.fires["lon"].to_numpy(),
+                "depart_time": self.fires["call_time"].to_numpy(),
+                "observed_s": self.fires["attendance_s"].to_numpy(dtype=float),
+                "includes": "attendance",
+            }
+        )
         return ObservedJourneys(table, self.source, f"London Fire Brigade first pumps from {self.source}")
 
 
@@ -204,11 +208,14 @@ def read_lfb_records(records: Path, stations: Path, *, geography: Geography | No
         (~located, str(east.name), "the location is missing or not a number"),
         (located & ~inside, str(east.name), "the location is outside London"),
         (attendance.isna(), str(attendance.name), "the attendance time is missing or not a number"),
-        ((attendance <= 0) | (attendance > MAX_OBSERVED_S), str(attendance.name),
-         f"the attendance time is not in (0, {MAX_OBSERVED_S:g}] s"),
+        (
+            (attendance <= 0) | (attendance > MAX_OBSERVED_S),
+            str(attendance.name),
+            f"the attendance time is not in (0, {MAX_OBSERVED_S:g}] s",
+        ),
         (station.eq(""), str(station.name), "no station is given"),
         (station.ne("") & canonical.isna(), str(station.name), f"the station is not in {stations.name}"),
-    ]  # fmt: skip
+    ]
     unusable = np.zeros(len(df), dtype=bool)
     skipped: list[tuple[int, str]] = []
     for mask, column, why in checks:  # each row is skipped for its first problem only
@@ -222,10 +229,15 @@ def read_lfb_records(records: Path, stations: Path, *, geography: Geography | No
             t for _, t in skipped[:20]
         )
         raise DataError(msg)
-    fires = pd.DataFrame({
-        "incident_id": ids[keep].to_numpy(), "call_time": calls[keep].to_numpy(),
-        "lat": lat[keep], "lon": lon[keep],
-        "station_ground": None if ground is None else ground[keep].str.lower().map(by_lower).to_numpy(),
-        "first_pump_station": canonical[keep].to_numpy(), "attendance_s": attendance[keep].to_numpy(dtype=float),
-    })  # fmt: skip
+    fires = pd.DataFrame(
+        {
+            "incident_id": ids[keep].to_numpy(),
+            "call_time": calls[keep].to_numpy(),
+            "lat": lat[keep],
+            "lon": lon[keep],
+            "station_ground": None if ground is None else ground[keep].str.lower().map(by_lower).to_numpy(),
+            "first_pump_station": canonical[keep].to_numpy(),
+            "attendance_s": attendance[keep].to_numpy(dtype=float),
+        }
+    )
     return LfbRecords(fires, st, records.name, [t for _, t in skipped], rows_read=len(df))

@@ -18,13 +18,13 @@ import json
 import re
 import zipfile
 from dataclasses import asdict
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.coords import haversine_m, to_wgs84
 from core.errors import DataError
 from core.io._tables import numeric_column, read_table, require_columns, where
@@ -400,7 +400,7 @@ def load_network(path: Path) -> RoadNetwork:
 
 def bundled_network_path() -> Path:
     """Where the Greater London network shipped with the package lives."""
-    return Path(str(resources.files("core") / "data" / _BUNDLED))
+    return bundled_path(_BUNDLED)
 
 
 def load_london() -> RoadNetwork:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 import math
 import re
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from core.bundled import bundled_path
 from core.clock import HOURS_PER_WEEK
 from core.errors import ConfigError
 from core.routing.network import ROAD_CLASSES
@@ -21,7 +21,7 @@ __all__ = ["bundled_profile_path", "profile_document", "read_profile", "write_pr
 
 def bundled_profile_path(name: str) -> Path:
     """The JSON file of a bundled profile (``blue-light``, ``civilian`` or ``straight-line``)."""
-    return Path(str(resources.files("core") / "data" / "profiles" / f"{name}.json"))
+    return bundled_path("profiles", f"{name}.json")
 
 
 def _number(path: Path, doc: dict[str, Any], key: str, *, positive: bool = True) -> float:

@@ -15,12 +15,12 @@ Hospitals: the 27 London type-1 (24/7 major) emergency departments curated from 
 from __future__ import annotations
 
 import re
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.records.geography import Geography
 
 __all__ = ["LAS_STATION_ROLES", "las_stations", "type1_hospitals"]
@@ -30,7 +30,7 @@ LAS_STATION_ROLES = frozenset({"las_station", "las_station_unnamed", "unnamed"})
 
 
 def _data(name: str) -> Path:
-    return Path(str(resources.files("core") / "data" / name))
+    return bundled_path(name)
 
 
 def _station_id(name: str, osm_id: str) -> str:
@@ -48,13 +48,15 @@ def las_stations(geo: Geography) -> pd.DataFrame:
     idx = geo.ccg_index(raw["lat"].to_numpy(float), raw["lon"].to_numpy(float))
     raw = raw[idx >= 0].assign(ccg=[geo.ccg_codes[i] for i in idx[idx >= 0]])
     names = [n or f"LAS station (OSM {o})" for n, o in zip(raw["name"], raw["osm_id"], strict=True)]
-    out = pd.DataFrame({
-        "station_id": [_station_id(n, o) for n, o in zip(raw["name"], raw["osm_id"], strict=True)],
-        "name": names,
-        "lat": np.round(raw["lat"].to_numpy(float), 6),
-        "lon": np.round(raw["lon"].to_numpy(float), 6),
-        "ccg": raw["ccg"].to_numpy(),
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "station_id": [_station_id(n, o) for n, o in zip(raw["name"], raw["osm_id"], strict=True)],
+            "name": names,
+            "lat": np.round(raw["lat"].to_numpy(float), 6),
+            "lon": np.round(raw["lon"].to_numpy(float), 6),
+            "ccg": raw["ccg"].to_numpy(),
+        }
+    )
     assert out["station_id"].is_unique, out["station_id"][out["station_id"].duplicated()].tolist()
     return out.sort_values("station_id", ignore_index=True)
 
@@ -62,10 +64,12 @@ def las_stations(geo: Geography) -> pd.DataFrame:
 def type1_hospitals() -> pd.DataFrame:
     """The 27 type-1 emergency departments as a ``hospitals`` table (``hospital_id, name, lat, lon, sector``)."""
     raw = pd.read_csv(_data("london_type1_ae_sites_curated.csv"), keep_default_na=False)
-    return pd.DataFrame({
-        "hospital_id": raw["ods_site_code"].astype(str),
-        "name": raw["name"].astype(str),
-        "lat": raw["lat"].to_numpy(np.float64),
-        "lon": raw["lon"].to_numpy(np.float64),
-        "sector": raw["london_sector"].astype(str),
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "hospital_id": raw["ods_site_code"].astype(str),
+            "name": raw["name"].astype(str),
+            "lat": raw["lat"].to_numpy(np.float64),
+            "lon": raw["lon"].to_numpy(np.float64),
+            "sector": raw["london_sector"].astype(str),
+        }
+    )

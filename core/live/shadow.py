@@ -172,8 +172,13 @@ class StatusUpdate:
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> StatusUpdate:
         """Read back what :meth:`to_json` wrote."""
-        return cls(data["vehicle_id"], pd.Timestamp(data["time"]), data["status"],
-                   _nan(data["lat"]), _nan(data["lon"]))  # fmt: skip
+        return cls(
+            data["vehicle_id"],
+            pd.Timestamp(data["time"]),
+            data["status"],
+            _nan(data["lat"]),
+            _nan(data["lon"]),
+        )
 
 
 def _finite(x: float) -> float | None:

@@ -77,9 +77,15 @@ class Session(TypedDict):
 
 
 _SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
-    "id": str, "day": str, "run_id": str, "calls": list, "length": int, "answers": list, "skipped": list,
+    "id": str,
+    "day": str,
+    "run_id": str,
+    "calls": list,
+    "length": int,
+    "answers": list,
+    "skipped": list,
     "revealed": (str, type(None)),
-}  # fmt: skip
+}
 
 
 def parse_session(raw: object) -> Session:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.clock import LONDON_TZ
 from core.errors import DataError
 from core.records.categories import TARGET_S, Category
@@ -137,8 +137,16 @@ def calibration_report(ds: Dataset) -> list[CalibrationRow]:
     return rows
 
 
-AMBSYS_PROXY = {"A": "C1", "red1": "C1", "red2": "C1", "green1": "C2", "green2": "C3", "green3": "C3",
-                "green2-3": "C3", "green4": "C4"}  # fmt: skip
+AMBSYS_PROXY = {
+    "A": "C1",
+    "red1": "C1",
+    "red2": "C1",
+    "green1": "C2",
+    "green2": "C3",
+    "green3": "C3",
+    "green2-3": "C3",
+    "green4": "C4",
+}
 """Pre-2017 category -> the ARP category whose published London figures it is set beside (a proxy: ARP re-triaged
 calls, so this is a correspondence of urgency, not an identity)."""
 
@@ -153,9 +161,7 @@ def published_arp(
     path: Path | None = None, *, month: tuple[int, int] = AMBSYS_MONTH
 ) -> dict[str, dict[str, float]]:
     """LAS's published mean and 90th-centile response (s) per ARP category, from the bundled AmbSYS extract."""
-    path = path or Path(
-        str(resources.files("core") / "data" / "stats" / "ambsys_las_england_selected_months.csv")
-    )
+    path = path or bundled_path("stats", "ambsys_las_england_selected_months.csv")
     table = pd.read_csv(path)
     row = table[(table["org_code"] == "RRU") & (table["year"] == month[0]) & (table["month"] == month[1])]
     if row.empty:
@@ -214,10 +220,13 @@ def calibration_document(ds: Dataset) -> dict[str, Any]:
     for cat, s in summaries.items():
         proxy = AMBSYS_PROXY.get(cat)
         categories[cat] = {
-            "n": s.n, "mean_s": s.mean_s, "p90_s": s.p90_s, "within_target": s.within_target,
+            "n": s.n,
+            "mean_s": s.mean_s,
+            "p90_s": s.p90_s,
+            "within_target": s.within_target,
             "target_s": s.target_s,
             "published": None if proxy is None else {"proxy": proxy, **published[proxy], "source": source},
-        }  # fmt: skip
+        }
     return {
         "data": ds.meta.label,
         "synthetic": ds.meta.synthetic,

@@ -33,19 +33,43 @@ SECTORS: dict[str, str] = {
 
 CCG_SECTOR: dict[str, str] = {
     # North West London
-    "brent": "NW", "ealing": "NW", "hammersmith-and-fulham": "NW", "harrow": "NW", "hillingdon": "NW",
-    "hounslow": "NW", "kensington-and-chelsea": "NW", "westminster": "NW",
+    "brent": "NW",
+    "ealing": "NW",
+    "hammersmith-and-fulham": "NW",
+    "harrow": "NW",
+    "hillingdon": "NW",
+    "hounslow": "NW",
+    "kensington-and-chelsea": "NW",
+    "westminster": "NW",
     # North Central London
-    "barnet": "NC", "camden": "NC", "enfield": "NC", "haringey": "NC", "islington": "NC",
+    "barnet": "NC",
+    "camden": "NC",
+    "enfield": "NC",
+    "haringey": "NC",
+    "islington": "NC",
     # North East London
-    "barking-and-dagenham": "NE", "city-and-hackney": "NE", "havering": "NE", "newham": "NE", "redbridge": "NE",
-    "tower-hamlets": "NE", "waltham-forest": "NE",
+    "barking-and-dagenham": "NE",
+    "city-and-hackney": "NE",
+    "havering": "NE",
+    "newham": "NE",
+    "redbridge": "NE",
+    "tower-hamlets": "NE",
+    "waltham-forest": "NE",
     # South East London
-    "bexley": "SE", "bromley": "SE", "greenwich": "SE", "lambeth": "SE", "lewisham": "SE", "southwark": "SE",
+    "bexley": "SE",
+    "bromley": "SE",
+    "greenwich": "SE",
+    "lambeth": "SE",
+    "lewisham": "SE",
+    "southwark": "SE",
     # South West London
-    "croydon": "SW", "kingston-upon-thames": "SW", "merton": "SW", "richmond-upon-thames": "SW", "sutton": "SW",
+    "croydon": "SW",
+    "kingston-upon-thames": "SW",
+    "merton": "SW",
+    "richmond-upon-thames": "SW",
+    "sutton": "SW",
     "wandsworth": "SW",
-}  # fmt: skip
+}
 """Each CCG's sector. CCG codes are slugs of the borough names ("city-and-hackney" for the merged one)."""
 
 BOUNDARY_TOLERANCE_M = 500.0

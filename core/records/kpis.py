@@ -28,13 +28,15 @@ def response_times(ds: Dataset) -> pd.DataFrame:
     start = clock_start(
         inc["category"], inc["call_time"], first_dispatch, pd.to_datetime(category_time, utc=True)
     )
-    out = pd.DataFrame({
-        "category": inc["category"],
-        "ccg": inc["ccg"],
-        "call_time": inc["call_time"],
-        "clock_start": start,
-        "first_arrival": first_arrival,
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "category": inc["category"],
+            "ccg": inc["ccg"],
+            "call_time": inc["call_time"],
+            "clock_start": start,
+            "first_arrival": first_arrival,
+        }
+    )
     out["response_s"] = (out["first_arrival"] - out["clock_start"]).dt.total_seconds()
     return out.reset_index()
 

@@ -208,11 +208,16 @@ def _check_overlaps(log: ProblemLog, responses: pd.DataFrame) -> None:
         return
     vehicle = r["vehicle_id"].to_numpy(object)
     clear = r["clear_time"].iloc[prev].dt.strftime("%Y-%m-%d %H:%M:%S").to_numpy()
-    log.add("responses", "dispatch_time", rows, [
-        f"vehicle {vehicle[a]!r} is in two jobs at once: dispatched while still on the job of row {b + 1} "
-        f"(clear at {c}Z)"
-        for a, b, c in zip(rows, prev, clear, strict=True)
-    ])  # fmt: skip
+    log.add(
+        "responses",
+        "dispatch_time",
+        rows,
+        [
+            f"vehicle {vehicle[a]!r} is in two jobs at once: dispatched while still on the job of row {b + 1} "
+            f"(clear at {c}Z)"
+            for a, b, c in zip(rows, prev, clear, strict=True)
+        ],
+    )
 
 
 def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geography) -> None:
@@ -230,17 +235,28 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
         vtype.notna() & responses["vehicle_type"].notna() & (vtype != responses["vehicle_type"])
     ).to_numpy()
     rows = np.flatnonzero(bad)
-    log.add("responses", "vehicle_type", rows, [
-        f"{responses['vehicle_type'].iloc[r]!r} but {log.file('vehicles')} says {vtype.iloc[r]!r}" for r in rows
-    ])  # fmt: skip
+    log.add(
+        "responses",
+        "vehicle_type",
+        rows,
+        [
+            f"{responses['vehicle_type'].iloc[r]!r} but {log.file('vehicles')} says {vtype.iloc[r]!r}"
+            for r in rows
+        ],
+    )
     _check_times(log, incidents, responses, referred["responses", "incident_id"])
-    _check_inside(log, geo, tables, (
-        ("incidents", "", "lat/lon"),
-        ("stations", "", "lat/lon"),
-        ("hospitals", "", "lat/lon"),
-        ("responses", "dispatch_", "dispatch_lat/lon"),
-        ("responses", "clear_", "clear_lat/lon"),
-    ))  # fmt: skip
+    _check_inside(
+        log,
+        geo,
+        tables,
+        (
+            ("incidents", "", "lat/lon"),
+            ("stations", "", "lat/lon"),
+            ("hospitals", "", "lat/lon"),
+            ("responses", "dispatch_", "dispatch_lat/lon"),
+            ("responses", "clear_", "clear_lat/lon"),
+        ),
+    )
     missing = (responses["conveyed"].fillna(False).astype(bool) & responses["hospital_id"].isna()).to_numpy()
     log.add("responses", "hospital_id", np.flatnonzero(missing), "is empty but the patient was conveyed")
     _check_overlaps(log, responses)

@@ -192,10 +192,18 @@ class AccuracyReport:
 
     def summary(self) -> dict[str, float | int | bool]:
         """The figures of ``summary.json`` (``n`` scored; ``n_unroutable`` dropped, the engine found no route)."""
-        return {"n": self.n, "fixed_delay_s": self.fixed_delay_s, "bias_s": self.bias_s, "mae_s": self.mae_s,
-                "rmse_s": self.rmse_s, "median_abs_s": self.median_abs_s, "spearman": self.spearman,
-                "wasserstein_s": self.wasserstein_s, "in_sample": self.in_sample,
-                "n_unroutable": self.n_unroutable}  # fmt: skip
+        return {
+            "n": self.n,
+            "fixed_delay_s": self.fixed_delay_s,
+            "bias_s": self.bias_s,
+            "mae_s": self.mae_s,
+            "rmse_s": self.rmse_s,
+            "median_abs_s": self.median_abs_s,
+            "spearman": self.spearman,
+            "wasserstein_s": self.wasserstein_s,
+            "in_sample": self.in_sample,
+            "n_unroutable": self.n_unroutable,
+        }
 
 
 def _breakdown(key: pd.Series, error: FloatArray, name: str) -> pd.DataFrame:

@@ -115,6 +115,11 @@ def basemap_geojson(
         for chain in road_chains(net, road_class):
             kept = chain[simplify(chain[:, 0], chain[:, 1], tolerance_m)]
             lines.append([[round(float(lo), 5), round(float(la), 5)] for la, lo in kept])
-        features.append({"type": "Feature", "properties": {"layer": "road", "road_class": road_class},
-                         "geometry": {"type": "MultiLineString", "coordinates": lines}})  # fmt: skip
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"layer": "road", "road_class": road_class},
+                "geometry": {"type": "MultiLineString", "coordinates": lines},
+            }
+        )
     return {"type": "FeatureCollection", "features": features}

@@ -442,8 +442,17 @@ class NetworkRouter:
             cum[(c_at[rows] + 1)[:, None] + np.arange(m)] = np.cumsum(
                 piece[at[rows][:, None] + np.arange(m)], axis=1
             )
-        return [RouteShape(arc[at[r] : at[r + 1]], cum[c_at[r] : c_at[r] + size[r] + 1], starts[r], ends[r],
-                           int(first[r]), net) for r in range(len(paths))]  # fmt: skip
+        return [
+            RouteShape(
+                arc[at[r] : at[r + 1]],
+                cum[c_at[r] : c_at[r] + size[r] + 1],
+                starts[r],
+                ends[r],
+                int(first[r]),
+                net,
+            )
+            for r in range(len(paths))
+        ]
 
     def _polyline(
         self, arcs: npt.NDArray[np.int64], source: Snapped, target: Snapped

@@ -151,14 +151,19 @@ def fit_profile(
     n_delays = (1 + len(free_bands)) if with_delay else 0
     # the parameter vector, as (bounds, starting value): delays, motorway ratio, A/B/minor paces, junction
     # delay, off-road pace, band multipliers (unpack reads it in this order)
-    spec = ([(_DELAY_BOUNDS_S, 120.0)] * n_delays + [(_MOTORWAY_RATIO_BOUNDS, 0.9)]
-            + [(_PACE_BOUNDS_S_PER_KM, 60.0)] * (n_classes - 1)
-            + [(_JUNCTION_BOUNDS_S, 1.0), (_OFFROAD_BOUNDS_S_PER_M, 0.36)]
-            + [(_BAND_BOUNDS, 1.0)] * len(free_bands))  # fmt: skip
+    spec = (
+        [(_DELAY_BOUNDS_S, 120.0)] * n_delays
+        + [(_MOTORWAY_RATIO_BOUNDS, 0.9)]
+        + [(_PACE_BOUNDS_S_PER_KM, 60.0)] * (n_classes - 1)
+        + [(_JUNCTION_BOUNDS_S, 1.0), (_OFFROAD_BOUNDS_S_PER_M, 0.36)]
+        + [(_BAND_BOUNDS, 1.0)] * len(free_bands)
+    )
     n_params = len(spec)
     if len(rows) < MIN_JOURNEYS_PER_PARAMETER * n_params:
-        msg = (f"{len(rows):,} journeys are too few to fit {n_params} parameters "
-               f"(at least {MIN_JOURNEYS_PER_PARAMETER * n_params:,} needed); nothing was fitted")  # fmt: skip
+        msg = (
+            f"{len(rows):,} journeys are too few to fit {n_params} parameters "
+            f"(at least {MIN_JOURNEYS_PER_PARAMETER * n_params:,} needed); nothing was fitted"
+        )
         raise CalibrationError(msg)
 
     def unpack(x: FloatArray) -> tuple[FloatArray, FloatArray, float, float, FloatArray]:

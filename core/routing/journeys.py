@@ -46,9 +46,14 @@ JOURNEY_COLUMNS: tuple[Column, ...] = (
     Column("dest", "location", True, "where it arrived (the incident)"),
     Column("depart_time", "time", True, "when the journey (or, for attendance, the call) began"),
     Column("observed_s", "number", True, "recorded duration in seconds, 0 < observed_s <= 7200"),
-    Column("includes", "text", False, "travel (default) or attendance (call handling + turnout + travel)",
-           optional=True),
-)  # fmt: skip
+    Column(
+        "includes",
+        "text",
+        False,
+        "travel (default) or attendance (call handling + turnout + travel)",
+        optional=True,
+    ),
+)
 """The columns of an observed-journeys file (module docstring)."""
 
 
@@ -82,9 +87,13 @@ class ObservedJourneys:
         It tells whether a profile was fitted on exactly these journeys (then scoring it on them is in-sample).
         """
         t = self.table
-        cols = [t["journey_id"].astype(str), pd.Series(epoch_ns(t["depart_time"])).astype(str),
-                *(t[c].astype(float).astype(str) for c in ("origin_lat", "origin_lon", "dest_lat", "dest_lon")),
-                t["observed_s"].astype(str), t["includes"].astype(str)]  # fmt: skip
+        cols = [
+            t["journey_id"].astype(str),
+            pd.Series(epoch_ns(t["depart_time"])).astype(str),
+            *(t[c].astype(float).astype(str) for c in ("origin_lat", "origin_lon", "dest_lat", "dest_lon")),
+            t["observed_s"].astype(str),
+            t["includes"].astype(str),
+        ]
         text = "\n".join(map(",".join, zip(*cols, strict=True)))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

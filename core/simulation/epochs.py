@@ -89,9 +89,17 @@ def auction_stack(sim: _Simulation, t: float) -> None:
     sim.queue = [q for i, q in enumerate(sim.queue) if i not in taken]
     sim._arrays = None
     for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
-        sim.dispatch(int(idle[i]), int(calls[j]), t, where[i], at_station=bool(home[i] & st.at_home[idle[i]]),
-                      decided_by=DecidedBy.EPOCH, batch=epoch,
-                      bid=float(cost[i, j] + rules.priority_s * priority[j]), bids=int(n_bids[j]))  # fmt: skip
+        sim.dispatch(
+            int(idle[i]),
+            int(calls[j]),
+            t,
+            where[i],
+            at_station=bool(home[i] & st.at_home[idle[i]]),
+            decided_by=DecidedBy.EPOCH,
+            batch=epoch,
+            bid=float(cost[i, j] + rules.priority_s * priority[j]),
+            bids=int(n_bids[j]),
+        )
 
 
 def epoch_factors(

@@ -69,7 +69,8 @@ from core.simulation.model import (
     SimulationResult,
 )
 from core.simulation.move_up import book_relocation, relocate
-from core.simulation.state import FleetState, progress_home
+from core.simulation.state import FleetState
+from core.simulation.waiting import divert_for, on_welfare
 
 __all__ = ["simulate"]
 
@@ -249,7 +250,7 @@ class _Simulation:
             elif kind == Event.SHIFT_END:
                 self.on_shift_end(arg)
             elif kind == Event.WELFARE:
-                self.on_welfare(arg, t)
+                on_welfare(self, arg, t)
             elif kind == Event.BREAK:
                 self.on_break_due(arg, t)
             elif kind == Event.EPOCH:
@@ -295,12 +296,12 @@ class _Simulation:
             if aeu_wanted and self.priority[call] <= self.batch.immediate_up_to:
                 auction_stack(self, t)
                 for _ in range(sum(q[2] == call for q in self.queue)):
-                    self.divert_for(call, t)
+                    divert_for(self, call, t)
         else:
             for _ in range(aeu_wanted):
                 if self.request(call, t, VehicleType.AEU) is None:
                     self.wait(call, t)
-                    self.divert_for(call, t)
+                    divert_for(self, call, t)
         # no unit at all yet for an urgent call: a car goes first, as a freed car would (core.dispatch.stack, rule 2)
         urgent = self.priority[call] <= self.rules.fru_up_to
         if not self.first_sent[call] and (aeu_wanted or want_fru) and urgent:
@@ -378,9 +379,16 @@ class _Simulation:
         if not st.at_home[v]:  # waiting elsewhere (relocated, or where it cleared): back to the station first
             lat, lon, _ = st.positions(np.array([v]), t)
             where = self.engine.net.on_road(lat, lon)
-            self.drive_to(v, t, float(lat[0]), float(lon[0]), self.station_pt[v], home=True,
-                          trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
-                          relocated=False)  # fmt: skip
+            self.drive_to(
+                v,
+                t,
+                float(lat[0]),
+                float(lon[0]),
+                self.station_pt[v],
+                home=True,
+                trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
+                relocated=False,
+            )
         self.start_break(v, max(t, st.t1[v]))
 
     def start_break(self, v: int, at: float) -> None:
@@ -399,25 +407,6 @@ class _Simulation:
             return
         self.offer_stack(v, t, self.station_pt[v], at_station=True)
 
-    def on_welfare(self, call: int, t: float) -> None:
-        """A welfare callback to a call still on the stack (:mod:`core.dispatch.stack`, rule 4)."""
-        if t != self.welfare_at[call] or not any(q[2] == call for q in self.queue):
-            return
-        r = self.rules
-        u = float(self.rng.random())
-        if u < r.welfare_cancel_share:
-            self.queue = [q for q in self.queue if q[2] != call]
-            self._arrays = None
-            self.cancelled += 1
-            return
-        if u < r.welfare_cancel_share + r.welfare_upgrade_share and self.priority[call] > 0:
-            self.priority[call] -= 1
-            self.upgraded += 1
-            self.queue = [(int(self.priority[call]), q[1], q[2]) if q[2] == call else q for q in self.queue]
-            self._arrays = None
-        self.welfare_at[call] = t + r.welfare_every_s
-        self.push(t + r.welfare_every_s, Event.WELFARE, call)
-
     def offer_stack(self, v: int, t: float, where: Snapped, *, at_station: bool) -> bool:
         """Offer a vehicle just free at ``where`` the stack (rule 2 of :mod:`core.dispatch.stack`); whether taken."""
         if not self.queue:
@@ -428,8 +417,13 @@ class _Simulation:
         c = self.calls
         if self._arrays is None:  # the stack as arrays, rebuilt only when it changed
             calls = np.array([q[2] for q in self.queue], dtype=np.int64)
-            self._arrays = (calls, np.array([q[0] for q in self.queue], dtype=np.int64),
-                            np.array([q[1] for q in self.queue]), c.lat[calls], c.lon[calls])  # fmt: skip
+            self._arrays = (
+                calls,
+                np.array([q[0] for q in self.queue], dtype=np.int64),
+                np.array([q[1] for q in self.queue]),
+                c.lat[calls],
+                c.lon[calls],
+            )
         calls, priority, ready, lat, lon = self._arrays
         d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
         is_aeu = self.fleet.vtype[v] == VehicleType.AEU
@@ -443,62 +437,6 @@ class _Simulation:
             self._arrays = None
         self.dispatch(v, call, t, where, at_station=at_station, decided_by=DecidedBy.STACK)
         return True
-
-    def divert_for(self, call: int, t: float) -> bool:
-        """Stand down the nearest ambulance on its way to a less urgent call, for ``call`` (rule 3); whether done."""
-        r, st, c = self.rules, self.state, self.calls
-        prio = int(self.priority[call])
-        if prio > r.divert_up_to:
-            return False
-        busy = (
-            st.busy
-            & st.on_shift
-            & self.of_type[VehicleType.AEU]
-            & (self.job_arrival > t)
-            & (self.job_seq >= 0)
-        ).nonzero()[0]
-        busy = busy[r.may_divert(prio, self.priority[self.job_call[busy]])]
-        if busy.size == 0:
-            return False
-        heading = self.job_call[busy]  # straight-line progress to the scene, as idle vehicles' progress home
-        lat, lon, _ = progress_home(self.job_from[busy, 0], self.job_from[busy, 1], c.lat[heading],
-                                    c.lon[heading], self.job_depart[busy], self.job_arrival[busy], t)  # fmt: skip
-        d = haversine_m(c.lat[call], c.lon[call], lat, lon)
-        j = int(d.argmin())
-        if d[j] > r.reach_m[prio]:
-            return False
-        v = int(busy[j])
-        where = self.engine.net.on_road(lat[j : j + 1], lon[j : j + 1])  # on a road, no off-road leg
-        self.stand_down(v, t, float(where.lat[0]), float(where.lon[0]))
-        self.clear_pt[v] = where
-        self.clear_hospital[v] = -1
-        if self.batch is not None:  # the diverted ambulance takes the call it was diverted for
-            k = next(i for i, q in enumerate(self.queue) if q[2] == call)
-            self.queue.pop(k)
-            self._arrays = None
-            self.dispatch(v, call, t, where, at_station=False, decided_by=DecidedBy.DIVERSION)
-        elif not self.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
-            self.go_home(v, t)
-        return True
-
-    def stand_down(self, v: int, t: float, lat: float, lon: float) -> None:
-        """Cancel vehicle ``v``'s job at ``t``, at (lat, lon): no arrival in the record; its call waits again."""
-        st = self.state
-        row = self.rows[self.job_row[v]]
-        call = row.call
-        if row.conveyed:
-            self.conveyed[call] = False
-        # still the first sent, if it was (the record's first_responder)
-        self.rows[self.job_row[v]] = row._replace(
-            arrival_s=float("nan"), clear_s=t, clear_lat=lat, clear_lon=lon, conveyed=False, hospital=-1
-        )
-        self.driving_s -= self.job_arrival[v] - max(t, self.job_depart[v])  # the rest of the way, not driven
-        self.job_seq[v] = -1
-        st.busy[v] = False
-        st.from_lat[v], st.from_lon[v] = lat, lon
-        st.t0[v] = st.t1[v] = t
-        self.diverted += 1
-        self.wait(call, t)
 
     # --- dispatch -------------------------------------------------------------------------------------------
     def request(self, call: int, t: float, vtype: VehicleType) -> int | None:
@@ -517,8 +455,12 @@ class _Simulation:
         vehicles = idle[near]
         rep_lat, rep_lon, rep_home = st.positions(vehicles, t - self.cycle.avl_lag_s)
         cat = np.concatenate
-        both = self.located(cat((vehicles, vehicles)), cat((lat[near], rep_lat)), cat((lon[near], rep_lon)),
-                            cat((home[near], rep_home)))  # fmt: skip
+        both = self.located(
+            cat((vehicles, vehicles)),
+            cat((lat[near], rep_lat)),
+            cat((lon[near], rep_lon)),
+            cat((home[near], rep_home)),
+        )
         cands = Candidates(
             vehicle=vehicles,
             vtype=f.vtype[vehicles],
@@ -543,9 +485,13 @@ class _Simulation:
             raise SimulationError(msg)
         at_station = bool(cands.at_station[pick])
         self.dispatch(
-            v, call, t, self.station_pt[v] if at_station else cands.true[pick], at_station=at_station,
+            v,
+            call,
+            t,
+            self.station_pt[v] if at_station else cands.true[pick],
+            at_station=at_station,
             decided_by=DecidedBy.POLICY,
-        )  # fmt: skip
+        )
         return int(f.vtype[v])
 
     def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, arrived: BoolArray) -> Snapped:
@@ -690,8 +636,17 @@ class _Simulation:
             trip = self.civilian.one_to_one(self.clear_pt[v], self.station_pt[v], depart=hour)
             if hospital >= 0:
                 self._home_trip[key] = trip
-        self.drive_to(v, t, float(st.from_lat[v]), float(st.from_lon[v]), self.station_pt[v], trip=trip, home=True,
-                      relocated=False, dest=(float(st.station_lat[v]), float(st.station_lon[v])))  # fmt: skip
+        self.drive_to(
+            v,
+            t,
+            float(st.from_lat[v]),
+            float(st.from_lon[v]),
+            self.station_pt[v],
+            trip=trip,
+            home=True,
+            relocated=False,
+            dest=(float(st.station_lat[v]), float(st.station_lon[v])),
+        )
 
     def after_job(self, v: int, t: float) -> None:
         """A vehicle clear and not sent on: home, or (relocation ``none``) waiting where it cleared."""
@@ -770,9 +725,23 @@ def simulate(
     (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the Category A demand surface.
     Deterministic for a given ``rng`` state and inputs.
     """
-    sim = _Simulation(engine, calls, fleet, hospitals, policy, cycle, epoch, rng, progress, choose_hospital,
-                      first_unit_any_type=first_unit_any_type, stack=stack, batch=batch, relocation=relocation,
-                      demand=demand)  # fmt: skip
+    sim = _Simulation(
+        engine,
+        calls,
+        fleet,
+        hospitals,
+        policy,
+        cycle,
+        epoch,
+        rng,
+        progress,
+        choose_hospital,
+        first_unit_any_type=first_unit_any_type,
+        stack=stack,
+        batch=batch,
+        relocation=relocation,
+        demand=demand,
+    )
     result = sim.run()
     logger.info(
         "simulated %d calls: %d responses, %d unserved, %d diversions, %d welfare cancellations",

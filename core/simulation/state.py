@@ -65,5 +65,12 @@ class FleetState:
 
     def positions(self, idx: IntArray, t: float) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Where vehicles ``idx`` are at ``t`` (straight-line progress), and whether they are where they wait."""
-        return progress_home(self.from_lat[idx], self.from_lon[idx], self.dest_lat[idx], self.dest_lon[idx],
-                             self.t0[idx], self.t1[idx], t)  # fmt: skip
+        return progress_home(
+            self.from_lat[idx],
+            self.from_lon[idx],
+            self.dest_lat[idx],
+            self.dest_lon[idx],
+            self.t0[idx],
+            self.t1[idx],
+            t,
+        )

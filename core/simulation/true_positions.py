@@ -55,8 +55,10 @@ class TruePositions:
         t = (pd.Timestamp(when) - self.epoch).total_seconds()
         k = np.array([self.index[str(v)] for v in vehicle_ids], dtype=np.int64)
         lo, hi = self._first[k], self._first[k + 1]
-        row = np.array([lo[j] + np.searchsorted(self._start[lo[j] : hi[j]], t, side="right") - 1
-                        for j in range(len(k))], dtype=np.int64)  # fmt: skip
+        row = np.array(
+            [lo[j] + np.searchsorted(self._start[lo[j] : hi[j]], t, side="right") - 1 for j in range(len(k))],
+            dtype=np.int64,
+        )
         home_lat, home_lon = self.station_lat[k], self.station_lon[k]
         moved = row >= lo  # else: no move yet, at its station
         if not moved.any():

@@ -16,8 +16,9 @@ timings is the estimation bias.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -31,13 +32,11 @@ from core.dispatch import (
     Bidders,
     BidTable,
     CallInfo,
-    TaskCosts,
-    allocate,
     check_weights,
-    compute_bids,
     lowest_bids,
     read_weights,
 )
+from core.dispatch.auction import bid_and_allocate
 from core.dispatch.coverage import DemandSurface
 from core.errors import UnknownIncidentError
 from core.records.categories import CATEGORY_A, CATEGORY_A_TARGET_S
@@ -57,11 +56,14 @@ from core.study.idle import (
 )
 
 __all__ = [
+    "CALL_COLUMNS",
     "AuctionKPIs",
     "CallEvaluation",
     "CallEvaluator",
     "auction_kpis",
     "calls_fingerprint",
+    "calls_frame",
+    "calls_table",
     "has_bidder",
 ]
 
@@ -105,19 +107,52 @@ class CallEvaluation:
         """Whether the auction chose another vehicle than the dispatcher."""
         return self.winner_vehicle != self.historical_vehicle
 
-    def record(self) -> dict[str, object]:
-        """The call's fields as one flat row (bids and positions left out; the oracle's two when known)."""
-        oracle = {} if self.oracle is None else {"winner_true_travel_s": self.oracle[0],
-                                                 "winner_position_error_m": self.oracle[1]}  # fmt: skip
-        return {
-            "incident_id": self.incident_id, "call_time": self.call_time, "category": self.category,
-            "ccg": self.ccg, "historical_vehicle": self.historical_vehicle,
-            "historical_travel_s": self.historical_travel_s, "historical_observed_s": self.historical_observed_s,
-            "winner_vehicle": self.winner_vehicle, "winner_travel_s": self.winner_travel_s,
-            "n_bidders": self.n_bidders, "different": self.different,
-            "historical_bidder": self.historical_bidder, "historical_type": self.historical_type,
-            "winner_type": self.winner_type, **oracle,
-        }  # fmt: skip
+
+CALL_COLUMNS = (
+    "incident_id",
+    "call_time",
+    "category",
+    "ccg",
+    "historical_vehicle",
+    "historical_travel_s",
+    "historical_observed_s",
+    "winner_vehicle",
+    "winner_travel_s",
+    "n_bidders",
+    "different",
+    "historical_bidder",
+    "historical_type",
+    "winner_type",
+)
+"""The calls table's columns, in order; with the truth, ``winner_true_travel_s`` and ``winner_position_error_m``
+follow (the oracle's, SYNTHETIC)."""
+
+
+def calls_frame(columns: dict[str, Any], oracle: tuple[Any, Any] | None = None) -> pd.DataFrame:
+    """The calls table from its columns (:data:`CALL_COLUMNS`, ``different`` derived here), however they were made.
+
+    The one place a row of the calls table is built: :func:`calls_table` makes the columns from evaluated calls,
+    :meth:`CallEvaluator.evaluate_many` from a batch's arrays.
+    """
+    different = np.asarray(columns["winner_vehicle"], dtype=object) != np.asarray(
+        columns["historical_vehicle"], dtype=object
+    )
+    table = {name: different if name == "different" else columns[name] for name in CALL_COLUMNS}
+    if oracle is not None:
+        table["winner_true_travel_s"], table["winner_position_error_m"] = oracle
+    return pd.DataFrame(table)
+
+
+def calls_table(evaluations: Sequence[CallEvaluation]) -> pd.DataFrame:
+    """One row per evaluated call: the calls table (:func:`calls_frame`), the oracle's two columns where known."""
+    columns = {name: [getattr(e, name) for e in evaluations] for name in CALL_COLUMNS if name != "different"}
+    known = [e.oracle for e in evaluations if e.oracle is not None]
+    oracle = None
+    if known:
+        nan = (float("nan"), float("nan"))
+        pairs = [e.oracle if e.oracle is not None else nan for e in evaluations]
+        oracle = ([p[0] for p in pairs], [p[1] for p in pairs])
+    return calls_frame(columns, oracle)
 
 
 @dataclass(frozen=True)
@@ -217,7 +252,7 @@ class AuctionKPIs:
 
 
 def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:
-    """KPIs of evaluated calls (rows of :meth:`core.study.evaluation.CallEvaluation.record`)."""
+    """KPIs of evaluated calls (rows of the calls table, :func:`calls_frame`)."""
     if results.empty:
         empty = ResponseSummary.of(np.zeros(0), CATEGORY_A_TARGET_S)
         return AuctionKPIs(0, 0, 0, empty, empty, float("nan"))
@@ -291,8 +326,16 @@ class CallEvaluator:
         """Each call's hour of week (:func:`core.clock.hour_of_week`), the router's band."""
         self._call_category = _Labels(as_text(inc["category"]))
         self._call_ccg = _Labels(inc["ccg"])
-        needed = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon",
-                  "conveyed", "first_responder"]  # fmt: skip
+        needed = [
+            "incident_id",
+            "vehicle_id",
+            "dispatch_time",
+            "arrival_time",
+            "dispatch_lat",
+            "dispatch_lon",
+            "conveyed",
+            "first_responder",
+        ]
         r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
         r = r.reset_index(drop=True)  # labels are positions: first_sent's rows are then positions in r
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
@@ -430,16 +473,21 @@ class CallEvaluator:
         extra = np.r_[0, np.cumsum(with_hist)]
         at = np.arange(len(position)) + np.repeat(extra[:-1], np.diff(idle.ptr))
         hist_at = (idle.ptr[1:] + extra[:-1])[with_hist]
-        sources = Snapped(*(np.empty(len(position) + len(hist_start), dtype=getattr(position, f).dtype)
-                            for f in ("lat", "lon", "node_idx", "snap_m")))  # fmt: skip
+        sources = Snapped(
+            *(
+                np.empty(len(position) + len(hist_start), dtype=getattr(position, f).dtype)
+                for f in ("lat", "lon", "node_idx", "snap_m")
+            )
+        )
         for f in ("lat", "lon", "node_idx", "snap_m"):
             getattr(sources, f)[at], getattr(sources, f)[hist_at] = (
                 getattr(position, f),
                 getattr(hist_start, f),
             )
         sweep_ptr = np.r_[idle.ptr[:-1] + extra[:-1], len(sources)].astype(np.int64)
-        return _Batch(incident_ids, k, times, targets, idle, first, position, sources, sweep_ptr, at, hist_at,
-                      with_hist)  # fmt: skip
+        return _Batch(
+            incident_ids, k, times, targets, idle, first, position, sources, sweep_ptr, at, hist_at, with_hist
+        )
 
     def _historical_travel(
         self, b: _Batch, travel: npt.NDArray[np.float64] | None = None
@@ -510,8 +558,22 @@ class CallEvaluator:
             hist_observed = float("nan") if f < 0 else float(self._first_observed[f])
             a, z = int(b.idle.ptr[c]), int(b.idle.ptr[c + 1])
             if a == z:
-                out.append(CallEvaluation(iid, when, category, ccg, hist_vehicle, float(hist_travel[c]), hist_observed,
-                                          None, float("inf"), 0, None, oracle=no_oracle))  # fmt: skip
+                out.append(
+                    CallEvaluation(
+                        iid,
+                        when,
+                        category,
+                        ccg,
+                        hist_vehicle,
+                        float(hist_travel[c]),
+                        hist_observed,
+                        None,
+                        float("inf"),
+                        0,
+                        None,
+                        oracle=no_oracle,
+                    )
+                )
                 continue
             bidders = None if fast and self.truth is None else b.idle.of(c)
             table: BidTable | None = None
@@ -520,9 +582,18 @@ class CallEvaluator:
                 winner_travel = float(picks.winner_travel_s[c])
             else:
                 assert bidders is not None  # (built where not fast)
-                table, pick = self.auction(iid, when, target, category, ccg, bidders, historical=int(hist_idx[c]),
-                                           position=b.position[a:z], breakdown=breakdown,
-                                           hour_of_week=int(self._call_hour[j]))  # fmt: skip
+                table, pick = self.auction(
+                    iid,
+                    when,
+                    target,
+                    category,
+                    ccg,
+                    bidders,
+                    historical=int(hist_idx[c]),
+                    position=b.position[a:z],
+                    breakdown=breakdown,
+                    hour_of_week=int(self._call_hour[j]),
+                )
                 travel = table.values[:, table.factors.index("travel_time")]
                 winner_travel = float("inf") if pick is None else float(travel[pick])
             winner = None if pick is None else int(b.idle.vehicle[a + pick])
@@ -552,7 +623,7 @@ class CallEvaluator:
         return out
 
     def _table(self, b: _Batch, picks: _Picks) -> pd.DataFrame:
-        """The rows :meth:`CallEvaluation.record` gives, built as columns: a year's calls make no object a call."""
+        """The rows :func:`calls_table` gives, built from the batch's arrays: a year's calls make no object a call."""
         n = np.diff(b.idle.ptr)
         sent = np.flatnonzero(b.first >= 0)
         hist_vehicle: list[str | None] = [None] * len(b.k)
@@ -562,7 +633,7 @@ class CallEvaluator:
             self.vehicle_type.get(v) if v and m else None for v, m in zip(hist_vehicle, n > 0, strict=True)
         ]
         winner_vehicle = np.array([*self.idle.vehicle_id, None], dtype=object)[picks.winner]
-        return pd.DataFrame(
+        return calls_frame(
             {
                 "incident_id": b.incident_ids,
                 "call_time": b.times,
@@ -574,7 +645,6 @@ class CallEvaluator:
                 "winner_vehicle": winner_vehicle.tolist(),
                 "winner_travel_s": picks.winner_travel_s,
                 "n_bidders": n,
-                "different": winner_vehicle != np.array(hist_vehicle, dtype=object),
                 "historical_bidder": picks.historical_bidder >= 0,
                 "historical_type": hist_type,
                 "winner_type": np.array([*self.idle.vehicle_type, None], dtype=object)[picks.winner].tolist(),
@@ -598,7 +668,8 @@ class CallEvaluator:
     ) -> tuple[BidTable, int | None]:
         """The bids of the vehicles ``idle`` for a call, and the mechanism's pick (an index into ``idle``, or None).
 
-        The one auction of every path: the replay's evaluation and the live recommendation (:mod:`core.live.shadow`).
+        The replay's evaluation and the live recommendation (:mod:`core.live.shadow`), through
+        :func:`core.dispatch.auction.bid_and_allocate`.
         ``jobs_done`` is each bidder's workload, the record's when not given; ``historical`` the index of the
         vehicle the dispatcher sent (-1: none), which the mechanism ``historical`` picks. ``position``: the bidders
         already on the road (:meth:`core.routing.network.RoadNetwork.on_road`); ``breakdown=False`` computes only the
@@ -606,8 +677,11 @@ class CallEvaluator:
         """
         only = None if breakdown else self._weighed
         if jobs_done is None:
-            jobs_done = (np.array([self.jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64)
-                         if only is None or "workload" in only else np.zeros(len(idle), dtype=np.int64))  # fmt: skip
+            jobs_done = (
+                np.array([self.jobs_done(v, when) for v in idle.vehicle_id], dtype=np.int64)
+                if only is None or "workload" in only
+                else np.zeros(len(idle), dtype=np.int64)
+            )
         bidders = Bidders(
             vehicle_id=idle.vehicle_id,
             vehicle_type=idle.vehicle_type,
@@ -615,11 +689,19 @@ class CallEvaluator:
             home_ccg=[self.home_ccg.get(v) for v in idle.vehicle_id],
             jobs_done=jobs_done,
         )
-        call = CallInfo(incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6),
-                        hour_of_week)  # fmt: skip
-        table = compute_bids(bidders, call, self._context(when, idle), self.weights, only=only)
-        costs = TaskCosts(start=table.bids[:, None], crow_m=idle.distance_m[:, None], historical=[historical])
-        return table, allocate(self.mechanism, costs).winner[0]
+        call = CallInfo(
+            incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6), hour_of_week
+        )
+        return bid_and_allocate(
+            bidders,
+            call,
+            self._context(when, idle),
+            self.weights,
+            self.mechanism,
+            crow_m=idle.distance_m,
+            historical=historical,
+            only=only,
+        )
 
     def _oracle(
         self, idle: IdlePositions, pick: int, target: Snapped, when: pd.Timestamp
@@ -633,7 +715,7 @@ class CallEvaluator:
         return self.router.one_to_one(start, target, depart=when.to_pydatetime()), error
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
-        """One row per call (:meth:`CallEvaluation.record`).
+        """One row per call: the calls table (:func:`calls_frame`).
 
         Built :data:`ROWS_AT_ONCE` calls at a time: a year's idle fleets at once would hold a few hundred MB more.
         The study's auction without the truth makes its rows as columns (:meth:`_table`), the others from the calls'
@@ -645,7 +727,7 @@ class CallEvaluator:
             if columns:
                 b = self._gather(ids, True)
                 return self._table(b, self._study_auctions(b))
-            return pd.DataFrame([e.record() for e in self.evaluate_batch(ids)])
+            return calls_table(self.evaluate_batch(ids))
 
         parts = [rows(incident_ids[k : k + ROWS_AT_ONCE]) for k in range(0, len(incident_ids), ROWS_AT_ONCE)]
         return (

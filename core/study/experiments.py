@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 
 from core.clock import LONDON_TZ
-from core.dispatch import BidContext, Bidders, CallInfo, TaskCosts, allocate, compute_bids, read_weights
+from core.dispatch.auction import bid_and_allocate
+from core.dispatch.bids import BidContext, Bidders, CallInfo, read_weights
 from core.errors import DataError
 from core.records.categories import CATEGORY_A
 from core.records.incidents import Dataset, first_sent
@@ -79,11 +80,17 @@ class Condition:
         return date(year, 1, 1), date(year, 12, 31)
 
 
-CONDITIONS = {c.name: c for c in (
-    Condition("1M-1C", "1M", True), Condition("12M-1C", "12M", True),
-    Condition("1M-nC", "1M", False), Condition("12M-nC", "12M", False),
-    Condition("1W-1C", "1W", True), Condition("1W-nC", "1W", False),
-)}  # fmt: skip
+CONDITIONS = {
+    c.name: c
+    for c in (
+        Condition("1M-1C", "1M", True),
+        Condition("12M-1C", "12M", True),
+        Condition("1M-nC", "1M", False),
+        Condition("12M-nC", "12M", False),
+        Condition("1W-1C", "1W", True),
+        Condition("1W-nC", "1W", False),
+    )
+}
 """The study's four conditions, and two one-week ones for the demo data."""
 
 
@@ -228,34 +235,40 @@ class ExperimentResult:
         """The result as text, in the study's terms, with every call counted."""
         c, f = self.comparison, self.figures()
         among, other = f["gain_historical_bidder"], f["gain_historical_not_bidder"]
-        return "\n".join([
-            f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
-            f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: "
-            f"{f['n_with_bidders']:,}; without: {f['n_without_bidders']:,} ({self.share_without_bidders:.0%}, "
-            f"historical mean {f['without_bidders_historical_mean_s']:,.0f} s; they keep their vehicle, no gain)",
-            f"mean simulated response (travel) time over the {c.n:,} compared calls: historical {c.mean_a_s:,.0f} s, "
-            f"auction {c.mean_b_s:,.0f} s; mean difference {c.mean_difference_s:,.1f} s (bootstrap 95% CI "
-            f"{c.mean_difference_ci95_s[0]:,.1f} to {c.mean_difference_ci95_s[1]:,.1f}); over all "
-            f"{len(self.calls):,} calls {f['all_calls_mean_difference_s']:,.1f} s",
-            f"paired two-tailed t-test (primary): t = {c.paired_t:.2f}, p = {c.paired_p:.3g}; Student's pooled "
-            f"(the study's): t = {c.student_t:.2f}, p = {c.student_p:.3g}; Welch: t = {c.welch_t:.2f}, "
-            f"p = {c.welch_p:.3g}; Wilcoxon signed rank: p = {c.wilcoxon_p:.3g}",
-            f"auction chose a different {self.unit}: {self.share_different:.1%}",
-            f"historical {self.unit} among the bidders: {f['historical_among_bidders_share']:.0%} of compared calls, "
-            f"{share_text(among['share_of_gain'])} of the gain; not among them: {share_text(other['share_of_gain'])}",
-            *self._type_lines(f),
-            *self._oracle_lines(f),
-        ])  # fmt: skip
+        return "\n".join(
+            [
+                f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
+                f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: "
+                f"{f['n_with_bidders']:,}; without: {f['n_without_bidders']:,} ({self.share_without_bidders:.0%}, "
+                f"historical mean {f['without_bidders_historical_mean_s']:,.0f} s; they keep their vehicle, no gain)",
+                f"mean simulated response (travel) time over the {c.n:,} compared calls: "
+                f"historical {c.mean_a_s:,.0f} s, "
+                f"auction {c.mean_b_s:,.0f} s; mean difference {c.mean_difference_s:,.1f} s (bootstrap 95% CI "
+                f"{c.mean_difference_ci95_s[0]:,.1f} to {c.mean_difference_ci95_s[1]:,.1f}); over all "
+                f"{len(self.calls):,} calls {f['all_calls_mean_difference_s']:,.1f} s",
+                f"paired two-tailed t-test (primary): t = {c.paired_t:.2f}, p = {c.paired_p:.3g}; Student's pooled "
+                f"(the study's): t = {c.student_t:.2f}, p = {c.student_p:.3g}; Welch: t = {c.welch_t:.2f}, "
+                f"p = {c.welch_p:.3g}; Wilcoxon signed rank: p = {c.wilcoxon_p:.3g}",
+                f"auction chose a different {self.unit}: {self.share_different:.1%}",
+                f"historical {self.unit} among the bidders: {f['historical_among_bidders_share']:.0%} of "
+                f"compared calls, {share_text(among['share_of_gain'])} of the gain; "
+                f"not among them: {share_text(other['share_of_gain'])}",
+                *self._type_lines(f),
+                *self._oracle_lines(f),
+            ]
+        )
 
     @staticmethod
     def _type_lines(f: dict[str, Any]) -> list[str]:
         if "gain_same_type" not in f:
             return []
         same, other = f["gain_same_type"], f["gain_other_type"]
-        return [f"winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
-                f"({share_text(same['share_of_gain'])} of the gain); of another type (a car for an ambulance or "
-                f"the reverse): {other['n']:,} calls, {other['mean_difference_s']:,.1f} s "
-                f"({share_text(other['share_of_gain'])})"]  # fmt: skip
+        return [
+            f"winner of the historical vehicle's type: {same['n']:,} calls, {same['mean_difference_s']:,.1f} s "
+            f"({share_text(same['share_of_gain'])} of the gain); of another type (a car for an ambulance or "
+            f"the reverse): {other['n']:,} calls, {other['mean_difference_s']:,.1f} s "
+            f"({share_text(other['share_of_gain'])})"
+        ]
 
     @staticmethod
     def _oracle_lines(f: dict[str, Any]) -> list[str]:
@@ -297,8 +310,11 @@ def gain_part(gain: pd.Series, mask: pd.Series) -> dict[str, float | int]:
     """The calls of ``gain`` (s per call) selected by ``mask``: how many, their mean gain, their share of the total."""
     part = gain[mask.reindex(gain.index, fill_value=False)]
     total = float(gain.sum())
-    return {"n": len(part), "mean_difference_s": float(part.mean()) if len(part) else _NAN,
-            "share_of_gain": float(part.sum() / total) if total else _NAN}  # fmt: skip
+    return {
+        "n": len(part),
+        "mean_difference_s": float(part.mean()) if len(part) else _NAN,
+        "share_of_gain": float(part.sum() / total) if total else _NAN,
+    }
 
 
 def experiment_calls(
@@ -350,11 +366,14 @@ def run_experiment(
         msg = f"{ds.meta.label}: the data set has no responses, so no call has a historical vehicle to compare with"
         raise DataError(msg)
     ids = experiment_calls(ds, condition, sample=sample, seed=seed)
-    result = experiment_result(evaluator.evaluate_many(ids), condition.name, engine=engine,
-                               mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
+    result = experiment_result(
+        evaluator.evaluate_many(ids), condition.name, engine=engine, mechanism=evaluator.mechanism, seed=seed
+    )
     if result.comparison.n == 0:
-        msg = (f"condition {condition.name}: none of the {len(ids):,} calls had an idle vehicle within "
-               f"{evaluator.area_km2:g} km² (or a historical vehicle); there is nothing to compare")  # fmt: skip
+        msg = (
+            f"condition {condition.name}: none of the {len(ids):,} calls had an idle vehicle within "
+            f"{evaluator.area_km2:g} km² (or a historical vehicle); there is nothing to compare"
+        )
         raise DataError(msg)
     return result
 
@@ -403,13 +422,19 @@ def benchmark_engines(
     inc = ds.incidents.set_index("incident_id").loc[pick["incident_id"]]
     starts = engine.net.on_road(pick["dispatch_lat"].to_numpy(float), pick["dispatch_lon"].to_numpy(float))
     targets = engine.snap(inc["lat"].to_numpy(float), inc["lon"].to_numpy(float))
-    out = {"incident_id": pick["incident_id"].to_numpy(),
-           "observed_s": (pick["arrival_time"] - pick["dispatch_time"]).dt.total_seconds().to_numpy()}  # fmt: skip
+    out = {
+        "incident_id": pick["incident_id"].to_numpy(),
+        "observed_s": (pick["arrival_time"] - pick["dispatch_time"]).dt.total_seconds().to_numpy(),
+    }
     when = pick["dispatch_time"].tolist()
     for name in profiles:
         router = engine.router(name)
-        out[f"{name}_s"] = np.array([router.one_to_one(starts[i], targets[i], depart=when[i].to_pydatetime())
-                                     for i in range(len(pick))])  # fmt: skip
+        out[f"{name}_s"] = np.array(
+            [
+                router.one_to_one(starts[i], targets[i], depart=when[i].to_pydatetime())
+                for i in range(len(pick))
+            ]
+        )
     return EngineBenchmark(pd.DataFrame(out))
 
 
@@ -437,8 +462,13 @@ def fastest_station_calls(
     weights = weights if weights is not None else read_weights("study")
     names = stations["name"].tolist()
     position = engine.net.on_road(stations["lat"].to_numpy(float), stations["lon"].to_numpy(float))
-    bidders = Bidders(vehicle_id=names, vehicle_type=["pump"] * len(names), position=position,
-                      home_ccg=[None] * len(names), jobs_done=np.zeros(len(names), dtype=np.int64))  # fmt: skip
+    bidders = Bidders(
+        vehicle_id=names,
+        vehicle_type=["pump"] * len(names),
+        position=position,
+        home_ccg=[None] * len(names),
+        jobs_done=np.zeros(len(names), dtype=np.int64),
+    )
     targets = engine.snap(fires["lat"].to_numpy(float), fires["lon"].to_numpy(float))
     index = {n: k for k, n in enumerate(names)}
     ctx = BidContext(router=router)
@@ -446,23 +476,32 @@ def fastest_station_calls(
     first = fires["first_pump_station"].astype(str).tolist()
     hist_travel, winner, winner_travel = [], [], []
     for i, incident in enumerate(fires["incident_id"].astype(str)):
-        table = compute_bids(bidders, CallInfo(incident, targets[i], when[i], None, 0.0), ctx, weights)
         hist = index[first[i]]
-        pick = allocate(mechanism, TaskCosts(start=table.bids[:, None], historical=[hist])).winner[0]
+        call = CallInfo(incident, targets[i], when[i], None, 0.0)
+        table, pick = bid_and_allocate(bidders, call, ctx, weights, mechanism, historical=hist)
         travel = table.values[:, table.factors.index("travel_time")]
         hist_travel.append(float(travel[hist]))
         winner.append(None if pick is None else names[pick])
         winner_travel.append(float("inf") if pick is None else float(travel[pick]))
     observed = fires["attendance_s"].to_numpy(float)
-    return pd.DataFrame({
-        "incident_id": fires["incident_id"].astype(str).to_numpy(), "call_time": fires["call_time"].to_numpy(),
-        "category": "dwelling fire", "ccg": None, "historical_vehicle": first, "historical_travel_s": hist_travel,
-        "historical_observed_s": observed, "winner_vehicle": winner, "winner_travel_s": winner_travel,
-        "n_bidders": len(names), "different": [w != h for w, h in zip(winner, first, strict=True)],
-        "historical_bidder": True,
-        "own_ground": (fires["station_ground"].to_numpy() == fires["first_pump_station"].to_numpy()),
-        "observed_s": observed,
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "incident_id": fires["incident_id"].astype(str).to_numpy(),
+            "call_time": fires["call_time"].to_numpy(),
+            "category": "dwelling fire",
+            "ccg": None,
+            "historical_vehicle": first,
+            "historical_travel_s": hist_travel,
+            "historical_observed_s": observed,
+            "winner_vehicle": winner,
+            "winner_travel_s": winner_travel,
+            "n_bidders": len(names),
+            "different": [w != h for w, h in zip(winner, first, strict=True)],
+            "historical_bidder": True,
+            "own_ground": (fires["station_ground"].to_numpy() == fires["first_pump_station"].to_numpy()),
+            "observed_s": observed,
+        }
+    )
 
 
 def own_ground_split(result: ExperimentResult) -> dict[str, ExperimentResult]:

@@ -603,12 +603,14 @@ def shift_began(start_hour: int, when: pd.Timestamp) -> pd.Timestamp:
         local_s = datetime.fromtimestamp(sec, tz=LONDON_TZ)
         began_s = local_s.replace(hour=start_hour, minute=0, second=0, microsecond=0)
         if began_s > local_s:
-            began_s = datetime.fromtimestamp(sec - 86400, tz=LONDON_TZ).replace(hour=start_hour, minute=0,
-                                                                                second=0, microsecond=0)  # fmt: skip
+            began_s = datetime.fromtimestamp(sec - 86400, tz=LONDON_TZ).replace(
+                hour=start_hour, minute=0, second=0, microsecond=0
+            )
         return pd.Timestamp(began_s)
     local = when.tz_convert(LONDON_TZ)
     began = local.replace(hour=start_hour, minute=0, second=0, microsecond=0, nanosecond=0)
     if began > local:
-        began = (local - pd.Timedelta(days=1)).replace(hour=start_hour, minute=0, second=0, microsecond=0,
-                                                       nanosecond=0)  # fmt: skip
+        began = (local - pd.Timedelta(days=1)).replace(
+            hour=start_hour, minute=0, second=0, microsecond=0, nanosecond=0
+        )
     return began

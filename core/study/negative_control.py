@@ -103,27 +103,40 @@ class NegativeControl:
         c, f = self.result.comparison, self.result.figures()
         errors = {m: distribution(pd.Series(e)) for m, e in self.position_errors.items()}
         closer = min(errors, key=lambda m: errors[m]["p50"]) if errors else None
-        return {**f, "method_bias_s": c.mean_difference_s, "method_bias_ci95_s": c.mean_difference_ci95_s,
-                "bias_same_type": f["gain_same_type"], "bias_other_type": f["gain_other_type"],
-                "dispatcher_plan_types": self.plan_types,
-                "idle_model": self.idle_model, "idle_position_error_m": errors,
-                "closer_idle_model": closer}  # fmt: skip
+        return {
+            **f,
+            "method_bias_s": c.mean_difference_s,
+            "method_bias_ci95_s": c.mean_difference_ci95_s,
+            "bias_same_type": f["gain_same_type"],
+            "bias_other_type": f["gain_other_type"],
+            "dispatcher_plan_types": self.plan_types,
+            "idle_model": self.idle_model,
+            "idle_position_error_m": errors,
+            "closer_idle_model": closer,
+        }
 
 
 def control_world(
     engine: RoutingEngine, *, start: date, days: int, seed: int, plan_types: bool = False
 ) -> SyntheticWorld:
     """The same calls as ``generate`` with this seed, dispatched by the truly fastest idle vehicle (SYNTHETIC)."""
-    world = generate_world(engine, start=start, days=days, seed=seed, policy=FastestPolicy(engine),
-                           first_unit_any_type=not plan_types)  # fmt: skip
+    world = generate_world(
+        engine,
+        start=start,
+        days=days,
+        seed=seed,
+        policy=FastestPolicy(engine),
+        first_unit_any_type=not plan_types,
+    )
     return _as_control(world, plan_types=plan_types)
 
 
 def _as_control(world: SyntheticWorld, *, plan_types: bool) -> SyntheticWorld:
     which = "of the plan's types" if plan_types else "of either type"
     name = world.data.meta.name + f", fastest-vehicle dispatcher {which} (negative control)"
-    return dataclasses.replace(world, data=dataclasses.replace(
-        world.data, meta=dataclasses.replace(world.data.meta, name=name)))  # fmt: skip
+    return dataclasses.replace(
+        world, data=dataclasses.replace(world.data, meta=dataclasses.replace(world.data.meta, name=name))
+    )
 
 
 def evaluate_control(
@@ -147,8 +160,13 @@ def evaluate_control(
     """
     ds = world.data
     evaluator = CallEvaluator(ds, engine, truth=world.truth, **options)
-    result = experiment_result(evaluator.evaluate_many(incident_ids), CONTROL_CONDITION, engine="blue-light",
-                               mechanism=evaluator.mechanism, seed=seed)  # fmt: skip
+    result = experiment_result(
+        evaluator.evaluate_many(incident_ids),
+        CONTROL_CONDITION,
+        engine="blue-light",
+        mechanism=evaluator.mechanism,
+        seed=seed,
+    )
     if result.comparison.n == 0:
         msg = f"negative control: none of the {len(incident_ids):,} calls had a bidder; nothing to compare"
         raise DataError(msg)
@@ -175,8 +193,9 @@ def run_negative_control(
     truth; ``options`` go to the evaluator (``idle_model``, ``area_km2``, ``weights`` …).
     """
     world = control_world(engine, start=start, days=days, seed=seed, plan_types=plan_types)
-    return evaluate_control(world, engine, category_a_ids(world.data), seed=seed, plan_types=plan_types,
-                            **options)  # fmt: skip
+    return evaluate_control(
+        world, engine, category_a_ids(world.data), seed=seed, plan_types=plan_types, **options
+    )
 
 
 def bias_for(
@@ -192,8 +211,9 @@ def bias_for(
     DataError
         If ``ds`` is not Bluelight's synthetic data, or its calls cannot be generated again.
     """
-    return evaluate_control(control_of(ds, engine), engine, incident_ids, seed=seed, score_positions=False,
-                            **options)  # fmt: skip
+    return evaluate_control(
+        control_of(ds, engine), engine, incident_ids, seed=seed, score_positions=False, **options
+    )
 
 
 def control_of(ds: Dataset, engine: RoutingEngine) -> SyntheticWorld:
@@ -220,5 +240,8 @@ def beyond_bias(result: ExperimentResult, control: NegativeControl) -> dict[str,
         .join(control.result.compared_gain().to_frame("bias"), how="inner")
     )
     d = (both["gain"] - both["bias"]).to_numpy(float)
-    return {"n": len(d), "mean_s": float(d.mean()) if len(d) else float("nan"),
-            "ci95_s": bootstrap_mean_ci(d, seed=result.seed)}  # fmt: skip
+    return {
+        "n": len(d),
+        "mean_s": float(d.mean()) if len(d) else float("nan"),
+        "ci95_s": bootstrap_mean_ci(d, seed=result.seed),
+    }

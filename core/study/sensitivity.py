@@ -33,10 +33,20 @@ from core.study.idle import DEFAULT_IDLE_MODEL, IdleFleet
 __all__ = ["SENSITIVITY_COLUMNS", "Setting", "run_sensitivity", "settings"]
 
 SENSITIVITY_COLUMNS = (
-    "assumption", "value", "calls", "n_with_bidders", "historical_mean_s", "auction_mean_s", "gain_s",
-    "gain_ci95_low_s", "gain_ci95_high_s", "all_calls_gain_s", "share_different", "paired_p",
+    "assumption",
+    "value",
+    "calls",
+    "n_with_bidders",
+    "historical_mean_s",
+    "auction_mean_s",
+    "gain_s",
+    "gain_ci95_low_s",
+    "gain_ci95_high_s",
+    "all_calls_gain_s",
+    "share_different",
+    "paired_p",
     "other_type_share_of_gain",
-)  # fmt: skip
+)
 """The columns of the sensitivity table, one row per setting."""
 
 
@@ -113,22 +123,45 @@ def run_sensitivity(
     for s in sweep if sweep is not None else settings():
         key = (s.dispatcher, s.fastest)
         if key not in records:
-            extra = {} if s.fastest is None else {"policy": FastestPolicy(engine),
-                                                   "first_unit_any_type": s.fastest == "either type"}  # fmt: skip
-            records[key] = generate_dataset(engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher,
-                                            **extra)  # fmt: skip
+            extra = (
+                {}
+                if s.fastest is None
+                else {"policy": FastestPolicy(engine), "first_unit_any_type": s.fastest == "either type"}
+            )
+            records[key] = generate_dataset(
+                engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher, **extra
+            )
         ds = records[key]
         idle = fleets.get((*key, s.idle_model))
         if idle is None:
             idle = fleets[(*key, s.idle_model)] = IdleFleet(ds, engine, model=s.idle_model)
         evaluator = CallEvaluator(ds, engine, box_km=s.box_km, idle=idle)
-        result = experiment_result(evaluator.evaluate_many(category_a_ids(ds)), s.assumption, engine="blue-light",
-                                   mechanism="ssi", seed=seed)  # fmt: skip
+        result = experiment_result(
+            evaluator.evaluate_many(category_a_ids(ds)),
+            s.assumption,
+            engine="blue-light",
+            mechanism="ssi",
+            seed=seed,
+        )
         f, c = result.figures(), result.comparison
         low, high = c.mean_difference_ci95_s
-        rows.append((s.assumption, s.value, f["calls"], f["n_with_bidders"], c.mean_a_s, c.mean_b_s,
-                     c.mean_difference_s, low, high, f["all_calls_mean_difference_s"], f["share_different"],
-                     c.paired_p, f["gain_other_type"]["share_of_gain"]))  # fmt: skip
+        rows.append(
+            (
+                s.assumption,
+                s.value,
+                f["calls"],
+                f["n_with_bidders"],
+                c.mean_a_s,
+                c.mean_b_s,
+                c.mean_difference_s,
+                low,
+                high,
+                f["all_calls_mean_difference_s"],
+                f["share_different"],
+                c.paired_p,
+                f["gain_other_type"]["share_of_gain"],
+            )
+        )
         if progress is not None:
             progress(s)
     return pd.DataFrame(rows, columns=list(SENSITIVITY_COLUMNS))

@@ -93,8 +93,15 @@ def compare(a: npt.ArrayLike, b: npt.ArrayLike, *, seed: int = 0) -> Comparison:
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
     if len(x) < 2:
-        return Comparison(len(x), float(np.mean(x)) if len(x) else _NAN, float(np.mean(y)) if len(y) else _NAN,
-                          _NAN, _NAN, _NAN, _NAN)  # fmt: skip
+        return Comparison(
+            len(x),
+            float(np.mean(x)) if len(x) else _NAN,
+            float(np.mean(y)) if len(y) else _NAN,
+            _NAN,
+            _NAN,
+            _NAN,
+            _NAN,
+        )
     paired = stats.ttest_rel(x, y)
     welch = stats.ttest_ind(x, y, equal_var=False)
     student = stats.ttest_ind(x, y)

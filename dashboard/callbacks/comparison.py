@@ -77,6 +77,14 @@ def comparison_table(table: pd.DataFrame) -> html.Table:
     rows = [head]
     for (case, config), group in table.groupby(["case", "config"], sort=False):
         cells = effect_texts(group)
-        rows.append(html.Tr([html.Td(str(case)), html.Td(str(config)), *map(html.Td, cells),
-                             html.Td(f"{float(group['relocations'].iloc[0]):,.0f}")]))  # fmt: skip
+        rows.append(
+            html.Tr(
+                [
+                    html.Td(str(case)),
+                    html.Td(str(config)),
+                    *map(html.Td, cells),
+                    html.Td(f"{float(group['relocations'].iloc[0]):,.0f}"),
+                ]
+            )
+        )
     return html.Table(rows, className="results")

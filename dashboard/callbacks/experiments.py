@@ -103,8 +103,12 @@ def _runs(raw: object) -> dict[str, Any] | None:
         return None
     bench = raw.get("benchmark")
     entries = raw.get("experiments", [])
-    ok = all(isinstance(e, dict) and all(isinstance(e.get(k), str) for k in _ENTRY_FIELDS)
-             and isinstance(e.get("control_run_id", ""), str) for e in entries)  # fmt: skip
+    ok = all(
+        isinstance(e, dict)
+        and all(isinstance(e.get(k), str) for k in _ENTRY_FIELDS)
+        and isinstance(e.get("control_run_id", ""), str)
+        for e in entries
+    )
     return (
         {"experiments": entries, "benchmark": bench}
         if ok and (bench is None or isinstance(bench, str))
@@ -126,8 +130,14 @@ def _calls(s: Any, run: dict[str, Any]) -> pd.DataFrame:
 
 def _result(s: Any, run: dict[str, Any]) -> ExperimentResult:
     real = run["condition"] == LFB_CONDITION
-    return experiment_result(_calls(s, run), run["condition"], engine=run["engine"], mechanism=run["mechanism"],
-                             seed=SEED, **({"what": LFB_WHAT, "unit": "station"} if real else {}))  # fmt: skip
+    return experiment_result(
+        _calls(s, run),
+        run["condition"],
+        engine=run["engine"],
+        mechanism=run["mechanism"],
+        seed=SEED,
+        **({"what": LFB_WHAT, "unit": "station"} if real else {}),
+    )
 
 
 def _condition_label(result: ExperimentResult) -> str:
@@ -146,24 +156,50 @@ def results_table(results: list[Any], biases: list[str] | None = None) -> html.T
 
     ``biases``: for each result, the method's own bias on the same calls (the negative control), as text.
     """
-    head = ["Condition", "Engine", "Mechanism", "Calls", "With bidder", "Without (their historical mean)",
-            "Historical mean", "Auction mean", "Difference (bootstrap 95% CI)",
-            "Method bias, same calls (negative control, 95% CI)", "Over all calls", "Paired t / p",
-            "Student t / p (the study's)", "Welch p", "Wilcoxon p", "Different vehicle",
-            "Historical among bidders (share of gain)"]  # fmt: skip
+    head = [
+        "Condition",
+        "Engine",
+        "Mechanism",
+        "Calls",
+        "With bidder",
+        "Without (their historical mean)",
+        "Historical mean",
+        "Auction mean",
+        "Difference (bootstrap 95% CI)",
+        "Method bias, same calls (negative control, 95% CI)",
+        "Over all calls",
+        "Paired t / p",
+        "Student t / p (the study's)",
+        "Welch p",
+        "Wilcoxon p",
+        "Different vehicle",
+        "Historical among bidders (share of gain)",
+    ]
     rows = []
     for r, bias in zip(results, biases or ["–"] * len(results), strict=True):
         f, c = r.figures(), r.comparison
-        rows.append([
-            _condition_label(r), r.engine, r.mechanism, f"{f['calls']:,}", f"{f['n_with_bidders']:,}",
-            f"{f['n_without_bidders']:,} ({_seconds(f['without_bidders_historical_mean_s'])})",
-            _seconds(c.mean_a_s), _seconds(c.mean_b_s),
-            f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})", bias,
-            _seconds(f["all_calls_mean_difference_s"]), f"{c.paired_t:.2f} / {c.paired_p:.3g}",
-            f"{c.student_t:.2f} / {c.student_p:.3g}", f"{c.welch_p:.3g}", f"{c.wilcoxon_p:.3g}",
-            _share(r.share_different),
-            f"{_share(f['historical_among_bidders_share'])} ({_share(f['gain_historical_bidder']['share_of_gain'])})",
-        ])  # fmt: skip
+        rows.append(
+            [
+                _condition_label(r),
+                r.engine,
+                r.mechanism,
+                f"{f['calls']:,}",
+                f"{f['n_with_bidders']:,}",
+                f"{f['n_without_bidders']:,} ({_seconds(f['without_bidders_historical_mean_s'])})",
+                _seconds(c.mean_a_s),
+                _seconds(c.mean_b_s),
+                f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})",
+                bias,
+                _seconds(f["all_calls_mean_difference_s"]),
+                f"{c.paired_t:.2f} / {c.paired_p:.3g}",
+                f"{c.student_t:.2f} / {c.student_p:.3g}",
+                f"{c.welch_p:.3g}",
+                f"{c.wilcoxon_p:.3g}",
+                _share(r.share_different),
+                f"{_share(f['historical_among_bidders_share'])} "
+                f"({_share(f['gain_historical_bidder']['share_of_gain'])})",
+            ]
+        )
     return html.Table(
         [html.Tr([html.Th(h) for h in head]), *[html.Tr([html.Td(c) for c in row]) for row in rows]],
         className="kpi-table",
@@ -228,8 +264,11 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
     finished = [r for _, r in complete if r.comparison.n > 0]
-    empty = [f"{r.condition} {r.engine}: none of the {len(r.calls):,} calls had a bidder; nothing to compare"
-             for _, r in complete if r.comparison.n == 0]  # fmt: skip
+    empty = [
+        f"{r.condition} {r.engine}: none of the {len(r.calls):,} calls had a bidder; nothing to compare"
+        for _, r in complete
+        if r.comparison.n == 0
+    ]
     synthetic = s.ds.meta.synthetic
     figures: list[Any] = [
         dcc.Graph(
@@ -261,8 +300,9 @@ def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
     calls = s.control_calls(control) if progress[control].complete else None
     if calls is None:
         return "running…"
-    c = experiment_result(calls, "negative control", engine=entry["engine"], mechanism=entry["mechanism"],
-                          seed=SEED).comparison  # fmt: skip
+    c = experiment_result(
+        calls, "negative control", engine=entry["engine"], mechanism=entry["mechanism"], seed=SEED
+    ).comparison
     return f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)}, n {c.n:,})"
 
 

@@ -48,8 +48,10 @@ def _problems(found: list[dict[str, Any]]) -> Any:
     """The newest requests the API refused, as the CAD's integrator needs them: when, what, why."""
     if not found:
         return None
-    lines = [f"{pd.Timestamp(p['at']).tz_convert(LONDON_TZ):%H:%M:%S} {p['status']} {p['path']}: {p['error']}"
-             for p in found]  # fmt: skip
+    lines = [
+        f"{pd.Timestamp(p['at']).tz_convert(LONDON_TZ):%H:%M:%S} {p['status']} {p['path']}: {p['error']}"
+        for p in found
+    ]
     return html.Details(
         [html.Summary(f"Refused by the API: {len(found)} newest"), html.Pre("\n".join(lines))]
     )
@@ -77,9 +79,14 @@ def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
             records = s.live(shown, detail=False)
             statuses = live.latest_statuses(s.conn)
             items = [live_item(r) for r in records.values() if r is not None]
-            return (items, {"last": last, "shown": shown, "fleet_at": time.time(), "fleet_due": False}, [],
-                    live_fleet_collection(statuses), _counts(live.received(s.conn), statuses),
-                    _problems(live.problems(s.conn)))  # fmt: skip
+            return (
+                items,
+                {"last": last, "shown": shown, "fleet_at": time.time(), "fleet_due": False},
+                [],
+                live_fleet_collection(statuses),
+                _counts(live.received(s.conn), statuses),
+                _problems(live.problems(s.conn)),
+            )
         events = live.events_after(s.conn, state["last"])
         fleet_due = bool(state.get("fleet_due")) or any(kind == "status" for _, kind, _ in events)
         send_fleet = fleet_due and time.time() - float(state.get("fleet_at", 0.0)) >= FLEET_EVERY_S
@@ -103,9 +110,12 @@ def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
         fleet = live_fleet_collection(moved_to) if moved_to is not None else no_update
         counts = _counts(live.received(s.conn), moved_to) if new or moved_to is not None else no_update
         problems = _problems(live.problems(s.conn)) if refused else no_update
-        state = {"last": events[-1][0] if events else state["last"], "shown": [*reversed(new), *listed],
-                 "fleet_at": time.time() if send_fleet else state.get("fleet_at", 0.0),
-                 "fleet_due": fleet_due and not send_fleet}  # fmt: skip
+        state = {
+            "last": events[-1][0] if events else state["last"],
+            "shown": [*reversed(new), *listed],
+            "fleet_at": time.time() if send_fleet else state.get("fleet_at", 0.0),
+            "fleet_due": fleet_due and not send_fleet,
+        }
         return patch if (new or redraw) else no_update, state, changed or no_update, fleet, counts, problems
     except PreventUpdate:
         raise
@@ -159,8 +169,16 @@ def show_live_call(incident_id: str | None, changed: list[str] | None) -> tuple[
     ]
     others = sorted(set(s.fleet_ids) - {b["vehicle_id"] for b in d["bidders"]})
     vehicles += [{"label": v, "value": v} for v in others]
-    return (live_cards(d, record.sent), bid_table(d), route_lines(d), bidders_collection(d), detail_viewport(d),
-            vehicles, bid_breakdown_figure(d), {"display": "block" if d["bidders"] else "none"})  # fmt: skip
+    return (
+        live_cards(d, record.sent),
+        bid_table(d),
+        route_lines(d),
+        bidders_collection(d),
+        detail_viewport(d),
+        vehicles,
+        bid_breakdown_figure(d),
+        {"display": "block" if d["bidders"] else "none"},
+    )
 
 
 @callback(

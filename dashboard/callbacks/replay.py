@@ -51,8 +51,14 @@ EMPTY = {"type": "FeatureCollection", "features": []}
 
 
 _RUN_FIELDS: dict[str, type | tuple[type, ...]] = {
-    "run_id": str, "day": str, "area": str, "categories": list, "total": int, "start": int, "end": int,
-}  # fmt: skip
+    "run_id": str,
+    "day": str,
+    "area": str,
+    "categories": list,
+    "total": int,
+    "start": int,
+    "end": int,
+}
 
 
 def _run_meta(raw: object) -> dict[str, Any] | None:
@@ -110,8 +116,15 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
         return None, None, user_message(err, s.redis_url), no_update
     start, end = _day_bounds(the_day)
     s.prepare_day(start, end)
-    meta = {"run_id": run.run_id, "day": str(the_day), "area": area or "", "categories": categories or [],
-            "total": len(calls), "start": start, "end": end}  # fmt: skip
+    meta = {
+        "run_id": run.run_id,
+        "day": str(the_day),
+        "area": area or "",
+        "categories": categories or [],
+        "total": len(calls),
+        "start": start,
+        "end": end,
+    }
     sent = s.first_dispatch(calls["incident_id"])
     at = pd.date_range(
         pd.Timestamp(start, unit="s", tz="UTC"), pd.Timestamp(end, unit="s", tz="UTC"), freq="5min"
@@ -210,8 +223,13 @@ def day_so_far(
     except RedisError:
         return (no_update,) * 4  # poll_progress says what is wrong
     world = _world(world_ready)
-    key = {"run": run["run_id"], "t": now.value, "done": len(results), "selected": selected,
-           "world": world_ready if world else None}  # fmt: skip
+    key = {
+        "run": run["run_id"],
+        "t": now.value,
+        "done": len(results),
+        "selected": selected,
+        "world": world_ready if world else None,
+    }
     last = drawn or {}
     if key == last:
         return (no_update,) * 4

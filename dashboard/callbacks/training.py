@@ -142,9 +142,20 @@ def _reveal(detail: CallDetail, row: training.Answer) -> html.Div:
 
 def _screen(prompt: Any, **parts: Any) -> tuple[Any, ...]:
     """:func:`show_question`'s outputs in order; by default nothing to answer: no map, both buttons off, polling."""
-    view = {"options": [], "choice": None, "call": [], "vehicles": EMPTY, "routes": [], "reveal": "",
-            "score": no_update, "no_dispatch": True, "no_next": True, "viewport": no_update, "no_poll": False,
-            **parts}  # fmt: skip
+    view = {
+        "options": [],
+        "choice": None,
+        "call": [],
+        "vehicles": EMPTY,
+        "routes": [],
+        "reveal": "",
+        "score": no_update,
+        "no_dispatch": True,
+        "no_next": True,
+        "viewport": no_update,
+        "no_poll": False,
+        **parts,
+    }
     assert len(view) == 11, f"unknown part in {sorted(parts)}"
     return (prompt, *view.values())
 
@@ -183,10 +194,18 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
         row = session["answers"][-1]
         incident, *routes = route_lines(detail)
         return _screen(
-            f"{detail['incident_id']} · {detail['category']}", options=no_update, choice=no_update, call=[incident],
-            vehicles=bidders_collection(detail, chosen=row["chosen_vehicle"]), routes=routes,
-            reveal=_reveal(detail, row), score=score, no_next=False, viewport=detail_viewport(detail), no_poll=True,
-        )  # fmt: skip
+            f"{detail['incident_id']} · {detail['category']}",
+            options=no_update,
+            choice=no_update,
+            call=[incident],
+            vehicles=bidders_collection(detail, chosen=row["chosen_vehicle"]),
+            routes=routes,
+            reveal=_reveal(detail, row),
+            score=score,
+            no_next=False,
+            viewport=detail_viewport(detail),
+            no_poll=True,
+        )
     current, skipped = training.current_call(session, details)
     if current is None:
         over = len(session["answers"]) >= session["length"] or all(d is not None for d in details.values())
@@ -203,17 +222,28 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
         {"label": f"{b['vehicle_id']} ({b['vehicle_type']})", "value": b["vehicle_id"]}
         for b in sorted(detail["bidders"], key=lambda b: b["vehicle_id"])
     ]
-    prompt = html.Div([
-        html.H4(f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
-                f"{(detail['ccg'] or '').replace('-', ' ').title()}"),
-        html.P(f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."
-               + (f" ({len(skipped)} call(s) without a choice skipped.)" if skipped else "")),
-    ])  # fmt: skip
+    prompt = html.Div(
+        [
+            html.H4(
+                f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
+                f"{(detail['ccg'] or '').replace('-', ' ').title()}"
+            ),
+            html.P(
+                f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."
+                + (f" ({len(skipped)} call(s) without a choice skipped.)" if skipped else "")
+            ),
+        ]
+    )
     return _screen(
-        prompt, options=options, call=route_lines(detail)[:1], vehicles=bidders_collection(detail, reveal=False),
-        score=score, no_dispatch=False, viewport=detail_viewport({**detail, "historical": None, "winner": None}),
+        prompt,
+        options=options,
+        call=route_lines(detail)[:1],
+        vehicles=bidders_collection(detail, reveal=False),
+        score=score,
+        no_dispatch=False,
+        viewport=detail_viewport({**detail, "historical": None, "winner": None}),
         no_poll=True,
-    )  # fmt: skip
+    )
 
 
 @callback(

@@ -32,8 +32,10 @@ WORLDS = {
 def world_options(synthetic: bool) -> list[dict[str, object]]:
     """The record, then each closed-loop world: offered only on synthetic data (the world is simulated from it)."""
     why = "" if synthetic else " (synthetic data sets only)"
-    worlds = [{"label": f"Closed loop (SYNTHETIC): {text}{why}", "value": name, "disabled": not synthetic}
-              for name, text in WORLDS.items()]  # fmt: skip
+    worlds = [
+        {"label": f"Closed loop (SYNTHETIC): {text}{why}", "value": name, "disabled": not synthetic}
+        for name, text in WORLDS.items()
+    ]
     return [{"label": "The record (idle positions estimated)", "value": ""}, *worlds]
 
 

@@ -102,13 +102,25 @@ def review_cards(detail: CallDetail) -> html.Div:
         verdict = "The auction chose a different vehicle."
     else:
         verdict = "The auction chose the vehicle that was sent."
-    return html.Div([
-        html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
-        html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
-        html.Div([_card("Historical (sent)", hist, "historical", hist_extra,
-                        none="none: hear and treat, or closed on a welfare callback while it waited"),
-                  _card("Auction's choice", detail["winner"], "auction", [])], className="cards"),
-    ])  # fmt: skip
+    return html.Div(
+        [
+            html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+            html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
+            html.Div(
+                [
+                    _card(
+                        "Historical (sent)",
+                        hist,
+                        "historical",
+                        hist_extra,
+                        none="none: hear and treat, or closed on a welfare callback while it waited",
+                    ),
+                    _card("Auction's choice", detail["winner"], "auction", []),
+                ],
+                className="cards",
+            ),
+        ]
+    )
 
 
 def live_cards(detail: CallDetail, sent: dict[str, str] | None) -> html.Div:
@@ -127,15 +139,32 @@ def live_cards(detail: CallDetail, sent: dict[str, str] | None) -> html.Div:
             "as recommended" if sent["vehicle_id"] == winner else f"not the recommended {winner or 'none'}"
         )
         at = pd.Timestamp(sent["at"]).tz_convert(LONDON_TZ).strftime("%H:%M:%S")
-        marked = html.Div([html.H4("Sent (dispatcher)"), html.P(f"{sent['vehicle_id']}, marked {at}: {agree}")],
-                          className="card historical")  # fmt: skip
-    return html.Div([
-        html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
-        html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()}"
-               + ("" if n else " · no idle vehicle in the neighbourhood")),
-        html.Div([_card("Recommended", detail["winner"], "auction", [("Runners-up (bid)", runners)],
-                        none="none: no idle vehicle in the neighbourhood"), marked], className="cards"),
-    ])  # fmt: skip
+        marked = html.Div(
+            [html.H4("Sent (dispatcher)"), html.P(f"{sent['vehicle_id']}, marked {at}: {agree}")],
+            className="card historical",
+        )
+    return html.Div(
+        [
+            html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+            html.P(
+                f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()}"
+                + ("" if n else " · no idle vehicle in the neighbourhood")
+            ),
+            html.Div(
+                [
+                    _card(
+                        "Recommended",
+                        detail["winner"],
+                        "auction",
+                        [("Runners-up (bid)", runners)],
+                        none="none: no idle vehicle in the neighbourhood",
+                    ),
+                    marked,
+                ],
+                className="cards",
+            ),
+        ]
+    )
 
 
 def live_item(record: LiveRecord) -> html.Button:
@@ -166,12 +195,22 @@ def world_card(world: ClosedLoopWorld, incident_id: str, jobs: pd.DataFrame) -> 
     """What the closed-loop world did with the call: every vehicle it sent (``jobs``), how, and both response times."""
     title = f"Closed loop ({world.config}, SYNTHETIC)"
     if incident_id not in world.outcome.index or jobs.empty:
-        return html.Div([html.H4(title), html.P("sent no vehicle (hear and treat, or closed while it waited)")],
-                        className="card closed-loop")  # fmt: skip
+        return html.Div(
+            [html.H4(title), html.P("sent no vehicle (hear and treat, or closed while it waited)")],
+            className="card closed-loop",
+        )
     o: dict[str, Any] = {c: world.outcome.at[incident_id, c] for c in world.outcome.columns}
-    rows = [[_md(f"{v} ({t})"), _clock(d), _clock(a), _md(DECIDED.get(str(how), "–"))]
-            for v, t, d, a, how in zip(jobs["vehicle_id"], jobs["vehicle_type"], jobs["dispatch_time"],
-                                       jobs["arrival_time"], jobs["decided_by"], strict=True)]  # fmt: skip
+    rows = [
+        [_md(f"{v} ({t})"), _clock(d), _clock(a), _md(DECIDED.get(str(how), "–"))]
+        for v, t, d, a, how in zip(
+            jobs["vehicle_id"],
+            jobs["vehicle_type"],
+            jobs["dispatch_time"],
+            jobs["arrival_time"],
+            jobs["decided_by"],
+            strict=True,
+        )
+    ]
     record = "none reached it" if pd.isna(o["record_vehicle_id"]) else f"{o['record_vehicle_id']}"
     verdict = (
         f"Response {seconds(float(o['response_s']))} against the record's "
@@ -192,9 +231,17 @@ def world_marker(jobs: pd.DataFrame) -> list[Any]:
     if jobs.empty or pd.isna(jobs["dispatch_lat"].iloc[0]):
         return []
     first = jobs.iloc[0]
-    return [dl.CircleMarker(center=[float(first["dispatch_lat"]), float(first["dispatch_lon"])], radius=8,
-                            color=CLOSED_LOOP_COLOUR, weight=3, fillColor=CLOSED_LOOP_COLOUR, fillOpacity=0.4,
-                            children=dl.Tooltip(f"closed loop: {first['vehicle_id']} when sent"))]  # fmt: skip
+    return [
+        dl.CircleMarker(
+            center=[float(first["dispatch_lat"]), float(first["dispatch_lon"])],
+            radius=8,
+            color=CLOSED_LOOP_COLOUR,
+            weight=3,
+            fillColor=CLOSED_LOOP_COLOUR,
+            fillOpacity=0.4,
+            children=dl.Tooltip(f"closed loop: {first['vehicle_id']} when sent"),
+        )
+    ]
 
 
 def world_kpi_panel(kpis: dict[str, tuple[ResponseSummary, ResponseSummary]], config: str) -> dcc.Markdown:
@@ -265,8 +312,12 @@ def detail_viewport(
 
 def bid_chart(graph_id: str) -> dcc.Graph:
     """Where a selected call's bid chart (:func:`dashboard.figures.bid_breakdown_figure`) goes, hidden until then."""
-    return dcc.Graph(id=graph_id, figure={"data": [], "layout": {"height": 300}}, config={"displayModeBar": False},
-                     style={"display": "none"})  # fmt: skip
+    return dcc.Graph(
+        id=graph_id,
+        figure={"data": [], "layout": {"height": 300}},
+        config={"displayModeBar": False},
+        style={"display": "none"},
+    )
 
 
 def bid_table(detail: CallDetail) -> dcc.Markdown:
@@ -277,8 +328,12 @@ def bid_table(detail: CallDetail) -> dcc.Markdown:
     head = ["Vehicle", "Type", *[f.replace("_", " ") for f in detail["factors"]], "Bid"]
     rows = [["*weight*", "", *[f"*{w:g}*" for w in detail["weights"]], ""]]
     for b in detail["bidders"]:
-        cells = [_md(b["vehicle_id"]), b["vehicle_type"], *["–" if v is None else f"{v:,.1f}" for v in b["values"]],
-                 "cannot reach" if b["bid"] is None else f"{b['bid']:,.0f}"]  # fmt: skip
+        cells = [
+            _md(b["vehicle_id"]),
+            b["vehicle_type"],
+            *["–" if v is None else f"{v:,.1f}" for v in b["values"]],
+            "cannot reach" if b["bid"] is None else f"{b['bid']:,.0f}",
+        ]
         rows.append([f"**{c}**" if c else c for c in cells] if b["vehicle_id"] == winner else cells)
     return dcc.Markdown(_table(head, rows), className="bid-table")
 
@@ -290,11 +345,14 @@ def kpi_panel(kpis: AuctionKPIs) -> dcc.Markdown:
         return "–" if not math.isfinite(x) else f"{x:.0%}"
 
     h, a = kpis.historical, kpis.auction
-    table = _table(["", "Historical", "Auction"], [
-        ["**Cat A mean**", seconds(h.mean_s), seconds(a.mean_s)],
-        ["**within 8 min**", share(h.within_target), share(a.within_target)],
-        ["**different vehicle**", share(kpis.share_different), ""],
-    ])  # fmt: skip
+    table = _table(
+        ["", "Historical", "Auction"],
+        [
+            ["**Cat A mean**", seconds(h.mean_s), seconds(a.mean_s)],
+            ["**within 8 min**", share(h.within_target), share(a.within_target)],
+            ["**different vehicle**", share(kpis.share_different), ""],
+        ],
+    )
     note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A with a bidder"
     return dcc.Markdown(f"{table}\n\n{note}", className="kpi-table")
 
@@ -315,6 +373,13 @@ def call_list(calls: pd.DataFrame, results: pd.DataFrame, selected: str | None) 
             + (" pending" if status == "pending" else "")
         )
         label = f"{t.tz_convert(LONDON_TZ):%H:%M:%S}  {cat}  {iid}\n{status}"
-        items.append(html.Button(label, id={"type": ids.CALL_ITEM, "index": iid}, n_clicks=0, className=css,
-                                 **{"data-incident": iid}))  # fmt: skip
+        items.append(
+            html.Button(
+                label,
+                id={"type": ids.CALL_ITEM, "index": iid},
+                n_clicks=0,
+                className=css,
+                **{"data-incident": iid},
+            )
+        )
     return html.Div(items)

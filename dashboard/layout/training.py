@@ -15,10 +15,15 @@ __all__ = ["training_page"]
 
 def training_page(services: Services) -> html.Div:
     """Session controls and score on the left, the map in the middle, the question and its answer on the right."""
-    overlays = [review_pane([
-        dl.LayerGroup(id=ids.TRAIN_ROUTES_LAYER), dl.LayerGroup(id=ids.TRAIN_CALL_LAYER),
-        point_layer(ids.TRAIN_VEHICLES_LAYER, "vehicleMarker"),
-    ])]  # fmt: skip
+    overlays = [
+        review_pane(
+            [
+                dl.LayerGroup(id=ids.TRAIN_ROUTES_LAYER),
+                dl.LayerGroup(id=ids.TRAIN_CALL_LAYER),
+                point_layer(ids.TRAIN_VEHICLES_LAYER, "vehicleMarker"),
+            ]
+        )
+    ]
     first_day = str(services.ds.days()[0])
     return html.Div(
         [

@@ -64,8 +64,12 @@ def test_calibrate_report_sets_every_category_beside_its_published_proxy(tmp_pat
     arrived = demo.responses["arrival_time"].notna().sum()
     assert doc["responses_per_incident"] == pytest.approx(arrived / len(demo.incidents))
     assert doc["dispatches_per_incident"] == pytest.approx(len(demo.responses) / len(demo.incidents))
-    assert doc["categories"]["green1"]["published"] == {"proxy": "C2", "mean_s": 1263.0, "p90_s": 2624.0,
-                                                        "source": "AmbSYS, LAS 2019-07 (OGL v3)"}  # fmt: skip
+    assert doc["categories"]["green1"]["published"] == {
+        "proxy": "C2",
+        "mean_s": 1263.0,
+        "p90_s": 2624.0,
+        "source": "AmbSYS, LAS 2019-07 (OGL v3)",
+    }
     a = summarise(response_times(demo))["A"]
     assert doc["categories"]["A"]["mean_s"] == pytest.approx(a.mean_s) and doc["categories"]["A"]["n"] == a.n
     stack = doc["waiting_calls_by_hour"]

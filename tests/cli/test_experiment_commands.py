@@ -16,10 +16,24 @@ from core.records.kpis import response_times
 from tests.cli.runner import run
 
 SUMMARY_KEYS = {
-    "calls", "n_with_bidders", "n_without_bidders", "without_bidders_historical_mean_s", "all_calls_mean_difference_s",
-    "paired_t", "paired_p", "student_t", "student_p", "welch_t", "welch_p", "wilcoxon_p", "mean_difference_ci95_s",
-    "historical_among_bidders_share", "gain_historical_bidder", "gain_historical_not_bidder", "share_different",
-}  # fmt: skip
+    "calls",
+    "n_with_bidders",
+    "n_without_bidders",
+    "without_bidders_historical_mean_s",
+    "all_calls_mean_difference_s",
+    "paired_t",
+    "paired_p",
+    "student_t",
+    "student_p",
+    "welch_t",
+    "welch_p",
+    "wilcoxon_p",
+    "mean_difference_ci95_s",
+    "historical_among_bidders_share",
+    "gain_historical_bidder",
+    "gain_historical_not_bidder",
+    "share_different",
+}
 
 
 def test_experiment_writes_text_tables_and_figures(tmp_path: Path) -> None:
@@ -54,9 +68,22 @@ def test_benchmark_engines_command(tmp_path: Path) -> None:
 
 def test_closed_loop_command(tmp_path: Path) -> None:
     code, stdout, stderr = run(
-        "closed-loop", "--start", "2016-01-07", "--days", "1", "--seed", "9", "--out", tmp_path,
-        "--batch-s", "120", "--mechanism", "closest", "--relocation", "auction",
-    )  # fmt: skip
+        "closed-loop",
+        "--start",
+        "2016-01-07",
+        "--days",
+        "1",
+        "--seed",
+        "9",
+        "--out",
+        tmp_path,
+        "--batch-s",
+        "120",
+        "--mechanism",
+        "closest",
+        "--relocation",
+        "auction",
+    )
     assert code == 0, stderr
     assert (
         "historical" in stdout and "independent auction (study)" in stdout and "closed-loop auction" in stdout
@@ -127,14 +154,26 @@ def test_every_sampled_call_is_counted_and_the_studys_test_recomputes(tmp_path: 
 def test_an_experiment_with_nothing_to_compare_says_so(tmp_path: Path) -> None:
     demo = read_dataset(bundled_demo_path())
     write_dataset(replace(demo, responses=demo.responses.iloc[0:0]), tmp_path / "no-responses")
-    code, stdout, stderr = run("experiment", "--condition", "1W-nC", "--data", tmp_path / "no-responses",
-                               "--out", tmp_path / "o")  # fmt: skip
+    code, stdout, stderr = run(
+        "experiment", "--condition", "1W-nC", "--data", tmp_path / "no-responses", "--out", tmp_path / "o"
+    )
     assert code == 1 and "the data set has no responses" in stderr and "nan" not in stdout.lower()
     assert not (tmp_path / "o" / "summary.json").exists()
     code, _, stderr = run("benchmark-engines", "--data", tmp_path / "no-responses", "--out", tmp_path / "b")
     assert code == 1 and "no Category A response with an arrival time" in stderr
-    code, stdout, stderr = run("experiment", "--condition", "1W-1C", "--sample", "10", "--area-km2", "0.1",
-                               "--seed", "3", "--out", tmp_path / "o")  # fmt: skip
+    code, stdout, stderr = run(
+        "experiment",
+        "--condition",
+        "1W-1C",
+        "--sample",
+        "10",
+        "--area-km2",
+        "0.1",
+        "--seed",
+        "3",
+        "--out",
+        tmp_path / "o",
+    )
     assert code == 1 and "none of the 10 calls had an idle vehicle within 0.1 km²" in stderr
     assert not (tmp_path / "o" / "summary.json").exists()
 
@@ -179,8 +218,9 @@ def test_the_negative_control_end_to_end(tmp_path: Path) -> None:
 
 def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_path: Path) -> None:
     out = tmp_path / "exp"
-    code, stdout, stderr = run("experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle",
-                               "--out", out)  # fmt: skip
+    code, stdout, stderr = run(
+        "experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle", "--out", out
+    )
     assert code == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["idle_model"] == "home-then-wait" and summary["method_bias_n"] > 0
@@ -226,9 +266,16 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
 
 def test_closed_loop_compare_command(tmp_path: Path) -> None:
     code, stdout, stderr = run(
-        "closed-loop-compare", "--seeds", "2", "--cases", "surge", "--configs", "closest,ssi/60s+compliance",
-        "--out", tmp_path,
-    )  # fmt: skip
+        "closed-loop-compare",
+        "--seeds",
+        "2",
+        "--cases",
+        "surge",
+        "--configs",
+        "closest,ssi/60s+compliance",
+        "--out",
+        tmp_path,
+    )
     assert code == 0, stderr
     assert "surge (1 Jan)" in stdout and "historical (value)" in stdout and "ssi/60s+compliance" in stdout
     table = pd.read_csv(tmp_path / "comparison.csv")

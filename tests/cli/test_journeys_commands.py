@@ -71,8 +71,17 @@ def test_benchmark_on_observed_journeys(journeys: Path, tmp_path: Path) -> None:
 def test_calibrate_profile_writes_a_profile_with_its_provenance(journeys: Path, tmp_path: Path) -> None:
     subset = _first(journeys, 1600, tmp_path)
     out = tmp_path / "mine.json"
-    code, stdout, stderr = run("calibrate-profile", "--observed", subset, "--base", "blue-light-literature",
-                               "--out", out, "--folds", "3")  # fmt: skip
+    code, stdout, stderr = run(
+        "calibrate-profile",
+        "--observed",
+        subset,
+        "--base",
+        "blue-light-literature",
+        "--out",
+        out,
+        "--folds",
+        "3",
+    )
     assert code == 0, stderr
     assert "cross-validated" in stdout and "blue-light-literature" in stdout and "mine" in stdout
     profile = read_profile(out)

@@ -46,8 +46,10 @@ def test_serve_runs_the_app_with_an_embedded_redis_and_stops_it_all() -> None:
     port = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "bluelight", "serve", "--port", str(port), "--tiles", "off", "--workers", "1"],
-        env=_env(), stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         layout = _get(f"http://127.0.0.1:{port}/_dash-layout")
         assert "SYNTHETIC DATA" in layout and "OpenStreetMap" in layout
@@ -65,8 +67,10 @@ def test_serve_runs_the_app_with_an_embedded_redis_and_stops_it_all() -> None:
                 if isinstance(late.stderr, bytes)
                 else late.stderr
             )
-            pytest.fail(f"no EOF on serve's stderr 60 s after SIGTERM (serve itself still running: {alive}); "
-                        f"stderr: {(seen or '') + (rest or '')}")  # fmt: skip
+            pytest.fail(
+                f"no EOF on serve's stderr 60 s after SIGTERM (serve itself still running: {alive}); "
+                f"stderr: {(seen or '') + (rest or '')}"
+            )
     assert proc.returncode == 0, err
     found = re.search(r"embedded Redis at (redis://127\.0\.0\.1:(\d+)/0) with 1 worker", err)
     assert found, err
@@ -87,10 +91,14 @@ def test_the_procfile_runs_web_and_worker_under_honcho() -> None:
     with private_redis() as url:
         honcho = str(Path(sys.executable).parent / "honcho")
         proc = subprocess.Popen(
-            [honcho, "start", "-f", str(ROOT / "Procfile")], cwd=ROOT,
+            [honcho, "start", "-f", str(ROOT / "Procfile")],
+            cwd=ROOT,
             env=_env(REDIS_URL=url, PORT=str(port), BLUELIGHT_TILE_URL="off"),
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-        )  # fmt: skip
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
         try:
             assert "SYNTHETIC DATA" in _get(
                 f"http://127.0.0.1:{port}/_dash-layout"

@@ -213,11 +213,19 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
         posted: dict[str, float] = {}
         for row in red.itertuples(index=False):
             iid = f"B{uuid.uuid4().hex[:10]}"
-            body = {"incident_id": iid, "call_time": row.call_time.isoformat(), "lat": float(row.lat),
-                    "lon": float(row.lon), "category": "red1"}  # fmt: skip
-            request = urllib.request.Request(url + "/api/v1/calls", data=json.dumps(body).encode(), method="POST",
-                                             headers={"Authorization": f"Bearer {token}",
-                                                      "Content-Type": "application/json"})  # fmt: skip
+            body = {
+                "incident_id": iid,
+                "call_time": row.call_time.isoformat(),
+                "lat": float(row.lat),
+                "lon": float(row.lon),
+                "category": "red1",
+            }
+            request = urllib.request.Request(
+                url + "/api/v1/calls",
+                data=json.dumps(body).encode(),
+                method="POST",
+                headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"},
+            )
             posted[iid] = time.time() * 1000
             assert urllib.request.urlopen(request, timeout=10).status == 202
             time.sleep(0.5)

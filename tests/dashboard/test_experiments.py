@@ -82,8 +82,13 @@ def test_the_real_lfb_row_runs_in_the_workers_and_is_labelled(
     rows = find(table, html.Tr)
     assert len(rows) == 2 and "LFB-2009 REAL DATA (LFB 2009)" in text(rows[1])
     records = read_lfb_records(*bundled_lfb_paths())
-    direct = experiment_result(fastest_station_calls(engine, records.fires, records.stations), LFB_CONDITION,
-                               engine="blue-light", mechanism="ssi", seed=0)  # fmt: skip
+    direct = experiment_result(
+        fastest_station_calls(engine, records.fires, records.stations),
+        LFB_CONDITION,
+        engine="blue-light",
+        mechanism="ssi",
+        seed=0,
+    )
     assert f"{direct.share_different:.1%}" in text(rows[1]) and "6,708" in text(rows[1])
     assert "REAL DATA" in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])
     assert "SYNTHETIC" not in str(find(figures, dcc.Graph)[0].figure["layout"]["title"])

@@ -49,8 +49,13 @@ def client(app: Dash) -> FlaskClient:
 def a_call(demo: Dataset, k: int, **change: Any) -> dict[str, Any]:
     """A new live call where the demo week's red1 call of row ``k`` was (a fresh id)."""
     row = demo.incidents[demo.incidents["category"] == "red1"].iloc[k]
-    body = {"incident_id": f"T{uuid.uuid4().hex[:12]}", "call_time": row.call_time.isoformat(),
-            "lat": float(row.lat), "lon": float(row.lon), "category": "red1"}  # fmt: skip
+    body = {
+        "incident_id": f"T{uuid.uuid4().hex[:12]}",
+        "call_time": row.call_time.isoformat(),
+        "lat": float(row.lat),
+        "lon": float(row.lon),
+        "category": "red1",
+    }
     return {**body, **change}
 
 
@@ -244,8 +249,23 @@ def test_bluelight_feed_plays_a_recorded_hour_and_reports_latencies(app: Dash, t
     token = _services(app).api_token()
     out = tmp_path / "feed.json"
     with serve_in_thread(app) as url:
-        code, stdout, stderr = run("feed", "--date", "2016-01-06", "--from", "9", "--hours", "0.15",
-                                   "--speed", "200", "--url", url, "--token", token, "--json", out)  # fmt: skip
+        code, stdout, stderr = run(
+            "feed",
+            "--date",
+            "2016-01-06",
+            "--from",
+            "9",
+            "--hours",
+            "0.15",
+            "--speed",
+            "200",
+            "--url",
+            url,
+            "--token",
+            token,
+            "--json",
+            out,
+        )
         refused = run("feed", "--date", "2016-01-06", "--token", "wrong", "--url", url, "--hours", "0.05")
     assert code == 0, stdout + stderr
     assert "POST to readable recommendation: p50" in stdout and "feeding" in stderr

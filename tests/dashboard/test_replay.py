@@ -166,8 +166,12 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
         [b["values"][k] for b in detail["bidders"]] for k in range(len(detail["factors"]))
     ]  # each bar's hover shows the factor's own value beside its contribution
     k = detail["factors"].index("coverage_loss")
-    coverage = [b["values"][k] for iid in results["incident_id"].iloc[:150]
-                if (d := s.detail(run["run_id"], iid)) is not None for b in d["bidders"]]  # fmt: skip
+    coverage = [
+        b["values"][k]
+        for iid in results["incident_id"].iloc[:150]
+        if (d := s.detail(run["run_id"], iid)) is not None
+        for b in d["bidders"]
+    ]
     assert any(
         v is not None and v > 0 for v in coverage
     )  # live coverage in the breakdown, whatever its weight

@@ -17,11 +17,21 @@ from tests.dashboard.conftest import serving, text, triggered
 def session(sid: str, lost: list[float]) -> training.Session:
     s = training.new_session(sid, pd.Timestamp("2016-01-05").date(), ["I1", "I2", "I3"], "r1", 3)
     answers: list[training.Answer] = [
-        {"incident_id": f"I{k}", "call_time": "2016-01-05T08:00:00+00:00", "category": "red1",
-         "chosen_vehicle": "A", "chosen_s": 100 + x, "auction_vehicle": "A" if x == 0 else "B", "auction_s": 100.0,
-         "historical_vehicle": None, "historical_s": None, "lost_s": x, "matched_auction": x == 0}
+        {
+            "incident_id": f"I{k}",
+            "call_time": "2016-01-05T08:00:00+00:00",
+            "category": "red1",
+            "chosen_vehicle": "A",
+            "chosen_s": 100 + x,
+            "auction_vehicle": "A" if x == 0 else "B",
+            "auction_s": 100.0,
+            "historical_vehicle": None,
+            "historical_s": None,
+            "lost_s": x,
+            "matched_auction": x == 0,
+        }
         for k, x in enumerate(lost)
-    ]  # fmt: skip
+    ]
     return {**s, "answers": answers}
 
 

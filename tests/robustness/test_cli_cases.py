@@ -19,8 +19,13 @@ from tests.conftest import DATA
 
 def bluelight(*args: str | Path, cwd: Path) -> tuple[int, str]:
     """Exit code and stderr of ``bluelight ARGS`` run as its own process."""
-    done = subprocess.run([sys.executable, "-m", "bluelight", *map(str, args)], cwd=cwd, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-m", "bluelight", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     return done.returncode, done.stderr
 
 
@@ -44,8 +49,12 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copytree(DATA / "datasets" / "tiny", d / "two-files")
     (d / "two-files" / "vehicles.parquet").write_bytes(b"")
     demo = read_dataset(bundled_demo_path())
-    write_dataset(type(demo)(demo.incidents, demo.responses.iloc[0:0], demo.vehicles, demo.stations,
-                             demo.hospitals, demo.meta), d / "no-responses")  # fmt: skip
+    write_dataset(
+        type(demo)(
+            demo.incidents, demo.responses.iloc[0:0], demo.vehicles, demo.stations, demo.hospitals, demo.meta
+        ),
+        d / "no-responses",
+    )
     return d
 
 
@@ -54,28 +63,49 @@ ETA = ("eta", "--from", "s.csv", "--to", "t.csv", "--at", "2016-01-04T08:00")
 CASES = [
     (("experiment", "--condition", "1W-1C", "--weights", "nan.json", "--no-bias"), 1, "'travel_time' is nan"),
     (("experiment", "--condition", "1W-1C", "--weights", "negative.json"), 1, "'workload' is -5"),
-    (("benchmark-engines", "--data", "no-responses", "--out", "b"), 1, "no Category A response with an arrival"),
-    (("eta", "--from", "s.csv", "--to", "shifted.csv", "--at", "2016-01-04T08:00"), 1,
-     "shifted.csv row 2 (line 3): 4 fields, but the header has 3"),
+    (
+        ("benchmark-engines", "--data", "no-responses", "--out", "b"),
+        1,
+        "no Category A response with an arrival",
+    ),
+    (
+        ("eta", "--from", "s.csv", "--to", "shifted.csv", "--at", "2016-01-04T08:00"),
+        1,
+        "shifted.csv row 2 (line 3): 4 fields, but the header has 3",
+    ),
     (("validate", "empty-incidents"), 1, "incidents.csv: has a header but no rows"),
     (("validate", "two-files"), 1, "vehicles.parquet, vehicles.csv are all in"),
     ((*ETA, "--out", "a-file/x.csv"), 1, "a file is in the way"),
     (("generate", "--year", "0", "--out", "g"), 2, "0 is not in the range 1970<=x<=2100"),
     (("generate", "--year", "9999", "--out", "g"), 2, "9999 is not in the range 1970<=x<=2100"),
-    (("generate", "--start", "2016-01-01", "--days", "10000000", "--out", "g"), 2, "10000000 is not in the range"),
+    (
+        ("generate", "--start", "2016-01-01", "--days", "10000000", "--out", "g"),
+        2,
+        "10000000 is not in the range",
+    ),
     (("closed-loop", "--start", "0001-01-01"), 2, "0001-01-01 is outside the years 1970-2100"),
     (("closed-loop", "--batch-s", "-60"), 1, "batch window -60 s: a decision epoch lasts more than 0 s"),
     (("closed-loop", "--batch-s", "3601"), 1, "and at most 3600 s (0 switches batching off)"),
     (("closed-loop", "--mechanism", "psi"), 1, "--mechanism psi needs --batch-s N"),
     (("closed-loop", "--mechanism", "greedy", "--batch-s", "60"), 2, "'greedy' is not one of"),
     (("closed-loop", "--relocation", "teleport"), 2, "'teleport' is not one of"),
-    (("closed-loop", "--relocation", "auction", "--posts", "posts-paris.csv"), 1,
-     "posts-paris.csv, row 3, fields 'lat', 'lon': (48.8566, 2.3522) is outside London"),
+    (
+        ("closed-loop", "--relocation", "auction", "--posts", "posts-paris.csv"),
+        1,
+        "posts-paris.csv, row 3, fields 'lat', 'lon': (48.8566, 2.3522) is outside London",
+    ),
     (("closed-loop", "--posts", "posts-paris.csv"), 1, "--posts is for --relocation auction or compliance"),
     (("closed-loop", "--relocation", "auction", "--move-value-s", "-1"), 1, "must be non-negative"),
-    (("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"), 1, "cannot create the folder"),
-    (("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"), 1,
-     "holds a data set already; give --force"),
+    (
+        ("generate", "--start", "2016-01-04", "--days", "1", "--out", "a-file/sub"),
+        1,
+        "cannot create the folder",
+    ),
+    (
+        ("generate", "--start", "2016-01-04", "--days", "1", "--out", "two-files"),
+        1,
+        "holds a data set already; give --force",
+    ),
     (("validate", "meta-list"), 1, "dataset.json: must be a JSON object"),
     (("validate", "meta-string"), 1, "'synthetic' is 'maybe'; it must be true or false"),
     (("replay", "--date", "2016-01-05", "--ccg", "atlantis"), 1, "CCG 'atlantis' is not in this data set"),
@@ -83,15 +113,16 @@ CASES = [
     (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
     (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
     (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
-]  # fmt: skip
+]
 
 
 def test_a_redis_database_out_of_range_is_named() -> None:
     from workers.embedded import private_redis
 
     with private_redis() as url:
-        code, stderr = bluelight("replay", "--date", "2016-01-05", "--url", url.rsplit("/", 1)[0] + "/99",
-                                 cwd=Path.cwd())  # fmt: skip
+        code, stderr = bluelight(
+            "replay", "--date", "2016-01-05", "--url", url.rsplit("/", 1)[0] + "/99", cwd=Path.cwd()
+        )
     assert code == 1 and "DB index is out of range" in stderr and "Traceback" not in stderr
 
 
@@ -105,8 +136,14 @@ def test_bad_input_gets_one_clear_line(files: Path, args: tuple[str, ...], code:
 
 def test_validate_lists_as_many_problems_as_asked(tmp_path: Path) -> None:
     demo = read_dataset(bundled_demo_path())
-    moved = type(demo)(demo.incidents.assign(lat=demo.incidents["lat"] + 5), demo.responses, demo.vehicles,
-                       demo.stations, demo.hospitals, demo.meta)  # fmt: skip
+    moved = type(demo)(
+        demo.incidents.assign(lat=demo.incidents["lat"] + 5),
+        demo.responses,
+        demo.vehicles,
+        demo.stations,
+        demo.hospitals,
+        demo.meta,
+    )
     write_dataset(moved, tmp_path / "outside")  # every incident 550 km north of London
     code, stderr = bluelight("validate", "outside", "--max-problems", "300", cwd=tmp_path)
     lines = stderr.strip().splitlines()

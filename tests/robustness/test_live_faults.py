@@ -46,8 +46,16 @@ def feed_in_thread(
     out: list[FeedReport] = []
 
     def run() -> None:
-        out.append(play(messages, url=f"http://127.0.0.1:{port}", token=TOKEN, speed=150, wait_s=150,
-                        on_sent=lambda n: sent.append(n)))  # fmt: skip
+        out.append(
+            play(
+                messages,
+                url=f"http://127.0.0.1:{port}",
+                token=TOKEN,
+                speed=150,
+                wait_s=150,
+                on_sent=lambda n: sent.append(n),
+            )
+        )
 
     thread = threading.Thread(target=run, daemon=True)
     thread.start()

@@ -19,8 +19,9 @@ pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as C
 
 def test_a_worker_waiting_for_redis_says_so_and_stops_on_one_sigterm() -> None:
     url = f"redis://127.0.0.1:{free_port()}/0"  # nothing listens there
-    proc = subprocess.Popen([sys.executable, "-m", "bluelight", "worker", "--url", url], stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bluelight", "worker", "--url", url], stderr=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stderr is not None
         deadline, seen = time.monotonic() + 90, ""
@@ -58,13 +59,19 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
-@pytest.mark.parametrize("command", [["replay", "--date", "2016-01-05", "--workers", "1", "--timeout", "300"],
-                                     ["serve", "--workers", "1", "--port", "0", "--tiles", "off"]])  # fmt: skip
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["replay", "--date", "2016-01-05", "--workers", "1", "--timeout", "300"],
+        ["serve", "--workers", "1", "--port", "0", "--tiles", "off"],
+    ],
+)
 def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tmp_path: Path) -> None:
     if command[0] == "serve":
         command[command.index("0")] = str(free_port())
-    with subprocess.Popen([sys.executable, "-m", "bluelight", *command], stderr=subprocess.PIPE, text=True,
-                          cwd=tmp_path) as proc:  # fmt: skip
+    with subprocess.Popen(
+        [sys.executable, "-m", "bluelight", *command], stderr=subprocess.PIPE, text=True, cwd=tmp_path
+    ) as proc:
         assert proc.stderr is not None
         deadline, seen = time.monotonic() + 60, ""
         while "embedded Redis at" not in seen:
@@ -164,8 +171,10 @@ def test_a_worker_stops_on_one_sigterm_when_redis_died_under_it() -> None:
     from workers.queue import connect
 
     port = free_port()
-    redis = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "",
-                              "--appendonly", "no"], stdout=subprocess.DEVNULL)  # fmt: skip
+    redis = subprocess.Popen(
+        ["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
+        stdout=subprocess.DEVNULL,
+    )
     url = f"redis://127.0.0.1:{port}/0"
     worker = None
     try:
@@ -177,8 +186,9 @@ def test_a_worker_stops_on_one_sigterm_when_redis_died_under_it() -> None:
             except Exception:
                 assert time.monotonic() < deadline, "redis-server did not start"
                 time.sleep(0.1)
-        worker = subprocess.Popen([sys.executable, "-m", "bluelight", "worker", "--url", url],
-                                  stderr=subprocess.DEVNULL)  # fmt: skip
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "bluelight", "worker", "--url", url], stderr=subprocess.DEVNULL
+        )
         deadline = time.monotonic() + 90
         while Worker.count(connection=conn) < 1:  # registered: working the queue
             assert time.monotonic() < deadline and worker.poll() is None, "the worker did not start"

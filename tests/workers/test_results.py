@@ -7,7 +7,7 @@ import pandas as pd
 from core.dispatch import read_weights
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
-from core.study.evaluation import CallEvaluator
+from core.study.evaluation import CALL_COLUMNS, CallEvaluator
 from core.study.experiments import CONDITIONS, calls_in
 from workers.results import result_rows
 
@@ -22,8 +22,10 @@ def test_a_tables_rows_are_stored_as_the_calls_own_records_are(demo: Dataset, en
         table = ev.evaluate_many(ids)
         assert table["n_bidders"].eq(0).any() and table["winner_vehicle"].isna().any()
         assert table["historical_vehicle"].isna().any()
-        want = [
-            json.dumps({**e.record(), "call_time": str(e.call_time)}, default=str)
+        want = [  # each call's row as plain Python values, from its evaluation's own fields
+            json.dumps(
+                {**{c: getattr(e, c) for c in CALL_COLUMNS}, "call_time": str(e.call_time)}, default=str
+            )
             for e in ev.evaluate_batch(ids)
         ]
         assert [json.dumps(r, default=str) for r in result_rows(table)] == want

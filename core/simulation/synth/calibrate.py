@@ -38,8 +38,12 @@ __all__ = [
     "pooled_figures",
 ]
 
-FIGURE_GROUPS = {"A": ("red1", "red2"), "green1": ("green1",), "green2-3": ("green2", "green3"),
-                 "green4": ("green4",)}  # fmt: skip
+FIGURE_GROUPS = {
+    "A": ("red1", "red2"),
+    "green1": ("green1",),
+    "green2-3": ("green2", "green3"),
+    "green4": ("green4",),
+}
 """The category groups set beside one published figure each (Category A with C1, green1 with C2, ...)."""
 
 

@@ -11,10 +11,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from datetime import date
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from core.bundled import bundled_path
 from core.dispatch.stack import PRIORITY, StackRules
 from core.errors import ConfigError
 from core.io.config import read_config
@@ -126,9 +126,10 @@ class SynthConfig:
             "handover_median_s": self.job_cycle["handover_median_s"] * s.handover_factor,
         }
         return dataclasses.replace(
-            self, demand=dataclasses.replace(self.demand, factor=self.demand.factor * s.demand_factor),
+            self,
+            demand=dataclasses.replace(self.demand, factor=self.demand.factor * s.demand_factor),
             job_cycle=cycle,
-        )  # fmt: skip
+        )
 
 
 def _drop_notes(section: dict[str, Any]) -> dict[str, Any]:
@@ -240,7 +241,7 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
     ConfigError
         Naming the file and the missing or malformed section.
     """
-    path = path or Path(str(resources.files("core") / "data" / "synth" / "london_2016.json"))
+    path = path or bundled_path("synth", "london_2016.json")
 
     def build(doc: dict[str, Any]) -> SynthConfig:
         _check_numbers(doc, path)

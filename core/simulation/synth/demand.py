@@ -7,13 +7,12 @@ one distribution does not shift the others (JEMSS's ``DistrRng`` idea). All draw
 from __future__ import annotations
 
 from datetime import date, timedelta
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.bundled import bundled_path
 from core.clock import LONDON_TZ
 from core.coords import to_bng, to_wgs84
 from core.records.geography import Geography
@@ -23,9 +22,25 @@ from core.simulation.synth.config import SynthConfig
 __all__ = ["STREAMS", "demand_points", "make_calls"]
 
 STREAMS = (
-    "daily", "times", "where", "category", "complaint", "plan", "handling", "determined", "scene", "convey",
-    "handover", "hospital", "fleet", "simulation", "dispatcher", "handover_delay", "handover_site", "off_road",
-)  # fmt: skip
+    "daily",
+    "times",
+    "where",
+    "category",
+    "complaint",
+    "plan",
+    "handling",
+    "determined",
+    "scene",
+    "convey",
+    "handover",
+    "hospital",
+    "fleet",
+    "simulation",
+    "dispatcher",
+    "handover_delay",
+    "handover_site",
+    "off_road",
+)
 """The named random streams of a generation run, one per random quantity."""
 
 PLANS = {
@@ -41,7 +56,7 @@ _MAX_SNAP_M = 1_000.0
 
 
 def _fire_points() -> npt.NDArray[np.float64]:
-    path = Path(str(resources.files("core") / "data" / "lfb_dwelling_fire_locations_2009_2024.csv.gz"))
+    path = bundled_path("lfb_dwelling_fire_locations_2009_2024.csv.gz")
     xy = pd.read_csv(path).dropna().to_numpy(dtype=float)
     return xy
 
@@ -73,10 +88,16 @@ def demand_points(
 
 def _daily_counts(config: SynthConfig, days: list[date], rng: np.random.Generator) -> npt.NDArray[np.int64]:
     d = config.demand
-    mean = np.array([
-        d.incidents_per_day * d.factor * d.month_factor[x.month - 1] * d.weekday_factor[x.weekday()]
-        * _surge_mean(config, x) for x in days
-    ])  # fmt: skip
+    mean = np.array(
+        [
+            d.incidents_per_day
+            * d.factor
+            * d.month_factor[x.month - 1]
+            * d.weekday_factor[x.weekday()]
+            * _surge_mean(config, x)
+            for x in days
+        ]
+    )
     cv2 = d.overdispersion
     day_effect = rng.gamma(1 / cv2, cv2, len(days)) if cv2 > 0 else np.ones(len(days))
     return np.asarray(rng.poisson(mean * day_effect), dtype=np.int64)
@@ -171,27 +192,29 @@ def make_calls(
     determined = _lognormal(
         streams["determined"], jc["category_determined_median_s"], jc["category_determined_sigma"], n
     )
-    return pd.DataFrame({
-        "incident_id": ids,
-        "call_time": call_time.to_numpy(),
-        "lat": np.round(lat, 6),
-        "lon": np.round(lon, 6),
-        "category": cats,
-        "chief_complaint": complaint,
-        "ccg": [geo.ccg_codes[i] for i in ccg_idx],
-        "category_time": (call_time + pd.to_timedelta(np.round(determined), unit="s")).to_numpy(),
-        "ccg_idx": ccg_idx,
-        "ready_s": _lognormal(streams["handling"], handling_median, jc["call_handling_sigma"], n),
-        "urgent": np.isin(cats, sorted(config.urgent)),
-        "want_fru": want_fru,
-        "n_aeu": n_aeu,
-        "scene_aeu_s": _lognormal(streams["scene"], jc["scene_aeu_median_s"], jc["scene_sigma"], n),
-        "scene_fru_s": _lognormal(streams["scene"], jc["scene_fru_median_s"], jc["scene_sigma"], n),
-        "convey": streams["convey"].random(n) < convey_p,
-        "handover_s": _lognormal(streams["handover"], jc["handover_median_s"], jc["handover_sigma"], n)
-        + _delays(streams["handover_delay"], jc["handover_delay_share"], jc["handover_delay_mean_s"], n),
-        "second_hospital": streams["hospital"].random(n) < jc["second_hospital_probability"],
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "incident_id": ids,
+            "call_time": call_time.to_numpy(),
+            "lat": np.round(lat, 6),
+            "lon": np.round(lon, 6),
+            "category": cats,
+            "chief_complaint": complaint,
+            "ccg": [geo.ccg_codes[i] for i in ccg_idx],
+            "category_time": (call_time + pd.to_timedelta(np.round(determined), unit="s")).to_numpy(),
+            "ccg_idx": ccg_idx,
+            "ready_s": _lognormal(streams["handling"], handling_median, jc["call_handling_sigma"], n),
+            "urgent": np.isin(cats, sorted(config.urgent)),
+            "want_fru": want_fru,
+            "n_aeu": n_aeu,
+            "scene_aeu_s": _lognormal(streams["scene"], jc["scene_aeu_median_s"], jc["scene_sigma"], n),
+            "scene_fru_s": _lognormal(streams["scene"], jc["scene_fru_median_s"], jc["scene_sigma"], n),
+            "convey": streams["convey"].random(n) < convey_p,
+            "handover_s": _lognormal(streams["handover"], jc["handover_median_s"], jc["handover_sigma"], n)
+            + _delays(streams["handover_delay"], jc["handover_delay_share"], jc["handover_delay_mean_s"], n),
+            "second_hospital": streams["hospital"].random(n) < jc["second_hospital_probability"],
+        }
+    )
 
 
 def _delays(rng: np.random.Generator, share: float, mean_s: float, n: int) -> npt.NDArray[np.float64]:

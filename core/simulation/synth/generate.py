@@ -89,21 +89,23 @@ def _responses_table(
         return pd.Series(epoch + pd.to_timedelta(np.round(sim[col].to_numpy(float)), unit="s"))
 
     hospital_ids = hospitals["hospital_id"].to_numpy(object)
-    out = pd.DataFrame({
-        "incident_id": calls["incident_id"].to_numpy(object)[sim["call"].to_numpy()],
-        "vehicle_id": vehicles["vehicle_id"].to_numpy(object)[sim["vehicle"].to_numpy()],
-        "vehicle_type": np.where(sim["vtype"].to_numpy() == VehicleType.AEU, "AEU", "FRU").astype(object),
-        "dispatch_time": when("dispatch_s"),
-        "dispatch_lat": sim["dispatch_lat"].round(6),
-        "dispatch_lon": sim["dispatch_lon"].round(6),
-        "arrival_time": when("arrival_s"),
-        "clear_time": when("clear_s"),
-        "clear_lat": sim["clear_lat"].round(6),
-        "clear_lon": sim["clear_lon"].round(6),
-        "conveyed": sim["conveyed"].astype(object),
-        "hospital_id": [hospital_ids[h] if h >= 0 else None for h in sim["hospital"]],
-        "first_responder": sim["first_responder"].astype(object),
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "incident_id": calls["incident_id"].to_numpy(object)[sim["call"].to_numpy()],
+            "vehicle_id": vehicles["vehicle_id"].to_numpy(object)[sim["vehicle"].to_numpy()],
+            "vehicle_type": np.where(sim["vtype"].to_numpy() == VehicleType.AEU, "AEU", "FRU").astype(object),
+            "dispatch_time": when("dispatch_s"),
+            "dispatch_lat": sim["dispatch_lat"].round(6),
+            "dispatch_lon": sim["dispatch_lon"].round(6),
+            "arrival_time": when("arrival_s"),
+            "clear_time": when("clear_s"),
+            "clear_lat": sim["clear_lat"].round(6),
+            "clear_lon": sim["clear_lon"].round(6),
+            "conveyed": sim["conveyed"].astype(object),
+            "hospital_id": [hospital_ids[h] if h >= 0 else None for h in sim["hospital"]],
+            "first_responder": sim["first_responder"].astype(object),
+        }
+    )
     return out.sort_values(["dispatch_time", "incident_id", "vehicle_id"], ignore_index=True)
 
 
@@ -234,14 +236,23 @@ def generate_world(
         description=config.description,
         seed=seed,
         attribution=ATTRIBUTION,
-        extra={"start": start.isoformat(), "days": days, "unserved_calls": result.unserved_calls,
-               "diverted": result.diverted, "welfare_cancelled": result.welfare_cancelled,
-               **({"batches": result.batches, "batches_several": result.batches_several} if batch else {}),
-               **({"relocation": relocation.mode, "relocations": result.relocations}
-                  if relocation is not None and relocation.mode != "home" else {}),
-               "welfare_upgraded": result.welfare_upgraded, "config": config.source.name,
-               **({"scenario": scenario} if scenario else {})},
-    )  # fmt: skip
+        extra={
+            "start": start.isoformat(),
+            "days": days,
+            "unserved_calls": result.unserved_calls,
+            "diverted": result.diverted,
+            "welfare_cancelled": result.welfare_cancelled,
+            **({"batches": result.batches, "batches_several": result.batches_several} if batch else {}),
+            **(
+                {"relocation": relocation.mode, "relocations": result.relocations}
+                if relocation is not None and relocation.mode != "home"
+                else {}
+            ),
+            "welfare_upgraded": result.welfare_upgraded,
+            "config": config.source.name,
+            **({"scenario": scenario} if scenario else {}),
+        },
+    )
     data = Dataset(
         incidents=incidents.reset_index(drop=True),
         responses=_responses_table(result.responses, calls, vehicles, hospitals, epoch),
@@ -250,8 +261,9 @@ def generate_world(
         hospitals=hospitals,
         meta=meta,
     )
-    truth = TruePositions(vehicles["vehicle_id"].astype(str).tolist(), fleet.station_lat, fleet.station_lon,
-                          result.moves, epoch)  # fmt: skip
+    truth = TruePositions(
+        vehicles["vehicle_id"].astype(str).tolist(), fleet.station_lat, fleet.station_lon, result.moves, epoch
+    )
     return SyntheticWorld(data, truth, result)
 
 
@@ -264,8 +276,13 @@ def demand_history(
     more), and the very calls :func:`generate_world` would make of those days with the same seed.
     """
     config = read_synth_config().with_scenario(scenario)
-    streams = dict(zip(STREAMS, (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(len(STREAMS))),
-                       strict=True))  # fmt: skip
+    streams = dict(
+        zip(
+            STREAMS,
+            (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(len(STREAMS))),
+            strict=True,
+        )
+    )
     calls = make_calls(config, load_geography(), engine.net, start - timedelta(days=days), days, streams)
     return calls[
         ["incident_id", "call_time", "lat", "lon", "category", "chief_complaint", "ccg", "category_time"]

@@ -1,0 +1,123 @@
+"""Readers of user files: a malformed CSV row is named, never shifted into the wrong fields."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from core.errors import DataError
+from core.io.dataset import read_dataset
+from core.io.points import read_points
+from tests.conftest import DATA
+
+
+def write(tmp_path: Path, text: str, name: str = "points.csv") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_row_with_one_field_too_many_is_named(tmp_path: Path) -> None:
+    path = write(tmp_path, "id,lat,lon\na,51.5,-0.1\nb,51.6,-0.2,7\n")
+    with pytest.raises(DataError, match=r"points.csv row 2 \(line 3\): 4 fields, but the header has 3"):
+        read_points(path)
+
+
+def test_a_trailing_comma_on_every_row_is_harmless_but_a_value_there_is_not(tmp_path: Path) -> None:
+    points = read_points(write(tmp_path, "id,lat,lon\na,51.5,-0.1,\nb,51.6,-0.2,\n"))
+    assert points.ids == ["a", "b"] and points.lat.tolist() == [51.5, 51.6]  # ids stay ids, not an index
+    path = write(tmp_path, "id,lat,lon\na,51.5,-0.1,\nb,51.6,-0.2,x\n")
+    with pytest.raises(DataError, match=r"row 2 \(line 3\): 4 fields.*the extra value 'x' has no column"):
+        read_points(path)
+
+
+def test_a_blank_time_takes_the_default_departure(tmp_path: Path) -> None:
+    points = read_points(write(tmp_path, "id,lat,lon,time\na,51.5,-0.1,2016-01-04T08:30\nb,51.6,-0.2,\n"))
+    assert points.times is not None and points.times[1] is None and points.times[0] is not None
+
+
+def test_a_shifted_data_set_table_and_two_files_for_one_table_are_problems(tmp_path: Path) -> None:
+    folder = tmp_path / "tiny"
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    lines = (folder / "hospitals.csv").read_text().splitlines()
+    lines[1] += ",extra"
+    (folder / "hospitals.csv").write_text("\n".join(lines) + "\n")
+    (folder / "vehicles.parquet").write_bytes(b"")  # beside vehicles.csv
+    with pytest.raises(DataError) as err:
+        read_dataset(folder)
+    text = str(err.value)
+    assert "hospitals.csv row 1 (line 2)" in text and "but the header has" in text
+    assert "vehicles.parquet, vehicles.csv are all in" in text
+
+
+_CELL = st.text(alphabet=st.sampled_from(list('ab1.-,;" \t\n5')), max_size=8)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    header=st.sampled_from(["id,lat,lon", "id,easting,northing", "id,lat,lon,time", "lat,lon", ""]),
+    rows=st.lists(st.lists(_CELL, max_size=5), max_size=5),
+)
+def test_any_points_file_gives_points_or_our_error(
+    tmp_path: Path, header: str, rows: list[list[str]]
+) -> None:
+    path = write(tmp_path, "\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    try:
+        points = read_points(path)
+    except DataError:
+        return
+    assert len(points.ids) == len(points.lat) == len(points.lon) > 0
+    assert all(points.ids) and len(set(points.ids)) == len(points.ids)
+
+
+_ROW = st.lists(
+    st.sampled_from(
+        [
+            "I9",
+            "2016-01-04T09:00",
+            "51.55",
+            "-0.1",
+            "red1",
+            "green4",
+            "",
+            "x",
+            "haringey",
+            "1e999",
+            "nan",
+            "2016-13-45",
+            '"a,b"',
+        ]
+    ),
+    max_size=9,
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    header=st.sampled_from(
+        [
+            "incident_id,call_time,lat,lon,category,chief_complaint,ccg,category_time",
+            "incident_id,call_time,lat,lon,category",
+            "incident_id,lat,lon",
+            "",
+        ]
+    ),
+    rows=st.lists(_ROW, max_size=4),
+)
+def test_any_incidents_file_gives_a_data_set_or_our_error(
+    tmp_path: Path, header: str, rows: list[list[str]]
+) -> None:
+    folder = tmp_path / "any"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / "incidents.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    try:
+        ds = read_dataset(folder)
+    except DataError as err:
+        assert "problem" in str(err) or "incidents.csv" in str(err)
+        return
+    assert ds.incidents["incident_id"].is_unique and len(ds.incidents) > 0
