@@ -23,6 +23,8 @@ import numpy.typing as npt
 import pandas as pd
 from pyproj import Transformer
 
+from core.arrays import FloatArray
+
 __all__ = [
     "EARTH_RADIUS_M",
     "METRES_PER_DEGREE",
@@ -39,8 +41,6 @@ EARTH_RADIUS_M = 6_371_008.8
 METRES_PER_DEGREE = 111_195.0
 """A degree of latitude (and of longitude at the equator) on that sphere, to the metre: for flat-earth
 distances over a few kilometres, where a cosine of the latitude scales longitude."""
-
-FloatArray = npt.NDArray[np.float64]
 
 
 DISTINCT_FROM = 10_000

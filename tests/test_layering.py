@@ -18,7 +18,7 @@ def test_core_imports_without_web_or_redis() -> None:
 
 LAYERS = ("base", "records", "routing", "io", "dispatch", "simulation", "study", "closed_loop", "live")
 """``core``'s subpackages, lowest first: a module may import its own layer and the layers before it, never one
-after it (the base is ``core``'s top-level modules: errors, coords, clock, bundled)."""
+after it (the base is ``core``'s top-level modules: errors, coords, clock, bundled, arrays)."""
 
 
 def _layer(module: str) -> str:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from core.arrays import FloatArray
 from core.bundled import bundled_path
 from core.dispatch.coverage import CoverageSnapshot, coverage_loss_per_hour
 from core.errors import ConfigError
@@ -46,8 +47,6 @@ __all__ = [
     "compute_bids",
     "read_weights",
 ]
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

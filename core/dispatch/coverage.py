@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.arrays import FloatArray
 from core.clock import HOURS_PER_WEEK, LONDON_TZ, hours_of_week
 from core.coords import EARTH_RADIUS_M
 from core.records.categories import CATEGORY_A
@@ -41,7 +42,6 @@ __all__ = [
     "reach_m",
 ]
 
-FloatArray = npt.NDArray[np.float64]
 
 CELL_M = 1000.0
 """Side of a demand cell, metres: small against the 3.8 km reach, large enough for a stable share per cell."""

@@ -30,6 +30,7 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from core.arrays import FloatArray
 from core.errors import ConfigError
 
 __all__ = [
@@ -44,8 +45,6 @@ __all__ = [
     "lowest_bid",
     "lowest_bids",
 ]
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class Mechanism(StrEnum):

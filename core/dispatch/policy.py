@@ -12,16 +12,10 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Protocol
 
-import numpy as np
-import numpy.typing as npt
-
+from core.arrays import BoolArray, FloatArray, IntArray
 from core.routing.network import Snapped
 
 __all__ = ["Candidates", "DispatchPolicy", "Request", "VehicleType"]
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 class VehicleType(IntEnum):

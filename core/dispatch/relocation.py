@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
+from core.arrays import FloatArray, IntArray
 from core.coords import METRES_PER_DEGREE
 from core.dispatch.coverage import CoverageSnapshot
 from core.errors import ConfigError, DataError
@@ -49,8 +49,6 @@ __all__ = [
     "read_posts",
 ]
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 RELOCATIONS = ("none", "home", "auction", "compliance")
 """The relocation policies (module docstring)."""

@@ -32,6 +32,7 @@ import numpy.typing as npt
 import pandas as pd
 from scipy import stats
 
+from core.arrays import FloatArray, IntArray
 from core.clock import LONDON_TZ, hour_of_week
 from core.coords import haversine_m
 from core.routing.engine import Router, RoutingEngine
@@ -54,8 +55,6 @@ __all__ = [
     "travel_times",
 ]
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 DISTANCE_BANDS_KM: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 5.0, float("inf"))
 """Edges of the straight-line distance bands that errors are broken down by."""

@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 import routingkit_cch as rk
 
+from core.arrays import FloatArray
 from core.clock import hour_of_week
 from core.coords import haversine_m, haversine_one_m
 from core.errors import ConfigError, NoRouteError
@@ -49,7 +50,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-FloatArray = npt.NDArray[np.float64]
 Departure = datetime | int
 """A departure time (naive = London local time) or an hour-of-week bin."""
 

@@ -35,9 +35,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 from scipy import optimize
 
+from core.arrays import FloatArray, IntArray
 from core.errors import CalibrationError
 from core.routing.accuracy import Fit, FittedModel, PreparedJourneys, travel_times
 from core.routing.engine import NetworkRouter, RoutingEngine
@@ -54,8 +54,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 MAX_ROUNDS = 5
 """Route-and-fit rounds at most (the fit usually settles in 2-3)."""

@@ -35,6 +35,7 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from core.arrays import FloatArray, IntArray
 from core.coords import EARTH_RADIUS_M, haversine_m, on_distinct_points
 from core.errors import DataError, OutsideNetworkError
 
@@ -44,9 +45,6 @@ logger = logging.getLogger(__name__)
 
 ROAD_CLASSES: tuple[str, ...] = ("motorway", "a_road", "b_road", "minor")
 """Road classes, in code order: ``arc_class == 1`` means ``"a_road"``. Profiles give one speed per class."""
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)

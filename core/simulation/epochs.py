@@ -11,9 +11,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from core.arrays import FloatArray, IntArray
 from core.coords import haversine_m
 from core.dispatch.batch import assign
 from core.dispatch.coverage import coverage_loss_per_hour
@@ -25,9 +25,6 @@ if TYPE_CHECKING:
     from core.simulation.events import _Simulation
 
 __all__ = ["auction_stack", "epoch_factors"]
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 def auction_stack(sim: _Simulation, t: float) -> None:

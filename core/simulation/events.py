@@ -43,9 +43,9 @@ import logging
 from collections.abc import Callable
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from core.arrays import BoolArray, FloatArray, IntArray
 from core.clock import HOURS_PER_WEEK, hours_of_week
 from core.coords import haversine_m
 from core.dispatch.batch import BatchRules
@@ -76,9 +76,6 @@ __all__ = ["simulate"]
 
 logger = logging.getLogger(__name__)
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 HOSPITAL_SHORTLIST = 4
 """Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import NamedTuple
 
-import numpy as np
-import numpy.typing as npt
 import pandas as pd
+
+from core.arrays import BoolArray, FloatArray, IntArray
 
 __all__ = [
     "DECIDED_BY",
@@ -27,10 +27,6 @@ __all__ = [
     "Moved",
     "SimulationResult",
 ]
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 class DecidedBy(IntEnum):

@@ -7,15 +7,11 @@ An idle vehicle on its way is at the straight-line interpolation between where i
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
+from core.arrays import BoolArray, FloatArray, IntArray
 from core.simulation.model import Fleet
 
 __all__ = ["FleetState", "progress_home"]
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 def progress_home(

@@ -12,14 +12,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from core.arrays import FloatArray
 from core.simulation.state import progress_home
 
 __all__ = ["TruePositions"]
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class TruePositions:
