@@ -27,6 +27,7 @@ import numpy as np
 from core.io import load_london, open_engine
 from core.routing.engine import NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
+from results import write_result
 
 DEPARTURES = {
     "Mon 03:00": datetime(2016, 1, 4, 3, 0),
@@ -160,7 +161,60 @@ def main() -> None:
     )
 
     # 4. the same queries with other libraries
-    compare(net, blue, incidents, groups, when, args.networkx_incidents)
+    medians = compare(net, blue, incidents, groups, when, args.networkx_incidents)
+    route_p95 = pct(route_ms, 95)
+    n_queries = len(incidents) * len(DEPARTURES)
+    write_result(
+        "routing",
+        f"The routing engine on the bundled London network ({args.vehicles} vehicles within {args.radius_km:g} km "
+        f"of each of {args.incidents} incidents)",
+        [
+            {
+                "what": "load + hierarchy + every band",
+                "measured": total,
+                "unit": "s",
+                "target": "<= 3",
+                "met": total <= 3.0,
+                "n": 1,
+            },
+            {
+                "what": "peak memory after loading",
+                "measured": peak,
+                "unit": "MB",
+                "target": "<= 400",
+                "met": peak <= 400,
+                "n": 1,
+            },
+            {
+                "what": "many-to-one, worst median (profile x departure)",
+                "measured": worst_med,
+                "unit": "ms",
+                "target": "<= 0.2",
+                "met": worst_med <= 0.2,
+                "n": n_queries,
+            },
+            {
+                "what": "many-to-one, worst p95",
+                "measured": worst_p95,
+                "unit": "ms",
+                "target": "<= 1",
+                "met": worst_p95 <= 1.0,
+                "n": n_queries,
+            },
+            {
+                "what": "route geometry of one pair, p95",
+                "measured": route_p95,
+                "unit": "ms",
+                "target": "<= 1",
+                "met": route_p95 <= 1.0,
+                "n": len(incidents),
+            },
+            *[
+                {"what": f"same queries: {name}, median", "measured": med, "unit": "ms", "n": len(incidents)}
+                for name, med in medians.items()
+            ],
+        ],
+    )
 
 
 def _nx_many(g, nx, inc, veh):  # type: ignore[no-untyped-def]
@@ -168,7 +222,7 @@ def _nx_many(g, nx, inc, veh):  # type: ignore[no-untyped-def]
     return np.array([dist.get(int(v), np.inf) for v in veh])
 
 
-def compare(net, router: NetworkRouter, incidents, groups, when, nx_count: int) -> None:  # type: ignore[no-untyped-def]
+def compare(net, router: NetworkRouter, incidents, groups, when, nx_count: int) -> dict[str, float]:  # type: ignore[no-untyped-def]
     import igraph as ig
     import networkx as nx
     from scipy.sparse import csr_array
@@ -221,6 +275,7 @@ def compare(net, router: NetworkRouter, incidents, groups, when, nx_count: int) 
     for name, med in medians.items():
         if not name.startswith("bluelight"):
             print(f"   speed-up over {name:38s} x{med / ours_med:,.0f}")
+    return medians
 
 
 if __name__ == "__main__":
