@@ -210,8 +210,8 @@ def main() -> None:
                 "n": len(incidents),
             },
             *[
-                {"what": f"same queries: {name}, median", "measured": med, "unit": "ms", "n": len(incidents)}
-                for name, med in medians.items()
+                {"what": f"same queries: {name}, median", "measured": med, "unit": "ms", "n": n}
+                for name, (med, n) in medians.items()
             ],
         ],
     )
@@ -222,7 +222,9 @@ def _nx_many(g, nx, inc, veh):  # type: ignore[no-untyped-def]
     return np.array([dist.get(int(v), np.inf) for v in veh])
 
 
-def compare(net, router: NetworkRouter, incidents, groups, when, nx_count: int) -> dict[str, float]:  # type: ignore[no-untyped-def]
+def compare(
+    net, router: NetworkRouter, incidents, groups, when, nx_count: int
+) -> dict[str, tuple[float, int]]:  # type: ignore[no-untyped-def]
     import igraph as ig
     import networkx as nx
     from scipy.sparse import csr_array
@@ -275,7 +277,10 @@ def compare(net, router: NetworkRouter, incidents, groups, when, nx_count: int) 
     for name, med in medians.items():
         if not name.startswith("bluelight"):
             print(f"   speed-up over {name:38s} x{med / ours_med:,.0f}")
-    return medians
+    return {
+        name: (med, len(incidents) if not name.startswith("networkx") else nx_count)
+        for name, med in medians.items()
+    }
 
 
 if __name__ == "__main__":
