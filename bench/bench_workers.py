@@ -21,6 +21,7 @@ from core.clock import LONDON_TZ
 from core.io import read_dataset
 from core.io.dataset import bundled_demo_path
 from core.records.categories import CATEGORY_A
+from results import write_result
 from workers import jobs
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import chunk_size_for, connect, submit_calls, wait
@@ -81,6 +82,35 @@ def main() -> None:
             f"{via_rq:.2f} s: overhead {(via_rq - direct) / n_jobs * 1000:.1f} ms per job "
             f"(submission, queueing, polling every 50 ms included)"
         )
+    write_result(
+        "workers",
+        f"{ds.meta.label}, {args.date}: {len(day):,} calls through real rq workers on a private redis-server",
+        [
+            {
+                "what": f"a whole day through 2 warm workers, chunks of {chunk}",
+                "measured": chunked,
+                "unit": "s",
+                "target": "<= 1",
+                "met": chunked <= 1,
+                "n": 1,
+            },
+            {
+                "what": "the same, one job per call",
+                "measured": single,
+                "unit": "s",
+                "target": "<= 20",
+                "met": single <= 20,
+                "n": 1,
+            },
+            {
+                "what": "RQ + Redis overhead per job",
+                "measured": (via_rq - direct) / n_jobs * 1000,
+                "unit": "ms",
+                "n": n_jobs,
+            },
+        ],
+        data=ds.meta.label,
+    )
     if args.year_data is None:
         return
     year = read_dataset(args.year_data)
