@@ -84,7 +84,7 @@ def auction_stack(sim: _Simulation, t: float) -> None:
         return
     taken = {int(order[j]) for _, j in pairs}
     sim.queue = [q for i, q in enumerate(sim.queue) if i not in taken]
-    sim._arrays = None
+    sim.stack_arrays = None
     for i, j in pairs:  # ``where`` is already the station's own point for a vehicle at its station
         sim.dispatch(
             int(idle[i]),

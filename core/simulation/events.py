@@ -162,7 +162,7 @@ class _Simulation:
             self.post_pts = engine.snap(self.post_lat, self.post_lon)
         self.move_times = np.full((len(fleet), self.relocation.max_moves_per_hour), -np.inf)
         """Each vehicle's latest relocation moves (the cap counts those in the last hour)."""
-        self._rankings: dict[int, IntArray] = {}
+        self.compliance_rankings: dict[int, IntArray] = {}
         self.hosp_pt = [self.hosp_pts[h] for h in range(len(hospitals.lat))]
         self._shortlist: IntArray | None = None
         """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
@@ -178,7 +178,7 @@ class _Simulation:
         self.seq = 0
         self.queue: list[tuple[int, float, int]] = []
         """The stack: (priority, ready time, call), one entry per AEU still wanted."""
-        self._arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
+        self.stack_arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
         """The stack as arrays (calls, priority, ready time, lat, lon) while it is unchanged."""
         n = len(fleet)
         self.job_seq = np.full(n, -1, dtype=np.int64)
@@ -308,7 +308,7 @@ class _Simulation:
         """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
         ready = float(self.calls.t_s[call] + self.calls.ready_s[call])
         self.queue.append((int(self.priority[call]), ready, call))
-        self._arrays = None
+        self.stack_arrays = None
         r = self.rules
         if self.priority[call] >= r.welfare_from:
             waited = t - ready
@@ -412,16 +412,16 @@ class _Simulation:
             auction_stack(self, t)
             return bool(self.state.busy[v])
         c = self.calls
-        if self._arrays is None:  # the stack as arrays, rebuilt only when it changed
+        if self.stack_arrays is None:  # the stack as arrays, rebuilt only when it changed
             calls = np.array([q[2] for q in self.queue], dtype=np.int64)
-            self._arrays = (
+            self.stack_arrays = (
                 calls,
                 np.array([q[0] for q in self.queue], dtype=np.int64),
                 np.array([q[1] for q in self.queue]),
                 c.lat[calls],
                 c.lon[calls],
             )
-        calls, priority, ready, lat, lon = self._arrays
+        calls, priority, ready, lat, lon = self.stack_arrays
         d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
         is_aeu = self.fleet.vtype[v] == VehicleType.AEU
         eligible = None if is_aeu else (priority <= self.rules.fru_up_to) & ~self.first_sent[calls]
@@ -431,7 +431,7 @@ class _Simulation:
         call = int(calls[pick])
         if is_aeu:
             self.queue.pop(pick)
-            self._arrays = None
+            self.stack_arrays = None
         self.dispatch(v, call, t, where, at_station=at_station, decided_by=DecidedBy.STACK)
         return True
 

@@ -51,9 +51,9 @@ def relocate(sim: _Simulation, t: float) -> None:
     lat, lon, arrived = st.positions(idle, t)
     hour = sim.hour(t)
     if r.mode == "compliance":
-        ranking = sim._rankings.get(id(snap))
+        ranking = sim.compliance_rankings.get(id(snap))
         if ranking is None:
-            ranking = sim._rankings[id(snap)] = compliance_ranking(snap, post_cells)
+            ranking = sim.compliance_rankings[id(snap)] = compliance_ranking(snap, post_cells)
         targets = compliance_targets(
             ranking, sim.post_lat, sim.post_lon, st.dest_lat[idle], st.dest_lon[idle]
         )

@@ -28,14 +28,14 @@ def on_welfare(sim: _Simulation, call: int, t: float) -> None:
     u = float(sim.rng.random())
     if u < r.welfare_cancel_share:
         sim.queue = [q for q in sim.queue if q[2] != call]
-        sim._arrays = None
+        sim.stack_arrays = None
         sim.cancelled += 1
         return
     if u < r.welfare_cancel_share + r.welfare_upgrade_share and sim.priority[call] > 0:
         sim.priority[call] -= 1
         sim.upgraded += 1
         sim.queue = [(int(sim.priority[call]), q[1], q[2]) if q[2] == call else q for q in sim.queue]
-        sim._arrays = None
+        sim.stack_arrays = None
     sim.welfare_at[call] = t + r.welfare_every_s
     sim.push(t + r.welfare_every_s, Event.WELFARE, call)
 
@@ -74,7 +74,7 @@ def divert_for(sim: _Simulation, call: int, t: float) -> bool:
     if sim.batch is not None:  # the diverted ambulance takes the call it was diverted for
         k = next(i for i, q in enumerate(sim.queue) if q[2] == call)
         sim.queue.pop(k)
-        sim._arrays = None
+        sim.stack_arrays = None
         sim.dispatch(v, call, t, where, at_station=False, decided_by=DecidedBy.DIVERSION)
     elif not sim.offer_stack(v, t, where, at_station=False):  # cannot happen: ``call`` is on the stack
         sim.go_home(v, t)
