@@ -27,6 +27,7 @@ from dashboard import ids
 from dashboard.app import create_app
 from dashboard.headless import browser, serve_in_thread
 from dashboard.settings import DashboardSettings
+from results import write_result
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import connect, wait
 
@@ -185,6 +186,44 @@ def main() -> None:
                 f"while playing: median {np.nanmedian(play):.0f} ms, p95 {np.nanpercentile(play, 95):.0f} ms over "
                 f"{len(playing)}: {'PASS' if ok else 'FAIL'}"
             )
+    play_p95 = float(np.nanpercentile(play, 95))
+    write_result(
+        "dashboard",
+        f"The replay page in headless Chromium: {ds.meta.label}, {args.date}, {len(calls):,} calls, all London",
+        [
+            {
+                "what": "interactive after navigation, worst",
+                "measured": max(loads),
+                "unit": "s",
+                "target": "<= 2",
+                "met": max(loads) <= 2,
+                "n": len(loads),
+            },
+            {
+                "what": "select a call -> routes and bids, p95",
+                "measured": p95,
+                "unit": "ms",
+                "target": "<= 150",
+                "met": p95 <= 150,
+                "n": len(paused),
+            },
+            {
+                "what": "selecting while playing at 600x, p95",
+                "measured": play_p95,
+                "unit": "ms",
+                "target": "<= 150",
+                "met": play_p95 <= 150,
+                "n": len(playing),
+            },
+            {
+                "what": "playing at 600x: longest frame gap",
+                "measured": float(stats["maxGap"]),
+                "unit": "ms",
+                "n": 1,
+            },
+        ],
+        data=ds.meta.label,
+    )
 
 
 def _seconds(hms: str) -> int:
