@@ -13,7 +13,6 @@ from __future__ import annotations
 import ast
 import importlib
 import importlib.util
-import inspect
 import logging
 import sys
 from functools import cache
@@ -49,20 +48,25 @@ COMMANDS: dict[str, str] = {
 
 
 @cache
-def summary(target: str) -> str:
-    """A command's help as its docstring gives it, read from its module's source without importing it.
-
-    Click takes a command's help from its function's docstring (cut at a form feed); this reads the same text with
-    :mod:`ast`, so listing the commands costs a parse, not the imports of nineteen commands.
-    """
-    module, attr = target.split(":")
+def _docstrings(module: str) -> dict[str, str]:
+    """Each top-level function's docstring in a module's source, read with :mod:`ast` instead of importing it."""
     spec = importlib.util.find_spec(module)
     assert spec is not None and spec.origin is not None, module
-    for node in ast.parse(Path(spec.origin).read_text()).body:
-        if isinstance(node, ast.FunctionDef) and node.name == attr:
-            return inspect.cleandoc(ast.get_docstring(node) or "").split("\f")[0]
-    msg = f"{target}: no such command function"
-    raise LookupError(msg)
+    tree = ast.parse(Path(spec.origin).read_text())
+    return {n.name: ast.get_docstring(n) or "" for n in tree.body if isinstance(n, ast.FunctionDef)}
+
+
+def summary(target: str) -> str:
+    """A command's help as click takes it from its function's docstring (cut at a form feed), without the import.
+
+    Listing the commands so costs one parse a module, not the imports of nineteen commands.
+    """
+    module, attr = target.split(":")
+    doc = _docstrings(module).get(attr)
+    if doc is None:
+        msg = f"{target}: no such command function"
+        raise LookupError(msg)
+    return doc.split("\f")[0]
 
 
 class _Commands(click.Group):

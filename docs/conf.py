@@ -75,12 +75,8 @@ nitpick_ignore_regex = [
     ),
 ]
 
-PACKAGES = {
-    "core": "The domain: ``core`` and its subpackages, lowest layer first.",
-    "workers": "RQ jobs on Redis.",
-    "dashboard": "The Dash web app.",
-    "bluelight": "The command line (for its options see the CLI reference).",
-}
+PACKAGES = ("core", "workers", "dashboard", "bluelight")
+"""Bluelight's own packages: every other name in a signature is another project's."""
 CORE_ORDER = ["base", "records", "routing", "io", "dispatch", "simulation", "study", "closed_loop", "live"]
 
 
@@ -90,7 +86,7 @@ def _modules(package: str) -> list[str]:
     return sorted(m.name for m in found if not m.name.endswith(".__main__"))  # running it is its only job
 
 
-def _api_pages() -> list[str]:
+def _api_pages() -> None:
     """One page per ``core`` layer and per other package, every module of it on the page."""
     out = GENERATED / "api"
     out.mkdir(parents=True, exist_ok=True)
@@ -103,7 +99,7 @@ def _api_pages() -> list[str]:
         pages.append(
             (f"core-{layer}", prefix, [m for m in core if m == prefix or m.startswith(prefix + ".")])
         )
-    for package in ("workers", "dashboard", "bluelight"):
+    for package in PACKAGES[1:]:
         pages.append((package, package, [package, *_modules(package)]))
     names = []
     for (
@@ -130,7 +126,6 @@ def _api_pages() -> list[str]:
         "",
     ]
     (GENERATED / "api.md").write_text("\n".join(index))
-    return names
 
 
 def _fmt(value: object, unit: str) -> str:
@@ -164,7 +159,7 @@ def _performance_table() -> None:
 def _skip_foreign(app: object, what: str, name: str, obj: object, skip: bool, options: object) -> bool | None:
     """Skip what a module imported from another project (scipy's ``cKDTree``, say): it is theirs to document."""
     home = getattr(obj, "__module__", None) or ""
-    if isinstance(obj, type) and not home.startswith(tuple(PACKAGES)):
+    if isinstance(obj, type) and not home.startswith(PACKAGES):
         return True
     return None
 

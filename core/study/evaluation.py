@@ -146,11 +146,9 @@ def calls_frame(columns: dict[str, Any], oracle: tuple[Any, Any] | None = None) 
 def calls_table(evaluations: Sequence[CallEvaluation]) -> pd.DataFrame:
     """One row per evaluated call: the calls table (:func:`calls_frame`), the oracle's two columns where known."""
     columns = {name: [getattr(e, name) for e in evaluations] for name in CALL_COLUMNS if name != "different"}
-    known = [e.oracle for e in evaluations if e.oracle is not None]
     oracle = None
-    if known:
-        nan = (float("nan"), float("nan"))
-        pairs = [e.oracle if e.oracle is not None else nan for e in evaluations]
+    if any(e.oracle is not None for e in evaluations):
+        pairs = [e.oracle or (float("nan"), float("nan")) for e in evaluations]
         oracle = ([p[0] for p in pairs], [p[1] for p in pairs])
     return calls_frame(columns, oracle)
 

@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from core.arrays import BoolArray, FloatArray, IntArray
 from core.clock import LONDON_TZ, hours_of_week
 from core.coords import METRES_PER_DEGREE, haversine_m
 from core.errors import ConfigError
@@ -106,28 +107,28 @@ class IdleIntervals:
     ``swept``, ``length_m`` and ``reach_m`` are filled in as queries route the intervals (:meth:`IdleFleet._durations`).
     """
 
-    vehicle: npt.NDArray[np.int64]
-    start: npt.NDArray[np.float64]
-    end: npt.NDArray[np.float64]
-    kind: npt.NDArray[np.int64]
+    vehicle: IntArray
+    start: FloatArray
+    end: FloatArray
+    kind: IntArray
     """:class:`Kind`."""
-    from_lat: npt.NDArray[np.float64]
-    from_lon: npt.NDArray[np.float64]
-    to_lat: npt.NDArray[np.float64]
-    to_lon: npt.NDArray[np.float64]
-    from_node: npt.NDArray[np.int64]
+    from_lat: FloatArray
+    from_lon: FloatArray
+    to_lat: FloatArray
+    to_lon: FloatArray
+    from_node: IntArray
     """The road node nearest each end of a routed interval (-1: not routed)."""
-    to_node: npt.NDArray[np.int64]
-    from_snap_m: npt.NDArray[np.float64]
-    to_snap_m: npt.NDArray[np.float64]
-    depart_hour: npt.NDArray[np.int64]
+    to_node: IntArray
+    from_snap_m: FloatArray
+    to_snap_m: FloatArray
+    depart_hour: IntArray
     """The hour of week a route departs (its start): the router's band."""
-    duration: npt.NDArray[np.float64]
+    duration: FloatArray
     """The route's travel time, seconds (NaN: not yet known, or no route)."""
-    swept: npt.NDArray[np.bool_]
+    swept: BoolArray
     """Whether the interval's duration was looked for in a sweep (found or not: NaN stays NaN)."""
-    length_m: npt.NDArray[np.float64]
-    reach_m: npt.NDArray[np.float64]
+    length_m: FloatArray
+    reach_m: FloatArray
     """An upper bound of each route's length, known with its duration."""
 
 
