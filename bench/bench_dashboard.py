@@ -28,6 +28,7 @@ from dashboard.app import create_app
 from dashboard.headless import browser, serve_in_thread
 from dashboard.settings import DashboardSettings
 from results import write_result
+from speed_probe import probe_s
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import connect, wait
 
@@ -223,6 +224,7 @@ def main() -> None:
             },
         ],
         data=ds.meta.label,
+        probe_s=probe_s(),
     )
 
 

@@ -28,6 +28,7 @@ from core.io import load_london, open_engine
 from core.routing.engine import NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
 from results import write_result
+from speed_probe import probe_s
 
 DEPARTURES = {
     "Mon 03:00": datetime(2016, 1, 4, 3, 0),
@@ -214,6 +215,7 @@ def main() -> None:
                 for name, (med, n) in medians.items()
             ],
         ],
+        probe_s=probe_s(engine),
     )
 
 

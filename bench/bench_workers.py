@@ -22,6 +22,7 @@ from core.io import read_dataset
 from core.io.dataset import bundled_demo_path
 from core.records.categories import CATEGORY_A
 from results import write_result
+from speed_probe import probe_s
 from workers import jobs
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import chunk_size_for, connect, submit_calls, wait
@@ -110,6 +111,7 @@ def main() -> None:
             },
         ],
         data=ds.meta.label,
+        probe_s=probe_s(),
     )
     if args.year_data is None:
         return
