@@ -23,13 +23,13 @@ RESULTS = Path(__file__).parent / "results"
 
 
 def commit() -> str:
-    """The checked-out commit, marked when the tracked files differ from it."""
+    """The checked-out commit, marked when the tracked files (other benchmarks' results aside) differ from it."""
     try:
         sha = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
         )
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!bench/results"],
             capture_output=True,
             text=True,
             check=True,
