@@ -50,7 +50,8 @@ def generate(out: Path, days: int, seed: int) -> dict[str, Any]:
 def evaluate(data: Path) -> dict[str, Any]:
     """Stage 2: every Category A call in this process, from reading the data to the calls table."""
     from core.io import open_engine, read_dataset
-    from core.study.evaluation import CallEvaluator, calls_fingerprint
+    from core.study.calls import calls_fingerprint
+    from core.study.evaluation import CallEvaluator
 
     t0 = time.perf_counter()
     ds = read_dataset(data)

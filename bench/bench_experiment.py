@@ -20,7 +20,8 @@ from pathlib import Path
 from core.io import open_engine, read_dataset
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
-from core.study.evaluation import CallEvaluator, calls_fingerprint
+from core.study.calls import calls_fingerprint
+from core.study.evaluation import CallEvaluator
 from core.study.experiments import CONDITIONS, experiment_calls, run_experiment
 
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {

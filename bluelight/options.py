@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 import click
 
 from core.clock import LONDON_TZ
+from core.study.evaluation import ESTIMATORS, NEIGHBOURHOODS
 from core.study.idle import DEFAULT_IDLE_MODEL, IDLE_MODELS
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -71,6 +72,27 @@ idle_model_option = click.option(
     help="Where idle vehicles are taken to be: home-then-wait (drive home at the route's pace, then wait; closer "
     "to the synthetic truth) or interpolate (the study's: uniformly along the route to the next dispatch).",
 )
+
+
+def estimator_options(f: F) -> F:
+    """``--estimator`` and ``--neighbourhood`` (:mod:`core.study.evaluation`): the corrected estimator by default."""
+    f = click.option(
+        "--neighbourhood",
+        type=click.Choice(NEIGHBOURHOODS),
+        default="london",
+        show_default=True,
+        help="Who bids: london, every staffed idle vehicle that could beat the historical one (needs the "
+        "vehicles' shifts); study, the idle vehicles within --area-km2 of the call, as the study had it.",
+    )(f)
+    return click.option(
+        "--estimator",
+        type=click.Choice(ESTIMATORS),
+        default="corrected",
+        show_default=True,
+        help="corrected: the historical side is the first allocation's first arrival and the auction is held "
+        "when it was sent (needs arrival times); study: the vehicle flagged first, the auction at the call time, "
+        "to reproduce the study.",
+    )(f)
 
 
 def read_data(data_dir: Path | None) -> Any:

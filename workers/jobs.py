@@ -33,7 +33,8 @@ from core.routing.engine import RoutingEngine
 from core.simulation.synth import SyntheticWorld
 from core.study import experiments
 from core.study.call_detail import explain
-from core.study.evaluation import CallEvaluation, CallEvaluator, calls_table
+from core.study.calls import CallEvaluation, calls_table
+from core.study.evaluation import CallEvaluator
 from core.study.idle import DEFAULT_AREA_KM2
 from core.study.negative_control import control_of, evaluate_control
 from workers import live

@@ -84,7 +84,7 @@ class Progress:
 def result_rows(calls: pd.DataFrame) -> list[dict[str, Any]]:
     """An evaluated calls table (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
 
-    Each row holds a call's fields as its evaluation has them (:data:`core.study.evaluation.CALL_COLUMNS`): plain
+    Each row holds a call's fields as its evaluation has them (:data:`core.study.calls.CALL_COLUMNS`): plain
     values, None where a text is missing, and the call time as its text.
     """
     columns: dict[str, list[Any]] = {}

@@ -12,6 +12,7 @@ import click
 from bluelight.options import (
     data_option,
     engine_choice,
+    estimator_options,
     idle_model_option,
     out_folder,
     output_folder,
@@ -77,6 +78,7 @@ from core.study.experiments import CONDITIONS
 )
 @click.option("--seed", type=int, default=0, show_default=True)
 @idle_model_option
+@estimator_options
 @click.option(
     "--oracle",
     is_flag=True,
@@ -108,6 +110,8 @@ def experiment(
     area_km2: float,
     seed: int,
     idle_model: str,
+    estimator: str,
+    neighbourhood: str,
     oracle: bool,
     bias: bool,
     out: Path | None,
@@ -115,7 +119,8 @@ def experiment(
 ) -> None:
     """Run one of the study's conditions: historical vs auction, t-tests, share of different vehicles, figures.
 
-    On synthetic data the method's own bias on the same calls (the negative control) is measured beside it.
+    The corrected estimator by default, the study's method's figure beside it on the same calls. On synthetic data
+    the estimator's own bias on the same calls (the negative control) is measured beside it.
     """
     from bluelight.export import write_figure, write_json
     from core.simulation.synth import truth_of
@@ -151,6 +156,8 @@ def experiment(
         "weights": w,
         "area_km2": area_km2,
         "idle_model": idle_model,
+        "estimator": estimator,
+        "neighbourhood": neighbourhood,
     }
     out = output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
     evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
@@ -167,10 +174,21 @@ def experiment(
         "weights": w,
         "area_km2": area_km2,
         "idle_model": idle_model,
+        "estimator": estimator,
+        "neighbourhood": neighbourhood,
         "seed": seed,
         **result.figures(),
     }
-    bias_lines = _method_bias(ds, road, result, seed, options, summary) if bias and ds.meta.synthetic else []
+    study_lines = _study_method(ds, road, result, seed, options, summary)
+    real_lines = _expected_real_gain(road, result, engine, seed, summary)
+    bias_lines = (
+        [
+            *_method_bias(ds, road, result, seed, options, summary),
+            *_positive_control(ds, road, options, summary),
+        ]
+        if bias and ds.meta.synthetic
+        else []
+    )
     write_json(out / "summary.json", summary)
     fig = experiment_figure(
         result.calls,
@@ -179,10 +197,93 @@ def experiment(
     )
     files = write_figure(fig, out / "figure")
     click.echo(f"data: {ds.meta.label}")
+    click.echo(f"estimator: {estimator}, neighbourhood: {neighbourhood}")
     click.echo(result.summary())
-    for line in bias_lines:
+    for line in [*study_lines, *real_lines, *bias_lines]:
         click.echo(line)
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
+
+
+def _study_method(
+    ds: Any, road: Any, result: Any, seed: int, options: dict[str, Any], summary: dict[str, Any]
+) -> list[str]:
+    """The study's method on the same calls, beside a corrected figure: ``summary['study_method']``, its line."""
+    from core.study.evaluation import CallEvaluator
+    from core.study.experiments import experiment_result
+
+    if options["estimator"] == options["neighbourhood"] == "study":
+        return []
+    study = {**options, "estimator": "study", "neighbourhood": "study"}
+    calls = CallEvaluator(ds, road, **study).evaluate_many(result.calls["incident_id"].tolist())
+    c = experiment_result(
+        calls, result.condition, engine=result.engine, mechanism=result.mechanism, seed=seed
+    ).comparison
+    summary["study_method"] = {
+        "n": c.n,
+        "mean_difference_s": c.mean_difference_s,
+        "mean_difference_ci95_s": c.mean_difference_ci95_s,
+    }
+    low, high = c.mean_difference_ci95_s
+    return [
+        f"the study's method on the same calls (the vehicle flagged first, the auction at the call time, bidders "
+        f"within {options['area_km2']:g} km²): {c.mean_difference_s:,.1f} s (95% CI {low:,.1f} to {high:,.1f}) "
+        f"over {c.n:,} calls with a bidder"
+    ]
+
+
+def _expected_real_gain(road: Any, result: Any, engine: str, seed: int, summary: dict[str, Any]) -> list[str]:
+    """The engine gain carried through the engine's error on real journeys (:mod:`core.study.rank_check`)."""
+    from core.io.lfb import bundled_lfb_paths, read_lfb_records
+    from core.study.rank_check import expected_real_gain, rank_check
+
+    relation = rank_check(road, read_lfb_records(*bundled_lfb_paths()), profile=engine, seed=seed).relation
+    real = expected_real_gain(result.compared_gain().to_numpy(float), relation, seed=seed)
+    summary["expected_real_gain_s"] = real
+    low, high = real["ci95_s"]
+    return [
+        f"expected real gain: {real['mean_s']:,.1f} s (95% CI {low:,.1f} to {high:,.1f}), the engine's gain "
+        f"through its error on {relation.n:,} pairs of fire stations (REAL DATA, LFB 2009: fire engines, not "
+        "ambulances; `bluelight rank-check`)"
+    ]
+
+
+def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict[str, Any]) -> list[str]:
+    """The cheap positive control: one day of the data set's span, with a known error built in."""
+    from core.errors import DataError
+    from core.simulation.synth import generated_span
+    from core.study.positive_control import CHEAP_ERROR, RECOVERY_RANGE, parse_error, run_positive_control
+
+    try:
+        span = generated_span(ds)
+    except DataError as err:
+        summary["positive_control_recovery"] = None
+        return [f"positive control: not run ({err})"]
+    control = run_positive_control(
+        road,
+        start=span["start"],
+        days=1,
+        seed=span["seed"],
+        error=parse_error(CHEAP_ERROR),
+        estimator=options["estimator"],
+        neighbourhood=options["neighbourhood"],
+    )
+    f = control.figures()
+    low, high = f["recovery_ratio"]["ci95"]
+    passes = RECOVERY_RANGE[0] <= f["recovery_ratio"]["ratio"] <= RECOVERY_RANGE[1]
+    summary["positive_control_recovery"] = {
+        "error": CHEAP_ERROR,
+        "start": str(span["start"]),
+        "days": 1,
+        **{k: f[k] for k in ("n", "true_loss_s", "estimated_loss_s", "recovery_ratio")},
+        "passes": passes,
+    }
+    verdict = "within" if passes else "OUTSIDE"
+    return [
+        f"positive control (SYNTHETIC, cheap: {span['start']} only, the second-fastest vehicle for 30% of Category "
+        f"A calls, against the truly fastest world): true loss {f['true_loss_s']['mean_s']:,.1f} s, estimated "
+        f"{f['estimated_loss_s']['mean_s']:,.1f} s; recovery {f['recovery_ratio']['ratio']:.2f} (95% CI "
+        f"{low:.2f} to {high:.2f}), {verdict} {RECOVERY_RANGE[0]:g}-{RECOVERY_RANGE[1]:g}"
+    ]
 
 
 def _method_bias(
@@ -190,7 +291,7 @@ def _method_bias(
 ) -> list[str]:
     """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
     from core.errors import DataError
-    from core.study.negative_control import beyond_bias, bias_for
+    from core.study.negative_control import TOLERANCE_S, beyond_bias, bias_for
 
     try:
         control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, **options)
@@ -199,18 +300,33 @@ def _method_bias(
         return [f"method bias: not measured ({err})"]
     c = control.result.comparison
     left = beyond_bias(result, control)
+    (b0, b1), (g0, g1) = c.mean_difference_ci95_s, left["ci95_s"]
+    passes = b0 >= -TOLERANCE_S and b1 <= TOLERANCE_S
     summary.update(
         method_bias_s=c.mean_difference_s,
         method_bias_ci95_s=c.mean_difference_ci95_s,
         method_bias_n=c.n,
+        negative_control_bias_s={
+            "mean_s": c.mean_difference_s,
+            "ci95_s": c.mean_difference_ci95_s,
+            "n": c.n,
+            "tolerance_s": TOLERANCE_S,
+            "passes": passes,
+        },
         gain_beyond_bias=left,
     )
-    (b0, b1), (g0, g1) = c.mean_difference_ci95_s, left["ci95_s"]
+    verdict = (
+        f"the negative control passes (its bias's 95% CI lies within ±{TOLERANCE_S:g} s)"
+        if passes
+        else f"NOT A FINDING: the negative control fails (its bias's 95% CI leaves ±{TOLERANCE_S:g} s), so the "
+        "gain above is the method's own error as much as the dispatcher's"
+    )
     return [
         f"method bias (SYNTHETIC negative control: the same calls, the truly fastest vehicle sent, evaluated the "
         f"same way): {c.mean_difference_s:,.1f} s (95% CI {b0:,.1f} to {b1:,.1f}, {c.n:,} compared calls)",
         f"gain beyond the bias, call by call over {left['n']:,} calls compared in both: {left['mean_s']:,.1f} s "
         f"(95% CI {g0:,.1f} to {g1:,.1f}); a finding about synthetic data and its dispatcher model, not about LAS",
+        verdict,
     ]
 
 
@@ -300,13 +416,22 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 @click.option(
     "--plan-types",
     is_flag=True,
-    help="Hold the dispatcher to the vehicle types of each call's plan (default: the fastest of either type first).",
+    help="Hold the dispatcher to the vehicle types of each call's plan (default: the fastest of either type first "
+    "for a Category A call).",
 )
 @idle_model_option
+@estimator_options
 def negative_control_command(
-    start: datetime, days: int, seed: int, out: Path, plan_types: bool, idle_model: str
+    start: datetime,
+    days: int,
+    seed: int,
+    out: Path,
+    plan_types: bool,
+    idle_model: str,
+    estimator: str,
+    neighbourhood: str,
 ) -> None:
-    """SYNTHETIC: the gain the study's method reports when the dispatcher already sent the truly fastest vehicle."""
+    """SYNTHETIC: the gain an estimator reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
     from core.study.negative_control import run_negative_control
 
@@ -318,6 +443,8 @@ def negative_control_command(
         seed=seed,
         plan_types=plan_types,
         idle_model=idle_model,
+        estimator=estimator,
+        neighbourhood=neighbourhood,
     )
     f = control.figures()
     control.result.calls.to_parquet(out / "calls.parquet", index=False)
@@ -329,15 +456,18 @@ def negative_control_command(
             "start": str(start.date()),
             "days": days,
             "seed": seed,
+            "estimator": estimator,
+            "neighbourhood": neighbourhood,
             **f,
         },
     )
     click.echo(f"data: {control.data.meta.label}")
+    click.echo(f"estimator: {estimator}, neighbourhood: {neighbourhood}")
     click.echo(control.result.summary())
     low, high = f["method_bias_ci95_s"]
     click.echo(
         f"method bias: {f['method_bias_s']:,.1f} s (bootstrap 95% CI {low:,.1f} to {high:,.1f}) over "
-        f"{f['n_with_bidders']:,} compared calls: the gain the study's method ({idle_model} idle positions) "
+        f"{f['n_with_bidders']:,} compared calls: the gain the {estimator} estimator ({idle_model} idle positions) "
         f"reports against a dispatcher that sent the truly fastest vehicle "
         + ("of the type its plan asked for" if plan_types else "of either type")
     )
@@ -348,6 +478,68 @@ def negative_control_command(
             f"p90 {e['p90']:,.0f}, p99 {e['p99']:,.0f}"
         )
     click.echo(f"  closer to the truth: {f['closer_idle_model']}")
+    click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
+
+
+@click.command("positive-control")
+@simulated_days(1, 366)
+@out_folder("positive-control")
+@click.option(
+    "--error",
+    "error_text",
+    required=True,
+    metavar="KIND",
+    help="The known error: kth:K:SHARE (the K-th fastest vehicle for SHARE of Category A calls, e.g. kth:2:0.3) "
+    "or delay:S (every dispatch S seconds late, e.g. delay:60).",
+)
+@estimator_options
+def positive_control_command(
+    start: datetime, days: int, seed: int, out: Path, error_text: str, estimator: str, neighbourhood: str
+) -> None:
+    """SYNTHETIC: whether an estimator recovers a dispatcher's known error, against the truly fastest world."""
+    from bluelight.export import write_json
+    from core.study.positive_control import parse_error, run_positive_control
+
+    error = parse_error(error_text)
+    output_folder(out)
+    control = run_positive_control(
+        road_engine(None),
+        start=start.date(),
+        days=days,
+        seed=seed,
+        error=error,
+        estimator=estimator,
+        neighbourhood=neighbourhood,
+    )
+    f = control.figures()
+    control.calls.to_parquet(out / "calls.parquet", index=False)
+    write_json(
+        out / "summary.json",
+        {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed, **f},
+    )
+    click.echo(
+        f"SYNTHETIC: {days} day(s) from {start.date()}, seed {seed}; {f['calls']:,} Category A calls, simulated "
+        f"twice: a dispatcher with the error {error.text} ({f['erring_calls']:,} calls erred) and the truly fastest"
+    )
+    click.echo(f"estimator: {estimator}, neighbourhood: {neighbourhood}; {f['n']:,} calls compared")
+    for key, what in (
+        ("true_loss_s", "true loss (the two worlds' response times, call by call)"),
+        ("estimated_loss_s", "estimated loss (the estimator on the erring record alone)"),
+        ("estimated_loss_beyond_bias_s", "estimated loss minus its gain on the fastest world's record"),
+    ):
+        low, high = f[key]["ci95_s"]
+        click.echo(f"{what}: {f[key]['mean_s']:,.1f} s (95% CI {low:,.1f} to {high:,.1f})")
+    for key, what in (
+        ("recovery_ratio", "recovery"),
+        ("recovery_ratio_beyond_bias", "recovery beyond the bias"),
+    ):
+        low, high = f[key]["ci95"]
+        click.echo(f"{what}: {f[key]['ratio']:.2f} (95% CI {low:.2f} to {high:.2f}; 1 is a full recovery)")
+    if error.delay_s:
+        click.echo(
+            "a late dispatch is not a wrong choice: an estimator held at the dispatch moment cannot see it "
+            "(core.study.positive_control)"
+        )
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import click
 
-from bluelight.options import output_folder, road_engine, stations_option
+from bluelight.options import engine_choice, output_folder, road_engine, stations_option
 
 REAL_LABEL = "REAL DATA"
 """Shown beside every figure computed from observed journeys (as SYNTHETIC is beside generated ones)."""
@@ -291,3 +291,50 @@ def lfb_experiment(
             f"p = {c.paired_p:.3g}, 95% CI of the difference {c.paired_ci95_s[0]:,.1f} to {c.paired_ci95_s[1]:,.1f} s"
         )
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
+
+
+@click.command("rank-check")
+@_records_option
+@stations_option
+@click.option("--engine", "profile", type=engine_choice, default="blue-light", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the slope's bootstrap CI.")
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=Path("out") / "rank-check",
+    show_default=True,
+)
+def rank_check_command(
+    records: Path | None, stations: Path | None, profile: str, seed: int, out: Path
+) -> None:
+    """REAL DATA: how often the engine ranks the first-arriving of two fire stations faster, and by how much."""
+    from bluelight.export import write_json
+    from core.study.rank_check import rank_check
+
+    recs = read_records(records, stations)
+    output_folder(out)
+    check = rank_check(road_engine(None), recs, profile=profile, seed=seed)
+    f = check.figures()
+    check.pairs.to_csv(out / "pairs.csv", index=False, float_format="%.1f")
+    write_json(out / "summary.json", {"label": REAL_LABEL, "data": recs.source, "engine": profile, **f})
+    rel = f["relation"]
+    low, high = rel["slope_ci95"]
+    click.echo(
+        f"{REAL_LABEL}: {f['pairs']:,} fires whose first two pumps came from different stations ({recs.source})"
+    )
+    click.echo(
+        f"the {profile} engine ranks the first-arriving station faster in {f['ranking_accuracy']:.1%} of them; "
+        f"{f['ranking_accuracy_gap_over_60s']:.1%} of the {f['pairs_gap_over_60s']:,} where its two times are "
+        "more than 60 s apart"
+    )
+    click.echo(
+        f"where it prefers the other station ({f['pairs_wrong']:,} fires) it claims a saving of "
+        f"{f['claimed_saving_when_wrong_s']:,.0f} s; that pump in fact arrived "
+        f"{f['observed_loss_when_wrong_s']:,.0f} s later"
+    )
+    click.echo(
+        f"observed gap / predicted gap: {rel['slope']:.3f} (95% CI {low:.3f} to {high:.3f}); isotonic fit at "
+        + ", ".join(f"{x} s: {y:.0f} s" for x, y in rel["isotonic"].items() if float(x) > 0)
+    )
+    click.echo(LFB_CAVEAT)
+    click.echo(f"wrote {out / 'pairs.csv'}, {out / 'summary.json'}")

@@ -129,7 +129,7 @@ def _replay(
 
 
 def _print_day_summary(results: Any, ds: Any) -> None:
-    from core.study.evaluation import has_bidder
+    from core.study.calls import has_bidder
     from core.study.stats import compare
 
     cat_a = results[results["category"].isin(["red1", "red2"])]

@@ -36,7 +36,8 @@ from core.records.kpis import ResponseSummary, response_times
 from core.routing.engine import RoutingEngine
 from core.simulation.model import DECIDED_BY, SimulationResult
 from core.simulation.synth.generate import SyntheticWorld, demand_history, generate_world
-from core.study.evaluation import CallEvaluator, has_bidder
+from core.study.calls import has_bidder
+from core.study.evaluation import CallEvaluator
 
 __all__ = [
     "HISTORY_DAYS",

@@ -41,6 +41,8 @@ class Request:
     target: Snapped
     ccg_idx: int
     urgent: bool
+    category_a: bool = False
+    """A Category A call (red1, red2)."""
 
 
 @dataclass(frozen=True)

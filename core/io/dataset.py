@@ -28,7 +28,15 @@ from core.errors import ConfigError, DataError
 from core.io._tables import read_table
 from core.io.geography import load_geography
 from core.records.geography import Geography
-from core.records.incidents import CATEGORY_VALUES, TABLES, VEHICLE_TYPE_VALUES, Column, Dataset, DatasetMeta
+from core.records.incidents import (
+    CATEGORY_VALUES,
+    OPTIONAL_TABLES,
+    TABLES,
+    VEHICLE_TYPE_VALUES,
+    Column,
+    Dataset,
+    DatasetMeta,
+)
 from core.records.validation import ProblemLog, check_dataset
 
 __all__ = ["bundled_demo_path", "find_table", "parse_table", "read_dataset", "read_raw", "write_dataset"]
@@ -306,11 +314,13 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
     geo = geography or load_geography()
     paths: dict[str, Path | None] = {}
     ambiguous: dict[str, str] = {}
-    for table in TABLES:
+    for table in [*TABLES, *OPTIONAL_TABLES]:
         try:
             paths[table] = find_table(folder, table)
         except DataError as err:
             paths[table], ambiguous[table] = None, str(err)
+        if table in OPTIONAL_TABLES and paths[table] is None and table not in ambiguous:
+            del paths[table]  # left out: the data set has none
     log = ProblemLog({t: p.name for t, p in paths.items() if p is not None}, show=max_problems)
     raws: dict[str, pd.DataFrame] = {}
     for table, path in paths.items():
@@ -326,7 +336,7 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
         except DataError as err:
             log.file_problem(table, f"cannot be read: {err}")
     log.raise_if_any(str(folder))
-    tables = {table: parse_table(log, table, raw) for table, raw in raws.items()}
+    tables = {table: parse_table(log, table, raw, OPTIONAL_TABLES.get(table)) for table, raw in raws.items()}
     for table in ("incidents", "vehicles", "stations", "hospitals"):  # responses may be empty: calls only
         if tables[table].empty:
             log.file_problem(table, f"has a header but no rows: a data set needs its {table}")
@@ -358,10 +368,12 @@ def write_dataset(ds: Dataset, folder: Path, *, fmt: str = "parquet") -> None:
         msg = f"format {fmt!r} is not 'parquet' or 'csv'"
         raise ConfigError(msg)
     folder.mkdir(parents=True, exist_ok=True)
-    for table in TABLES:
-        frame = ds.table(table)
+    for table in [*TABLES, *OPTIONAL_TABLES]:
         for suffix in _SUFFIXES:
             (folder / f"{table}{suffix}").unlink(missing_ok=True)
+        if getattr(ds, table) is None:
+            continue
+        frame = ds.table(table)
         if fmt == "parquet":
             fixed = frame.copy()
             for name in fixed.columns:

@@ -10,7 +10,10 @@ Two column schemes are read: the one of the bundled 2009 extract (``incident_num
 easting_rounded, northing_rounded, station_ground, first_pump_station, first_pump_attendance_s``) and the London
 Datastore's own (``IncidentNumber, DateOfCall, TimeOfCall, Easting_rounded, Northing_rounded,
 IncidentStationGround, FirstPumpArriving_DeployedFromStation, FirstPumpArriving_AttendanceTime``), so a newer
-year downloaded from the Datastore converts as it is. Station names match without regard to case.
+year downloaded from the Datastore converts as it is. Station names match without regard to case. The second pump
+to arrive (``second_pump_station, second_pump_attendance_s``, or the Datastore's ``SecondPumpArriving_…``) is read
+where the file has it, for the engine's ranking check (:mod:`core.study.rank_check`); a second pump that cannot be
+used (no station, an unknown one, no time) is left out, and the fire kept.
 
 Rows that cannot be used (no call time, no location, no attendance time, an unknown station, a point outside
 London) are skipped, each with one line naming the file, row and field, never silently.
@@ -47,6 +50,8 @@ _RECORD_COLUMNS: dict[str, tuple[str, ...]] = {
     "station": ("first_pump_station", "FirstPumpArriving_DeployedFromStation"),
     "attendance_s": ("first_pump_attendance_s", "FirstPumpArriving_AttendanceTime"),
     "ground": ("station_ground", "IncidentStationGround"),
+    "second_station": ("second_pump_station", "SecondPumpArriving_DeployedFromStation"),
+    "second_attendance_s": ("second_pump_attendance_s", "SecondPumpArriving_AttendanceTime"),
 }
 """Our name -> the column in the bundled extract and in the London Datastore's files."""
 
@@ -62,7 +67,9 @@ class LfbRecords:
     """Usable fires, the stations, and a line for every row that was skipped."""
 
     fires: pd.DataFrame
-    """``incident_id, call_time`` (UTC), ``lat, lon, station_ground, first_pump_station, attendance_s``."""
+    """``incident_id, call_time`` (UTC), ``lat, lon, station_ground, first_pump_station, attendance_s``, and the
+    second pump's ``second_pump_station, second_attendance_s`` (None and NaN where there is none, or the file has
+    no such columns)."""
     stations: pd.DataFrame
     """``name, lat, lon``, one row per station, names as in the records."""
     source: str
@@ -171,6 +178,25 @@ def read_lfb_stations(path: Path) -> pd.DataFrame:
     return pd.DataFrame({"name": key.to_numpy(), "lat": lat, "lon": lon})
 
 
+def _second_pump(
+    station: pd.Series | None, attendance: pd.Series | None, by_lower: dict[str, str], keep: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The second pump's station (canonical name) and attendance time, where both can be used."""
+    n = int(keep.sum())
+    if station is None or attendance is None:
+        return {
+            "second_pump_station": np.full(n, None, dtype=object),
+            "second_attendance_s": np.full(n, np.nan),
+        }
+    name = station.str.lower().map(by_lower)
+    seconds = pd.to_numeric(attendance, errors="coerce").astype(float)
+    usable = (name.notna() & (seconds > 0) & (seconds <= MAX_OBSERVED_S)).to_numpy()
+    return {
+        "second_pump_station": name.where(usable, None).to_numpy(object)[keep],
+        "second_attendance_s": seconds.where(usable).to_numpy(float)[keep],
+    }
+
+
 def read_lfb_records(records: Path, stations: Path, *, geography: Geography | None = None) -> LfbRecords:
     """Read LFB incident records and their stations (module docstring); unusable rows are skipped and listed.
 
@@ -187,6 +213,8 @@ def read_lfb_records(records: Path, stations: Path, *, geography: Geography | No
     ids = _column(df, records, "incident_id")
     station = _column(df, records, "station")
     ground = _optional_column(df, "ground")
+    second = _optional_column(df, "second_station")
+    second_text = _optional_column(df, "second_attendance_s")
     calls = _call_times(df, records)
     east = pd.to_numeric(_column(df, records, "easting"), errors="coerce")
     north = pd.to_numeric(_column(df, records, "northing"), errors="coerce")
@@ -238,6 +266,7 @@ def read_lfb_records(records: Path, stations: Path, *, geography: Geography | No
             "station_ground": None if ground is None else ground[keep].str.lower().map(by_lower).to_numpy(),
             "first_pump_station": canonical[keep].to_numpy(),
             "attendance_s": attendance[keep].to_numpy(dtype=float),
+            **_second_pump(second, second_text, by_lower, keep),
         }
     )
     return LfbRecords(fires, st, records.name, [t for _, t in skipped], rows_read=len(df))

@@ -28,7 +28,8 @@ from core.errors import DataError
 from core.records.categories import Category
 from core.records.geography import Geography
 from core.study.call_detail import CallDetail, explain
-from core.study.evaluation import CallEvaluation, CallEvaluator
+from core.study.calls import CallEvaluation
+from core.study.evaluation import CallEvaluator
 from core.study.idle import IdlePositions
 
 __all__ = [

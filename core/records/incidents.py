@@ -1,4 +1,6 @@
-"""The historical incident/response data model: five tables, their columns, and a :class:`Dataset` holding them.
+"""The historical incident/response data model: the tables, their columns, and a :class:`Dataset` holding them.
+
+Five tables, and an optional sixth, the crews' breaks.
 
 A data set is a folder with one file per table (CSV, optionally gzipped, or Parquet) and an optional
 ``dataset.json`` (name, whether it is synthetic, seed, attribution). Bluelight's generator writes exactly this
@@ -27,6 +29,7 @@ from core.errors import DataError
 from core.records.categories import Category
 
 __all__ = [
+    "OPTIONAL_TABLES",
     "TABLES",
     "Column",
     "Dataset",
@@ -34,6 +37,8 @@ __all__ = [
     "VehicleType",
     "as_text",
     "epoch_ns",
+    "first_allocation",
+    "first_arrived",
     "first_row_of",
     "first_sent",
 ]
@@ -91,6 +96,44 @@ def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
     arrival = epoch_ns(responses["arrival_time"]).copy()
     arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max  # never arrived: last
     order = np.lexsort((arrival, second, epoch_ns(responses["dispatch_time"])))  # stable, as sort_values
+    ordered = responses.iloc[order]
+    return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
+
+
+def first_allocation(responses: pd.DataFrame) -> npt.NDArray[np.bool_]:
+    """Which responses belong to their incident's *first allocation*: sent in the second of its first dispatch.
+
+    Most Category A plans send a car and an ambulance in the same second; together they are the dispatcher's first
+    decision, and whichever arrives first is the response that stopped the clock (:func:`first_arrived`).
+    """
+    second = epoch_ns(responses["dispatch_time"]) // 10**9
+    first = pd.Series(second).groupby(as_text(responses["incident_id"])).transform("min").to_numpy()
+    return np.asarray(second == first, dtype=bool)
+
+
+def first_arrived(responses: pd.DataFrame) -> pd.DataFrame:
+    """Each incident's first allocation's first arrival (the *historical vehicle* of the corrected estimator).
+
+    Of the vehicles sent in the incident's first dispatch second (:func:`first_allocation`), the one that arrived
+    first: the response that stopped the clock. Where none of them arrived, the one the record flags
+    ``first_responder``. One row per incident, in order of the first dispatch second.
+
+    Raises
+    ------
+    DataError
+        For responses without any arrival time: the choice needs them (the study's, :func:`first_sent`, does not).
+    """
+    if len(responses) and ("arrival_time" not in responses or responses["arrival_time"].isna().all()):
+        msg = (
+            "responses: field 'arrival_time' is empty, and the corrected estimator's historical vehicle is the "
+            "first to arrive; --estimator study works without it"
+        )
+        raise DataError(msg)
+    second = epoch_ns(responses["dispatch_time"]) // 10**9
+    not_flagged = (~responses["first_responder"].fillna(False).astype(bool)).to_numpy()
+    arrival = epoch_ns(responses["arrival_time"]).copy()
+    arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max  # never arrived: last
+    order = np.lexsort((not_flagged, arrival, second))  # by second, then arrival; ties: the flagged one
     ordered = responses.iloc[order]
     return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
 
@@ -195,6 +238,16 @@ TABLES: dict[str, tuple[Column, ...]] = {
 }
 """Every table of a data set and its columns, in file order."""
 
+OPTIONAL_TABLES: dict[str, tuple[Column, ...]] = {
+    "breaks": (
+        Column("vehicle_id", "id", True, "the vehicle whose crew was on a break", refers_to="vehicles"),
+        Column("start_time", "time", True, "when it became unavailable (a CAD's meal-break status)"),
+        Column("end_time", "time", True, "when it was available again"),
+    ),
+}
+"""Tables a data set may have: ``breaks``, the crews' meal breaks, which the corrected estimator's candidates leave
+out (:mod:`core.study.idle`, ``staffed``); without it, breaks are unknown and no one is left out for one."""
+
 CATEGORY_VALUES = frozenset(c.value for c in Category)
 VEHICLE_TYPE_VALUES = frozenset(v.value for v in VehicleType)
 
@@ -226,6 +279,8 @@ class Dataset:
     stations: pd.DataFrame
     hospitals: pd.DataFrame
     meta: DatasetMeta
+    breaks: pd.DataFrame | None = None
+    """The crews' meal breaks (:data:`OPTIONAL_TABLES`), or None where the data set has none."""
 
     def table(self, name: str) -> pd.DataFrame:
         """A table by name."""
@@ -241,7 +296,7 @@ class Dataset:
         fingerprint. About two seconds for a year of London.
         """
         digest = hashlib.sha1(f"{self.meta.name}|{self.meta.synthetic}|{self.meta.seed}".encode())
-        for name in TABLES:
+        for name in [*TABLES, *(t for t in OPTIONAL_TABLES if getattr(self, t) is not None)]:
             frame = self.table(name)
             digest.update(f"{name}:{len(frame)}:{','.join(map(str, frame.columns))}".encode())
             for col in frame.columns:

@@ -20,7 +20,7 @@ import pandas as pd
 
 from core.errors import DataError
 from core.records.geography import Geography
-from core.records.incidents import TABLES, epoch_ns, first_row_of
+from core.records.incidents import OPTIONAL_TABLES, TABLES, epoch_ns, first_row_of
 
 __all__ = ["MAX_PER_CHECK", "Problem", "ProblemLog", "check_dataset", "check_unique"]
 
@@ -121,7 +121,7 @@ def check_unique(log: ProblemLog, table: str, frame: pd.DataFrame, column: str) 
 
 def _referred_rows(tables: dict[str, pd.DataFrame], table: str, column: str) -> npt.NDArray[np.int64]:
     """For each row of ``table``, the row its ``column`` refers to (the id's first there), -1 where there is none."""
-    referred = next(c.refers_to for c in TABLES[table] if c.name == column)
+    referred = next(c.refers_to for c in {**TABLES, **OPTIONAL_TABLES}[table] if c.name == column)
     assert referred is not None
     return first_row_of(_ids(tables[table], column), _ids(tables[referred], TABLES[referred][0].name))
 
@@ -131,8 +131,8 @@ def _check_refs(
 ) -> dict[tuple[str, str], npt.NDArray[np.int64]]:
     """Log every reference to an id that does not exist; return each reference's :func:`_referred_rows`."""
     found = {}
-    for table, columns in TABLES.items():
-        for col in columns:
+    for table, columns in {**TABLES, **OPTIONAL_TABLES}.items():
+        for col in columns if table in tables else ():
             if col.refers_to is None or col.name not in tables[table]:
                 continue
             values = _ids(tables[table], col.name)
@@ -260,3 +260,6 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
     missing = (responses["conveyed"].fillna(False).astype(bool) & responses["hospital_id"].isna()).to_numpy()
     log.add("responses", "hospital_id", np.flatnonzero(missing), "is empty but the patient was conveyed")
     _check_overlaps(log, responses)
+    if "breaks" in tables:
+        breaks = tables["breaks"]
+        _later(log, "breaks", "end_time", breaks, breaks["start_time"], "its start")

@@ -150,6 +150,15 @@ class NetworkProfile:
         """Time for the off-road legs of length ``snap_m`` metres (an array, or one leg as a float)."""
         return snap_m / (self.offroad_speed_kph / 3.6)
 
+    def top_speed_kph(self, net: RoadNetwork) -> float:
+        """The fastest this profile moves anywhere on ``net`` at any hour, off-road legs included.
+
+        A bound: no vehicle farther than this speed times a travel time, as the crow flies, can arrive within it.
+        """
+        bands = np.unique(self.band_of_hour, return_index=True)[1]
+        on_road = max(float(self.arc_speed_kph(net, int(h)).max(initial=0.0)) for h in bands)
+        return max(on_road, self.offroad_speed_kph)
+
 
 @dataclass(frozen=True)
 class StraightLineProfile:
@@ -160,6 +169,10 @@ class StraightLineProfile:
     speed_kph: float
     detour_factor: float
     sources: tuple[str, ...] = ()
+
+    def top_speed_kph(self, net: RoadNetwork | None = None) -> float:
+        """The speed as the crow flies (the detour taken out): the bound of :meth:`NetworkProfile.top_speed_kph`."""
+        return self.speed_kph / self.detour_factor
 
 
 Profile = NetworkProfile | StraightLineProfile

@@ -8,15 +8,15 @@ Model
 -----
 - Time is seconds since the simulation's start (``epoch``, UTC). Vehicles work shifts (on-shift intervals); a
   vehicle whose shift ends during a job finishes the job first.
-- A call becomes ready for dispatch ``ready_s`` after it was answered. Its plan asks for an FRU, an AEU, both
-  (FRU first) or neither; with ``first_unit_any_type`` the first unit is offered from idle vehicles of both types
-  (an AEU sent first stands for one of the plan's units). For each unit the simulation offers the policy the
-  ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
-  are); the policy picks one or none. An AEU request that cannot be met waits on the stack, served by the
-  documented rules of :mod:`core.dispatch.stack` (order, offer to freed vehicles, diversion, welfare callbacks); an FRU
-  request that cannot be met is dropped, or turned into an AEU request if the plan has no AEU. With ``batch``
-  every AEU request joins the stack and decision epochs allocate the whole stack at once instead
-  (:mod:`core.dispatch.batch`); diversion and welfare callbacks still apply.
+- A call becomes ready for dispatch ``ready_s`` after it was answered. Its plan asks for an FRU, an AEU, both (FRU
+  first) or neither; with ``first_unit_any_type`` a Category A call's first unit is offered from idle vehicles of
+  both types (an AEU sent first stands for one of the plan's units). For each unit the simulation offers the policy
+  the ``candidates_k`` nearest idle on-shift vehicles of that type (straight-line distance from where they really
+  are); the policy picks one or none. An AEU request that cannot be met waits on the stack, served by the documented
+  rules of :mod:`core.dispatch.stack` (order, offer to freed vehicles, diversion, welfare callbacks); an FRU request
+  that cannot be met is dropped, or turned into an AEU request if the plan has no AEU. With ``batch`` every AEU
+  request joins the stack and decision epochs allocate the whole stack at once instead (:mod:`core.dispatch.batch`);
+  diversion and welfare callbacks still apply.
 - Crews take a meal break when it falls due (``Fleet.break_due_s``): at once if idle, else when they next clear;
   the break is protected (taken at the station, unavailable for ``Fleet.break_s``).
 - A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
@@ -58,6 +58,7 @@ from core.routing.engine import Router, RoutingEngine
 from core.routing.network import Snapped
 from core.simulation.epochs import auction_stack
 from core.simulation.model import (
+    Break,
     Calls,
     DecidedBy,
     Dispatched,
@@ -201,6 +202,7 @@ class _Simulation:
         """The hospital each vehicle last cleared at, or -1."""
         self.rows: list[Dispatched] = []
         self.moves: list[Moved] = []
+        self.breaks: list[Break] = []
 
     @staticmethod
     def _hours(epoch: pd.Timestamp, horizon_s: float) -> IntArray:
@@ -265,6 +267,7 @@ class _Simulation:
             responses=pd.DataFrame(self.rows, columns=Dispatched._fields),
             unserved_calls=len({q[2] for q in self.queue}),
             moves=moves,
+            breaks=pd.DataFrame(self.breaks, columns=Break._fields),
             diverted=self.diverted,
             welfare_cancelled=self.cancelled,
             welfare_upgraded=self.upgraded,
@@ -280,7 +283,7 @@ class _Simulation:
     def on_call(self, call: int, t: float) -> None:
         c = self.calls
         aeu_wanted, want_fru = int(c.n_aeu[call]), bool(c.want_fru[call])
-        if self.first_unit_any_type and (want_fru or aeu_wanted):
+        if self.first_unit_any_type and c.category_a[call] and (want_fru or aeu_wanted):
             sent = self.request(call, t, VehicleType.ANY)
             if sent is not None:
                 want_fru = False  # the first unit went; an AEU also counts as one of the plan's AEUs
@@ -335,7 +338,7 @@ class _Simulation:
         book_relocation(self, t)
         if st.break_due[v]:
             self.go_home(v, t)
-            self.start_break(v, max(t, st.t1[v]))
+            self.start_break(v, t, max(t, st.t1[v]))
             return
         if (
             self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU
@@ -386,13 +389,17 @@ class _Simulation:
                 trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
                 relocated=False,
             )
-        self.start_break(v, max(t, st.t1[v]))
+        self.start_break(v, t, max(t, st.t1[v]))
 
-    def start_break(self, v: int, at: float) -> None:
-        """Vehicle ``v`` (idle or just clear, heading home) is unavailable until ``at`` + the break."""
+    def start_break(self, v: int, now: float, at: float) -> None:
+        """Vehicle ``v`` (idle or just clear, heading home) is unavailable from ``now`` until ``at`` + the break.
+
+        The crew books it as it would in a CAD (a status with its start and end): :attr:`SimulationResult.breaks`.
+        """
         st = self.state
         st.busy[v] = True
         st.break_due[v] = False
+        self.breaks.append(Break(v, now, at + self.fleet.break_s))
         self.push(at + self.fleet.break_s, Event.BREAK_END, v)
 
     def on_break_end(self, v: int, t: float) -> None:
@@ -471,7 +478,14 @@ class _Simulation:
             idle_pos=near,
         )
         req = Request(
-            call, t, self.hour(t), vtype, self.call_pt(call), int(c.ccg_idx[call]), bool(c.urgent[call])
+            call,
+            t,
+            self.hour(t),
+            vtype,
+            self.call_pt(call),
+            int(c.ccg_idx[call]),
+            bool(c.urgent[call]),
+            bool(c.category_a[call]),
         )
         pick = self.policy.choose(req, cands)
         if pick is None:
@@ -715,11 +729,12 @@ def simulate(
 
     ``progress`` is called with the number of calls handled since its last call (for a progress bar).
     ``choose_hospital(call, scene, hour)`` replaces the nearest-hospital rule (a conveyance auction, say).
-    ``first_unit_any_type`` offers each call's first unit from both vehicle types (the negative control's
-    dispatcher, which sends the fastest idle vehicle whatever the plan). ``stack`` sets the rules for waiting calls
-    (default: no diversion, no welfare callbacks, any reach). ``batch`` serves waiting ambulance requests by
-    decision epochs instead (:mod:`core.dispatch.batch`). ``relocation`` says where idle ambulances wait
-    (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the Category A demand surface.
+    ``first_unit_any_type`` offers each Category A call's first unit from both vehicle types (the negative control's
+    dispatcher, which sends the fastest idle vehicle whatever the plan); other calls keep their plan's. ``stack``
+    sets the rules for waiting calls (default: no diversion, no welfare callbacks, any reach). ``batch`` serves
+    waiting ambulance requests by decision epochs instead (:mod:`core.dispatch.batch`). ``relocation`` says where
+    idle ambulances wait (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the
+    Category A demand surface.
     Deterministic for a given ``rng`` state and inputs.
     """
     sim = _Simulation(

@@ -17,6 +17,7 @@ from core.arrays import BoolArray, FloatArray, IntArray
 
 __all__ = [
     "DECIDED_BY",
+    "Break",
     "Calls",
     "DecidedBy",
     "Dispatched",
@@ -88,6 +89,8 @@ class Calls:
     handover_s: FloatArray
     second_hospital: BoolArray
     """Convey to the second-nearest hospital (specialty, capacity) rather than the nearest."""
+    category_a: BoolArray
+    """A Category A call (red1, red2): only its first unit may be of either type in the negative control."""
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -161,6 +164,8 @@ class SimulationResult:
     (from there at ``start_s``, straight towards (to_lat, to_lon), its station unless relocated, there at ``end_s``
     and waiting; a shift start is a move of zero length at the station), and ``relocated`` for a move-up's. Before
     its first move a vehicle is at its station."""
+    breaks: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(Break._fields)))
+    """Every meal break (:class:`Break`'s columns): the window the crew was unavailable, as a CAD logs it."""
     diverted: int = 0
     """Ambulances stood down on the way to one call to take a more urgent one (:mod:`core.dispatch.stack`, rule 3)."""
     welfare_cancelled: int = 0
@@ -208,6 +213,16 @@ class Dispatched(NamedTuple):
     """The decision epoch that sent it, from 0 (-1: none)."""
     bid: float
     n_bids: int
+
+
+class Break(NamedTuple):
+    """One crew's meal break: a row of :attr:`SimulationResult.breaks` (its columns, in order)."""
+
+    vehicle: int
+    start_s: float
+    """When it became unavailable (its break due while idle, or its job cleared once due)."""
+    end_s: float
+    """When it was available again, at its station."""
 
 
 class Moved(NamedTuple):

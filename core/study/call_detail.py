@@ -17,7 +17,8 @@ import pandas as pd
 
 from core.coords import haversine_m
 from core.routing.network import Snapped
-from core.study.evaluation import CallEvaluation, CallEvaluator
+from core.study.calls import CallEvaluation
+from core.study.evaluation import CallEvaluator
 
 __all__ = [
     "NEAR_PLACE_M",

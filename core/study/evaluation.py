@@ -1,10 +1,24 @@
-"""Evaluating one call the study's way: the historical vehicle beside the auction's winner.
+"""Evaluating one call: the historical vehicle beside the auction's winner.
 
-For a call: the idle vehicles within the neighbourhood (20 km² by default) at the call time, with positions
-estimated as in :mod:`core.study.idle`, bid (:mod:`core.dispatch.bids`) and the mechanism allocates the call. The
-historical vehicle (the first one dispatched) is timed with the same routing engine from its recorded dispatch
-location and time to the incident; the winner from its estimated position at the call time. Both are *simulated*
-travel times, as in the study, so the two engines can be compared on equal terms.
+The study's way (``estimator="study"``, ``neighbourhood="study"``): for a call, the idle vehicles within the
+neighbourhood (20 km² by default) at the call time, with positions estimated as in :mod:`core.study.idle`, bid
+(:mod:`core.dispatch.bids`) and the mechanism allocates the call. The historical vehicle (the first one dispatched)
+is timed with the same routing engine from its recorded dispatch location and time to the incident; the winner from
+its estimated position at the call time. Both are *simulated* travel times, as in the study, so the two engines can
+be compared on equal terms.
+
+That way charges the historical side with the wrong vehicle and times the two sides at different moments
+(``docs/method/estimator.md``). The corrected estimator (``estimator="corrected"``):
+
+- the historical vehicle is the first allocation's first arrival (:func:`core.records.incidents.first_arrived`),
+  the response that stopped the clock;
+- the auction is held when it was sent, so both sides see the same fleet, and the first allocation's vehicles bid
+  in it from where the record says they were sent (:mod:`core.study.allocation`).
+
+``neighbourhood="london"``: the candidates are the idle vehicles with evidence of staffing (:mod:`core.study.idle`,
+``staffed``) anywhere in London that could beat the historical vehicle: no farther, as the crow flies, than the
+engine's top speed times its time. The historical vehicle is then always a candidate, and no call is dropped for
+want of a bidder.
 
 On synthetic data the evaluator can also be given the simulation's truth
 (:class:`~core.simulation.true_positions.TruePositions`): the winner is then also timed from where it really
@@ -15,10 +29,8 @@ timings is the estimation bias.
 
 from __future__ import annotations
 
-import hashlib
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -38,13 +50,13 @@ from core.dispatch import (
 )
 from core.dispatch.auction import bid_and_allocate
 from core.dispatch.coverage import DemandSurface
-from core.errors import UnknownIncidentError
-from core.records.categories import CATEGORY_A, CATEGORY_A_TARGET_S
-from core.records.incidents import Dataset, as_text, epoch_ns, first_row_of, first_sent
-from core.records.kpis import ResponseSummary
+from core.errors import ConfigError, UnknownIncidentError
+from core.records.incidents import Dataset, as_text, epoch_ns, first_arrived, first_row_of, first_sent
 from core.routing.engine import NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
 from core.simulation.true_positions import TruePositions
+from core.study.allocation import Allocated, FirstAllocation
+from core.study.calls import CallEvaluation, calls_frame, calls_table
 from core.study.idle import (
     DEFAULT_AREA_KM2,
     DEFAULT_IDLE_MODEL,
@@ -55,102 +67,22 @@ from core.study.idle import (
     shift_bounds,
 )
 
-__all__ = [
-    "CALL_COLUMNS",
-    "AuctionKPIs",
-    "CallEvaluation",
-    "CallEvaluator",
-    "auction_kpis",
-    "calls_fingerprint",
-    "calls_frame",
-    "calls_table",
-    "has_bidder",
-]
+__all__ = ["ESTIMATORS", "NEIGHBOURHOODS", "CallEvaluator"]
+
+ESTIMATORS = ("corrected", "study")
+"""Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
+NEIGHBOURHOODS = ("london", "study")
+"""Who bids: ``london``, staffed vehicles anywhere that could win; ``study``, idle vehicles within 20 km²."""
+_BOUND_SLACK = (1.02, 50.0)
+"""The bound's safety margin (factor, metres): lengths and times are rounded, and a station off the road is
+measured from its node."""
 
 ROWS_AT_ONCE = 20_000
 """Calls whose rows :meth:`CallEvaluator.evaluate_many` gathers before making them a table."""
+_LONDON_M = 90_000.0
+"""Farther than any two points of Greater London are apart (the bound where the historical time is infinite)."""
 _WORKLOAD_WINDOW = pd.Timedelta(hours=12)
 """A vehicle's shift when the vehicles table gives none: its workload counts the jobs of the last 12 hours."""
-
-
-@dataclass(frozen=True)
-class CallEvaluation:
-    """One call: who was sent, who the auction chose, and both simulated travel times (s)."""
-
-    incident_id: str
-    call_time: pd.Timestamp
-    category: str
-    ccg: str | None
-    historical_vehicle: str | None
-    historical_travel_s: float
-    """The engine's time from the historical vehicle's dispatch location (at its dispatch time) to the call."""
-    historical_observed_s: float
-    """Its recorded arrival minus dispatch (NaN if it never arrived)."""
-    winner_vehicle: str | None
-    winner_travel_s: float
-    n_bidders: int
-    bids: BidTable | None
-    idle: IdlePositions | None = None
-    """The bidders' estimated positions at the call time, in the order of ``bids``; None where ``bids`` is, without
-    the truth (:meth:`CallEvaluator.evaluate_batch`)."""
-    historical_bidder: bool = False
-    """Whether the historical vehicle was among the bidders (idle in the neighbourhood by the estimate)."""
-    historical_type: str | None = None
-    winner_type: str | None = None
-    """The two vehicles' types (AEU, FRU): the study's bidders are idle vehicles of any type."""
-    oracle: tuple[float, float] | None = None
-    """With the truth (SYNTHETIC): the winner's travel time from its true position, and how far (m) its estimated
-    position was from it; NaN without a winner."""
-
-    @property
-    def different(self) -> bool:
-        """Whether the auction chose another vehicle than the dispatcher."""
-        return self.winner_vehicle != self.historical_vehicle
-
-
-CALL_COLUMNS = (
-    "incident_id",
-    "call_time",
-    "category",
-    "ccg",
-    "historical_vehicle",
-    "historical_travel_s",
-    "historical_observed_s",
-    "winner_vehicle",
-    "winner_travel_s",
-    "n_bidders",
-    "different",
-    "historical_bidder",
-    "historical_type",
-    "winner_type",
-)
-"""The calls table's columns, in order; with the truth, ``winner_true_travel_s`` and ``winner_position_error_m``
-follow (the oracle's, SYNTHETIC)."""
-
-
-def calls_frame(columns: dict[str, Any], oracle: tuple[Any, Any] | None = None) -> pd.DataFrame:
-    """The calls table from its columns (:data:`CALL_COLUMNS`, ``different`` derived here), however they were made.
-
-    The one place a row of the calls table is built: :func:`calls_table` makes the columns from evaluated calls,
-    :meth:`CallEvaluator.evaluate_many` from a batch's arrays.
-    """
-    different = np.asarray(columns["winner_vehicle"], dtype=object) != np.asarray(
-        columns["historical_vehicle"], dtype=object
-    )
-    table = {name: different if name == "different" else columns[name] for name in CALL_COLUMNS}
-    if oracle is not None:
-        table["winner_true_travel_s"], table["winner_position_error_m"] = oracle
-    return pd.DataFrame(table)
-
-
-def calls_table(evaluations: Sequence[CallEvaluation]) -> pd.DataFrame:
-    """One row per evaluated call: the calls table (:func:`calls_frame`), the oracle's two columns where known."""
-    columns = {name: [getattr(e, name) for e in evaluations] for name in CALL_COLUMNS if name != "different"}
-    oracle = None
-    if any(e.oracle is not None for e in evaluations):
-        pairs = [e.oracle or (float("nan"), float("nan")) for e in evaluations]
-        oracle = ([p[0] for p in pairs], [p[1] for p in pairs])
-    return calls_frame(columns, oracle)
 
 
 @dataclass(frozen=True)
@@ -161,6 +93,11 @@ class _Batch:
     k: npt.NDArray[np.int64]
     """The calls' rows of the incidents table."""
     times: pd.api.extensions.ExtensionArray
+    """The call times."""
+    when: pd.api.extensions.ExtensionArray
+    """When each auction is held: the call time, or (corrected) the historical vehicle's dispatch."""
+    hours: npt.NDArray[np.int64]
+    """The hour of week of ``when``: the router's band."""
     targets: Snapped
     idle: IdleMatches
     first: npt.NDArray[np.int64]
@@ -176,6 +113,8 @@ class _Batch:
     hist_at: npt.NDArray[np.int64]
     """Where the historical vehicle is among ``sources``, for the calls ``with_hist``."""
     with_hist: npt.NDArray[np.bool_]
+    hist_travel: npt.NDArray[np.float64] | None = None
+    """Each call's historical vehicle's time, where it was timed before the sweeps (the London neighbourhood)."""
 
 
 @dataclass(frozen=True)
@@ -217,55 +156,6 @@ class _Labels:
         return first_row_of(self._label_array, among)[self._codes]
 
 
-def calls_fingerprint(calls: pd.DataFrame) -> str:
-    """A short id of an evaluated calls table's content (:meth:`CallEvaluator.evaluate_many`), order included.
-
-    Times are rounded to the microsecond first, so that a last-bit difference of a platform's trigonometry does not
-    change it; any other change of a vehicle, a time or a flag does. A speed-up of the evaluation must keep it.
-    """
-    rounded = calls.apply(lambda c: c.round(6) if c.dtype.kind == "f" else c)
-    digest = hashlib.sha1(",".join(map(str, calls.columns)).encode())
-    digest.update(pd.util.hash_pandas_object(rounded, index=False).to_numpy().tobytes())
-    return digest.hexdigest()[:16]
-
-
-def has_bidder(calls: pd.DataFrame) -> pd.Series:
-    """Which evaluated calls had at least one idle vehicle in the neighbourhood (only they are compared)."""
-    return pd.Series(calls["n_bidders"] > 0)
-
-
-@dataclass(frozen=True)
-class AuctionKPIs:
-    """Historical vs auction over evaluated calls: Category A calls with at least one idle bidder, as in the study.
-
-    Response times here are the *simulated* travel times of both vehicles (:mod:`core.study.evaluation`).
-    """
-
-    calls: int
-    category_a: int
-    with_bidder: int
-    historical: ResponseSummary
-    auction: ResponseSummary
-    share_different: float
-
-
-def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:
-    """KPIs of evaluated calls (rows of the calls table, :func:`calls_frame`)."""
-    if results.empty:
-        empty = ResponseSummary.of(np.zeros(0), CATEGORY_A_TARGET_S)
-        return AuctionKPIs(0, 0, 0, empty, empty, float("nan"))
-    cat_a = results[results["category"].isin(list(CATEGORY_A))]
-    bid = cat_a[has_bidder(cat_a)]
-    return AuctionKPIs(
-        calls=len(results),
-        category_a=len(cat_a),
-        with_bidder=len(bid),
-        historical=ResponseSummary.of(bid["historical_travel_s"], CATEGORY_A_TARGET_S),
-        auction=ResponseSummary.of(bid["winner_travel_s"], CATEGORY_A_TARGET_S),
-        share_different=float(bid["different"].astype(bool).mean()) if len(bid) else float("nan"),
-    )
-
-
 class CallEvaluator:
     """Evaluates calls of one data set with one engine, mechanism and set of weights; keeps the idle fleet warm."""
 
@@ -283,15 +173,35 @@ class CallEvaluator:
         idle_model: str = DEFAULT_IDLE_MODEL,
         truth: TruePositions | None = None,
         coverage: bool | None = None,
+        estimator: str = "study",
+        neighbourhood: str = "study",
     ) -> None:
         """Set up the evaluation; the options below change what is evaluated.
+
+        ``estimator`` and ``neighbourhood``: one of :data:`ESTIMATORS` and of :data:`NEIGHBOURHOODS` (module
+        docstring). The defaults reproduce the study.
 
         ``box_km``: the neighbourhood as a square of that side instead of the ``area_km2`` circle
         (:meth:`core.study.idle.IdleFleet.at`); ``idle`` shares an idle fleet (its own model then); ``truth``
         adds the oracle timing (module docstring). ``coverage``: whether bids get the live coverage factor
         (:mod:`core.dispatch.coverage`: a demand surface from the days before the call, and every idle vehicle
         in London, about 1.3 ms a call); None, the default, computes it when its weight is positive.
+
+        Raises
+        ------
+        ConfigError
+            For an unknown estimator or neighbourhood.
+        DataError
+            For a data set without what they need (arrival times; the vehicles' shifts), naming the field.
         """
+        for name, value, known in (
+            ("estimator", estimator, ESTIMATORS),
+            ("neighbourhood", neighbourhood, NEIGHBOURHOODS),
+        ):
+            if value not in known:
+                msg = f"{name} {value!r} is not one of {', '.join(known)}"
+                raise ConfigError(msg)
+        self.estimator, self.neighbourhood = estimator, neighbourhood
         self.ds, self.engine, self.mechanism, self.area_km2 = ds, engine, mechanism, area_km2
         self.box_km, self.truth = box_km, truth
         self.router = engine.router(profile)
@@ -310,7 +220,9 @@ class CallEvaluator:
         self.demand = DemandSurface.of(ds) if live else None
         """The demand surface for live coverage, or None (coverage_loss is then 0)."""
         self._plain_context = BidContext(router=self.router)
-        self.idle = idle or IdleFleet(ds, engine, model=idle_model)
+        self.idle = idle or IdleFleet(ds, engine, model=idle_model, staffed=neighbourhood == "london")
+        self._top_speed_mps = self.router.profile.top_speed_kph(engine.net) / 3.6
+        """No vehicle moves faster (:meth:`core.routing.profiles.NetworkProfile.top_speed_kph`): the London bound."""
         inc = ds.incidents
         incident_ids = as_text(inc["incident_id"])
         self._target_rows = pd.Index(incident_ids, dtype=object)
@@ -337,10 +249,11 @@ class CallEvaluator:
         r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
         r = r.reset_index(drop=True)  # labels are positions: first_sent's rows are then positions in r
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
-        first = first_sent(r)
+        first = first_arrived(r) if estimator == "corrected" else first_sent(r)
         self.first = first[kept].set_index("incident_id")
         """Each call's historical vehicle, where and when it was sent and when it arrived
-        (:func:`~core.records.incidents.first_sent`)."""
+        (:func:`~core.records.incidents.first_sent`, or the corrected estimator's
+        :func:`~core.records.incidents.first_arrived`)."""
         f = self.first
         # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
         incident_of = first_row_of(as_text(r["incident_id"]), incident_ids)
@@ -360,6 +273,7 @@ class CallEvaluator:
         self._first_start = engine.net.on_road(
             f["dispatch_lat"].to_numpy(float), f["dispatch_lon"].to_numpy(float)
         )
+        self._first_time = f["dispatch_time"].array
         self._first_hour = hours_of_week(f["dispatch_time"])
         """The hour of week of each historical dispatch (:func:`core.clock.hour_of_week`), the router's band."""
         self._first_observed = (f["arrival_time"] - f["dispatch_time"]).dt.total_seconds().to_numpy(float)
@@ -378,6 +292,10 @@ class CallEvaluator:
         )
         self.dispatches = {str(v): times[cut[k] : cut[k + 1]] for k, v in enumerate(vehicles_sent)}
         """Each vehicle's dispatch times (ns since the epoch, sorted), for its workload."""
+        self.allocation = (
+            FirstAllocation(r, incident_of, len(inc), fleet) if estimator == "corrected" else None
+        )
+        """Each incident's first allocation, bidding where it was sent from (the corrected estimator)."""
         conveyed_at = np.zeros(len(inc) + 1, dtype=bool)
         conveyed_at[incident_of[r["conveyed"].astype(bool).to_numpy()]] = True
         conveyed = conveyed_at[first_incident]
@@ -452,18 +370,36 @@ class CallEvaluator:
     def _gather(self, incident_ids: list[str], fast: bool) -> _Batch:
         """The calls' rows, idle fleets (one query) and sweep sources (bidders snapped at once)."""
         k = self._rows(incident_ids)
-        times = self._call_time[k]
-        targets = self._targets[k]
-        idle = self.idle.at_many(times, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km)
-        first = self._first_of[k]
+        times, targets, first = self._call_time[k], self._targets[k], self._first_of[k]
+        when, hours = times, self._call_hour[k]
+        if self.estimator == "corrected":  # held when the historical vehicle was sent
+            sent = first >= 0
+            if sent.any():
+                dispatched = pd.DatetimeIndex(self._first_time[np.maximum(first, 0)]).as_unit("ns")
+                when = pd.DatetimeIndex(times).as_unit("ns").where(~sent, dispatched).array
+                hours = np.where(sent, self._first_hour[np.maximum(first, 0)], hours)
+        hist_travel = None
+        if self.neighbourhood == "london":  # anyone who could beat the historical vehicle's time
+            hist_travel = self._time_historical(first, targets)
+            reach = np.minimum(
+                hist_travel * self._top_speed_mps * _BOUND_SLACK[0] + _BOUND_SLACK[1], _LONDON_M
+            )
+            radius = np.where(np.isnan(hist_travel), 0.0, reach)
+            idle = self.idle.at_many(when, targets.lat, targets.lon, radius_m=radius)
+        else:
+            idle = self.idle.at_many(
+                when, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km
+            )
+        if self.allocation is not None:
+            idle = self._with_allocation(idle, self.allocation.of(k), targets)
         # with the study's auction, the historical vehicle is routed in its bidders' sweep where it departs in the
         # same speed band: a many-to-one query's times are each source's own shortest path, to the millisecond
         band = self.router.band_of_hour if fast and isinstance(self.router, NetworkRouter) else None
+        if hist_travel is not None:
+            band = None  # (timed already)
         with_hist = np.zeros(len(k), dtype=bool) if band is None else (first >= 0)
         if band is not None:
-            with_hist[with_hist] = (
-                band[self._first_hour[first[with_hist]]] == band[self._call_hour[k[with_hist]]]
-            )
+            with_hist[with_hist] = band[self._first_hour[first[with_hist]]] == band[hours[with_hist]]
         with_hist &= idle.ptr[1:] > idle.ptr[:-1]
         # the sweeps' sources: each call's bidders on the road, then its historical vehicle where it shares the sweep
         position = self.engine.net.on_road(idle.lat, idle.lon)
@@ -484,8 +420,39 @@ class CallEvaluator:
             )
         sweep_ptr = np.r_[idle.ptr[:-1] + extra[:-1], len(sources)].astype(np.int64)
         return _Batch(
-            incident_ids, k, times, targets, idle, first, position, sources, sweep_ptr, at, hist_at, with_hist
+            incident_ids,
+            k,
+            times,
+            when,
+            hours,
+            targets,
+            idle,
+            first,
+            position,
+            sources,
+            sweep_ptr,
+            at,
+            hist_at,
+            with_hist,
+            hist_travel,
         )
+
+    @staticmethod
+    def _with_allocation(idle: IdleMatches, alloc: Allocated, targets: Snapped) -> IdleMatches:
+        """The calls' candidates with their first allocations', where the record says they were sent from."""
+        distance = haversine_m(targets.lat[alloc.call], targets.lon[alloc.call], alloc.lat, alloc.lon)
+        return idle.joined(alloc.call, alloc.vehicle, alloc.lat, alloc.lon, distance)
+
+    def _time_historical(
+        self, first: npt.NDArray[np.int64], targets: Snapped, skip: npt.NDArray[np.bool_] | None = None
+    ) -> npt.NDArray[np.float64]:
+        """The historical vehicles ``first`` timed from where and when they were sent (NaN: none was), but ``skip``."""
+        out = np.full(len(first), np.nan)
+        todo = first >= 0 if skip is None else (first >= 0) & ~skip
+        for c in np.flatnonzero(todo).tolist():
+            f = int(first[c])
+            out[c] = self.router.one_to_one(self._first_start[f], targets[c], depart=int(self._first_hour[f]))
+        return out
 
     def _historical_travel(
         self, b: _Batch, travel: npt.NDArray[np.float64] | None = None
@@ -494,14 +461,11 @@ class CallEvaluator:
 
         ``travel``: the batch's sweeps, which hold it where it shared its call's (:meth:`_gather`).
         """
-        out = np.full(len(b.k), np.nan)
+        if b.hist_travel is not None:
+            return b.hist_travel
+        out = self._time_historical(b.first, b.targets, skip=b.with_hist)
         if travel is not None:
             out[b.with_hist] = travel[b.hist_at]
-        for c in np.flatnonzero((b.first >= 0) & ~b.with_hist).tolist():
-            f = int(b.first[c])
-            out[c] = self.router.one_to_one(
-                self._first_start[f], b.targets[c], depart=int(self._first_hour[f])
-            )
         return out
 
     def _historical_bidder(self, b: _Batch) -> npt.NDArray[np.int64]:
@@ -518,7 +482,7 @@ class CallEvaluator:
     def _study_auctions(self, b: _Batch) -> _Picks:
         """The study's auction (travel time alone weighs, the lowest bid wins) for every call of a batch at once."""
         assert self._travel_weight is not None  # (only then)
-        travel = self.router.many_to_one_each(b.sources, b.sweep_ptr, b.targets, self._call_hour[b.k])
+        travel = self.router.many_to_one_each(b.sources, b.sweep_ptr, b.targets, b.hours)
         bidders = travel[b.at]
         pick = lowest_bids(bidders * self._travel_weight, b.idle.ptr)
         row = np.where(pick >= 0, b.idle.ptr[:-1] + pick, len(bidders))  # the last: a spare for no winner
@@ -550,7 +514,7 @@ class CallEvaluator:
                 cast(str, self._call_category[j]),
                 self._call_ccg[j],
                 b.targets[c],
-                b.times[c],
+                b.when[c],
             )
             hist_vehicle = None if f < 0 else str(self._first_vehicle[f])
             hist_observed = float("nan") if f < 0 else float(self._first_observed[f])
@@ -559,7 +523,7 @@ class CallEvaluator:
                 out.append(
                     CallEvaluation(
                         iid,
-                        when,
+                        b.times[c],
                         category,
                         ccg,
                         hist_vehicle,
@@ -590,7 +554,7 @@ class CallEvaluator:
                     historical=int(hist_idx[c]),
                     position=b.position[a:z],
                     breakdown=breakdown,
-                    hour_of_week=int(self._call_hour[j]),
+                    hour_of_week=int(b.hours[c]),
                 )
                 travel = table.values[:, table.factors.index("travel_time")]
                 winner_travel = float("inf") if pick is None else float(travel[pick])
@@ -598,10 +562,15 @@ class CallEvaluator:
             oracle = (
                 no_oracle if pick is None or bidders is None else self._oracle(bidders, pick, target, when)
             )
+            if oracle is not None and winner is not None and self._sent_first(int(b.k[c]), winner):
+                oracle = (
+                    winner_travel,
+                    0.0,
+                )  # it bid from where the record says it was sent: that is the truth
             out.append(
                 CallEvaluation(
                     incident_id=iid,
-                    call_time=when,
+                    call_time=b.times[c],
                     category=category,
                     ccg=ccg,
                     historical_vehicle=hist_vehicle,
@@ -700,6 +669,10 @@ class CallEvaluator:
             historical=historical,
             only=only,
         )
+
+    def _sent_first(self, incident: int, vehicle: int) -> bool:
+        """Whether the idle fleet's ``vehicle`` is in the first allocation of the incident at row ``incident``."""
+        return self.allocation is not None and vehicle in self.allocation.of(np.array([incident])).vehicle
 
     def _oracle(
         self, idle: IdlePositions, pick: int, target: Snapped, when: pd.Timestamp

@@ -24,7 +24,8 @@ from core.errors import DataError
 from core.records.categories import CATEGORY_A
 from core.records.incidents import Dataset, first_sent
 from core.routing.engine import RoutingEngine
-from core.study.evaluation import CallEvaluator, has_bidder
+from core.study.calls import has_bidder
+from core.study.evaluation import CallEvaluator
 from core.study.stats import Comparison, bootstrap_mean_ci, compare, wasserstein
 
 __all__ = [
@@ -239,8 +240,13 @@ class ExperimentResult:
             [
                 f"condition {self.condition}, engine {self.engine}, mechanism {self.mechanism}, seed {self.seed}",
                 f"calls evaluated: {len(self.calls):,} {self.what}; with at least one bidding {self.unit}: "
-                f"{f['n_with_bidders']:,}; without: {f['n_without_bidders']:,} ({self.share_without_bidders:.0%}, "
-                f"historical mean {f['without_bidders_historical_mean_s']:,.0f} s; they keep their vehicle, no gain)",
+                f"{f['n_with_bidders']:,}; without: {f['n_without_bidders']:,}"
+                + (
+                    f" ({self.share_without_bidders:.0%}, historical mean "
+                    f"{f['without_bidders_historical_mean_s']:,.0f} s; they keep their vehicle, no gain)"
+                    if f["n_without_bidders"]
+                    else ""
+                ),
                 f"mean simulated response (travel) time over the {c.n:,} compared calls: "
                 f"historical {c.mean_a_s:,.0f} s, "
                 f"auction {c.mean_b_s:,.0f} s; mean difference {c.mean_difference_s:,.1f} s (bootstrap 95% CI "

@@ -11,6 +11,13 @@ and the next job's dispatch (never between a dispatch and its clear). Where it w
 
 Either way, after its last job it is on its way home (as ``home-then-wait``), and a vehicle with no job at all is at
 its station. Where the vehicles table gives shifts (``07-19``, local hours), only vehicles on shift count.
+
+A vehicle on shift is not always staffed: about one vehicle-shift in seven never is, and the record cannot show it.
+``staffed=True`` (the corrected estimator's candidates) keeps only the idle intervals with *evidence of staffing*:
+those between two jobs of the same vehicle dispatched within one shift (the same day's ``07-19``, say). Before a
+shift's first job, after its last and on a shift with no job the crew may not have been there, so those are dropped.
+Where the data set logs the crews' meal breaks (its ``breaks`` table, :data:`core.records.incidents.OPTIONAL_TABLES`),
+a vehicle is not idle during its break either; without that table no one is left out for a break.
 Which model is closer to the truth is measured on the synthetic world, where the truth is known
 (:func:`core.study.negative_control.idle_position_errors`); the default is the closer one.
 
@@ -38,7 +45,7 @@ import pandas as pd
 from core.arrays import BoolArray, FloatArray, IntArray
 from core.clock import LONDON_TZ, hours_of_week
 from core.coords import METRES_PER_DEGREE, haversine_m
-from core.errors import ConfigError
+from core.errors import ConfigError, DataError
 from core.records.incidents import Dataset, as_text, epoch_ns, first_row_of
 from core.routing.engine import NetworkRouter, Router, RouteShape, RoutingEngine, points_at
 from core.routing.network import Snapped
@@ -57,6 +64,7 @@ __all__ = [
     "shift_began",
     "shift_bounds",
     "shift_hours",
+    "shift_instance",
 ]
 
 DEFAULT_AREA_KM2 = 20.0
@@ -85,6 +93,9 @@ _BOUND_SLACK_M = 1.0
 """Metres added to a bound proving a vehicle out of reach: a point interpolated in degrees is not exactly on the
 great circle the route's lengths are measured along."""
 _FAR = 1e12
+_BREAK_KEY = 1e10
+"""Seconds since the epoch stay below it (until 2286): a vehicle's row times it, plus a time, orders the breaks by
+vehicle, then time, in one sorted array (exact in a float64 for 900,000 vehicles)."""
 """Seconds standing for "before all data" / "after all data" (not inf: interval ends are bucketed by hour)."""
 
 
@@ -163,6 +174,31 @@ class IdleMatches:
     def __len__(self) -> int:
         return len(self.ptr) - 1
 
+    def joined(
+        self, call: IntArray, vehicle: IntArray, lat: FloatArray, lon: FloatArray, distance_m: FloatArray
+    ) -> IdleMatches:
+        """These matches with the rows given added (call ``call[j]``'s vehicle ``vehicle[j]``), nearest first.
+
+        A vehicle given for a call replaces its estimated row there: the corrected estimator adds the first
+        allocation's vehicles where the record says they were sent from.
+        """
+        n = len(self)
+        own = np.repeat(np.arange(n), np.diff(self.ptr))
+        given = pd.MultiIndex.from_arrays([call, vehicle])
+        keep = ~pd.MultiIndex.from_arrays([own, self.vehicle]).isin(given)
+        c = np.concatenate([own[keep], call])
+        d = np.concatenate([self.distance_m[keep], distance_m])
+        order = np.lexsort((d, c))
+        return IdleMatches(
+            ptr=np.searchsorted(c[order], np.arange(n + 1)),
+            vehicle=np.concatenate([self.vehicle[keep], vehicle])[order],
+            lat=np.concatenate([self.lat[keep], lat])[order],
+            lon=np.concatenate([self.lon[keep], lon])[order],
+            distance_m=d[order],
+            fleet_ids=self.fleet_ids,
+            fleet_types=self.fleet_types,
+        )
+
     def of(self, k: int) -> IdlePositions:
         """Call ``k``'s idle vehicles."""
         a, b = int(self.ptr[k]), int(self.ptr[k + 1])
@@ -186,11 +222,21 @@ class IdleFleet:
         *,
         profile: str = "civilian",
         model: str = DEFAULT_IDLE_MODEL,
+        staffed: bool = False,
     ) -> None:
+        """``staffed``: only the idle intervals with evidence of staffing (module docstring).
+
+        Raises
+        ------
+        ConfigError
+            For an unknown ``model``.
+        DataError
+            For ``staffed`` without the vehicles' shifts, which the evidence needs.
+        """
         if model not in IDLE_MODELS:
             msg = f"idle model {model!r} is not one of {', '.join(IDLE_MODELS)}"
             raise ConfigError(msg)
-        self.engine, self.model = engine, model
+        self.engine, self.model, self.staffed = engine, model, staffed
         self.router: Router = engine.router(profile)
         veh = ds.vehicles.reset_index(drop=True)
         self.vehicle_id = veh["vehicle_id"].astype(str).tolist()
@@ -199,9 +245,36 @@ class IdleFleet:
         self.home_lat = veh["home_station_id"].map(stations["lat"]).to_numpy(float)
         self.home_lon = veh["home_station_id"].map(stations["lon"]).to_numpy(float)
         self._shift = shift_hours(veh)
+        if staffed and self._shift is None:
+            msg = (
+                "vehicles: field 'shift' is empty, and evidence of staffing needs each vehicle's shift (07-19, say); "
+                "--neighbourhood study works without it"
+            )
+            raise DataError(msg)
+        self._shift_bounds = [shift_bounds(text) for text in veh["shift"]] if staffed else []
+        self._breaks = self._break_keys(ds.breaks) if staffed and ds.breaks is not None else None
+        """Staffed, with the data set's breaks: (vehicle * :data:`_BREAK_KEY` + start, vehicle, end), by key."""
         self._build(ds.responses)
         self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
+
+    def _break_keys(self, breaks: pd.DataFrame) -> tuple[FloatArray, IntArray, FloatArray]:
+        v = first_row_of(as_text(breaks["vehicle_id"]), self.vehicle_id).astype(np.int64)
+        start, end = epoch_ns(breaks["start_time"]) / 1e9, epoch_ns(breaks["end_time"]) / 1e9
+        key = v * _BREAK_KEY + start
+        order = np.argsort(key, kind="stable")
+        return key[order], v[order], end[order]
+
+    def _on_break(self, vehicle: IntArray, t: FloatArray) -> BoolArray:
+        """Whether vehicle ``vehicle[k]``'s crew was on a break at ``t[k]`` (s since the epoch), by the data set."""
+        if self._breaks is None:
+            return np.zeros(len(vehicle), dtype=bool)
+        key, v, end = self._breaks
+        j = np.searchsorted(key, vehicle * _BREAK_KEY + t, side="right") - 1
+        found = j >= 0
+        j = np.maximum(j, 0)
+        on: BoolArray = found & (v[j] == vehicle) & (t < end[j]) if len(key) else np.zeros(len(vehicle), bool)
+        return on
 
     def _build(self, responses: pd.DataFrame) -> None:
         v = first_row_of(as_text(responses["vehicle_id"]), self.vehicle_id)
@@ -254,6 +327,14 @@ class IdleFleet:
         ):
             idle[a] = np.concatenate([idle[a], b[never]])
         keep = idle["end"] > idle["start"]
+        if self.staffed:  # only between two jobs of one shift: the first, last and never-used intervals go
+            keep &= np.concatenate(
+                [
+                    np.zeros(first.sum(), dtype=bool),
+                    self._same_shift(v[nxt], disp[nxt], disp[nxt + 1]),
+                    np.zeros(last.sum() + len(never), dtype=bool),
+                ]
+            )
         base = {k: a[keep] for k, a in idle.items()}
         # the ends of every interval with a route, snapped in one KD-tree query (not two points a route)
         n = len(base["kind"])
@@ -296,6 +377,17 @@ class IdleFleet:
         order = np.argsort(hours, kind="stable")
         self._bucket_ids = ids[order]
         self._bucket_ptr = np.searchsorted(hours[order], np.arange(n_hours + 1))
+
+    def _same_shift(self, vehicle: IntArray, t0: FloatArray, t1: FloatArray) -> BoolArray:
+        """Whether vehicle ``vehicle[k]`` was on one and the same shift at ``t0[k]`` and ``t1[k]`` (s since epoch)."""
+        bounds = np.array([b or (0, 0) for b in self._shift_bounds], dtype=np.int64).reshape(-1, 2)
+        start_h = bounds[vehicle, 0]
+        length_h = (bounds[vehicle, 1] - start_h) % 24
+        length_h[length_h == 0] = 24
+        known = np.array([b is not None for b in self._shift_bounds], dtype=bool)[vehicle]
+        a, b = (shift_instance(t, start_h, length_h) for t in (t0, t1))
+        same: BoolArray = known & (a >= 0) & (a == b)
+        return same
 
     def prepare(self, start: datetime | pd.Timestamp, end: datetime | pd.Timestamp) -> int:
         """Route now every interval that overlaps ``[start, end)`` and needs a route; return how many were routed.
@@ -419,13 +511,13 @@ class IdleFleet:
         self,
         ids: npt.NDArray[np.int64],
         t: npt.NDArray[np.float64],
-        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float] | None = None,
+        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float | FloatArray] | None = None,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """Where the vehicle of interval ``ids[k]`` is at ``t[k]`` (module docstring).
 
-        ``near`` (lat, lon, radius_m): NaN for a vehicle on the road that is certainly farther than ``radius_m``
-        from its point (:meth:`_drop_out_of_reach`), first by the longest its route can be, then by its length: most
-        vehicles on the road near a call are never placed, and many never routed.
+        ``near`` (lat, lon, radius_m; one radius, or one a row): NaN for a vehicle on the road that is certainly
+        farther than ``radius_m`` from its point (:meth:`_drop_out_of_reach`), first by the longest its route can be,
+        then by its length: most vehicles on the road near a call are never placed, and many never routed.
         """
         iv = self.iv
         lat, lon = iv.to_lat[ids].copy(), iv.to_lon[ids].copy()  # where a fixed interval waits
@@ -462,7 +554,7 @@ class IdleFleet:
         ids: npt.NDArray[np.int64],
         driving: npt.NDArray[np.int64],
         frac: npt.NDArray[np.float64],
-        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float],
+        near: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float | FloatArray],
         length_m: npt.NDArray[np.float64],
         lat: npt.NDArray[np.float64],
         lon: npt.NDArray[np.float64],
@@ -473,7 +565,8 @@ class IdleFleet:
         ``length_m[ids[k]]`` long (unknown: kept), and its call's point is ``near`` at ``k``. A point ``d`` along
         a route is within ``d`` of its start and within the rest of the route of its end.
         """
-        iv, (n_lat, n_lon, radius_m), i = self.iv, near, ids[driving]
+        iv, (n_lat, n_lon, radius), i = self.iv, near, ids[driving]
+        radius_m = np.broadcast_to(radius, n_lat.shape)[driving]
         along = frac * length_m[i]
         from_start = haversine_m(n_lat[driving], n_lon[driving], iv.from_lat[i], iv.from_lon[i]) - along
         from_end = haversine_m(n_lat[driving], n_lon[driving], iv.to_lat[i], iv.to_lon[i])
@@ -490,15 +583,26 @@ class IdleFleet:
         *,
         area_km2: float = DEFAULT_AREA_KM2,
         box_km: float | None = None,
+        radius_m: npt.ArrayLike | None = None,
     ) -> IdleMatches:
-        """The idle vehicles of many calls, each as :meth:`at` gives them, in one pass per hour of calls."""
+        """The idle vehicles of many calls, each as :meth:`at` gives them, in one pass per hour of calls.
+
+        ``radius_m``: a circle of its own for each call instead (the corrected estimator's bound, metres).
+        """
         times = pd.DatetimeIndex(when).as_unit("ns")
         ns = times.asi8
         t = ns / 1e9  # as Timestamp.timestamp() has it, which rounds to the microsecond
         finer = np.flatnonzero(ns % 1000 != 0)
         t[finer] = [round(int(v) / 1e9, 6) for v in ns[finer]]
         c_lat, c_lon = np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
-        radius = np.sqrt(area_km2 / np.pi) * 1000 if box_km is None else box_km * 1000 / np.sqrt(2)
+        radius = np.broadcast_to(
+            np.asarray(radius_m, dtype=float)
+            if radius_m is not None
+            else np.sqrt(area_km2 / np.pi) * 1000
+            if box_km is None
+            else box_km * 1000 / np.sqrt(2),
+            c_lat.shape,
+        )
         iv = self.iv
         hour = np.clip((t - self._t0) // 3600, 0, len(self._bucket_ptr) - 2).astype(np.int64)
         local_h = None
@@ -524,10 +628,13 @@ class IdleFleet:
         pi = np.concatenate(pair_iv) if pair_iv else np.zeros(0, dtype=np.int64)
         order = np.argsort(pc, kind="stable")  # call by call, each in its hour's order
         pc, pi = pc[order], pi[order]
-        p_lat, p_lon = self._positions(pi, t[pc], near=(c_lat[pc], c_lon[pc], radius))
+        if self._breaks is not None:  # staffed, and the data set says who was on a break
+            free = ~self._on_break(iv.vehicle[pi], t[pc])
+            pc, pi = pc[free], pi[free]
+        p_lat, p_lon = self._positions(pi, t[pc], near=(c_lat[pc], c_lon[pc], radius[pc]))
         dist = haversine_m(c_lat[pc], c_lon[pc], p_lat, p_lon)
-        if box_km is None:
-            inside = dist <= radius
+        if box_km is None or radius_m is not None:
+            inside = dist <= radius[pc]
         else:
             half = box_km * 500
             dy = (p_lat - c_lat[pc]) * METRES_PER_DEGREE
@@ -580,6 +687,19 @@ def shift_hours(vehicles: pd.DataFrame) -> npt.NDArray[np.bool_] | None:
         hours = (np.arange(24) - a) % 24
         table[k] = hours < ((b - a) % 24 or 24)
     return table
+
+
+def shift_instance(t_s: FloatArray, start_h: IntArray, length_h: IntArray) -> IntArray:
+    """Which shift each time falls in: the London day its shift began, numbered from the epoch (-1: off shift).
+
+    Shifts start at ``start_h`` local time every day and last ``length_h`` hours; a ``19-07`` shift that began on a
+    Monday evening is Monday's at 06:00 on Tuesday. Local wall-clock time, so a shift keeps its hours across a clock
+    change.
+    """
+    wall = pd.to_datetime(np.asarray(t_s) * 1e9, utc=True).tz_convert(LONDON_TZ).tz_localize(None)
+    hours = np.asarray(wall.asi8, dtype=np.int64) / 3.6e12 - start_h
+    on = np.mod(hours, 24.0) < length_h
+    return np.where(on, np.floor(hours / 24.0), -1).astype(np.int64)
 
 
 def shift_bounds(text: object) -> tuple[int, int] | None:

@@ -2,7 +2,8 @@
 
 The synthetic calls are simulated with a dispatcher that always sends the truly fastest idle vehicle
 (:class:`core.dispatch.policies.FastestPolicy`: true positions, the same blue-light engine), of either type for the
-first unit of each call (``plan_types=True``: only of the type the call's plan asks for, an FRU first, say).
+first unit of each Category A call, other calls as their plans ask (``plan_types=True``: only of the type the
+call's plan asks for, an FRU first, say).
 Evaluated the study's way (:mod:`core.study.evaluation`: idle positions *estimated*, a 20 km² neighbourhood, the winner
 timed from its estimated position), such a record should show no gain at all. Whatever mean difference the method
 still reports is the method's own bias:
@@ -43,6 +44,7 @@ from core.study.stats import bootstrap_mean_ci
 __all__ = [
     "CONTROL_CONDITION",
     "ERROR_TIMES",
+    "TOLERANCE_S",
     "NegativeControl",
     "beyond_bias",
     "bias_for",
@@ -52,6 +54,9 @@ __all__ = [
     "idle_position_errors",
     "run_negative_control",
 ]
+
+TOLERANCE_S = 20.0
+"""A negative control passes when its bias's 95% CI lies within ±this (s): only then is a gain shown as a finding."""
 
 CONTROL_CONDITION = "negative-control"
 """The condition name of the negative control's result."""

@@ -20,7 +20,7 @@ from core.clock import LONDON_TZ
 from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
 from core.records.kpis import calls_waiting
-from core.study.evaluation import auction_kpis
+from core.study.calls import auction_kpis
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags

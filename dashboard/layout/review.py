@@ -15,7 +15,7 @@ from core.closed_loop.replay_world import ClosedLoopWorld
 from core.records.categories import CATEGORY_A
 from core.records.kpis import ResponseSummary
 from core.study.call_detail import CallDetail, Journey, vehicle_of
-from core.study.evaluation import AuctionKPIs
+from core.study.calls import AuctionKPIs
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
 from workers.live import LiveRecord

@@ -169,6 +169,10 @@ def test_an_experiment_with_nothing_to_compare_says_so(tmp_path: Path) -> None:
         "10",
         "--area-km2",
         "0.1",
+        "--estimator",
+        "study",
+        "--neighbourhood",
+        "study",
         "--seed",
         "3",
         "--out",
@@ -229,6 +233,21 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_pat
     left = summary["gain_beyond_bias"]
     assert 0 < left["n"] <= min(summary["n_with_bidders"], summary["method_bias_n"])
     assert "method bias (SYNTHETIC negative control" in stdout and "oracle (SYNTHETIC truth)" in stdout
+    # the corrected estimator by default, every call compared, both controls and the study's figure beside it
+    assert summary["estimator"] == "corrected" and summary["neighbourhood"] == "london"
+    assert summary["n_with_bidders"] == summary["calls"] == 40
+    negative = summary["negative_control_bias_s"]
+    assert negative["mean_s"] == summary["method_bias_s"] and negative["tolerance_s"] == 20
+    assert negative["passes"] == (negative["ci95_s"][0] >= -20 and negative["ci95_s"][1] <= 20)
+    assert ("the negative control passes" in stdout) == negative["passes"]
+    assert ("NOT A FINDING" in stdout) != negative["passes"]
+    positive = summary["positive_control_recovery"]
+    assert positive["error"] == "kth:2:0.3" and positive["days"] == 1 and "recovery_ratio" in positive
+    assert "positive control (SYNTHETIC, cheap" in stdout
+    real = summary["expected_real_gain_s"]
+    assert real["n"] == summary["n_with_bidders"] and "fire stations" in real["relation"]
+    assert "expected real gain" in stdout and "fire engines, not ambulances" in stdout
+    assert summary["study_method"]["n"] < 40 and "the study's method on the same calls" in stdout
     calls = pd.read_parquet(out / "calls.parquet")
     assert {"winner_true_travel_s", "winner_position_error_m"} <= set(calls.columns)
     # real (non-synthetic) data has no truth: the oracle is refused, and no bias is claimed

@@ -12,7 +12,7 @@ from redis import Redis
 
 from core.io.geography import ccg_outlines
 from core.records.incidents import epoch_ns
-from core.study.evaluation import auction_kpis
+from core.study.calls import auction_kpis
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.pages import display_page

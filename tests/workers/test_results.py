@@ -7,7 +7,8 @@ import pandas as pd
 from core.dispatch import read_weights
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
-from core.study.evaluation import CALL_COLUMNS, CallEvaluator
+from core.study.calls import CALL_COLUMNS
+from core.study.evaluation import CallEvaluator
 from core.study.experiments import CONDITIONS, calls_in
 from workers.results import result_rows
 

@@ -27,6 +27,7 @@ from core.dispatch.relocation import RelocationRules
 from core.errors import DataError
 from core.io.geography import load_geography
 from core.io.reference import las_stations, type1_hospitals
+from core.records.categories import CATEGORY_A
 from core.records.geography import Geography
 from core.records.incidents import Dataset, DatasetMeta
 from core.routing.engine import RoutingEngine
@@ -58,11 +59,13 @@ ATTRIBUTION = (
 )
 
 
-def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[str, int]) -> Calls:
+def _calls_for_simulation(
+    calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[str, int], delay_s: float = 0.0
+) -> Calls:
     return Calls(
         incident_id=list(calls["incident_id"]),
         t_s=np.asarray((calls["call_time"] - epoch).dt.total_seconds(), dtype=np.float64),
-        ready_s=calls["ready_s"].to_numpy(float),
+        ready_s=calls["ready_s"].to_numpy(float) + delay_s,
         lat=calls["lat"].to_numpy(float),
         lon=calls["lon"].to_numpy(float),
         ccg_idx=calls["ccg_idx"].to_numpy(np.int64),
@@ -75,7 +78,19 @@ def _calls_for_simulation(calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[s
         convey=calls["convey"].to_numpy(bool),
         handover_s=calls["handover_s"].to_numpy(float),
         second_hospital=calls["second_hospital"].to_numpy(bool),
+        category_a=calls["category"].isin(list(CATEGORY_A)).to_numpy(bool),
     )
+
+
+def _breaks_table(breaks: pd.DataFrame, vehicles: pd.DataFrame, epoch: pd.Timestamp) -> pd.DataFrame:
+    """The crews' meal breaks as a CAD logs them: the vehicle, and when it went unavailable and came back."""
+    when = {
+        name: epoch + pd.to_timedelta(np.round(breaks[col].to_numpy(float)), unit="s")
+        for name, col in (("start_time", "start_s"), ("end_time", "end_s"))
+    }
+    return pd.DataFrame(
+        {"vehicle_id": vehicles["vehicle_id"].to_numpy(object)[breaks["vehicle"].to_numpy(np.int64)], **when}
+    ).sort_values(["start_time", "vehicle_id"], kind="stable", ignore_index=True)
 
 
 def _responses_table(
@@ -143,6 +158,7 @@ def generate_world(
     batch: BatchRules | None = None,
     relocation: RelocationRules | None = None,
     demand: DemandSurface | None = None,
+    dispatch_delay_s: float = 0.0,
 ) -> SyntheticWorld:
     """Generate ``days`` of synthetic London from ``start`` (London dates), deterministically for ``seed``.
 
@@ -154,6 +170,8 @@ def generate_world(
     ``scenario`` names one of the configuration's what-ifs (a heat wave); ``batch`` serves the waiting ambulance
     requests by decision epochs (:mod:`core.dispatch.batch`; the closed loop's ``--batch-s``); ``relocation``
     and ``demand`` say where idle ambulances wait (:mod:`core.dispatch.relocation`; the closed loop's ``--relocation``).
+    ``dispatch_delay_s`` makes every call wait that much longer before it can be dispatched (the positive
+    control's late dispatcher, :mod:`core.study.positive_control`).
     """
     config = (config or read_synth_config()).with_scenario(scenario)
     dispatcher = dispatcher or read_dispatcher_model()
@@ -205,7 +223,7 @@ def generate_world(
 
     result = simulate(
         engine,
-        _calls_for_simulation(calls, epoch, config.stack_rank),
+        _calls_for_simulation(calls, epoch, config.stack_rank, dispatch_delay_s),
         fleet,
         Hospitals(
             list(hospitals["hospital_id"]),
@@ -260,6 +278,7 @@ def generate_world(
         stations=stations,
         hospitals=hospitals,
         meta=meta,
+        breaks=_breaks_table(result.breaks, vehicles, epoch),
     )
     truth = TruePositions(
         vehicles["vehicle_id"].astype(str).tolist(), fleet.station_lat, fleet.station_lon, result.moves, epoch

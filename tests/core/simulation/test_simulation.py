@@ -41,6 +41,7 @@ def calls(*rows: dict[str, object]) -> Calls:
         "convey": False,
         "handover_s": 900.0,
         "second_hospital": False,
+        "category_a": True,
     }
     full = [base | r for r in rows]
     col = lambda k, dt=float: np.array([r[k] for r in full], dtype=dt)  # noqa: E731
@@ -60,6 +61,7 @@ def calls(*rows: dict[str, object]) -> Calls:
         convey=col("convey", bool),
         handover_s=col("handover_s"),
         second_hospital=col("second_hospital", bool),
+        category_a=col("category_a", bool),
     )
 
 
@@ -205,6 +207,9 @@ def test_the_first_unit_of_either_type_when_asked(engine: RoutingEngine) -> None
     # car first then ambulance, with the ambulance nearer: either type sends the AEU, which stands for both
     assert sent({"want_fru": True}, [AEU, FRU], any_type=False) == [FRU, AEU]
     assert sent({"want_fru": True}, [AEU, FRU], any_type=True) == [AEU]
+    # "either type" is for Category A's first unit only: a green call keeps its plan's types (issue 33)
+    assert sent({"category_a": False}, [FRU, AEU], any_type=True) == [AEU]
+    assert sent({"want_fru": True, "category_a": False}, [AEU, FRU], any_type=True) == [FRU, AEU]
 
 
 def test_the_moves_replay_where_every_vehicle_was_when_sent(engine: RoutingEngine) -> None:

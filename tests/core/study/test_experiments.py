@@ -8,7 +8,8 @@ from core.dispatch import read_weights
 from core.errors import DataError
 from core.records.incidents import Dataset, first_sent
 from core.routing.engine import RoutingEngine
-from core.study.evaluation import CallEvaluator, calls_table
+from core.study.calls import calls_table
+from core.study.evaluation import CallEvaluator
 from core.study.experiments import CONDITIONS, benchmark_engines, calls_in, run_experiment
 
 
@@ -124,13 +125,13 @@ def test_the_historical_vehicle_is_the_first_sent_and_ties_go_to_the_marked_firs
 
 
 DEMO_WEEK_CALLS = "8c5913c03fd59e64"
-""":func:`core.study.evaluation.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
+""":func:`core.study.calls.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
 (blue-light, SSI, study weights) by the code before the evaluation's speed work (issue 16). A faster evaluation must
 give the same table; a deliberate change of the method changes this constant, in its own commit, saying why."""
 
 
 def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluator: CallEvaluator) -> None:
-    from core.study.evaluation import calls_fingerprint
+    from core.study.calls import calls_fingerprint
     from core.study.experiments import experiment_calls
 
     ids = experiment_calls(evaluator.ds, CONDITIONS["1W-nC"], sample=None, seed=0)
@@ -141,7 +142,7 @@ def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluat
 
 def test_the_demo_week_in_a_workers_chunks_is_the_same_table(evaluator: CallEvaluator) -> None:
     """A worker evaluates 500 calls a job with a fresh evaluator: its routes are timed ahead of its calls."""
-    from core.study.evaluation import calls_fingerprint, calls_table
+    from core.study.calls import calls_fingerprint, calls_table
     from core.study.experiments import experiment_calls
 
     fresh = CallEvaluator(evaluator.ds, evaluator.engine)

@@ -209,7 +209,8 @@ def test_routes_dropped_from_a_full_cache_are_routed_again_the_same(
     engine: RoutingEngine, demo: Dataset, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import core.study.idle
-    from core.study.evaluation import CallEvaluator, calls_fingerprint
+    from core.study.calls import calls_fingerprint
+    from core.study.evaluation import CallEvaluator
 
     calls = demo.incidents[demo.incidents["category"].isin(["red1", "red2"])]["incident_id"].tolist()[:400]
     kept = CallEvaluator(demo, engine).evaluate_many(calls)

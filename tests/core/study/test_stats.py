@@ -61,7 +61,7 @@ def test_wasserstein_matches_scipy_and_a_hand_case() -> None:
 def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
     import pandas as pd
 
-    from core.study.evaluation import auction_kpis
+    from core.study.calls import auction_kpis
 
     results = pd.DataFrame(
         {
