@@ -122,7 +122,7 @@ def main() -> None:
         app = create_app(settings, conn=conn, redis_url=url, ds=ds)
         services = app.server.extensions["bluelight"]
         started = time.perf_counter()
-        run, calls = services.submit_day(args.date, None, None)
+        run, _study, calls = services.submit_day(args.date, None, None)
         assert wait(conn, run.run_id, timeout_s=600, poll_s=0.1)
         print(
             f"bench_dashboard: {ds.meta.label}; {args.date}: {len(calls):,} calls, all London; evaluated with "

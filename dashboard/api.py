@@ -166,7 +166,7 @@ def get_call(incident_id: str) -> Response:
     if record.ready:
         body["recommendation"] = record.recommendation
         if record.recommendation is None:
-            body["reason"] = "no idle vehicle within the neighbourhood"
+            body["reason"] = "no vehicle in London is free"
     else:
         progress = s.progress(run_id)
         if progress.failures:

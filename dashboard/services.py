@@ -29,12 +29,14 @@ from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
 from core.io import open_engine
 from core.io.geography import thames_outline
+from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.live.shadow import TimeWindow
 from core.records.geography import CCG_SECTOR
 from core.records.incidents import Dataset, first_sent
 from core.routing.basemap import basemap_geojson
 from core.study.call_detail import CallDetail, parse_detail
 from core.study.idle import IdleFleet
+from core.study.rank_check import GapRelation, rank_check
 from dashboard.settings import DashboardSettings
 from workers.live import LiveRecord, read_live
 from workers.queue import (
@@ -102,6 +104,7 @@ class Services:
     _first_sent: pd.Series | None = field(default=None, repr=False)
     _token: str | None = field(default=None, repr=False)
     _basemap: tuple[bytes, bytes] | None = field(default=None, repr=False)
+    _relations: dict[str, GapRelation] = field(default_factory=dict, repr=False)
 
     def api_token(self) -> str:
         """The live API's token: the configured one, else the one generated once and kept in this Redis.
@@ -180,13 +183,22 @@ class Services:
 
     def submit_day(
         self, day: date, area: str | None, categories: list[str] | None
-    ) -> tuple[Run, pd.DataFrame]:
-        """Enqueue a day's replay (with details for the map); return the run and the day's calls."""
+    ) -> tuple[Run, Run, pd.DataFrame]:
+        """Enqueue a day's replay and the study's method on the same calls; return both runs and the day's calls.
+
+        The replay is the corrected estimator's, with details for the map; the study's run has none (its figure is
+        shown beside, labelled).
+        """
         calls = self.calls(day, area, categories)
         if calls.empty:
             msg = f"no calls on {day}" + (f" in {area}" if area else "") + f" in {self.ds.meta.label}"
             raise BluelightError(msg)
-        return self.submit(calls["incident_id"].tolist(), f"replay {day}", detail=True), calls
+        ids_ = calls["incident_id"].tolist()
+        run = self.submit(ids_, f"replay {day}", detail=True)
+        study = self.submit(
+            ids_, f"replay {day}, the study's method", detail=False, estimator="study", neighbourhood="study"
+        )
+        return run, study, calls
 
     def submit_benchmark(self, journeys: int = 2000) -> Run:
         """Enqueue the engine benchmark (one job)."""
@@ -332,6 +344,17 @@ class Services:
         """The record's idle-fleet estimate (the map's, and the one the auction's bidders get), built on first use."""
         with self._lock:
             return self._idle_fleet()
+
+    def engine_error(self, profile: str) -> GapRelation:
+        """The engine's error on real journeys, once a profile (:mod:`core.study.rank_check`, bundled LFB records)."""
+        with self._lock:
+            found = self._relations.get(profile)
+        if found is None:
+            records = read_lfb_records(*bundled_lfb_paths())
+            found = rank_check(self._idle_fleet().engine, records, profile=profile).relation
+            with self._lock:
+                self._relations[profile] = found
+        return found
 
     def _idle_fleet(self) -> IdleFleet:
         if self._idle is None:

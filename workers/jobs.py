@@ -203,7 +203,13 @@ def _lease_kept() -> Iterator[None]:
 
 
 def negative_control(
-    run_id: str, dataset: str, incident_ids: list[str], engine: str = "blue-light", mechanism: str = "ssi"
+    run_id: str,
+    dataset: str,
+    incident_ids: list[str],
+    engine: str = "blue-light",
+    mechanism: str = "ssi",
+    estimator: str = "study",
+    neighbourhood: str = "study",
 ) -> dict[str, Any]:
     """The negative control on an experiment's calls (:func:`core.study.negative_control.bias_for`), as one table.
 
@@ -221,6 +227,8 @@ def negative_control(
             score_positions=False,
             profile=engine,
             mechanism=mechanism,
+            estimator=estimator,
+            neighbourhood=neighbourhood,
         )
     except DataError as err:
         _fail(run_id, str(err))
@@ -272,15 +280,22 @@ def evaluate_calls(
     weights: dict[str, float] | None = None,
     area_km2: float = 20.0,
     detail: bool = False,
+    estimator: str = "study",
+    neighbourhood: str = "study",
 ) -> dict[str, Any]:
-    """Evaluate calls the study's way and store one result per call under the run; return a small summary.
+    """Evaluate calls and store one result per call under the run; return a small summary.
+
+    ``estimator`` and ``neighbourhood`` (:mod:`core.study.evaluation`) default to the study's, as a job queued before
+    they existed was evaluated; :func:`workers.queue.submit_calls` asks for the corrected estimator.
 
     ``detail`` also stores each call's explanation (:func:`core.study.call_detail.explain`: routes, bidders, bid
     breakdown) for the dashboard, with the live coverage factor computed whatever its weight, so that the
     breakdown a reviewer reads is real; experiments over a year leave both out.
     """
     warm = _warm_for(run_id, dataset)
-    evaluator = _evaluator(warm, run_id, engine, mechanism, weights, area_km2, detail)
+    evaluator = _evaluator(
+        warm, run_id, engine, mechanism, weights, area_km2, detail, estimator, neighbourhood
+    )
     started = time.perf_counter()
     job = get_current_job()
     written = 0
@@ -322,12 +337,20 @@ def _evaluator(
     weights: dict[str, float] | None,
     area_km2: float,
     detail: bool,
+    estimator: str = "study",
+    neighbourhood: str = "study",
 ) -> CallEvaluator:
-    """The process's evaluator for these parameters, built on first use (every one shares the idle fleet)."""
-    params = f"{engine}|{mechanism}|{sorted((weights or {}).items())}|{area_km2}|{detail}"
+    """The process's evaluator for these parameters, built on first use.
+
+    Those of one neighbourhood share the idle fleet (London-wide, only staffed vehicles are in it).
+    """
+    options = (engine, mechanism, sorted((weights or {}).items()), area_km2, detail, estimator, neighbourhood)
+    params = "|".join(map(str, options))
     evaluator = warm.evaluators.get(params)
     if evaluator is None:
-        shared_idle = next(iter(warm.evaluators.values())).idle if warm.evaluators else None
+        shared_idle = next(
+            (e.idle for e in warm.evaluators.values() if e.neighbourhood == neighbourhood), None
+        )
         try:
             evaluator = warm.evaluators[params] = CallEvaluator(
                 warm.ds,
@@ -338,6 +361,8 @@ def _evaluator(
                 area_km2=area_km2,
                 idle=shared_idle,
                 coverage=True if detail else None,
+                estimator=estimator,
+                neighbourhood=neighbourhood,
             )
         except BluelightError as err:  # bad parameters fail the same way every time: no retries
             _fail(run_id, str(err))

@@ -33,6 +33,7 @@ from core.dispatch.bids import check_weights
 from core.dispatch.mechanisms import Mechanism
 from core.errors import BluelightError, ConfigError
 from core.routing.profiles import PROFILE_NAMES
+from core.study.evaluation import ESTIMATORS, NEIGHBOURHOODS
 from workers.results import (
     BENCHMARK_KEY,
     COMPARISON_KEY,
@@ -180,17 +181,20 @@ def submit_calls(
     chunk_size: int | None = None,
     queue: str = DEFAULT_QUEUE,
     detail: bool = False,
+    estimator: str = "corrected",
+    neighbourhood: str = "london",
 ) -> Run:
     """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs.
 
     ``detail`` also stores each call's routes and bid breakdown (:func:`workers.results.read_detail`).
+    ``estimator`` and ``neighbourhood``: :mod:`core.study.evaluation`'s (the corrected estimator by default).
     ``chunk_size``: calls per job (default: :func:`chunk_size_for`).
     """
     chunk_size = chunk_size or chunk_size_for(len(incident_ids), detail=detail)
     weights = (
         dict(weights) if weights is not None else read_weights("study")
     )  # the payload says what it bids with
-    check_parameters(engine, mechanism, weights)
+    check_parameters(engine, mechanism, weights, estimator=estimator, neighbourhood=neighbourhood)
     params = {
         "dataset": dataset,
         "incidents": incident_ids,
@@ -200,6 +204,8 @@ def submit_calls(
         "area_km2": area_km2,
         "chunk_size": chunk_size,
         "detail": detail,
+        "estimator": estimator,
+        "neighbourhood": neighbourhood,
     }
     chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
     return _submit(conn, params, chunks, label, queue)
@@ -216,7 +222,14 @@ def chunk_size_for(n_calls: int, *, detail: bool = False) -> int:
     return min(max(PLAIN_CHUNK_SIZE, -(-n_calls // PLAIN_JOBS)), MAX_PLAIN_CHUNK_SIZE)
 
 
-def check_parameters(engine: str, mechanism: str, weights: dict[str, float] | None = None) -> None:
+def check_parameters(
+    engine: str,
+    mechanism: str,
+    weights: dict[str, float] | None = None,
+    *,
+    estimator: str = "corrected",
+    neighbourhood: str = "london",
+) -> None:
     """Refuse, before anything is queued, parameters every job would fail on (they would only be retried).
 
     Raises
@@ -232,6 +245,13 @@ def check_parameters(engine: str, mechanism: str, weights: dict[str, float] | No
         raise ConfigError(msg)
     if weights is not None:
         check_weights(weights, "bid weights")
+    for name, value, known in (
+        ("estimator", estimator, ESTIMATORS),
+        ("neighbourhood", neighbourhood, NEIGHBOURHOODS),
+    ):
+        if value not in known:
+            msg = f"unknown {name} {value!r} ({name}s: {', '.join(known)})"
+            raise ConfigError(msg)
 
 
 def submit_benchmark(
@@ -329,15 +349,19 @@ def submit_negative_control(
     engine: str = "blue-light",
     mechanism: str = "ssi",
     queue: str = DEFAULT_QUEUE,
+    estimator: str = "corrected",
+    neighbourhood: str = "london",
 ) -> Run:
     """Submit the negative control on an experiment's calls (SYNTHETIC data only) as one job; idempotent."""
-    check_parameters(engine, mechanism)
+    check_parameters(engine, mechanism, estimator=estimator, neighbourhood=neighbourhood)
     params = {
         "dataset": dataset,
         "job": "negative_control",
         "control_incidents": incident_ids,
         "engine": engine,
         "mechanism": mechanism,
+        "estimator": estimator,
+        "neighbourhood": neighbourhood,
     }
     return _submit(conn, params, [[CONTROL_KEY]], f"negative control ({len(incident_ids)} calls)", queue)
 
@@ -375,6 +399,8 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
             "incident_ids": meta["control_incidents"],
             "engine": meta["engine"],
             "mechanism": meta["mechanism"],
+            "estimator": meta.get("estimator", "study"),
+            "neighbourhood": meta.get("neighbourhood", "study"),
         }
     if meta.get("job") == "closed_loop_comparison":
         return "workers.jobs.closed_loop_comparison", {
@@ -411,6 +437,10 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
         "weights": meta["weights"],
         "area_km2": meta["area_km2"],
         "detail": meta.get("detail", False),
+        "estimator": meta.get(
+            "estimator", "study"
+        ),  # a run recorded before the corrected estimator: the study's
+        "neighbourhood": meta.get("neighbourhood", "study"),
     }
 
 

@@ -244,6 +244,7 @@ def lfb_experiment(
         fastest_station_calls,
         own_ground_split,
     )
+    from core.study.rank_check import expected_real_gain, rank_check
     from dashboard.figures import experiment_figure
 
     recs = read_records(records, stations)
@@ -256,6 +257,8 @@ def lfb_experiment(
         calls, LFB_CONDITION, engine=profile, mechanism=mechanism, seed=0, what=what, unit="station"
     )
     parts = own_ground_split(result)
+    relation = rank_check(road_engine(None), recs, profile=profile).relation
+    real = expected_real_gain(result.compared_gain().to_numpy(float), relation)
     calls.to_parquet(out / "calls.parquet", index=False)
     summary = {
         "label": REAL_LABEL,
@@ -267,6 +270,8 @@ def lfb_experiment(
         "skipped_rows": len(recs.skipped),
         "attribution": LFB_ATTRIBUTION,
         "assumption": "every station available at every call (the records hold no pump availability)",
+        "estimator": "the first pump to arrive (the records' own), timed at the call by the engine",
+        "expected_real_gain_s": {**real, "in_sample": True},
         **result.figures(),
         "split": {k: v.figures() for k, v in parts.items()},
     }
@@ -279,6 +284,11 @@ def lfb_experiment(
     )
     files = write_figure(fig, out / "figure")
     click.echo(result.summary())
+    low, high = real["ci95_s"]
+    click.echo(
+        f"expected real gain: {real['mean_s']:,.1f} s (95% CI {low:,.1f} to {high:,.1f}), the engine's gain through "
+        f"its error on {relation.n:,} pairs of stations of these same records (in-sample: `bluelight rank-check`)"
+    )
     click.echo(
         "assumed: every station available at every call (the records say nothing of pump availability)"
     )

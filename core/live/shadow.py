@@ -344,13 +344,21 @@ def live_bidders(
 def recommend(ev: CallEvaluator, call: LiveCall, reported: Mapping[str, Reported]) -> CallDetail:
     """The auction's recommendation for a live call, explained as the replay explains a call (no historical).
 
-    Bidders are :func:`live_bidders` within the evaluator's neighbourhood; the record's workload stands in for
-    vehicles that never reported.
+    Bidders are the :func:`live_bidders` anywhere in London that could beat the nearest one (as the crow flies):
+    no farther than the engine's top speed times its time (:meth:`~core.study.evaluation.CallEvaluator.reach_m`),
+    so the best vehicle in London is always among them, however far. The record's workload stands in for vehicles
+    that never reported.
     """
-    radius = math.sqrt(ev.area_km2 / math.pi) * 1000
-    estimate = ev.idle.at(call.call_time, call.lat, call.lon, area_km2=ev.area_km2)
-    idle, _ = live_bidders(estimate, reported, ev.vehicle_type, call.lat, call.lon, radius)
+    london = ev.reach_m(math.inf)
+    estimate = ev.idle.at(call.call_time, call.lat, call.lon, area_km2=math.pi * (float(london) / 1000) ** 2)
+    everyone, _ = live_bidders(estimate, reported, ev.vehicle_type, call.lat, call.lon, float(london))
     target = ev.engine.snap([call.lat], [call.lon])
+    idle = everyone
+    if len(everyone):
+        nearest = ev.engine.net.on_road(everyone.lat[:1], everyone.lon[:1])
+        idle = everyone.within(
+            float(ev.reach_m(ev.router.one_to_one(nearest, target, depart=call.call_time)))
+        )
     table, pick = None, None
     if len(idle):
         jobs: npt.NDArray[np.int64] = np.array(

@@ -80,6 +80,10 @@ class CallDetail(TypedDict):
     winner: Journey | None
     bidders: list[Bidder]
     different: bool
+    estimator: NotRequired[str]
+    """:data:`core.study.evaluation.ESTIMATORS`: who the historical vehicle is and when the auction was held."""
+    auction_time: NotRequired[str]
+    """When the auction was held (ISO 8601): the call time, or (corrected) the historical vehicle's dispatch."""
 
 
 def vehicle_of(journey: Journey | None) -> str | None:
@@ -141,13 +145,14 @@ def _journey(
 def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] | None = None) -> CallDetail:
     """The evaluated call ``e``, its historical vehicle, the winner and every bidder, as plain data.
 
-    ``historical`` is the first vehicle dispatched, routed from its recorded dispatch point at its dispatch time
-    (plus ``observed_s``, its recorded arrival - dispatch); ``winner`` is routed from its estimated position at the
-    call time. Either is ``None`` when there is none (no response recorded; no idle vehicle in the neighbourhood).
-    ``bidders`` are in bid order, each with its factor values and weighted contributions. ``point`` is the call's
-    place (lat, lon) for a call that is not in the data set (a live one).
+    ``historical`` is the evaluator's historical vehicle (the first sent, or the corrected estimator's first
+    arrival), routed from its recorded dispatch point at its dispatch time (plus ``observed_s``, its recorded
+    arrival - dispatch); ``winner`` is routed from its position when the auction was held (the call time, or the
+    historical vehicle's dispatch). Either is ``None`` when there is none (no response recorded; no idle vehicle
+    in the neighbourhood). ``bidders`` are in bid order, each with its factor values and weighted contributions.
+    ``point`` is the call's place (lat, lon) for a call that is not in the data set (a live one).
     """
-    incident_id, when = e.incident_id, e.call_time
+    incident_id, when = e.incident_id, e.auction_time if e.auction_time is not None else e.call_time
     lat, lon = point if point is not None else ev.call(incident_id)[1:3]
     target = ev.engine.snap([lat], [lon])
     historical = None
@@ -185,7 +190,9 @@ def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] 
             )
     return {
         "incident_id": incident_id,
-        "call_time": when.isoformat(),
+        "call_time": e.call_time.isoformat(),
+        "auction_time": when.isoformat(),
+        "estimator": ev.estimator,
         "category": e.category,
         "ccg": e.ccg,
         "lat": lat,

@@ -59,6 +59,9 @@ class CallEvaluation:
     oracle: tuple[float, float] | None = None
     """With the truth (SYNTHETIC): the winner's travel time from its true position, and how far (m) its estimated
     position was from it; NaN without a winner."""
+    auction_time: pd.Timestamp | None = None
+    """When the auction was held: the call time (the study's estimator; None says so too) or, corrected, when the
+    historical vehicle was sent."""
 
     @property
     def different(self) -> bool:

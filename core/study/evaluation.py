@@ -381,11 +381,11 @@ class CallEvaluator:
         hist_travel = None
         if self.neighbourhood == "london":  # anyone who could beat the historical vehicle's time
             hist_travel = self._time_historical(first, targets)
-            reach = np.minimum(
-                hist_travel * self._top_speed_mps * _BOUND_SLACK[0] + _BOUND_SLACK[1], _LONDON_M
-            )
-            radius = np.where(np.isnan(hist_travel), 0.0, reach)
+            unsent = np.isnan(hist_travel)
+            radius = np.where(unsent, _LONDON_M, self.reach_m(hist_travel))
             idle = self.idle.at_many(when, targets.lat, targets.lon, radius_m=radius)
+            if unsent.any():  # no historical time to bound by: the nearest candidate's, as live mode has it
+                idle = idle.within(self._nearest_bound(idle, targets, hours, unsent, radius))
         else:
             idle = self.idle.at_many(
                 when, targets.lat, targets.lon, area_km2=self.area_km2, box_km=self.box_km
@@ -436,6 +436,34 @@ class CallEvaluator:
             with_hist,
             hist_travel,
         )
+
+    def _nearest_bound(
+        self,
+        idle: IdleMatches,
+        targets: Snapped,
+        hours: npt.NDArray[np.int64],
+        calls: npt.NDArray[np.bool_],
+        radius: npt.NDArray[np.float64],
+    ) -> npt.NDArray[np.float64]:
+        """``radius``, but for ``calls`` the reach of their nearest candidate's time (:meth:`reach_m`)."""
+        out = radius.copy()
+        for c in np.flatnonzero(calls & (idle.ptr[1:] > idle.ptr[:-1])).tolist():
+            a = int(idle.ptr[c])
+            start = self.engine.net.on_road(idle.lat[a : a + 1], idle.lon[a : a + 1])
+            out[c] = self.reach_m(self.router.one_to_one(start, targets[c], depart=int(hours[c])))
+        return out
+
+    def reach_m(self, travel_s: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """How far a vehicle can be (m, as the crow flies) and still beat ``travel_s``.
+
+        The engine's top speed times it, plus 2% and 50 m (lengths and times are rounded, a station off the road
+        is measured from its node), at most all of London.
+        """
+        t = np.asarray(travel_s, dtype=float)
+        reach: npt.NDArray[np.float64] = np.minimum(
+            t * self._top_speed_mps * _BOUND_SLACK[0] + _BOUND_SLACK[1], _LONDON_M
+        )
+        return reach
 
     @staticmethod
     def _with_allocation(idle: IdleMatches, alloc: Allocated, targets: Snapped) -> IdleMatches:
@@ -534,6 +562,7 @@ class CallEvaluator:
                         0,
                         None,
                         oracle=no_oracle,
+                        auction_time=when,
                     )
                 )
                 continue
@@ -585,6 +614,7 @@ class CallEvaluator:
                     historical_type=self.vehicle_type.get(hist_vehicle) if hist_vehicle else None,
                     winner_type=None if winner is None else self.idle.vehicle_type[winner],
                     oracle=oracle,
+                    auction_time=when,
                 )
             )
         return out
@@ -686,7 +716,7 @@ class CallEvaluator:
         return self.router.one_to_one(start, target, depart=when.to_pydatetime()), error
 
     def evaluate_many(self, incident_ids: list[str]) -> pd.DataFrame:
-        """One row per call: the calls table (:func:`calls_frame`).
+        """One row per call: the calls table (:func:`~core.study.calls.calls_frame`).
 
         Built :data:`ROWS_AT_ONCE` calls at a time: a year's idle fleets at once would hold a few hundred MB more.
         The study's auction without the truth makes its rows as columns (:meth:`_table`), the others from the calls'

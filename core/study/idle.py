@@ -157,6 +157,17 @@ class IdlePositions:
     def __len__(self) -> int:
         return len(self.vehicle_id)
 
+    def within(self, radius_m: float) -> IdlePositions:
+        """Those no farther than ``radius_m`` from the call."""
+        keep = np.flatnonzero(self.distance_m <= radius_m)
+        return IdlePositions(
+            vehicle_id=[self.vehicle_id[k] for k in keep],
+            vehicle_type=[self.vehicle_type[k] for k in keep],
+            lat=self.lat[keep],
+            lon=self.lon[keep],
+            distance_m=self.distance_m[keep],
+        )
+
 
 @dataclass(frozen=True)
 class IdleMatches:
@@ -195,6 +206,20 @@ class IdleMatches:
             lat=np.concatenate([self.lat[keep], lat])[order],
             lon=np.concatenate([self.lon[keep], lon])[order],
             distance_m=d[order],
+            fleet_ids=self.fleet_ids,
+            fleet_types=self.fleet_types,
+        )
+
+    def within(self, radius_m: FloatArray) -> IdleMatches:
+        """Only the rows no farther from their call ``k`` than ``radius_m[k]``."""
+        own = np.repeat(np.arange(len(self)), np.diff(self.ptr))
+        keep = self.distance_m <= radius_m[own]
+        return IdleMatches(
+            ptr=np.searchsorted(own[keep], np.arange(len(self) + 1)),
+            vehicle=self.vehicle[keep],
+            lat=self.lat[keep],
+            lon=self.lon[keep],
+            distance_m=self.distance_m[keep],
             fleet_ids=self.fleet_ids,
             fleet_types=self.fleet_types,
         )

@@ -3,11 +3,11 @@
 The "historical" record of the synthetic world is written by a *model* of a dispatcher
 (:mod:`core.dispatch.policies`), and the study's method brings assumptions of its own; the gain the method reports
 depends on both. Each :class:`Setting` changes one assumption from the baseline
-(``core/data/synth/dispatcher.json``, the 20 km² circle, the default idle model), generates the same calls again
-(same seed: demand is on its own random streams) with that dispatcher where it changed, and evaluates every
-Category A call the study's way. The last settings replace the model by a dispatcher that sends the truly fastest
-vehicle: of the types the call's plan asks for (as the model does), and of either type first (the negative
-control, whose "gain" is the method's own bias).
+(``core/data/synth/dispatcher.json``, the corrected estimator London-wide, the default idle model), generates the
+same calls again (same seed: demand is on its own random streams) with that dispatcher where it changed, and
+evaluates every Category A call; the ``estimator`` rows the study's way instead. The last settings replace the model
+by a dispatcher that sends the truly fastest vehicle: of the types the call's plan asks for (as the model does),
+and of either type first (the negative control, whose "gain" is the estimator's own bias), evaluated both ways.
 
 SYNTHETIC: a finding here is about the model, not about any ambulance service.
 """
@@ -63,6 +63,9 @@ class Setting:
     fastest: Literal["either type", "plan's types"] | None = None
     """The negative control's dispatcher instead of the model: the truly fastest vehicle, of either type first or
     only of the types of the call's plan."""
+    estimator: str = "corrected"
+    neighbourhood: str = "london"
+    """The estimator (:mod:`core.study.evaluation`): the corrected one, London-wide, unless the setting says."""
 
 
 def settings(base: DispatcherModel | None = None) -> list[Setting]:
@@ -88,7 +91,17 @@ def settings(base: DispatcherModel | None = None) -> list[Setting]:
         ),
         Setting("choice noise", "0 s", r(b, choice_noise_s=0.0)),
         Setting("choice noise", f"{2 * b.choice_noise_s:g} s", r(b, choice_noise_s=2 * b.choice_noise_s)),
-        Setting("neighbourhood", "20 × 20 km box", b, box_km=20.0),
+        Setting(
+            "estimator", "the study's method (20 km² circle)", b, estimator="study", neighbourhood="study"
+        ),
+        Setting(
+            "estimator",
+            "the study's method, 20 × 20 km box",
+            b,
+            box_km=20.0,
+            estimator="study",
+            neighbourhood="study",
+        ),
         Setting("idle model", "interpolate (the study's)", b, idle_model="interpolate"),
         Setting(
             "all four above",
@@ -97,6 +110,14 @@ def settings(base: DispatcherModel | None = None) -> list[Setting]:
         ),
         Setting("dispatcher", "truly fastest of the plan's types", b, fastest="plan's types"),
         Setting("dispatcher", "truly fastest of either type (negative control)", b, fastest="either type"),
+        Setting(
+            "dispatcher",
+            "truly fastest of either type, the study's method",
+            b,
+            fastest="either type",
+            estimator="study",
+            neighbourhood="study",
+        ),
     ]
 
 
@@ -118,7 +139,7 @@ def run_sensitivity(
     fleet (its routes). ``progress`` is called as each setting is done.
     """
     records: dict[tuple[DispatcherModel, str | None], Dataset] = {}
-    fleets: dict[tuple[DispatcherModel, str | None, str], IdleFleet] = {}
+    fleets: dict[tuple[DispatcherModel, str | None, str, bool], IdleFleet] = {}
     rows = []
     for s in sweep if sweep is not None else settings():
         key = (s.dispatcher, s.fastest)
@@ -132,10 +153,15 @@ def run_sensitivity(
                 engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher, **extra
             )
         ds = records[key]
-        idle = fleets.get((*key, s.idle_model))
+        staffed = s.neighbourhood == "london"
+        idle = fleets.get((*key, s.idle_model, staffed))
         if idle is None:
-            idle = fleets[(*key, s.idle_model)] = IdleFleet(ds, engine, model=s.idle_model)
-        evaluator = CallEvaluator(ds, engine, box_km=s.box_km, idle=idle)
+            idle = fleets[(*key, s.idle_model, staffed)] = IdleFleet(
+                ds, engine, model=s.idle_model, staffed=staffed
+            )
+        evaluator = CallEvaluator(
+            ds, engine, box_km=s.box_km, idle=idle, estimator=s.estimator, neighbourhood=s.neighbourhood
+        )
         result = experiment_result(
             evaluator.evaluate_many(category_a_ids(ds)),
             s.assumption,

@@ -20,6 +20,8 @@ from core.study.experiments import (
     experiment_calls,
     experiment_result,
 )
+from core.study.negative_control import TOLERANCE_S
+from core.study.rank_check import expected_real_gain
 from dashboard import ids
 from dashboard.figures import engine_benchmark_figure, experiment_figure
 from dashboard.registry import callback
@@ -86,6 +88,15 @@ def submit_experiments(
                     calls, f"experiment {name} {engine}", detail=False, engine=engine, mechanism=mechanism
                 )
                 entry = {"condition": name, "engine": engine, "mechanism": mechanism, "run_id": run.run_id}
+                entry["study_run_id"] = s.submit(
+                    calls,
+                    f"experiment {name} {engine}, the study's method",
+                    detail=False,
+                    engine=engine,
+                    mechanism=mechanism,
+                    estimator="study",
+                    neighbourhood="study",
+                ).run_id
                 if s.ds.meta.synthetic:  # the method's own bias on the same calls, beside the result
                     entry["control_run_id"] = s.submit_control(calls, engine, mechanism).run_id
                 runs["experiments"].append(entry)
@@ -107,6 +118,7 @@ def _runs(raw: object) -> dict[str, Any] | None:
         isinstance(e, dict)
         and all(isinstance(e.get(k), str) for k in _ENTRY_FIELDS)
         and isinstance(e.get("control_run_id", ""), str)
+        and isinstance(e.get("study_run_id", ""), str)
         for e in entries
     )
     return (
@@ -151,10 +163,17 @@ def _ci(low_high: tuple[float, float] | list[float]) -> str:
     return "–" if not (math.isfinite(low) and math.isfinite(high)) else f"{low:,.0f}–{high:,.0f}"
 
 
-def results_table(results: list[Any], biases: list[str] | None = None) -> html.Table:
+def results_table(
+    results: list[Any],
+    biases: list[str] | None = None,
+    studies: list[str] | None = None,
+    real: list[str] | None = None,
+) -> html.Table:
     """One row per finished experiment, every sampled call counted (the LFB row labelled REAL DATA).
 
-    ``biases``: for each result, the method's own bias on the same calls (the negative control), as text.
+    The corrected estimator's figures. Per result, as text: ``biases``, its own bias on the same calls (the
+    negative control) and whether that passes; ``studies``, the study's method on the same calls; ``real``, the
+    expected real gain (the engine's error on real journeys carried in).
     """
     head = [
         "Condition",
@@ -166,7 +185,9 @@ def results_table(results: list[Any], biases: list[str] | None = None) -> html.T
         "Historical mean",
         "Auction mean",
         "Difference (bootstrap 95% CI)",
+        "Expected real gain (engine error from LFB fire engines, 95% CI)",
         "Method bias, same calls (negative control, 95% CI)",
+        "The study's method, same calls (95% CI, n)",
         "Over all calls",
         "Paired t / p",
         "Student t / p (the study's)",
@@ -176,7 +197,10 @@ def results_table(results: list[Any], biases: list[str] | None = None) -> html.T
         "Historical among bidders (share of gain)",
     ]
     rows = []
-    for r, bias in zip(results, biases or ["–"] * len(results), strict=True):
+    dashes = ["–"] * len(results)
+    for r, bias, study, gain in zip(
+        results, biases or dashes, studies or dashes, real or dashes, strict=True
+    ):
         f, c = r.figures(), r.comparison
         rows.append(
             [
@@ -189,7 +213,9 @@ def results_table(results: list[Any], biases: list[str] | None = None) -> html.T
                 _seconds(c.mean_a_s),
                 _seconds(c.mean_b_s),
                 f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)})",
+                gain,
                 bias,
+                study,
                 _seconds(f["all_calls_mean_difference_s"]),
                 f"{c.paired_t:.2f} / {c.paired_p:.3g}",
                 f"{c.student_t:.2f} / {c.student_p:.3g}",
@@ -250,9 +276,9 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
             "The page's list of runs is malformed: run them again.",
         )
     s = services()
-    run_ids = [e[k] for e in runs["experiments"] for k in ("run_id", "control_run_id") if k in e] + (
-        [runs["benchmark"]] if runs.get("benchmark") else []
-    )
+    run_ids = [
+        e[k] for e in runs["experiments"] for k in ("run_id", "control_run_id", "study_run_id") if k in e
+    ] + ([runs["benchmark"]] if runs.get("benchmark") else [])
     try:
         progress = {r: s.progress(r) for r in run_ids}
         done = sum(p.done for p in progress.values())
@@ -260,6 +286,8 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
             return (no_update,) * 5
         complete = [(e, _result(s, e)) for e in runs["experiments"] if progress[e["run_id"]].complete]
         biases = [_bias(s, e, progress) for e, r in complete if r.comparison.n > 0]
+        studies = [_study(s, e, progress) for e, r in complete if r.comparison.n > 0]
+        real = [_real_gain(s, e, r) for e, r in complete if r.comparison.n > 0]
         journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
@@ -287,7 +315,7 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         [*empty, *(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())]
     )
     total = sum(p.total for p in progress.values())
-    return str(done), str(max(total, 1)), results_table(finished, biases), figures, failures
+    return str(done), str(max(total, 1)), results_table(finished, biases, studies, real), figures, failures
 
 
 def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
@@ -303,7 +331,39 @@ def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
     c = experiment_result(
         calls, "negative control", engine=entry["engine"], mechanism=entry["mechanism"], seed=SEED
     ).comparison
+    low, high = c.mean_difference_ci95_s
+    verdict = (
+        "passes"
+        if low >= -TOLERANCE_S and high <= TOLERANCE_S
+        else f"FAILS (outside ±{TOLERANCE_S:g} s): the gain is not a finding"
+    )
+    return f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)}, n {c.n:,}): {verdict}"
+
+
+def _study(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
+    """The study's method on the entry's calls, labelled so; or why there is none yet."""
+    run = entry.get("study_run_id")
+    if run is None:
+        return "–"  # the LFB row: its one method
+    if not progress[run].complete:
+        return "running…"
+    c = experiment_result(
+        pd.DataFrame(s.results(run)),
+        entry["condition"],
+        engine=entry["engine"],
+        mechanism=entry["mechanism"],
+        seed=SEED,
+    ).comparison
     return f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)}, n {c.n:,})"
+
+
+def _real_gain(s: Any, entry: dict[str, Any], result: ExperimentResult) -> str:
+    """The engine gain through the engine's error on the bundled LFB records (in-sample for the LFB row)."""
+    real = expected_real_gain(
+        result.compared_gain().to_numpy(float), s.engine_error(entry["engine"]), seed=SEED
+    )
+    note = " (fitted on these fires)" if entry["condition"] == LFB_CONDITION else ""
+    return f"{_seconds(real['mean_s'])} ({_ci(real['ci95_s'])}){note}"
 
 
 @callback(

@@ -110,7 +110,7 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
             no_update,
         )
     try:
-        run, calls = s.submit_day(the_day, area or None, categories or None)
+        run, study, calls = s.submit_day(the_day, area or None, categories or None)
         warning = "" if s.workers_running() else NO_WORKER.format(url=s.redis_url)
     except (RedisError, BluelightError) as err:
         return None, None, user_message(err, s.redis_url), no_update
@@ -118,6 +118,7 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
     s.prepare_day(start, end)
     meta = {
         "run_id": run.run_id,
+        "study_run_id": study.run_id,
         "day": str(the_day),
         "area": area or "",
         "categories": categories or [],
@@ -220,6 +221,7 @@ def day_so_far(
     now = _clock_time(clock, run)
     try:
         results = s.results(run["run_id"])
+        study = s.results(run["study_run_id"]) if isinstance(run.get("study_run_id"), str) else None
     except RedisError:
         return (no_update,) * 4  # poll_progress says what is wrong
     world = _world(world_ready)
@@ -227,6 +229,7 @@ def day_so_far(
         "run": run["run_id"],
         "t": now.value,
         "done": len(results),
+        "study_done": 0 if study is None else len(study),
         "selected": selected,
         "world": world_ready if world else None,
     }
@@ -239,7 +242,8 @@ def day_so_far(
     so_far = results[results["call_time"] <= now] if len(results) else results
     moved = (last.get("run"), last.get("t"), last.get("world")) != (key["run"], key["t"], key["world"])
     fleet = fleet_collection((world.fleet if world else s.fleet()).at(now)) if moved else no_update
-    kpis: Any = kpi_panel(auction_kpis(so_far))
+    study_so_far = None if study is None or not len(study) else auction_kpis(study[study["call_time"] <= now])
+    kpis: Any = kpi_panel(auction_kpis(so_far), study_so_far)
     if world:
         kpis = [kpis, world_kpi_panel(world.kpis(passed), world.config)]
     return kpis, call_list(latest, results, selected), fleet, key

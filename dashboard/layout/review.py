@@ -88,6 +88,17 @@ def _card(
     )
 
 
+def estimator_note(detail: CallDetail) -> str:
+    """How this call was judged: the corrected estimator (its historical side and auction moment), or the study's."""
+    if detail.get("estimator") != "corrected":
+        return "The study's method: the vehicle flagged first, the auction at the call time."
+    held = pd.Timestamp(detail.get("auction_time") or detail["call_time"]).tz_convert(LONDON_TZ)
+    return (
+        f"Corrected estimator: the historical vehicle is the first to arrive of those sent first; the auction is "
+        f"held when it was sent ({held:%H:%M:%S}), among staffed vehicles."
+    )
+
+
 def review_cards(detail: CallDetail) -> html.Div:
     """The call, then the historical vehicle (blue) beside the auction's winner (green)."""
     when = pd.Timestamp(detail["call_time"]).tz_convert(LONDON_TZ).strftime("%a %d %b %Y %H:%M:%S")
@@ -95,7 +106,7 @@ def review_cards(detail: CallDetail) -> html.Div:
     hist_extra = [] if hist is None else [("Recorded travel", seconds(hist.get("observed_s")))]
     n = len(detail["bidders"])
     if not n:
-        verdict = "No idle vehicle in the neighbourhood."
+        verdict = "No idle vehicle could be offered."
     elif hist is None:
         verdict = "No vehicle was sent: the call was closed without one; the auction would have sent one."
     elif detail["different"]:
@@ -106,6 +117,7 @@ def review_cards(detail: CallDetail) -> html.Div:
         [
             html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
             html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
+            html.P(estimator_note(detail), className="estimator-note"),
             html.Div(
                 [
                     _card(
@@ -323,7 +335,7 @@ def bid_chart(graph_id: str) -> dcc.Graph:
 def bid_table(detail: CallDetail) -> dcc.Markdown:
     """Every bidder with each factor's value (its own unit) and the bid, lowest first; the weights on top."""
     if not detail["bidders"]:
-        return dcc.Markdown("No bids: no idle vehicle within the neighbourhood.")
+        return dcc.Markdown("No bids: no idle vehicle could be offered for this call.")
     winner = vehicle_of(detail["winner"])
     head = ["Vehicle", "Type", *[f.replace("_", " ") for f in detail["factors"]], "Bid"]
     rows = [["*weight*", "", *[f"*{w:g}*" for w in detail["weights"]], ""]]
@@ -338,8 +350,12 @@ def bid_table(detail: CallDetail) -> dcc.Markdown:
     return dcc.Markdown(_table(head, rows), className="bid-table")
 
 
-def kpi_panel(kpis: AuctionKPIs) -> dcc.Markdown:
-    """Category A (calls with a bidder), historical vs auction: mean, share within 8 minutes; share different."""
+def kpi_panel(kpis: AuctionKPIs, study: AuctionKPIs | None = None) -> dcc.Markdown:
+    """Category A (calls with a bidder), historical vs auction: mean, share within 8 minutes; share different.
+
+    The figures are the corrected estimator's; ``study``, the study's method on the same calls, is shown beside
+    them as its mean gain only: its shares within 8 minutes are its own artefact (docs/method/estimator.md).
+    """
 
     def share(x: float) -> str:
         return "–" if not math.isfinite(x) else f"{x:.0%}"
@@ -353,7 +369,13 @@ def kpi_panel(kpis: AuctionKPIs) -> dcc.Markdown:
             ["**different vehicle**", share(kpis.share_different), ""],
         ],
     )
-    note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A with a bidder"
+    note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A compared (corrected estimator)"
+    if study is not None and study.with_bidder:
+        gain = study.historical.mean_s - study.auction.mean_s
+        note += (
+            f"\n\n*The study's method* on the same calls: a gain of {seconds(gain)} over {study.with_bidder:,} "
+            "calls with a bidder, for reproduction only (the method docs say why it is no finding)."
+        )
     return dcc.Markdown(f"{table}\n\n{note}", className="kpi-table")
 
 

@@ -278,6 +278,9 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
         == by["truly fastest of the plan's types"]
     )
     assert by["truly fastest of either type (negative control)"] != by[sweep[0].value]
+    # the negative control: the corrected estimator's bias is small, the study's method's is not
+    assert abs(by["truly fastest of either type (negative control)"]) < 20
+    assert by["truly fastest of either type, the study's method"] > 100
     summary = json.loads((out / "summary.json").read_text())
     assert summary["synthetic"] is True and len(summary["rows"]) == len(sweep)
     assert (out / "figure.html").exists() and "SYNTHETIC" in stdout and "method's own bias" in stdout

@@ -138,6 +138,10 @@ def test_experiment_on_real_lfb_dispatches(tmp_path: Path) -> None:
     assert low <= summary["mean_a_s"] - summary["mean_b_s"] <= high
     calls = pd.read_parquet(out / "calls.parquet")
     assert (calls["winner_travel_s"] <= calls["historical_travel_s"] + 1e-9).all()
+    # both figures: the engine's gain, and the gain expected once its error on these records' pairs is carried in
+    real = summary["expected_real_gain_s"]
+    assert real["in_sample"] is True and real["n"] == 400 and "expected real gain" in stdout
+    assert real["ci95_s"][0] <= real["mean_s"] <= real["ci95_s"][1]
 
 
 def test_experiment_needs_a_condition_or_observed_data() -> None:

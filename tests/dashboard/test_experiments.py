@@ -38,19 +38,31 @@ def test_conditions_run_in_the_workers_and_match_the_core(
     for e in runs["experiments"]:
         finish(app, e["run_id"])
         finish(app, e["control_run_id"])  # the negative control on the same calls (synthetic data)
+        finish(app, e["study_run_id"])  # and the study's method on them
     with serving(app):
         value, maximum, table, figures, failures = poll_experiments(1, runs, None)
-    assert (value, maximum, failures) == ("62", "62", "")
+    assert (value, maximum, failures) == ("122", "122", "")  # 2 x 30 calls twice, and 2 controls
     rows = find(table, html.Tr)
     assert len(rows) == 3 and len(find(figures, dcc.Graph)) == 2
     assert "Method bias, same calls (negative control" in text(rows[0])
     services = app.server.extensions["bluelight"]
-    direct = run_experiment(CallEvaluator(services.ds, engine), CONDITIONS["1W-1C"], sample=30, seed=0)
+    corrected = {"estimator": "corrected", "neighbourhood": "london"}  # the page's runs
+    direct = run_experiment(
+        CallEvaluator(services.ds, engine, **corrected), CONDITIONS["1W-1C"], sample=30, seed=0
+    )
     assert f"{direct.comparison.mean_a_s:,.0f} s" in text(
         rows[1]
     ) and f"{direct.comparison.paired_t:.2f}" in text(rows[1])
-    bias = bias_for(services.ds, engine, direct.calls["incident_id"].tolist(), seed=0).result.comparison
-    assert f"{bias.mean_difference_s:,.0f} s (" in text(rows[1]) and f"n {bias.n:,})" in text(rows[1])
+    bias = bias_for(services.ds, engine, direct.calls["incident_id"].tolist(), seed=0, **corrected)
+    c = bias.result.comparison
+    assert f"{c.mean_difference_s:,.0f} s (" in text(rows[1]) and f"n {c.n:,}): " in text(rows[1])
+    passes = c.mean_difference_ci95_s[0] >= -20 and c.mean_difference_ci95_s[1] <= 20
+    assert ("passes" in text(rows[1])) == passes and ("not a finding" in text(rows[1])) != passes
+    # the study's method on the same calls, beside; the engine's error carried into the expected real gain
+    study = CallEvaluator(services.ds, engine).evaluate_many(direct.calls["incident_id"].tolist())
+    gain = (study["historical_travel_s"] - study["winner_travel_s"])[study["n_bidders"] > 0]
+    assert f"{gain.mean():,.0f} s (" in text(rows[1]) and f"n {len(gain):,})" in text(rows[1])
+    assert "Expected real gain" in text(rows[0]) and "The study's method, same calls" in text(rows[0])
     with serving(app):
         csv = pd.read_csv(io.StringIO(download_results(1, runs)["content"]))
     assert len(csv) == 60 and set(csv["engine"]) == {"blue-light", "civilian"}

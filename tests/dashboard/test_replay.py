@@ -69,6 +69,7 @@ def day_run(app: Dash, workers: None) -> dict:  # type: ignore[type-arg]
         run, day_calls, message, stack = start_day(DAY, AREA, None)
     assert message == ""
     finish(app, run["run_id"])
+    finish(app, run["study_run_id"])
     return {"run": run, "day_calls": day_calls, "stack": stack}
 
 
@@ -126,6 +127,12 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
             kpis
         ) and f"{expected.auction.mean_s:,.0f} s" in text(kpis)
         assert f"{expected.calls:,} calls evaluated" in text(kpis)
+        # the corrected estimator's figures; the study's method beside them, its gain only, labelled
+        assert "compared (corrected estimator)" in text(kpis) and "The study's method" in text(kpis)
+        study = auction_kpis(s.results(run["study_run_id"]))
+        gain = f"a gain of {study.historical.mean_s - study.auction.mean_s:,.0f} s ("
+        assert gain in text(kpis) and f"over {study.with_bidder:,} calls with a bidder" in text(kpis)
+        assert text(kpis).count("within 8 min") == 1  # one share within 8 minutes: the corrected estimator's
         items = find(listing, html.Button)
         assert len(items) == LIST_LENGTH
         listed = [b.id["index"] for b in items]
@@ -153,6 +160,9 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     shown = text(review)
     assert detail["historical"]["vehicle_id"] in shown and detail["winner"]["vehicle_id"] in shown
     assert "different vehicle" in shown
+    held = pd.Timestamp(detail["auction_time"]).tz_convert("Europe/London")
+    assert detail["estimator"] == "corrected" and f"held when it was sent ({held:%H:%M:%S})" in shown
+    assert detail["auction_time"] == detail["historical"]["dispatch_time"]  # the first arrival's dispatch
     lines = {r.id: r for r in routes if isinstance(r, dl.Polyline)}
     assert set(lines) == {ids.HISTORICAL_ROUTE, ids.WINNER_ROUTE}
     assert lines[ids.WINNER_ROUTE].positions == detail["winner"]["route"]

@@ -41,9 +41,11 @@ def test_details_are_stored_with_their_results(
             assert wait(conn, run.run_id, timeout_s=120)
     assert conn.hlen(key(plain.run_id, "details")) == 0
     assert conn.hlen(key(detailed.run_id, "details")) == len(ids) == read_progress(conn, detailed.run_id).done
-    evaluator = CallEvaluator(
-        demo, engine, coverage=True
-    )  # details carry the live coverage, whatever its weight
+    evaluator = (
+        CallEvaluator(  # details carry the live coverage, whatever its weight; the corrected estimator
+            demo, engine, coverage=True, estimator="corrected", neighbourhood="london"
+        )
+    )
     for iid in ids[::15]:
         stored = read_detail(conn, detailed.run_id, iid)
         assert stored is not None

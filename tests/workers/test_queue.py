@@ -64,7 +64,10 @@ def test_a_run_through_real_workers_matches_the_core(
         assert wait(conn, run.run_id, timeout_s=120)
     got = read_results(conn, run.run_id).set_index("incident_id")
     assert sorted(got.index) == sorted(ids)
-    direct = CallEvaluator(demo, engine).evaluate_many(ids).set_index("incident_id")
+    corrected = CallEvaluator(
+        demo, engine, estimator="corrected", neighbourhood="london"
+    )  # submit_calls' default
+    direct = corrected.evaluate_many(ids).set_index("incident_id")
     for col in ("historical_travel_s", "winner_travel_s", "n_bidders"):
         assert got[col].to_numpy(float) == pytest.approx(
             direct.loc[got.index, col].to_numpy(float), nan_ok=True

@@ -191,10 +191,14 @@ def test_the_live_fleet_is_what_vehicles_reported_and_the_estimate_for_the_rest(
     assert idle.lat[1] == 51.5005 and list(idle.distance_m) == sorted(idle.distance_m)
 
 
-def test_a_call_without_reports_gets_the_replays_own_choice(demo: Dataset, engine: RoutingEngine) -> None:
+def test_a_call_without_reports_gets_the_fastest_vehicle_in_london(
+    demo: Dataset, engine: RoutingEngine
+) -> None:
+    """However far: every idle vehicle of London timed one by one, the recommendation is the fastest (the study's
+    weights: travel time alone), and never slower than the study's 20 km² circle's choice."""
     ev = CallEvaluator(demo, engine, coverage=True)
     inc = demo.incidents[demo.incidents["category"].isin(["red1", "red2"])].iloc[200:260]
-    compared = 0
+    compared = beyond = 0
     for row in inc.itertuples(index=False):
         replayed = ev.evaluate(str(row.incident_id))
         live = LiveCall(
@@ -207,18 +211,26 @@ def test_a_call_without_reports_gets_the_replays_own_choice(demo: Dataset, engin
             row.ccg,
         )
         detail = recommend(ev, live, {})
-        winner = None if detail["winner"] is None else detail["winner"]["vehicle_id"]
-        assert winner == replayed.winner_vehicle and len(detail["bidders"]) == replayed.n_bidders
-        compared += replayed.winner_vehicle is not None
+        everyone = ev.idle.at(row.call_time, float(row.lat), float(row.lon), area_km2=30_000)
+        times = ev.router.many_to_one(
+            engine.net.on_road(everyone.lat, everyone.lon),
+            engine.snap([float(row.lat)], [float(row.lon)]),
+            depart=row.call_time.to_pydatetime(),
+        )
+        assert detail["winner"] is not None and len(detail["bidders"]) <= len(everyone)
+        assert detail["winner"]["travel_s"] == pytest.approx(min(times), abs=0.06)
+        if replayed.winner_vehicle is not None:
+            assert detail["winner"]["travel_s"] <= round(replayed.winner_travel_s, 1)
+            compared += 1
+        beyond += replayed.winner_vehicle is None or detail["winner"]["vehicle_id"] != replayed.winner_vehicle
         rec = recommendation(detail, pd.Timestamp("2026-12-18T12:00Z"))
         if rec is not None:
-            assert (
-                rec["eta_s"] == round(replayed.winner_travel_s, 1) and rec["bids"][0]["vehicle_id"] == winner
-            )
+            assert rec["eta_s"] == detail["winner"]["travel_s"]
+            assert rec["bids"][0]["vehicle_id"] == detail["winner"]["vehicle_id"]
             assert sum(f["contribution"] or 0 for f in rec["bids"][0]["factors"].values()) == pytest.approx(
                 rec["bids"][0]["bid"], abs=0.3
             )
-    assert compared >= 40
+    assert compared >= 30 and beyond >= 5  # calls the circle had no bidder for, or a slower one
 
 
 def test_a_reported_vehicle_at_the_door_wins_and_busy_ones_do_not_bid(
@@ -236,3 +248,19 @@ def test_a_reported_vehicle_at_the_door_wins_and_busy_ones_do_not_bid(
     after = recommend(ev, live, reported)
     assert [b["vehicle_id"] for b in after["bidders"]] == [door]
     assert after["winner"] is not None and after["winner"]["vehicle_id"] == door
+
+
+def test_null_only_when_no_vehicle_in_london_is_free(demo: Dataset, engine: RoutingEngine) -> None:
+    """The only free vehicle is 15 km away, far outside the study's circle: it is recommended. None free: None."""
+    ev = CallEvaluator(demo, engine)
+    row = demo.incidents[demo.incidents["category"] == "red1"].iloc[0]
+    live = LiveCall("L-far", row.call_time, float(row.lat), float(row.lon), "red1", None, row.ccg)
+    busy = {str(v): _reported(str(v), "off_duty") for v in demo.vehicles["vehicle_id"]}
+    far = str(demo.vehicles["vehicle_id"].iloc[0])
+    reported = {**busy, far: _reported(far, "available", float(row.lat) + 0.135, float(row.lon))}
+    detail = recommend(ev, live, reported)
+    assert detail["winner"] is not None and detail["winner"]["vehicle_id"] == far
+    assert recommendation(detail, pd.Timestamp("2026-12-18T12:00Z")) is not None
+    nobody = recommend(ev, live, busy)
+    assert nobody["winner"] is None and nobody["bidders"] == []
+    assert recommendation(nobody, pd.Timestamp("2026-12-18T12:00Z")) is None
