@@ -33,7 +33,7 @@ from core.dispatch.bids import check_weights
 from core.dispatch.mechanisms import Mechanism
 from core.errors import BluelightError, ConfigError
 from core.routing.profiles import PROFILE_NAMES
-from core.study.evaluation import ESTIMATORS, NEIGHBOURHOODS
+from core.study.evaluation import check_estimator
 from workers.results import (
     BENCHMARK_KEY,
     COMPARISON_KEY,
@@ -245,13 +245,7 @@ def check_parameters(
         raise ConfigError(msg)
     if weights is not None:
         check_weights(weights, "bid weights")
-    for name, value, known in (
-        ("estimator", estimator, ESTIMATORS),
-        ("neighbourhood", neighbourhood, NEIGHBOURHOODS),
-    ):
-        if value not in known:
-            msg = f"unknown {name} {value!r} ({name}s: {', '.join(known)})"
-            raise ConfigError(msg)
+    check_estimator(estimator, neighbourhood)
 
 
 def submit_benchmark(

@@ -67,7 +67,7 @@ from core.study.idle import (
     shift_bounds,
 )
 
-__all__ = ["ESTIMATORS", "NEIGHBOURHOODS", "CallEvaluator"]
+__all__ = ["ESTIMATORS", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
 
 ESTIMATORS = ("corrected", "study")
 """Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
@@ -76,6 +76,24 @@ NEIGHBOURHOODS = ("london", "study")
 _BOUND_SLACK = (1.02, 50.0)
 """The bound's safety margin (factor, metres): lengths and times are rounded, and a station off the road is
 measured from its node."""
+
+
+def check_estimator(estimator: str, neighbourhood: str) -> None:
+    """Refuse an estimator or a neighbourhood that is not one of :data:`ESTIMATORS`, :data:`NEIGHBOURHOODS`.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option and the values it takes.
+    """
+    for name, value, known in (
+        ("estimator", estimator, ESTIMATORS),
+        ("neighbourhood", neighbourhood, NEIGHBOURHOODS),
+    ):
+        if value not in known:
+            msg = f"{name} {value!r} is not one of {', '.join(known)}"
+            raise ConfigError(msg)
+
 
 ROWS_AT_ONCE = 20_000
 """Calls whose rows :meth:`CallEvaluator.evaluate_many` gathers before making them a table."""
@@ -194,13 +212,7 @@ class CallEvaluator:
         DataError
             For a data set without what they need (arrival times; the vehicles' shifts), naming the field.
         """
-        for name, value, known in (
-            ("estimator", estimator, ESTIMATORS),
-            ("neighbourhood", neighbourhood, NEIGHBOURHOODS),
-        ):
-            if value not in known:
-                msg = f"{name} {value!r} is not one of {', '.join(known)}"
-                raise ConfigError(msg)
+        check_estimator(estimator, neighbourhood)
         self.estimator, self.neighbourhood = estimator, neighbourhood
         self.ds, self.engine, self.mechanism, self.area_km2 = ds, engine, mechanism, area_km2
         self.box_km, self.truth = box_km, truth

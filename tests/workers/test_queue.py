@@ -13,6 +13,7 @@ from rq import Queue
 from rq.job import Job
 from rq.serializers import JSONSerializer
 
+from core.errors import ConfigError
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.study.evaluation import CallEvaluator
@@ -30,7 +31,7 @@ from workers.queue import (
     submit_calls,
     wait,
 )
-from workers.results import read_progress, read_results
+from workers.results import read_meta, read_progress, read_results
 
 
 def day_calls(demo: Dataset, n: int, offset: int = 0) -> list[str]:
@@ -50,6 +51,10 @@ def test_a_long_run_is_submitted_in_the_default_chunks(conn: Redis, demo: Datase
     ids = demo.incidents["incident_id"].tolist()
     run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="long")
     assert len(run.job_ids) == -(-len(ids) // chunk_size_for(len(ids)))
+    assert read_meta(conn, run.run_id)["estimator"] == "corrected"  # the default, recorded with the run
+    for bad in ({"estimator": "best"}, {"neighbourhood": "europe"}):  # refused before anything is queued
+        with pytest.raises(ConfigError, match="is not one of"):
+            submit_calls(conn, dataset=fingerprint, incident_ids=ids[:5], label="bad", **bad)
 
 
 @pytest.mark.slow
