@@ -269,20 +269,27 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
     )
     f = control.figures()
     low, high = f["recovery_ratio"]["ci95"]
-    passes = RECOVERY_RANGE[0] <= f["recovery_ratio"]["ratio"] <= RECOVERY_RANGE[1]
+    measurable = f["true_loss_s"]["ci95_s"][0] > 0  # a day's knock-on noise can hide the loss built in
+    passes = measurable and RECOVERY_RANGE[0] <= f["recovery_ratio"]["ratio"] <= RECOVERY_RANGE[1]
     summary["positive_control_recovery"] = {
         "error": CHEAP_ERROR,
         "start": str(span["start"]),
         "days": 1,
         **{k: f[k] for k in ("n", "true_loss_s", "estimated_loss_s", "recovery_ratio")},
+        "measurable": measurable,
         "passes": passes,
     }
-    verdict = "within" if passes else "OUTSIDE"
+    target = f"{RECOVERY_RANGE[0]:g}-{RECOVERY_RANGE[1]:g}"
+    verdict = (
+        f"{'within' if passes else 'OUTSIDE'} {target}"
+        if measurable
+        else "inconclusive: the true loss's 95% CI reaches 0 on one day (`bluelight positive-control --days 7`)"
+    )
     return [
         f"positive control (SYNTHETIC, cheap: {span['start']} only, the second-fastest vehicle for 30% of Category "
         f"A calls, against the truly fastest world): true loss {f['true_loss_s']['mean_s']:,.1f} s, estimated "
         f"{f['estimated_loss_s']['mean_s']:,.1f} s; recovery {f['recovery_ratio']['ratio']:.2f} (95% CI "
-        f"{low:.2f} to {high:.2f}), {verdict} {RECOVERY_RANGE[0]:g}-{RECOVERY_RANGE[1]:g}"
+        f"{low:.2f} to {high:.2f}), {verdict}"
     ]
 
 

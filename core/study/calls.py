@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.dispatch import BidTable
@@ -27,6 +28,7 @@ __all__ = [
     "calls_fingerprint",
     "calls_frame",
     "calls_table",
+    "category_a_gains",
     "has_bidder",
 ]
 
@@ -144,6 +146,13 @@ class AuctionKPIs:
     historical: ResponseSummary
     auction: ResponseSummary
     share_different: float
+
+
+def category_a_gains(results: pd.DataFrame) -> npt.NDArray[np.float64]:
+    """Historical minus auction time (s) of the Category A calls with a bidder and both times finite."""
+    cat_a = results[results["category"].isin(list(CATEGORY_A)) & has_bidder(results)]
+    gain: npt.NDArray[np.float64] = (cat_a["historical_travel_s"] - cat_a["winner_travel_s"]).to_numpy(float)
+    return gain[np.isfinite(gain)]
 
 
 def auction_kpis(results: pd.DataFrame) -> AuctionKPIs:

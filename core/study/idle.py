@@ -93,10 +93,10 @@ _BOUND_SLACK_M = 1.0
 """Metres added to a bound proving a vehicle out of reach: a point interpolated in degrees is not exactly on the
 great circle the route's lengths are measured along."""
 _FAR = 1e12
+"""Seconds standing for "before all data" / "after all data" (not inf: interval ends are bucketed by hour)."""
 _BREAK_KEY = 1e10
 """Seconds since the epoch stay below it (until 2286): a vehicle's row times it, plus a time, orders the breaks by
 vehicle, then time, in one sorted array (exact in a float64 for 900,000 vehicles)."""
-"""Seconds standing for "before all data" / "after all data" (not inf: interval ends are bucketed by hour)."""
 
 
 class Kind(IntEnum):

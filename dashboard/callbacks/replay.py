@@ -12,6 +12,7 @@ import math
 from datetime import date, datetime, time, timedelta
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from dash import ALL, Input, Output, State, html, no_update
 from redis.exceptions import RedisError
@@ -20,7 +21,7 @@ from core.clock import LONDON_TZ
 from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
 from core.records.kpis import calls_waiting
-from core.study.calls import auction_kpis
+from core.study.calls import auction_kpis, category_a_gains
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags
@@ -243,7 +244,9 @@ def day_so_far(
     moved = (last.get("run"), last.get("t"), last.get("world")) != (key["run"], key["t"], key["world"])
     fleet = fleet_collection((world.fleet if world else s.fleet()).at(now)) if moved else no_update
     study_so_far = None if study is None or not len(study) else auction_kpis(study[study["call_time"] <= now])
-    kpis: Any = kpi_panel(auction_kpis(so_far), study_so_far)
+    gains = category_a_gains(so_far) if len(so_far) else np.zeros(0)
+    real = float(s.engine_error("blue-light").expected(gains).mean()) if len(gains) else None
+    kpis: Any = kpi_panel(auction_kpis(so_far), study_so_far, real_gain_s=real)
     if world:
         kpis = [kpis, world_kpi_panel(world.kpis(passed), world.config)]
     return kpis, call_list(latest, results, selected), fleet, key

@@ -132,8 +132,11 @@ def _reveal(detail: CallDetail, row: training.Answer) -> html.Div:
                 className="reveal-table",
             ),
             html.P(
-                "The historical vehicle may have been further away: it was sent from where it was at its dispatch "
-                "time, not from among the idle vehicles shown.",
+                "The historical vehicle (the first to arrive of those sent first) bid too, from where it was sent: "
+                "the fleet shown is the staffed fleet at that moment (the corrected estimator)."
+                if detail.get("estimator") == "corrected"
+                else "The historical vehicle may have been further away: it was sent from where it was at its "
+                "dispatch time, not from among the idle vehicles shown (the study's method).",
                 className="muted",
             ),
         ]

@@ -350,11 +350,14 @@ def bid_table(detail: CallDetail) -> dcc.Markdown:
     return dcc.Markdown(_table(head, rows), className="bid-table")
 
 
-def kpi_panel(kpis: AuctionKPIs, study: AuctionKPIs | None = None) -> dcc.Markdown:
+def kpi_panel(
+    kpis: AuctionKPIs, study: AuctionKPIs | None = None, *, real_gain_s: float | None = None
+) -> dcc.Markdown:
     """Category A (calls with a bidder), historical vs auction: mean, share within 8 minutes; share different.
 
-    The figures are the corrected estimator's; ``study``, the study's method on the same calls, is shown beside
-    them as its mean gain only: its shares within 8 minutes are its own artefact (docs/method/estimator.md).
+    The figures are the corrected estimator's, with ``real_gain_s``, its gain once the engine's error on real
+    journeys is carried in (:mod:`core.study.rank_check`); ``study``, the study's method on the same calls, is shown
+    beside them as its mean gain only: its shares within 8 minutes are its own artefact (docs/method/estimator.md).
     """
 
     def share(x: float) -> str:
@@ -370,6 +373,10 @@ def kpi_panel(kpis: AuctionKPIs, study: AuctionKPIs | None = None) -> dcc.Markdo
         ],
     )
     note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A compared (corrected estimator)"
+    if real_gain_s is not None:
+        note += (
+            f"; expected real gain {seconds(real_gain_s)} (the engine's error on LFB fire engines carried in)"
+        )
     if study is not None and study.with_bidder:
         gain = study.historical.mean_s - study.auction.mean_s
         note += (

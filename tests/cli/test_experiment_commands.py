@@ -243,6 +243,8 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_pat
     assert ("NOT A FINDING" in stdout) != negative["passes"]
     positive = summary["positive_control_recovery"]
     assert positive["error"] == "kth:2:0.3" and positive["days"] == 1 and "recovery_ratio" in positive
+    assert positive["measurable"] == (positive["true_loss_s"]["ci95_s"][0] > 0)
+    assert ("inconclusive" in stdout) != positive["measurable"]
     assert "positive control (SYNTHETIC, cheap" in stdout
     real = summary["expected_real_gain_s"]
     assert real["n"] == summary["n_with_bidders"] and "fire stations" in real["relation"]

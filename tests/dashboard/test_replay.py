@@ -12,7 +12,7 @@ from redis import Redis
 
 from core.io.geography import ccg_outlines
 from core.records.incidents import epoch_ns
-from core.study.calls import auction_kpis
+from core.study.calls import auction_kpis, category_a_gains
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.pages import display_page
@@ -129,6 +129,9 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
         assert f"{expected.calls:,} calls evaluated" in text(kpis)
         # the corrected estimator's figures; the study's method beside them, its gain only, labelled
         assert "compared (corrected estimator)" in text(kpis) and "The study's method" in text(kpis)
+        relation = s.engine_error("blue-light")
+        real = relation.expected(category_a_gains(results)).mean()
+        assert f"expected real gain {real:,.0f} s" in text(kpis)
         study = auction_kpis(s.results(run["study_run_id"]))
         gain = f"a gain of {study.historical.mean_s - study.auction.mean_s:,.0f} s ("
         assert gain in text(kpis) and f"over {study.with_bidder:,} calls with a bidder" in text(kpis)

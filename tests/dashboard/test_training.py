@@ -54,6 +54,9 @@ def test_a_session_from_question_to_score_and_csv(app: Dash, workers: None) -> N
             row = session["answers"][-1]
             assert row["chosen_vehicle"] == chosen and row["lost_s"] >= 0  # the auction picks the fastest
             assert row["auction_vehicle"] in text(reveal) and f"{k + 1} of 3 calls answered" in text(score)
+            assert "the corrected estimator" in text(
+                reveal
+            )  # the staffed fleet when the historical vehicle went
             assert no_dispatch and not no_next
             with triggered(ids.TRAIN_DISPATCH, "n_clicks"):  # a second click on Dispatch changes nothing
                 assert update_session(1, 2, 0, DAY, chosen, session) == (no_update, no_update)
