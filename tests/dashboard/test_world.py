@@ -27,6 +27,7 @@ def test_the_closed_loop_world_replays_beside_the_record(app: Dash, workers: Non
         run, *_ = start_day(DAY, AREA, None)
     finish(app, world_run["run_id"])
     finish(app, run["run_id"])
+    finish(app, run["study_run_id"])  # (its results arriving would redraw the KPIs)
     with serving(app):
         ready, said = poll_world(1, world_run, None)
         assert ready == world_run["run_id"] and said == READY.format(config=CONFIG)
