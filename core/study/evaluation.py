@@ -18,7 +18,8 @@ That way charges the historical side with the wrong vehicle and times the two si
 ``neighbourhood="london"``: the candidates are the idle vehicles with evidence of staffing (:mod:`core.study.idle`,
 ``staffed``) anywhere in London that could beat the historical vehicle: no farther, as the crow flies, than the
 engine's top speed times its time. The historical vehicle is then always a candidate, and no call is dropped for
-want of a bidder.
+want of a bidder. The bound is on travel time: with the study's weights (travel time alone) no vehicle it leaves
+out could have won; with other factors weighted, one slower but with a lower bid could, and is left out.
 
 On synthetic data the evaluator can also be given the simulation's truth
 (:class:`~core.simulation.true_positions.TruePositions`): the winner is then also timed from where it really
