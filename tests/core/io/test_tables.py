@@ -121,3 +121,36 @@ def test_any_incidents_file_gives_a_data_set_or_our_error(
         assert "problem" in str(err) or "incidents.csv" in str(err)
         return
     assert ds.incidents["incident_id"].is_unique and len(ds.incidents) > 0
+
+
+_BREAK_CELL = st.one_of(
+    st.sampled_from(
+        ["A1", "F1", "Z9", "", "2016-01-04T10:00:00", "2016-01-04T09:00:00Z", "soon", "NaN", "1e9"]
+    ),
+    st.text(alphabet="0123456789:-T ", max_size=20),
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    header=st.sampled_from(
+        ["vehicle_id,start_time,end_time", "vehicle_id,start_time", "end_time,vehicle_id", ""]
+    ),
+    rows=st.lists(st.lists(_BREAK_CELL, min_size=3, max_size=3), max_size=4),
+)
+def test_any_breaks_file_gives_a_data_set_or_our_error(
+    tmp_path: Path, header: str, rows: list[list[str]]
+) -> None:
+    """The optional sixth table: read whole, or refused naming breaks.csv, its row and field."""
+    folder = tmp_path / "any"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / "breaks.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    try:
+        ds = read_dataset(folder)
+    except DataError as err:
+        assert "breaks.csv" in str(err)
+        return
+    assert ds.breaks is not None and len(ds.breaks) == len(rows)
+    assert set(ds.breaks["vehicle_id"]) <= set(ds.vehicles["vehicle_id"])
+    assert (ds.breaks["end_time"] >= ds.breaks["start_time"]).all()
