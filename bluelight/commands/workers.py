@@ -136,6 +136,7 @@ def _print_day_summary(results: Any, ds: Any) -> None:
     bid = cat_a[has_bidder(cat_a)]
     c = compare(bid["historical_travel_s"], bid["winner_travel_s"])
     click.echo(f"data: {ds.meta.label}")
+    click.echo("estimator: corrected, neighbourhood: london (docs: the corrected estimator)")
     click.echo(f"calls: {len(results):,}; Category A: {len(cat_a):,} ({len(bid):,} with an idle bidder)")
     click.echo(
         f"Category A mean simulated travel time: historical {c.mean_a_s:,.0f} s, auction {c.mean_b_s:,.0f} s"

@@ -12,6 +12,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from rq import Worker
 
@@ -114,3 +115,23 @@ def test_the_procfile_runs_web_and_worker_under_honcho() -> None:
         assert not (
             Path.home() / ".gunicorn" / "gunicorn.ctl"
         ).exists()  # --no-control-socket: nothing in $HOME
+
+
+def test_a_headless_replay_evaluates_a_day_with_the_corrected_estimator(tmp_path: Path) -> None:
+    """``bluelight replay`` with its own Redis and a worker: the day's Category A calls, judged the corrected way
+    (as the core judges them: the same mean travel times)."""
+    from core.io import bundled_demo_path, open_engine, read_dataset
+    from core.study.calls import category_a_gains
+    from core.study.evaluation import CallEvaluator
+
+    code, stdout, stderr = run("replay", "--date", "2016-01-05", "--ccg", "haringey", "--workers", "1")
+    assert code == 0, stderr
+    assert "estimator: corrected, neighbourhood: london" in stdout and "SYNTHETIC" in stdout
+    demo = read_dataset(bundled_demo_path())
+    ids = demo.calls_on(pd.Timestamp("2016-01-05").date(), ccgs=["haringey"])["incident_id"].tolist()
+    calls = CallEvaluator(demo, open_engine(), estimator="corrected", neighbourhood="london").evaluate_many(
+        ids
+    )
+    cat_a = calls[calls["category"].isin(["red1", "red2"])]
+    assert f"Category A: {len(cat_a):,} ({len(category_a_gains(calls)):,} with an idle bidder)" in stdout
+    assert f"historical {cat_a['historical_travel_s'].mean():,.0f} s" in stdout
