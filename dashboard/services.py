@@ -29,14 +29,13 @@ from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
 from core.io import open_engine
 from core.io.geography import thames_outline
-from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.live.shadow import TimeWindow
 from core.records.geography import CCG_SECTOR
 from core.records.incidents import Dataset, first_sent
 from core.routing.basemap import basemap_geojson
 from core.study.call_detail import CallDetail, parse_detail
 from core.study.idle import IdleFleet
-from core.study.rank_check import GapRelation, rank_check
+from core.study.rank_check import GapRelation, bundled_relation
 from dashboard.settings import DashboardSettings
 from workers.live import LiveRecord, read_live
 from workers.queue import (
@@ -350,8 +349,7 @@ class Services:
         with self._lock:
             found = self._relations.get(profile)
         if found is None:
-            records = read_lfb_records(*bundled_lfb_paths())
-            found = rank_check(self._idle_fleet().engine, records, profile=profile).relation
+            found = bundled_relation(self._idle_fleet().engine, profile=profile)
             with self._lock:
                 self._relations[profile] = found
         return found

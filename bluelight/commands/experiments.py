@@ -233,10 +233,9 @@ def _study_method(
 
 def _expected_real_gain(road: Any, result: Any, engine: str, seed: int, summary: dict[str, Any]) -> list[str]:
     """The engine gain carried through the engine's error on real journeys (:mod:`core.study.rank_check`)."""
-    from core.io.lfb import bundled_lfb_paths, read_lfb_records
-    from core.study.rank_check import expected_real_gain, rank_check
+    from core.study.rank_check import bundled_relation, expected_real_gain
 
-    relation = rank_check(road, read_lfb_records(*bundled_lfb_paths()), profile=engine, seed=seed).relation
+    relation = bundled_relation(road, profile=engine, seed=seed)
     real = expected_real_gain(result.compared_gain().to_numpy(float), relation, seed=seed)
     summary["expected_real_gain_s"] = real
     low, high = real["ci95_s"]

@@ -29,7 +29,7 @@ from core.records.categories import Category
 from core.records.geography import Geography
 from core.study.call_detail import CallDetail, explain
 from core.study.calls import CallEvaluation
-from core.study.evaluation import CallEvaluator
+from core.study.evaluation import LONDON_M, CallEvaluator
 from core.study.idle import IdlePositions
 
 __all__ = [
@@ -349,15 +349,13 @@ def recommend(ev: CallEvaluator, call: LiveCall, reported: Mapping[str, Reported
     so the best vehicle in London is always among them, however far. The record's workload stands in for vehicles
     that never reported.
     """
-    london = ev.reach_m(math.inf)
-    estimate = ev.idle.at(call.call_time, call.lat, call.lon, area_km2=math.pi * (float(london) / 1000) ** 2)
-    everyone, _ = live_bidders(estimate, reported, ev.vehicle_type, call.lat, call.lon, float(london))
+    estimate = ev.idle.at(call.call_time, call.lat, call.lon, radius_m=LONDON_M)
+    everyone, _ = live_bidders(estimate, reported, ev.vehicle_type, call.lat, call.lon, LONDON_M)
     target = ev.engine.snap([call.lat], [call.lon])
     idle = everyone
-    if len(everyone):
-        nearest = ev.engine.net.on_road(everyone.lat[:1], everyone.lon[:1])
+    if len(everyone):  # nearest first: no one farther than it can reach in its time can win
         idle = everyone.within(
-            float(ev.reach_m(ev.router.one_to_one(nearest, target, depart=call.call_time)))
+            ev.reach_beyond(float(everyone.lat[0]), float(everyone.lon[0]), target, call.call_time)
         )
     table, pick = None, None
     if len(idle):

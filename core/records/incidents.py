@@ -92,10 +92,20 @@ def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
     the record marks ``first_responder``, then the first to arrive. Sorting by time alone would let the vehicle id
     break the tie.
     """
-    second = (~responses["first_responder"].fillna(False).astype(bool)).to_numpy()
+    not_flagged, arrival = _tie_breaks(responses)
+    return _first_of_each(responses, np.lexsort((arrival, not_flagged, epoch_ns(responses["dispatch_time"]))))
+
+
+def _tie_breaks(responses: pd.DataFrame) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    """Keys that order the vehicles sent together: not flagged ``first_responder``; arrival (ns, never: last)."""
+    not_flagged = (~responses["first_responder"].fillna(False).astype(bool)).to_numpy()
     arrival = epoch_ns(responses["arrival_time"]).copy()
-    arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max  # never arrived: last
-    order = np.lexsort((arrival, second, epoch_ns(responses["dispatch_time"])))  # stable, as sort_values
+    arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max
+    return not_flagged, arrival
+
+
+def _first_of_each(responses: pd.DataFrame, order: npt.NDArray[np.int64]) -> pd.DataFrame:
+    """Each incident's first response in ``order`` (a stable sort, as ``sort_values`` would give)."""
     ordered = responses.iloc[order]
     return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
 
@@ -129,13 +139,11 @@ def first_arrived(responses: pd.DataFrame) -> pd.DataFrame:
             "first to arrive; --estimator study works without it"
         )
         raise DataError(msg)
+    not_flagged, arrival = _tie_breaks(responses)
     second = epoch_ns(responses["dispatch_time"]) // 10**9
-    not_flagged = (~responses["first_responder"].fillna(False).astype(bool)).to_numpy()
-    arrival = epoch_ns(responses["arrival_time"]).copy()
-    arrival[responses["arrival_time"].isna().to_numpy()] = np.iinfo(np.int64).max  # never arrived: last
-    order = np.lexsort((not_flagged, arrival, second))  # by second, then arrival; ties: the flagged one
-    ordered = responses.iloc[order]
-    return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
+    return _first_of_each(
+        responses, np.lexsort((not_flagged, arrival, second))
+    )  # then arrival; ties: flagged
 
 
 def _column_hash(values: pd.Series) -> bytes:

@@ -53,7 +53,7 @@ from core.dispatch.auction import bid_and_allocate
 from core.dispatch.coverage import DemandSurface
 from core.errors import ConfigError, UnknownIncidentError
 from core.records.incidents import Dataset, as_text, epoch_ns, first_arrived, first_row_of, first_sent
-from core.routing.engine import NetworkRouter, RoutingEngine
+from core.routing.engine import Departure, NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
 from core.simulation.true_positions import TruePositions
 from core.study.allocation import Allocated, FirstAllocation
@@ -68,7 +68,7 @@ from core.study.idle import (
     shift_bounds,
 )
 
-__all__ = ["ESTIMATORS", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
+__all__ = ["ESTIMATORS", "LONDON_M", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
 
 ESTIMATORS = ("corrected", "study")
 """Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
@@ -98,7 +98,7 @@ def check_estimator(estimator: str, neighbourhood: str) -> None:
 
 ROWS_AT_ONCE = 20_000
 """Calls whose rows :meth:`CallEvaluator.evaluate_many` gathers before making them a table."""
-_LONDON_M = 90_000.0
+LONDON_M = 90_000.0
 """Farther than any two points of Greater London are apart (the bound where the historical time is infinite)."""
 _WORKLOAD_WINDOW = pd.Timedelta(hours=12)
 """A vehicle's shift when the vehicles table gives none: its workload counts the jobs of the last 12 hours."""
@@ -395,7 +395,7 @@ class CallEvaluator:
         if self.neighbourhood == "london":  # anyone who could beat the historical vehicle's time
             hist_travel = self._time_historical(first, targets)
             unsent = np.isnan(hist_travel)
-            radius = np.where(unsent, _LONDON_M, self.reach_m(hist_travel))
+            radius = np.where(unsent, LONDON_M, self.reach_m(hist_travel))
             idle = self.idle.at_many(when, targets.lat, targets.lon, radius_m=radius)
             if unsent.any():  # no historical time to bound by: the nearest candidate's, as live mode has it
                 idle = idle.within(self._nearest_bound(idle, targets, hours, unsent, radius))
@@ -407,9 +407,9 @@ class CallEvaluator:
             idle = self._with_allocation(idle, self.allocation.of(k), targets)
         # with the study's auction, the historical vehicle is routed in its bidders' sweep where it departs in the
         # same speed band: a many-to-one query's times are each source's own shortest path, to the millisecond
-        band = self.router.band_of_hour if fast and isinstance(self.router, NetworkRouter) else None
-        if hist_travel is not None:
-            band = None  # (timed already)
+        # (London-wide it was timed already, for the bound)
+        router = self.router if fast and hist_travel is None else None
+        band = router.band_of_hour if isinstance(router, NetworkRouter) else None
         with_hist = np.zeros(len(k), dtype=bool) if band is None else (first >= 0)
         if band is not None:
             with_hist[with_hist] = band[self._first_hour[first[with_hist]]] == band[hours[with_hist]]
@@ -433,21 +433,21 @@ class CallEvaluator:
             )
         sweep_ptr = np.r_[idle.ptr[:-1] + extra[:-1], len(sources)].astype(np.int64)
         return _Batch(
-            incident_ids,
-            k,
-            times,
-            when,
-            hours,
-            targets,
-            idle,
-            first,
-            position,
-            sources,
-            sweep_ptr,
-            at,
-            hist_at,
-            with_hist,
-            hist_travel,
+            incident_ids=incident_ids,
+            k=k,
+            times=times,
+            when=when,
+            hours=hours,
+            targets=targets,
+            idle=idle,
+            first=first,
+            position=position,
+            sources=sources,
+            sweep_ptr=sweep_ptr,
+            at=at,
+            hist_at=hist_at,
+            with_hist=with_hist,
+            hist_travel=hist_travel,
         )
 
     def _nearest_bound(
@@ -462,9 +462,13 @@ class CallEvaluator:
         out = radius.copy()
         for c in np.flatnonzero(calls & (idle.ptr[1:] > idle.ptr[:-1])).tolist():
             a = int(idle.ptr[c])
-            start = self.engine.net.on_road(idle.lat[a : a + 1], idle.lon[a : a + 1])
-            out[c] = self.reach_m(self.router.one_to_one(start, targets[c], depart=int(hours[c])))
+            out[c] = self.reach_beyond(float(idle.lat[a]), float(idle.lon[a]), targets[c], int(hours[c]))
         return out
+
+    def reach_beyond(self, lat: float, lon: float, target: Snapped, depart: Departure) -> float:
+        """How far a vehicle can be and still beat one at (``lat``, ``lon``): :meth:`reach_m` of its time."""
+        start = self.engine.net.on_road([lat], [lon])
+        return float(self.reach_m(self.router.one_to_one(start, target, depart=depart)))
 
     def reach_m(self, travel_s: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """How far a vehicle can be (m, as the crow flies) and still beat ``travel_s``.
@@ -474,7 +478,7 @@ class CallEvaluator:
         """
         t = np.asarray(travel_s, dtype=float)
         reach: npt.NDArray[np.float64] = np.minimum(
-            t * self._top_speed_mps * _BOUND_SLACK[0] + _BOUND_SLACK[1], _LONDON_M
+            t * self._top_speed_mps * _BOUND_SLACK[0] + _BOUND_SLACK[1], LONDON_M
         )
         return reach
 

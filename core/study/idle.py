@@ -292,13 +292,12 @@ class IdleFleet:
 
     def _on_break(self, vehicle: IntArray, t: FloatArray) -> BoolArray:
         """Whether vehicle ``vehicle[k]``'s crew was on a break at ``t[k]`` (s since the epoch), by the data set."""
-        if self._breaks is None:
+        if self._breaks is None or not len(self._breaks[0]):
             return np.zeros(len(vehicle), dtype=bool)
         key, v, end = self._breaks
-        j = np.searchsorted(key, vehicle * _BREAK_KEY + t, side="right") - 1
-        found = j >= 0
-        j = np.maximum(j, 0)
-        on: BoolArray = found & (v[j] == vehicle) & (t < end[j]) if len(key) else np.zeros(len(vehicle), bool)
+        j = np.searchsorted(key, vehicle * _BREAK_KEY + t, side="right") - 1  # the latest break begun by t
+        k = np.maximum(j, 0)
+        on: BoolArray = (j >= 0) & (v[k] == vehicle) & (t < end[k])
         return on
 
     def _build(self, responses: pd.DataFrame) -> None:
@@ -686,13 +685,14 @@ class IdleFleet:
         *,
         area_km2: float = DEFAULT_AREA_KM2,
         box_km: float | None = None,
+        radius_m: float | None = None,
     ) -> IdlePositions:
         """The idle vehicles within ``area_km2`` (a circle) of (``lat``, ``lon``) at ``when``, nearest first.
 
         ``box_km`` reads the study's "within 20 km²" the other way: a square of ``box_km`` × ``box_km`` centred on
-        the call (``area_km2`` is then unused).
+        the call (``area_km2`` is then unused); ``radius_m``, a circle of that radius instead.
         """
-        return self.at_many([when], [lat], [lon], area_km2=area_km2, box_km=box_km).of(0)
+        return self.at_many([when], [lat], [lon], area_km2=area_km2, box_km=box_km, radius_m=radius_m).of(0)
 
     def everywhere(self, when: datetime | pd.Timestamp) -> IdlePositions:
         """Every idle vehicle at ``when``, wherever it is (nearest Charing Cross first)."""

@@ -30,11 +30,19 @@ from scipy.optimize import isotonic_regression
 from core.arrays import FloatArray
 from core.clock import hours_of_week
 from core.errors import DataError
-from core.io.lfb import LfbRecords
+from core.io.lfb import LfbRecords, bundled_lfb_paths, read_lfb_records
 from core.routing.engine import RoutingEngine
 from core.study.stats import bootstrap_mean_ci
 
-__all__ = ["BOOTSTRAP", "GapRelation", "RankCheck", "expected_real_gain", "fit_relation", "rank_check"]
+__all__ = [
+    "BOOTSTRAP",
+    "GapRelation",
+    "RankCheck",
+    "bundled_relation",
+    "expected_real_gain",
+    "fit_relation",
+    "rank_check",
+]
 
 BOOTSTRAP = 400
 """Resamples for the slope's CI and for :func:`expected_real_gain`'s."""
@@ -180,6 +188,11 @@ def rank_check(
         seed=seed,
     )
     return RankCheck(pairs, relation)
+
+
+def bundled_relation(engine: RoutingEngine, *, profile: str = "blue-light", seed: int = 0) -> GapRelation:
+    """The relation measured on the bundled LFB 2009 records: what an engine gain is carried through by default."""
+    return rank_check(engine, read_lfb_records(*bundled_lfb_paths()), profile=profile, seed=seed).relation
 
 
 def expected_real_gain(gain: FloatArray, relation: GapRelation, *, seed: int = 0) -> dict[str, Any]:
