@@ -7,7 +7,7 @@ threaded server) are started; ``bluelight.feed.play`` then sends the day's calls
 times real time and polls each call until its recommendation is readable. Target: p95 <= 1 s from POST to a
 readable recommendation at 10x London's load (issue 15). The message rate and the calls' rate are printed, since
 "load" is both. With ``--browser`` a headless Chromium keeps ``/live`` open meanwhile and records when each call
-shows its recommendation there (target: p95 <= 1.5 s after the POST).
+shows its recommendation there (target: p95 <= 1.5 s after the POST). Writes ``bench/results/live.json``.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ from core.io import read_dataset
 from core.io.dataset import bundled_demo_path
 from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser
+from results import write_result
+from speed_probe import probe_s
 from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect
 
@@ -86,6 +88,16 @@ def main() -> None:
     p95 = p.get("p95", float("inf"))
     verdict = "met" if p95 <= 1.0 and args.speed >= 10 else "MISSED"
     print(f"target p95 <= 1000 ms at x10: {verdict} ({p95 * 1000:.0f} ms)")
+    rows = [
+        {
+            "what": f"POST to a readable recommendation at x{args.speed:g}, p95",
+            "measured": p95 * 1000,
+            "unit": "ms",
+            "target": "<= 1000 (at x10)",
+            "met": verdict == "met",
+            "n": len(report.latency_s),
+        }
+    ]
     if args.browser:
         shown = np.array([seen[i] / 1000 - t for i, t in report.posted_at.items() if i in seen])
         missing = len(report.posted_at) - len(shown)
@@ -95,6 +107,24 @@ def main() -> None:
         page95 = float(np.percentile(shown, 95)) if len(shown) else float("inf")
         verdict = "met" if page95 <= 1.5 and not missing else "MISSED"
         print(f"target p95 <= 1500 ms on the page: {verdict} ({page95 * 1000:.0f} ms)")
+        rows.append(
+            {
+                "what": "POST to shown on /live in Chromium, p95",
+                "measured": page95 * 1000,
+                "unit": "ms",
+                "target": "<= 1500",
+                "met": verdict == "met",
+                "n": len(shown),
+            }
+        )
+    write_result(
+        "live",
+        f"{ds.meta.label}, {args.date} from {args.start_hour:g} h for {args.hours:g} h fed into the live API at "
+        f"x{args.speed:g} through 2 real workers",
+        rows,
+        probe_s=probe_s(),
+        data=ds.meta.label,
+    )
 
 
 if __name__ == "__main__":
