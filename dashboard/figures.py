@@ -283,9 +283,17 @@ FACTOR_COLOURS = {
 
 
 def stack_sparkline(
-    at: pd.DatetimeIndex, waiting: npt.NDArray[np.int64], *, synthetic: bool
+    at: pd.DatetimeIndex,
+    waiting: npt.NDArray[np.int64],
+    *,
+    synthetic: bool,
+    reap_level: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
-    """Calls waiting for a vehicle over a day (:func:`core.records.kpis.calls_waiting`), for the replay page."""
+    """Calls waiting for a vehicle over a day (:func:`core.records.kpis.calls_waiting`), for the replay page.
+
+    ``reap_level``, the escalation level in force at each time (:func:`core.records.calibration.reap_level_at`),
+    is drawn as a step line on its own axis, when the data set records one.
+    """
     local = [t.strftime("%Y-%m-%d %H:%M") for t in at.tz_convert(LONDON_TZ)]
     peak = int(waiting.max(initial=0))
     fig = go.Figure(
@@ -297,11 +305,29 @@ def stack_sparkline(
             fill="tozeroy",
             fillcolor="rgba(211,47,47,.15)",
             hovertemplate="%{x|%H:%M}: %{y} waiting<extra></extra>",
+            name="calls waiting",
         )
     )
+    title = f"calls waiting (peak {peak})"
+    if reap_level is not None:
+        fig.add_trace(
+            go.Scatter(
+                x=local,
+                y=[int(v) for v in reap_level],
+                mode="lines",
+                line={"color": "#37474f", "width": 1.2, "shape": "hv", "dash": "dot"},
+                yaxis="y2",
+                hovertemplate="%{x|%H:%M}: REAP level %{y}<extra></extra>",
+                name="REAP level",
+            )
+        )
+        fig.update_layout(
+            yaxis2={"overlaying": "y", "side": "right", "range": [0.5, 4.5], "dtick": 1, "showgrid": False}
+        )
+        title += f" · REAP level up to {int(reap_level.max(initial=1))}"
     fig.update_layout(
         title={
-            "text": f"calls waiting (peak {peak})" + (" · SYNTHETIC" if synthetic else ""),
+            "text": title + (" · SYNTHETIC" if synthetic else ""),
             "font": {"size": 12},
         },
         height=110,

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+from datetime import date, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,13 @@ NETWORKS = DATA / "networks"
 TINY_NETWORKS = sorted(p.name for p in NETWORKS.iterdir() if (p / "edges.csv").exists())
 WESTMINSTER = DATA / "westminster_drive_osmnx.graphml"
 DASHBOARD_TESTS = Path(__file__).parent / "dashboard"
+DEMO_START = date.fromisoformat(json.loads((bundled_demo_path() / "dataset.json").read_text())["start"])
+"""The bundled demo week's Monday (chosen by the median-week rule, not fixed): tests name its days from it."""
+
+
+def demo_day(k: int) -> date:
+    """Day ``k`` of the bundled demo week (0: its Monday)."""
+    return DEMO_START + timedelta(days=k)
 
 
 SLOW = os.environ.get("BLUELIGHT_SLOW") == "1"

@@ -87,10 +87,10 @@ def test_the_dashboard_talks_to_workers_through_the_queue_only() -> None:
 
 def test_the_docs_document_every_column() -> None:
     """The data-set format page's tables stay true to the schema."""
-    from core.records.incidents import TABLES
+    from core.records.incidents import OPTIONAL_TABLES, TABLES
 
     readme = (Path(__file__).parents[1] / "docs" / "data" / "datasets.md").read_text()
-    for table, columns in TABLES.items():
+    for table, columns in {**TABLES, **OPTIONAL_TABLES}.items():
         assert f"`{table}`" in readme
         for col in columns:
             name = (

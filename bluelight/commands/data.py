@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import click
@@ -48,6 +48,11 @@ from bluelight.options import (
     metavar="NAME",
     help="A what-if of the calibration file (heatwave: demand and handovers times its factors).",
 )
+@click.option(
+    "--median-week",
+    is_flag=True,
+    help="Only the week of --year whose Category A volume is the median one (the demo week's rule).",
+)
 def generate(
     year: int,
     out: Path,
@@ -57,6 +62,7 @@ def generate(
     days: int | None,
     fmt: str,
     scenario: str | None,
+    median_week: bool,
 ) -> None:
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
@@ -65,9 +71,12 @@ def generate(
     from core.io import open_engine
     from core.io.dataset import write_dataset
     from core.simulation.synth import generate_dataset, read_synth_config
+    from core.simulation.synth.demo_week import median_week as choose_week
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
+    if median_week and start is not None:
+        raise click.UsageError("--median-week chooses the week itself: leave out --start and --days")
     try:
         config = read_synth_config().with_scenario(scenario)
     except ConfigError as err:
@@ -75,6 +84,15 @@ def generate(
     output_folder(out, force=force)
     first = start.date() if start else date(year, 1, 1)
     n_days = days or (date(year + 1, 1, 1) - first).days
+    if median_week:
+        week = choose_week(year, seed, config)
+        first, n_days = week.start, 7
+        weeks = week.year_weeks.values()
+        click.echo(
+            f"the median week of {year} (seed {seed}): {first:%d %b} to {first + timedelta(days=6):%d %b}, "
+            f"{week.category_a:,} Category A calls; the year's {len(weeks)} weeks: median {week.median:,.0f}, "
+            f"{min(weeks):,}-{max(weeks):,}. Chosen by volume, not by waits"
+        )
     engine = open_engine()
     expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
     with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
@@ -138,7 +156,8 @@ def validate(positional: Path | None, data_dir: Path | None, max_problems: int) 
 def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: Path | None) -> None:
     """A data set's figures beside the published ones, per category, and the stack of waiting calls by hour.
 
-    Every category's mean, 90th centile and share within target is set beside LAS's AmbSYS figures (a stated proxy).
+    Every category's mean, 90th centile and share within target (on the category's own clock) is set beside LAS's
+    AmbSYS figures (a stated proxy); then the calibration targets, each with its published value and residual.
     """
     from bluelight.export import write_figure, write_json
     from core.records.calibration import calibration_document, calibration_report
@@ -171,6 +190,20 @@ def calibrate_report(positional: Path | None, data_dir: Path | None, json_path: 
     stack = doc["waiting_calls_by_hour"]
     click.echo("\ncalls waiting for a first vehicle, mean by hour of day (London time):")
     click.echo("  " + " ".join(f"{h:02d}:{w:4.1f}" for h, w in enumerate(stack)))
+    if doc["reap_level_by_hour"] is not None:
+        click.echo("REAP level in force, mean by hour of day (London time):")
+        click.echo("  " + " ".join(f"{h:02d}:{w:4.1f}" for h, w in enumerate(doc["reap_level_by_hour"])))
+    click.echo(f"\n{'target':44s} {'published':>10s} {'data set':>10s} {'residual':>9s} {'':>6s}  source")
+    for t in doc["targets"]:
+        share = t["target"].startswith(("Category A", "transport")) or "utilisation" in t["target"]
+        fmt = "{:.1%}" if share else ("{:.2f}" if "per incident" in t["target"] else "{:,.0f}")
+        cells = [
+            "n/a" if v is None else fmt.format(v) for v in (t["published"], t["synthetic"], t["residual"])
+        ]
+        rel = "" if t["relative"] is None or share else f"{t['relative']:+.0%}"
+        click.echo(
+            f"{t['target']:44s} {cells[0]:>10s} {cells[1]:>10s} {cells[2]:>9s} {rel:>6s}  {t['source']}"
+        )
     if json_path is not None:
         write_json(json_path, doc)
         stem = json_path.with_name(json_path.stem + "_waiting")

@@ -18,8 +18,8 @@ import numpy as np
 import numpy.typing as npt
 
 from core.bundled import bundled_path
+from core.config import read_config
 from core.errors import ConfigError
-from core.io.config import read_config
 from core.routing.engine import Router
 from core.routing.network import Snapped
 

@@ -1,17 +1,21 @@
 """Dispatch policies for the fleet simulation (:class:`core.dispatch.policy.DispatchPolicy`).
 
-:class:`HistoricalDispatcher` is a *model* of how a human dispatcher with a CAD chose vehicles in 2016, used to
-write the synthetic "historical" record; it is not the truth. Its parameters live in one file,
-``core/data/synth/dispatcher.json``:
+:class:`HistoricalDispatcher` is a *model* of how a London dispatcher with a CAD chose vehicles in 2016, used to
+write the synthetic "historical" record; it is not the truth. The rule it follows is 2016's (REFERENCES.md): for
+Category A the nearest available resource of any type, then a transport-capable vehicle if that one cannot
+convey, and a second resource for Red 1 where one is free (the simulation asks for those units:
+:mod:`core.simulation.events`). Where it errs is a set of named assumptions, each a parameter of
+``core/data/synth/dispatcher.json`` with its source there, each varied by ``bluelight sensitivity``:
 
-- knowledge: the CAD shows where vehicles on the move were ``avl_lag_s`` ago (the simulation supplies these
+- ``avl_lag_s``: the CAD shows where vehicles on the move were that long ago (the simulation supplies these
   reported positions), and stations exactly;
-- estimates: travel times by the ``civilian`` profile (a route planner without blue-light speeds), not the
-  emergency engine;
-- home-CCG preference: ``home_ccg_penalty_s`` added to the estimate of a vehicle whose home station lies in
-  another CCG than the call;
-- imperfection: Gumbel noise of scale ``choice_noise_s`` on every estimate, so that the fastest vehicle is
-  sometimes not the one sent (a softmax choice over the candidates).
+- ``estimate_profile``: the travel times the CAD ranks by (``blue-light``: the engine's emergency profile);
+- ``home_ccg_penalty_s``: added to the estimate of a vehicle whose home station lies in another CCG than the call,
+  for calls below Category A only (dispatchers kept vehicles in their home CCG; Category A took the nearest);
+- ``choice_noise_s``: Gumbel noise of this scale on every estimate (a softmax choice over the candidates): the
+  misjudgements no rule explains;
+- ``offer_returning``: whether a crew driving back to its station is offered before it arrives; without, a
+  station vehicle is preferred to any returning one.
 
 :class:`FastestPolicy` sends the candidate with the shortest true blue-light time: the ideal the auction aims at.
 :class:`AuctionPolicy` lets the candidates bid (:mod:`core.dispatch`) for the closed loop: the auction's choices
@@ -28,13 +32,13 @@ import numpy as np
 import pandas as pd
 
 from core.bundled import bundled_path
+from core.config import read_config
 from core.coords import haversine_m
 from core.dispatch.auction import bid_and_allocate
 from core.dispatch.bids import BidContext, Bidders, CallInfo
 from core.dispatch.coverage import DemandSurface
 from core.dispatch.policy import Candidates, Request, VehicleType
 from core.errors import ConfigError
-from core.io.config import read_config
 from core.routing.engine import RoutingEngine
 
 __all__ = [
@@ -55,6 +59,7 @@ class DispatcherModel:
     choice_noise_s: float
     avl_lag_s: float
     candidates_k: int
+    offer_returning: bool = True
 
 
 def read_dispatcher_model(path: Path | None = None) -> DispatcherModel:
@@ -69,8 +74,17 @@ def read_dispatcher_model(path: Path | None = None) -> DispatcherModel:
             choice_noise_s=float(doc["choice_noise_s"]),
             avl_lag_s=float(doc["avl_lag_s"]),
             candidates_k=int(doc["candidates_k"]),
+            offer_returning=_flag(doc["offer_returning"], path, "offer_returning"),
         ),
     )
+
+
+def _flag(value: object, path: Path, field: str) -> bool:
+    """A JSON true or false (``"false"`` would read as true)."""
+    if not isinstance(value, bool):
+        msg = f"{path.name}, field {field!r}: true or false, not {value!r}"
+        raise ConfigError(msg)
+    return value
 
 
 class HistoricalDispatcher:
@@ -82,10 +96,14 @@ class HistoricalDispatcher:
         self.rng = rng
 
     def choose(self, request: Request, candidates: Candidates) -> int | None:
-        """The candidate with the lowest noisy, home-biased civilian estimate from its reported position."""
+        """The candidate with the lowest noisy estimate from its reported position (module docstring)."""
+        m = self.model
         est = self.router.many_to_one(candidates.reported, request.target, depart=request.hour)
-        est = est + self.model.home_ccg_penalty_s * (candidates.home_ccg_idx != request.ccg_idx)
-        est = est + self.model.choice_noise_s * self.rng.gumbel(size=len(est))
+        if not request.category_a:
+            est = est + m.home_ccg_penalty_s * (candidates.home_ccg_idx != request.ccg_idx)
+        est = est + m.choice_noise_s * self.rng.gumbel(size=len(est))
+        if not m.offer_returning and candidates.at_station.any():
+            est = np.where(candidates.at_station, est, np.inf)
         return int(est.argmin())
 
 

@@ -12,8 +12,11 @@ marked there as sourced or assumed):
    call starves while ambulances stand idle (the documented exception to rule 1). A new call is offered the idle
    vehicles nearest it, at any distance. A fast-response car takes only calls of priority ``fru_up_to`` or better
    that have no unit yet, and only within reach (a car cannot convey); such a call that finds no ambulance is
-   sent an idle car at once. Since a vehicle goes idle only when the stack holds nothing it may take, a new call
-   finding an idle vehicle never jumps a more urgent call that vehicle could serve.
+   sent an idle car at once. With ``cars_lower_if_no_category_a`` a car may also take (or be sent at once to) a
+   less urgent call that has no unit yet and found no idle ambulance, within reach, but only while no call of
+   priority ``fru_up_to`` or better waits on the stack: cars are kept for Category A. Since a vehicle goes idle
+   only when the stack holds nothing it may take, a new call finding an idle vehicle never jumps a more urgent
+   call that vehicle could serve.
 3. **Diversion.** A call of priority ``divert_up_to`` or better that finds no idle ambulance may take one that is
    on its way to (not yet at) a call of priority ``divert_from`` or worse, and strictly less urgent than itself:
    the nearest within its reach. That vehicle is stood down (the record shows it dispatched, no arrival) and, free
@@ -61,6 +64,9 @@ class StackRules:
     welfare_every_s: float = 3600.0
     welfare_cancel_share: float = 0.0
     welfare_upgrade_share: float = 0.0
+    cars_lower_if_no_category_a: bool = False
+    """Cars are kept for calls of priority ``fru_up_to`` or better; with this, a car may take a less urgent call
+    that found no idle ambulance, but only while no call that urgent waits on the stack (rule 2)."""
 
     def __post_init__(self) -> None:
         if len(self.reach_m) != len(PRIORITY) or any(not r > 0 for r in self.reach_m):

@@ -7,13 +7,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.bundled import bundled_path
 from core.clock import LONDON_TZ
 from core.errors import DataError
-from core.records.categories import TARGET_S, Category
-from core.records.incidents import Dataset, first_sent
+from core.records.categories import CATEGORY_A, TARGET_S, Category
+from core.records.incidents import Dataset, epoch_ns, first_sent
 from core.records.kpis import ResponseSummary, calls_waiting, response_times, summarise
 
 __all__ = [
@@ -23,8 +24,13 @@ __all__ = [
     "CalibrationRow",
     "calibration_document",
     "calibration_report",
+    "calibration_targets",
     "pooled_summary",
     "published_arp",
+    "reap_level_at",
+    "reap_level_by_hour",
+    "transport_within",
+    "utilisation",
     "waiting_calls_by_hour",
 ]
 
@@ -201,6 +207,121 @@ def pooled_summary(times: pd.DataFrame, categories: tuple[str, ...]) -> Response
     return ResponseSummary(s.n, s.mean_s, s.p90_s, within, s.target_s)
 
 
+TRANSPORT_TARGET_S = 19 * 60
+"""The 2016 standard: a transport-capable vehicle within 19 minutes (of the clock start) for 95% of Category A."""
+
+
+def transport_within(ds: Dataset, target_s: float = TRANSPORT_TARGET_S) -> float:
+    """Share of attended Category A incidents whose first ambulance (AEU) arrived within ``target_s`` of the clock.
+
+    An attended incident no ambulance reached (a car alone) counts as missed, as the standard counts it.
+    """
+    times = response_times(ds).set_index("incident_id")
+    cat_a = times[times["category"].isin(list(CATEGORY_A)) & times["first_arrival"].notna()]
+    r = ds.responses
+    aeu = r[(r["vehicle_type"] == "AEU") & r["arrival_time"].notna()]
+    first_aeu = aeu.groupby("incident_id")["arrival_time"].min().reindex(cat_a.index)
+    if cat_a.empty:
+        return float("nan")
+    within = (first_aeu - cat_a["clock_start"]).dt.total_seconds() <= target_s
+    return float(within.mean())
+
+
+def utilisation(ds: Dataset) -> dict[str, float] | None:
+    """Busy hours over staffed hours of each vehicle type (None without a ``shifts`` table to count staffing by).
+
+    Busy: dispatch to clear of every response (to the stand-down of one diverted); staffed: the shifts a crew
+    logged on to. A meal break is neither busy nor taken off the staffed hours.
+    """
+    if ds.shifts is None:
+        return None
+    vtype = ds.vehicles.set_index("vehicle_id")["vehicle_type"]
+    on = ds.shifts[ds.shifts["logged_on"].astype(bool)]
+    staffed = (
+        ((on["end_time"] - on["start_time"]).dt.total_seconds()).groupby(on["vehicle_id"].map(vtype)).sum()
+    )
+    r = ds.responses
+    busy = ((r["clear_time"] - r["dispatch_time"]).dt.total_seconds()).groupby(r["vehicle_type"]).sum()
+    return {str(k): float(busy.get(k, 0.0) / staffed[k]) for k in staffed.index if staffed[k] > 0}
+
+
+def reap_level_at(ds: Dataset, at: pd.DatetimeIndex) -> npt.NDArray[np.float64] | None:
+    """The REAP level in force at each time of ``at`` (1 before the first declared; None without the table)."""
+    table = ds.escalation
+    if table is None or table.empty:
+        return None
+    order = table.sort_values("start_time", kind="stable")
+    k = np.searchsorted(epoch_ns(order["start_time"]), at.as_unit("ns").asi8, side="right") - 1
+    return np.where(k >= 0, order["level"].to_numpy(float)[np.maximum(k, 0)], 1.0)
+
+
+def reap_level_by_hour(ds: Dataset) -> list[float] | None:
+    """The REAP level in force, averaged over every minute of each London hour of day (None without the table)."""
+    calls = ds.incidents["call_time"]
+    minutes = pd.date_range(calls.min().floor("h"), calls.max().ceil("h"), freq="min")
+    level = reap_level_at(ds, minutes)
+    if level is None:
+        return None
+    by_hour = pd.Series(level, index=minutes.tz_convert(LONDON_TZ).hour).groupby(level=0).mean()
+    return [float(x) for x in by_hour.reindex(range(24), fill_value=1.0)]
+
+
+def _target(name: str, published: float | None, value: float | None, source: str) -> dict[str, Any]:
+    """One target's row: ``residual`` is the data set's value less the published one, ``relative`` over it."""
+    residual = None if published is None or value is None or pd.isna(value) else float(value) - published
+    relative = None if residual is None or not published else residual / published
+    return {
+        "target": name,
+        "published": published,
+        "synthetic": value,
+        "residual": residual,
+        "relative": relative,
+        "source": source,
+    }
+
+
+def calibration_targets(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each figure the synthetic world is calibrated to: its published value, the data set's, and the residual.
+
+    ``doc`` is :func:`calibration_document`'s (without ``targets``); a figure with no published value is
+    reported, not fitted (its ``published`` and ``residual`` are None).
+    """
+    cats = doc["categories"]
+
+    def published(key: str, name: str, value: float) -> dict[str, Any]:
+        return _target(name, *PUBLISHED[key][:1], value, PUBLISHED[key][1])
+
+    out = [
+        published("cat_a_within_8", "Category A within 8 min", cats["A"]["within_target"]),
+        _target(
+            "transport-capable within 19 min",
+            0.95,
+            doc["transport_within_19min_share"],
+            "the 2016 standard, 95% (REFERENCES.md); LAS's own 2016 share is not in the sources",
+        ),
+        published("responses_per_incident", "responses per incident", doc["responses_per_incident"]),
+    ]
+    for group in ("green1", "green2-3", "green3", "green4"):
+        pub = cats.get(group, {}).get("published")
+        if pub is None:
+            continue
+        for stat in ("mean_s",) if group == "green3" else ("mean_s", "p90_s"):
+            source = f"{pub['source']}, {pub['proxy']} (a proxy)"
+            out.append(_target(f"{group} {stat}", pub[stat], cats[group][stat], source))
+    for vtype, u in (doc["utilisation"] or {}).items():
+        out.append(_target(f"{vtype} utilisation", None, u, "not published for 2016: reported, not fitted"))
+    out.append(
+        _target(
+            "Category A first unit the nearest available",
+            None,
+            doc["first_unit_nearest_share"],
+            "the simulation's ground truth (synthetic data only); the dispatcher errors behind the rest are "
+            "assumptions (core/data/synth/dispatcher.json)",
+        )
+    )
+    return out
+
+
 def calibration_document(ds: Dataset) -> dict[str, Any]:
     """The report as ``--json`` writes it: totals, every category beside its published proxy, the stack by hour.
 
@@ -227,7 +348,7 @@ def calibration_document(ds: Dataset) -> dict[str, Any]:
             "target_s": s.target_s,
             "published": None if proxy is None else {"proxy": proxy, **published[proxy], "source": source},
         }
-    return {
+    doc: dict[str, Any] = {
         "data": ds.meta.label,
         "synthetic": ds.meta.synthetic,
         "incidents_per_day": len(ds.incidents) / n_days,
@@ -235,4 +356,11 @@ def calibration_document(ds: Dataset) -> dict[str, Any]:
         "dispatches_per_incident": len(ds.responses) / max(len(ds.incidents), 1),
         "categories": categories,
         "waiting_calls_by_hour": waiting_calls_by_hour(ds),
+        "transport_within_19min_share": transport_within(ds),
+        "utilisation": utilisation(ds),
+        "reap_level_by_hour": reap_level_by_hour(ds),
+        "first_unit_nearest_share": ds.meta.extra.get("first_unit_nearest_share"),
+        "first_unit_choices": ds.meta.extra.get("first_unit_choices"),
     }
+    doc["targets"] = calibration_targets(doc)
+    return doc

@@ -1,6 +1,6 @@
 """The historical incident/response data model: the tables, their columns, and a :class:`Dataset` holding them.
 
-Five tables, and an optional sixth, the crews' breaks.
+Five tables, and optional ones: the crews' breaks, the roster's shifts, the REAP levels declared.
 
 A data set is a folder with one file per table (CSV, optionally gzipped, or Parquet) and an optional
 ``dataset.json`` (name, whether it is synthetic, seed, attribution). Bluelight's generator writes exactly this
@@ -201,7 +201,18 @@ TABLES: dict[str, tuple[Column, ...]] = {
         ),
         Column("ccg", "text", False, "CCG code; blank or absent: derived from the location", optional=True),
         Column(
-            "category_time", "time", False, "when the category was determined (clock start)", optional=True
+            "category_time",
+            "time",
+            False,
+            "when the category (the disposition) was determined: a clock start",
+            optional=True,
+        ),
+        Column(
+            "chief_complaint_time",
+            "time",
+            False,
+            "when the chief complaint was identified: Red 2's clock start under Dispatch on Disposition",
+            optional=True,
         ),
     ),
     "responses": (
@@ -252,9 +263,23 @@ OPTIONAL_TABLES: dict[str, tuple[Column, ...]] = {
         Column("start_time", "time", True, "when it became unavailable (a CAD's meal-break status)"),
         Column("end_time", "time", True, "when it was available again"),
     ),
+    "shifts": (
+        Column("vehicle_id", "id", True, "the vehicle rostered", refers_to="vehicles"),
+        Column("start_time", "time", True, "when the rostered shift starts"),
+        Column("end_time", "time", True, "when it ends"),
+        Column(
+            "logged_on", "bool", True, "whether a crew logged on to it (0: a vacancy, the vehicle unstaffed)"
+        ),
+    ),
+    "escalation": (
+        Column("start_time", "time", True, "when the control room declared the level"),
+        Column("level", "number", True, "the REAP level declared, 1 (normal) and up"),
+    ),
 }
 """Tables a data set may have: ``breaks``, the crews' meal breaks, which the corrected estimator's candidates leave
-out (:mod:`core.study.idle`, ``staffed``); without it, breaks are unknown and no one is left out for one."""
+out (:mod:`core.study.idle`, ``staffed``); without it, breaks are unknown and no one is left out for one.
+``shifts``, the roster with the shifts no crew logged on to (the same estimator leaves those vehicles out);
+``escalation``, the REAP levels declared (:mod:`core.dispatch.reap`), each in force until the next."""
 
 CATEGORY_VALUES = frozenset(c.value for c in Category)
 VEHICLE_TYPE_VALUES = frozenset(v.value for v in VehicleType)
@@ -289,6 +314,10 @@ class Dataset:
     meta: DatasetMeta
     breaks: pd.DataFrame | None = None
     """The crews' meal breaks (:data:`OPTIONAL_TABLES`), or None where the data set has none."""
+    shifts: pd.DataFrame | None = None
+    """The roster, staffed or not (:data:`OPTIONAL_TABLES`), or None."""
+    escalation: pd.DataFrame | None = None
+    """The REAP levels declared (:data:`OPTIONAL_TABLES`), or None."""
 
     def table(self, name: str) -> pd.DataFrame:
         """A table by name."""

@@ -1,7 +1,8 @@
 """Response-time KPIs: per-incident response times under the clock-start rule, and their summaries.
 
-Response time = clock start (:func:`core.records.categories.clock_start`) to the first vehicle on scene. An incident no
-vehicle reached (hear and treat, or every vehicle stood down) has no response time.
+Response time = clock start (:func:`core.records.categories.clock_start`, each category by its own rule) to the
+first vehicle on scene. An incident no vehicle reached (hear and treat, or every vehicle stood down) has no response
+time.
 """
 
 from __future__ import annotations
@@ -12,22 +13,34 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from core.records.categories import CATEGORY_A, CATEGORY_A_TARGET_S, TARGET_S, Category, clock_start
+from core.records.categories import (
+    CATEGORY_A,
+    CATEGORY_A_TARGET_S,
+    MOMENTS,
+    TARGET_S,
+    Category,
+    ClockRules,
+    clock_start,
+)
 from core.records.incidents import Dataset, epoch_ns
 
 __all__ = ["ResponseSummary", "calls_waiting", "response_times", "summarise"]
 
 
-def response_times(ds: Dataset) -> pd.DataFrame:
-    """One row per incident: ``incident_id, category, ccg, call_time, clock_start, first_arrival, response_s``."""
+def response_times(ds: Dataset, rules: ClockRules | None = None) -> pd.DataFrame:
+    """One row per incident: ``incident_id, category, ccg, call_time, clock_start, first_arrival, response_s``.
+
+    The clock starts by ``rules`` (default: the bundled 2016 rules, :func:`core.records.categories.read_clock_rules`).
+    """
     inc = ds.incidents.set_index("incident_id")
     r = ds.responses
-    first_dispatch = r.groupby("incident_id")["dispatch_time"].min().reindex(inc.index)
     first_arrival = r.groupby("incident_id")["arrival_time"].min().reindex(inc.index)
-    category_time = inc["category_time"] if "category_time" in inc else pd.Series(pd.NaT, index=inc.index)
-    start = clock_start(
-        inc["category"], inc["call_time"], first_dispatch, pd.to_datetime(category_time, utc=True)
-    )
+    moments = {
+        "call_time": inc["call_time"],
+        "first_dispatch": r.groupby("incident_id")["dispatch_time"].min().reindex(inc.index),
+        **{m: pd.to_datetime(inc[m], utc=True) for m in MOMENTS if m in inc and m != "call_time"},
+    }
+    start = clock_start(inc["category"], moments, rules)
     out = pd.DataFrame(
         {
             "category": inc["category"],

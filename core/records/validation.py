@@ -260,6 +260,11 @@ def check_dataset(log: ProblemLog, tables: dict[str, pd.DataFrame], geo: Geograp
     missing = (responses["conveyed"].fillna(False).astype(bool) & responses["hospital_id"].isna()).to_numpy()
     log.add("responses", "hospital_id", np.flatnonzero(missing), "is empty but the patient was conveyed")
     _check_overlaps(log, responses)
-    if "breaks" in tables:
-        breaks = tables["breaks"]
-        _later(log, "breaks", "end_time", breaks, breaks["start_time"], "its start")
+    for name in ("breaks", "shifts"):
+        if name in tables:
+            frame = tables[name]
+            _later(log, name, "end_time", frame, frame["start_time"], "its start")
+    if "escalation" in tables:
+        level = tables["escalation"]["level"]
+        wrong = level.notna() & ~((level >= 1) & (level == level.round()))
+        log.add("escalation", "level", np.flatnonzero(wrong.to_numpy()), "is not a level 1, 2, 3, ...")

@@ -17,6 +17,16 @@ Model
   that cannot be met is dropped, or turned into an AEU request if the plan has no AEU. With ``batch`` every AEU
   request joins the stack and decision epochs allocate the whole stack at once instead (:mod:`core.dispatch.batch`);
   diversion and welfare callbacks still apply.
+- Category A under 2016's rule (``first_unit_any_type``, the generator's default): the first unit is the
+  policy's choice among idle vehicles of either type; if it cannot convey, an ambulance follows; a call with
+  ``Calls.second_unit`` (Red 1) whose first unit was an ambulance gets a second resource where one is free. A car
+  goes to a less urgent call only by ``StackRules.cars_lower_if_no_category_a``.
+  How often the first unit was the nearest (by the blue-light engine from where each candidate truly was) is
+  counted: ``SimulationResult.first_unit_nearest``.
+- REAP (``reap``, :mod:`core.dispatch.reap`, applied by :mod:`core.simulation.escalation`): the level is reviewed
+  every ``review_s``; by level, new low calls are closed by telephone advice, low calls are held (put on the
+  stack, offered to no vehicle, until the level drops), and vacant shifts (``Fleet.shift_vacant``) that start are
+  filled by overtime.
 - Crews take a meal break when it falls due (``Fleet.break_due_s``): at once if idle, else when they next clear;
   the break is protected (taken at the station, unavailable for ``Fleet.break_s``).
 - A dispatched vehicle mobilises (longer from a station than on the road), drives (the blue-light engine for
@@ -47,16 +57,20 @@ import pandas as pd
 
 from core.arrays import BoolArray, FloatArray, IntArray
 from core.clock import HOURS_PER_WEEK, hours_of_week
-from core.coords import haversine_m
+from core.coords import METRES_PER_DEGREE, haversine_m
 from core.dispatch.batch import BatchRules
 from core.dispatch.coverage import DemandSurface
 from core.dispatch.policy import Candidates, DispatchPolicy, Request, VehicleType
+from core.dispatch.reap import ReapRules
 from core.dispatch.relocation import RelocationRules
 from core.dispatch.stack import StackRules, stack_pick
 from core.errors import ConfigError, SimulationError
 from core.routing.engine import Router, RoutingEngine
 from core.routing.network import Snapped
+from core.simulation.breaks import on_break_due, on_break_end, start_break
 from core.simulation.epochs import auction_stack
+from core.simulation.escalation import closed_by_telephone, held, on_review, on_vacancy
+from core.simulation.hospital_choice import hospital_for
 from core.simulation.model import (
     Break,
     Calls,
@@ -76,10 +90,6 @@ from core.simulation.waiting import divert_for, on_welfare
 __all__ = ["simulate"]
 
 logger = logging.getLogger(__name__)
-
-
-HOSPITAL_SHORTLIST = 4
-"""Hospitals routed to when choosing where to convey: the nearest by straight line (the fastest is among them)."""
 
 
 def _lognormal(rng: np.random.Generator, median: float, sigma: float) -> float:
@@ -107,8 +117,14 @@ class _Simulation:
         batch: BatchRules | None = None,
         relocation: RelocationRules | None = None,
         demand: DemandSurface | None = None,
+        reap: ReapRules | None = None,
     ) -> None:
         self.engine, self.calls, self.fleet, self.hospitals = engine, calls, fleet, hospitals
+        self.reap = reap or ReapRules()
+        self.reap_level = 1
+        self.reap_log: list[tuple[float, int]] = []
+        self.filled: list[int] = []
+        self.hear_and_treat = 0
         self.batch = batch
         self.relocation = relocation or RelocationRules()
         if self.relocation.moves and demand is None:
@@ -166,7 +182,8 @@ class _Simulation:
         self.compliance_rankings: dict[int, IntArray] = {}
         self.hosp_pt = [self.hosp_pts[h] for h in range(len(hospitals.lat))]
         self._shortlist: IntArray | None = None
-        """Each call's nearest hospitals by straight line, made on first need (:meth:`_nearest_hospitals`)."""
+        """Each call's nearest hospitals by straight line, made on first need
+        (:func:`core.simulation.hospital_choice.nearest_hospitals`)."""
         self._home_trip: dict[tuple[int, int, int], float] = {}
         """(hospital, station node, speed band) -> civilian drive home: hospitals repeat, scenes do not."""
         bands = getattr(self.civilian.profile, "band_of_hour", None)
@@ -191,6 +208,7 @@ class _Simulation:
         """Moving off and arriving on scene: a vehicle between the two (or before moving off) can be diverted."""
         self.job_from = np.zeros((n, 2))
         self.diverted = self.cancelled = self.upgraded = 0
+        self.first_unit_choices = self.first_unit_nearest = 0
         self.welfare_at = np.full(len(calls), np.nan)
         """When each waiting call's next welfare callback is due (one chain per call)."""
         self.jobs_on_shift = np.zeros(n, dtype=np.int64)
@@ -224,6 +242,9 @@ class _Simulation:
     def run(self) -> SimulationResult:
         f = self.fleet
         for s in range(len(f.shift_start_s)):
+            if f.shift_vacant is not None and f.shift_vacant[s]:
+                self.push(float(f.shift_start_s[s]), Event.VACANCY, s)
+                continue
             self.push(float(f.shift_start_s[s]), Event.SHIFT_START, int(f.shift_vehicle[s]))
             self.push(float(f.shift_end_s[s]), Event.SHIFT_END, int(f.shift_vehicle[s]))
             if f.break_due_s is not None and np.isfinite(f.break_due_s[s]):
@@ -233,6 +254,8 @@ class _Simulation:
             self.push(float(c.t_s[i] + c.ready_s[i]), Event.CALL, i)
         if self.batch is not None and len(c):
             self.push(float(c.t_s[0]) + self.batch.every_s, Event.EPOCH, -1)
+        if self.reap.active and len(c):
+            self.push(float(c.t_s[0]), Event.REAP, -1)
         done = 0
         while self.events:
             t, kind, seq, arg = heapq.heappop(self.events)
@@ -251,15 +274,19 @@ class _Simulation:
             elif kind == Event.WELFARE:
                 on_welfare(self, arg, t)
             elif kind == Event.BREAK:
-                self.on_break_due(arg, t)
+                on_break_due(self, arg, t)
             elif kind == Event.EPOCH:
                 auction_stack(self, t)
                 if self.batch is not None and t < self.horizon_s:
                     self.push(t + self.batch.every_s, Event.EPOCH, -1)
             elif kind == Event.RELOCATE:
                 relocate(self, t)
+            elif kind == Event.REAP:
+                on_review(self, t)
+            elif kind == Event.VACANCY:
+                on_vacancy(self, arg, t)
             else:
-                self.on_break_end(arg, t)
+                on_break_end(self, arg, t)
         if self.progress is not None:
             self.progress(done % 1000)
         moves = pd.DataFrame(self.moves, columns=Moved._fields)
@@ -277,17 +304,31 @@ class _Simulation:
             driving_s=self.driving_s,
             epoch_bids=self.epoch_bids,
             epoch_factor_sums=dict(self.epoch_sums) if self.batch is not None else {},
+            reap_levels=pd.DataFrame(self.reap_log, columns=["t_s", "level"]),
+            filled_shifts=tuple(self.filled),
+            hear_and_treat=self.hear_and_treat,
+            first_unit_choices=self.first_unit_choices,
+            first_unit_nearest=self.first_unit_nearest,
         )
 
     # --- events ---------------------------------------------------------------------------------------------
     def on_call(self, call: int, t: float) -> None:
         c = self.calls
         aeu_wanted, want_fru = int(c.n_aeu[call]), bool(c.want_fru[call])
+        if (aeu_wanted or want_fru) and self.reap.active:
+            if closed_by_telephone(self, call):
+                return
+            if held(self, int(self.priority[call])):  # REAP holds it: on the stack, no vehicle offered
+                for _ in range(max(aeu_wanted, 1)):
+                    self.wait(call, t)
+                return
         if self.first_unit_any_type and c.category_a[call] and (want_fru or aeu_wanted):
             sent = self.request(call, t, VehicleType.ANY)
             if sent is not None:
                 want_fru = False  # the first unit went; an AEU also counts as one of the plan's AEUs
                 aeu_wanted = max(aeu_wanted - 1, 0) if sent == VehicleType.AEU else aeu_wanted
+                if sent == VehicleType.AEU and c.second_unit is not None and c.second_unit[call]:
+                    self.request(call, t, VehicleType.ANY)  # a second resource, where one is free
         if want_fru and self.request(call, t, VehicleType.FRU) is None and aeu_wanted == 0:
             aeu_wanted = 1  # no car free: an ambulance instead
         if self.batch is not None:  # the ambulances wanted join the stack for a decision epoch
@@ -302,10 +343,25 @@ class _Simulation:
                 if self.request(call, t, VehicleType.AEU) is None:
                     self.wait(call, t)
                     divert_for(self, call, t)
+                    if not self.first_sent[call] and self.car_may_take(call):
+                        self.request(
+                            call, t, VehicleType.FRU, reach_m=self.rules.reach_m[self.priority[call]]
+                        )
         # no unit at all yet for an urgent call: a car goes first, as a freed car would (core.dispatch.stack, rule 2)
         urgent = self.priority[call] <= self.rules.fru_up_to
         if not self.first_sent[call] and (aeu_wanted or want_fru) and urgent:
             self.request(call, t, VehicleType.FRU)
+
+    def car_may_take(self, call: int) -> bool:
+        """Whether a car may go to ``call`` (cars are kept for Category A: :mod:`core.dispatch.stack`, rule 2).
+
+        Category A always; the rest only with ``cars_lower_if_no_category_a`` and no Category A call on the stack.
+
+        """
+        r = self.rules
+        if self.priority[call] <= r.fru_up_to:
+            return True
+        return r.cars_lower_if_no_category_a and not any(q[0] <= r.fru_up_to for q in self.queue)
 
     def wait(self, call: int, t: float) -> None:
         """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
@@ -338,7 +394,7 @@ class _Simulation:
         book_relocation(self, t)
         if st.break_due[v]:
             self.go_home(v, t)
-            self.start_break(v, t, max(t, st.t1[v]))
+            start_break(self, v, t, max(t, st.t1[v]))
             return
         if (
             self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU
@@ -368,49 +424,6 @@ class _Simulation:
         else:
             st.on_shift[v] = False
 
-    def on_break_due(self, v: int, t: float) -> None:
-        """A crew's break falls due: taken now if idle (at the station, driving back first), else at next clear."""
-        st = self.state
-        if not st.on_shift[v]:
-            return
-        if st.busy[v]:
-            st.break_due[v] = True
-            return
-        if not st.at_home[v]:  # waiting elsewhere (relocated, or where it cleared): back to the station first
-            lat, lon, _ = st.positions(np.array([v]), t)
-            where = self.engine.net.on_road(lat, lon)
-            self.drive_to(
-                v,
-                t,
-                float(lat[0]),
-                float(lon[0]),
-                self.station_pt[v],
-                home=True,
-                trip=self.civilian.one_to_one(where, self.station_pt[v], depart=self.hour(t)),
-                relocated=False,
-            )
-        self.start_break(v, t, max(t, st.t1[v]))
-
-    def start_break(self, v: int, now: float, at: float) -> None:
-        """Vehicle ``v`` (idle or just clear, heading home) is unavailable from ``now`` until ``at`` + the break.
-
-        The crew books it as it would in a CAD (a status with its start and end): :attr:`SimulationResult.breaks`.
-        """
-        st = self.state
-        st.busy[v] = True
-        st.break_due[v] = False
-        self.breaks.append(Break(v, now, at + self.fleet.break_s))
-        self.push(at + self.fleet.break_s, Event.BREAK_END, v)
-
-    def on_break_end(self, v: int, t: float) -> None:
-        st = self.state
-        st.busy[v] = False
-        self.clear_pt[v] = self.station_pt[v]
-        self.clear_hospital[v] = -1
-        if self.off_if_shift_ended(v):
-            return
-        self.offer_stack(v, t, self.station_pt[v], at_station=True)
-
     def offer_stack(self, v: int, t: float, where: Snapped, *, at_station: bool) -> bool:
         """Offer a vehicle just free at ``where`` the stack (rule 2 of :mod:`core.dispatch.stack`); whether taken."""
         if not self.queue:
@@ -431,7 +444,13 @@ class _Simulation:
         calls, priority, ready, lat, lon = self.stack_arrays
         d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
         is_aeu = self.fleet.vtype[v] == VehicleType.AEU
-        eligible = None if is_aeu else (priority <= self.rules.fru_up_to) & ~self.first_sent[calls]
+        hold = self.reap.holds(self.reap_level)
+        eligible = priority < hold if hold <= int(priority.max()) else None  # REAP holds the rest
+        if not is_aeu:
+            urgent = priority <= self.rules.fru_up_to
+            if self.rules.cars_lower_if_no_category_a and not urgent.any():
+                urgent = ~urgent  # no Category A call waits: a car may take a lower one
+            eligible = urgent & ~self.first_sent[calls] & (True if eligible is None else eligible)
         pick = stack_pick(priority, ready, d, self.rules, eligible=eligible, nearest_if_none=is_aeu)
         if pick is None:
             return False
@@ -443,8 +462,12 @@ class _Simulation:
         return True
 
     # --- dispatch -------------------------------------------------------------------------------------------
-    def request(self, call: int, t: float, vtype: VehicleType) -> int | None:
-        """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice; the type sent, or None."""
+    def request(self, call: int, t: float, vtype: VehicleType, *, reach_m: float = np.inf) -> int | None:
+        """Offer the nearest idle vehicles of ``vtype`` to the policy; dispatch its choice; the type sent, or None.
+
+        Only vehicles within ``reach_m`` (straight line) are offered.
+
+        """
         st, f, c = self.state, self.fleet, self.calls
         idle = (st.on_shift & ~st.busy & self.of_type[vtype]).nonzero()[0]
         if idle.size == 0:
@@ -453,6 +476,11 @@ class _Simulation:
         dy = lat - c.lat[call]
         dx = (lon - c.lon[call]) * np.cos(np.radians(c.lat[call]))
         d2 = dx * dx + dy * dy
+        if np.isfinite(reach_m):
+            near_enough = d2 <= (reach_m / METRES_PER_DEGREE) ** 2
+            if not near_enough.any():
+                return None
+            idle, lat, lon, home, d2 = (a[near_enough] for a in (idle, lat, lon, home, d2))
         k = min(self.cycle.candidates_k, idle.size)
         near = d2.argpartition(k - 1)[:k] if idle.size > k else np.arange(idle.size)
         near = near[d2[near].argsort(kind="stable")]
@@ -490,6 +518,10 @@ class _Simulation:
         pick = self.policy.choose(req, cands)
         if pick is None:
             return None
+        if vtype == VehicleType.ANY and not self.first_sent[call]:
+            self.first_unit_choices += 1
+            true_s = self.blue.many_to_one(cands.true, req.target, depart=req.hour)
+            self.first_unit_nearest += bool(true_s[pick] <= true_s.min())
         v = int(vehicles[pick])
         if st.busy[v] or not st.on_shift[v]:
             msg = f"policy chose vehicle {f.vehicle_id[v]}, which is not idle"
@@ -560,7 +592,7 @@ class _Simulation:
         if is_aeu and c.convey[call] and not self.conveyed[call]:
             self.conveyed[call] = True
             leave = arrival + c.scene_aeu_s[call]
-            hospital, to_hospital = self.hospital_for(call, self.hour(leave))
+            hospital, to_hospital = hospital_for(self, call, self.hour(leave))
             to_hospital = self.noisy(to_hospital)
             self.driving_s += to_hospital
             at_hospital = leave + to_hospital
@@ -605,37 +637,6 @@ class _Simulation:
         self.job_call[v], self.job_depart[v], self.job_arrival[v] = call, t + mobilise, arrival
         self.job_from[v] = float(start.lat[0]), float(start.lon[0])
         self.job_seq[v] = self.push(clear, Event.CLEAR, v)
-
-    def hospital_for(self, call: int, hour: int) -> tuple[int, float]:
-        """The nearest hospital by blue-light time, or the second nearest as drawn for the call; the time there.
-
-        Only the :data:`HOSPITAL_SHORTLIST` nearest by straight line are routed to. The time comes with the
-        choice because the choice already routed it (a second query for the same trip cost 3% of a year).
-        """
-        if self.choose_hospital is not None:
-            h = self.choose_hospital(call, self.call_pt(call), hour)
-            return h, self.blue.one_to_one(self.call_pt(call), self.hosp_pt[h], depart=hour)
-        if self._shortlist is None:
-            self._shortlist = self._nearest_hospitals()
-        short = self._shortlist[call]
-        times = self.blue.one_to_many(self.call_pt(call), self.hosp_pts[short], depart=hour)
-        order = times.argsort()
-        k = int(order[1] if self.calls.second_hospital[call] and len(order) > 1 else order[0])
-        return int(short[k]), float(times[k])
-
-    def _nearest_hospitals(self, chunk: int = 20_000) -> IntArray:
-        """Every call's :data:`HOSPITAL_SHORTLIST` nearest hospitals by straight line, nearest first.
-
-        Computed in one vectorised pass: call by call it cost more than the routing.
-        """
-        c, h = self.calls, self.hospitals
-        out = np.empty((len(c), min(HOSPITAL_SHORTLIST, len(h.lat))), dtype=np.int64)
-        for s in range(0, len(c), chunk):
-            crow = haversine_m(
-                c.lat[s : s + chunk, None], c.lon[s : s + chunk, None], h.lat[None], h.lon[None]
-            )
-            out[s : s + chunk] = np.argsort(crow, axis=1)[:, : out.shape[1]]
-        return out
 
     def go_home(self, v: int, t: float) -> None:
         st = self.state
@@ -724,6 +725,7 @@ def simulate(
     batch: BatchRules | None = None,
     relocation: RelocationRules | None = None,
     demand: DemandSurface | None = None,
+    reap: ReapRules | None = None,
 ) -> SimulationResult:
     """Run the fleet through the calls with ``policy`` choosing vehicles (module docstring for the model).
 
@@ -734,7 +736,7 @@ def simulate(
     sets the rules for waiting calls (default: no diversion, no welfare callbacks, any reach). ``batch`` serves
     waiting ambulance requests by decision epochs instead (:mod:`core.dispatch.batch`). ``relocation`` says where
     idle ambulances wait (:mod:`core.dispatch.relocation`; default: their stations); move-up needs ``demand``, the
-    Category A demand surface.
+    Category A demand surface. ``reap`` is the escalation plan (:mod:`core.dispatch.reap`; default: none).
     Deterministic for a given ``rng`` state and inputs.
     """
     sim = _Simulation(
@@ -753,6 +755,7 @@ def simulate(
         batch=batch,
         relocation=relocation,
         demand=demand,
+        reap=reap,
     )
     result = sim.run()
     logger.info(

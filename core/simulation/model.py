@@ -58,6 +58,10 @@ class Event(IntEnum):
     SHIFT_END = 6
     EPOCH = 7
     RELOCATE = 8
+    VACANCY = 9
+    """A vacant shift's start: overtime may fill it."""
+    REAP = 10
+    """The escalation plan's review."""
 
 
 DECIDED_BY = tuple(d.name.lower() for d in DecidedBy)
@@ -90,7 +94,10 @@ class Calls:
     second_hospital: BoolArray
     """Convey to the second-nearest hospital (specialty, capacity) rather than the nearest."""
     category_a: BoolArray
-    """A Category A call (red1, red2): only its first unit may be of either type in the negative control."""
+    """A Category A call (red1, red2): with ``first_unit_any_type`` its first unit is the nearest of either type."""
+    second_unit: BoolArray | None = None
+    """A second resource wanted where one is free (Red 1 in 2016): once the first unit sent was an ambulance,
+    the nearest idle vehicle of either type goes too (never waits on the stack)."""
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -115,6 +122,9 @@ class Fleet:
     """Per shift: when its crew's meal break falls due (NaN: none); None: no breaks."""
     break_s: float = 0.0
     """Length of a meal break."""
+    shift_vacant: BoolArray | None = None
+    """Per shift: rostered but with no crew (a vacancy); such a shift is worked only if REAP's overtime fills it
+    (:mod:`core.dispatch.reap`). None: every shift is staffed."""
 
     def __len__(self) -> int:
         return len(self.vtype)
@@ -185,6 +195,19 @@ class SimulationResult:
     factor of :func:`core.simulation.epochs.epoch_factors`, in its unit."""
     relocations: int = 0
     """Idle ambulances sent to wait somewhere new by move-up (:mod:`core.dispatch.relocation`)."""
+    reap_levels: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=["t_s", "level"]))
+    """Every REAP level declared (``t_s``, ``level``), from the first review on; empty when the plan is off."""
+    filled_shifts: tuple[int, ...] = ()
+    """The vacant shifts (indices into the fleet's shifts) that overtime filled."""
+    hear_and_treat: int = 0
+    """Calls REAP closed by telephone advice, no vehicle sent."""
+    first_unit_choices: int = 0
+    """Category A calls whose first unit the policy chose from idle vehicles of either type on the call's arrival
+    (with ``first_unit_any_type``; a call that found none was served from the stack instead)."""
+    first_unit_nearest: int = 0
+    """Of those, the choices of the nearest: the candidate with the shortest blue-light time from where it truly
+    was (the engine's expected time, before the drive's noise): the ground truth behind
+    ``first_unit_nearest_share``."""
 
 
 class Dispatched(NamedTuple):

@@ -16,8 +16,10 @@ A vehicle on shift is not always staffed: about one vehicle-shift in seven never
 ``staffed=True`` (the corrected estimator's candidates) keeps only the idle intervals with *evidence of staffing*:
 those between two jobs of the same vehicle dispatched within one shift (the same day's ``07-19``, say). Before a
 shift's first job, after its last and on a shift with no job the crew may not have been there, so those are dropped.
-Where the data set logs the crews' meal breaks (its ``breaks`` table, :data:`core.records.incidents.OPTIONAL_TABLES`),
-a vehicle is not idle during its break either; without that table no one is left out for a break.
+Where the data set keeps its roster (its ``shifts`` table, :data:`core.records.incidents.OPTIONAL_TABLES`, with the
+shifts no crew logged on to, as a CAD keeps them), that is the evidence instead: a vehicle counts while a crew is
+logged on to it, before its first job and after its last too. Where it logs the crews' meal breaks (its ``breaks``
+table), a vehicle is not idle during its break either; without that table no one is left out for a break.
 Which model is closer to the truth is measured on the synthetic world, where the truth is known
 (:func:`core.study.negative_control.idle_position_errors`); the default is the closer one.
 
@@ -277,25 +279,34 @@ class IdleFleet:
             )
             raise DataError(msg)
         self._shift_bounds = [shift_bounds(text) for text in veh["shift"]] if staffed else []
-        self._breaks = self._break_keys(ds.breaks) if staffed and ds.breaks is not None else None
+        self._breaks = self._interval_keys(ds.breaks) if staffed and ds.breaks is not None else None
         """Staffed, with the data set's breaks: (vehicle * :data:`_BREAK_KEY` + start, vehicle, end), by key."""
+        roster = ds.shifts
+        self._logged_on = (
+            self._interval_keys(roster[roster["logged_on"].astype(bool)])
+            if staffed and roster is not None
+            else None
+        )
+        """Staffed, with the data set's roster: the shifts a crew logged on to, keyed as the breaks are."""
         self._build(ds.responses)
         self._routes: dict[int, RouteShape] = {}
         self._routes_lock = threading.Lock()
 
-    def _break_keys(self, breaks: pd.DataFrame) -> tuple[FloatArray, IntArray, FloatArray]:
-        v = first_row_of(as_text(breaks["vehicle_id"]), self.vehicle_id).astype(np.int64)
-        start, end = epoch_ns(breaks["start_time"]) / 1e9, epoch_ns(breaks["end_time"]) / 1e9
+    def _interval_keys(self, frame: pd.DataFrame) -> tuple[FloatArray, IntArray, FloatArray]:
+        """A table of vehicles' intervals (breaks, shifts: none overlapping another of its vehicle), by key."""
+        v = first_row_of(as_text(frame["vehicle_id"]), self.vehicle_id).astype(np.int64)
+        start, end = epoch_ns(frame["start_time"]) / 1e9, epoch_ns(frame["end_time"]) / 1e9
         key = v * _BREAK_KEY + start
         order = np.argsort(key, kind="stable")
         return key[order], v[order], end[order]
 
-    def _on_break(self, vehicle: IntArray, t: FloatArray) -> BoolArray:
-        """Whether vehicle ``vehicle[k]``'s crew was on a break at ``t[k]`` (s since the epoch), by the data set."""
-        if self._breaks is None or not len(self._breaks[0]):
+    @staticmethod
+    def _inside(keys: tuple[FloatArray, IntArray, FloatArray], vehicle: IntArray, t: FloatArray) -> BoolArray:
+        """Whether ``t[k]`` (s since the epoch) lies in one of vehicle ``vehicle[k]``'s intervals of ``keys``."""
+        key, v, end = keys
+        if not len(key):
             return np.zeros(len(vehicle), dtype=bool)
-        key, v, end = self._breaks
-        j = np.searchsorted(key, vehicle * _BREAK_KEY + t, side="right") - 1  # the latest break begun by t
+        j = np.searchsorted(key, vehicle * _BREAK_KEY + t, side="right") - 1  # the latest interval begun by t
         k = np.maximum(j, 0)
         on: BoolArray = (j >= 0) & (v[k] == vehicle) & (t < end[k])
         return on
@@ -351,7 +362,8 @@ class IdleFleet:
         ):
             idle[a] = np.concatenate([idle[a], b[never]])
         keep = idle["end"] > idle["start"]
-        if self.staffed:  # only between two jobs of one shift: the first, last and never-used intervals go
+        if self.staffed and self._logged_on is None:  # no roster: only between two jobs of one shift (the
+            # first, last and never-used intervals go); with one, the shifts logged on to decide, at each query
             keep &= np.concatenate(
                 [
                     np.zeros(first.sum(), dtype=bool),
@@ -653,8 +665,11 @@ class IdleFleet:
         order = np.argsort(pc, kind="stable")  # call by call, each in its hour's order
         pc, pi = pc[order], pi[order]
         if self._breaks is not None:  # staffed, and the data set says who was on a break
-            free = ~self._on_break(iv.vehicle[pi], t[pc])
+            free = ~self._inside(self._breaks, iv.vehicle[pi], t[pc])
             pc, pi = pc[free], pi[free]
+        if self._logged_on is not None:  # staffed, and the roster says whose crew had logged on
+            crewed = self._inside(self._logged_on, iv.vehicle[pi], t[pc])
+            pc, pi = pc[crewed], pi[crewed]
         p_lat, p_lon = self._positions(pi, t[pc], near=(c_lat[pc], c_lon[pc], radius[pc]))
         dist = haversine_m(c_lat[pc], c_lon[pc], p_lat, p_lon)
         if box_km is None or radius_m is not None:

@@ -5,9 +5,11 @@ The "historical" record of the synthetic world is written by a *model* of a disp
 depends on both. Each :class:`Setting` changes one assumption from the baseline
 (``core/data/synth/dispatcher.json``, the corrected estimator London-wide, the default idle model), generates the
 same calls again (same seed: demand is on its own random streams) with that dispatcher where it changed, and
-evaluates every Category A call; the ``estimator`` rows the study's way instead. The last settings replace the model
-by a dispatcher that sends the truly fastest vehicle: of the types the call's plan asks for (as the model does),
-and of either type first (the negative control, whose "gain" is the estimator's own bias), evaluated both ways.
+evaluates every Category A call; the ``estimator`` rows the study's way instead. Each of the dispatcher model's
+named errors (:mod:`core.dispatch.policies`) is switched off and doubled (or turned over); with all of them off the
+model is the perfect dispatcher of 2016's rule. The last settings replace the model by a dispatcher that sends the
+truly fastest vehicle: only of the types the call's plan asks for (the rule before 2016's), and of either type
+first (the negative control, whose "gain" is the estimator's own bias), evaluated both ways.
 
 SYNTHETIC: a finding here is about the model, not about any ambulance service.
 """
@@ -77,7 +79,8 @@ def settings(base: DispatcherModel | None = None) -> list[Setting]:
         Setting(
             "baseline",
             f"{b.estimate_profile} estimates, AVL lag {b.avl_lag_s:g} s, home-CCG "
-            f"{b.home_ccg_penalty_s:g} s, noise {b.choice_noise_s:g} s",
+            f"{b.home_ccg_penalty_s:g} s, noise {b.choice_noise_s:g} s, returning crews "
+            f"{'offered' if b.offer_returning else 'not offered'}",
             b,
         ),
         Setting("AVL lag", "0 s", r(b, avl_lag_s=0.0)),
@@ -92,6 +95,11 @@ def settings(base: DispatcherModel | None = None) -> list[Setting]:
         Setting("choice noise", "0 s", r(b, choice_noise_s=0.0)),
         Setting("choice noise", f"{2 * b.choice_noise_s:g} s", r(b, choice_noise_s=2 * b.choice_noise_s)),
         Setting(
+            "returning crews",
+            "not offered until at station" if b.offer_returning else "offered on the way",
+            r(b, offer_returning=not b.offer_returning),
+        ),
+        Setting(
             "estimator", "the study's method (20 km² circle)", b, estimator="study", neighbourhood="study"
         ),
         Setting(
@@ -104,9 +112,16 @@ def settings(base: DispatcherModel | None = None) -> list[Setting]:
         ),
         Setting("idle model", "interpolate (the study's)", b, idle_model="interpolate"),
         Setting(
-            "all four above",
-            "none (blue-light estimates, no lag, no preference, no noise)",
-            r(b, estimate_profile="blue-light", avl_lag_s=0.0, home_ccg_penalty_s=0.0, choice_noise_s=0.0),
+            "every dispatcher error",
+            "none (blue-light estimates, no lag, no preference, no noise, returning crews offered)",
+            r(
+                b,
+                estimate_profile="blue-light",
+                avl_lag_s=0.0,
+                home_ccg_penalty_s=0.0,
+                choice_noise_s=0.0,
+                offer_returning=True,
+            ),
         ),
         Setting("dispatcher", "truly fastest of the plan's types", b, fastest="plan's types"),
         Setting("dispatcher", "truly fastest of either type (negative control)", b, fastest="either type"),

@@ -20,6 +20,7 @@ from redis.exceptions import RedisError
 from core.clock import LONDON_TZ
 from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
+from core.records.calibration import reap_level_at
 from core.records.kpis import calls_waiting
 from core.study.calls import auction_kpis, category_a_gains
 from dashboard import ids
@@ -131,7 +132,12 @@ def start_day(day: str | None, area: str | None, categories: list[str] | None) -
     at = pd.date_range(
         pd.Timestamp(start, unit="s", tz="UTC"), pd.Timestamp(end, unit="s", tz="UTC"), freq="5min"
     )
-    stack = stack_sparkline(at, calls_waiting(calls["call_time"], sent, at), synthetic=s.ds.meta.synthetic)
+    stack = stack_sparkline(
+        at,
+        calls_waiting(calls["call_time"], sent, at),
+        synthetic=s.ds.meta.synthetic,
+        reap_level=reap_level_at(s.ds, at),
+    )
     return meta, day_calls(calls, sent), warning, stack
 
 

@@ -91,3 +91,10 @@ def test_the_stack_counts_calls_between_answer_and_first_dispatch() -> None:
     stack = waiting_calls_by_hour(ds)
     hour = call.tz_convert("Europe/London").hour
     assert stack[hour] == pytest.approx(30 / 60, abs=1 / 60) and sum(stack) == pytest.approx(stack[hour])
+
+
+def test_generate_the_median_week_names_its_rule(tmp_path: Path) -> None:
+    code, _, stderr = run(
+        "generate", "--median-week", "--start", "2016-01-05", "--days", "1", "--out", tmp_path
+    )
+    assert code == 2 and "--median-week chooses the week itself" in stderr

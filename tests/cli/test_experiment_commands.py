@@ -140,13 +140,13 @@ def test_every_sampled_call_is_counted_and_the_studys_test_recomputes(tmp_path: 
     gain = (calls["historical_travel_s"] - calls["winner_travel_s"]).where(calls["n_bidders"] > 0, 0.0)
     assert summary["all_calls_mean_difference_s"] == pytest.approx(gain.mean())
     assert summary["historical_among_bidders_share"] == pytest.approx(bid["historical_bidder"].mean())
-    parts = (
-        summary["gain_historical_bidder"]["share_of_gain"]
-        + summary["gain_historical_not_bidder"]["share_of_gain"]
-    )
-    assert parts == pytest.approx(1.0)
+    shares = [summary[k]["share_of_gain"] for k in ("gain_historical_bidder", "gain_historical_not_bidder")]
+    if gain.sum() == 0:  # no gain to share out (in the 2016 world most calls had one vehicle free): no share
+        assert shares == [None, None]
+    else:
+        assert sum(shares) == pytest.approx(1.0)
     low, high = summary["mean_difference_ci95_s"]
-    assert low < summary["mean_a_s"] - summary["mean_b_s"] < high
+    assert low <= summary["mean_a_s"] - summary["mean_b_s"] <= high
     assert "Student's pooled (the study's)" in stdout and "Wilcoxon signed rank" in stdout
     assert f"without: {summary['n_without_bidders']}" in stdout
 
@@ -274,10 +274,11 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
         (table["gain_ci95_low_s"] <= table["gain_s"]) & (table["gain_s"] <= table["gain_ci95_high_s"])
     ).all()
     by = table.set_index("value")["gain_s"]
-    # a dispatcher model with every imperfection off is the perfect dispatcher of the plan's types: two ways, one record
+    # a dispatcher model with every error off is the perfect dispatcher of 2016's rule, the nearest of either type
+    # first: two ways to the same record, so the same gain (the negative control's)
     assert (
-        by["none (blue-light estimates, no lag, no preference, no noise)"]
-        == by["truly fastest of the plan's types"]
+        by["none (blue-light estimates, no lag, no preference, no noise, returning crews offered)"]
+        == by["truly fastest of either type (negative control)"]
     )
     assert by["truly fastest of either type (negative control)"] != by[sweep[0].value]
     # the negative control: the corrected estimator's bias is small, the study's method's is not

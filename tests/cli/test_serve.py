@@ -12,11 +12,11 @@ import time
 import urllib.request
 from pathlib import Path
 
-import pandas as pd
 import pytest
 from rq import Worker
 
 from tests.cli.runner import run
+from tests.conftest import demo_day
 from workers.embedded import free_port, private_redis
 from workers.queue import connect
 
@@ -124,11 +124,11 @@ def test_a_headless_replay_evaluates_a_day_with_the_corrected_estimator(tmp_path
     from core.study.calls import category_a_gains
     from core.study.evaluation import CallEvaluator
 
-    code, stdout, stderr = run("replay", "--date", "2016-01-05", "--ccg", "haringey", "--workers", "1")
+    code, stdout, stderr = run("replay", "--date", str(demo_day(1)), "--ccg", "haringey", "--workers", "1")
     assert code == 0, stderr
     assert "estimator: corrected, neighbourhood: london" in stdout and "SYNTHETIC" in stdout
     demo = read_dataset(bundled_demo_path())
-    ids = demo.calls_on(pd.Timestamp("2016-01-05").date(), ccgs=["haringey"])["incident_id"].tolist()
+    ids = demo.calls_on(demo_day(1), ccgs=["haringey"])["incident_id"].tolist()
     calls = CallEvaluator(demo, open_engine(), estimator="corrected", neighbourhood="london").evaluate_many(
         ids
     )

@@ -21,6 +21,7 @@ from dash import Dash
 from core.records.incidents import Dataset
 from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser, chromium_paths, serve_in_thread
+from tests.conftest import demo_day
 from tests.dashboard.conftest import SETTINGS
 
 pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
@@ -42,7 +43,7 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         driver.get(url + "/")
         day = wait.until(ec.element_to_be_clickable((By.ID, ids.DATE)))
         day.click()
-        day.send_keys("5 Jan 2016", Keys.ENTER, Keys.ESCAPE)
+        day.send_keys(f"{demo_day(1):%-d %b %Y}", Keys.ENTER, Keys.ESCAPE)  # the demo week's Tuesday
         driver.find_element(By.ID, ids.WORLD).click()  # and the closed-loop world, simulated meanwhile
         nearest = "label.dash-dropdown-option:has(input[value='closest'])"
         wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, nearest))).click()
@@ -142,14 +143,15 @@ def clock_counts(clock: str) -> tuple[int, int]:
 
 
 def expected_waiting(app: Dash, local_clock: str) -> int:
-    """Calls of 5 Jan 2016 answered by the London time ``local_clock`` that the record had not yet sent a vehicle."""
+    """Calls of the demo week's Tuesday answered by London time ``local_clock`` that the record had not yet sent a
+    vehicle."""
     import pandas as pd
 
     from core.records.incidents import first_sent
 
     ds = app.server.extensions["bluelight"].ds
-    now = pd.Timestamp(f"2016-01-05 {local_clock}", tz="Europe/London")
-    calls = ds.calls_on(pd.Timestamp("2016-01-05").date())
+    now = pd.Timestamp(f"{demo_day(1)} {local_clock}", tz="Europe/London")
+    calls = ds.calls_on(demo_day(1))
     sent = calls["incident_id"].map(first_sent(ds.responses).set_index("incident_id")["dispatch_time"])
     return int(((calls["call_time"] <= now) & (sent > now)).sum())
 

@@ -27,6 +27,7 @@ from dashboard.callbacks.live import live_poll, mark_sent, show_live_call
 from dashboard.headless import serve_in_thread
 from dashboard.services import Services
 from tests.cli.runner import run
+from tests.conftest import demo_day
 from tests.dashboard.conftest import SETTINGS, serving, text, triggered, triggered_together
 from workers import live
 from workers.queue import connect
@@ -252,7 +253,7 @@ def test_bluelight_feed_plays_a_recorded_hour_and_reports_latencies(app: Dash, t
         code, stdout, stderr = run(
             "feed",
             "--date",
-            "2016-01-06",
+            str(demo_day(2)),
             "--from",
             "9",
             "--hours",
@@ -266,7 +267,7 @@ def test_bluelight_feed_plays_a_recorded_hour_and_reports_latencies(app: Dash, t
             "--json",
             out,
         )
-        refused = run("feed", "--date", "2016-01-06", "--token", "wrong", "--url", url, "--hours", "0.05")
+        refused = run("feed", "--date", str(demo_day(2)), "--token", "wrong", "--url", url, "--hours", "0.05")
     assert code == 0, stdout + stderr
     assert "POST to readable recommendation: p50" in stdout and "feeding" in stderr
     summary = json.loads(out.read_text())

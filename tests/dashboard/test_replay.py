@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from datetime import date
-
 import dash_leaflet as dl
 import pandas as pd
 import pytest
@@ -25,11 +23,12 @@ from dashboard.callbacks.replay import (
 )
 from dashboard.layout.map import BASEMAP_URL, CCG_URL
 from dashboard.services import Services
+from tests.conftest import demo_day
 from tests.dashboard.conftest import SETTINGS, find, finish, serving, text
 from workers.embedded import free_port, private_redis
 from workers.queue import connect, wait
 
-DAY, AREA = "2016-01-05", "haringey"
+DAY, AREA = str(demo_day(1)), "haringey"
 
 
 def test_the_frame_names_the_data_and_credits_its_sources(app: Dash) -> None:
@@ -40,11 +39,11 @@ def test_the_frame_names_the_data_and_credits_its_sources(app: Dash) -> None:
         assert "Experiments" in text(display_page("/experiments", ""))
         assert find(display_page("/training", ""), dl.Map)
         assert "no page /nope" in text(display_page("/nope", ""))
-        (picker,) = find(display_page("/", "?date=2016-01-05"), dcc.DatePickerSingle)
+        (picker,) = find(display_page("/", f"?date={DAY}"), dcc.DatePickerSingle)
         assert (
             picker.date == DAY
-            and picker.min_date_allowed == "2016-01-04"
-            and picker.max_date_allowed == "2016-01-10"
+            and picker.min_date_allowed == str(demo_day(0))
+            and picker.max_date_allowed == str(demo_day(6))
         )
         assert (
             find(display_page("/", "?date=2019-01-01"), dcc.DatePickerSingle)[0].date is None
@@ -75,7 +74,7 @@ def day_run(app: Dash, workers: None) -> dict:  # type: ignore[type-arg]
 
 def test_a_day_starts_pending_and_becomes_ready(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
     s: Services = app.server.extensions["bluelight"]
-    calls = s.ds.calls_on(date(2016, 1, 5), ccgs=[AREA])
+    calls = s.ds.calls_on(demo_day(1), ccgs=[AREA])
     run, day = day_run["run"], day_run["day_calls"]
     assert run["total"] == len(calls) > 50 and day["id"] == calls["incident_id"].tolist()
     assert len(day["lat"]) == len(day["lon"]) == len(day["cat"]) == len(day["t"]) == len(calls)
@@ -94,15 +93,21 @@ def test_a_day_starts_pending_and_becomes_ready(app: Dash, day_run: dict) -> Non
 def test_the_stack_is_the_calls_waiting_for_a_vehicle_by_the_record(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
     s: Services = app.server.extensions["bluelight"]
     day, stack = day_run["day_calls"], day_run["stack"]
-    calls = s.ds.calls_on(date(2016, 1, 5), ccgs=[AREA]).set_index("incident_id")
+    calls = s.ds.calls_on(demo_day(1), ccgs=[AREA]).set_index("incident_id")
     first = s.ds.responses.groupby("incident_id")["dispatch_time"].min()
     for k in (0, len(day["id"]) // 2, len(day["id"]) - 1):
         sent = first.get(day["id"][k])
         assert day["sent"][k] == (None if sent is None else int(sent.timestamp()))
     assert all(s is None or s >= t for s, t in zip(day["sent"], day["t"], strict=True))
     # the sparkline counts, every five minutes, the calls answered by then and not yet sent a vehicle
-    (line,) = stack["data"]
+    line, reap = stack["data"]
     at = pd.DatetimeIndex(line["x"]).tz_localize("Europe/London").tz_convert("UTC")
+    # beside it, the REAP level the record declared (its escalation table) at each of those times
+    assert s.ds.escalation is not None and reap["yaxis"] == "y2"
+    declared = s.ds.escalation.sort_values("start_time")
+    for j in (0, len(at) // 3, len(at) - 1):
+        before = declared[declared["start_time"] <= at[j]]
+        assert reap["y"][j] == (int(before["level"].iloc[-1]) if len(before) else 1)
     k = len(at) // 2
     answered = calls["call_time"] <= at[k]
     sent_by = first.reindex(calls.index) <= at[k]
@@ -223,7 +228,7 @@ def test_a_call_not_yet_evaluated_is_pending(app: Dash) -> None:
 def test_an_area_without_calls_says_so(app: Dash) -> None:
     with serving(app):
         run, calls, message, _ = start_day(DAY, AREA, ["C1"])  # ARP categories: none in 2016 data
-    assert run is None and calls is None and message.startswith("no calls on 2016-01-05 in haringey")
+    assert run is None and calls is None and message.startswith(f"no calls on {DAY} in haringey")
 
 
 def test_no_worker_running_says_how_to_start_one(demo) -> None:  # type: ignore[no-untyped-def]

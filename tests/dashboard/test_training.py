@@ -12,9 +12,10 @@ from dash import Dash, no_update
 from core.live import training
 from dashboard import ids
 from dashboard.callbacks.training import export_session, pick_on_map, show_question, update_session
+from tests.conftest import demo_day
 from tests.dashboard.conftest import finish, serving, text, triggered
 
-DAY = "2016-01-05"
+DAY = str(demo_day(1))
 
 
 def start(app: Dash) -> dict[str, Any]:

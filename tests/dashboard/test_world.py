@@ -13,9 +13,10 @@ from dashboard.callbacks.replay import day_so_far, show_call, start_day
 from dashboard.callbacks.world import READY, SIMULATING, choose_world, poll_world
 from dashboard.layout.replay import WORLDS, world_options
 from dashboard.services import Services
+from tests.conftest import demo_day
 from tests.dashboard.conftest import finish, serving, text
 
-DAY, AREA, CONFIG = "2016-01-07", "camden", "closest"
+DAY, AREA, CONFIG = str(demo_day(3)), "camden", "closest"
 
 
 def test_the_closed_loop_world_replays_beside_the_record(app: Dash, workers: None) -> None:

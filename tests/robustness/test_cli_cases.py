@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from core.io import bundled_demo_path, read_dataset, write_dataset
-from tests.conftest import DATA
+from tests.conftest import DATA, demo_day
 
 
 def bluelight(*args: str | Path, cwd: Path) -> tuple[int, str]:
@@ -108,10 +108,14 @@ CASES = [
     ),
     (("validate", "meta-list"), 1, "dataset.json: must be a JSON object"),
     (("validate", "meta-string"), 1, "'synthetic' is 'maybe'; it must be true or false"),
-    (("replay", "--date", "2016-01-05", "--ccg", "atlantis"), 1, "CCG 'atlantis' is not in this data set"),
+    (
+        ("replay", "--date", str(demo_day(1)), "--ccg", "atlantis"),
+        1,
+        "CCG 'atlantis' is not in this data set",
+    ),
     (("network", "--network", "garbage.npz"), 1, "garbage.npz: not a Bluelight network file (a .npz archive"),
     (("worker", "--url", "notaurl"), 1, "'notaurl' is not a Redis URL"),
-    (("replay", "--date", "2016-01-05", "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
+    (("replay", "--date", str(demo_day(1)), "--url", "http://127.0.0.1:6379"), 1, "is not a Redis URL"),
     (("serve", "--url", "redis://host:notaport"), 1, "Port could not be cast to integer value as 'notaport'"),
 ]
 
@@ -121,7 +125,7 @@ def test_a_redis_database_out_of_range_is_named() -> None:
 
     with private_redis() as url:
         code, stderr = bluelight(
-            "replay", "--date", "2016-01-05", "--url", url.rsplit("/", 1)[0] + "/99", cwd=Path.cwd()
+            "replay", "--date", str(demo_day(1)), "--url", url.rsplit("/", 1)[0] + "/99", cwd=Path.cwd()
         )
     assert code == 1 and "DB index is out of range" in stderr and "Traceback" not in stderr
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from datetime import date
 
 import pytest
 from redis import Redis
@@ -16,6 +15,7 @@ from rq.registry import StartedJobRegistry
 
 from bluelight.feed import FeedReport, Message, play, timeline
 from core.records.incidents import Dataset
+from tests.conftest import demo_day
 from workers import live
 from workers.embedded import free_port, private_redis, spawn_workers, web_process
 from workers.queue import connect
@@ -28,7 +28,7 @@ ENV = {"BLUELIGHT_API_TOKEN": TOKEN}
 
 @pytest.fixture(scope="module")
 def messages(demo: Dataset) -> list[Message]:
-    found = timeline(demo, date(2016, 1, 5), start_hour=8, hours=0.5)
+    found = timeline(demo, demo_day(1), start_hour=8, hours=0.5)
     assert sum(m.incident_id is not None for m in found) >= 50
     return found
 

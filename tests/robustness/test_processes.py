@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import demo_day
 from workers.embedded import free_port
 
 pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as CI does)
@@ -62,7 +63,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize(
     "command",
     [
-        ["replay", "--date", "2016-01-05", "--workers", "1", "--timeout", "300"],
+        ["replay", "--date", str(demo_day(1)), "--workers", "1", "--timeout", "300"],
         ["serve", "--workers", "1", "--port", "0", "--tiles", "off"],
     ],
 )

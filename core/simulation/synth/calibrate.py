@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from core.errors import ConfigError
-from core.records.calibration import pooled_summary
+from core.records.calibration import pooled_summary, transport_within
 from core.records.incidents import Dataset
 from core.records.kpis import response_times
 from core.simulation.synth.config import SynthConfig
@@ -42,9 +42,11 @@ FIGURE_GROUPS = {
     "A": ("red1", "red2"),
     "green1": ("green1",),
     "green2-3": ("green2", "green3"),
+    "green3": ("green3",),
     "green4": ("green4",),
 }
-"""The category groups set beside one published figure each (Category A with C1, green1 with C2, ...)."""
+"""The category groups set beside one published figure each (Category A with C1, green1 with C2, ...; green3
+alone with C3 too, so that pooling with green2 cannot hide it)."""
 
 
 def apply_parameters(config: SynthConfig, values: Mapping[str, float]) -> SynthConfig:
@@ -82,10 +84,27 @@ def grid_points(grid: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:
 def pooled_figures(datasets: Iterable[Dataset]) -> dict[str, float]:
     """Mean, 90th centile and share within target of each :data:`FIGURE_GROUPS` group, pooled over the data sets.
 
-    Keys ``"<group> mean_s"``, ``"<group> p90_s"``, ``"<group> within_target"``.
+    Keys ``"<group> mean_s"``, ``"<group> p90_s"``, ``"<group> within_target"``, and ``"transport within_19"``
+    (Category A reached by an ambulance within 19 minutes, weighted by each data set's Category A calls),
+    ``"responses_per_incident"`` and ``"first_unit_nearest_share"`` (the generator's ground truth).
     """
+    datasets = list(datasets)
     times = pd.concat([response_times(ds) for ds in datasets], ignore_index=True)
-    out: dict[str, float] = {}
+    incidents = sum(len(ds.incidents) for ds in datasets)
+    choices = sum(int(str(ds.meta.extra.get("first_unit_choices", 0))) for ds in datasets)
+    nearest = sum(
+        float(str(ds.meta.extra.get("first_unit_nearest_share", 0)))
+        * int(str(ds.meta.extra.get("first_unit_choices", 0)))
+        for ds in datasets
+    )
+    cat_a = [int(ds.incidents["category"].isin(["red1", "red2"]).sum()) for ds in datasets]
+    out: dict[str, float] = {
+        "transport within_19": sum(transport_within(ds) * n for ds, n in zip(datasets, cat_a, strict=True))
+        / max(sum(cat_a), 1),
+        "responses_per_incident": sum(int(ds.responses["arrival_time"].notna().sum()) for ds in datasets)
+        / max(incidents, 1),
+        "first_unit_nearest_share": nearest / choices if choices else float("nan"),
+    }
     for group, cats in FIGURE_GROUPS.items():
         s = pooled_summary(times, cats)
         out |= {

@@ -15,11 +15,42 @@ from pathlib import Path
 from typing import Any
 
 from core.bundled import bundled_path
+from core.config import read_config
+from core.dispatch.reap import ReapRules
 from core.dispatch.stack import PRIORITY, StackRules
 from core.errors import ConfigError
-from core.io.config import read_config
 
-__all__ = ["Demand", "FleetPlan", "Scenario", "Shift", "SynthConfig", "read_synth_config"]
+__all__ = [
+    "PLANS",
+    "Demand",
+    "DispatchRules",
+    "FleetPlan",
+    "Scenario",
+    "Shift",
+    "SynthConfig",
+    "read_synth_config",
+]
+
+
+PLANS = {
+    "fru+aeu": (True, 1),
+    "fru+2aeu": (True, 2),
+    "aeu": (False, 1),
+    "fru": (True, 0),
+    "none": (False, 0),
+}
+"""Plan name -> (send an FRU, AEUs to send). With ``dispatch.first_unit_any_type`` a Category A call's first unit
+is the nearest of either type whatever its plan says (an AEU sent first stands for one of the plan's AEUs)."""
+
+
+@dataclass(frozen=True)
+class DispatchRules:
+    """The 2016 dispatch rules the simulation follows for Category A (``dispatch`` in the file)."""
+
+    first_unit_any_type: bool = True
+    """Category A's first unit is the nearest available resource of either type."""
+    second_unit: frozenset[str] = frozenset()
+    """Categories that get a second resource where one is free (Red 1)."""
 
 
 @dataclass(frozen=True)
@@ -106,6 +137,8 @@ class SynthConfig:
     stack_rank: dict[str, int] = dataclasses.field(default_factory=lambda: dict(PRIORITY))
     """Each category's place on the stack (``stack.rank``; categories may share one)."""
     scenarios: dict[str, Scenario] = dataclasses.field(default_factory=dict)
+    dispatch: DispatchRules = dataclasses.field(default_factory=DispatchRules)
+    reap: ReapRules = dataclasses.field(default_factory=ReapRules)
 
     def with_scenario(self, name: str | None) -> SynthConfig:
         """The calibration under scenario ``name`` (None: as it is).
@@ -213,11 +246,93 @@ def _stack_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> Stac
         "welfare_every_s": float(doc["welfare_every_minutes"]) * 60.0,
         "welfare_cancel_share": float(doc["welfare_cancel_share"]),
         "welfare_upgrade_share": float(doc["welfare_upgrade_share"]),
+        "cars_lower_if_no_category_a": _flag(doc, "cars_lower_if_no_category_a", path, "stack"),
     }
     try:
         return StackRules(**settings)
     except ConfigError as err:
         msg = f"{path.name}, field 'stack': {err}"
+        raise ConfigError(msg) from err
+
+
+def _shares_add_up(table: dict[str, Any], path: Path, field: str) -> dict[str, float]:
+    """A table of shares (``{"aeu": 0.8, "none": 0.2}``) that add up to 1, each named in the message if not."""
+    shares = {str(k): float(v) for k, v in table.items()}
+    if abs(sum(shares.values()) - 1.0) > 1e-6:
+        msg = f"{path.name}, field {field!r}: the shares add up to {sum(shares.values()):g}, not 1"
+        raise ConfigError(msg)
+    return shares
+
+
+def _plans(doc: dict[str, Any], path: Path, categories: dict[str, float]) -> dict[str, dict[str, float]]:
+    """``plans``: for each category, shares of the known plan types (:data:`PLANS`) that add up to 1."""
+    plans = {}
+    for cat in _drop_notes(doc):
+        for kind in doc[cat]:
+            if kind not in PLANS:
+                msg = (
+                    f"{path.name}, field 'plans.{cat}.{kind}': unknown plan type (one of {', '.join(PLANS)})"
+                )
+                raise ConfigError(msg)
+        plans[cat] = _shares_add_up(doc[cat], path, f"plans.{cat}")
+    missing = sorted(set(categories) - set(plans))
+    if missing:
+        msg = f"{path.name}, field 'plans': no plan for {', '.join(missing)}"
+        raise ConfigError(msg)
+    return plans
+
+
+def _shifts(doc: list[dict[str, Any]], path: Path) -> tuple[Shift, ...]:
+    """``fleet.shifts``: start hours in 0-23, lengths of 1-24 hours, shares of the units that add up to 1."""
+    for k, sh in enumerate(doc):
+        if not 0 <= int(sh["start_hour"]) <= 23 or not 1 <= int(sh["hours"]) <= 24:
+            msg = f"{path.name}, field 'fleet.shifts[{k}]': a start hour 0-23 and 1-24 hours, not {dict(sh)}"
+            raise ConfigError(msg)
+    _shares_add_up({str(k): sh["share"] for k, sh in enumerate(doc)}, path, "fleet.shifts[].share")
+    return tuple(Shift(int(sh["start_hour"]), int(sh["hours"]), float(sh["share"])) for sh in doc)
+
+
+def _dispatch_rules(doc: dict[str, Any], path: Path) -> DispatchRules:
+    second = [str(c) for c in doc.get("second_unit", [])]
+    unknown = sorted(set(second) - set(PRIORITY))
+    if unknown:
+        msg = f"{path.name}, field 'dispatch.second_unit': {', '.join(unknown)} is not a category"
+        raise ConfigError(msg)
+    return DispatchRules(_flag(doc, "first_unit_any_type", path, "dispatch"), frozenset(second))
+
+
+def _reap_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> ReapRules:
+    """The ``reap`` section: triggers per level above 1, actions by level (:mod:`core.dispatch.reap`)."""
+    levels = doc["levels"]
+    for k, lv in enumerate(levels):
+        if int(lv["level"]) != k + 1:
+            msg = f"{path.name}, field 'reap.levels[{k}].level': levels run 1, 2, ... in order, not {lv['level']!r}"
+            raise ConfigError(msg)
+    above = levels[1:]
+
+    def rank(key: str) -> int:
+        value = doc[key]
+        if value not in PRIORITY:
+            msg = f"{path.name}, field 'reap.{key}': {value!r} is not a category ({', '.join(PRIORITY)})"
+            raise ConfigError(msg)
+        return ranks[value]
+
+    settings: dict[str, Any] = {
+        "review_s": float(doc["review_minutes"]) * 60.0,
+        "stack_calls": tuple(float(lv["stack_calls"]) for lv in above),
+        "oldest_wait_s": tuple(float(lv["oldest_wait_minutes"]) * 60.0 for lv in above),
+        "oldest_up_to": rank("oldest_wait_up_to"),
+        "hear_and_treat_share": tuple(float(lv["hear_and_treat_share"]) for lv in levels),
+        "hear_and_treat_from": rank("hear_and_treat_from"),
+        "hold_at_level": int(doc["hold_at_level"]),
+        "hold_from": rank("hold_from"),
+        "overtime_at_level": int(doc["overtime_at_level"]),
+        "overtime_fill_share": float(doc["overtime_fill_share"]),
+    }
+    try:
+        return ReapRules(**settings)
+    except ConfigError as err:  # the rules' own checks: named by section
+        msg = f"{path.name}, field 'reap': {err}"
         raise ConfigError(msg) from err
 
 
@@ -275,15 +390,13 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
             category_share={k: float(v) for k, v in cats["share"].items()},
             urgent=frozenset(cats["urgent"]),
             chief_complaints={k: dict(v) for k, v in _drop_notes(doc["chief_complaints"]).items()},
-            plans={k: dict(v) for k, v in _drop_notes(doc["plans"]).items()},
+            plans=_plans(doc["plans"], path, cats["share"]),
             job_cycle=_drop_notes(doc["job_cycle"]),
             fleet=FleetPlan(
                 aeu_units=int(f["aeu_units"]),
                 fru_units=int(f["fru_units"]),
                 min_aeu_per_station=int(f["min_aeu_per_station"]),
-                shifts=tuple(
-                    Shift(int(s["start_hour"]), int(s["hours"]), float(s["share"])) for s in f["shifts"]
-                ),
+                shifts=_shifts(f["shifts"], path),
                 break_after_h=float(brk["after_hours"]),
                 break_minutes=float(brk["minutes"]),
                 off_road_share=float(f.get("off_road_share", 0.0)),
@@ -296,6 +409,8 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
                 str(k): Scenario(float(v["demand_factor"]), float(v["handover_factor"]))
                 for k, v in dict.items(d.get("scenarios", {}))
             },
+            dispatch=_dispatch_rules(doc["dispatch"], path) if "dispatch" in doc else DispatchRules(False),
+            reap=_reap_rules(doc["reap"], path, ranks) if "reap" in doc else ReapRules(),
         )
 
     return read_config(path, "synthetic-data configuration", build)

@@ -17,9 +17,22 @@ from core.clock import LONDON_TZ
 from core.coords import to_bng, to_wgs84
 from core.records.geography import Geography
 from core.routing.network import RoadNetwork
-from core.simulation.synth.config import SynthConfig
+from core.simulation.synth.config import PLANS, SynthConfig
 
-__all__ = ["STREAMS", "demand_points", "make_calls"]
+__all__ = ["INCIDENT_COLUMNS", "STREAMS", "category_a_by_day", "demand_points", "make_calls", "streams_of"]
+
+INCIDENT_COLUMNS = [
+    "incident_id",
+    "call_time",
+    "lat",
+    "lon",
+    "category",
+    "chief_complaint",
+    "ccg",
+    "category_time",
+    "chief_complaint_time",
+]
+"""The columns of :func:`make_calls` that make the incidents table."""
 
 STREAMS = (
     "daily",
@@ -40,17 +53,10 @@ STREAMS = (
     "handover_delay",
     "handover_site",
     "off_road",
+    "complaint_time",
 )
-"""The named random streams of a generation run, one per random quantity."""
-
-PLANS = {
-    "fru+aeu": (True, 1),
-    "fru+2aeu": (True, 2),
-    "aeu": (False, 1),
-    "fru": (True, 0),
-    "none": (False, 0),
-}
-"""Plan name -> (send an FRU, AEUs to send)."""
+"""The named random streams of a generation run, one per random quantity (a new one goes last: the streams before
+it then draw as they did)."""
 
 _MAX_SNAP_M = 1_000.0
 
@@ -152,6 +158,32 @@ def _lognormal(
     return draws
 
 
+def streams_of(seed: int) -> dict[str, np.random.Generator]:
+    """The named random streams (:data:`STREAMS`) of a generation run with ``seed``."""
+    children = np.random.SeedSequence(seed).spawn(len(STREAMS))
+    return {name: np.random.default_rng(s) for name, s in zip(STREAMS, children, strict=True)}
+
+
+def category_a_by_day(config: SynthConfig, start: date, n_days: int, seed: int) -> npt.NDArray[np.int64]:
+    """The Category A calls :func:`make_calls` makes on each of ``n_days`` from ``start``, without making them.
+
+    The same draws with ``seed`` in the same order (day counts, then categories, calls in day order: neither
+    depends on where calls are), so the counts are exact: the demo week is chosen by them
+    (:mod:`core.simulation.synth.demo_week`), never by its waits.
+    """
+    streams = streams_of(seed)
+    days = [start + timedelta(days=i) for i in range(n_days)]
+    counts = _daily_counts(config, days, streams["daily"])
+    cats = _choose(
+        list(config.category_share),
+        list(config.category_share.values()),
+        int(counts.sum()),
+        streams["category"],
+    )
+    day = np.repeat(np.arange(n_days), counts)
+    return np.bincount(day[np.isin(cats, ["red1", "red2"])], minlength=n_days).astype(np.int64)
+
+
 def make_calls(
     config: SynthConfig,
     geo: Geography,
@@ -162,9 +194,9 @@ def make_calls(
 ) -> pd.DataFrame:
     """Every call of ``n_days`` from ``start``: the incidents table's columns and the simulation's per-call draws.
 
-    Columns: ``incident_id, call_time, lat, lon, category, chief_complaint, ccg, category_time`` (the incidents
-    table) and ``ready_s, urgent, want_fru, n_aeu, scene_aeu_s, scene_fru_s, convey, handover_s,
-    second_hospital`` (for :class:`core.simulation.model.Calls`), sorted by call time.
+    Columns: :data:`INCIDENT_COLUMNS` (the incidents table) and ``ready_s, urgent, want_fru, n_aeu, scene_aeu_s,
+    scene_fru_s, convey, handover_s, second_hospital`` (for :class:`core.simulation.model.Calls`), sorted by call
+    time.
     """
     days = [start + timedelta(days=i) for i in range(n_days)]
     counts = _daily_counts(config, days, streams["daily"])
@@ -192,6 +224,10 @@ def make_calls(
     determined = _lognormal(
         streams["determined"], jc["category_determined_median_s"], jc["category_determined_sigma"], n
     )
+    complaint_s = np.minimum(
+        _lognormal(streams["complaint_time"], jc["chief_complaint_median_s"], jc["chief_complaint_sigma"], n),
+        determined,
+    )  # the complaint is identified before (at the latest with) the disposition
     return pd.DataFrame(
         {
             "incident_id": ids,
@@ -202,6 +238,7 @@ def make_calls(
             "chief_complaint": complaint,
             "ccg": [geo.ccg_codes[i] for i in ccg_idx],
             "category_time": (call_time + pd.to_timedelta(np.round(determined), unit="s")).to_numpy(),
+            "chief_complaint_time": (call_time + pd.to_timedelta(np.round(complaint_s), unit="s")).to_numpy(),
             "ccg_idx": ccg_idx,
             "ready_s": _lognormal(streams["handling"], handling_median, jc["call_handling_sigma"], n),
             "urgent": np.isin(cats, sorted(config.urgent)),

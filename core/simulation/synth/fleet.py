@@ -3,14 +3,17 @@
 Written as a vehicles table and as a simulation :class:`~core.simulation.model.Fleet`.
 
 Units are shared among stations in proportion to the demand nearest each station (straight line), each station
-keeping at least ``min_aeu_per_station`` AEUs; each unit works one shift pattern every day (local time), but a
-vehicle-shift is off the road (not staffed) with probability ``off_road_share``, and a crew's meal break falls due
-``break_after_h`` into its shift.
+keeping at least ``min_aeu_per_station`` AEUs; each unit has one shift pattern every day (local time), the roster,
+but a vehicle-shift is vacant (no crew: vacancies, sickness, a vehicle off the road) with probability
+``off_road_share``, and a crew's meal break falls due ``break_after_h`` into its shift. Vacant shifts stay in the
+fleet, marked (``Fleet.shift_vacant``), as a CAD keeps a rostered shift no crew logged on to; overtime may fill one
+when REAP escalates (:mod:`core.dispatch.reap`).
 
 With ``roster_follows_demand`` the rota is planned to the forecast, as services plan their hours: the unit counts
 are those of an average day, the fleet has enough units for the busiest forecast day (``forecast_peak`` times
 them), and each day's vehicle-shifts are staffed with probability ``(1 - off_road_share) * forecast / peak``, so
-that a January Monday has about 15% more crews on the road than an August Wednesday. The forecast is the month
+that a January Monday has about 15% more crews on the road than an August Wednesday (the shifts not staffed by the
+plan are vacant too). The forecast is the month
 and weekday factors only: a day's random effect, a surge or a heat wave still meet the planned fleet.
 """
 
@@ -108,7 +111,7 @@ def make_fleet(
             planned += [share] * len(members)
     st = np.asarray(v_station)
     staffed = rng.random(len(starts)) >= 1 - (1 - plan.off_road_share) * np.asarray(planned)
-    starts_s, ends_s = np.asarray(starts, dtype=float)[staffed], np.asarray(ends, dtype=float)[staffed]
+    starts_s, ends_s = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
     break_due = (
         starts_s + plan.break_after_h * 3600 if plan.break_minutes > 0 else np.full(len(starts_s), np.nan)
     )
@@ -120,8 +123,9 @@ def make_fleet(
         home_ccg_idx=np.array([geo.ccg_codes.index(c) for c in stations["ccg"]], dtype=np.int64)[st],
         shift_start_s=starts_s,
         shift_end_s=ends_s,
-        shift_vehicle=np.asarray(owner, dtype=np.int64)[staffed],
+        shift_vehicle=np.asarray(owner, dtype=np.int64),
         break_due_s=np.where(break_due < ends_s, break_due, np.nan),
         break_s=plan.break_minutes * 60.0,
+        shift_vacant=~staffed,
     )
     return vehicles, fleet

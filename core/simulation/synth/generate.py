@@ -15,6 +15,7 @@ from datetime import date, timedelta
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from core.clock import LONDON_TZ
@@ -33,9 +34,9 @@ from core.records.incidents import Dataset, DatasetMeta
 from core.routing.engine import RoutingEngine
 from core.routing.network import Snapped
 from core.simulation.events import simulate
-from core.simulation.model import Calls, Hospitals, JobCycle, SimulationResult
+from core.simulation.model import Calls, Fleet, Hospitals, JobCycle, SimulationResult
 from core.simulation.synth.config import SynthConfig, read_synth_config
-from core.simulation.synth.demand import STREAMS, demand_points, make_calls
+from core.simulation.synth.demand import INCIDENT_COLUMNS, demand_points, make_calls, streams_of
 from core.simulation.synth.fleet import make_fleet
 from core.simulation.true_positions import TruePositions
 
@@ -60,7 +61,11 @@ ATTRIBUTION = (
 
 
 def _calls_for_simulation(
-    calls: pd.DataFrame, epoch: pd.Timestamp, rank: dict[str, int], delay_s: float = 0.0
+    calls: pd.DataFrame,
+    epoch: pd.Timestamp,
+    rank: dict[str, int],
+    delay_s: float = 0.0,
+    second_unit: frozenset[str] = frozenset(),
 ) -> Calls:
     return Calls(
         incident_id=list(calls["incident_id"]),
@@ -79,13 +84,61 @@ def _calls_for_simulation(
         handover_s=calls["handover_s"].to_numpy(float),
         second_hospital=calls["second_hospital"].to_numpy(bool),
         category_a=calls["category"].isin(list(CATEGORY_A)).to_numpy(bool),
+        second_unit=calls["category"].isin(sorted(second_unit)).to_numpy(bool),
     )
+
+
+def _nearest_share(result: SimulationResult) -> dict[str, Any]:
+    """The simulation's ground truth of how often Category A's first unit was the nearest available.
+
+    No CAD export can show it: ``first_unit_nearest_share`` and its ``first_unit_choices`` (the calls that found
+    idle vehicles on arrival; the rest were served from the stack).
+
+    """
+    if not result.first_unit_choices:
+        return {}
+    return {
+        "first_unit_nearest_share": round(result.first_unit_nearest / result.first_unit_choices, 4),
+        "first_unit_choices": result.first_unit_choices,
+    }
+
+
+def _times(epoch: pd.Timestamp, seconds: npt.ArrayLike) -> pd.Series:
+    """Simulation seconds as the record's UTC times, to the second."""
+    return pd.Series(epoch + pd.to_timedelta(np.round(np.asarray(seconds, dtype=float)), unit="s"))
+
+
+def _shifts_table(
+    fleet: Fleet, filled: tuple[int, ...], vehicles: pd.DataFrame, epoch: pd.Timestamp
+) -> pd.DataFrame:
+    """The roster as a CAD keeps it: every rostered shift, and whether a crew logged on (overtime included)."""
+    vacant = (
+        np.zeros(len(fleet.shift_start_s), dtype=bool)
+        if fleet.shift_vacant is None
+        else fleet.shift_vacant.copy()
+    )
+    vacant[list(filled)] = False
+    return pd.DataFrame(
+        {
+            "vehicle_id": vehicles["vehicle_id"].to_numpy(object)[fleet.shift_vehicle],
+            "start_time": _times(epoch, fleet.shift_start_s),
+            "end_time": _times(epoch, fleet.shift_end_s),
+            "logged_on": (~vacant).astype(object),
+        }
+    ).sort_values(["start_time", "vehicle_id"], kind="stable", ignore_index=True)
+
+
+def _escalation_table(levels: pd.DataFrame, epoch: pd.Timestamp) -> pd.DataFrame | None:
+    """The REAP levels declared, each from its time on (None when the plan never ran)."""
+    if levels.empty:
+        return None
+    return pd.DataFrame({"start_time": _times(epoch, levels["t_s"]), "level": levels["level"].astype(float)})
 
 
 def _breaks_table(breaks: pd.DataFrame, vehicles: pd.DataFrame, epoch: pd.Timestamp) -> pd.DataFrame:
     """The crews' meal breaks as a CAD logs them: the vehicle, and when it went unavailable and came back."""
     when = {
-        name: epoch + pd.to_timedelta(np.round(breaks[col].to_numpy(float)), unit="s")
+        name: _times(epoch, breaks[col]).to_numpy()
         for name, col in (("start_time", "start_s"), ("end_time", "end_s"))
     }
     return pd.DataFrame(
@@ -153,7 +206,7 @@ def generate_world(
     progress: Callable[[int], None] | None = None,
     policy: DispatchPolicy | None = None,
     conveyance: ConveyanceModel | None = None,
-    first_unit_any_type: bool = False,
+    first_unit_any_type: bool | None = None,
     scenario: str | None = None,
     batch: BatchRules | None = None,
     relocation: RelocationRules | None = None,
@@ -166,7 +219,8 @@ def generate_world(
     ``len(result.incidents)``, known only at the end, so callers size their bar from an estimate.
     ``policy`` replaces the historical-dispatcher model (the closed loop: same seed, same calls, another policy);
     ``conveyance`` makes hospitals bid for each conveyed patient instead of the nearest-hospital rule;
-    ``first_unit_any_type`` lets the policy send either type first (:func:`core.simulation.events.simulate`);
+    ``first_unit_any_type`` lets the policy send either type first (:func:`core.simulation.events.simulate`;
+    default: the configuration's ``dispatch`` rule, 2016's);
     ``scenario`` names one of the configuration's what-ifs (a heat wave); ``batch`` serves the waiting ambulance
     requests by decision epochs (:mod:`core.dispatch.batch`; the closed loop's ``--batch-s``); ``relocation``
     and ``demand`` say where idle ambulances wait (:mod:`core.dispatch.relocation`; the closed loop's ``--relocation``).
@@ -176,13 +230,7 @@ def generate_world(
     config = (config or read_synth_config()).with_scenario(scenario)
     dispatcher = dispatcher or read_dispatcher_model()
     geo = geography or load_geography()
-    streams = dict(
-        zip(
-            STREAMS,
-            (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(len(STREAMS))),
-            strict=True,
-        )
-    )
+    streams = streams_of(seed)
     epoch = pd.Timestamp(start.isoformat(), tz=LONDON_TZ).tz_convert("UTC")
     stations = las_stations(geo)
     hospitals = type1_hospitals()
@@ -223,7 +271,7 @@ def generate_world(
 
     result = simulate(
         engine,
-        _calls_for_simulation(calls, epoch, config.stack_rank, dispatch_delay_s),
+        _calls_for_simulation(calls, epoch, config.stack_rank, dispatch_delay_s, config.dispatch.second_unit),
         fleet,
         Hospitals(
             list(hospitals["hospital_id"]),
@@ -239,15 +287,16 @@ def generate_world(
         rng=streams["simulation"],
         progress=progress,
         choose_hospital=choose_hospital,
-        first_unit_any_type=first_unit_any_type,
+        first_unit_any_type=(
+            config.dispatch.first_unit_any_type if first_unit_any_type is None else first_unit_any_type
+        ),
         stack=config.stack,
         batch=batch,
         relocation=relocation,
         demand=demand,
+        reap=config.reap,
     )
-    incidents = calls[
-        ["incident_id", "call_time", "lat", "lon", "category", "chief_complaint", "ccg", "category_time"]
-    ]
+    incidents = calls[INCIDENT_COLUMNS]
     meta = DatasetMeta(
         name=f"{config.name}, {start.isoformat()} + {days} days",
         synthetic=True,
@@ -267,6 +316,9 @@ def generate_world(
                 else {}
             ),
             "welfare_upgraded": result.welfare_upgraded,
+            **_nearest_share(result),
+            "hear_and_treat_by_reap": result.hear_and_treat,
+            "overtime_shifts": len(result.filled_shifts),
             "config": config.source.name,
             **({"scenario": scenario} if scenario else {}),
         },
@@ -279,6 +331,8 @@ def generate_world(
         hospitals=hospitals,
         meta=meta,
         breaks=_breaks_table(result.breaks, vehicles, epoch),
+        shifts=_shifts_table(fleet, result.filled_shifts, vehicles, epoch),
+        escalation=_escalation_table(result.reap_levels, epoch),
     )
     truth = TruePositions(
         vehicles["vehicle_id"].astype(str).tolist(), fleet.station_lat, fleet.station_lon, result.moves, epoch
@@ -295,17 +349,9 @@ def demand_history(
     more), and the very calls :func:`generate_world` would make of those days with the same seed.
     """
     config = read_synth_config().with_scenario(scenario)
-    streams = dict(
-        zip(
-            STREAMS,
-            (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(len(STREAMS))),
-            strict=True,
-        )
-    )
+    streams = streams_of(seed)
     calls = make_calls(config, load_geography(), engine.net, start - timedelta(days=days), days, streams)
-    return calls[
-        ["incident_id", "call_time", "lat", "lon", "category", "chief_complaint", "ccg", "category_time"]
-    ]
+    return calls[INCIDENT_COLUMNS]
 
 
 def generated_span(ds: Dataset) -> dict[str, Any]:

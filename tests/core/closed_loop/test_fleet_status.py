@@ -10,6 +10,7 @@ from core.coords import haversine_m
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.study.idle import IdleFleet
+from tests.conftest import demo_day
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +20,7 @@ def idle(demo: Dataset, engine: RoutingEngine) -> IdleFleet:
 
 @pytest.mark.parametrize("hour", [3, 9, 17])
 def test_busy_and_idle_vehicles(demo: Dataset, idle: IdleFleet, hour: int) -> None:
-    when = pd.Timestamp(f"2016-01-05 {hour:02d}:00", tz="UTC")
+    when = pd.Timestamp(f"{demo_day(1)} {hour:02d}:00", tz="UTC")
     fleet = fleet_at(demo, idle, when)
     assert not fleet["vehicle_id"].duplicated().any()
     assert set(fleet["vehicle_id"]) <= set(demo.vehicles["vehicle_id"])

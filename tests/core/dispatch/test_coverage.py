@@ -13,6 +13,7 @@ from core.dispatch.coverage import DemandSurface, coverage_loss_per_hour, reach_
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.study.evaluation import CallEvaluator
+from tests.conftest import demo_day
 
 # two places 12 km apart (much more than the 3.8 km reach): A in the City, B out west
 A = (51.5155, -0.0922)
@@ -116,7 +117,7 @@ def test_the_evaluator_bids_with_live_coverage(demo: Dataset, engine: RoutingEng
     study = CallEvaluator(demo, engine)
     assert study.demand is None  # weight 0 and not asked for: not computed
     shown = CallEvaluator(demo, engine, coverage=True)
-    calls = demo.calls_on(date(2016, 1, 8), categories=["red1", "red2"])["incident_id"].iloc[::8].tolist()
+    calls = demo.calls_on(demo_day(4), categories=["red1", "red2"])["incident_id"].iloc[::8].tolist()
     values = []
     for iid in calls:
         plain, live = study.evaluate(iid), shown.evaluate(iid)
@@ -133,4 +134,4 @@ def test_the_evaluator_bids_with_live_coverage(demo: Dataset, engine: RoutingEng
     assert len(v) > 100 and (v >= 0).all() and np.isfinite(v).all()
     assert 0.02 < (v > 0).mean() < 0.9  # live: some bidders alone cover demand, most do not
     # in calls per hour of Category A demand: at most London's whole rate at that hour
-    assert v.max() < shown.demand.snapshot_at(pd.Timestamp("2016-01-08 12:00", tz="UTC")).rate.sum() * 2
+    assert v.max() < shown.demand.snapshot_at(pd.Timestamp(f"{demo_day(4)} 12:00", tz="UTC")).rate.sum() * 2

@@ -154,3 +154,48 @@ def test_any_breaks_file_gives_a_data_set_or_our_error(
     assert ds.breaks is not None and len(ds.breaks) == len(rows)
     assert set(ds.breaks["vehicle_id"]) <= set(ds.vehicles["vehicle_id"])
     assert (ds.breaks["end_time"] >= ds.breaks["start_time"]).all()
+
+
+_ROSTER_CELL = st.one_of(
+    st.sampled_from(
+        ["A1", "F1", "Z9", "", "2016-01-04T07:00:00", "2016-01-04T19:00:00Z", "0", "1", "yes", "2"]
+    ),
+    st.text(alphabet="0123456789:-T .", max_size=20),
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    table=st.sampled_from(["shifts", "escalation"]),
+    header=st.sampled_from(
+        [
+            "vehicle_id,start_time,end_time,logged_on",
+            "vehicle_id,start_time,end_time",
+            "start_time,level",
+            "level,start_time",
+            "",
+        ]
+    ),
+    rows=st.lists(st.lists(_ROSTER_CELL, min_size=2, max_size=4), max_size=4),
+)
+def test_any_roster_or_escalation_file_gives_a_data_set_or_our_error(
+    tmp_path: Path, table: str, header: str, rows: list[list[str]]
+) -> None:
+    """The optional roster and REAP tables: read whole, or refused naming their file."""
+    folder = tmp_path / "any"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / f"{table}.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    try:
+        ds = read_dataset(folder)
+    except DataError as err:
+        assert f"{table}.csv" in str(err)
+        return
+    frame = ds.table(table)
+    assert frame is not None and len(frame) == len(rows)
+    if table == "shifts":
+        assert set(frame["vehicle_id"]) <= set(ds.vehicles["vehicle_id"])
+        assert (frame["end_time"] >= frame["start_time"]).all()
+        assert frame["logged_on"].map(lambda v: isinstance(v, bool)).all()
+    else:
+        assert ((frame["level"] >= 1) & (frame["level"] % 1 == 0)).all()

@@ -257,7 +257,8 @@ def test_null_only_when_no_vehicle_in_london_is_free(demo: Dataset, engine: Rout
     live = LiveCall("L-far", row.call_time, float(row.lat), float(row.lon), "red1", None, row.ccg)
     busy = {str(v): _reported(str(v), "off_duty") for v in demo.vehicles["vehicle_id"]}
     far = str(demo.vehicles["vehicle_id"].iloc[0])
-    reported = {**busy, far: _reported(far, "available", float(row.lat) + 0.135, float(row.lon))}
+    towards_centre = 0.135 if float(row.lat) < 51.5074 else -0.135  # 15 km, and inside London
+    reported = {**busy, far: _reported(far, "available", float(row.lat) + towards_centre, float(row.lon))}
     detail = recommend(ev, live, reported)
     assert detail["winner"] is not None and detail["winner"]["vehicle_id"] == far
     assert recommendation(detail, pd.Timestamp("2026-12-18T12:00Z")) is not None

@@ -16,6 +16,7 @@ from core.live import training
 from core.live.training import new_session, parse_session
 from core.records.categories import CATEGORY_A
 from core.records.incidents import Dataset
+from tests.conftest import demo_day
 
 
 def detail(iid: str, bidders: list[tuple[str, float]], winner: str | None) -> dict[str, Any]:
@@ -31,7 +32,7 @@ def detail(iid: str, bidders: list[tuple[str, float]], winner: str | None) -> di
 
 
 def test_drawn_calls_are_category_a_of_the_day_in_order_and_seeded(demo: Dataset) -> None:
-    day = date(2016, 1, 5)
+    day = demo_day(1)
     a = training.draw_calls(demo, day, 12, seed=7)
     assert a == training.draw_calls(demo, day, 12, seed=7) != training.draw_calls(demo, day, 12, seed=8)
     calls = demo.incidents.set_index("incident_id").loc[a]

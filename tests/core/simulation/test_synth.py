@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import json
 import re
-from datetime import date
+from datetime import date, timedelta
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -83,7 +83,9 @@ def test_volumes_within_calibration_bands(two_days: Dataset) -> None:
     arrived = r[
         "arrival_time"
     ].notna()  # responses per incident as published: vehicles that reached the scene
-    assert 1.2 < arrived.sum() / len(inc) < 1.5 and len(r) / len(inc) < 1.75  # the rest were stood down
+    # the rest were stood down: the 2016 rule sends the nearest of either type, then an ambulance, and diversion
+    # stands one dispatch in six down on the way
+    assert 1.2 < arrived.sum() / len(inc) < 1.5 and len(r) / len(inc) < 1.9
     a = summarise(response_times(two_days))["A"]
     assert 0.55 < a.within_target < 0.78 and 360 < a.mean_s < 560
     # 04:00 is quieter than 11:00, every day
@@ -116,10 +118,13 @@ def test_written_data_validates(tmp_path: Path, two_days: Dataset) -> None:
 
 def test_bundled_demo_is_a_valid_synthetic_week() -> None:
     from core.io.dataset import bundled_demo_path
+    from core.simulation.synth.demo_week import median_week
 
     ds = read_dataset(bundled_demo_path())
     assert ds.meta.synthetic and len(ds.days()) == 7
-    assert ds.days()[0] == date(2016, 1, 4)
+    assert ds.meta.seed is not None
+    assert ds.days()[0] == median_week(2016, ds.meta.seed).start  # bundled by the rule, not by hand
+    assert ds.shifts is not None and ds.escalation is not None and "chief_complaint_time" in ds.incidents
 
 
 def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
@@ -168,6 +173,38 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         (
             lambda d: d["fleet"].update(roster_follows_demand="false"),
             "field 'fleet.roster_follows_demand': true or false, not 'false'",
+        ),
+        (
+            lambda d: d["plans"]["green2"].update(bicycle=0.0),
+            "field 'plans.green2.bicycle': unknown plan type",
+        ),
+        (
+            lambda d: d["plans"]["green2"].update(aeu=0.5),
+            "field 'plans.green2': the shares add up to 0.55, not 1",
+        ),
+        (lambda d: d["plans"].pop("red1"), "field 'plans': no plan for red1"),
+        (
+            lambda d: d["fleet"]["shifts"][1].update(share=0.5),
+            "field 'fleet.shifts[].share': the shares add up",
+        ),
+        (
+            lambda d: d["fleet"]["shifts"][0].update(hours=30),
+            "field 'fleet.shifts[0]': a start hour 0-23 and 1-24",
+        ),
+        (lambda d: d["dispatch"].update(second_unit=["red9"]), "field 'dispatch.second_unit': red9 is not a"),
+        (
+            lambda d: d["stack"].update(cars_lower_if_no_category_a=1),
+            "'stack.cars_lower_if_no_category_a': true",
+        ),
+        (
+            lambda d: d["reap"]["levels"][2].update(stack_calls=10),
+            "field 'reap': REAP rules: the triggers must rise",
+        ),
+        (lambda d: d["reap"]["levels"][1].update(level=5), "field 'reap.levels[1].level': levels run 1, 2"),
+        (lambda d: d["reap"].update(hold_from="amber"), "field 'reap.hold_from': 'amber' is not a category"),
+        (
+            lambda d: d["reap"]["levels"][3].pop("oldest_wait_minutes"),
+            "'reap.levels[3].oldest_wait_minutes': missing",
         ),
     ],
 )
@@ -234,7 +271,7 @@ def test_the_roster_follows_the_demand_forecast() -> None:
     days = {"winter": date(2016, 1, 4), "summer": date(2016, 8, 3)}
 
     def crews(plan: Any, day: date) -> float:
-        """Mean staffed AEU day shifts (07:00) over 40 seeds."""
+        """Mean staffed AEU day shifts (07:00) over 40 seeds (the vacant ones left out)."""
         counts = []
         for seed in range(40):
             epoch = pd.Timestamp(day.isoformat(), tz="Europe/London").tz_convert("UTC")
@@ -250,8 +287,11 @@ def test_the_roster_follows_the_demand_forecast() -> None:
                 np.random.default_rng(seed),
                 config.demand,
             )
-            seven = np.isclose(fleet.shift_start_s, 7 * 3600) & (
-                fleet.vtype[fleet.shift_vehicle] == VehicleType.AEU
+            assert fleet.shift_vacant is not None  # the roster keeps its vacant shifts, marked
+            seven = (
+                np.isclose(fleet.shift_start_s, 7 * 3600)
+                & (fleet.vtype[fleet.shift_vehicle] == VehicleType.AEU)
+                & ~fleet.shift_vacant
             )
             counts.append(seven.sum())
         return float(np.mean(counts))
@@ -262,3 +302,26 @@ def test_the_roster_follows_the_demand_forecast() -> None:
     assert winter / summer == pytest.approx(want, rel=0.03) and want > 1.1
     flat = dataclasses.replace(config.fleet, roster_follows_demand=False)
     assert crews(flat, days["winter"]) == pytest.approx(crews(flat, days["summer"]), rel=0.03)
+
+
+def test_the_demo_week_is_chosen_by_volume_and_the_count_is_the_generators(engine: RoutingEngine) -> None:
+    """The rule's counts are exactly the Category A calls the generator makes, and the week the median one."""
+    from core.simulation.synth.demand import category_a_by_day
+    from core.simulation.synth.demo_week import median_week
+
+    config = read_synth_config()
+    for start, days, seed in ((date(2016, 3, 7), 2, 2016), (date(2016, 7, 4), 1, 9)):
+        ds = generate_dataset(engine, start=start, days=days, seed=seed)
+        local = ds.incidents["call_time"].dt.tz_convert("Europe/London").dt.date
+        cat_a = ds.incidents["category"].isin(["red1", "red2"])
+        made = [int((cat_a & (local == start + timedelta(days=d))).sum()) for d in range(days)]
+        assert category_a_by_day(config, start, days, seed).tolist() == made
+    week = median_week(2016, 2016, config)
+    assert (
+        len(week.year_weeks) == len(week.candidates) == 51
+    )  # 26 Dec's week ends in 2017 and min(week.candidates) == date(2016, 1, 4)
+    assert week.start.weekday() == 0 and week.category_a == week.candidates[week.start]
+    assert week.median == float(np.median(list(week.year_weeks.values())))
+    assert abs(week.category_a - week.median) == min(abs(c - week.median) for c in week.candidates.values())
+    # generated alone, 4-10 January (the demo week before issue 34) is busier than nine in ten of the year's weeks
+    assert week.candidates[date(2016, 1, 4)] > np.percentile(list(week.year_weeks.values()), 90)

@@ -35,6 +35,8 @@ class World:
     calls: list[tuple[str, str, tuple[float, float], str]] = field(default_factory=list)
     responses: list[dict[str, object]] = field(default_factory=list)
     breaks: list[tuple[str, str, str]] | None = None
+    roster: list[tuple[str, str, str, bool]] | None = None
+    """The optional shifts table: (vehicle, start, end, a crew logged on)."""
 
     def call(self, iid: str, at: str, where: tuple[float, float] = CALL, category: str = "red1") -> None:
         self.calls.append((iid, at, where, category))
@@ -106,6 +108,18 @@ class World:
                     for v, a, b in self.breaks
                 ]
             ).to_csv(folder / "breaks.csv", index=False)
+        if self.roster is not None:
+            pd.DataFrame(
+                [
+                    {
+                        "vehicle_id": v,
+                        "start_time": f"2016-01-04T{a}",
+                        "end_time": f"2016-01-04T{b}",
+                        "logged_on": int(on),
+                    }
+                    for v, a, b, on in self.roster
+                ]
+            ).to_csv(folder / "shifts.csv", index=False)
         return read_dataset(folder)
 
 
@@ -180,6 +194,30 @@ def test_no_bidder_without_evidence_of_staffing_nor_on_its_break(
     # without the breaks table, A3 is a candidate: the data set cannot show its break
     unlogged = evaluate(w_without_breaks(w, tmp_path), engine, "C2", "corrected", "london")
     assert unlogged["winner_vehicle"] == "A3"
+
+
+def test_a_roster_shows_who_was_staffed_where_jobs_cannot(engine: RoutingEngine, tmp_path: Path) -> None:
+    """Next to the call: A2, on no job all day, and A3, also on no job. The roster says a crew logged on to A2's
+    shift and none to A3's: A2 bids, A3 does not. Without a roster neither has the evidence of two jobs."""
+    w = World(
+        vehicles={"A1": ("AEU", "bank"), "A2": ("AEU", "hornsey"), "A3": ("AEU", "hornsey")},
+        roster=[
+            ("A1", "07:00:00", "19:00:00", True),
+            ("A2", "07:00:00", "19:00:00", True),
+            ("A3", "07:00:00", "19:00:00", False),
+        ],
+    )
+    w.call("C4", "12:00:00")
+    w.send("C4", "A1", "12:00:30", arrive="12:20:00", clear="13:00:00")
+    corrected = evaluate(w.read(tmp_path / "w"), engine, "C4", "corrected", "london")
+    assert corrected["winner_vehicle"] == "A2" and corrected["n_bidders"] == 2  # A2 and the historical A1
+    w.roster = [(v, a, b, on) for v, a, b, on in w.roster if v != "A2"] + [
+        ("A2", "13:00:00", "19:00:00", True)
+    ]
+    late = evaluate(w.read(tmp_path / "late"), engine, "C4", "corrected", "london")
+    assert late["winner_vehicle"] == "A1"  # A2's crew logged on only after the call
+    w.roster = None
+    assert evaluate(w.read(tmp_path / "none"), engine, "C4", "corrected", "london")["winner_vehicle"] == "A1"
 
 
 def w_without_breaks(w: World, tmp_path: Path) -> Dataset:

@@ -213,11 +213,12 @@ def test_routes_dropped_from_a_full_cache_are_routed_again_the_same(
     from core.study.evaluation import CallEvaluator
 
     calls = demo.incidents[demo.incidents["category"].isin(["red1", "red2"])]["incident_id"].tolist()[:400]
-    kept = CallEvaluator(demo, engine).evaluate_many(calls)
+    roomy = CallEvaluator(demo, engine)
+    kept = roomy.evaluate_many(calls)
     monkeypatch.setattr(core.study.idle, "ROUTES_KEPT", 20)
     small = CallEvaluator(demo, engine)
     again = small.evaluate_many(calls + calls[:50])  # the first calls again, their routes long dropped
-    assert len(small.idle._routes) < 20
+    assert len(small.idle._routes) <= 20 < len(roomy.idle._routes)  # routes were dropped, and asked for again
     assert calls_fingerprint(again.iloc[:400]) == calls_fingerprint(kept)
     assert calls_fingerprint(again.iloc[400:].reset_index(drop=True)) == calls_fingerprint(kept.iloc[:50])
 
