@@ -61,10 +61,13 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.PLAY), "Play"))  # and the clock has stopped
         time.sleep(3 * SETTINGS.poll_ms / 1000)
         incident = wait.until(lambda d: d.execute_script(find_call))
-        WebDriverWait(driver, 30, ignored_exceptions=[StaleElementReferenceException]).until(
-            lambda d: (
-                d.find_element(By.CSS_SELECTOR, f".call-item[data-incident='{incident}']").click() or True
-            )
+        # found and clicked in one script: results still arriving redraw the list between two WebDriver calls
+        click_call = (
+            f"const b = document.querySelector(\".call-item[data-incident='{incident}']\");"
+            " if (!b) return false; b.scrollIntoView({block: 'center'}); b.click(); return true;"
+        )
+        WebDriverWait(driver, 60, ignored_exceptions=[StaleElementReferenceException]).until(
+            lambda d: d.execute_script(click_call)
         )
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), incident))
         wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-historical"))
