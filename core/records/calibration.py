@@ -211,12 +211,15 @@ TRANSPORT_TARGET_S = 19 * 60
 """The 2016 standard: a transport-capable vehicle within 19 minutes (of the clock start) for 95% of Category A."""
 
 
-def transport_within(ds: Dataset, target_s: float = TRANSPORT_TARGET_S) -> float:
+def transport_within(
+    ds: Dataset, target_s: float = TRANSPORT_TARGET_S, times: pd.DataFrame | None = None
+) -> float:
     """Share of attended Category A incidents whose first ambulance (AEU) arrived within ``target_s`` of the clock.
 
     An attended incident no ambulance reached (a car alone) counts as missed, as the standard counts it.
+    ``times`` is ``response_times(ds)`` when the caller has it already (a year's takes a while).
     """
-    times = response_times(ds).set_index("incident_id")
+    times = (response_times(ds) if times is None else times).set_index("incident_id")
     cat_a = times[times["category"].isin(list(CATEGORY_A)) & times["first_arrival"].notna()]
     r = ds.responses
     aeu = r[(r["vehicle_type"] == "AEU") & r["arrival_time"].notna()]
@@ -356,7 +359,7 @@ def calibration_document(ds: Dataset) -> dict[str, Any]:
         "dispatches_per_incident": len(ds.responses) / max(len(ds.incidents), 1),
         "categories": categories,
         "waiting_calls_by_hour": waiting_calls_by_hour(ds),
-        "transport_within_19min_share": transport_within(ds),
+        "transport_within_19min_share": transport_within(ds, times=times),
         "utilisation": utilisation(ds),
         "reap_level_by_hour": reap_level_by_hour(ds),
         "first_unit_nearest_share": ds.meta.extra.get("first_unit_nearest_share"),

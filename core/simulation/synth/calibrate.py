@@ -89,21 +89,19 @@ def pooled_figures(datasets: Iterable[Dataset]) -> dict[str, float]:
     ``"responses_per_incident"`` and ``"first_unit_nearest_share"`` (the generator's ground truth).
     """
     datasets = list(datasets)
-    times = pd.concat([response_times(ds) for ds in datasets], ignore_index=True)
+    each = [response_times(ds) for ds in datasets]
+    times = pd.concat(each, ignore_index=True)
     incidents = sum(len(ds.incidents) for ds in datasets)
-    choices = sum(int(str(ds.meta.extra.get("first_unit_choices", 0))) for ds in datasets)
-    nearest = sum(
-        float(str(ds.meta.extra.get("first_unit_nearest_share", 0)))
-        * int(str(ds.meta.extra.get("first_unit_choices", 0)))
-        for ds in datasets
-    )
+    choices = [int(str(ds.meta.extra.get("first_unit_choices", 0))) for ds in datasets]
+    shares = [float(str(ds.meta.extra.get("first_unit_nearest_share", 0))) for ds in datasets]
+    nearest = sum(s * n for s, n in zip(shares, choices, strict=True))
     cat_a = [int(ds.incidents["category"].isin(["red1", "red2"]).sum()) for ds in datasets]
+    transport = [transport_within(ds, times=t) for ds, t in zip(datasets, each, strict=True)]
     out: dict[str, float] = {
-        "transport within_19": sum(transport_within(ds) * n for ds, n in zip(datasets, cat_a, strict=True))
-        / max(sum(cat_a), 1),
+        "transport within_19": sum(x * n for x, n in zip(transport, cat_a, strict=True)) / max(sum(cat_a), 1),
         "responses_per_incident": sum(int(ds.responses["arrival_time"].notna().sum()) for ds in datasets)
         / max(incidents, 1),
-        "first_unit_nearest_share": nearest / choices if choices else float("nan"),
+        "first_unit_nearest_share": nearest / sum(choices) if sum(choices) else float("nan"),
     }
     for group, cats in FIGURE_GROUPS.items():
         s = pooled_summary(times, cats)

@@ -57,6 +57,15 @@ def test_a_shifted_data_set_table_and_two_files_for_one_table_are_problems(tmp_p
 _CELL = st.text(alphabet=st.sampled_from(list('ab1.-,;" \t\n5')), max_size=8)
 
 
+def _tiny_with(tmp_path: Path, table: str, header: str, rows: list[list[str]]) -> Path:
+    """A fresh copy of the tiny data set with ``table``'s CSV replaced by (or added as) ``header`` and ``rows``."""
+    folder = tmp_path / "any"
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(DATA / "datasets" / "tiny", folder)
+    (folder / f"{table}.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
+    return folder
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     header=st.sampled_from(["id,lat,lon", "id,easting,northing", "id,lat,lon,time", "lat,lon", ""]),
@@ -111,12 +120,8 @@ _ROW = st.lists(
 def test_any_incidents_file_gives_a_data_set_or_our_error(
     tmp_path: Path, header: str, rows: list[list[str]]
 ) -> None:
-    folder = tmp_path / "any"
-    shutil.rmtree(folder, ignore_errors=True)
-    shutil.copytree(DATA / "datasets" / "tiny", folder)
-    (folder / "incidents.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
     try:
-        ds = read_dataset(folder)
+        ds = read_dataset(_tiny_with(tmp_path, "incidents", header, rows))
     except DataError as err:
         assert "problem" in str(err) or "incidents.csv" in str(err)
         return
@@ -142,12 +147,8 @@ def test_any_breaks_file_gives_a_data_set_or_our_error(
     tmp_path: Path, header: str, rows: list[list[str]]
 ) -> None:
     """The optional sixth table: read whole, or refused naming breaks.csv, its row and field."""
-    folder = tmp_path / "any"
-    shutil.rmtree(folder, ignore_errors=True)
-    shutil.copytree(DATA / "datasets" / "tiny", folder)
-    (folder / "breaks.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
     try:
-        ds = read_dataset(folder)
+        ds = read_dataset(_tiny_with(tmp_path, "breaks", header, rows))
     except DataError as err:
         assert "breaks.csv" in str(err)
         return
@@ -182,12 +183,8 @@ def test_any_roster_or_escalation_file_gives_a_data_set_or_our_error(
     tmp_path: Path, table: str, header: str, rows: list[list[str]]
 ) -> None:
     """The optional roster and REAP tables: read whole, or refused naming their file."""
-    folder = tmp_path / "any"
-    shutil.rmtree(folder, ignore_errors=True)
-    shutil.copytree(DATA / "datasets" / "tiny", folder)
-    (folder / f"{table}.csv").write_text("\n".join([header, *(",".join(r) for r in rows)]) + "\n")
     try:
-        ds = read_dataset(folder)
+        ds = read_dataset(_tiny_with(tmp_path, table, header, rows))
     except DataError as err:
         assert f"{table}.csv" in str(err)
         return
