@@ -220,17 +220,19 @@ def _stack_rank(doc: dict[str, Any], path: Path) -> dict[str, int]:
     return ranks
 
 
+def _rank_of(value: Any, ranks: dict[str, int], path: Path, field: str) -> int:
+    """The stack place of the category named ``value`` (a message naming the file and the field if it is none)."""
+    if value not in PRIORITY:
+        msg = f"{path.name}, field {field!r}: {value!r} is not a category ({', '.join(PRIORITY)})"
+        raise ConfigError(msg)
+    return ranks[value]
+
+
 def _stack_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> StackRules:
     """The ``stack`` section (categories at their ``ranks``); a rule switched off by ``null``."""
 
     def rank(key: str, off: int) -> int:
-        value = doc.get(key)
-        if value is None:
-            return off
-        if value not in PRIORITY:
-            msg = f"{path.name}, field 'stack.{key}': {value!r} is not a category ({', '.join(PRIORITY)})"
-            raise ConfigError(msg)
-        return ranks[value]
+        return off if doc.get(key) is None else _rank_of(doc[key], ranks, path, f"stack.{key}")
 
     reach_km = doc["reach_km"]
     reach = [math.inf] * len(PRIORITY)
@@ -311,11 +313,7 @@ def _reap_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> ReapR
     above = levels[1:]
 
     def rank(key: str) -> int:
-        value = doc[key]
-        if value not in PRIORITY:
-            msg = f"{path.name}, field 'reap.{key}': {value!r} is not a category ({', '.join(PRIORITY)})"
-            raise ConfigError(msg)
-        return ranks[value]
+        return _rank_of(doc[key], ranks, path, f"reap.{key}")
 
     settings: dict[str, Any] = {
         "review_s": float(doc["review_minutes"]) * 60.0,
