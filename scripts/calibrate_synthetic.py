@@ -25,7 +25,7 @@ from core.io import open_engine
 from core.records.calibration import AMBSYS_MONTH, published_arp
 from core.routing.engine import RoutingEngine
 from core.simulation.synth import generate_dataset, read_synth_config
-from core.simulation.synth.calibrate import apply_parameters, grid_search, pooled_figures
+from core.simulation.synth.calibrate import Value, apply_parameters, grid_search, pooled_figures
 
 SYNTH = Path(str(resources.files("core") / "data" / "synth"))
 _ENGINE: list[RoutingEngine] = []
@@ -37,7 +37,7 @@ def _start(search: dict[str, Any]) -> None:
     _SEARCH.update(search)
 
 
-def evaluate(point: dict[str, float]) -> dict[str, float]:
+def evaluate(point: dict[str, Value]) -> dict[str, float]:
     """The pooled figures of the search's weeks generated with ``point``'s parameters.
 
     Week ``k`` is generated with seed ``seed + k``: with one seed every week would draw the same random day
@@ -66,7 +66,7 @@ def targets_of(search: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def apply_to_config(best: dict[str, float], path: Path) -> None:
+def apply_to_config(best: dict[str, Value], path: Path) -> None:
     """Write the chosen values into the calibration file (each field must occur exactly once there).
 
     A field the file gives as a category (``"divert_from": "green2"``) is a stack rank: it gets the name of the
@@ -75,6 +75,8 @@ def apply_to_config(best: dict[str, float], path: Path) -> None:
     text = path.read_text()
     for name, value in best.items():
         field = name.rsplit(".", 1)[-1]
+        if not isinstance(value, (int, float)):
+            raise SystemExit(f"{path.name}: field {field!r} is one value per level; set it by hand")
         number = re.compile(rf'("{re.escape(field)}": )[-0-9.eE]+')
         category = re.compile(rf'("{re.escape(field)}": )"(?:{"|".join(PRIORITY)})"')
         if len(number.findall(text)) == 1:
@@ -113,7 +115,9 @@ def main() -> None:
     )
     for r in rows:
         print(
-            " ".join(f"{v:14g}" for v in r.parameters.values())
+            " ".join(
+                f"{v:14g}" if isinstance(v, (int, float)) else f"{v!s:>14}" for v in r.parameters.values()
+            )
             + " "
             + " ".join(f"{r.figures[k]:17.3g}" for k in keys)
             + f" {r.loss:8.3f}"

@@ -5,14 +5,16 @@ brings actions. The simulation's model of that (``reap`` in ``core/data/synth/lo
 there as sourced or assumed):
 
 1. **Review.** Every ``review_s`` the level is set anew: the highest level whose trigger is met, by the calls
-   waiting for a first vehicle, of a priority more urgent than ``hold_from`` (a held call must not keep the level
-   up that holds it), (``stack_calls[k]`` or more for level ``k + 2``) or by how long the oldest of those
-   of priority ``oldest_up_to`` or more urgent has waited (``oldest_wait_s[k]``; the lower categories wait hours on
-   an ordinary day). Level 1 is normal working. No hysteresis beyond the review interval.
+   waiting for a first vehicle, of a priority more urgent than ``hold_from`` or past the longest hold (a held
+   call must not keep the level up that holds it), (``stack_calls[k]`` or more for level ``k + 2``) or by how
+   long the oldest of those of priority ``oldest_up_to`` or more urgent has waited (``oldest_wait_s[k]``; the
+   lower categories wait hours on an ordinary day). Level 1 is normal working. No hysteresis beyond the review interval.
 2. **Hear and treat.** At level ``k``, a new call of priority ``hear_and_treat_from`` or lower is closed with
    clinical telephone advice, no vehicle sent, with probability ``hear_and_treat_share[k - 1]``.
 3. **Hold.** From level ``hold_at_level`` on, calls of priority ``hold_from`` or lower are held: no vehicle is
-   offered to them, on arrival or from the stack, until the level drops (their welfare callbacks go on).
+   offered to them, on arrival or from the stack, until the level drops or they have waited ``hold_max_s``
+   since they were ready (their welfare callbacks go on). A held call is reviewed, not forgotten: past that
+   wait it is offered again as if the level allowed it (the next vehicle freed, or the next review).
 4. **Overtime.** From level ``overtime_at_level`` on, a vacant shift (one with no crew rostered,
    :mod:`core.simulation.synth.fleet`) that starts is filled by a crew on overtime with probability
    ``overtime_fill_share``.
@@ -50,6 +52,8 @@ class ReapRules:
     hear_and_treat_from: int = PRIORITY["green3"]
     hold_at_level: int = _NEVER
     hold_from: int = PRIORITY["green4"]
+    hold_max_s: float = float("inf")
+    """The longest a call is held (rule 3); infinite: until the level drops."""
     overtime_at_level: int = _NEVER
     overtime_fill_share: float = 0.0
 
@@ -70,6 +74,8 @@ class ReapRules:
             problem = "shares lie in [0, 1]"
         elif not self.review_s > 0:
             problem = "the review interval must be positive"
+        elif not self.hold_max_s > 0:
+            problem = "the longest hold must be positive"
         if problem:
             msg = f"REAP rules: {problem}"
             raise ConfigError(msg)

@@ -6,6 +6,7 @@ The rules are :mod:`core.dispatch.reap`'s; these functions apply them to the run
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,18 +23,25 @@ __all__ = ["closed_by_telephone", "held", "on_review", "on_vacancy"]
 def on_review(sim: _Simulation, t: float) -> None:
     """Set the level from the calls waiting for a first vehicle (rule 1); release held calls when it drops.
 
-    Calls of a priority the plan may hold never count: holding them would keep the level up (on a generated year
-    the stack of held green4 calls kept London at level 3 for good, and green4 was never attended).
+    When holds are capped, calls past the cap are released at each review too (rule 3: at most one review late).
+
+    Calls of a priority the plan may hold count only once past the longest hold: holding them would keep the
+    level up (on a generated year, with no cap, the stack of held green4 calls kept London at level 3 for good,
+    and green4 was never attended); a call past its cap waits as any other does.
     """
     r = sim.reap
-    waiting = {q[2]: q for q in sim.queue if not sim.first_sent[q[2]] and q[0] < r.hold_from}
+    held_since = t - r.hold_max_s  # a call ready before this is past the longest hold
+    waiting = {
+        q[2]: q for q in sim.queue if not sim.first_sent[q[2]] and (q[0] < r.hold_from or q[1] <= held_since)
+    }
     urgent = [q[1] for q in waiting.values() if q[0] <= r.oldest_up_to]
     level = r.level(len(waiting), t - min(urgent) if urgent else 0.0)
     before = sim.reap_level
     if level != before or not sim.reap_log:
         sim.reap_log.append((t, level))
     sim.reap_level = level
-    if sim.reap.holds(level) > sim.reap.holds(before):
+    past_longest_hold = math.isfinite(r.hold_max_s) and level >= r.hold_at_level
+    if r.holds(level) > r.holds(before) or past_longest_hold:
         release(sim, t)
     if t < sim.horizon_s:
         sim.push(t + sim.reap.review_s, Event.REAP, -1)

@@ -445,7 +445,9 @@ class _Simulation:
         d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
         is_aeu = self.fleet.vtype[v] == VehicleType.AEU
         hold = self.reap.holds(self.reap_level)
-        eligible = priority < hold if hold <= int(priority.max()) else None  # REAP holds the rest
+        eligible = None
+        if hold <= int(priority.max()):  # REAP holds the rest, each for at most hold_max_s
+            eligible = (priority < hold) | (ready <= t - self.reap.hold_max_s)
         if not is_aeu:
             urgent = priority <= self.rules.fru_up_to
             if self.rules.cars_lower_if_no_category_a and not urgent.any():

@@ -48,7 +48,11 @@ def test_experiment_writes_text_tables_and_figures(tmp_path: Path) -> None:
     calls = pd.read_parquet(out / "calls.parquet")
     summary = json.loads((out / "summary.json").read_text())
     assert len(calls) == 30 == summary["calls"] and summary["synthetic"] is True
-    assert summary["mean_a_s"] > summary["mean_b_s"]
+    # the summary is the calls table's; the auction takes the engine's fastest, so it is never slower on its times
+    assert summary["mean_a_s"] == pytest.approx(calls["historical_travel_s"].mean())
+    assert summary["mean_b_s"] == pytest.approx(calls["winner_travel_s"].mean())
+    assert summary["mean_b_s"] <= summary["mean_a_s"]
+    assert summary["share_different"] == pytest.approx(calls["different"].mean())
     assert (out / "figure.html").stat().st_size > 1000 and (out / "plotly.min.js").exists()
     png = out / "figure.png"
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

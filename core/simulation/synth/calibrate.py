@@ -31,6 +31,7 @@ from core.simulation.synth.config import SynthConfig
 __all__ = [
     "FIGURE_GROUPS",
     "SearchRow",
+    "Value",
     "apply_parameters",
     "grid_points",
     "grid_search",
@@ -48,12 +49,16 @@ FIGURE_GROUPS = {
 """The category groups set beside one published figure each (Category A with C1, green1 with C2, ...; green3
 alone with C3 too, so that pooling with green2 cannot hide it)."""
 
+Value = float | Sequence[float]
+"""A parameter's value: a number, or one per level for a field that is a tuple (REAP's triggers)."""
 
-def apply_parameters(config: SynthConfig, values: Mapping[str, float]) -> SynthConfig:
-    """``config`` with each dotted parameter set to its value; integers stay integers.
+
+def apply_parameters(config: SynthConfig, values: Mapping[str, Value]) -> SynthConfig:
+    """``config`` with each dotted parameter set to its value; integers stay integers, tuples tuples.
 
     Parameters are named by section and field: ``fleet.aeu_units``, ``job_cycle.handover_median_s``,
-    ``stack.welfare_cancel_share``.
+    ``stack.welfare_cancel_share``, ``job_cycle.call_handling_median_s.green3`` (one category's entry),
+    ``reap.stack_calls`` (a list, one value per level).
 
     Raises
     ------
@@ -63,11 +68,15 @@ def apply_parameters(config: SynthConfig, values: Mapping[str, float]) -> SynthC
     for name, value in values.items():
         section, _, field = name.partition(".")
         current: Any = getattr(config, section, None)
-        if isinstance(current, dict) and field in current:
-            new: Any = {**current, field: value}
+        key, _, sub = field.partition(
+            "."
+        )  # a field of a per-category table: job_cycle.call_handling_median_s.green3
+        if isinstance(current, dict) and sub and isinstance(current.get(key), dict) and sub in current[key]:
+            new: Any = {**current, key: {**current[key], sub: value}}
+        elif isinstance(current, dict) and field in current:
+            new = {**current, field: value}
         elif hasattr(current, "__dataclass_fields__") and field in current.__dataclass_fields__:
-            as_int = isinstance(getattr(current, field), int)
-            new = dataclasses.replace(current, **{field: round(value) if as_int else float(value)})
+            new = dataclasses.replace(current, **{field: _like(getattr(current, field), value, name)})
         else:
             msg = f"calibration parameter {name!r}: the synthetic configuration has no such field"
             raise ConfigError(msg)
@@ -75,7 +84,17 @@ def apply_parameters(config: SynthConfig, values: Mapping[str, float]) -> SynthC
     return config
 
 
-def grid_points(grid: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:
+def _like(current: Any, value: Value, name: str) -> Any:
+    """``value`` of the kind ``current`` is: an integer, a float, or a tuple of floats."""
+    if isinstance(current, tuple) != (not isinstance(value, (int, float))):
+        msg = f"calibration parameter {name!r}: {'a list' if isinstance(current, tuple) else 'a number'} expected"
+        raise ConfigError(msg)
+    if isinstance(value, (int, float)):
+        return round(value) if isinstance(current, int) else float(value)
+    return tuple(float(x) for x in value)
+
+
+def grid_points(grid: Mapping[str, Sequence[Value]]) -> list[dict[str, Value]]:
     """Every combination of the grid's values, in the grid's order (the last parameter varying fastest)."""
     names = list(grid)
     return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(grid[n] for n in names))]
@@ -135,14 +154,14 @@ def loss(figures: Mapping[str, float], targets: Mapping[str, Mapping[str, Any]])
 class SearchRow:
     """One grid point: its parameters, its pooled figures and its distance from the targets."""
 
-    parameters: dict[str, float]
+    parameters: dict[str, Value]
     figures: dict[str, float]
     loss: float
 
 
 def grid_search(
-    evaluate: Callable[[dict[str, float]], dict[str, float]],
-    grid: Mapping[str, Sequence[float]],
+    evaluate: Callable[[dict[str, Value]], dict[str, float]],
+    grid: Mapping[str, Sequence[Value]],
     targets: Mapping[str, Mapping[str, Any]],
     *,
     mapper: Callable[..., Iterable[dict[str, float]]] = map,

@@ -324,6 +324,7 @@ def _reap_rules(doc: dict[str, Any], path: Path, ranks: dict[str, int]) -> ReapR
         "hear_and_treat_from": rank("hear_and_treat_from"),
         "hold_at_level": int(doc["hold_at_level"]),
         "hold_from": rank("hold_from"),
+        "hold_max_s": float(doc.get("hold_max_minutes", math.inf)) * 60.0,
         "overtime_at_level": int(doc["overtime_at_level"]),
         "overtime_fill_share": float(doc["overtime_fill_share"]),
     }

@@ -136,7 +136,8 @@ def test_decision_epochs_allocate_several_calls_and_never_a_busy_vehicle(
 ) -> None:
     ds = batched["ssi"]
     assert ds.meta.extra["batches_several"] > 100 < ds.meta.extra["batches"]
-    r = ds.responses.sort_values(["vehicle_id", "dispatch_time"])
+    # a vehicle sent and diverted in the same second has two rows at that time: the stood-down one (cleared at once)
+    r = ds.responses.sort_values(["vehicle_id", "dispatch_time", "clear_time"])
     same = r["vehicle_id"].to_numpy()[1:] == r["vehicle_id"].to_numpy()[:-1]
     assert (r["dispatch_time"].to_numpy()[1:][same] >= r["clear_time"].to_numpy()[:-1][same]).all()
     write_dataset(ds, tmp_path / "batched")  # validation, the overlap check included

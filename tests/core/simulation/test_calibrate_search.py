@@ -51,6 +51,19 @@ def test_parameters_keep_their_type_and_unknown_ones_are_refused() -> None:
     assert config.job_cycle["handover_median_s"] == 900
     with pytest.raises(ConfigError, match=r"'fleet\.wheels'"):
         apply_parameters(config, {"fleet.wheels": 4})
+    handling = apply_parameters(config, {"job_cycle.call_handling_median_s.green3": 1500}).job_cycle
+    assert handling["call_handling_median_s"]["green3"] == 1500
+    assert (
+        handling["call_handling_median_s"]["green4"] == config.job_cycle["call_handling_median_s"]["green4"]
+    )
+    with pytest.raises(ConfigError, match=r"'job_cycle\.call_handling_median_s\.green9'"):
+        apply_parameters(config, {"job_cycle.call_handling_median_s.green9": 1})
+    triggers = apply_parameters(config, {"reap.stack_calls": [20, 40, 60]}).reap.stack_calls
+    assert triggers == (20.0, 40.0, 60.0)  # one per level, a tuple as the rules keep it
+    with pytest.raises(ConfigError, match=r"'reap\.stack_calls': a list expected"):
+        apply_parameters(config, {"reap.stack_calls": 20})
+    with pytest.raises(ConfigError, match=r"'fleet\.aeu_units': a number expected"):
+        apply_parameters(config, {"fleet.aeu_units": [300]})
 
 
 def test_the_bundled_configuration_is_the_searchs_chosen_point() -> None:

@@ -130,6 +130,27 @@ def test_reap_holds_low_calls_until_the_level_drops(engine: RoutingEngine) -> No
     assert without.loc[3, "dispatch_s"] == pytest.approx(cleared_last_red)  # no plan: taken at once
 
 
+def test_a_capped_hold_ends_when_the_call_has_waited_long_enough(engine: RoutingEngine) -> None:
+    busy = [{"t_s": 0.0, **SCENE} for _ in range(3)]
+    low = {"t_s": 60.0, "priority": GREEN4, "category_a": False, "urgent": False, **SCENE}
+    uncapped = dataclasses.replace(REAP, review_s=3000.0)
+    held = sim(engine, calls(*busy, low), fleet([AEU]), reap=uncapped)
+    freed = held.responses.set_index("call").loc[[0, 1, 2], "clear_s"].max()
+    back_to_normal = float(held.reap_levels["t_s"].iloc[1])
+    ready = 60.0 + float(calls(low).ready_s[0])
+
+    assert held.responses.set_index("call").loc[3, "dispatch_s"] == pytest.approx(back_to_normal)
+    assert back_to_normal > freed  # held past the ambulance's return, as the uncapped test shows
+    # past its cap before the ambulance is free: taken when it is, though the level still holds
+    capped = dataclasses.replace(uncapped, hold_max_s=freed - ready - 1.0)
+    r = sim(engine, calls(*busy, low), fleet([AEU]), reap=capped).responses.set_index("call")
+    assert r.loc[3, "dispatch_s"] == pytest.approx(freed)
+    # a cap longer than the wait changes nothing
+    long = dataclasses.replace(uncapped, hold_max_s=back_to_normal)
+    r = sim(engine, calls(*busy, low), fleet([AEU]), reap=long).responses.set_index("call")
+    assert r.loc[3, "dispatch_s"] == pytest.approx(back_to_normal)
+
+
 def test_reap_hear_and_treat_closes_low_calls_when_escalated(engine: RoutingEngine) -> None:
     rules = dataclasses.replace(REAP, hear_and_treat_share=(0.0, 1.0), hold_at_level=99)
     busy = [{"t_s": 0.0, **SCENE} for _ in range(3)]
@@ -167,6 +188,7 @@ def test_reap_levels_follow_the_triggers() -> None:
         ({"stack_calls": (40, 20), "oldest_wait_s": (1200, 1800)}, "rise with the level"),
         ({"stack_calls": (20,), "oldest_wait_s": (1200,), "hear_and_treat_share": (0.1,)}, "per level (2)"),
         ({"overtime_fill_share": 1.5}, "shares lie in [0, 1]"),
+        ({"hold_max_s": 0.0}, "longest hold must be positive"),
     ],
 )
 def test_a_bad_escalation_plan_is_refused(kwargs: dict[str, object], words: str) -> None:

@@ -203,6 +203,11 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         (lambda d: d["reap"]["levels"][1].update(level=5), "field 'reap.levels[1].level': levels run 1, 2"),
         (lambda d: d["reap"].update(hold_from="amber"), "field 'reap.hold_from': 'amber' is not a category"),
         (
+            lambda d: d["reap"].update(hold_max_minutes=0),
+            "field 'reap': REAP rules: the longest hold must be",
+        ),
+        (lambda d: d["reap"].update(hold_max_minutes="long"), "'reap.hold_max_minutes'"),
+        (
             lambda d: d["reap"]["levels"][3].pop("oldest_wait_minutes"),
             "'reap.levels[3].oldest_wait_minutes': missing",
         ),
