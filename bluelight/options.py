@@ -152,6 +152,12 @@ def weights_of(spec: str) -> dict[str, float]:
     return read_weights(path=Path(spec)) if spec.endswith(".json") else read_weights(spec)
 
 
+def _demo_monday() -> str:
+    from core.io import bundled_demo_start
+
+    return bundled_demo_start().isoformat()
+
+
 def simulated_days(days: int, max_days: int = MAX_DAYS) -> Callable[[F], F]:
     """``--start``, ``--days`` and ``--seed`` of the commands that simulate synthetic days of their own."""
 
@@ -161,8 +167,8 @@ def simulated_days(days: int, max_days: int = MAX_DAYS) -> Callable[[F], F]:
         return click.option(
             "--start",
             type=click.DateTime(["%Y-%m-%d"]),
-            default="2016-01-04",
-            show_default=True,
+            default=_demo_monday,
+            show_default="the bundled demo week's Monday",
             callback=plausible_start,
         )(f)
 

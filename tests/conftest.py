@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from datetime import date, timedelta
 from pathlib import Path
@@ -10,7 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io import bundled_demo_path, load_london, open_engine, open_network, read_dataset
+from core.io import (
+    bundled_demo_path,
+    bundled_demo_start,
+    load_london,
+    open_engine,
+    open_network,
+    read_dataset,
+)
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.routing.network import RoadNetwork
@@ -20,7 +26,7 @@ NETWORKS = DATA / "networks"
 TINY_NETWORKS = sorted(p.name for p in NETWORKS.iterdir() if (p / "edges.csv").exists())
 WESTMINSTER = DATA / "westminster_drive_osmnx.graphml"
 DASHBOARD_TESTS = Path(__file__).parent / "dashboard"
-DEMO_START = date.fromisoformat(json.loads((bundled_demo_path() / "dataset.json").read_text())["start"])
+DEMO_START = bundled_demo_start()
 """The bundled demo week's Monday (chosen by the median-week rule, not fixed): tests name its days from it."""
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import asdict
+from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,15 @@ from core.records.incidents import (
 )
 from core.records.validation import ProblemLog, check_dataset
 
-__all__ = ["bundled_demo_path", "find_table", "parse_table", "read_dataset", "read_raw", "write_dataset"]
+__all__ = [
+    "bundled_demo_path",
+    "bundled_demo_start",
+    "find_table",
+    "parse_table",
+    "read_dataset",
+    "read_raw",
+    "write_dataset",
+]
 
 _SUFFIXES = (".parquet", ".csv", ".csv.gz")
 _TRUE = {"1", "true", "yes", "y", "t"}
@@ -49,6 +58,11 @@ _FALSE = {"0", "false", "no", "n", "f"}
 def bundled_demo_path() -> Path:
     """The synthetic demo data set shipped with the package (one week of London)."""
     return bundled_path("demo")
+
+
+def bundled_demo_start() -> date:
+    """The demo week's Monday: chosen by a rule (``generate --median-week``), so read, never written down twice."""
+    return date.fromisoformat(json.loads((bundled_demo_path() / "dataset.json").read_text())["start"])
 
 
 def find_table(folder: Path, table: str) -> Path | None:

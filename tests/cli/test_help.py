@@ -52,3 +52,25 @@ def test_help_imports_no_command_and_no_numpy() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60)
     assert out.stdout.strip() == ""
+
+
+def test_simulated_days_start_on_the_demo_weeks_monday_by_default() -> None:
+    """The default follows the bundled demo week (chosen by a rule), so a command's figures are that week's."""
+    from datetime import datetime
+
+    import click
+    from click.testing import CliRunner
+
+    from bluelight.options import simulated_days
+    from tests.conftest import DEMO_START
+
+    seen: list[datetime] = []
+
+    @click.command()
+    @simulated_days(7)
+    def probe(start: datetime, days: int, seed: int) -> None:
+        seen.append(start)
+
+    assert CliRunner().invoke(probe, []).exit_code == 0
+    assert CliRunner().invoke(probe, ["--start", "2016-02-01"]).exit_code == 0
+    assert [s.date().isoformat() for s in seen] == [DEMO_START.isoformat(), "2016-02-01"]
