@@ -20,7 +20,7 @@ import time
 import numpy as np
 from scipy import stats
 
-from bluelight.commands.journeys import accuracy_table
+from bluelight.commands.journeys import accuracy_table, spread_table
 from core.io import open_engine, read_profile
 from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.routing.accuracy import (
@@ -150,6 +150,26 @@ def main() -> None:
         ("stretch: MAE <= 66 s", fitted_cv.mae_s, 66.0, fitted_cv.mae_s <= 66),
         ("stretch: rho >= 0.68", fitted_cv.spearman, 0.68, fitted_cv.spearman >= 0.68),
         ("calibration on the whole set <= 300 s", t3 - t1, 300.0, t3 - t1 <= 300),
+    ]
+    reports = [*by_delay["band"], fitted_cv]
+    print(
+        "\nas distributions (issue 35): each fold's spread fitted on its training journeys, scored held-out; "
+        "CRPS against the point's (its MAE), with the paired bootstrap CI of the gain:"
+    )
+    print(spread_table(reports))
+    s = fitted_cv.spread
+    checks += [
+        ("coverage_80 within 0.77-0.83", s["coverage_80"], 0.80, 0.77 <= s["coverage_80"] <= 0.83),
+        ("coverage_50 within 0.47-0.53", s["coverage_50"], 0.50, 0.47 <= s["coverage_50"] <= 0.53),
+        ("w1_sampled_s <= 15 s", s["w1_sampled_s"], 15.0, s["w1_sampled_s"] <= 15),
+        ("CRPS below the point's (its MAE)", s["crps_s"], s["point_crps_s"], s["crps_gain_ci95_s"][0] > 0),
+        ("the median's MAE <= the point's", s["median_mae_s"], mae, s["median_mae_s"] <= mae),
+        (
+            "the median's rho >= the point's",
+            s["median_spearman"],
+            fitted_cv.spearman,
+            s["median_spearman"] >= fitted_cv.spearman,
+        ),
     ]
     print(f"\n{'target':46s} {'measured':>9s} {'against':>9s}")
     for what, measured, against, ok in checks:

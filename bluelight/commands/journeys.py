@@ -87,6 +87,24 @@ def accuracy_table(reports: list[Any]) -> str:
     return "\n".join([head, *rows, *(notes if any(r.in_sample for r in reports) else [])])
 
 
+def spread_table(reports: list[Any]) -> str:
+    """The same held-out journeys scored as distributions (:mod:`core.routing.spread`) and as points."""
+    head = (
+        f"{'profile':24s} {'CRPS':>7s} {'point':>7s} {'gain (95% CI)':>21s} {'cov80':>6s} {'cov50':>6s} "
+        f"{'PIT KS':>6s} {'W1 smp':>7s} {'medMAE':>7s}"
+    )
+    rows = []
+    for r in reports:
+        s = r.spread
+        low, high = s["crps_gain_ci95_s"]
+        rows.append(
+            f"{r.name:24s} {s['crps_s']:7.1f} {s['point_crps_s']:7.1f} "
+            f"{s['crps_gain_s']:6.1f} ({low:5.1f} to {high:5.1f}) {s['coverage_80']:6.3f} {s['coverage_50']:6.3f} "
+            f"{s['pit_ks']:6.3f} {s['w1_sampled_s']:7.1f} {s['median_mae_s']:7.1f}"
+        )
+    return "\n".join([head, *rows])
+
+
 def observed_benchmark(
     observed: Path, profiles: tuple[str, ...], folds: int, out: Path, *, delay: str = "band"
 ) -> None:
@@ -123,6 +141,12 @@ def observed_benchmark(
         f"held-out figures (s; delay = fixed delay fitted on the training folds ({delay}), mean over journeys):"
     )
     click.echo(accuracy_table(reports))
+    click.echo(
+        "as distributions (the spread of each fold's training journeys around their predictions, "
+        "core/routing/spread.py): CRPS against the point's (its MAE), coverage of the 10-90% and 25-75% "
+        "intervals, PIT's distance from uniform, W1 of one sample a journey, the median's MAE:"
+    )
+    click.echo(spread_table(reports))
     click.echo(
         f"noise floor: {floor[1]:.1f} s (mean absolute deviation of the {floor[0]:,} journeys {base} puts under 60 s)"
     )
@@ -180,9 +204,10 @@ def calibrate_profile(
     from core.errors import ConfigError
     from core.io.journeys import read_journeys
     from core.io.profiles import write_profile
-    from core.routing.accuracy import cross_validate, prepare_journeys, score_profile
+    from core.routing.accuracy import cross_validate, fixed_delay_model, prepare_journeys, score_profile
     from core.routing.fit import derivation, fit_profile, profile_fit_model
     from core.routing.profiles import NetworkProfile
+    from core.routing.spread import fit_residuals
 
     engine = road_engine(None)
     base_profile = engine.router(base).profile
@@ -216,10 +241,22 @@ def calibrate_profile(
         "rounds": fitted.rounds,
         "fit_seconds": round(fitted.seconds, 2),
     }
+    everyone = np.arange(len(prepared))
+    final = fixed_delay_model(engine.router(fitted.profile), prepared)(everyone)
+    spread = fit_residuals(
+        final.predict(everyone), prepared.journeys.observed_s, offset_s=final.fixed_delay_s
+    )  # the spread of all journeys around the final profile's predictions; scored held-out above
     profile = replace(
         fitted.profile,
         description=description or fitted.profile.description,
         sources=(data_source or f"observed journeys: {observed.name}",),
+        spread=spread,
+    )
+    s = after.spread
+    click.echo(
+        f"spread (held-out, as distributions): CRPS {s['crps_s']:.1f} s against the point's {s['point_crps_s']:.1f} s, "
+        f"10-90% interval holds {s['coverage_80']:.1%}, 25-75% {s['coverage_50']:.1%}, "
+        f"W1 of one sample a journey {s['w1_sampled_s']:.1f} s"
     )
     write_profile(profile, out, derivation=derivation(fitted), provenance=provenance)
     click.echo(f"wrote {out} (fitted in {fitted.seconds:.1f} s on all {len(prepared):,} journeys)")

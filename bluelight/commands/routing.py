@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -42,6 +43,17 @@ ATTRIBUTION = (
     "--at", "depart", callback=parse_at, help="Departure time, ISO (naive = London time). Default: now."
 )
 @click.option("--nearest", is_flag=True, help="Only the fastest source for each target.")
+@click.option(
+    "--quantiles",
+    default=None,
+    help="Levels such as 0.1,0.5,0.9: add each drive's quantiles (eta_p10_s, ...) from the profile's spread.",
+)
+@click.option(
+    "--within",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Seconds: add the chance of arriving within them (p_within_s), from the profile's spread.",
+)
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), help="Output CSV (default: stdout).")
 @network_option
 def eta(
@@ -50,24 +62,53 @@ def eta(
     profile: str,
     depart: datetime,
     nearest: bool,
+    quantiles: str | None,
+    within: float | None,
     out: Path | None,
     network: Path | None,
 ) -> None:
-    """Travel times from every source to every target: target_id,source_id,eta_s,distance_m,snap_m."""
-    from core.io.points import read_points
-    from core.routing.eta import eta_table
+    """Travel times from every source to every target: target_id,source_id,eta_s,distance_m,snap_m.
 
+    With --quantiles or --within, also how sure the profile is (a profile fitted to real journeys carries its
+    spread; the others answer points only, and say so).
+    """
+    from core.io.points import read_points
+    from core.routing.eta import eta_table, with_spread
+    from core.routing.spread import check_levels
+
+    levels = None if quantiles is None else _levels(quantiles, check_levels)
     src, tgt = read_points(sources), read_points(targets)
     if out is not None:
         output_folder(out.parent, force=True)  # one file among others: only the folder must be writable
     engine = road_engine(network)
-    table = eta_table(engine, engine.router(profile), src, tgt, depart=depart, nearest=nearest)
+    router = engine.router(profile)
+    table = eta_table(engine, router, src, tgt, depart=depart, nearest=nearest)
+    if levels is not None or within is not None:
+        spread = getattr(router.profile, "spread", None)
+        if spread is None:
+            click.echo(
+                f"profile {router.profile.name} has no spread (it was not fitted to real journeys): points only",
+                err=True,
+            )
+        else:
+            table = with_spread(table, spread, levels=levels, within_s=within)
     text = table.to_csv(index=False, float_format="%.1f")
     if out is None:
         click.echo(text, nl=False)
     else:
         out.write_text(text)
         click.echo(f"wrote {len(table):,} rows to {out}", err=True)
+
+
+def _levels(text: str, check: Any) -> tuple[float, ...]:
+    """``--quantiles`` as numbers, checked (sorted, each in (0, 1))."""
+    from core.errors import ConfigError
+
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError as err:
+        raise ConfigError(f"--quantiles {text}: not a list of numbers such as 0.1,0.5,0.9") from err
+    return tuple(check(values))
 
 
 @click.command("network")

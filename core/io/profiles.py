@@ -15,6 +15,7 @@ from core.clock import HOURS_PER_WEEK
 from core.errors import ConfigError
 from core.routing.network import ROAD_CLASSES
 from core.routing.profiles import PROFILE_NAMES, NetworkProfile, Profile, StraightLineProfile
+from core.routing.spread import ResidualModel
 
 __all__ = ["bundled_profile_path", "profile_document", "read_profile", "write_profile"]
 
@@ -120,6 +121,9 @@ def read_profile(name_or_path: str | Path) -> Profile:
         description=description,
         sources=sources,
         fitted_to=_fitted_to(doc),
+        spread=ResidualModel.from_dict(doc["spread"], f"{path.name}, field 'spread'")
+        if "spread" in doc
+        else None,
     )
 
 
@@ -153,6 +157,8 @@ def profile_document(profile: NetworkProfile, **extra: Any) -> dict[str, Any]:
         },
         "sources": list(profile.sources),
     }
+    if profile.spread is not None:
+        doc["spread"] = profile.spread.to_dict()
     doc.update(extra)
     return doc
 

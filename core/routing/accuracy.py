@@ -13,7 +13,10 @@ Each profile is scored the same way (scikit-learn's time-series discipline: the 
 
 Reported over the held-out predictions: bias (mean predicted − observed), MAE, RMSE, median absolute error,
 Spearman ρ, the Wasserstein distance W1 between the predicted and observed distributions, and MAE and bias by
-straight-line distance band and by hour of day.
+straight-line distance band and by hour of day. Each fold also fits the spread of its training journeys around
+their predictions (:func:`core.routing.spread.fit_residuals`), so that the held-out journeys are scored as
+distributions too (CRPS, interval coverage, PIT, W1 of a sample: :mod:`core.routing.spread`), beside the same
+scores of the point prediction as a point mass.
 
 The noise floor: the spread (mean absolute deviation from their median) of the observed times of journeys the
 engine puts under 60 s of travel. Those are journeys of a few hundred metres, so what spreads their times is
@@ -39,6 +42,8 @@ from core.routing.engine import Router, RoutingEngine
 from core.routing.journeys import ObservedJourneys, date_block_folds
 from core.routing.network import Snapped
 from core.routing.profiles import MIN_BAND_JOURNEYS, TIME_BANDS, Profile, time_band_of_hour
+from core.routing.spread import LEVELS, distribution_scores, fit_residuals, point_scores
+from core.study.stats import bootstrap_mean_ci
 
 __all__ = [
     "DISTANCE_BANDS_KM",
@@ -188,10 +193,14 @@ class AccuracyReport:
     """The profile was fitted to these very journeys: its figures here are in-sample, not a validation."""
     details: list[dict[str, Any]] = field(default_factory=list)
     """Each fold's fitted model details (the delays, a calibration's parameters), for provenance."""
+    spread: dict[str, Any] = field(default_factory=dict)
+    """The held-out distribution's scores (:func:`core.routing.spread.distribution_scores`), the point mass's
+    (``point_`` keys) and the CRPS gained over the point, with its paired bootstrap CI."""
 
-    def summary(self) -> dict[str, float | int | bool]:
+    def summary(self) -> dict[str, Any]:
         """The figures of ``summary.json`` (``n`` scored; ``n_unroutable`` dropped, the engine found no route)."""
         return {
+            **{k: v for k, v in self.spread.items() if not k.endswith("_each_s")},
             "n": self.n,
             "fixed_delay_s": self.fixed_delay_s,
             "bias_s": self.bias_s,
@@ -216,6 +225,8 @@ def _breakdown(key: pd.Series, error: FloatArray, name: str) -> pd.DataFrame:
 def cross_validate(name: str, prepared: PreparedJourneys, fit: Fit) -> AccuracyReport:
     """Fit on k-1 date blocks, predict the k-th, for every k; score the held-out predictions (module docstring)."""
     predicted = np.full(len(prepared), np.nan)
+    quantiles = np.full((len(prepared), len(LEVELS)), np.nan)
+    observed = prepared.journeys.observed_s
     delays: list[float] = []
     details: list[dict[str, Any]] = []
     for f in range(prepared.k):
@@ -223,9 +234,12 @@ def cross_validate(name: str, prepared: PreparedJourneys, fit: Fit) -> AccuracyR
         train = np.flatnonzero(prepared.folds != f)
         model = fit(train)
         predicted[test] = model.predict(test)
+        spread = fit_residuals(model.predict(train), observed[train])
+        quantiles[test] = spread.quantiles(np.nan_to_num(predicted[test]))
         delays.append(model.fixed_delay_s)
-        details.append({"fold": f, "train": len(train), "test": len(test), **model.details})
-    observed = prepared.journeys.observed_s
+        details.append(
+            {"fold": f, "train": len(train), "test": len(test), **model.details, "spread_n": spread.n}
+        )
     ok = np.isfinite(predicted)
     p, o = predicted[ok], observed[ok]
     error = p - o
@@ -251,7 +265,23 @@ def cross_validate(name: str, prepared: PreparedJourneys, fit: Fit) -> AccuracyR
         predicted_s=predicted,
         n_unroutable=int((~ok).sum()),
         details=details,
+        spread=_spread_scores(quantiles[ok], p, o),
     )
+
+
+def _spread_scores(quantiles: FloatArray, predicted: FloatArray, observed: FloatArray) -> dict[str, Any]:
+    """The distribution's and the point mass's scores, and the CRPS the distribution gains (paired CI)."""
+    if len(observed) == 0:
+        return {}
+    dist, point = distribution_scores(quantiles, LEVELS, observed), point_scores(predicted, observed)
+    gain = point.pop("crps_each_s") - dist.pop("crps_each_s")
+    low, high = bootstrap_mean_ci(gain)
+    return {
+        **dist,
+        **{f"point_{k}": v for k, v in point.items()},
+        "crps_gain_s": float(gain.mean()),
+        "crps_gain_ci95_s": [low, high],
+    }
 
 
 def noise_floor(travel_s: FloatArray, observed_s: FloatArray) -> tuple[int, float]:

@@ -17,8 +17,9 @@ import pandas as pd
 from core.errors import DataError, OutsideNetworkError
 from core.routing.engine import Router, RoutingEngine, StraightLineRouter
 from core.routing.network import Snapped
+from core.routing.spread import ResidualModel
 
-__all__ = ["ETA_COLUMNS", "Points", "eta_table"]
+__all__ = ["ETA_COLUMNS", "Points", "eta_table", "quantile_column", "with_spread"]
 
 
 class Points(Protocol):
@@ -91,3 +92,35 @@ def eta_table(
             snap_m = 0.0 if straight else float(src.snap_m[i] + target.snap_m[0])
             rows.append((targets.ids[j], sources.ids[i], float(times[i]), route.distance_m, snap_m))
     return pd.DataFrame(rows, columns=ETA_COLUMNS)
+
+
+def quantile_column(level: float) -> str:
+    """The column of a drive's quantile at ``level``: ``eta_p90_s`` for 0.9, ``eta_p2.5_s`` for 0.025."""
+    return f"eta_p{100 * level:g}_s"
+
+
+def with_spread(
+    table: pd.DataFrame,
+    spread: ResidualModel,
+    *,
+    levels: tuple[float, ...] | None = None,
+    within_s: float | None = None,
+) -> pd.DataFrame:
+    """``table`` (an ETA table) with its drives' quantiles and chance of arriving in time, from ``spread``.
+
+    Columns :func:`quantile_column` of each of ``levels``, and ``p_within_s`` for ``within_s`` seconds;
+    unreachable pairs stay NaN.
+    """
+    out = table.copy()
+    t = out["eta_s"].to_numpy(float)
+    ok = np.isfinite(t)
+    if levels:
+        q = np.full((len(t), len(levels)), np.nan)
+        q[ok] = spread.travel_quantiles(t[ok], levels)
+        for k, level in enumerate(levels):
+            out[quantile_column(level)] = q[:, k]
+    if within_s is not None:
+        p = np.full(len(t), np.nan)
+        p[ok] = spread.within(t[ok], within_s)
+        out["p_within_s"] = p
+    return out

@@ -28,6 +28,7 @@ import numpy.typing as npt
 from core.clock import HOURS_PER_WEEK
 from core.errors import ConfigError
 from core.routing.network import RoadNetwork
+from core.routing.spread import ResidualModel
 
 _Metres = TypeVar("_Metres", float, npt.NDArray[np.float64])
 
@@ -113,6 +114,9 @@ class NetworkProfile:
     fitted_to: str | None = None
     """The fingerprint of the observed journeys the profile was fitted to, if it was (scoring it on them again is
     in-sample; :attr:`core.routing.journeys.ObservedJourneys.fingerprint`)."""
+    spread: ResidualModel | None = None
+    """How real journeys spread around this profile's prediction (:mod:`core.routing.spread`), if it was fitted to
+    any: ``calibrate-profile`` fits it; without it the profile answers points only."""
 
     def __post_init__(self) -> None:
         if (self.speed_fraction_of_limit is None) == (self.speed_kph is None):

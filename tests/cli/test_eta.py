@@ -6,6 +6,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -203,3 +204,58 @@ def test_network_and_demo_commands() -> None:
     assert code == 0 and "63,948 nodes" in out and "dropped 5,369 self-loops" in out
     code, out, _ = run("demo")
     assert code == 0 and "Oxford Circus" in out and "OpenStreetMap contributors" in out
+
+
+def test_quantiles_and_the_chance_of_arriving_in_time(files: Path) -> None:
+    code, out, _ = run(
+        "eta",
+        "--from",
+        files / "sources.csv",
+        "--to",
+        files / "targets.csv",
+        "--at",
+        "2016-01-04T08:30",
+        "--quantiles",
+        "0.1,0.5,0.9",
+        "--within",
+        "480",
+    )
+    assert code == 0
+    df = pd.read_csv(io.StringIO(out))
+    assert list(df.columns) == [*ETA_COLUMNS, "eta_p10_s", "eta_p50_s", "eta_p90_s", "p_within_s"]
+    assert (df["eta_p10_s"] < df["eta_p50_s"]).all() and (df["eta_p50_s"] < df["eta_p90_s"]).all()
+    assert ((df["eta_p10_s"] < df["eta_s"]) & (df["eta_s"] < df["eta_p90_s"])).all()
+    assert df["p_within_s"].between(0, 1).all()
+    # the longer the drive, the smaller its chance of arriving within 8 minutes
+    order = df.sort_values("eta_s")["p_within_s"].to_numpy()
+    assert (np.diff(order) <= 1e-12).all() and order[0] > order[-1]
+
+
+def test_a_profile_without_a_spread_answers_points_and_says_so(files: Path) -> None:
+    code, out, err = run(
+        "eta",
+        "--from",
+        files / "sources.csv",
+        "--to",
+        files / "targets.csv",
+        "--profile",
+        "civilian",
+        "--quantiles",
+        "0.5",
+    )
+    assert code == 0 and "civilian has no spread" in err and "points only" in err
+    assert list(pd.read_csv(io.StringIO(out)).columns) == ETA_COLUMNS
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "words"),
+    [
+        ("--quantiles", "0.9,0.1", "--quantiles 0.9,0.1: the levels must be sorted"),
+        ("--quantiles", "0,0.5", "--quantiles 0,0.5: each level lies strictly between 0 and 1"),
+        ("--quantiles", "half", "--quantiles half: not a list of numbers"),
+        ("--within", "-5", "--within"),
+    ],
+)
+def test_bad_spread_options_are_named(files: Path, option: str, value: str, words: str) -> None:
+    code, _, err = run("eta", "--from", files / "sources.csv", "--to", files / "targets.csv", option, value)
+    assert code != 0 and words in err

@@ -94,11 +94,19 @@ def test_calibrate_profile_writes_a_profile_with_its_provenance(journeys: Path, 
     )
     assert set(provenance["cross_validated"]) == {"blue-light-literature", "mine (fitted)"}
     assert len(provenance["fold_parameters"]) == 3
+    # its spread around the predictions, fitted on all 1,600 journeys, read back; scored held-out in provenance
+    assert profile.spread is not None and sum(profile.spread.n) == 1600 and profile.spread.offset_s > 0
+    held_out = provenance["cross_validated"]["mine (fitted)"]
+    assert 0.7 < held_out["coverage_80"] < 0.9 and held_out["crps_s"] < held_out["point_crps_s"]
+    assert "spread (held-out, as distributions): CRPS" in stdout
     # scored again on its own journeys, it is in-sample and said to be
     code, stdout, _ = run(
         "benchmark-engines", "--observed", subset, "--profile", out, "--folds", "3", "--out", tmp_path / "b"
     )
     assert code == 0 and "mine *" in stdout
+    assert "as distributions" in stdout
+    scored = json.loads((tmp_path / "b" / "summary.json").read_text())["profiles"]["mine"]
+    assert {"crps_s", "coverage_80", "coverage_50", "pit_ks", "w1_sampled_s", "point_crps_s"} <= set(scored)
 
 
 def test_a_calibration_with_too_few_journeys_writes_nothing(journeys: Path, tmp_path: Path) -> None:

@@ -128,7 +128,10 @@ def test_no_journey_is_scored_by_a_model_fitted_on_it(engine: RoutingEngine) -> 
         return FittedModel(0.0, predict)
 
     report = cross_validate("spy", prepared, spy)
-    assert len(seen) == prepared.k == 4
+    # each fold's model also predicts its own training rows, for the spread around them (core.routing.spread)
+    spread_fits = [(f, rows) for f, rows in seen if rows == f]
+    seen = [(f, rows) for f, rows in seen if rows != f]
+    assert len(seen) == len(spread_fits) == prepared.k == 4
     scored = [i for _, rows in seen for i in rows]
     assert sorted(scored) == list(range(len(prepared)))  # every journey scored exactly once
     for fitted_on, rows in seen:
