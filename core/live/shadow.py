@@ -401,6 +401,8 @@ def recommendation(detail: CallDetail, computed_at: pd.Timestamp) -> dict[str, A
             "vehicle_id": b["vehicle_id"],
             "vehicle_type": b["vehicle_type"],
             "bid": b["bid"],
+            "eta_p90_s": b.get("travel_p90_s"),
+            "p_within_target": b.get("p_within_target"),
             "factors": {
                 f: {"value": v, "weight": w, "contribution": c}
                 for f, w, v, c in zip(factors, weights, b["values"], b["contributions"], strict=True)
@@ -411,6 +413,8 @@ def recommendation(detail: CallDetail, computed_at: pd.Timestamp) -> dict[str, A
     return {
         "vehicle_id": winner["vehicle_id"],
         "eta_s": winner["travel_s"],
+        "eta_p90_s": winner.get("travel_p90_s"),
+        "p_within_target": winner.get("p_within_target"),
         "distance_m": winner["distance_m"],
         "bids": bids,
         "mechanism": detail["mechanism"],

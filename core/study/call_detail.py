@@ -16,7 +16,9 @@ import numpy as np
 import pandas as pd
 
 from core.coords import haversine_m
+from core.records.categories import TARGET_S, Category
 from core.routing.network import Snapped
+from core.routing.spread import ResidualModel
 from core.study.calls import CallEvaluation
 from core.study.evaluation import CallEvaluator
 
@@ -27,6 +29,7 @@ __all__ = [
     "Journey",
     "describe_place",
     "explain",
+    "how_sure",
     "parse_detail",
     "vehicle_of",
 ]
@@ -50,6 +53,12 @@ class Journey(TypedDict):
     """The historical vehicle's only: when it was sent (ISO 8601)."""
     observed_s: NotRequired[float | None]
     """The historical vehicle's only: its recorded arrival - dispatch."""
+    travel_p10_s: NotRequired[float | None]
+    """With a profile that carries a spread (:mod:`core.routing.spread`): the drive's 10% quantile."""
+    travel_p90_s: NotRequired[float | None]
+    """... its 90% quantile."""
+    p_within_target: NotRequired[float | None]
+    """... the chance it takes at most the category's target (:data:`core.records.categories.TARGET_S`)."""
 
 
 class Bidder(TypedDict):
@@ -62,6 +71,9 @@ class Bidder(TypedDict):
     values: list[float | None]
     contributions: list[float | None]
     bid: float | None
+    travel_p90_s: NotRequired[float | None]
+    """As :class:`Journey`'s, of the drive its travel-time factor times."""
+    p_within_target: NotRequired[float | None]
 
 
 class CallDetail(TypedDict):
@@ -120,6 +132,20 @@ def describe_place(ev: CallEvaluator, lat: float, lon: float) -> str:
     return "on the road"
 
 
+def how_sure(ev: CallEvaluator, travel_s: float, category: str) -> dict[str, float | None]:
+    """A drive's 10% and 90% quantiles and its chance of meeting ``category``'s target, from the profile's spread.
+
+    Empty when the profile carries none (it answers points only) or the drive is unreachable.
+    """
+    spread: ResidualModel | None = getattr(ev.router.profile, "spread", None)
+    if spread is None or not math.isfinite(travel_s):
+        return {}
+    low, high = spread.travel_quantiles(np.array([travel_s]), [0.1, 0.9])[0]
+    target = TARGET_S.get(Category(category)) if category in set(Category) else None
+    chance = None if target is None else round(float(spread.within(np.array([travel_s]), target)[0]), 3)
+    return {"travel_p10_s": _num(low), "travel_p90_s": _num(high), "p_within_target": chance}
+
+
 def _journey(
     ev: CallEvaluator,
     start: Snapped,
@@ -128,9 +154,10 @@ def _journey(
     vehicle_id: str,
     lat: float,
     lon: float,
+    category: str,
 ) -> Journey:
     route = ev.router.route(start, target, depart=depart.to_pydatetime())
-    return {
+    journey: Journey = {
         "vehicle_id": vehicle_id,
         "vehicle_type": str(ev.vehicle_type.get(vehicle_id, "?")),
         "travel_s": _num(route.travel_time_s),
@@ -140,6 +167,8 @@ def _journey(
         "lon": round(lon, 5),
         "route": _polyline(route.lat, route.lon),
     }
+    journey.update(how_sure(ev, route.travel_time_s, category))  # type: ignore[typeddict-item]
+    return journey
 
 
 def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] | None = None) -> CallDetail:
@@ -161,7 +190,7 @@ def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] 
         hlat, hlon = cast(float, h["dispatch_lat"]), cast(float, h["dispatch_lon"])
         dispatched = cast(pd.Timestamp, h["dispatch_time"])
         start = ev.engine.net.on_road(np.array([hlat]), np.array([hlon]))
-        historical = _journey(ev, start, target, dispatched, e.historical_vehicle, hlat, hlon)
+        historical = _journey(ev, start, target, dispatched, e.historical_vehicle, hlat, hlon, e.category)
         historical["dispatch_time"] = dispatched.isoformat()
         historical["origin"] += " (recorded at dispatch)"
         historical["observed_s"] = _num(e.historical_observed_s)
@@ -170,23 +199,26 @@ def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] 
     if e.bids is not None and e.idle is not None:
         t, idle = e.bids, e.idle
         order = np.argsort(t.bids, kind="stable")
+        travel = t.factors.index("travel_time") if "travel_time" in t.factors else None
         for k in order:
-            bidders.append(
-                {
-                    "vehicle_id": t.vehicle_id[k],
-                    "vehicle_type": idle.vehicle_type[k],
-                    "lat": round(float(idle.lat[k]), 5),
-                    "lon": round(float(idle.lon[k]), 5),
-                    "values": [_num(v) for v in t.values[k]],
-                    "contributions": [_num(v) for v in t.contributions[k]],
-                    "bid": _num(t.bids[k]),
-                }
-            )
+            bidder: Bidder = {
+                "vehicle_id": t.vehicle_id[k],
+                "vehicle_type": idle.vehicle_type[k],
+                "lat": round(float(idle.lat[k]), 5),
+                "lon": round(float(idle.lon[k]), 5),
+                "values": [_num(v) for v in t.values[k]],
+                "contributions": [_num(v) for v in t.contributions[k]],
+                "bid": _num(t.bids[k]),
+            }
+            if travel is not None:
+                sure = how_sure(ev, float(t.values[k][travel]), e.category)
+                bidder.update({k_: v for k_, v in sure.items() if k_ != "travel_p10_s"})  # type: ignore[typeddict-item]
+            bidders.append(bidder)
         if e.winner_vehicle is not None:
             k = idle.vehicle_id.index(e.winner_vehicle)
             start = ev.engine.net.on_road(idle.lat[k : k + 1], idle.lon[k : k + 1])
             winner = _journey(
-                ev, start, target, when, e.winner_vehicle, float(idle.lat[k]), float(idle.lon[k])
+                ev, start, target, when, e.winner_vehicle, float(idle.lat[k]), float(idle.lon[k]), e.category
             )
     return {
         "incident_id": incident_id,

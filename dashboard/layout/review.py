@@ -78,6 +78,7 @@ def _card(
     rows = [
         ("Vehicle", f"{journey['vehicle_id']} ({journey['vehicle_type']})"),
         ("Travel time", seconds(journey["travel_s"])),
+        *_how_sure(journey),
         ("Distance", _km(journey["distance_m"])),
         ("Came from", journey["origin"]),
         *extra,
@@ -86,6 +87,18 @@ def _card(
         [html.H4(title), dcc.Markdown(_table(["", ""], [[f"**{k}**", _md(v)] for k, v in rows]))],
         className=f"card {css}",
     )
+
+
+def _how_sure(journey: Journey) -> list[tuple[str, str]]:
+    """The drive's 10-90% interval and its chance of meeting the target, when the profile carries a spread."""
+    low, high = journey.get("travel_p10_s"), journey.get("travel_p90_s")
+    if low is None or high is None:
+        return []
+    rows = [("8 in 10 drives take", f"{seconds(low)} to {seconds(high)}")]
+    chance = journey.get("p_within_target")
+    if chance is not None:
+        rows.append(("Chance within the target", f"{chance:.0%}"))
+    return rows
 
 
 def estimator_note(detail: CallDetail) -> str:

@@ -168,6 +168,11 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     shown = text(review)
     assert detail["historical"]["vehicle_id"] in shown and detail["winner"]["vehicle_id"] in shown
     assert "different vehicle" in shown
+    w = detail["winner"]
+    assert (
+        w["travel_p10_s"] < w["travel_s"] < w["travel_p90_s"]
+    )  # how sure the engine is (the profile's spread)
+    assert "8 in 10 drives take" in shown and f"{w['p_within_target']:.0%}" in shown
     held = pd.Timestamp(detail["auction_time"]).tz_convert("Europe/London")
     assert detail["estimator"] == "corrected" and f"held when it was sent ({held:%H:%M:%S})" in shown
     assert detail["auction_time"] == detail["historical"]["dispatch_time"]  # the first arrival's dispatch

@@ -227,6 +227,10 @@ def test_a_call_without_reports_gets_the_fastest_vehicle_in_london(
         if rec is not None:
             assert rec["eta_s"] == detail["winner"]["travel_s"]
             assert rec["bids"][0]["vehicle_id"] == detail["winner"]["vehicle_id"]
+            # how sure: the bundled blue-light profile carries a spread fitted to real journeys
+            assert rec["eta_p90_s"] > rec["eta_s"] and 0 <= rec["p_within_target"] <= 1
+            assert rec["bids"][0]["eta_p90_s"] == rec["eta_p90_s"]
+            assert all(0 <= b["p_within_target"] <= 1 for b in rec["bids"])
             assert sum(f["contribution"] or 0 for f in rec["bids"][0]["factors"].values()) == pytest.approx(
                 rec["bids"][0]["bid"], abs=0.3
             )
