@@ -279,6 +279,7 @@ FACTOR_COLOURS = {
     "workload": "#9467bd",
     "capability": "#8c564b",
     "leaving_home_ccg": "#e377c2",
+    "late_risk": "#8c564b",
 }
 
 

@@ -172,7 +172,8 @@ def closed_loop_command(
 @click.option(
     "--configs",
     default=None,
-    help="Comma-separated MECHANISM[/EPOCHs][+RELOCATION], e.g. closest,ssi,ssi/60s+auction (default: "
+    help="Comma-separated MECHANISM[/EPOCHs][[FACTOR=WEIGHT,...]][+RELOCATION], e.g. "
+    "closest,ssi,ssi[late_risk=300],ssi/60s+auction (default: "
     "nearest-available, the one-call auction, and ssi, psi and osi every 60 s × home, auction and compliance).",
 )
 @out_folder("closed-loop-compare")
@@ -187,7 +188,7 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
         msg = f"--cases: unknown {', '.join(unknown)} (cases: {', '.join(CASES)})"
         raise ConfigError(msg)
     chosen = [CASES[c.strip()] for c in cases.split(",")]
-    ways = DEFAULT_CONFIGS if configs is None else tuple(Config.parse(c) for c in configs.split(","))
+    ways = DEFAULT_CONFIGS if configs is None else Config.parse_list(configs)
     output_folder(out)
     runs = len(chosen) * seeds * len(ways)
     with click.progressbar(

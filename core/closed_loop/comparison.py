@@ -98,8 +98,12 @@ class Config:
 
     @classmethod
     def parse(cls, text: str) -> Config:
-        """The configuration a :attr:`name` names (``ssi/60s+auction``); a ConfigError says why one does not."""
+        """The configuration a :attr:`name` names (``ssi/60s+auction``, ``ssi[late_risk=300]``).
+
+        A ConfigError says why a text names none.
+        """
         how, _, relocation = text.strip().partition("+")
+        how, weights = _bracketed_weights(how, text)
         mechanism, _, every = how.partition("/")
         try:
             batch_s = float(every.removesuffix("s")) if every else 0.0
@@ -111,9 +115,21 @@ class Config:
         if every and batch_s == 0:
             msg = f"configuration {text!r}: decision epochs every 0 s; leave out /0s for one call at a time"
             raise ConfigError(msg)
-        config = cls(mechanism, batch_s, relocation or "home")
+        config = cls(mechanism, batch_s, relocation or "home", weights)
         config.rules()
         return config
+
+    @classmethod
+    def parse_list(cls, text: str) -> tuple[Config, ...]:
+        """Comma-separated configurations; commas inside a ``[...]`` of weights belong to it."""
+        parts, depth, start = [], 0, 0
+        for i, ch in enumerate(text):
+            depth += {"[": 1, "]": -1}.get(ch, 0)
+            if ch == "," and depth == 0:
+                parts.append(text[start:i])
+                start = i + 1
+        parts.append(text[start:])
+        return tuple(cls.parse(p) for p in parts if p.strip())
 
     def rules(self) -> tuple[BatchRules | None, RelocationRules]:
         """Its decision epochs and relocation rules, checked (a ConfigError names what is wrong)."""
@@ -169,6 +185,29 @@ class Config:
             "relocation": relocation,
             "demand": demand if self.needs_demand else None,
         }
+
+
+def _bracketed_weights(how: str, text: str) -> tuple[str, tuple[tuple[str, float], ...]]:
+    """``ssi/60s[late_risk=300,workload=20]`` -> (``ssi/60s``, the weights beyond travel time)."""
+    if "[" not in how:
+        return how, ()
+    head, _, rest = how.partition("[")
+    body, closed, tail = rest.partition("]")
+    pairs = []
+    for item in body.split(","):
+        name, eq, value = item.partition("=")
+        try:
+            weight = float(value) if eq else float("nan")
+        except ValueError:
+            weight = float("nan")
+        if not np.isfinite(weight) or not name.strip():
+            msg = f"configuration {text!r}: weights are [FACTOR=SECONDS,...], e.g. ssi[late_risk=300]"
+            raise ConfigError(msg)
+        pairs.append((name.strip(), weight))
+    if not closed or tail.strip():
+        msg = f"configuration {text!r}: weights are [FACTOR=SECONDS,...], e.g. ssi[late_risk=300]"
+        raise ConfigError(msg)
+    return head + tail, tuple(pairs)
 
 
 CASES = {

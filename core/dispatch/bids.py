@@ -11,6 +11,11 @@ each other factor's weight says how many seconds one unit of it is worth. Factor
 - ``capability`` (0-1): the chance the call needs conveyance when the bidder cannot convey (an FRU); 0 for AEUs.
   An FRU arrives sooner, an AEU can take the patient: the travel-time factor and this one trade off.
 - ``leaving_home_ccg`` (0/1): 1 when the call lies outside the bidder's home CCG.
+- ``late_risk`` (probability): the chance the bidder misses the call's target (the category's, ``CallInfo.target_s``)
+  on the way, from the routing profile's spread (:mod:`core.routing.spread`; a profile without one is a point
+  mass: 1 when its time exceeds the target, else 0); 0 for a call without a target. Its weight is seconds per unit
+  of probability: what a certain miss is worth beside a second of travel. Two bidders both sure to arrive in time,
+  or both sure to be late, differ by travel time alone; between them the factor prefers the surer one.
 
 Weights come from ``core/data/auctions/weights.json`` (presets ``study`` and ``balanced``) or any mapping.
 """
@@ -45,6 +50,7 @@ __all__ = [
     "CallInfo",
     "check_weights",
     "compute_bids",
+    "late_risk_of",
     "read_weights",
 ]
 
@@ -76,6 +82,8 @@ class CallInfo:
     hour_of_week: int | None = None
     """``when``'s hour of week (:func:`core.clock.hour_of_week`) where the caller knows it: the router's speed
     band without converting ``when`` again."""
+    target_s: float | None = None
+    """The category's response target (:data:`core.records.categories.TARGET_S`), for ``late_risk``."""
 
 
 @dataclass(frozen=True)
@@ -124,12 +132,39 @@ def leaving_home_ccg(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
     return np.array([float(call.ccg is not None and h is not None and h != call.ccg) for h in b.home_ccg])
 
 
+def late_risk_of(travel_s: FloatArray, target_s: float | None, router: Router) -> FloatArray:
+    """The chance that each drive, timed at ``travel_s`` by ``router``, takes longer than ``target_s``.
+
+    From the router's profile's spread, or a point mass without one (module docstring); 0 without a target.
+    """
+    t = np.asarray(travel_s, dtype=float)
+    if target_s is None:
+        return np.zeros(len(t))
+    out = np.ones(len(t))  # an unreachable bidder is sure to be late
+    ok = np.isfinite(t)
+    spread = getattr(router.profile, "spread", None)
+    if spread is None:
+        out[ok] = (t[ok] > target_s).astype(float)
+    else:
+        out[ok] = 1.0 - spread.within(t[ok], target_s)
+    return out
+
+
+def late_risk(b: Bidders, call: CallInfo, ctx: BidContext) -> FloatArray:
+    """The chance each bidder misses the call's target, from a travel query of its own.
+
+    :func:`compute_bids` reuses the travel-time column instead.
+    """
+    return late_risk_of(travel_time(b, call, ctx), call.target_s, ctx.router)
+
+
 FACTORS: dict[str, Factor] = {
     "travel_time": travel_time,
     "coverage_loss": coverage_loss,
     "workload": workload,
     "capability": capability,
     "leaving_home_ccg": leaving_home_ccg,
+    "late_risk": late_risk,
 }
 """Every bid factor by name, in display order."""
 
@@ -139,6 +174,7 @@ FACTOR_UNITS: dict[str, str] = {
     "workload": "jobs on shift",
     "capability": "chance of a conveyance it cannot do",
     "leaving_home_ccg": "outside its home CCG (0/1)",
+    "late_risk": "chance of missing the target",
 }
 """Each factor's unit, as views label its raw value beside its weighted contribution."""
 
@@ -195,8 +231,12 @@ def compute_bids(
     names = list(FACTORS)
     values = np.zeros((len(bidders), len(names)))
     if len(bidders):
+        travel = names.index("travel_time")
+        timed = only is None or "travel_time" in only
         for j, n in enumerate(names):
-            if only is None or n in only:
+            if n == "late_risk" and (only is None or n in only) and timed:
+                values[:, j] = late_risk_of(values[:, travel], call.target_s, ctx.router)  # already timed
+            elif only is None or n in only:
                 values[:, j] = FACTORS[n](bidders, call, ctx)
     w = _weight_vector(tuple(weights.get(n, 0.0) for n in names))
     # an unreachable bidder's travel time is inf; 0 × inf must not turn other factors' columns into NaN

@@ -39,6 +39,7 @@ from core.dispatch.bids import BidContext, Bidders, CallInfo
 from core.dispatch.coverage import DemandSurface
 from core.dispatch.policy import Candidates, Request, VehicleType
 from core.errors import ConfigError
+from core.records.categories import CATEGORY_A_TARGET_S
 from core.routing.engine import RoutingEngine
 
 __all__ = [
@@ -168,7 +169,14 @@ class AuctionPolicy:
             jobs_done=candidates.jobs_on_shift,
         )
         call = CallInfo(
-            str(request.call), request.target, _hour_as_time(request.hour), self._ccg(request.ccg_idx), 0.6
+            str(request.call),
+            request.target,
+            _hour_as_time(request.hour),
+            self._ccg(request.ccg_idx),
+            0.6,
+            target_s=CATEGORY_A_TARGET_S
+            if request.category_a
+            else None,  # the closed loop knows Category A only
         )
         pos, target = candidates.true, request.target
         crow = haversine_m(pos.lat, pos.lon, target.lat[0], target.lon[0])  # for the ``closest`` baseline

@@ -16,9 +16,11 @@ import pandas as pd
 from core.arrays import FloatArray, IntArray
 from core.coords import haversine_m
 from core.dispatch.batch import assign
+from core.dispatch.bids import late_risk_of
 from core.dispatch.coverage import coverage_loss_per_hour
 from core.dispatch.policy import VehicleType
 from core.dispatch.stack import stack_order
+from core.records.categories import CATEGORY_A_TARGET_S
 from core.simulation.model import DecidedBy
 
 if TYPE_CHECKING:
@@ -63,6 +65,8 @@ def auction_stack(sim: _Simulation, t: float) -> None:
     bid = np.isfinite(travel)
     n_bids = bid.sum(axis=0)  # per call: the ambulances routed to it
     factors = epoch_factors(sim, idle, calls, lat, lon, t)
+    if rules.bid_weights.get("late_risk", 0.0) > 0:
+        factors["late_risk"] = _late_risk(sim, travel, calls)
     cost = np.zeros(travel.shape)
     for name, w in rules.bid_weights.items():
         values = travel if name == "travel_time" else factors.get(name)
@@ -97,6 +101,18 @@ def auction_stack(sim: _Simulation, t: float) -> None:
             bid=float(cost[i, j] + rules.priority_s * priority[j]),
             bids=int(n_bids[j]),
         )
+
+
+def _late_risk(sim: _Simulation, travel: FloatArray, calls: IntArray) -> FloatArray:
+    """Per (ambulance, call) pair, the chance of missing Category A's 8 minutes (``late_risk``).
+
+    0 for the other calls, whose targets the closed loop does not weigh (as in
+    :class:`core.dispatch.policies.AuctionPolicy`).
+    """
+    out = np.zeros(travel.shape)
+    for j in np.flatnonzero(sim.calls.category_a[calls]):
+        out[:, j] = late_risk_of(travel[:, j], CATEGORY_A_TARGET_S, sim.blue)
+    return out
 
 
 def epoch_factors(

@@ -52,6 +52,7 @@ from core.dispatch import (
 from core.dispatch.auction import bid_and_allocate
 from core.dispatch.coverage import DemandSurface
 from core.errors import ConfigError, UnknownIncidentError
+from core.records.categories import TARGET_S, Category
 from core.records.incidents import Dataset, as_text, epoch_ns, first_arrived, first_row_of, first_sent
 from core.routing.engine import Departure, NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
@@ -69,6 +70,9 @@ from core.study.idle import (
 )
 
 __all__ = ["ESTIMATORS", "LONDON_M", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
+
+_CATEGORIES = frozenset(str(c) for c in Category)
+"""The category names that have a target (:data:`core.records.categories.TARGET_S`): others bid without one."""
 
 ESTIMATORS = ("corrected", "study")
 """Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
@@ -704,7 +708,13 @@ class CallEvaluator:
             jobs_done=jobs_done,
         )
         call = CallInfo(
-            incident_id, target, when.to_pydatetime(), ccg, self.convey_p.get(category, 0.6), hour_of_week
+            incident_id,
+            target,
+            when.to_pydatetime(),
+            ccg,
+            self.convey_p.get(category, 0.6),
+            hour_of_week,
+            target_s=TARGET_S.get(Category(category)) if category in _CATEGORIES else None,
         )
         return bid_and_allocate(
             bidders,

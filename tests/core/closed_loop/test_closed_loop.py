@@ -153,3 +153,18 @@ def test_decision_epochs_are_deterministic_and_the_mechanisms_differ(batched: di
     assert pairs["ssi"] != pairs["osi"] and pairs["ssi"] != pairs["rr"] and pairs["osi"] != pairs["rr"]
     waits = {name: response_times(ds)["response_s"].mean() for name, ds in batched.items()}
     assert waits["rr"] > waits["ssi"]  # ignoring the bids costs time: round robin sends far vehicles
+
+
+def test_decision_epochs_weigh_the_risk_of_missing_category_as_target(engine: RoutingEngine) -> None:
+    """``late_risk`` in an epoch: each (ambulance, Category A call) pair's chance of missing 8 minutes, a share."""
+    weights = {"travel_time": 1.0, "late_risk": 300.0}
+    result = run_closed_loop(
+        engine,
+        start=date(2016, 1, 5),
+        days=1,
+        seed=2,
+        weights=weights,
+        batch=BatchRules(every_s=60, mechanism="ssi", weights=tuple(weights.items())),
+    )
+    assert result.factor_bids["late_risk"] > 100
+    assert 0.0 < result.factor_means["late_risk"] < 1.0

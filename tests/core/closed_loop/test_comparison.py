@@ -20,9 +20,21 @@ def test_configurations_are_named_and_parsed_back() -> None:
         ("ssi/soon", "write MECHANISM"),
         ("ssi/60s+teleport", "unknown relocation 'teleport'"),
         ("", "write MECHANISM"),
+        ("ssi[late_risk]", "weights are"),
+        ("ssi[late_risk=300", "weights are"),
+        ("ssi[wings=3]", "unknown bid factor"),
     ):
         with pytest.raises(ConfigError, match=message):
             Config.parse(text)
+
+
+def test_weights_beyond_travel_time_are_named_and_parsed_back() -> None:
+    mixed = Config("ssi", 60.0, "auction", (("late_risk", 120.0), ("workload", 5.0)))
+    assert mixed.name == "ssi/60s[late_risk=120,workload=5]+auction"
+    assert Config.parse(mixed.name) == mixed
+    listed = Config.parse_list(f"closest,ssi[late_risk=300],{mixed.name}")
+    assert [c.name for c in listed] == ["closest", "ssi[late_risk=300]", mixed.name]
+    assert listed[1].bid_weights == {"travel_time": 1.0, "late_risk": 300.0}
 
 
 def test_the_comparison_figure_colours_what_the_ci_settles() -> None:

@@ -42,6 +42,37 @@ def test_other_factors(engine: RoutingEngine, bidders: Bidders, call: CallInfo) 
     assert table.contributions[1, table.factors.index("capability")] == pytest.approx(0.7 * 120)
 
 
+def test_late_risk_is_the_chance_of_missing_the_target(
+    engine: RoutingEngine, bidders: Bidders, call: CallInfo
+) -> None:
+    """From the profile's spread: rising with the drive, and between 0 and 1; a point mass without a spread."""
+    import dataclasses
+
+    from core.dispatch.bids import late_risk_of
+
+    router = engine.router("blue-light")
+    timed = dataclasses.replace(call, target_s=480.0)
+    table = compute_bids(bidders, timed, BidContext(router=router), {"travel_time": 1.0, "late_risk": 300.0})
+    col = {name: table.values[:, i] for i, name in enumerate(table.factors)}
+    travel, risk = col["travel_time"], col["late_risk"]
+    assert ((risk >= 0) & (risk <= 1)).all()
+    order = np.argsort(travel)
+    assert (np.diff(risk[order]) >= -1e-12).all() and risk[order][-1] > risk[order][0]
+    spread = router.profile.spread
+    assert spread is not None
+    assert risk == pytest.approx(1 - spread.within(travel, 480.0))
+    assert table.bids == pytest.approx(travel + 300.0 * risk)
+    assert (
+        compute_bids(
+            bidders, call, BidContext(router=router), {"travel_time": 1.0, "late_risk": 300.0}
+        ).values[:, table.factors.index("late_risk")]
+        == 0
+    ).all()  # no target: no risk to weigh
+    plain = engine.router("civilian")  # a profile with no spread: a point mass
+    t = np.array([100.0, 480.0, 481.0, np.inf])
+    assert late_risk_of(t, 480.0, plain).tolist() == [0.0, 0.0, 1.0, 1.0]
+
+
 def test_coverage_loss_is_highest_for_the_only_cover(
     engine: RoutingEngine, bidders: Bidders, call: CallInfo
 ) -> None:
