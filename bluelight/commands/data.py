@@ -53,6 +53,12 @@ from bluelight.options import (
     is_flag=True,
     help="Only the week of --year whose Category A volume is the median one (the demo week's rule).",
 )
+@click.option(
+    "--engine-error",
+    is_flag=True,
+    help="Draw each blue-light drive from the real journeys' spread around the engine's time (the blue-light "
+    "profile's, fitted to LFB fire engines of 2009) instead of mean-one lognormal noise.",
+)
 def generate(
     year: int,
     out: Path,
@@ -63,6 +69,7 @@ def generate(
     fmt: str,
     scenario: str | None,
     median_week: bool,
+    engine_error: bool,
 ) -> None:
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
@@ -97,7 +104,13 @@ def generate(
     expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
     with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
         ds = generate_dataset(
-            engine, start=first, days=n_days, seed=seed, progress=bar.update, scenario=scenario
+            engine,
+            start=first,
+            days=n_days,
+            seed=seed,
+            progress=bar.update,
+            scenario=scenario,
+            travel_error="blue-light" if engine_error else None,
         )
     write_dataset(ds, out, fmt=fmt)
     click.echo(

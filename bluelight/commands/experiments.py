@@ -265,6 +265,7 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
         error=parse_error(CHEAP_ERROR),
         estimator=options["estimator"],
         neighbourhood=options["neighbourhood"],
+        travel_error=span.get("travel_error"),
     )
     f = control.figures()
     low, high = f["recovery_ratio"]["ci95"]
@@ -499,8 +500,21 @@ def negative_control_command(
     "or delay:S (every dispatch S seconds late, e.g. delay:60).",
 )
 @estimator_options
+@click.option(
+    "--engine-error",
+    is_flag=True,
+    help="Both worlds' blue-light drives drawn from the real journeys' spread around the engine's time "
+    "(as generate --engine-error): the true loss is driven, the estimate timed by the engine.",
+)
 def positive_control_command(
-    start: datetime, days: int, seed: int, out: Path, error_text: str, estimator: str, neighbourhood: str
+    start: datetime,
+    days: int,
+    seed: int,
+    out: Path,
+    error_text: str,
+    estimator: str,
+    neighbourhood: str,
+    engine_error: bool,
 ) -> None:
     """SYNTHETIC: whether an estimator recovers a dispatcher's known error, against the truly fastest world."""
     from bluelight.export import write_json
@@ -516,16 +530,29 @@ def positive_control_command(
         error=error,
         estimator=estimator,
         neighbourhood=neighbourhood,
+        travel_error="blue-light" if engine_error else None,
     )
     f = control.figures()
     control.calls.to_parquet(out / "calls.parquet", index=False)
     write_json(
         out / "summary.json",
-        {"synthetic": True, "start": str(start.date()), "days": days, "seed": seed, **f},
+        {
+            "synthetic": True,
+            "start": str(start.date()),
+            "days": days,
+            "seed": seed,
+            "engine_error": engine_error,
+            **f,
+        },
     )
     click.echo(
         f"SYNTHETIC: {days} day(s) from {start.date()}, seed {seed}; {f['calls']:,} Category A calls, simulated "
         f"twice: a dispatcher with the error {error.text} ({f['erring_calls']:,} calls erred) and the truly fastest"
+        + (
+            "; drives drawn from the real journeys' spread around the engine (LFB fire engines of 2009)"
+            if engine_error
+            else ""
+        )
     )
     click.echo(f"estimator: {estimator}, neighbourhood: {neighbourhood}; {f['n']:,} calls compared")
     for key, what in (

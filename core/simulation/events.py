@@ -557,7 +557,13 @@ class _Simulation:
         return Snapped(out_lat, out_lon, idx, snap)
 
     def travel_s(self, router: Router, src: Snapped, dst: Snapped, hour: int) -> float:
-        return self.noisy(router.one_to_one(src, dst, depart=hour))
+        est = router.one_to_one(src, dst, depart=hour)
+        error = self.cycle.travel_error
+        if error is not None and router is self.blue and np.isfinite(est):
+            # one draw from the real journeys' spread around the engine's time (the winner's curse can appear)
+            level = self.rng.random()
+            return max(float(np.interp(level, error.levels, error.travel_quantiles(np.array([est]))[0])), 1.0)
+        return self.noisy(est)
 
     def noisy(self, est: float) -> float:
         """A trip's time as driven: the router's estimate times a mean-one lognormal draw."""

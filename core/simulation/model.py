@@ -14,6 +14,7 @@ from typing import NamedTuple
 import pandas as pd
 
 from core.arrays import BoolArray, FloatArray, IntArray
+from core.routing.spread import ResidualModel
 
 __all__ = [
     "DECIDED_BY",
@@ -158,6 +159,9 @@ class JobCycle:
     """Age of the positions the CAD shows for vehicles on the move."""
     handover_by_hour: tuple[float, ...] = (1.0,) * 24
     """Per London hour of day at arrival: handovers take this many times the drawn time (A&E crowding)."""
+    travel_error: ResidualModel | None = None
+    """With it, a blue-light drive's time is drawn from this spread around the engine's time (real journeys'
+    errors: :mod:`core.routing.spread`) instead of the lognormal ``travel_sigma``; civilian drives keep that."""
 
 
 @dataclass(frozen=True)

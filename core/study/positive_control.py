@@ -178,8 +178,12 @@ def run_positive_control(
     error: DispatchError,
     estimator: str = "corrected",
     neighbourhood: str = "london",
+    travel_error: str | None = None,
 ) -> PositiveControl:
     """Simulate both worlds (module docstring) and run the estimator on each world's record.
+
+    ``travel_error`` (:func:`core.simulation.synth.generate.generate_world`) makes both worlds' drives err as real
+    journeys do around the engine's times: the true loss is then driven, the estimated one still timed by the engine.
 
     Raises
     ------
@@ -196,6 +200,7 @@ def run_positive_control(
             policy=policy,
             first_unit_any_type=True,
             dispatch_delay_s=delay_s,
+            travel_error=travel_error,
         )
 
     policy = ErringPolicy(engine, error, seed=seed) if error.share > 0 else FastestPolicy(engine)

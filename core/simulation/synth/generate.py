@@ -25,7 +25,7 @@ from core.dispatch.coverage import DemandSurface
 from core.dispatch.policies import DispatcherModel, HistoricalDispatcher, read_dispatcher_model
 from core.dispatch.policy import DispatchPolicy, VehicleType
 from core.dispatch.relocation import RelocationRules
-from core.errors import DataError
+from core.errors import ConfigError, DataError
 from core.io.geography import load_geography
 from core.io.reference import las_stations, type1_hospitals
 from core.records.categories import CATEGORY_A
@@ -33,6 +33,7 @@ from core.records.geography import Geography
 from core.records.incidents import Dataset, DatasetMeta
 from core.routing.engine import RoutingEngine
 from core.routing.network import Snapped
+from core.routing.spread import ResidualModel
 from core.simulation.events import simulate
 from core.simulation.model import Calls, Fleet, Hospitals, JobCycle, SimulationResult
 from core.simulation.synth.config import SynthConfig, read_synth_config
@@ -212,6 +213,7 @@ def generate_world(
     relocation: RelocationRules | None = None,
     demand: DemandSurface | None = None,
     dispatch_delay_s: float = 0.0,
+    travel_error: str | None = None,
 ) -> SyntheticWorld:
     """Generate ``days`` of synthetic London from ``start`` (London dates), deterministically for ``seed``.
 
@@ -224,6 +226,9 @@ def generate_world(
     ``scenario`` names one of the configuration's what-ifs (a heat wave); ``batch`` serves the waiting ambulance
     requests by decision epochs (:mod:`core.dispatch.batch`; the closed loop's ``--batch-s``); ``relocation``
     and ``demand`` say where idle ambulances wait (:mod:`core.dispatch.relocation`; the closed loop's ``--relocation``).
+    ``travel_error`` names a routing profile whose spread (fitted to real journeys, :mod:`core.routing.spread`)
+    draws each blue-light drive's time around the engine's, so that the engine errs as on real roads (the bundled
+    ``blue-light``: fire engines of 2009); without it a drive is the engine's time times mean-one lognormal noise.
     ``dispatch_delay_s`` makes every call wait that much longer before it can be dispatched (the positive
     control's late dispatcher, :mod:`core.study.positive_control`).
     """
@@ -257,6 +262,7 @@ def generate_world(
         candidates_k=dispatcher.candidates_k,
         avl_lag_s=dispatcher.avl_lag_s,
         handover_by_hour=tuple(float(x) for x in jc["handover_by_hour"]),
+        travel_error=None if travel_error is None else _spread_of(engine, travel_error),
     )
     policy = policy or HistoricalDispatcher(engine, dispatcher, streams["dispatcher"])
     choose_hospital = None
@@ -321,6 +327,7 @@ def generate_world(
             "overtime_shifts": len(result.filled_shifts),
             "config": config.source.name,
             **({"scenario": scenario} if scenario else {}),
+            **({"travel_error": travel_error} if travel_error else {}),
         },
     )
     data = Dataset(
@@ -340,6 +347,15 @@ def generate_world(
     return SyntheticWorld(data, truth, result)
 
 
+def _spread_of(engine: RoutingEngine, profile: str) -> ResidualModel:
+    """The spread of ``profile`` (a ConfigError when it carries none: it was not fitted to real journeys)."""
+    spread: ResidualModel | None = getattr(engine.router(profile).profile, "spread", None)
+    if spread is None:
+        msg = f"profile {profile}: no spread to draw drive times from (fit one with bluelight calibrate-profile)"
+        raise ConfigError(msg)
+    return spread
+
+
 def demand_history(
     engine: RoutingEngine, *, start: date, days: int, seed: int, scenario: str | None = None
 ) -> pd.DataFrame:
@@ -355,7 +371,7 @@ def demand_history(
 
 
 def generated_span(ds: Dataset) -> dict[str, Any]:
-    """``start``, ``days``, ``seed`` and ``scenario`` that generated Bluelight's synthetic data set ``ds``.
+    """``start``, ``days``, ``seed``, ``scenario`` (and ``travel_error``) that generated the synthetic data set ``ds``.
 
     Raises
     ------
@@ -373,7 +389,8 @@ def generated_span(ds: Dataset) -> dict[str, Any]:
         msg = f"{ds.meta.label}: dataset.json's start {extra['start']!r} or days {extra['days']!r} is unreadable"
         raise DataError(msg) from err
     scenario = str(extra["scenario"]) if extra.get("scenario") else None
-    return {"start": start, "days": days, "seed": int(ds.meta.seed), "scenario": scenario}
+    span = {"start": start, "days": days, "seed": int(ds.meta.seed), "scenario": scenario}
+    return span | ({"travel_error": str(extra["travel_error"])} if extra.get("travel_error") else {})
 
 
 def regenerate(ds: Dataset, engine: RoutingEngine, **kwargs: Any) -> SyntheticWorld:

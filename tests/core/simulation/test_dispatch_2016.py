@@ -194,3 +194,25 @@ def test_reap_levels_follow_the_triggers() -> None:
 def test_a_bad_escalation_plan_is_refused(kwargs: dict[str, object], words: str) -> None:
     with pytest.raises(ConfigError, match=re.escape(words)):
         ReapRules(**kwargs)  # type: ignore[arg-type]
+
+
+def test_engine_error_draws_each_blue_light_drive_from_the_spread(engine: RoutingEngine) -> None:
+    """With a spread of real journeys' errors, a drive takes the engine's time plus a draw from it."""
+    from core.routing.spread import LEVELS, ResidualModel
+
+    late = ResidualModel((), LEVELS, (tuple(300.0 + 100.0 * q for q in LEVELS),), (1000,))  # 300-400 s late
+    c = calls({"t_s": 0.0, **SCENE})
+    exact = sim(engine, c, fleet([AEU])).responses
+    erring = simulate(
+        engine,
+        c,
+        fleet([AEU]),
+        ROYAL_FREE,
+        FastestPolicy(engine),
+        dataclasses.replace(NO_NOISE, travel_error=late),
+        epoch=EPOCH,
+        rng=np.random.default_rng(0),
+        first_unit_any_type=True,
+    ).responses
+    extra = float(erring["arrival_s"].iloc[0] - exact["arrival_s"].iloc[0])
+    assert 300.0 <= extra <= 400.0

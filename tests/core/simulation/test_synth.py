@@ -330,3 +330,22 @@ def test_the_demo_week_is_chosen_by_volume_and_the_count_is_the_generators(engin
     assert abs(week.category_a - week.median) == min(abs(c - week.median) for c in week.candidates.values())
     # generated alone, 4-10 January (the demo week before issue 34) is busier than nine in ten of the year's weeks
     assert week.candidates[date(2016, 1, 4)] > np.percentile(list(week.year_weeks.values()), 90)
+
+
+def test_a_world_with_the_engines_real_errors_is_recorded_and_regenerated(
+    engine: RoutingEngine, tmp_path: Path
+) -> None:
+    """``travel_error``: the same calls, drives drawn from the real journeys' spread; the record says so."""
+    from core.simulation.synth.generate import truth_of
+
+    day = {"start": date(2016, 3, 9), "days": 1, "seed": 4}
+    plain = generate_dataset(engine, **day)
+    erring = generate_dataset(engine, **day, travel_error="blue-light")
+    assert erring.meta.extra["travel_error"] == "blue-light" and "travel_error" not in plain.meta.extra
+    pd.testing.assert_frame_equal(plain.incidents, erring.incidents)  # the same calls
+    assert not plain.responses["arrival_time"].equals(erring.responses["arrival_time"])
+    write_dataset(erring, tmp_path / "erring")
+    back = read_dataset(tmp_path / "erring")
+    assert truth_of(back, engine) is not None  # generated again from its dataset.json, engine error included
+    with pytest.raises(ConfigError, match="no spread to draw drive times from"):
+        generate_dataset(engine, **day, travel_error="civilian")
