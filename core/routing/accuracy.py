@@ -36,6 +36,7 @@ import pandas as pd
 from scipy import stats
 
 from core.arrays import FloatArray, IntArray
+from core.bootstrap import bootstrap_mean_ci
 from core.clock import LONDON_TZ, hour_of_week
 from core.coords import haversine_m
 from core.routing.engine import Router, RoutingEngine
@@ -43,7 +44,6 @@ from core.routing.journeys import ObservedJourneys, date_block_folds
 from core.routing.network import Snapped
 from core.routing.profiles import MIN_BAND_JOURNEYS, TIME_BANDS, Profile, time_band_of_hour
 from core.routing.spread import LEVELS, distribution_scores, fit_residuals, point_scores
-from core.study.stats import bootstrap_mean_ci
 
 __all__ = [
     "DISTANCE_BANDS_KM",

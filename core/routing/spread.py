@@ -112,10 +112,6 @@ class ResidualModel:
         out: FloatArray = np.maximum(self.quantiles(t + self.offset_s, levels) - self.offset_s, 0.0)
         return out
 
-    def cdf(self, predicted_s: FloatArray, observed_s: FloatArray) -> FloatArray:
-        """The probability integral transform: each prediction's CDF at the observed time."""
-        return _cdf_at(self.quantiles(predicted_s), self.levels, np.asarray(observed_s, dtype=float))
-
     def within(self, travel_s: FloatArray, limit_s: float) -> FloatArray:
         """The chance that a drive the engine times at ``travel_s`` takes at most ``limit_s`` seconds."""
         t = np.asarray(travel_s, dtype=float)

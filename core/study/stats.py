@@ -20,10 +20,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats
 
-__all__ = ["BOOTSTRAP_RESAMPLES", "Comparison", "bootstrap_mean_ci", "compare", "wasserstein"]
+from core.bootstrap import BOOTSTRAP_RESAMPLES, bootstrap_mean_ci
 
-BOOTSTRAP_RESAMPLES = 2000
-"""Resamples of a bootstrap confidence interval."""
+__all__ = ["BOOTSTRAP_RESAMPLES", "Comparison", "bootstrap_mean_ci", "compare", "wasserstein"]
 
 _NAN = float("nan")
 
@@ -51,35 +50,6 @@ class Comparison:
     def mean_difference_s(self) -> float:
         """Mean of ``a - b``: the auction's mean gain."""
         return self.mean_a_s - self.mean_b_s
-
-
-DRAWS_AT_ONCE = 8_000_000
-"""Bootstrap draws made at once (:func:`bootstrap_mean_ci`): 128 MB of indices and as much of values."""
-
-
-def bootstrap_mean_ci(
-    values: npt.ArrayLike, *, seed: int = 0, resamples: int = BOOTSTRAP_RESAMPLES
-) -> tuple[float, float]:
-    """Percentile bootstrap 95% CI of the mean of ``values`` (NaN, NaN with fewer than 2 values).
-
-    Resampled in batches of 8 million draws (about 130 MB), so that a year of calls (440,000) needs no more; the
-    draws, and so the interval, are the same whatever the batch.
-
-    >>> lo, hi = bootstrap_mean_ci(np.arange(100.0), seed=1)
-    >>> 43 < lo < 49.5 < hi < 56
-    True
-    """
-    x = np.asarray(values, dtype=float)
-    if len(x) < 2:
-        return _NAN, _NAN
-    rng = np.random.default_rng(seed)
-    batch = max(1, min(resamples, DRAWS_AT_ONCE // len(x)))
-    means = np.empty(resamples)
-    for start in range(0, resamples, batch):
-        k = min(batch, resamples - start)
-        means[start : start + k] = x[rng.integers(0, len(x), size=(k, len(x)))].mean(axis=1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return float(low), float(high)
 
 
 def compare(a: npt.ArrayLike, b: npt.ArrayLike, *, seed: int = 0) -> Comparison:

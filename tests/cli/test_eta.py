@@ -206,20 +206,14 @@ def test_network_and_demo_commands() -> None:
     assert code == 0 and "Oxford Circus" in out and "OpenStreetMap contributors" in out
 
 
+def eta_between(files: Path, *options: str) -> tuple[int, str, str]:
+    """``eta`` from the sources to the targets at 08:30 on a Monday, with ``options``."""
+    pairs = ("--from", files / "sources.csv", "--to", files / "targets.csv", "--at", "2016-01-04T08:30")
+    return run("eta", *pairs, *options)
+
+
 def test_quantiles_and_the_chance_of_arriving_in_time(files: Path) -> None:
-    code, out, _ = run(
-        "eta",
-        "--from",
-        files / "sources.csv",
-        "--to",
-        files / "targets.csv",
-        "--at",
-        "2016-01-04T08:30",
-        "--quantiles",
-        "0.1,0.5,0.9",
-        "--within",
-        "480",
-    )
+    code, out, _ = eta_between(files, "--quantiles", "0.1,0.5,0.9", "--within", "480")
     assert code == 0
     df = pd.read_csv(io.StringIO(out))
     assert list(df.columns) == [*ETA_COLUMNS, "eta_p10_s", "eta_p50_s", "eta_p90_s", "p_within_s"]
@@ -232,17 +226,7 @@ def test_quantiles_and_the_chance_of_arriving_in_time(files: Path) -> None:
 
 
 def test_a_profile_without_a_spread_answers_points_and_says_so(files: Path) -> None:
-    code, out, err = run(
-        "eta",
-        "--from",
-        files / "sources.csv",
-        "--to",
-        files / "targets.csv",
-        "--profile",
-        "civilian",
-        "--quantiles",
-        "0.5",
-    )
+    code, out, err = eta_between(files, "--profile", "civilian", "--quantiles", "0.5")
     assert code == 0 and "civilian has no spread" in err and "points only" in err
     assert list(pd.read_csv(io.StringIO(out)).columns) == ETA_COLUMNS
 
@@ -257,5 +241,5 @@ def test_a_profile_without_a_spread_answers_points_and_says_so(files: Path) -> N
     ],
 )
 def test_bad_spread_options_are_named(files: Path, option: str, value: str, words: str) -> None:
-    code, _, err = run("eta", "--from", files / "sources.csv", "--to", files / "targets.csv", option, value)
+    code, _, err = eta_between(files, option, value)
     assert code != 0 and words in err

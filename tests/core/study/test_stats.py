@@ -81,11 +81,11 @@ def test_auction_kpis_over_category_a_calls_with_a_bidder() -> None:
 
 
 def test_the_bootstrap_is_the_same_whatever_its_batches(monkeypatch: pytest.MonkeyPatch) -> None:
-    import core.study.stats
+    import core.bootstrap
 
     x = np.random.default_rng(3).normal(300, 60, 4_001)
     whole = bootstrap_mean_ci(x, seed=4)
     monkeypatch.setattr(
-        core.study.stats, "DRAWS_AT_ONCE", 4_001 * 7
+        core.bootstrap, "DRAWS_AT_ONCE", 4_001 * 7
     )  # 7 resamples a batch, not all 2,000 at once
     assert bootstrap_mean_ci(x, seed=4) == whole
