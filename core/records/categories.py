@@ -44,6 +44,7 @@ __all__ = [
     "clock_rules_from",
     "clock_start",
     "read_clock_rules",
+    "target_of",
 ]
 
 
@@ -79,6 +80,16 @@ TARGET_S: dict[Category, int] = {
 }
 """The headline target of each category in seconds (a mean for C1 and C2, a 90th centile for C3 and C4, the time
 to reach a share of calls for the pre-2017 scheme)."""
+
+
+def target_of(category: str) -> int | None:
+    """``category``'s target in seconds (:data:`TARGET_S`), or None for a category the schemes do not name.
+
+    >>> target_of("red2"), target_of("green4"), target_of("amber")
+    (480, 14400, None)
+    """
+    return TARGET_S.get(Category(category)) if category in Category.__members__.values() else None
+
 
 CATEGORY_A_TARGET_S = TARGET_S[Category.RED1]
 """Category A's target: 8 minutes (480 s), the "within 8 minutes" of every Category A summary."""

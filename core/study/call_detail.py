@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from core.coords import haversine_m
-from core.records.categories import TARGET_S, Category
+from core.records.categories import target_of
 from core.routing.network import Snapped
 from core.routing.spread import ResidualModel
 from core.study.calls import CallEvaluation
@@ -141,7 +141,7 @@ def how_sure(ev: CallEvaluator, travel_s: float, category: str) -> dict[str, flo
     if spread is None or not math.isfinite(travel_s):
         return {}
     low, high = spread.travel_quantiles(np.array([travel_s]), [0.1, 0.9])[0]
-    target = TARGET_S.get(Category(category)) if category in set(Category) else None
+    target = target_of(category)
     chance = None if target is None else round(float(spread.within(np.array([travel_s]), target)[0]), 3)
     return {"travel_p10_s": _num(low), "travel_p90_s": _num(high), "p_within_target": chance}
 

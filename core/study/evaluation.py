@@ -52,7 +52,7 @@ from core.dispatch import (
 from core.dispatch.auction import bid_and_allocate
 from core.dispatch.coverage import DemandSurface
 from core.errors import ConfigError, UnknownIncidentError
-from core.records.categories import TARGET_S, Category
+from core.records.categories import target_of
 from core.records.incidents import Dataset, as_text, epoch_ns, first_arrived, first_row_of, first_sent
 from core.routing.engine import Departure, NetworkRouter, RoutingEngine
 from core.routing.network import Snapped
@@ -70,9 +70,6 @@ from core.study.idle import (
 )
 
 __all__ = ["ESTIMATORS", "LONDON_M", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
-
-_CATEGORIES = frozenset(str(c) for c in Category)
-"""The category names that have a target (:data:`core.records.categories.TARGET_S`): others bid without one."""
 
 ESTIMATORS = ("corrected", "study")
 """Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
@@ -714,7 +711,7 @@ class CallEvaluator:
             ccg,
             self.convey_p.get(category, 0.6),
             hour_of_week,
-            target_s=TARGET_S.get(Category(category)) if category in _CATEGORIES else None,
+            target_s=target_of(category),
         )
         return bid_and_allocate(
             bidders,
