@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from datetime import datetime
 from pathlib import Path
-from typing import Any
 
 import click
 
@@ -74,9 +73,8 @@ def eta(
     """
     from core.io.points import read_points
     from core.routing.eta import eta_table, with_spread
-    from core.routing.spread import check_levels
 
-    levels = None if quantiles is None else _levels(quantiles, check_levels)
+    levels = None if quantiles is None else _levels(quantiles)
     src, tgt = read_points(sources), read_points(targets)
     if out is not None:
         output_folder(out.parent, force=True)  # one file among others: only the folder must be writable
@@ -84,7 +82,7 @@ def eta(
     router = engine.router(profile)
     table = eta_table(engine, router, src, tgt, depart=depart, nearest=nearest)
     if levels is not None or within is not None:
-        spread = getattr(router.profile, "spread", None)
+        spread = router.profile.spread
         if spread is None:
             click.echo(
                 f"profile {router.profile.name} has no spread (it was not fitted to real journeys): points only",
@@ -100,15 +98,16 @@ def eta(
         click.echo(f"wrote {len(table):,} rows to {out}", err=True)
 
 
-def _levels(text: str, check: Any) -> tuple[float, ...]:
-    """``--quantiles`` as numbers, checked (sorted, each in (0, 1))."""
+def _levels(text: str) -> tuple[float, ...]:
+    """``--quantiles`` as numbers, checked (sorted, each in (0, 1): :func:`core.routing.spread.check_levels`)."""
     from core.errors import ConfigError
+    from core.routing.spread import check_levels
 
     try:
         values = [float(x) for x in text.split(",")]
     except ValueError as err:
         raise ConfigError(f"--quantiles {text}: not a list of numbers such as 0.1,0.5,0.9") from err
-    return tuple(check(values))
+    return check_levels(values)
 
 
 @click.command("network")

@@ -12,6 +12,7 @@ more calls (the ``… n`` rows count them). ``bluelight closed-loop-compare`` wr
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -187,27 +188,29 @@ class Config:
         }
 
 
+_BRACKETED = re.compile(r"(?P<how>[^\[\]]*)\[(?P<weights>[^\[\]]*)\]")
+
+
 def _bracketed_weights(how: str, text: str) -> tuple[str, tuple[tuple[str, float], ...]]:
     """``ssi/60s[late_risk=300,workload=20]`` -> (``ssi/60s``, the weights beyond travel time)."""
     if "[" not in how:
         return how, ()
-    head, _, rest = how.partition("[")
-    body, closed, tail = rest.partition("]")
-    pairs = []
-    for item in body.split(","):
-        name, eq, value = item.partition("=")
-        try:
-            weight = float(value) if eq else float("nan")
-        except ValueError:
-            weight = float("nan")
-        if not np.isfinite(weight) or not name.strip():
-            msg = f"configuration {text!r}: weights are [FACTOR=SECONDS,...], e.g. ssi[late_risk=300]"
-            raise ConfigError(msg)
-        pairs.append((name.strip(), weight))
-    if not closed or tail.strip():
+    found = _BRACKETED.fullmatch(how)
+    weights = [] if found is None else [_factor_weight(item) for item in found["weights"].split(",")]
+    if found is None or None in weights:
         msg = f"configuration {text!r}: weights are [FACTOR=SECONDS,...], e.g. ssi[late_risk=300]"
         raise ConfigError(msg)
-    return head + tail, tuple(pairs)
+    return found["how"], tuple(w for w in weights if w is not None)
+
+
+def _factor_weight(item: str) -> tuple[str, float] | None:
+    """``late_risk=300`` -> (``late_risk``, 300.0); None for anything else."""
+    name, eq, value = item.partition("=")
+    try:
+        weight = float(value)
+    except ValueError:
+        return None
+    return (name.strip(), weight) if eq and name.strip() and np.isfinite(weight) else None
 
 
 CASES = {

@@ -142,7 +142,7 @@ def late_risk_of(travel_s: FloatArray, target_s: float | None, router: Router) -
         return np.zeros(len(t))
     out = np.ones(len(t))  # an unreachable bidder is sure to be late
     ok = np.isfinite(t)
-    spread = getattr(router.profile, "spread", None)
+    spread = router.profile.spread
     if spread is None:
         out[ok] = (t[ok] > target_s).astype(float)
     else:

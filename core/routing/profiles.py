@@ -173,6 +173,8 @@ class StraightLineProfile:
     speed_kph: float
     detour_factor: float
     sources: tuple[str, ...] = ()
+    spread: ResidualModel | None = None
+    """As :attr:`NetworkProfile.spread`: how real journeys spread around its prediction, if fitted (so far never)."""
 
     def top_speed_kph(self, net: RoadNetwork | None = None) -> float:
         """The speed as the crow flies (the detour taken out): the bound of :meth:`NetworkProfile.top_speed_kph`."""

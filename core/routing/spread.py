@@ -191,13 +191,10 @@ def _cdf_at(q: FloatArray, levels: Sequence[float], y: FloatArray) -> FloatArray
     return np.array([np.interp(v, row, levels, left=0.0, right=1.0) for v, row in zip(y, q, strict=True)])
 
 
-def _interval(
-    q: FloatArray, levels: Sequence[float], low: float, high: float
-) -> tuple[FloatArray, FloatArray]:
-    return (
-        np.array([np.interp(low, levels, row) for row in q]),
-        np.array([np.interp(high, levels, row) for row in q]),
-    )
+def _at_level(q: FloatArray, levels: Sequence[float], tau: float | FloatArray) -> FloatArray:
+    """Each row's quantile at ``tau`` (one level for all rows, or one a row), linear between ``levels``."""
+    taus = np.broadcast_to(np.asarray(tau, dtype=float), (len(q),))
+    return np.array([np.interp(a, levels, row) for a, row in zip(taus, q, strict=True)])
 
 
 def distribution_scores(
@@ -210,12 +207,9 @@ def distribution_scores(
     q, y, tau = np.asarray(quantiles_s, dtype=float), np.asarray(observed_s, dtype=float), np.asarray(levels)
     u = y[:, None] - q
     crps = 2.0 * np.mean(u * (tau[None, :] - (u < 0)), axis=1)
-    lo80, hi80 = _interval(q, levels, 0.1, 0.9)
-    lo50, hi50 = _interval(q, levels, 0.25, 0.75)
+    lo80, hi80, lo50, hi50, median = (_at_level(q, levels, a) for a in (0.1, 0.9, 0.25, 0.75, 0.5))
     pit = _cdf_at(q, levels, y)
-    draw = np.random.default_rng(seed).random(len(y))
-    sample = np.array([np.interp(d, tau, row) for d, row in zip(draw, q, strict=True)])
-    median = np.array([np.interp(0.5, tau, row) for row in q])
+    sample = _at_level(q, levels, np.random.default_rng(seed).random(len(y)))
     return {
         "crps_s": float(crps.mean()),
         "median_mae_s": float(np.abs(median - y).mean()),

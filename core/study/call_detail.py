@@ -15,10 +15,10 @@ from typing import NotRequired, TypedDict, cast
 import numpy as np
 import pandas as pd
 
+from core.arrays import FloatArray
 from core.coords import haversine_m
 from core.records.categories import target_of
 from core.routing.network import Snapped
-from core.routing.spread import ResidualModel
 from core.study.calls import CallEvaluation
 from core.study.evaluation import CallEvaluator
 
@@ -132,18 +132,33 @@ def describe_place(ev: CallEvaluator, lat: float, lon: float) -> str:
     return "on the road"
 
 
-def how_sure(ev: CallEvaluator, travel_s: float, category: str) -> dict[str, float | None]:
-    """A drive's 10% and 90% quantiles and its chance of meeting ``category``'s target, from the profile's spread.
+def how_sure(ev: CallEvaluator, travel_s: FloatArray, category: str) -> list[dict[str, float | None]]:
+    """Each drive's 10% and 90% quantiles and its chance of meeting ``category``'s target, from the profile's spread.
 
-    Empty when the profile carries none (it answers points only) or the drive is unreachable.
+    One pass for all the drives (a call's bidders); a drive's entry is empty when the profile carries no spread
+    (it answers points only) or the drive is unreachable.
     """
-    spread: ResidualModel | None = getattr(ev.router.profile, "spread", None)
-    if spread is None or not math.isfinite(travel_s):
-        return {}
-    low, high = spread.travel_quantiles(np.array([travel_s]), [0.1, 0.9])[0]
+    t = np.asarray(travel_s, dtype=float)
+    spread = ev.router.profile.spread
+    ok = np.isfinite(t)
+    if spread is None or not ok.any():
+        return [{} for _ in t]
+    q = np.full((len(t), 2), np.nan)
+    q[ok] = spread.travel_quantiles(t[ok], [0.1, 0.9])
     target = target_of(category)
-    chance = None if target is None else round(float(spread.within(np.array([travel_s]), target)[0]), 3)
-    return {"travel_p10_s": _num(low), "travel_p90_s": _num(high), "p_within_target": chance}
+    chance = np.full(len(t), np.nan)
+    if target is not None:
+        chance[ok] = spread.within(t[ok], target)
+    return [
+        {
+            "travel_p10_s": _num(q[k, 0]),
+            "travel_p90_s": _num(q[k, 1]),
+            "p_within_target": round(float(chance[k]), 3) if np.isfinite(chance[k]) else None,
+        }
+        if ok[k]
+        else {}
+        for k in range(len(t))
+    ]
 
 
 def _journey(
@@ -167,7 +182,7 @@ def _journey(
         "lon": round(lon, 5),
         "route": _polyline(route.lat, route.lon),
     }
-    journey.update(how_sure(ev, route.travel_time_s, category))  # type: ignore[typeddict-item]
+    journey.update(how_sure(ev, np.array([route.travel_time_s]), category)[0])  # type: ignore[typeddict-item]
     return journey
 
 
@@ -199,8 +214,12 @@ def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] 
     if e.bids is not None and e.idle is not None:
         t, idle = e.bids, e.idle
         order = np.argsort(t.bids, kind="stable")
-        travel = t.factors.index("travel_time") if "travel_time" in t.factors else None
-        for k in order:
+        sure = (
+            how_sure(ev, t.values[order, t.factors.index("travel_time")], e.category)
+            if "travel_time" in t.factors
+            else [{} for _ in order]
+        )
+        for k, drive in zip(order, sure, strict=True):
             bidder: Bidder = {
                 "vehicle_id": t.vehicle_id[k],
                 "vehicle_type": idle.vehicle_type[k],
@@ -210,9 +229,8 @@ def explain(ev: CallEvaluator, e: CallEvaluation, *, point: tuple[float, float] 
                 "contributions": [_num(v) for v in t.contributions[k]],
                 "bid": _num(t.bids[k]),
             }
-            if travel is not None:
-                sure = how_sure(ev, float(t.values[k][travel]), e.category)
-                bidder.update({k_: v for k_, v in sure.items() if k_ != "travel_p10_s"})  # type: ignore[typeddict-item]
+            drive.pop("travel_p10_s", None)  # a bid carries the 90% quantile and the chance only
+            bidder.update(drive)  # type: ignore[typeddict-item]
             bidders.append(bidder)
         if e.winner_vehicle is not None:
             k = idle.vehicle_id.index(e.winner_vehicle)

@@ -349,7 +349,7 @@ def generate_world(
 
 def _spread_of(engine: RoutingEngine, profile: str) -> ResidualModel:
     """The spread of ``profile`` (a ConfigError when it carries none: it was not fitted to real journeys)."""
-    spread: ResidualModel | None = getattr(engine.router(profile).profile, "spread", None)
+    spread = engine.router(profile).profile.spread
     if spread is None:
         msg = f"profile {profile}: no spread to draw drive times from (fit one with bluelight calibrate-profile)"
         raise ConfigError(msg)
