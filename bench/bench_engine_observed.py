@@ -33,6 +33,7 @@ from core.routing.accuracy import (
 )
 from core.routing.fit import fit_profile, profile_fit_model
 from core.routing.profiles import NetworkProfile
+from results import write_result
 
 PROFILES = ("blue-light", "blue-light-literature", "civilian", "straight-line")
 
@@ -174,6 +175,22 @@ def main() -> None:
     print(f"\n{'target':46s} {'measured':>9s} {'against':>9s}")
     for what, measured, against, ok in checks:
         print(f"{what:46s} {measured:9.3f} {against:9.3f}  {'met' if ok else 'NOT MET'}")
+    write_result(
+        "engine_observed",
+        "The routing engine on REAL journeys (LFB 2009 first pumps), cross-validated by date blocks",
+        [
+            {
+                "what": what,
+                "measured": float(measured),
+                "unit": "",
+                "target": f"against {against:.4g}",
+                "met": bool(ok),
+                "n": len(prepared),
+            }
+            for what, measured, against, ok in checks
+        ],
+        data=f"REAL DATA: {len(prepared):,} LFB first-pump journeys of 2009, {args.folds} date-block folds",
+    )
 
 
 if __name__ == "__main__":
