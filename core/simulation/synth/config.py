@@ -347,6 +347,27 @@ def _check_handover(jc: dict[str, Any], path: Path) -> None:
         raise ConfigError(msg)
 
 
+PER_CATEGORY = ("call_handling_median_s", "call_handling_sigma", "convey_probability")
+"""The job-cycle fields given per category; ``call_handling_sigma`` may also be one number for every category."""
+
+
+def _per_category(jc: dict[str, Any], categories: list[str], path: Path) -> dict[str, Any]:
+    """``jc`` with each :data:`PER_CATEGORY` field a table of every category (a number spread to all)."""
+    out = dict(jc)
+    for key in PER_CATEGORY:
+        value = jc.get(key)
+        if isinstance(value, (int, float)) and key == "call_handling_sigma":
+            value = dict.fromkeys(categories, value)
+        missing = [c for c in categories if not isinstance(value, dict) or c not in value]
+        if missing or not isinstance(value, dict):
+            msg = (
+                f"{path.name}, field 'job_cycle.{key}': one value per category, missing {', '.join(missing)}"
+            )
+            raise ConfigError(msg)
+        out[key] = {c: float(value[c]) for c in categories}
+    return out
+
+
 def read_synth_config(path: Path | None = None) -> SynthConfig:
     """Read the calibration file (default: the bundled London 2016 one).
 
@@ -390,7 +411,7 @@ def read_synth_config(path: Path | None = None) -> SynthConfig:
             urgent=frozenset(cats["urgent"]),
             chief_complaints={k: dict(v) for k, v in _drop_notes(doc["chief_complaints"]).items()},
             plans=_plans(doc["plans"], path, cats["share"]),
-            job_cycle=_drop_notes(doc["job_cycle"]),
+            job_cycle=_per_category(_drop_notes(doc["job_cycle"]), list(cats["share"]), path),
             fleet=FleetPlan(
                 aeu_units=int(f["aeu_units"]),
                 fru_units=int(f["fru_units"]),

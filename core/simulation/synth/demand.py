@@ -152,9 +152,11 @@ def _choose(keys: list[str], probs: list[float], n: int, rng: np.random.Generato
 
 
 def _lognormal(
-    rng: np.random.Generator, median: npt.ArrayLike, sigma: float, n: int
+    rng: np.random.Generator, median: npt.ArrayLike, sigma: npt.ArrayLike, n: int
 ) -> npt.NDArray[np.float64]:
-    draws: npt.NDArray[np.float64] = np.asarray(median, dtype=float) * np.exp(sigma * rng.standard_normal(n))
+    draws: npt.NDArray[np.float64] = np.asarray(median, dtype=float) * np.exp(
+        np.asarray(sigma) * rng.standard_normal(n)
+    )
     return draws
 
 
@@ -218,6 +220,7 @@ def make_calls(
         want_fru[rows] = [PLANS[p][0] for p in chosen]
         n_aeu[rows] = [PLANS[p][1] for p in chosen]
     handling_median = np.array([jc["call_handling_median_s"][c] for c in cats])
+    handling_sigma = np.array([jc["call_handling_sigma"][c] for c in cats])
     convey_p = np.array([jc["convey_probability"][c] for c in cats])
     ccg_idx = geo.ccg_index(lat, lon)
     ids = [f"I{t:%Y%m%d}-{k:05d}" for k, t in _per_day_index(call_time)]
@@ -240,7 +243,7 @@ def make_calls(
             "category_time": (call_time + pd.to_timedelta(np.round(determined), unit="s")).to_numpy(),
             "chief_complaint_time": (call_time + pd.to_timedelta(np.round(complaint_s), unit="s")).to_numpy(),
             "ccg_idx": ccg_idx,
-            "ready_s": _lognormal(streams["handling"], handling_median, jc["call_handling_sigma"], n),
+            "ready_s": _lognormal(streams["handling"], handling_median, handling_sigma, n),
             "urgent": np.isin(cats, sorted(config.urgent)),
             "want_fru": want_fru,
             "n_aeu": n_aeu,

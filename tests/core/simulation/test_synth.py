@@ -26,6 +26,16 @@ def two_days(engine: RoutingEngine) -> Dataset:
     return generate_dataset(engine, start=START, days=2, seed=7)
 
 
+TWO_DAYS = "73d87a81914cf978"
+""":meth:`Dataset.fingerprint` of the two days of :func:`two_days` (seed 7), as calibration round 17 generates them.
+Speed work must keep it (issue 36); a change that must alter the world changes it here, in its own commit, saying
+why."""
+
+
+def test_two_generated_days_are_what_they_were_before_the_speed_work(two_days: Dataset) -> None:
+    assert two_days.fingerprint() == TWO_DAYS
+
+
 def test_deterministic_for_a_seed(engine: RoutingEngine, two_days: Dataset) -> None:
     again = generate_dataset(engine, start=START, days=2, seed=7)
     for table in ("incidents", "responses", "vehicles", "stations", "hospitals"):
