@@ -36,6 +36,13 @@ def test_two_generated_days_are_what_they_were_before_the_speed_work(two_days: D
     assert two_days.fingerprint() == TWO_DAYS
 
 
+def test_one_handling_spread_for_every_category_is_still_read(tmp_path: Path) -> None:
+    doc = json.loads(Path(str(resources.files("core") / "data" / "synth" / "london_2016.json")).read_text())
+    doc["job_cycle"]["call_handling_sigma"] = 0.6
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    assert set(read_synth_config(tmp_path / "c.json").job_cycle["call_handling_sigma"].values()) == {0.6}
+
+
 def test_deterministic_for_a_seed(engine: RoutingEngine, two_days: Dataset) -> None:
     again = generate_dataset(engine, start=START, days=2, seed=7)
     for table in ("incidents", "responses", "vehicles", "stations", "hospitals"):
@@ -220,6 +227,14 @@ def test_require_days_says_how_to_generate(two_days: Dataset) -> None:
         (
             lambda d: d["reap"]["levels"][3].pop("oldest_wait_minutes"),
             "'reap.levels[3].oldest_wait_minutes': missing",
+        ),
+        (
+            lambda d: d["job_cycle"]["call_handling_sigma"].pop("green3"),
+            "field 'job_cycle.call_handling_sigma': one value per category, missing green3",
+        ),
+        (
+            lambda d: d["job_cycle"].update(call_handling_median_s=240),
+            "field 'job_cycle.call_handling_median_s': one value per category, missing red1",
         ),
     ],
 )
