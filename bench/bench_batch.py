@@ -22,6 +22,7 @@ import numpy as np
 
 from core.closed_loop.comparison import KPIS, Case, Config, compare
 from core.io import open_engine
+from core.simulation.sweep import in_process
 
 
 def main() -> None:
@@ -32,13 +33,11 @@ def main() -> None:
     args = ap.parse_args()
     configs = [Config.parse(c) for c in args.configs.split(",")]
     cases = [Case(d, date.fromisoformat(d)) for d in args.days.split(",")]
-    table = compare(
-        open_engine(),
-        cases=cases,
-        configs=configs,
-        seeds=range(1, args.seeds + 1),
-        progress=lambda what: print(what, file=sys.stderr),
+    engine = open_engine()
+    shown = in_process(
+        engine, progress=lambda item: print(item["case"]["label"], "seed", item["seed"], file=sys.stderr)
     )
+    table = compare(engine, cases=cases, configs=configs, seeds=range(1, args.seeds + 1), mapper=shown)
     names = [c.name for c in configs]
     for case in cases:
         t = table[table["case"] == case.label]

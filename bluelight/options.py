@@ -6,7 +6,9 @@ calendar cannot simulate, a string that is not a Redis URL), so long runs never 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
 from typing import Any, TypeVar
@@ -213,3 +215,62 @@ def workers_option(default: int | None) -> Callable[[F], F]:
         help="Worker processes to start with the embedded Redis"
         + ("." if default else " (default: the number of cores)."),
     )
+
+
+def sweep_options(f: F) -> F:
+    """``--url`` and ``--workers`` of the commands whose simulations are a sweep (:mod:`core.simulation.sweep`).
+
+    Neither: every simulation runs in this process. ``--url``: one job each for the workers on that Redis (on
+    this machine or others). ``--workers N`` without ``--url``: an embedded Redis and N workers started here.
+    """
+    f = click.option(
+        "--workers",
+        "n_workers",
+        type=click.IntRange(min=1),
+        default=None,
+        help="Run the simulations on N workers started here with an embedded Redis (default: in this process).",
+    )(f)
+    return click.option(
+        "--url",
+        default=None,
+        help="Run the simulations as jobs for the workers on this Redis (default: in this process).",
+    )(f)
+
+
+@contextmanager
+def sweep_runner(
+    url: str | None, n_workers: int | None, engine: Any, items: int, label: str
+) -> Iterator[Any]:
+    """The sweep's :data:`~core.simulation.sweep.Mapper` ``--url``/``--workers`` chose, with a bar of ``items`` items.
+
+    Through workers the bar counts items done and says how many are running.
+    """
+    from contextlib import ExitStack
+
+    from core.simulation.sweep import in_process
+
+    if url is not None and n_workers is not None:
+        raise click.UsageError("--url runs on the workers of that Redis, --workers starts its own: give one")
+    with ExitStack() as stack:
+        bar = stack.enter_context(
+            click.progressbar(length=items, label=label, file=sys.stderr, item_show_func=shown)
+        )
+        if url is None and n_workers is None:
+            yield in_process(engine, progress=lambda item: bar.update(1, str(item.get("label", ""))))
+            return
+        from workers.embedded import private_redis, spawn_workers
+        from workers.queue import check_url, connect
+        from workers.sweeps import SweepProgress, through_workers
+
+        if url is not None:
+            check_url(url)
+        else:
+            url = stack.enter_context(private_redis())
+            stack.enter_context(spawn_workers(url, n_workers or 1))
+        seen = [0]
+
+        def show(p: SweepProgress) -> None:
+            bar.update(p.done - seen[0], f"{p.running} running")
+            seen[0] = p.done
+
+        yield through_workers(connect(url), on_progress=show)

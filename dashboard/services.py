@@ -24,6 +24,7 @@ from redis.exceptions import RedisError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from rq import Worker
 
+from core.closed_loop.comparison import comparison_items, comparison_table
 from core.closed_loop.fleet_status import FleetStatus
 from core.closed_loop.replay_world import ClosedLoopWorld
 from core.errors import BluelightError
@@ -43,14 +44,12 @@ from workers.queue import (
     live_run_id,
     submit_benchmark,
     submit_calls,
-    submit_closed_loop_comparison,
     submit_closed_loop_world,
     submit_lfb_experiment,
     submit_negative_control,
 )
 from workers.results import (
     BENCHMARK_KEY,
-    COMPARISON_KEY,
     CONTROL_KEY,
     LFB_KEY,
     WORLD_KEY,
@@ -62,6 +61,7 @@ from workers.results import (
     read_results,
     read_table_result,
 )
+from workers.sweeps import submit_sweep, sweep_results
 
 __all__ = ["EXTENSION", "Services", "services", "user_message"]
 
@@ -210,19 +210,14 @@ class Services:
         return read_table_result(self.conn, run_id, BENCHMARK_KEY)
 
     def submit_comparison(self, cases: list[str], configs: list[str], seeds: int) -> Run:
-        """Enqueue a closed-loop comparison (one job; SYNTHETIC days the worker generates)."""
-        return submit_closed_loop_comparison(
-            self.conn,
-            dataset=self.fingerprint,
-            cases=cases,
-            configs=configs,
-            seeds=seeds,
-            queue=self.settings.queue,
-        )
+        """Enqueue a closed-loop comparison, a job per case and seed (SYNTHETIC days the workers generate)."""
+        items = comparison_items(cases, configs, seeds)
+        return submit_sweep(self.conn, "closed-loop", items, queue=self.settings.queue)
 
     def comparison(self, run_id: str) -> pd.DataFrame | None:
-        """A closed-loop comparison's table, or None until done."""
-        return read_table_result(self.conn, run_id, COMPARISON_KEY)
+        """A closed-loop comparison's table, or None until every case and seed is done."""
+        results = sweep_results(self.conn, run_id)
+        return None if results is None else comparison_table(read_meta(self.conn, run_id)["items"], results)
 
     def submit_world(self, config: str) -> Run:
         """Enqueue the closed-loop world of this data set dispatched by ``config`` (SYNTHETIC; one job)."""

@@ -8,6 +8,7 @@ parameters.
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -20,7 +21,7 @@ from typing import Any
 import pandas as pd
 from rq import get_current_job
 
-from core.closed_loop.comparison import CASES, Config, compare
+from core.closed_loop.comparison import Config
 from core.closed_loop.replay_world import world_tables
 from core.dispatch import read_weights
 from core.errors import BluelightError, DataError
@@ -30,6 +31,7 @@ from core.io.lfb import bundled_lfb_paths, read_lfb_records
 from core.live.shadow import recommend, recommendation
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
+from core.simulation.sweep import run_item
 from core.simulation.synth import SyntheticWorld
 from core.study import experiments
 from core.study.call_detail import explain
@@ -40,7 +42,6 @@ from core.study.negative_control import control_of, evaluate_control
 from workers import live
 from workers.results import (
     BENCHMARK_KEY,
-    COMPARISON_KEY,
     CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
@@ -57,13 +58,13 @@ __all__ = [
     "BATCH_CALLS",
     "LEASE_EVERY",
     "benchmark_engines",
-    "closed_loop_comparison",
     "closed_loop_world",
     "evaluate_calls",
     "lfb_experiment",
     "live_call",
     "negative_control",
     "serve",
+    "sweep_item",
 ]
 
 LEASE_EVERY = 10
@@ -133,23 +134,24 @@ def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int
     return {"journeys": len(result.journeys), "seconds": round(time.perf_counter() - started, 3)}
 
 
-def closed_loop_comparison(run_id: str, cases: list[str], configs: list[str], seeds: int) -> dict[str, Any]:
-    """The closed-loop comparison (:func:`core.closed_loop.comparison.compare`) stored as the run's one result.
+def sweep_item(run_id: str, kind: str, index: str, item: dict[str, Any]) -> dict[str, Any]:
+    """One item of a sweep (:mod:`core.simulation.sweep`), stored under its index; its lease renewed meanwhile.
 
-    SYNTHETIC whatever this worker serves: it generates its own days with this worker's engine. It runs for
-    minutes, so its lease is renewed from a thread while it does (a lapsed lease would have it run twice).
+    Needs no data set: a sweep's items generate their own SYNTHETIC days with this worker's engine. An item whose
+    inputs are wrong fails for good, saying why (it would fail the same way again).
     """
     warm = _warm()
     started = time.perf_counter()
-    with _lease_kept():
-        table = compare(
-            warm.engine,
-            cases=[CASES[c] for c in cases],
-            configs=[Config.parse(c) for c in configs],
-            seeds=range(1, seeds + 1),
-        )
-    _store_table(run_id, COMPARISON_KEY, table)
-    return {"rows": len(table), "seconds": round(time.perf_counter() - started, 3)}
+    try:
+        with _lease_kept():
+            result = run_item(warm.engine, kind, item)
+    except BluelightError as err:
+        _fail(run_id, str(err))
+        raise
+    job = get_current_job()
+    if job is not None:
+        job.connection.hset(key(run_id, "results"), index, json.dumps(result))
+    return {"item": index, "seconds": round(time.perf_counter() - started, 3)}
 
 
 def closed_loop_world(run_id: str, dataset: str, config: str) -> dict[str, Any]:

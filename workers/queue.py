@@ -27,7 +27,7 @@ from rq.job import Job, JobStatus
 from rq.registry import ScheduledJobRegistry
 from rq.serializers import JSONSerializer
 
-from core.closed_loop.comparison import CASES, Config
+from core.closed_loop.comparison import Config
 from core.dispatch import read_weights
 from core.dispatch.bids import check_weights
 from core.dispatch.mechanisms import Mechanism
@@ -36,7 +36,6 @@ from core.routing.profiles import PROFILE_NAMES
 from core.study.evaluation import check_estimator
 from workers.results import (
     BENCHMARK_KEY,
-    COMPARISON_KEY,
     CONTROL_KEY,
     LEASE_S,
     LFB_KEY,
@@ -67,7 +66,6 @@ __all__ = [
     "reconcile",
     "submit_benchmark",
     "submit_calls",
-    "submit_closed_loop_comparison",
     "submit_closed_loop_world",
     "submit_lfb_experiment",
     "submit_live_call",
@@ -270,40 +268,6 @@ def submit_lfb_experiment(
     return _submit(conn, params, [[LFB_KEY]], f"LFB 2009 fastest station ({engine}, {mechanism})", queue)
 
 
-def submit_closed_loop_comparison(
-    conn: Redis, *, dataset: str, cases: list[str], configs: list[str], seeds: int, queue: str = DEFAULT_QUEUE
-) -> Run:
-    """Submit a closed-loop comparison as one job; idempotent (:func:`core.closed_loop.comparison.compare`).
-
-    SYNTHETIC days only.
-
-    Raises
-    ------
-    ConfigError
-        Before anything is queued: an unknown case, a configuration that is none, fewer than 2 seeds.
-    """
-    unknown = [c for c in cases if c not in CASES]
-    if unknown or not cases:
-        msg = f"closed-loop comparison: unknown or no cases {unknown} (cases: {', '.join(CASES)})"
-        raise ConfigError(msg)
-    if not configs:
-        msg = "closed-loop comparison: no configurations"
-        raise ConfigError(msg)
-    names = [Config.parse(c).name for c in configs]
-    if not 2 <= seeds <= 20:
-        msg = f"closed-loop comparison: {seeds} seeds; a CI needs 2 at least (and 20 are plenty)"
-        raise ConfigError(msg)
-    params = {
-        "dataset": dataset,
-        "job": "closed_loop_comparison",
-        "cases": cases,
-        "configs": names,
-        "seeds": seeds,
-    }
-    label = f"closed-loop comparison ({len(cases)} cases × {len(names)} configurations × {seeds} seeds)"
-    return _submit(conn, params, [[COMPARISON_KEY]], label, queue)
-
-
 def submit_closed_loop_world(conn: Redis, *, dataset: str, config: str, queue: str = DEFAULT_QUEUE) -> Run:
     """Submit the closed-loop world of the worker's data set as one job; idempotent.
 
@@ -396,12 +360,12 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
             "estimator": meta.get("estimator", "study"),
             "neighbourhood": meta.get("neighbourhood", "study"),
         }
-    if meta.get("job") == "closed_loop_comparison":
-        return "workers.jobs.closed_loop_comparison", {
+    if meta.get("job") == "sweep":
+        return "workers.jobs.sweep_item", {
             "run_id": run_id,
-            "cases": meta["cases"],
-            "configs": meta["configs"],
-            "seeds": meta["seeds"],
+            "kind": meta["kind"],
+            "index": chunk[0],
+            "item": meta["items"][int(chunk[0])],
         }
     if meta.get("job") == "closed_loop_world":
         return "workers.jobs.closed_loop_world", {
@@ -448,7 +412,7 @@ def _enqueue(conn: Redis, run_id: str, k: int, meta: dict[str, Any], chunk: list
             job_id=job_id,
             unique=True,
             retry=RETRY,
-            timeout=JOB_TIMEOUT_S,
+            timeout=int(meta.get("timeout_s", JOB_TIMEOUT_S)),
             result_ttl=RESULT_TTL_S,
             failure_ttl=RESULT_TTL_S,
             description=f"{meta['label']}: part {k + 1} of {len(meta['job_ids'])}",

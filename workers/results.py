@@ -19,7 +19,6 @@ from core.study.call_detail import CallDetail, parse_detail
 
 __all__ = [
     "BENCHMARK_KEY",
-    "COMPARISON_KEY",
     "CONTROL_KEY",
     "LEASE_S",
     "LFB_KEY",
@@ -42,8 +41,6 @@ BENCHMARK_KEY = "benchmark"
 """The one "call" of an engine-benchmark run: its result is the whole journeys table."""
 CONTROL_KEY = "negative-control"
 """The one "call" of a negative-control run: its result is the table of the control's evaluated calls."""
-COMPARISON_KEY = "closed-loop-comparison"
-"""The one "call" of a closed-loop comparison run (SYNTHETIC): its result is the comparison's table."""
 WORLD_KEY = "closed-loop-world"
 """The one "call" of a closed-loop world run (SYNTHETIC): the closed loop's responses, and its ``moves`` log."""
 LFB_KEY = "lfb-2009"
@@ -156,7 +153,7 @@ def read_table_result(conn: Redis, run_id: str, result_key: str, part: str = "ta
     """A table a one-job run stored as its one result (its ``part``), or None until it is done.
 
     ``result_key`` is the run's one "call": :data:`BENCHMARK_KEY`, :data:`CONTROL_KEY`, :data:`LFB_KEY`,
-    :data:`COMPARISON_KEY` or :data:`WORLD_KEY` (whose ``moves`` is a second part).
+    :data:`WORLD_KEY` (whose ``moves`` is a second part).
     """
     raw = conn.hget(key(run_id, "results"), result_key)
     return pd.DataFrame(json.loads(raw)[part]) if raw else None

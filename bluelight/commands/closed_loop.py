@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
-import sys
 from datetime import datetime
 from pathlib import Path
 
@@ -13,8 +11,9 @@ from bluelight.options import (
     out_folder,
     output_folder,
     road_engine,
-    shown,
     simulated_days,
+    sweep_options,
+    sweep_runner,
     weights_of,
 )
 from core.dispatch.batch import BATCH_MECHANISMS, ONE_CALL_EQUIVALENT
@@ -176,8 +175,11 @@ def closed_loop_command(
     "closest,ssi,ssi[late_risk=300],ssi/60s+auction (default: "
     "nearest-available, the one-call auction, and ssi, psi and osi every 60 s × home, auction and compliance).",
 )
+@sweep_options
 @out_folder("closed-loop-compare")
-def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out: Path) -> None:
+def closed_loop_compare_command(
+    seeds: int, cases: str, configs: str | None, url: str | None, n_workers: int | None, out: Path
+) -> None:
     """SYNTHETIC: mechanisms × relocation against the historical model, over seeds (a table and a figure)."""
     from bluelight.export import write_figure, write_json
     from core.closed_loop.comparison import CASES, DEFAULT_CONFIGS, SHOWN, Config, compare, effect_texts
@@ -190,17 +192,9 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
     chosen = [CASES[c.strip()] for c in cases.split(",")]
     ways = DEFAULT_CONFIGS if configs is None else Config.parse_list(configs)
     output_folder(out)
-    runs = len(chosen) * seeds * len(ways)
-    with click.progressbar(
-        length=runs, label="closed-loop runs", file=sys.stderr, item_show_func=shown
-    ) as bar:
-        table = compare(
-            road_engine(None),
-            cases=chosen,
-            configs=ways,
-            seeds=range(1, seeds + 1),
-            progress=lambda what: bar.update(1, what),
-        )
+    engine = road_engine(None)
+    with sweep_runner(url, n_workers, engine, len(chosen) * seeds, "closed-loop cases × seeds") as mapper:
+        table = compare(engine, cases=chosen, configs=ways, seeds=range(1, seeds + 1), mapper=mapper)
     table.to_csv(out / "comparison.csv", index=False, float_format="%.6g")
     summary = {
         "synthetic": True,
@@ -239,26 +233,28 @@ def closed_loop_compare_command(seeds: int, cases: str, configs: str | None, out
     show_default=True,
     help="Search the weights of SSI decision epochs every N simulated seconds (0: the one-call auction).",
 )
+@sweep_options
 @out_folder("tune-weights")
-def tune_weights_command(seeds: int, batch_s: float, out: Path) -> None:
+def tune_weights_command(
+    seeds: int, batch_s: float, url: str | None, n_workers: int | None, out: Path
+) -> None:
     """SYNTHETIC: bid weights chosen by a grid search on closed-loop KPIs over training days, tested on others."""
     from bluelight.export import write_json
     from core.closed_loop.comparison import SHOWN, effect_texts
     from core.closed_loop.weight_search import GRID, TEST, TRAIN, search_weights
 
     output_folder(out)
-    runs = (len(TRAIN) * len(list(itertools.product(*GRID.values()))) + 2 * len(TEST)) * seeds
-    with click.progressbar(
-        length=runs, label="closed-loop runs", file=sys.stderr, item_show_func=shown
-    ) as bar:
+    engine = road_engine(None)
+    items = (len(TRAIN) + len(TEST)) * seeds
+    with sweep_runner(url, n_workers, engine, items, "closed-loop cases × seeds") as mapper:
         found = search_weights(
-            road_engine(None),
+            engine,
             grid=GRID,
             train=TRAIN,
             test=TEST,
             seeds=range(1, seeds + 1),
             batch_s=batch_s,
-            progress=lambda w: bar.update(1, w),
+            mapper=mapper,
         )
     found.training.to_csv(out / "training.csv", index=False, float_format="%.6g")
     found.test.to_csv(out / "test.csv", index=False, float_format="%.6g")

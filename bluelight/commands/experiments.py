@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -18,9 +17,10 @@ from bluelight.options import (
     output_folder,
     read_data,
     road_engine,
-    shown,
     simulated_days,
     stations_option,
+    sweep_options,
+    sweep_runner,
     weights_of,
 )
 from core.dispatch.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
@@ -92,6 +92,22 @@ from core.study.experiments import CONDITIONS
     help="On Bluelight's synthetic data: also run the negative control on the same calls (the method's own bias).",
 )
 @click.option(
+    "--seeds",
+    "world_seeds",
+    type=click.IntRange(2, 50),
+    default=None,
+    help="SYNTHETIC: generate N worlds (seeds 1..N) of the condition's span from --start and run the experiment "
+    "with its negative control on each: the figures' spread from world to world (instead of --data).",
+)
+@click.option(
+    "--start",
+    type=click.DateTime(["%Y-%m-%d"]),
+    default=None,
+    help="With --seeds: the first day of a 1W condition's worlds (default: the bundled demo week's Monday); a "
+    "1M or 12M condition takes January or the year of that day.",
+)
+@sweep_options
+@click.option(
     "--out",
     type=click.Path(path_type=Path, file_okay=False),
     default=None,
@@ -114,6 +130,10 @@ def experiment(
     neighbourhood: str,
     oracle: bool,
     bias: bool,
+    world_seeds: int | None,
+    start: datetime | None,
+    url: str | None,
+    n_workers: int | None,
     out: Path | None,
     data_dir: Path | None,
 ) -> None:
@@ -143,13 +163,7 @@ def experiment(
         )
         return
     assert condition is not None
-    ds = read_data(data_dir)
     w = weights_of(weights)
-    if oracle and not ds.meta.synthetic:
-        raise click.UsageError(
-            f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
-        )
-    road = road_engine(None)
     options: dict[str, Any] = {
         "profile": engine,
         "mechanism": mechanism,
@@ -159,6 +173,19 @@ def experiment(
         "estimator": estimator,
         "neighbourhood": neighbourhood,
     }
+    if world_seeds is not None:
+        if data_dir is not None or oracle or not bias:
+            raise click.UsageError(
+                "--seeds generates its own worlds: leave out --data, --oracle and --no-bias"
+            )
+        _over_seeds(condition, world_seeds, start, options, url, n_workers, out)
+        return
+    ds = read_data(data_dir)
+    if oracle and not ds.meta.synthetic:
+        raise click.UsageError(
+            f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
+        )
+    road = road_engine(None)
     out = output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
     evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
     result = run_experiment(
@@ -202,6 +229,68 @@ def experiment(
     for line in [*study_lines, *real_lines, *bias_lines]:
         click.echo(line)
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}, " + ", ".join(str(f) for f in files))
+
+
+def _over_seeds(
+    condition: str,
+    seeds: int,
+    start: datetime | None,
+    options: dict[str, Any],
+    url: str | None,
+    n_workers: int | None,
+    out: Path | None,
+) -> None:
+    """``experiment --seeds N``: the condition on N generated worlds, a table of seeds and the mean over them."""
+    from bluelight.export import write_json
+    from core.io import bundled_demo_start
+    from core.study.seeds import over_seeds, seed_summary, world_span
+
+    first, days = world_span(CONDITIONS[condition], start.date() if start else bundled_demo_start())
+    out = output_folder(
+        out or Path("out") / "experiments" / f"{condition}_{options['profile']}_{seeds}_worlds"
+    )
+    road = road_engine(None)
+    with sweep_runner(url, n_workers, road, seeds, "worlds") as mapper:
+        table = over_seeds(road, condition, start=first, seeds=seeds, options=options, mapper=mapper)
+    table.to_csv(out / "seeds.csv", index=False, float_format="%.6g")
+    summary = seed_summary(table)
+    write_json(
+        out / "summary.json",
+        {
+            "synthetic": True,
+            "condition": condition,
+            "start": first.isoformat(),
+            "days": days,
+            "seeds": seeds,
+            **{k: v for k, v in options.items()},
+            "over_seeds": summary,
+            "rows": table.to_dict(orient="records"),
+        },
+    )
+    click.echo(
+        f"SYNTHETIC: {condition} on {seeds} generated worlds ({days} days from {first}, seeds 1-{seeds}); every "
+        f"Category A call; estimator: {options['estimator']}, neighbourhood: {options['neighbourhood']}"
+    )
+    click.echo(
+        f"{'seed':>4s} {'calls':>8s} {'compared':>8s} {'gain':>8s} {'bias':>8s} {'beyond':>8s} {'study':>8s}"
+    )
+    for r in table.itertuples():
+        click.echo(
+            f"{r.seed:4d} {r.calls:8,d} {r.n_compared:8,d} {r.gain_s:8.1f} {r.bias_s:8.1f} {r.beyond_bias_s:8.1f} "
+            f"{r.study_method_s:8.1f}"
+        )
+    for key, what in (
+        ("gain_s", "gain"),
+        ("bias_s", "negative-control bias"),
+        ("beyond_bias_s", "gain beyond the bias"),
+        ("study_method_s", "the study's method"),
+    ):
+        f = summary[key]
+        low, high = f["ci95_s"]
+        click.echo(
+            f"{what}: {f['mean_s']:.1f} s over {f['n']} worlds (t 95% CI {low:.1f} to {high:.1f}; SD {f['sd_s']:.1f})"
+        )
+    click.echo(f"wrote {out / 'seeds.csv'}, {out / 'summary.json'}")
 
 
 def _study_method(
@@ -579,23 +668,22 @@ def positive_control_command(
 @click.command("sensitivity")
 @simulated_days(7, 31)
 @out_folder("sensitivity")
-def sensitivity_command(start: datetime, days: int, seed: int, out: Path) -> None:
+@sweep_options
+def sensitivity_command(
+    start: datetime, days: int, seed: int, out: Path, url: str | None, n_workers: int | None
+) -> None:
     """SYNTHETIC: the gain with its CI as each assumption of the dispatcher model and the method is changed."""
     from bluelight.export import write_figure, write_json
     from core.study.experiments import share_text
-    from core.study.sensitivity import run_sensitivity, settings
+    from core.study.sensitivity import run_sensitivity, sensitivity_items, settings
     from dashboard.figures import sensitivity_figure
 
     output_folder(out)
     sweep = settings()
-    with click.progressbar(length=len(sweep), label="settings", file=sys.stderr, item_show_func=shown) as bar:
-
-        def step(s: Any) -> None:
-            bar.update(1, f"{s.assumption}: {s.value}")
-
-        table = run_sensitivity(
-            road_engine(None), start=start.date(), days=days, seed=seed, sweep=sweep, progress=step
-        )
+    records = len(sensitivity_items(start=start.date(), days=days, seed=seed, sweep=sweep))
+    engine = road_engine(None)
+    with sweep_runner(url, n_workers, engine, records, "records (a dispatcher each)") as mapper:
+        table = run_sensitivity(engine, start=start.date(), days=days, seed=seed, sweep=sweep, mapper=mapper)
     table.to_csv(out / "sensitivity.csv", index=False, float_format="%.4g")
     write_json(
         out / "summary.json",

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import date
 from typing import Any
@@ -35,6 +35,7 @@ from core.errors import ConfigError
 from core.io.geography import load_geography
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
+from core.simulation.sweep import Item, Mapper, Result, in_process
 from core.simulation.synth import generate_dataset
 
 __all__ = [
@@ -46,6 +47,10 @@ __all__ = [
     "Case",
     "Config",
     "compare",
+    "comparison_items",
+    "comparison_table",
+    "simulate_unit",
+    "unit_item",
 ]
 
 KPIS = (
@@ -245,18 +250,103 @@ def _ci(x: Sequence[float]) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
+def unit_item(case: Case, configs: Sequence[Config], seed: int) -> Item:
+    """One case and seed of a comparison, every configuration, as plain data: an item of a sweep."""
+    return {
+        "label": f"{case.label}, seed {seed}",
+        "case": {
+            "label": case.label,
+            "start": case.start.isoformat(),
+            "days": case.days,
+            "scenario": case.scenario,
+        },
+        "configs": [
+            {
+                "mechanism": c.mechanism,
+                "batch_s": c.batch_s,
+                "relocation": c.relocation,
+                "weights": [list(w) for w in c.weights],
+            }
+            for c in configs
+        ],
+        "seed": seed,
+    }
+
+
+def comparison_items(cases: Sequence[str], configs: Sequence[str], seeds: int) -> list[Item]:
+    """The sweep's items of a comparison chosen by name: cases of :data:`CASES`, configurations, seeds 1..N.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown case, a configuration that is none, or fewer than 2 seeds (or more than 20).
+    """
+    unknown = [c for c in cases if c not in CASES]
+    if unknown or not cases:
+        msg = f"closed-loop comparison: unknown or no cases {unknown} (cases: {', '.join(CASES)})"
+        raise ConfigError(msg)
+    if not configs:
+        msg = "closed-loop comparison: no configurations"
+        raise ConfigError(msg)
+    ways = [Config.parse(c) for c in configs]
+    if not 2 <= seeds <= 20:
+        msg = f"closed-loop comparison: {seeds} seeds; a CI needs 2 at least (and 20 are plenty)"
+        raise ConfigError(msg)
+    return [unit_item(CASES[c], ways, seed) for c in cases for seed in range(1, seeds + 1)]
+
+
+def _config_of(d: dict[str, Any]) -> Config:
+    """The configuration :func:`unit_item` wrote as data."""
+    weights = tuple((str(k), float(w)) for k, w in d["weights"])
+    return Config(str(d["mechanism"]), float(d["batch_s"]), str(d["relocation"]), weights)
+
+
+def simulate_unit(engine: RoutingEngine, item: Item) -> Result:
+    """The historical model's KPIs and each configuration's on one case and seed (:func:`unit_item`'s item).
+
+    ``configs`` holds, per configuration (in the item's order), its ``kpis`` and the run's ``relocations``,
+    ``epochs`` and ``simulate_s`` (seconds its simulation took: the one figure that depends on the machine).
+    """
+    c = item["case"]
+    case = Case(c["label"], date.fromisoformat(c["start"]), int(c["days"]), c["scenario"])
+    configs = [_config_of(d) for d in item["configs"]]
+    seed = int(item["seed"])
+    span = {"start": case.start, "days": case.days, "seed": seed, "scenario": case.scenario}
+    historical = generate_dataset(engine, **span)
+    ccgs = load_geography().ccg_codes
+    demand = None
+    out = []
+    for config in configs:
+        if config.needs_demand and demand is None:
+            demand = demand_surface(engine, historical, start=case.start, seed=seed)
+        t0 = time.perf_counter()
+        ds = generate_dataset(
+            engine, **span, **config.dispatching(engine, start=case.start, demand=demand, ccg_codes=ccgs)
+        )
+        out.append(
+            {
+                "kpis": _kpis(ds),
+                "simulate_s": time.perf_counter() - t0,
+                "epochs": float(str(ds.meta.extra.get("batches", 0))),
+                "relocations": float(str(ds.meta.extra.get("relocations", 0))),
+            }
+        )
+    return {"historical": _kpis(historical), "configs": out}
+
+
 def compare(
     engine: RoutingEngine,
     *,
     cases: Sequence[Case] = DEFAULT_CASES,
     configs: Sequence[Config] = DEFAULT_CONFIGS,
     seeds: Sequence[int] = (1, 2, 3),
-    progress: Callable[[str], None] | None = None,
+    mapper: Mapper | None = None,
 ) -> pd.DataFrame:
     """The comparison's long table: one row per case, configuration and KPI (module docstring).
 
     Columns: ``case, config, kpi, historical, effect, ci_low, ci_high, n_seeds``, and per configuration and case
     ``relocations``, ``epochs`` (means per run) and ``simulate_s`` (seconds a run took to simulate).
+    Each case and seed is one item of a ``"closed-loop"`` sweep, run by ``mapper`` (default: here, in turn).
 
     Raises
     ------
@@ -266,52 +356,39 @@ def compare(
     """
     for c in configs:  # every configuration checked first
         c.rules()
-    ccgs = load_geography().ccg_codes
+    items = [unit_item(case, configs, seed) for case in cases for seed in seeds]
+    return comparison_table(items, (mapper or in_process(engine))("closed-loop", items))
+
+
+def comparison_table(items: Sequence[Item], results: Sequence[Result]) -> pd.DataFrame:
+    """:func:`compare`'s table of a ``"closed-loop"`` sweep's items and their results, in the items' order.
+
+    Pure: what the comparison says follows from the items alone, whoever ran them.
+    """
     rows = []
-    for case in cases:
-        effects: dict[Config, dict[str, list[float]]] = {c: {k: [] for k in KPIS} for c in configs}
-        history: dict[str, list[float]] = {k: [] for k in KPIS}
-        extra: dict[Config, dict[str, list[float]]] = {
-            c: {"relocations": [], "epochs": [], "simulate_s": []} for c in configs
-        }
-        for seed in seeds:
-            span = {"start": case.start, "days": case.days, "seed": seed, "scenario": case.scenario}
-            historical = generate_dataset(engine, **span)
-            hist = _kpis(historical)
+    by_case: dict[str, list[tuple[Item, Result]]] = {}
+    for item, result in zip(items, results, strict=True):
+        by_case.setdefault(item["case"]["label"], []).append((item, result))
+    for label, units in by_case.items():
+        history = {k: [u["historical"][k] for _, u in units] for k in KPIS}
+        for j, config in enumerate(units[0][0]["configs"]):
+            name = _config_of(config).name
+            runs = [u["configs"][j] for _, u in units]
+            means = {
+                key: float(np.mean([r[key] for r in runs])) for key in ("relocations", "epochs", "simulate_s")
+            }
             for k in KPIS:
-                history[k].append(hist[k])
-            demand = None
-            for config in configs:
-                if progress is not None:
-                    progress(f"{case.label}, seed {seed}: {config.name}")
-                if config.needs_demand and demand is None:
-                    demand = demand_surface(engine, historical, start=case.start, seed=seed)
-                t0 = time.perf_counter()
-                ds = generate_dataset(
-                    engine,
-                    **span,
-                    **config.dispatching(engine, start=case.start, demand=demand, ccg_codes=ccgs),
-                )
-                extra[config]["simulate_s"].append(time.perf_counter() - t0)
-                extra[config]["epochs"].append(float(str(ds.meta.extra.get("batches", 0))))
-                extra[config]["relocations"].append(float(str(ds.meta.extra.get("relocations", 0))))
-                got = _kpis(ds)
-                for k in KPIS:
-                    effects[config][k].append(got[k] - hist[k])
-        for config in configs:
-            means = {name: float(np.mean(v)) for name, v in extra[config].items()}
-            for k in KPIS:
-                m, lo, hi = _ci(effects[config][k])
+                m, lo, hi = _ci([r["kpis"][k] - h for r, h in zip(runs, history[k], strict=True)])
                 rows.append(
                     {
-                        "case": case.label,
-                        "config": config.name,
+                        "case": label,
+                        "config": name,
                         "kpi": k,
                         "historical": float(np.mean(history[k])),
                         "effect": m,
                         "ci_low": lo,
                         "ci_high": hi,
-                        "n_seeds": len(seeds),
+                        "n_seeds": len(units),
                         **means,
                     }
                 )

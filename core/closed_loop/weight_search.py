@@ -12,7 +12,7 @@ is reported as such.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import date
 
@@ -20,6 +20,7 @@ import pandas as pd
 
 from core.closed_loop.comparison import HIGHER_IS_BETTER, KPIS, Case, Config, compare
 from core.routing.engine import RoutingEngine
+from core.simulation.sweep import Mapper
 
 __all__ = ["GRID", "TEST", "TRAIN", "WeightSearch", "search_weights"]
 
@@ -59,12 +60,13 @@ def search_weights(
     seeds: Sequence[int] = (1, 2, 3, 4, 5),
     objective: str = KPIS[0],
     batch_s: float = 0.0,
-    progress: Callable[[str], None] | None = None,
+    mapper: Mapper | None = None,
 ) -> WeightSearch:
     """Score every combination of ``grid`` on ``train``, choose the best on ``objective``, test it on ``test``.
 
     ``batch_s`` > 0 searches the weights of SSI decision epochs every ``batch_s`` seconds instead of the one-call
-    auction's (the epochs bid with the same weights, :mod:`core.dispatch.batch`).
+    auction's (the epochs bid with the same weights, :mod:`core.dispatch.batch`). ``mapper`` runs the
+    simulations (:func:`core.closed_loop.comparison.compare`'s).
     """
     names = sorted(grid)
     configs = [
@@ -73,7 +75,7 @@ def search_weights(
         )
         for combo in itertools.product(*(grid[n] for n in names))
     ]
-    training = compare(engine, cases=train, configs=configs, seeds=seeds, progress=progress)
+    training = compare(engine, cases=train, configs=configs, seeds=seeds, mapper=mapper)
     per = _scores(training, objective)
     sign = -1.0 if objective in HIGHER_IS_BETTER else 1.0
     ranked = sorted(configs, key=lambda c: (sign * float(per[c.name]), sum(w for _, w in c.weights)))
@@ -84,6 +86,6 @@ def search_weights(
         cases=test,
         configs=[study] if chosen == study else [study, chosen],
         seeds=seeds,
-        progress=progress,
+        mapper=mapper,
     )
     return WeightSearch(training, tested, chosen, objective)

@@ -17,22 +17,29 @@ SYNTHETIC: a finding here is about the model, not about any ambulance service.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import date
-from typing import Literal
+from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 
 from core.dispatch.policies import DispatcherModel, FastestPolicy, read_dispatcher_model
-from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
+from core.simulation.sweep import Item, Mapper, Result, in_process
 from core.simulation.synth import generate_dataset
 from core.study.evaluation import CallEvaluator
 from core.study.experiments import category_a_ids, experiment_result
 from core.study.idle import DEFAULT_IDLE_MODEL, IdleFleet
 
-__all__ = ["SENSITIVITY_COLUMNS", "Setting", "run_sensitivity", "settings"]
+__all__ = [
+    "SENSITIVITY_COLUMNS",
+    "Setting",
+    "run_sensitivity",
+    "sensitivity_items",
+    "settings",
+    "simulate_settings",
+]
 
 SENSITIVITY_COLUMNS = (
     "assumption",
@@ -143,7 +150,7 @@ def run_sensitivity(
     days: int,
     seed: int,
     sweep: list[Setting] | None = None,
-    progress: Callable[[Setting], None] | None = None,
+    mapper: Mapper | None = None,
 ) -> pd.DataFrame:
     """One row per setting (:data:`SENSITIVITY_COLUMNS`): the gain over every Category A call, with its CI.
 
@@ -151,27 +158,53 @@ def run_sensitivity(
     historical vehicle (the study's bidders are idle vehicles of any type).
 
     Settings with the same dispatcher share one generated record, and those with the same idle model too its idle
-    fleet (its routes). ``progress`` is called as each setting is done.
+    fleet (its routes): each record is one item of a ``"sensitivity"`` sweep (:func:`sensitivity_items`), run by
+    ``mapper`` (default: here, one after another).
     """
-    records: dict[tuple[DispatcherModel, str | None], Dataset] = {}
-    fleets: dict[tuple[DispatcherModel, str | None, str, bool], IdleFleet] = {}
+    items = sensitivity_items(start=start, days=days, seed=seed, sweep=settings() if sweep is None else sweep)
+    results = (mapper or in_process(engine))("sensitivity", items)
+    rows = sorted((row for r in results for row in r["rows"]), key=lambda row: int(row[0]))
+    return pd.DataFrame([row[1:] for row in rows], columns=list(SENSITIVITY_COLUMNS))
+
+
+def sensitivity_items(*, start: date, days: int, seed: int, sweep: list[Setting]) -> list[Item]:
+    """The sweep's items: one per generated record (a dispatcher), each with its settings and their places."""
+    groups: dict[tuple[DispatcherModel, str | None], list[Any]] = {}
+    for k, setting in enumerate(sweep):
+        groups.setdefault((setting.dispatcher, setting.fastest), []).append([k, dataclasses.asdict(setting)])
+    return [
+        {
+            "label": f"{chosen[0][1]['assumption']}: {chosen[0][1]['value']}",
+            "start": start.isoformat(),
+            "days": days,
+            "seed": seed,
+            "settings": chosen,
+        }
+        for chosen in groups.values()
+    ]
+
+
+def simulate_settings(engine: RoutingEngine, item: Item) -> Result:
+    """One record of :func:`sensitivity_items` generated, and each of its settings' row (its place first)."""
+    start, days, seed = date.fromisoformat(item["start"]), int(item["days"]), int(item["seed"])
+    chosen = [
+        (int(k), Setting(**{**d, "dispatcher": DispatcherModel(**d["dispatcher"])}))
+        for k, d in item["settings"]
+    ]
+    first = chosen[0][1]
+    extra = (
+        {}
+        if first.fastest is None
+        else {"policy": FastestPolicy(engine), "first_unit_any_type": first.fastest == "either type"}
+    )
+    ds = generate_dataset(engine, start=start, days=days, seed=seed, dispatcher=first.dispatcher, **extra)
+    fleets: dict[tuple[str, bool], IdleFleet] = {}
     rows = []
-    for s in sweep if sweep is not None else settings():
-        key = (s.dispatcher, s.fastest)
-        if key not in records:
-            extra = (
-                {}
-                if s.fastest is None
-                else {"policy": FastestPolicy(engine), "first_unit_any_type": s.fastest == "either type"}
-            )
-            records[key] = generate_dataset(
-                engine, start=start, days=days, seed=seed, dispatcher=s.dispatcher, **extra
-            )
-        ds = records[key]
+    for k, s in chosen:
         staffed = s.neighbourhood == "london"
-        idle = fleets.get((*key, s.idle_model, staffed))
+        idle = fleets.get((s.idle_model, staffed))
         if idle is None:
-            idle = fleets[(*key, s.idle_model, staffed)] = IdleFleet(
+            idle = fleets[(s.idle_model, staffed)] = IdleFleet(
                 ds, engine, model=s.idle_model, staffed=staffed
             )
         evaluator = CallEvaluator(
@@ -186,23 +219,20 @@ def run_sensitivity(
         )
         f, c = result.figures(), result.comparison
         low, high = c.mean_difference_ci95_s
-        rows.append(
-            (
-                s.assumption,
-                s.value,
-                f["calls"],
-                f["n_with_bidders"],
-                c.mean_a_s,
-                c.mean_b_s,
-                c.mean_difference_s,
-                low,
-                high,
-                f["all_calls_mean_difference_s"],
-                f["share_different"],
-                c.paired_p,
-                f["gain_other_type"]["share_of_gain"],
-            )
+        row = (
+            s.assumption,
+            s.value,
+            f["calls"],
+            f["n_with_bidders"],
+            c.mean_a_s,
+            c.mean_b_s,
+            c.mean_difference_s,
+            low,
+            high,
+            f["all_calls_mean_difference_s"],
+            f["share_different"],
+            c.paired_p,
+            f["gain_other_type"]["share_of_gain"],
         )
-        if progress is not None:
-            progress(s)
-    return pd.DataFrame(rows, columns=list(SENSITIVITY_COLUMNS))
+        rows.append([k, *(v.item() if isinstance(v, np.generic) else v for v in row)])
+    return {"rows": rows}

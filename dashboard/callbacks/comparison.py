@@ -28,7 +28,7 @@ __all__ = ["comparison_table", "poll_comparison", "submit_comparison"]
     prevent_initial_call=True,
 )
 def submit_comparison(_n: int, cases: Any, configs: Any, seeds: Any) -> tuple[Any, str]:
-    """Enqueue the chosen comparison (one job; the same choices are the same run); bad choices are a message."""
+    """Enqueue the chosen comparison, a job per case and seed (the same choices: the same run); bad ones: a message."""
     if not (
         isinstance(cases, list)
         and isinstance(configs, list)
@@ -43,7 +43,9 @@ def submit_comparison(_n: int, cases: Any, configs: Any, seeds: Any) -> tuple[An
     except (BluelightError, RedisError) as err:
         return no_update, user_message(err, s.redis_url)
     runs = len(cases) * len(configs) * seeds
-    return {"run_id": run.run_id}, f"Comparison queued: {runs} closed-loop runs, and as many historical ones."
+    return {"run_id": run.run_id}, (
+        f"Comparison queued: {runs} closed-loop runs, and as many historical ones, in {len(run.job_ids)} jobs."
+    )
 
 
 @callback(

@@ -293,6 +293,40 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
     assert (out / "figure.html").exists() and "SYNTHETIC" in stdout and "method's own bias" in stdout
 
 
+@pytest.mark.slow
+def test_the_sensitivity_sweep_on_embedded_workers_writes_the_in_process_table(tmp_path: Path) -> None:
+    tables = []
+    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
+        code, _, stderr = run("sensitivity", "--days", "1", *extra, "--out", tmp_path / where)
+        assert code == 0, stderr
+        tables.append(pd.read_csv(tmp_path / where / "sensitivity.csv"))
+    assert tables[0].equals(tables[1]) and len(tables[0]) > 10
+
+
+@pytest.mark.slow
+def test_an_experiment_over_generated_worlds_gives_each_worlds_figures_and_their_mean(tmp_path: Path) -> None:
+    """Two worlds, in this process and on two embedded workers: the same table either way."""
+    args = ["experiment", "--condition", "1W-nC", "--seeds", "2", "--start", "2016-02-01"]
+    tables = []
+    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
+        code, stdout, stderr = run(*args, *extra, "--out", tmp_path / where)
+        assert code == 0, stderr
+        tables.append(pd.read_csv(tmp_path / where / "seeds.csv"))
+    here, there = tables
+    assert here.equals(there) and list(here["seed"]) == [1, 2]
+    assert (here["calls"] > 5000).all() and here[
+        "calls"
+    ].nunique() == 2  # two draws of the world, not one twice
+    assert (here["study_method_s"] > 100).all()  # the study's method's bias, as on one world
+    summary = json.loads((tmp_path / "here" / "summary.json").read_text())
+    gain = summary["over_seeds"]["gain_s"]
+    assert gain["n"] == 2 and gain["ci95_s"][0] <= gain["mean_s"] <= gain["ci95_s"][1]
+    assert gain["mean_s"] == pytest.approx(here["gain_s"].mean())
+    assert "SYNTHETIC" in stdout and "gain beyond the bias" in stdout
+    code, _, stderr = run(*args, "--data", tmp_path, "--out", tmp_path / "x")
+    assert code == 2 and "--seeds generates its own worlds" in stderr
+
+
 def test_closed_loop_compare_command(tmp_path: Path) -> None:
     code, stdout, stderr = run(
         "closed-loop-compare",
@@ -319,6 +353,19 @@ def test_closed_loop_compare_command(tmp_path: Path) -> None:
     assert (tmp_path / "figure.html").exists()
     code, _, stderr = run("closed-loop-compare", "--cases", "monday", "--out", tmp_path / "x")
     assert code == 1 and "--cases: unknown monday (cases: week, surge, heatwave)" in stderr
+
+
+@pytest.mark.slow
+def test_closed_loop_compare_on_embedded_workers_writes_the_in_process_table(tmp_path: Path) -> None:
+    args = ["closed-loop-compare", "--seeds", "2", "--cases", "surge", "--configs", "closest,ssi"]
+    tables = []
+    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
+        code, _, stderr = run(*args, *extra, "--out", tmp_path / where)
+        assert code == 0, stderr
+        tables.append(pd.read_csv(tmp_path / where / "comparison.csv").drop(columns="simulate_s"))
+    assert tables[0].equals(tables[1]) and len(tables[0]) == 2 * len(KPIS)
+    code, _, stderr = run(*args, "--workers", "2", "--url", "redis://127.0.0.1:1/0", "--out", tmp_path / "x")
+    assert code == 2 and "give one" in stderr
 
 
 def test_tune_weights_chooses_the_best_on_training_days_and_tests_it_on_others(
