@@ -217,6 +217,16 @@ def workers_option(default: int | None) -> Callable[[F], F]:
     )
 
 
+seeds_option = click.option(
+    "--seeds",
+    type=click.IntRange(1, 50),
+    default=1,
+    show_default=True,
+    help="Worlds: seeds --seed, --seed+1, ...; with more than one, each world's figures and their mean over worlds.",
+)
+"""``--seeds N`` of the controls: N worlds, each one job when run on workers (:mod:`core.study.seeds`)."""
+
+
 def sweep_options(f: F) -> F:
     """``--url`` and ``--workers`` of the commands whose simulations are a sweep (:mod:`core.simulation.sweep`).
 

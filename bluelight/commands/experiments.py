@@ -17,6 +17,7 @@ from bluelight.options import (
     output_folder,
     read_data,
     road_engine,
+    seeds_option,
     simulated_days,
     stations_option,
     sweep_options,
@@ -517,6 +518,8 @@ OBSERVED_PROFILES = ("blue-light", "blue-light-literature", "civilian", "straigh
 )
 @idle_model_option
 @estimator_options
+@seeds_option
+@sweep_options
 def negative_control_command(
     start: datetime,
     days: int,
@@ -526,12 +529,24 @@ def negative_control_command(
     idle_model: str,
     estimator: str,
     neighbourhood: str,
+    seeds: int,
+    url: str | None,
+    n_workers: int | None,
 ) -> None:
     """SYNTHETIC: the gain an estimator reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
     from core.study.negative_control import run_negative_control
 
     output_folder(out)
+    if seeds > 1 or url is not None or n_workers is not None:
+        settings = {
+            "plan_types": plan_types,
+            "idle_model": idle_model,
+            "estimator": estimator,
+            "neighbourhood": neighbourhood,
+        }
+        _control_over_seeds("negative-control", start, days, seed, seeds, settings, url, n_workers, out)
+        return
     control = run_negative_control(
         road_engine(None),
         start=start.date(),
@@ -595,6 +610,8 @@ def negative_control_command(
     help="Both worlds' blue-light drives drawn from the real journeys' spread around the engine's time "
     "(as generate --engine-error): the true loss is driven, the estimate timed by the engine.",
 )
+@seeds_option
+@sweep_options
 def positive_control_command(
     start: datetime,
     days: int,
@@ -604,6 +621,9 @@ def positive_control_command(
     estimator: str,
     neighbourhood: str,
     engine_error: bool,
+    seeds: int,
+    url: str | None,
+    n_workers: int | None,
 ) -> None:
     """SYNTHETIC: whether an estimator recovers a dispatcher's known error, against the truly fastest world."""
     from bluelight.export import write_json
@@ -611,6 +631,15 @@ def positive_control_command(
 
     error = parse_error(error_text)
     output_folder(out)
+    if seeds > 1 or url is not None or n_workers is not None:
+        settings = {
+            "error": error.text,
+            "estimator": estimator,
+            "neighbourhood": neighbourhood,
+            "travel_error": "blue-light" if engine_error else None,
+        }
+        _control_over_seeds("positive-control", start, days, seed, seeds, settings, url, n_workers, out)
+        return
     control = run_positive_control(
         road_engine(None),
         start=start.date(),
@@ -663,6 +692,88 @@ def positive_control_command(
             "(core.study.positive_control)"
         )
     click.echo(f"wrote {out / 'calls.parquet'}, {out / 'summary.json'}")
+
+
+def _control_over_seeds(
+    kind: str,
+    start: datetime,
+    days: int,
+    seed: int,
+    seeds: int,
+    settings: dict[str, Any],
+    url: str | None,
+    n_workers: int | None,
+    out: Path,
+) -> None:
+    """A control on ``seeds`` worlds (:mod:`core.study.seeds`): a row per world and the mean over them."""
+    import pandas as pd
+
+    from bluelight.export import write_json
+    from core.study.seeds import control_items, positive_summary, seed_summary
+
+    items = control_items(
+        kind, start=start.date(), days=days, seeds=list(range(seed, seed + seeds)), **settings
+    )
+    road = road_engine(None)
+    with sweep_runner(url, n_workers, road, len(items), "worlds") as mapper:
+        results = mapper(kind, items)
+    keys: tuple[str, ...]
+    if kind == "positive-control":
+        keys = ("true_loss_s", "estimated_loss_s", "estimated_loss_beyond_bias_s")
+        table = pd.DataFrame(
+            [
+                {
+                    "seed": r["seed"],
+                    "n": r["n"],
+                    "erring_calls": r["erring_calls"],
+                    **{k: r[k]["mean_s"] for k in keys},
+                }
+                for r in results
+            ]
+        )
+        summary = positive_summary(table)
+    else:
+        keys = ("method_bias_s",)
+        table = pd.DataFrame(
+            [
+                {"seed": r["seed"], "n": r["n_with_bidders"], "method_bias_s": r["method_bias_s"]}
+                for r in results
+            ]
+        )
+        summary = seed_summary(table, keys)
+    table.to_csv(out / "seeds.csv", index=False, float_format="%.6g")
+    write_json(
+        out / "summary.json",
+        {
+            "synthetic": True,
+            "start": str(start.date()),
+            "days": days,
+            "seeds": list(range(seed, seed + seeds)),
+            **settings,
+            "worlds": results,
+            "over_seeds": summary,
+        },
+    )
+    click.echo(
+        f"SYNTHETIC: {kind} on {seeds} world(s), {days} day(s) from {start.date()}, seeds {seed}-{seed + seeds - 1}; "
+        + ", ".join(f"{k} {v}" for k, v in settings.items())
+    )
+    click.echo(table.to_string(index=False, float_format=lambda x: f"{x:.1f}"))
+    for key in keys:
+        f = summary[key]
+        low, high = f["ci95_s"]
+        click.echo(f"{key}: {f['mean_s']:.1f} s over {f['n']} world(s) (t 95% CI {low:.1f} to {high:.1f})")
+    for key, what in (
+        ("recovery_ratio", "recovery"),
+        ("recovery_ratio_beyond_bias", "recovery beyond the bias"),
+    ):
+        if key in summary:
+            r = summary[key]
+            click.echo(
+                f"{what}: {r['ratio']:.2f} (95% CI {r['ci95'][0]:.2f} to {r['ci95'][1]:.2f}, bootstrap over the "
+                "worlds; 1 is a full recovery)"
+            )
+    click.echo(f"wrote {out / 'seeds.csv'}, {out / 'summary.json'}")
 
 
 @click.command("sensitivity")

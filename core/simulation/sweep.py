@@ -12,6 +12,7 @@ A worker runs only the kinds named here: a job names a kind and carries data, ne
 from __future__ import annotations
 
 import importlib
+import json
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -31,6 +32,8 @@ KINDS = {
     "closed-loop": "core.closed_loop.comparison:simulate_unit",
     "sensitivity": "core.study.sensitivity:simulate_settings",
     "experiment": "core.study.seeds:simulate_experiment",
+    "negative-control": "core.study.seeds:simulate_negative_control",
+    "positive-control": "core.study.seeds:simulate_positive_control",
 }
 """Each kind's function ``(engine, item) -> result``, as ``module:name``; imported when first run."""
 
@@ -51,12 +54,15 @@ def run_item(engine: RoutingEngine, kind: str, item: Item) -> Result:
 
 
 def in_process(engine: RoutingEngine, progress: Callable[[Item], None] | None = None) -> Mapper:
-    """The :data:`Mapper` that runs every item here, one after another; ``progress`` is told of each as it ends."""
+    """The :data:`Mapper` that runs every item here, one after another; ``progress`` is told of each as it ends.
+
+    Each result is passed through JSON as a worker's is (tuples become lists), so that both give the same data.
+    """
 
     def run(kind: str, items: Sequence[Item]) -> list[Result]:
         results = []
         for item in items:
-            results.append(run_item(engine, kind, item))
+            results.append(json.loads(json.dumps(run_item(engine, kind, item))))
             if progress is not None:
                 progress(item)
         return results

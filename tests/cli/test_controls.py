@@ -70,6 +70,32 @@ def test_an_unknown_error_is_refused_before_anything_runs(tmp_path: Path, error:
     assert code == 1 and "is not kth:K:SHARE" in stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
+def test_controls_over_several_worlds_are_the_same_here_and_on_workers(tmp_path: Path) -> None:
+    """Two worlds (seeds 2016 and 2017), in this process and on two embedded workers: one row each, the same rows."""
+    for kind, extra in (("positive-control", ["--error", "kth:2:0.3"]), ("negative-control", [])):
+        tables = []
+        for where, workers in (("here", []), ("workers", ["--workers", "2"])):
+            out = tmp_path / kind / where
+            code, stdout, stderr = run(kind, *DAY, *extra, "--seeds", "2", *workers, "--out", out)
+            assert code == 0, stderr
+            tables.append(pd.read_csv(out / "seeds.csv"))
+        here, there = tables
+        assert here.equals(there) and list(here["seed"]) == [2016, 2017]
+        summary = json.loads((tmp_path / kind / "here" / "summary.json").read_text())
+        assert len(summary["worlds"]) == 2 and "over 2 world(s)" in stdout
+        if kind == "positive-control":
+            over = summary["over_seeds"]
+            assert over["true_loss_s"]["mean_s"] == pytest.approx(here["true_loss_s"].mean(), rel=1e-4)
+            r = over["recovery_ratio"]
+            assert r["ratio"] == pytest.approx(
+                here["estimated_loss_s"].mean() / here["true_loss_s"].mean(), rel=1e-4
+            )
+            assert "recovery beyond the bias" in stdout
+        else:
+            assert summary["over_seeds"]["method_bias_s"]["n"] == 2
+
+
 def test_rank_check_on_the_bundled_lfb_records(tmp_path: Path) -> None:
     code, stdout, stderr = run("rank-check", "--out", tmp_path)
     assert code == 0, stderr
