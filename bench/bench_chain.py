@@ -1,7 +1,7 @@
 """The whole chain in one run: generate a synthetic span, evaluate its Category A calls in one process, then through
 real workers; one table, dated and with the commit, also written to bench/results/chain.json for the docs.
 
-    python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR | --data DIR]
+    python bench/bench_chain.py [--days 366] [--seed 2016] [--workers 2] [--out DIR | --data DIR] [--quick]
 
 Each stage runs in its own process, so its peak memory is its own. ``--data`` evaluates a span generated earlier
 (by ``--out``) without generating it again, so that the evaluation's runs can be repeated in minutes. Targets
@@ -9,6 +9,12 @@ Each stage runs in its own process, so its peak memory is its own. ``--data`` ev
 (>= 3,700 calls/s) with peak memory <= 2.5 GB; through 2 workers <= 75 s including their start-up. The machine's
 speed is printed beside them (:mod:`speed_probe`: a fixed workload's time before and after, and the share of CPU time
 the hypervisor took during each stage), since it alone has changed these times by up to 3x.
+
+Then (issue 36), unless ``--quick``: the controls' cost, ``experiment --condition 1M-nC --all`` on a generated
+January with its controls and with ``--no-bias`` (target: at most 2x), and a sweep, ``closed-loop-compare --seeds
+4`` (a week, closest and ssi) through 1 and through 2 workers (:mod:`bench_sweeps`; target: 2 workers at least 1.8x
+faster, identical results). The year through 2 workers, start-up included, is set beside the one process with its
+own read and set-up included too (target: 1.6x).
 """
 
 from __future__ import annotations
@@ -104,6 +110,47 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
     }
 
 
+def controls(month: Path) -> dict[str, Any]:
+    """Stage 4: the experiment on a generated January with its controls (the default) and without (--no-bias)."""
+    import subprocess
+    import sys
+
+    from core.io import open_engine
+    from core.io.dataset import write_dataset
+    from core.simulation.synth import generate_dataset
+
+    write_dataset(generate_dataset(open_engine(), start=date(2016, 1, 1), days=31, seed=2016), month)
+    seconds = {}
+    for name, extra in (("with", []), ("without", ["--no-bias"])):
+        cmd = [
+            sys.executable,
+            "-m",
+            "bluelight",
+            "experiment",
+            "--condition",
+            "1M-nC",
+            "--all",
+            "--data",
+            str(month),
+        ]
+        t0 = time.perf_counter()
+        subprocess.run([*cmd, *extra, "--out", str(month.parent / name)], check=True, capture_output=True)
+        seconds[name] = time.perf_counter() - t0
+    return {"with_s": seconds["with"], "without_s": seconds["without"]}
+
+
+def sweep() -> dict[str, Any]:
+    """Stage 5: ``closed-loop-compare --seeds 4`` through 1 and through 2 workers (start-up included)."""
+    from bench_sweeps import through, timeless
+
+    from core.closed_loop.comparison import comparison_items
+
+    items = comparison_items(["week"], ["closest", "ssi"], 4)
+    one_s, one, _ = through(1, items)
+    two_s, two, peak = through(2, items)
+    return {"one_s": one_s, "two_s": two_s, "same": timeless(one) == timeless(two), "peak_mb": peak}
+
+
 def _category_a(ds: Any) -> list[str]:
     inc = ds.incidents.sort_values("call_time", kind="stable")
     return inc.loc[inc["category"].isin([c.value for c in CATEGORY_A]), "incident_id"].astype(str).tolist()
@@ -127,6 +174,7 @@ def main() -> None:
     where.add_argument(
         "--data", type=Path, help="a data set generated earlier: evaluate it, generate nothing"
     )
+    ap.add_argument("--quick", action="store_true", help="leave out the controls' and the sweep's stages")
     args = ap.parse_args()
     probe_before = probe_s()
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,6 +182,8 @@ def main() -> None:
         gen = None if args.data else _in_child(generate, data, args.days, args.seed)
         one = _in_child(evaluate, data)
         many = _in_child(through_workers, data, args.workers)
+        ctl = None if args.quick else _in_child(controls, Path(tmp) / "month" / "data")
+        swept = None if args.quick else _in_child(sweep)
     probe_after = probe_s()
     year = one["days"] >= 365
     span = (
@@ -171,6 +221,58 @@ def main() -> None:
             many["seconds"] <= 75,
         ),
     ]
+    speedup = one["seconds"] / many["seconds"]
+    with_setup = (one["seconds"] + one["setup_s"]) / many["seconds"]
+    extra: list[dict[str, Any]] = [
+        {
+            "what": f"{args.workers} workers' speed-up over one process, both with their start-up",
+            "measured": with_setup,
+            "unit": "x",
+            "target": ">= 1.6" if year else "",
+            "met": with_setup >= 1.6 if year else None,
+        }
+    ]
+    if ctl:
+        ratio = ctl["with_s"] / ctl["without_s"]
+        extra += [
+            {"what": "experiment 1M-nC --all with its controls", "measured": ctl["with_s"], "unit": "s"},
+            {"what": "experiment 1M-nC --all --no-bias", "measured": ctl["without_s"], "unit": "s"},
+            {
+                "what": "controls' cost: with over without",
+                "measured": ratio,
+                "unit": "x",
+                "target": "<= 2",
+                "met": ratio <= 2,
+            },
+        ]
+    if swept:
+        fold = swept["one_s"] / swept["two_s"]
+        extra += [
+            {
+                "what": "closed-loop-compare --seeds 4 through 1 worker",
+                "measured": swept["one_s"],
+                "unit": "s",
+            },
+            {
+                "what": "closed-loop-compare --seeds 4 through 2 workers",
+                "measured": swept["two_s"],
+                "unit": "s",
+            },
+            {
+                "what": "sweep: 2 workers over 1",
+                "measured": fold,
+                "unit": "x",
+                "target": ">= 1.8",
+                "met": fold >= 1.8,
+            },
+            {
+                "what": "sweep: identical results through 1 and 2 workers",
+                "measured": swept["same"],
+                "unit": "",
+                "met": swept["same"],
+            },
+            {"what": "a sweep worker's peak memory", "measured": swept["peak_mb"], "unit": "MB"},
+        ]
     print(
         f"| stage | items | seconds | per second | peak memory | CPU stolen | target | {'met' if year else ''} |"
     )
@@ -196,17 +298,26 @@ def main() -> None:
                 "n": 1,
             }
             for label, m, _unit, target, met in rows
-        ],
+        ]
+        + extra,
         probe_s=probe_after,
         data=span,
     )
     print(
         f"\nread + set-up before the one-process evaluation: {one['setup_s']:.1f} s; memory target <= 2,500 MB: "
         f"{'met' if one['peak_mb'] <= 2500 else 'MISSED'}; calls table {one['fingerprint']}; "
-        f"workers' speed-up over one process: x{one['seconds'] / many['seconds']:.2f}; their first result "
+        f"workers' speed-up over one process: x{speedup:.2f} (x{with_setup:.2f} with the one process's set-up); "
+        "their first result "
         f"{many['first_s']:.1f} s after they were started (start-up and a job's first batch), in "
         f"{many['jobs']} jobs"
     )
+    for row in extra:
+        value = row["measured"]
+        shown = f"{value:.2f}" if isinstance(value, float) else str(value)
+        target = (
+            f" (target {row['target']}: {'met' if row.get('met') else 'MISSED'})" if row.get("target") else ""
+        )
+        print(f"{row['what']}: {shown} {row['unit']}{target}")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from workers.queue import connect
 from workers.sweeps import through_workers
 
 
-def _timeless(results: list[Result]) -> list[Result]:
+def timeless(results: list[Result]) -> list[Result]:
     return [
         {**r, "configs": [{k: v for k, v in c.items() if k != "simulate_s"} for c in r["configs"]]}
         for r in results
@@ -70,7 +70,7 @@ def main() -> None:
     print(f"through 1 worker: {one_s:.1f} s, start-up included; worker peak {peak1:.0f} MB")
     two_s, two, peak2 = through(2, items)
     print(f"through 2 workers: {two_s:.1f} s, start-up included; worker peak {peak2:.0f} MB")
-    same = _timeless(one) == _timeless(here) == _timeless(two)
+    same = timeless(one) == timeless(here) == timeless(two)
     speedup = one_s / two_s
     print(f"speed-up 2 vs 1 workers: {speedup:.2f}x (target >= 1.8x); identical results: {same}")
     print(f"speed probe: {probe:.2f} s")
