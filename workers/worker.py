@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from pathlib import Path
 from types import FrameType
 
@@ -30,6 +31,8 @@ logger = logging.getLogger(__name__)
 
 MAINTENANCE_INTERVAL_S = 15
 """How often a worker looks for jobs abandoned by dead workers (rq's default is 10 minutes), seconds."""
+BURST_WAIT_S = 20.0
+"""How long a burst worker waits for Redis before it gives up (a long-running worker waits as long as it takes)."""
 
 
 def run_worker(
@@ -39,14 +42,19 @@ def run_worker(
 
     If Redis goes away (restarted, unreachable), rq's worker quits; this loop waits for Redis to come back and
     starts a fresh rq worker in the same process, so the warm data set, engine and routes are kept. A stop
-    request (SIGTERM, Ctrl-C) ends it.
+    request (SIGTERM, Ctrl-C) ends it. A burst worker waits at most :data:`BURST_WAIT_S` for Redis.
+
+    Raises
+    ------
+    RedisUnavailable
+        For a burst worker whose Redis cannot be reached within :data:`BURST_WAIT_S`.
     """
     stop = threading.Event()
     fingerprint = jobs.serve(data_dir)
     names = queues or [DEFAULT_QUEUE]
     while True:
         _stop_on_signals(stop)  # between rq workers (waiting for Redis) the stop request is ours to keep
-        conn = _connect_when_up(url, stop)
+        conn = _connect_when_up(url, stop, give_up_s=BURST_WAIT_S if burst else None)
         if conn is None:
             logger.warning("stop requested while waiting for Redis; stopping")
             return
@@ -108,17 +116,23 @@ def _stop_on_signals(stop: threading.Event) -> None:
         signal.signal(signal.SIGINT, handle)
 
 
-def _connect_when_up(url: str, stop: threading.Event, poll_s: float = 1.0) -> Redis | None:
-    """Connect, waiting as long as it takes for Redis to accept connections; None once ``stop`` is set.
+def _connect_when_up(
+    url: str, stop: threading.Event, poll_s: float = 1.0, give_up_s: float | None = None
+) -> Redis | None:
+    """Connect, waiting for Redis to accept connections; None once ``stop`` is set.
 
     The first failure is logged with its reason, so a worker pointed at the wrong port says so instead of hanging
-    in silence.
+    in silence. With ``give_up_s`` the last failure is raised once that long has passed.
     """
     waited = 0
+    deadline = None if give_up_s is None else time.monotonic() + give_up_s
     while not stop.is_set():
         try:
             return connect(url)
         except RedisUnavailable as err:
+            if deadline is not None and time.monotonic() >= deadline:
+                msg = f"{err} (a burst worker waits {give_up_s:g} s at most)"
+                raise RedisUnavailable(msg) from err
             if waited == 0:
                 logger.warning("waiting for Redis: %s; retrying every %g s", err, poll_s)
             waited += 1

@@ -19,7 +19,14 @@ pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as C
 
 
 def test_a_worker_waiting_for_redis_says_so_and_stops_on_one_sigterm() -> None:
+    """A long-running worker waits for Redis as long as it takes; a burst worker gives up and fails within 30 s."""
     url = f"redis://127.0.0.1:{free_port()}/0"  # nothing listens there
+    started = time.monotonic()
+    burst = subprocess.Popen(
+        [sys.executable, "-m", "bluelight", "worker", "--url", url, "--burst"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     proc = subprocess.Popen(
         [sys.executable, "-m", "bluelight", "worker", "--url", url], stderr=subprocess.PIPE, text=True
     )
@@ -32,14 +39,19 @@ def test_a_worker_waiting_for_redis_says_so_and_stops_on_one_sigterm() -> None:
             assert line or proc.poll() is None, seen
             seen += line
         assert url in seen and "retrying" in seen
+        _, said = burst.communicate(timeout=60)
+        assert burst.returncode == 1 and time.monotonic() - started <= 30, said
+        assert url in said and "a burst worker waits 20 s at most" in said
+        assert proc.poll() is None  # the long-running one still waits
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        if proc.stderr is not None:
-            proc.stderr.close()
+        for p in (proc, burst):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+            if p.stderr is not None:
+                p.stderr.close()
 
 
 def _children(pid: int) -> list[int]:
