@@ -20,6 +20,7 @@ from redis.exceptions import RedisError
 from core.io.geography import ccg_outlines
 from core.records.incidents import Dataset
 from dashboard.api import attach_api
+from dashboard.guard import attach_guard
 from dashboard.layout.map import BASEMAP_URL, CCG_URL
 from dashboard.layout.shell import shell
 from dashboard.registry import attach
@@ -58,6 +59,7 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
             logger.warning("no live API token yet: Redis at %s cannot be reached (%s)", redis_url, err)
     app.server.extensions[EXTENSION] = services
     attach_api(app.server, settings.api_rate_limit)
+    attach_guard(app)
     app.layout = shell(services)
     attach(app)
     outlines = json.dumps(ccg_outlines(), separators=(",", ":"))

@@ -31,7 +31,7 @@ def _key(code: str) -> str:
     return f"bluelight:class:{code}"
 
 
-def check_code(conn: Redis, code: str | None) -> str:
+def check_code(conn: Redis, code: object) -> str:
     """The code, upper-cased, if a class has it.
 
     Raises
@@ -39,7 +39,7 @@ def check_code(conn: Redis, code: str | None) -> str:
     DataError
         For a code of the wrong form or one no trainer created.
     """
-    found = (code or "").strip().upper()
+    found = (code or "").strip().upper() if isinstance(code, str) or code is None else ""
     if not _CODE.match(found):
         msg = f"class code {code!r}: six letters and digits, as the trainer gave it"
         raise DataError(msg)
@@ -49,9 +49,9 @@ def check_code(conn: Redis, code: str | None) -> str:
     return found
 
 
-def check_trainee(name: str | None) -> str:
-    """A trainee's name as typed, trimmed (1-40 letters, digits, spaces, . ' -)."""
-    found = (name or "").strip()
+def check_trainee(name: object) -> str:
+    """A trainee's name as typed, trimmed (1-40 letters, digits, spaces, . ' -); anything but text is refused."""
+    found = (name or "").strip() if isinstance(name, str) or name is None else ""
     if not _TRAINEE.match(found):
         msg = "your name: 1-40 letters, digits, spaces or . ' -"
         raise DataError(msg)

@@ -1,0 +1,63 @@
+"""Dash's callback endpoint answers malformed requests with 4xx, never 500 (a real Flask test client, real Redis)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dash import Dash
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dashboard.guard import UPDATE_PATH, callback_problem
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=12),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
+
+
+def _request(cb_key: str, cb: dict[str, Any], values: list[Any]) -> dict[str, Any]:
+    """A well-formed request of the callback ``cb_key`` with these values for its inputs and state, in order."""
+    refs = [*cb["inputs"], *cb.get("state", [])]
+    filled = [{**r, "value": v} for r, v in zip(refs, values, strict=False)]
+    n_in = len(cb["inputs"])
+    return {
+        "output": cb_key,
+        "outputs": [{"id": o.component_id, "property": o.component_property} for o in cb["output"]]
+        if isinstance(cb["output"], list)
+        else {"id": cb["output"].component_id, "property": cb["output"].component_property},
+        "inputs": filled[:n_in],
+        "state": filled[n_in:],
+        "changedPropIds": [f"{r['id']}.{r['property']}" for r in cb["inputs"]],
+    }
+
+
+def test_the_bare_malformed_requests_are_400_with_the_field(app: Dash) -> None:
+    client = app.server.test_client()
+    for body, field in (
+        ({}, "output"),
+        ([], "body"),
+        ({"output": "no-such.children"}, "output"),
+        ({"output": next(iter(app.callback_map)), "inputs": "x"}, "inputs"),
+    ):
+        answer = client.post(UPDATE_PATH, json=body)
+        assert answer.status_code == 400 and answer.get_json()["field"] == field, (body, answer.data)
+    assert client.post(UPDATE_PATH, data="not json", content_type="application/json").status_code == 400
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_request_to_the_callback_endpoint_is_never_a_server_error(app: Dash, data: st.DataObject) -> None:
+    """Random bodies, and real callbacks given random values: a refusal (4xx) or an answer, never a 500."""
+    client = app.server.test_client()
+    key = data.draw(st.sampled_from(sorted(app.callback_map)))
+    cb = app.callback_map[key]
+    n = len(cb["inputs"]) + len(cb.get("state", []))
+    well_formed = _request(key, cb, data.draw(st.lists(JSON, min_size=n, max_size=n)))
+    some_fields = st.fixed_dictionaries({}, optional={k: st.just(v) | JSON for k, v in well_formed.items()})
+    body = data.draw(st.one_of(st.just(well_formed), JSON, some_fields))
+    answer = client.post(UPDATE_PATH, json=body)
+    assert answer.status_code < 500, (key, body, answer.data[:300])
+    if callback_problem(body, app.callback_map) is not None:
+        assert answer.status_code == 400
