@@ -35,6 +35,10 @@ def demo_day(k: int) -> date:
     return DEMO_START + timedelta(days=k)
 
 
+os.environ.setdefault("BLUELIGHT_STATE", "off")
+"""The ``bluelight serve`` processes the tests start keep nothing in the user's data folder (tests of the state
+folder pass ``--state`` themselves)."""
+
 SLOW = os.environ.get("BLUELIGHT_SLOW") == "1"
 """Run the tests marked slow (real worker processes, servers, a browser): ``.ci/run`` sets it, so CI skips none."""
 

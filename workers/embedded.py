@@ -1,8 +1,10 @@
 """The embedded default: a private Redis on 127.0.0.1 and worker subprocesses, for a machine with neither.
 
-:func:`private_redis` starts ``redis-server`` (nothing kept on disk) on a free loopback port if the binary is
-installed, otherwise fakeredis's TCP server in a thread; :func:`spawn_workers` starts ``bluelight worker``
-processes against it, the very same code path as a production worker. Both stop when their context ends, and
+:func:`private_redis` starts ``redis-server`` on a free loopback port if the binary is installed (nothing kept on
+disk, or, given a state directory, an append-only file there fsynced every second, so that ``bluelight serve``
+restarted after a crash finds what it stored), otherwise fakeredis's TCP server in a thread (nothing kept);
+:func:`spawn_workers` starts ``bluelight worker`` processes against it, the very same code path as a production
+worker. Both stop when their context ends, and
 neither outlives the process that started it: on Linux each child asks the kernel for SIGTERM when its parent
 dies (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of ``bluelight serve`` or ``replay`` leaves nothing behind.
 """
@@ -21,13 +23,15 @@ import threading
 import time
 import urllib.request
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 
-__all__ = ["free_port", "private_redis", "spawn_workers", "web_process"]
+from core.errors import BluelightError
+
+__all__ = ["StateInUse", "free_port", "private_redis", "spawn_workers", "web_process"]
 
 logger = logging.getLogger(__name__)
 
@@ -75,9 +79,53 @@ def _stop(server: subprocess.Popen[bytes]) -> None:
 
 
 _PORT_TRIES = 5
+LOCK_WAIT_S = 10.0
+"""How long a server waits for a state folder another is letting go of, seconds."""
 
 
-def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
+def _persistence(state_dir: Path | None) -> list[str]:
+    """``redis-server``'s arguments: nothing on disk, or an append-only file in ``state_dir`` (fsync each second)."""
+    if state_dir is None:
+        return ["--save", "", "--appendonly", "no"]
+    return ["--save", "", "--dir", str(state_dir), "--appendonly", "yes", "--appendfsync", "everysec"]
+
+
+@contextmanager
+def _locked(state_dir: Path) -> Iterator[int]:
+    """Hold ``state_dir``'s lock (two servers on one append-only file would corrupt it); yield its descriptor.
+
+    The ``redis-server`` is handed the descriptor too, so that the lock outlives a killed parent until its server
+    has stopped as well.
+
+    Raises
+    ------
+    StateInUse
+        When another process holds it.
+    """
+    import fcntl
+
+    state_dir.mkdir(parents=True, exist_ok=True)
+    with (state_dir / "bluelight.lock").open("w") as lock:
+        deadline = time.monotonic() + LOCK_WAIT_S  # a server still stopping (its parent killed) lets go soon
+        while True:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError as err:
+                if time.monotonic() > deadline:
+                    msg = f"{state_dir}: another bluelight serve keeps its state there; stop it or use another --state"
+                    raise StateInUse(msg) from err
+                time.sleep(0.2)
+        yield lock.fileno()
+
+
+class StateInUse(BluelightError, RuntimeError):
+    """The state directory is another running ``serve``'s."""
+
+
+def _own_redis_server(
+    binary: str, state_dir: Path | None = None, keep_fds: tuple[int, ...] = ()
+) -> tuple[subprocess.Popen[bytes], str]:
     """A ``redis-server`` on a free port, and its URL, once it answers there as itself.
 
     Between :func:`free_port` and the server's bind another process may take the port (tests run side by side
@@ -94,16 +142,14 @@ def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
                 "127.0.0.1",
                 "--port",
                 str(port),
-                "--save",
-                "",
-                "--appendonly",
-                "no",
+                *_persistence(state_dir),
                 "--protected-mode",
                 "yes",
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             preexec_fn=_die_with_parent(),
+            pass_fds=keep_fds,
         )
         try:
             _wait_for(url, alive=proc)
@@ -122,31 +168,47 @@ def _own_redis_server(binary: str) -> tuple[subprocess.Popen[bytes], str]:
 
 @contextmanager
 def private_redis(
-    *, prefer_binary: bool = True, on_exit: Callable[[int], None] | None = None
+    *,
+    prefer_binary: bool = True,
+    on_exit: Callable[[int], None] | None = None,
+    state_dir: Path | None = None,
 ) -> Iterator[str]:
     """A Redis only this process knows about; yields its URL.
 
     ``on_exit(returncode)`` is called (from a watcher thread) if the ``redis-server`` dies while the context is
-    still open: everything stored is gone with it, so the caller should stop rather than carry on.
+    still open: everything not yet on disk is gone with it, so the caller should stop rather than carry on.
+    ``state_dir``: keep the data there (an append-only file, locked against a second server), and find it there
+    when started again; fakeredis, the fallback, keeps nothing and says so.
+
+    Raises
+    ------
+    StateInUse
+        When another server keeps its state in ``state_dir``.
     """
     binary = shutil.which("redis-server") if prefer_binary else None
     if binary:
-        proc, url = _own_redis_server(binary)
-        closing = threading.Event()
+        with ExitStack() as stack:
+            lock = () if state_dir is None else (stack.enter_context(_locked(state_dir)),)
+            proc, url = _own_redis_server(binary, state_dir, lock)
+            closing = threading.Event()
 
-        def watch() -> None:
-            code = proc.wait()
-            if not closing.is_set() and on_exit is not None:
-                on_exit(code)
+            def watch() -> None:
+                code = proc.wait()
+                if not closing.is_set() and on_exit is not None:
+                    on_exit(code)
 
-        try:
-            logger.info("embedded redis-server on %s", url)
-            threading.Thread(target=watch, name="redis-watch", daemon=True).start()
-            yield url
-        finally:
-            closing.set()
-            _stop(proc)
+            try:
+                logger.info("embedded redis-server on %s", url)
+                threading.Thread(target=watch, name="redis-watch", daemon=True).start()
+                yield url
+            finally:
+                closing.set()
+                _stop(proc)
         return
+    if state_dir is not None:
+        logger.warning(
+            "no redis-server on this machine: the embedded fakeredis keeps nothing across restarts"
+        )
     from fakeredis import TcpFakeServer  # the fallback only: no redis-server on this machine
 
     port = free_port()

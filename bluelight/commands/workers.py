@@ -156,9 +156,23 @@ def _print_day_summary(results: Any, ds: Any) -> None:
 @embedded_url_option
 @workers_option(None)
 @click.option("--tiles", default=None, help="Map tile URL template, or 'off' (default: OpenStreetMap).")
+@click.option(
+    "--state",
+    "state",
+    default=None,
+    metavar="DIR|off",
+    help="Where the embedded Redis keeps live calls, decisions, classes and the API token across restarts "
+    "(default: BLUELIGHT_STATE, else the user's data folder; off: nothing kept).",
+)
 @data_option
 def serve(
-    host: str, port: int, url: str | None, n_workers: int | None, tiles: str | None, data_dir: Path | None
+    host: str,
+    port: int,
+    url: str | None,
+    n_workers: int | None,
+    tiles: str | None,
+    state: str | None,
+    data_dir: Path | None,
 ) -> None:
     """Run the dashboard (replay, experiments, training); Ctrl-C stops it with its Redis and workers."""
     import dataclasses
@@ -203,10 +217,12 @@ def serve(
         with ExitStack() as stack:
             redis_url = chosen_redis_url(url)
             if redis_url is None:
-                redis_url = stack.enter_context(private_redis(on_exit=redis_died))
+                state_dir = state_folder(state)
+                redis_url = stack.enter_context(private_redis(on_exit=redis_died, state_dir=state_dir))
                 n = (os.cpu_count() or 1) if n_workers is None else n_workers
                 stack.enter_context(spawn_workers(redis_url, n, data_dir=data_dir))
-                click.echo(f"embedded Redis at {redis_url} with {n} worker(s)", err=True)
+                kept = f"keeping its data in {state_dir}" if state_dir else "keeping nothing across restarts"
+                click.echo(f"embedded Redis at {redis_url} with {n} worker(s), {kept}", err=True)
             app = create_app(settings, conn=connect(redis_url), redis_url=redis_url, ds=ds)
             click.echo(f"Bluelight on http://{host}:{port}/ serving {ds.meta.label}; Ctrl-C stops", err=True)
             app.run(host=host, port=port, debug=False)
@@ -214,6 +230,18 @@ def serve(
         click.echo("stopped", err=True)
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def state_folder(state: str | None) -> Path | None:
+    """``--state``: a folder, ``off`` (None), or by default ``BLUELIGHT_STATE`` or the user's data folder's."""
+    import os
+
+    chosen = state or os.environ.get("BLUELIGHT_STATE")
+    if chosen is not None:
+        return None if chosen.lower() in ("off", "none", "") else Path(chosen).expanduser()
+    from platformdirs import user_data_path
+
+    return user_data_path("bluelight") / "redis"
 
 
 def _port_free(host: str, port: int) -> None:
