@@ -42,6 +42,7 @@ COMMANDS: dict[str, str] = {
     "closed-loop-compare": "bluelight.commands.closed_loop:closed_loop_compare_command",
     "tune-weights": "bluelight.commands.closed_loop:tune_weights_command",
     "feed": "bluelight.commands.live:feed",
+    "token": "bluelight.commands.live:token",
     "worker": "bluelight.commands.workers:worker",
     "replay": "bluelight.commands.workers:replay",
     "serve": "bluelight.commands.workers:serve",

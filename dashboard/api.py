@@ -12,7 +12,7 @@ nothing and evaluates nothing twice. Reading a call whose work was lost (a dead 
 
 from __future__ import annotations
 
-import hmac
+import hashlib
 import json
 import logging
 from typing import Any
@@ -27,7 +27,7 @@ from rq import Queue, Worker
 from core.io.geography import load_geography
 from core.live.shadow import CALL_SCHEMA, STATUS_SCHEMA, LiveInputError, parse_call, parse_status
 from dashboard.services import services
-from workers import live
+from workers import live, tokens
 from workers.queue import live_run_id, reconcile, submit_live_call
 
 __all__ = ["API_PREFIX", "MAX_BODY_BYTES", "attach_api", "openapi"]
@@ -41,6 +41,12 @@ RECONCILE_EVERY_S = 2
 
 logger = logging.getLogger(__name__)
 api = Blueprint("bluelight_api", __name__, url_prefix=API_PREFIX)
+SCOPE_OF = {
+    f"{api.name}.post_call": "ingest",
+    f"{api.name}.post_status": "ingest",
+    f"{api.name}.get_call": "read",
+}
+"""The scope each route needs besides ``admin`` (:mod:`workers.tokens`); the health check takes any valid token."""
 
 
 def _error(status: int, message: str, field: str | None = None) -> Response:
@@ -78,8 +84,19 @@ def _guard() -> Response | None:
         return None
     given = request.headers.get("Authorization", "")
     s = services()
-    if not given.startswith("Bearer ") or not hmac.compare_digest(given[7:].encode(), s.api_token().encode()):
-        return _error(401, "a valid token is needed: Authorization: Bearer <token> (BLUELIGHT_API_TOKEN)")
+    token = tokens.lookup(s.conn, given[7:], s.api_token()) if given.startswith("Bearer ") else None
+    if token is None:
+        return _error(
+            401,
+            "a valid token is needed: Authorization: Bearer <token> (`bluelight token create`, or BLUELIGHT_API_TOKEN)",
+            "Authorization",
+        )
+    if token.revoked:
+        return _error(403, f"token {token.name} was revoked", "Authorization")
+    need = SCOPE_OF.get(request.endpoint or "")
+    if need is not None and token.scope not in (need, "admin"):
+        return _error(403, f"token {token.name} has scope {token.scope}; this needs {need}", "Authorization")
+    logger.info("%s %s by token %s", request.method, request.path, token.name)
     return None
 
 
@@ -289,8 +306,29 @@ def _plain(schema: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in schema.items() if k != "$schema"}
 
 
-def attach_api(server: Flask, rate_limit: str) -> None:
-    """Register the API on the app's Flask server, rate-limited per client address (``rate_limit``, e.g. 200/second)."""
-    limiter = Limiter(get_remote_address, app=server, storage_uri="memory://", default_limits=[])
-    limiter.limit(rate_limit)(api)
+def _token_key() -> str:
+    """Whose request it is, for the limit: a digest of its bearer token (never the token), or its address."""
+    given = request.headers.get("Authorization", "")
+    if given.startswith("Bearer ") and len(given) > 7:
+        return "token:" + hashlib.sha256(given[7:].encode()).hexdigest()[:16]
+    return "address:" + get_remote_address()
+
+
+def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -> None:
+    """Register the API on the app's Flask server, rate-limited per client address and per token.
+
+    ``rate_limit`` (e.g. ``200/second``) holds for each address and for each token. The counts are kept in
+    ``storage_uri``, the app's own Redis, so that every web process of one Redis (gunicorn's) shares them; should
+    that Redis be unreachable, each process counts in memory meanwhile rather than refuse.
+    """
+    limiter = Limiter(
+        get_remote_address,
+        app=server,
+        storage_uri=storage_uri,
+        default_limits=[],
+        in_memory_fallback_enabled=True,
+        key_prefix="bluelight:limits",
+    )
+    limiter.limit(rate_limit, key_func=get_remote_address)(api)
+    limiter.limit(rate_limit, key_func=_token_key)(api)
     server.register_blueprint(api)
