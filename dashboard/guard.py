@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from dash import Dash
-from flask import Response, jsonify, request
+from flask import Flask, Response, jsonify, request
 
 __all__ = ["UPDATE_PATH", "attach_guard", "callback_problem"]
 
@@ -22,7 +22,6 @@ UPDATE_PATH = "/_dash-update-component"
 def attach_guard(app: Dash) -> None:
     """Check every request to ``app``'s callback endpoint (:func:`callback_problem`) before Dash does."""
 
-    @app.server.before_request
     def check() -> tuple[Response, int] | None:
         if request.method != "POST" or not request.path.endswith(UPDATE_PATH):
             return None
@@ -31,6 +30,9 @@ def attach_guard(app: Dash) -> None:
             return None
         message, field = problem
         return jsonify(error=message, field=field), 400
+
+    server: Flask = app.server
+    server.before_request(check)
 
 
 def _is_ref(value: Any) -> bool:
