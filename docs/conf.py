@@ -158,9 +158,13 @@ def _performance_table() -> None:
 
 def _skip_foreign(app: object, what: str, name: str, obj: object, skip: bool, options: object) -> bool | None:
     """Skip what a module imported from another project (scipy's ``cKDTree``, say): it is theirs to document."""
+    import types
+
     home = getattr(obj, "__module__", None) or ""
     if isinstance(obj, type) and not home.startswith(PACKAGES):
         return True
+    if isinstance(obj, types.GenericAlias) and obj.__origin__ in (dict, list, tuple):
+        return True  # an alias such as dict[str, Any], which autodoc cannot sign
     return None
 
 

@@ -86,10 +86,8 @@ def through_workers(
 ) -> Mapper:
     """The :data:`~core.simulation.sweep.Mapper` that makes each item a job for the workers on ``queue``; waits for all.
 
-    Raises (from the mapper)
-    ------
-    SweepFailed
-        When an item failed for good (the reason its job gave) or the sweep is not done within ``timeout_s``.
+    The mapper raises :class:`SweepFailed` when an item failed for good (the reason its job gave) or the sweep is
+    not done within ``timeout_s``.
     """
 
     def run_sweep(kind: str, items: Sequence[Item]) -> list[Result]:

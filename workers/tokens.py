@@ -29,6 +29,7 @@ from core.errors import BluelightError, ConfigError
 __all__ = ["BOOTSTRAP", "SCOPES", "Token", "TokenExists", "create", "digest", "lookup", "revoke", "tokens"]
 
 SCOPES = ("ingest", "read", "admin")
+"""What a token may do (module docstring)."""
 BOOTSTRAP = "bootstrap"
 """The name of the environment's (or the generated) token, an admin one."""
 _TOKENS, _DIGESTS = "bluelight:tokens", "bluelight:token-digests"
@@ -107,8 +108,8 @@ def revoke(conn: Redis, name: str) -> bool:
 def lookup(conn: Redis, token: str, bootstrap: str | None = None) -> Token | None:
     """The stored token ``token`` is, or the bootstrap admin token; None for an unknown one.
 
-    Compared in constant time: the bootstrap token with :func:`hmac.compare_digest`, a stored one by its digest
-    (which an attacker cannot steer), then its stored digest again with :func:`hmac.compare_digest`.
+    Compared in constant time: the bootstrap token with ``hmac.compare_digest``, a stored one by its digest
+    (which an attacker cannot steer), then its stored digest again with ``hmac.compare_digest``.
     """
     if bootstrap is not None and hmac.compare_digest(token.encode(), bootstrap.encode()):
         return Token(BOOTSTRAP, "admin", 0.0)

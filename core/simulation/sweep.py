@@ -14,18 +14,18 @@ from __future__ import annotations
 import importlib
 import json
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TypeAlias
 
 from core.errors import ConfigError
 from core.routing.engine import RoutingEngine
 
 __all__ = ["KINDS", "Item", "Mapper", "Result", "check_kind", "in_process", "run_item"]
 
-Item = dict[str, Any]
+Item: TypeAlias = dict[str, Any]
 """One simulation's inputs, plain JSON data; its ``label`` says what it is (in a progress bar, say)."""
-Result = dict[str, Any]
+Result: TypeAlias = dict[str, Any]
 """One simulation's outputs, plain JSON data."""
-Mapper = Callable[[str, Sequence[Item]], list[Result]]
+Mapper: TypeAlias = Callable[[str, Sequence[Item]], list[Result]]
 """Runs a sweep: ``(kind, items) -> results``, one per item and in the items' order."""
 
 KINDS = {
