@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import pandas as pd
@@ -23,9 +24,11 @@ from flask_limiter import Limiter
 from flask_limiter.util import get_remote_address
 from redis.exceptions import RedisError
 from rq import Queue, Worker
+from werkzeug.exceptions import MethodNotAllowed, NotFound
+from werkzeug.routing import Map, Rule
 
 from core.io.geography import load_geography
-from core.live.shadow import CALL_SCHEMA, STATUS_SCHEMA, LiveInputError, parse_call, parse_status
+from core.live.shadow import CALL_SCHEMA, ID_PATTERN, STATUS_SCHEMA, LiveInputError, parse_call, parse_status
 from dashboard.services import services
 from workers import live, tokens
 from workers.queue import live_run_id, reconcile, submit_live_call
@@ -100,6 +103,15 @@ def _guard() -> Response | None:
     return None
 
 
+@api.after_request
+def _allow(response: Response) -> Response:
+    """``Allow`` lists what the route serves: Werkzeug's own would add the methods of Dash's catch-all page route."""
+    rule = request.url_rule
+    if request.method == "OPTIONS" and rule is not None and rule.methods is not None:
+        response.headers["Allow"] = ", ".join(sorted(rule.methods))
+    return response
+
+
 def _refused(status: int, message: str, field: str) -> Response:
     """A refusal of an authenticated request, also kept for the live page (:func:`workers.live.record_problem`)."""
     try:
@@ -111,7 +123,7 @@ def _refused(status: int, message: str, field: str) -> Response:
 
 @api.errorhandler(LiveInputError)
 def _bad_input(err: LiveInputError) -> Response:
-    return _refused(400, str(err), err.field)
+    return _refused(err.status, str(err), err.field)
 
 
 @api.errorhandler(413)
@@ -223,12 +235,39 @@ def health() -> Response:
 @api.get("/openapi.json")
 def openapi_description() -> Response:
     """The API's OpenAPI 3.1 description (no token needed)."""
-    return _json(200, openapi())
+    return _json(200, openapi(_examples()))
 
 
-def openapi() -> dict[str, Any]:
-    """The OpenAPI 3.1 description, with the very schemas the bodies are checked against."""
-    error = {"type": "object", "properties": {"error": {"type": "string"}, "field": {"type": "string"}}}
+def _examples() -> dict[str, Any]:
+    """A call and a status the server takes (the description's examples, where a client or a fuzzer starts).
+
+    The served data set's first Category A call's time and place, and its first vehicle.
+    """
+    s = services()
+    inc = s.ds.incidents
+    first = inc[inc["category"].isin(["red1", "red2"])].sort_values("call_time").iloc[0]
+    when = first.call_time.tz_convert("UTC").isoformat()
+    return {
+        "Call": {
+            "incident_id": "EXAMPLE-1",
+            "call_time": when,
+            "lat": round(float(first.lat), 6),
+            "lon": round(float(first.lon), 6),
+            "category": str(first.category),
+        },
+        "Status": {"time": when, "status": "off_duty"},
+        "vehicle_id": sorted(s.fleet_ids)[0],
+    }
+
+
+def openapi(examples: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The OpenAPI 3.1 description, with the very schemas the bodies are checked against (and ``examples``)."""
+    examples = examples or {}
+    error = {
+        "type": "object",
+        "required": ["error"],
+        "properties": {"error": {"type": "string"}, "field": {"type": "string"}},
+    }
 
     refused = {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}
 
@@ -239,10 +278,10 @@ def openapi() -> dict[str, Any]:
         return out
 
     def body(name: str) -> dict[str, Any]:
-        return {
-            "required": True,
-            "content": {"application/json": {"schema": {"$ref": f"#/components/schemas/{name}"}}},
-        }
+        content: dict[str, Any] = {"schema": {"$ref": f"#/components/schemas/{name}"}}
+        if name in examples:
+            content["example"] = examples[name]
+        return {"required": True, "content": {"application/json": content}}
 
     return {
         "openapi": "3.1.0",
@@ -255,46 +294,95 @@ def openapi() -> dict[str, Any]:
         "paths": {
             "/calls": {
                 "post": {
-                    "summary": "Take a call",
+                    "operationId": "postCall",
+                    "summary": "Take a call (scope ingest)",
                     "requestBody": body("Call"),
-                    "responses": answers("202", 400, 401, 409, 413, 429),
+                    "responses": {
+                        **answers("202", 400, 401, 403, 409, 413, 422, 429),
+                        "202": {
+                            "description": "taken; its recommendation follows at the URL given",
+                            "content": {
+                                "application/json": {"schema": {"$ref": "#/components/schemas/Taken"}}
+                            },
+                            "links": {
+                                "GetCall": {
+                                    "operationId": "getCall",
+                                    "parameters": {"incident_id": "$response.body#/incident_id"},
+                                }
+                            },
+                        },
+                    },
                 }
             },
             "/vehicles/{vehicle_id}/status": {
                 "post": {
-                    "summary": "Take a vehicle's status",
+                    "operationId": "postStatus",
+                    "summary": "Take a vehicle's status (scope ingest)",
                     "requestBody": body("Status"),
                     "parameters": [
-                        {"name": "vehicle_id", "in": "path", "required": True, "schema": {"type": "string"}}
+                        {
+                            "name": "vehicle_id",
+                            "in": "path",
+                            "required": True,
+                            "schema": {"type": "string", "maxLength": 40},
+                            **({"example": examples["vehicle_id"]} if "vehicle_id" in examples else {}),
+                        }
                     ],
-                    "responses": answers("202", 400, 401, 413, 429),
+                    "responses": answers("202", 400, 401, 403, 413, 422, 429),
                 }
             },
             "/calls/{incident_id}": {
                 "get": {
-                    "summary": "A call and its recommendation once ready",
+                    "operationId": "getCall",
+                    "summary": "A call and its recommendation once ready (scope read)",
                     "parameters": [
-                        {"name": "incident_id", "in": "path", "required": True, "schema": {"type": "string"}}
+                        {
+                            "name": "incident_id",
+                            "in": "path",
+                            "required": True,
+                            "schema": {"type": "string", "pattern": ID_PATTERN},
+                        }
                     ],
-                    "responses": answers("200", 401, 404, 429),
+                    "responses": answers("200", 401, 403, 404, 429),
                 }
             },
             "/health": {
-                "get": {"summary": "Redis, workers and queue depth", "responses": answers("200", 401, 503)}
+                "get": {
+                    "operationId": "health",
+                    "summary": "Redis, workers and queue depth (any token)",
+                    "responses": answers("200", 401, 403, 429, 503),
+                }
             },
         },
         "servers": [{"url": API_PREFIX}],
         "components": {
             "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}},
-            "schemas": {"Call": _plain(CALL_SCHEMA), "Status": _plain(STATUS_SCHEMA), "Error": error},
+            "schemas": {
+                "Call": _plain(CALL_SCHEMA),
+                "Status": _plain(STATUS_SCHEMA),
+                "Error": error,
+                "Taken": {
+                    "type": "object",
+                    "required": ["incident_id", "url"],
+                    "properties": {
+                        "incident_id": {"type": "string"},
+                        "url": {"type": "string"},
+                        "new": {"type": "boolean"},
+                        "run_id": {"type": "string"},
+                    },
+                },
+            },
         },
     }
 
 
 _STATUS_TEXT = {
-    400: "a field is missing or wrong (the answer names it)",
+    400: "the body breaks its schema (the answer names the field)",
     401: "no valid token",
+    403: "the token lacks the scope this needs, or was revoked (the answer says which)",
     404: "no such call",
+    422: "the body keeps to its schema but cannot be taken here: a time far from now and from the data set, a place "
+    "outside London's boroughs, a vehicle not in the fleet (the answer names the field)",
     409: "the incident id was taken with other content",
     413: "the body is too large",
     429: "too many requests",
@@ -312,6 +400,38 @@ def _token_key() -> str:
     if given.startswith("Bearer ") and len(given) > 7:
         return "token:" + hashlib.sha256(given[7:].encode()).hexdigest()[:16]
     return "address:" + get_remote_address()
+
+
+def _api_only(server: Flask) -> Callable[[], Response | None]:
+    """A check that a request under the API's prefix is one of its routes: 405 with their ``Allow``, else 404.
+
+    Without it, a method the API does not serve reaches Dash's catch-all page route and gets a page (200).
+    """
+    routes = Map(
+        [
+            Rule(r.rule, methods=r.methods, endpoint=r.endpoint)
+            for r in server.url_map.iter_rules()
+            if r.endpoint.startswith(f"{api.name}.")
+        ]
+    ).bind("")
+
+    def check() -> Response | None:
+        if not request.path.startswith(f"{API_PREFIX}/") or (request.endpoint or "").startswith(
+            f"{api.name}."
+        ):
+            return None
+        try:
+            routes.match(request.path, method=request.method)
+        except MethodNotAllowed as err:
+            allowed = sorted(err.valid_methods or [])
+            answer = _error(405, f"{request.method} is not served here: {', '.join(allowed)}")
+            answer.headers["Allow"] = ", ".join(allowed)
+            return answer
+        except NotFound:
+            return _error(404, f"no API route {request.path}")
+        return None
+
+    return check
 
 
 def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -> None:
@@ -332,3 +452,4 @@ def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -
     limiter.limit(rate_limit, key_func=get_remote_address)(api)
     limiter.limit(rate_limit, key_func=_token_key)(api)
     server.register_blueprint(api)
+    server.before_request(_api_only(server))

@@ -53,10 +53,29 @@ VEHICLE_STATUSES = ("available", "dispatched", "on_scene", "conveying", "at_hosp
 ID_PATTERN = "^[A-Za-z0-9_.:-]{1,64}$"
 """Incident and vehicle ids: they appear in URLs and Redis keys."""
 _COORDS = {
-    "lat": {"type": "number", "minimum": -90, "maximum": 90},
-    "lon": {"type": "number", "minimum": -180, "maximum": 180},
-    "easting": {"type": "number"},
-    "northing": {"type": "number"},
+    "lat": {"type": "number", "minimum": 51.25, "maximum": 51.72, "description": "WGS84; London's box"},
+    "lon": {"type": "number", "minimum": -0.52, "maximum": 0.35, "description": "WGS84; London's box"},
+    "easting": {
+        "type": "number",
+        "minimum": 500_000,
+        "maximum": 565_000,
+        "description": "British National Grid, m",
+    },
+    "northing": {
+        "type": "number",
+        "minimum": 150_000,
+        "maximum": 205_000,
+        "description": "British National Grid, m",
+    },
+}
+"""A place: the box around Greater London (a place inside it but outside London's boroughs is a 422)."""
+_PAIRS = {"lat": ["lon"], "lon": ["lat"], "easting": ["northing"], "northing": ["easting"]}
+_A_PLACE = {"anyOf": [{"required": ["lat", "lon"]}, {"required": ["easting", "northing"]}]}
+_TIME = {
+    "type": "string",
+    "format": "date-time",
+    "description": "ISO 8601 with its UTC offset, about now or inside the data set served (else 422)",
+    "maxLength": 40,
 }
 CALL_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -66,11 +85,13 @@ CALL_SCHEMA: dict[str, Any] = {
     "additionalProperties": False,
     "properties": {
         "incident_id": {"type": "string", "pattern": ID_PATTERN},
-        "call_time": {"type": "string", "description": "ISO 8601 with its UTC offset", "maxLength": 40},
+        "call_time": _TIME,
         **_COORDS,
         "category": {"type": "string", "enum": [c.value for c in Category]},
         "chief_complaint": {"type": ["string", "null"], "maxLength": 200},
     },
+    "dependentRequired": _PAIRS,
+    **_A_PLACE,
     "description": "The place is lat and lon (WGS84), or easting and northing (British National Grid, metres).",
 }
 """The JSON Schema of a call (``POST /api/v1/calls``), served in the API's OpenAPI description."""
@@ -81,10 +102,13 @@ STATUS_SCHEMA: dict[str, Any] = {
     "required": ["time", "status"],
     "additionalProperties": False,
     "properties": {
-        "time": {"type": "string", "description": "ISO 8601 with its UTC offset", "maxLength": 40},
+        "time": _TIME,
         "status": {"type": "string", "enum": list(VEHICLE_STATUSES)},
         **_COORDS,
     },
+    "dependentRequired": _PAIRS,
+    "if": {"properties": {"status": {"const": "available"}}, "required": ["status"]},
+    "then": _A_PLACE,
     "description": "An available vehicle must say where it is (lat and lon, or easting and northing).",
 }
 """The JSON Schema of a status update (``POST /api/v1/vehicles/{id}/status``)."""
@@ -93,11 +117,16 @@ _STATUS = Draft202012Validator(STATUS_SCHEMA)
 
 
 class LiveInputError(DataError):
-    """A live call or status that cannot be taken; ``field`` names what is wrong (the API's 400)."""
+    """A live call or status that cannot be taken; ``field`` names what is wrong.
 
-    def __init__(self, field: str, msg: str) -> None:
+    ``status``: 400 where the body breaks its schema, 422 where it keeps to it but cannot be taken here (a time
+    far from now and from the data set, a place outside London's boroughs, a vehicle not in the fleet).
+    """
+
+    def __init__(self, field: str, msg: str, *, status: int = 400) -> None:
         super().__init__(f"{field}: {msg}")
         self.field = field
+        self.status = status
 
 
 @dataclass(frozen=True)
@@ -126,7 +155,7 @@ class TimeWindow:
                 f"{when.isoformat()} is neither within {self.past_s / 3600:g} h of now ({now:%Y-%m-%d %H:%M} UTC) "
                 f"nor inside the data set served ({self.first:%Y-%m-%d} to {self.last:%Y-%m-%d})"
             )
-            raise LiveInputError(field, msg)
+            raise LiveInputError(field, msg, status=422)
 
 
 @dataclass(frozen=True)
@@ -201,13 +230,35 @@ def _field_of(err: ValidationError) -> str:
     if err.validator == "additionalProperties" and isinstance(err.instance, dict):
         extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
         return str(extra[0]) if extra else "body"
+    if err.validator == "dependentRequired" and isinstance(err.instance, dict):
+        missing = [
+            d
+            for k, ds in err.validator_value.items()
+            if k in err.instance
+            for d in ds
+            if d not in err.instance
+        ]
+        return str(missing[0]) if missing else "body"
+    if err.validator == "anyOf":  # the place rule, the only anyOf
+        return "lat"
     return "body"
+
+
+def _message_of(err: ValidationError) -> str:
+    """The schema error in the words of the rule it broke (a place's two halves, a place at all)."""
+    if err.validator == "dependentRequired":
+        field = _field_of(err)
+        other = next((k for k, ds in _PAIRS.items() if field in ds and k in err.instance), "")
+        return f"give both {other} and {field}"
+    if err.validator == "anyOf":
+        return "no place: give lat and lon, or easting and northing"
+    return str(err.message)
 
 
 def _check_schema(validator: Draft202012Validator, payload: object) -> dict[str, Any]:
     errors = sorted(validator.iter_errors(payload), key=lambda e: (str(list(e.absolute_path)), e.message))
     if errors:
-        raise LiveInputError(_field_of(errors[0]), errors[0].message)
+        raise LiveInputError(_field_of(errors[0]), _message_of(errors[0]))
     assert isinstance(payload, dict)  # the schema says "object"
     return payload
 
@@ -216,11 +267,12 @@ def _time(text: str, field: str, window: TimeWindow, now: pd.Timestamp) -> pd.Ti
     try:
         when = pd.Timestamp(text)
     except (ValueError, TypeError, OverflowError) as err:
-        raise LiveInputError(field, f"{text!r} is not an ISO 8601 time ({err})") from err
+        raise LiveInputError(field, f"{text!r} is not an ISO 8601 time ({err})", status=422) from err
     if pd.isna(when):
-        raise LiveInputError(field, f"{text!r} is not a time")
+        raise LiveInputError(field, f"{text!r} is not a time", status=422)
     if when.tzinfo is None:
-        raise LiveInputError(field, f"{text!r} has no UTC offset (write 2016-01-04T09:30:00Z or +00:00)")
+        msg = f"{text!r} has no UTC offset (write 2016-01-04T09:30:00Z or +00:00)"
+        raise LiveInputError(field, msg, status=422)
     when = when.tz_convert("UTC")
     window.check(when, field, now)
     return when
@@ -247,7 +299,7 @@ def _place(
         return float("nan"), float("nan"), None
     ccg = geography.ccg_of([lat], [lon])[0]
     if ccg is None:
-        raise LiveInputError(named, f"({lat:.5f}, {lon:.5f}) is outside London")
+        raise LiveInputError(named, f"({lat:.5f}, {lon:.5f}) is outside London", status=422)
     return lat, lon, ccg
 
 
@@ -282,7 +334,7 @@ def parse_status(
         As :func:`parse_call`; ``vehicle_id`` for a vehicle not in the fleet.
     """
     if vehicle_id not in fleet:
-        raise LiveInputError("vehicle_id", f"{vehicle_id!r} is not a vehicle of the fleet served")
+        raise LiveInputError("vehicle_id", f"{vehicle_id!r} is not a vehicle of the fleet served", status=422)
     body = _check_schema(_STATUS, payload)
     when = _time(body["time"], "time", window, now)
     lat, lon, _ = _place(body, geography, required=body["status"] == "available")

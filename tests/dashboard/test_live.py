@@ -117,20 +117,26 @@ def test_the_fleet_is_what_the_vehicles_reported(
 
 
 @pytest.mark.parametrize(
-    ("body", "field"),
+    ("body", "field", "status"),
     [
-        ({"category": "purple"}, "category"),
-        ({"lat": 53.48, "lon": -2.24}, "lat"),
-        ({"call_time": "1999-01-01T00:00:00Z"}, "call_time"),
-        ({"incident_id": None}, "incident_id"),
+        ({"category": "purple"}, "category", 400),
+        ({"lat": 53.48, "lon": -2.24}, "lat", 400),  # Manchester: outside London's box, the schema's
+        ({"lon": None}, "lon", 400),  # half a place
+        ({"lat": 51.30, "lon": 0.30}, "lat", 422),  # inside the box, outside the boroughs (Kent)
+        ({"call_time": "1999-01-01T00:00:00Z"}, "call_time", 422),  # a date-time, far from now and the data
+        ({"incident_id": None}, "incident_id", 400),
     ],
 )
-def test_a_bad_call_is_a_400_naming_the_field(
-    client: FlaskClient, demo: Dataset, body: dict[str, Any], field: str
+def test_a_bad_call_is_refused_naming_the_field(
+    client: FlaskClient, demo: Dataset, body: dict[str, Any], field: str, status: int
 ) -> None:
+    """400 for a body that breaks the schema, 422 for one that keeps to it but cannot be taken (both documented)."""
     payload = {k: v for k, v in a_call(demo, 400, **body).items() if v is not None}
     answer = client.post("/api/v1/calls", json=payload)
-    assert answer.status_code == 400 and answer.get_json()["field"] == field, answer.get_json()
+    assert answer.status_code == status and answer.get_json()["field"] == field, answer.get_json()
+    assert (
+        str(status) in client.get("/api/v1/openapi.json").get_json()["paths"]["/calls"]["post"]["responses"]
+    )
 
 
 def test_malformed_json_a_stranger_vehicle_and_a_huge_body_are_refused(client: FlaskClient) -> None:
@@ -141,7 +147,10 @@ def test_malformed_json_a_stranger_vehicle_and_a_huge_body_are_refused(client: F
     who = client.post(
         "/api/v1/vehicles/NOT-OURS/status", json={"time": "2016-01-05T08:00:00Z", "status": "off_duty"}
     )
-    assert who.status_code == 400 and who.get_json()["field"] == "vehicle_id"
+    assert who.status_code == 422 and who.get_json()["field"] == "vehicle_id"
+    wrong = client.get("/api/v1/calls")  # a method the route does not serve: 405 and what it does serve
+    assert wrong.status_code == 405 and wrong.headers["Allow"] == "OPTIONS, POST"
+    assert client.options("/api/v1/calls").headers["Allow"] == "OPTIONS, POST"
     huge = client.post("/api/v1/calls", data="x" * 1_000_000, content_type="application/json")
     assert huge.status_code == 413
     assert client.get("/api/v1/calls/never-sent").status_code == 404

@@ -71,27 +71,30 @@ def test_a_call_may_give_british_national_grid() -> None:
 
 
 @pytest.mark.parametrize(
-    ("change", "field", "words"),
+    ("change", "field", "words", "status"),
     [
-        ({"category": None}, "category", "required"),
-        ({"category": "red9"}, "category", "is not one of"),
-        ({"incident_id": "has space"}, "incident_id", "does not match"),
-        ({"lat": 52.5}, "lat", "outside London"),
-        ({"lon": None}, "lon", "give both lat and lon"),
-        ({"lat": None, "lon": None}, "lat", "no place"),
-        ({"lat": "51.5"}, "lat", "not of type"),
-        ({"call_time": "2019-06-01T10:00:00Z"}, "call_time", "neither within"),
-        ({"call_time": "2027-01-01T10:00:00Z"}, "call_time", "neither within"),
-        ({"call_time": "2016-01-05T08:30:00"}, "call_time", "no UTC offset"),
-        ({"call_time": "yesterday"}, "call_time", "not an ISO 8601 time"),
-        ({"colour": "red"}, "colour", "Additional properties"),
+        ({"category": None}, "category", "required", 400),
+        ({"category": "red9"}, "category", "is not one of", 400),
+        ({"incident_id": "has space"}, "incident_id", "does not match", 400),
+        ({"lat": 52.5}, "lat", "greater than the maximum of 51.72", 400),  # outside London's box
+        ({"lat": 51.30, "lon": 0.30}, "lat", "outside London", 422),  # in the box, not in a borough
+        ({"lon": None}, "lon", "give both lat and lon", 400),
+        ({"lat": None, "lon": None}, "lat", "no place", 400),
+        ({"lat": "51.5"}, "lat", "not of type", 400),
+        ({"call_time": "2019-06-01T10:00:00Z"}, "call_time", "neither within", 422),
+        ({"call_time": "2027-01-01T10:00:00Z"}, "call_time", "neither within", 422),
+        ({"call_time": "2016-01-05T08:30:00"}, "call_time", "no UTC offset", 422),
+        ({"call_time": "yesterday"}, "call_time", "not an ISO 8601 time", 422),
+        ({"colour": "red"}, "colour", "Additional properties", 400),
     ],
 )
-def test_a_bad_call_names_its_field(change: dict[str, Any], field: str, words: str) -> None:
+def test_a_bad_call_names_its_field(change: dict[str, Any], field: str, words: str, status: int) -> None:
+    """400 where the call breaks its schema, 422 where it keeps to it but cannot be taken."""
     body = {k: v for k, v in {**GOOD, **change}.items() if v is not None}
     with pytest.raises(LiveInputError) as err:
         call(body)
     assert err.value.field == field and words in str(err.value), str(err.value)
+    assert err.value.status == status
 
 
 def test_now_is_accepted_as_well_as_the_data_sets_days() -> None:
