@@ -1,6 +1,6 @@
 """Dashboard benchmark in a real browser (headless Chromium): prints what it measured against the targets.
 
-    python bench/bench_dashboard.py [--date 2016-01-05] [--loads 5] [--selections 40] [--play-s 20]
+    python bench/bench_dashboard.py [--date DAY] [--loads 5] [--selections 40] [--play-s 20]
 
 A full synthetic day of all London, evaluated by 2 real workers first (so every call's result is computed):
 
@@ -17,12 +17,12 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from datetime import date
+from datetime import date, timedelta
 from typing import Any
 
 import numpy as np
 
-from core.io import bundled_demo_path, read_dataset
+from core.io import bundled_demo_path, bundled_demo_start, read_dataset
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.headless import browser, serve_in_thread
@@ -107,7 +107,9 @@ def select_times(driver: Any, n: int, poll_s: float) -> tuple[list[float], list[
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--date", type=date.fromisoformat, default=date(2016, 1, 5))
+    ap.add_argument(
+        "--date", type=date.fromisoformat, default=bundled_demo_start() + timedelta(days=1)
+    )  # the bundled demo week's second day (the demo week is chosen by a rule, its dates may change)
     ap.add_argument("--loads", type=int, default=5)
     ap.add_argument("--selections", type=int, default=40)
     ap.add_argument("--play-s", type=float, default=20.0)

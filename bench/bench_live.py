@@ -1,6 +1,6 @@
 """Live-mode benchmark: a recorded day fed into the API at 10x, through 2 real workers; prints what it measured.
 
-    python bench/bench_live.py [--data DIR] [--date 2016-01-05] [--from 8] [--hours 1] [--speed 10] [--browser]
+    python bench/bench_live.py [--data DIR] [--date DAY] [--from 8] [--hours 1] [--speed 10] [--browser]
 
 A private redis-server, 2 ``bluelight worker`` processes and ``bluelight serve`` (the real web process, Flask's
 threaded server) are started; ``bluelight.feed.play`` then sends the day's calls and vehicle statuses at ``speed``
@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import time
 from contextlib import ExitStack
-from datetime import date
+from datetime import date, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,7 @@ from rq import Worker
 from selenium.webdriver.support.ui import WebDriverWait
 
 from bluelight.feed import play, timeline
-from core.io import read_dataset
+from core.io import bundled_demo_start, read_dataset
 from core.io.dataset import bundled_demo_path
 from dashboard import ids
 from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser
@@ -38,7 +38,9 @@ TOKEN = "bench-live-token"
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=bundled_demo_path())
-    ap.add_argument("--date", type=date.fromisoformat, default=date(2016, 1, 5))
+    ap.add_argument(
+        "--date", type=date.fromisoformat, default=bundled_demo_start() + timedelta(days=1)
+    )  # the bundled demo week's second day (the demo week is chosen by a rule, its dates may change)
     ap.add_argument("--from", dest="start_hour", type=float, default=8.0)
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--speed", type=float, default=10.0)

@@ -1,6 +1,6 @@
 """Workers benchmark: real rq workers on a private redis-server; prints what it measured against the targets.
 
-    python bench/bench_workers.py [--data DIR] [--year-data DIR] [--date 2016-01-05]
+    python bench/bench_workers.py [--data DIR] [--year-data DIR] [--date DAY]
 
 1. A whole day of calls (the demo day's full volume) through 2 warm workers (started, data loaded, the day's
    routes not yet made): submission to last result, in the default chunks (target <= 1 s, issue 16) and with one
@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from datetime import date
+from datetime import date, timedelta
 from pathlib import Path
 
 from core.clock import LONDON_TZ
-from core.io import read_dataset
+from core.io import bundled_demo_start, read_dataset
 from core.io.dataset import bundled_demo_path
 from core.records.categories import CATEGORY_A
 from results import write_result
@@ -48,7 +48,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=bundled_demo_path())
     ap.add_argument("--year-data", type=Path, default=None)
-    ap.add_argument("--date", type=date.fromisoformat, default=date(2016, 1, 5))
+    ap.add_argument(
+        "--date", type=date.fromisoformat, default=bundled_demo_start() + timedelta(days=1)
+    )  # the bundled demo week's second day (the demo week is chosen by a rule, its dates may change)
     args = ap.parse_args()
     ds = read_dataset(args.data)
     fingerprint = ds.fingerprint()
