@@ -30,6 +30,21 @@ DEMO_START = bundled_demo_start()
 """The bundled demo week's Monday (chosen by the median-week rule, not fixed): tests name its days from it."""
 
 
+def api_status(port: int, token: str, path: str = "/api/v1/health") -> int:
+    """The HTTP status a web process on 127.0.0.1:``port`` answers a GET of ``path`` with this bearer token."""
+    import urllib.error
+    import urllib.request
+
+    ask = urllib.request.Request(
+        f"http://127.0.0.1:{port}{path}", headers={"Authorization": f"Bearer {token}"}
+    )
+    try:
+        with urllib.request.urlopen(ask, timeout=10) as answer:
+            return int(answer.status)
+    except urllib.error.HTTPError as err:
+        return int(err.code)
+
+
 def demo_day(k: int) -> date:
     """Day ``k`` of the bundled demo week (0: its Monday)."""
     return DEMO_START + timedelta(days=k)

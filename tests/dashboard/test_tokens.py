@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import urllib.error
-import urllib.request
 import uuid
 
 import pytest
@@ -13,6 +11,7 @@ from redis import Redis
 from core.errors import ConfigError
 from core.records.incidents import Dataset
 from tests.cli.runner import run
+from tests.conftest import api_status
 from workers import live, tokens
 from workers.queue import connect
 
@@ -91,20 +90,10 @@ def test_a_token_revoked_is_refused_at_once_by_every_web_process(redis_url: str)
     token = token.strip()
     ports = free_port(), free_port()
 
-    def health(port: int) -> int:
-        ask = urllib.request.Request(
-            f"http://127.0.0.1:{port}/api/v1/health", headers={"Authorization": f"Bearer {token}"}
-        )
-        try:
-            with urllib.request.urlopen(ask, timeout=10) as answer:
-                return int(answer.status)
-        except urllib.error.HTTPError as err:
-            return int(err.code)
-
     with web_process(redis_url, ports[0]), web_process(redis_url, ports[1]):
-        assert all(health(p) in (200, 503) for p in ports)  # accepted (503: no worker runs)
+        assert all(api_status(p, token) in (200, 503) for p in ports)  # accepted (503: no worker runs)
         assert run("token", "revoke", "CAD-9", "--url", redis_url)[0] == 0
-        assert [health(p) for p in ports] == [403, 403]
+        assert [api_status(p, token) for p in ports] == [403, 403]
     code, listed, _ = run("token", "list", "--url", redis_url)
     assert "CAD-9" in listed and "revoked" in listed and token not in listed
     connect(redis_url).delete("bluelight:tokens", "bluelight:token-digests")
