@@ -245,7 +245,10 @@ def _examples() -> dict[str, Any]:
     """
     s = services()
     inc = s.ds.incidents
-    first = inc[inc["category"].isin(["red1", "red2"])].sort_values("call_time").iloc[0]
+    category_a = inc[inc["category"].isin(["red1", "red2"])]
+    first = category_a.iloc[
+        int(category_a["call_time"].to_numpy().argmin())
+    ]  # one pass, no sort: a year is 1.1 M rows
     when = first.call_time.tz_convert("UTC").isoformat()
     return {
         "Call": {

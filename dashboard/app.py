@@ -59,7 +59,9 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
             logger.warning("no live API token yet: Redis at %s cannot be reached (%s)", redis_url, err)
     app.server.extensions[EXTENSION] = services
     attach_api(
-        app.server, settings.api_rate_limit, redis_url if redis_url.startswith("redis://") else "memory://"
+        app.server,
+        settings.api_rate_limit,
+        redis_url if redis_url.startswith(("redis://", "rediss://")) else "memory://",
     )
     attach_guard(app)
     app.layout = shell(services)

@@ -21,6 +21,7 @@ import re
 import secrets
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from redis import Redis
 
@@ -81,7 +82,7 @@ def create(conn: Redis, name: str, scope: str) -> str:
     return token
 
 
-def _record(conn: Redis, name: str) -> dict[str, object] | None:
+def _record(conn: Redis, name: str) -> dict[str, Any] | None:
     raw = conn.hget(_TOKENS, name)
     return None if raw is None else dict(json.loads(raw))
 
@@ -121,4 +122,4 @@ def lookup(conn: Redis, token: str, bootstrap: str | None = None) -> Token | Non
     record = _record(conn, name)
     if record is None or not hmac.compare_digest(str(record["digest"]), wanted):
         return None
-    return Token(name, str(record["scope"]), float(str(record["created"])), bool(record["revoked"]))
+    return Token(name, str(record["scope"]), float(record["created"]), bool(record["revoked"]))

@@ -263,7 +263,7 @@ def _over_seeds(
             "start": first.isoformat(),
             "days": days,
             "seeds": seeds,
-            **{k: v for k, v in options.items()},
+            **options,
             "over_seeds": summary,
             "rows": table.to_dict(orient="records"),
         },
