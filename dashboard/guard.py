@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dash import Dash
+from dash import Dash, Output
 from flask import Flask, Response, jsonify, request
 
 __all__ = ["UPDATE_PATH", "attach_guard", "callback_problem"]
@@ -38,9 +38,35 @@ def attach_guard(app: Dash) -> None:
 def _is_ref(value: Any) -> bool:
     return (
         isinstance(value, dict)
-        and isinstance(value.get("id"), str)
+        and isinstance(value.get("id"), str | dict)
         and isinstance(value.get("property"), str)
     )
+
+
+def _is_wildcard(declared_id: str) -> bool:
+    """A pattern-matching id (``{"type": .., "index": ALL}``) is declared as its JSON text."""
+    return declared_id.startswith("{")
+
+
+def _matches(got: Any, want_id: str, want_property: str) -> bool:
+    """``got`` is the reference the renderer sends for the declared ``want_id.want_property``.
+
+    A pattern-matching one is one reference with a dict id (MATCH), or a list of them (ALL); Dash matches their
+    ids against the pattern itself.
+    """
+    if _is_wildcard(want_id):
+        refs = got if isinstance(got, list) else [got]
+        return all(
+            _is_ref(r) and isinstance(r["id"], dict) and r["property"].split("@")[0] == want_property
+            for r in refs
+        )
+    return _is_ref(got) and (got["id"], got["property"].split("@")[0]) == (want_id, want_property)
+
+
+def _declared_outputs(cb: dict[str, Any]) -> list[tuple[str, str]]:
+    """The callback's outputs as (id, property); a duplicate-allowed output's property loses its ``@`` suffix."""
+    declared = cb["output"] if isinstance(cb["output"], list | tuple) else [cb["output"]]
+    return [(str(o.component_id), o.component_property.split("@")[0]) for o in declared]
 
 
 def callback_problem(body: Any, callback_map: dict[str, Any]) -> tuple[str, str] | None:
@@ -58,18 +84,24 @@ def callback_problem(body: Any, callback_map: dict[str, Any]) -> tuple[str, str]
         given = body.get(field, [])
         if not isinstance(given, list) or len(given) != len(declared):
             return f"{len(declared)} {field} expected, as the callback declares", field
-        for got, want in zip(given, declared, strict=True):
-            if not _is_ref(got) or (got["id"], got["property"]) != (want["id"], want["property"]):
-                return f"not the callback's {field}: each is {{id, property, value}} in its order", field
-    outputs = body.get("outputs", [])
-    declared_outputs = cb.get("output")
-    n_outputs = len(declared_outputs) if isinstance(declared_outputs, list) else 1
-    if isinstance(outputs, dict):
-        outputs = [outputs]
-    if not isinstance(outputs, list) or (
-        outputs and (len(outputs) != n_outputs or not all(map(_is_ref, outputs)))
-    ):
-        return f"{n_outputs} outputs expected, each {{id, property}}", "outputs"
+        if not all(
+            _matches(got, want["id"], want["property"]) for got, want in zip(given, declared, strict=True)
+        ):
+            return f"not the callback's {field}: each is {{id, property, value}} in its order", field
+    if not cb.get("no_output"):
+        # Dash's fallback for a request without outputs drops what it parses, so a multi-output callback breaks.
+        declared_out = _declared_outputs(cb)
+        outputs = body.get("outputs")
+        given_out = [outputs] if isinstance(cb["output"], Output) else outputs
+        if (
+            not isinstance(given_out, list)
+            or len(given_out) != len(declared_out)
+            or not all(_matches(got, *want) for got, want in zip(given_out, declared_out, strict=True))
+        ):
+            return (
+                f"the callback's {len(declared_out)} outputs expected, each {{id, property}} in its order",
+                "outputs",
+            )
     changed = body.get("changedPropIds", [])
     if not isinstance(changed, list) or not all(isinstance(c, str) for c in changed):
         return "a list of 'id.property' texts expected", "changedPropIds"

@@ -35,11 +35,20 @@ def _request(cb_key: str, cb: dict[str, Any], values: list[Any]) -> dict[str, An
 
 def test_the_bare_malformed_requests_are_400_with_the_field(app: Dash) -> None:
     client = app.server.test_client()
+    key, cb = next(
+        (k, cb) for k, cb in app.callback_map.items() if "callback" in cb and isinstance(cb["output"], list)
+    )
+    multi = _request(key, cb, [None] * (len(cb["inputs"]) + len(cb.get("state", []))))
+    assert (
+        client.post(UPDATE_PATH, json=multi).status_code < 400
+    )  # the well-formed request itself is answered
     for body, field in (
         ({}, "output"),
         ([], "body"),
         ({"output": "no-such.children"}, "output"),
         ({"output": next(iter(app.callback_map)), "inputs": "x"}, "inputs"),
+        ({k: v for k, v in multi.items() if k != "outputs"}, "outputs"),  # Dash's own fallback broke on this
+        ({**multi, "outputs": [{**o, "id": "no-such"} for o in multi["outputs"]]}, "outputs"),
     ):
         answer = client.post(UPDATE_PATH, json=body)
         assert answer.status_code == 400 and answer.get_json()["field"] == field, (body, answer.data)
