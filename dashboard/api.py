@@ -87,7 +87,7 @@ def _guard() -> Response | None:
         return None
     given = request.headers.get("Authorization", "")
     s = services()
-    token = tokens.lookup(s.conn, given[7:], s.api_token()) if given.startswith("Bearer ") else None
+    token = tokens.lookup(s.conn, given[7:], s.bootstrap_digest()) if given.startswith("Bearer ") else None
     if token is None:
         return _error(
             401,
@@ -437,8 +437,8 @@ def _api_only(server: Flask) -> Callable[[], Response | None]:
     return check
 
 
-def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -> None:
-    """Register the API on the app's Flask server, rate-limited per client address and per token.
+def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -> Limiter:
+    """Register the API on the app's Flask server, rate-limited per client address and per token; its limiter.
 
     ``rate_limit`` (e.g. ``200/second``) holds for each address and for each token. The counts are kept in
     ``storage_uri``, the app's own Redis, so that every web process of one Redis (gunicorn's) shares them; should
@@ -456,3 +456,4 @@ def attach_api(server: Flask, rate_limit: str, storage_uri: str = "memory://") -
     limiter.limit(rate_limit, key_func=_token_key)(api)
     server.register_blueprint(api)
     server.before_request(_api_only(server))
+    return limiter

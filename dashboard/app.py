@@ -19,6 +19,7 @@ from redis.exceptions import RedisError
 
 from core.io.geography import ccg_outlines
 from core.records.incidents import Dataset
+from dashboard.access import attach_access, signed_in
 from dashboard.api import attach_api
 from dashboard.guard import attach_guard
 from dashboard.layout.map import BASEMAP_URL, CCG_URL
@@ -51,20 +52,26 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
     )
     if settings.api_token is None:
         try:
-            print(
-                f"live API token (generated; set BLUELIGHT_API_TOKEN to choose one): {services.api_token()}",
-                file=sys.stderr,
-            )
+            token = services.new_bootstrap_token()
         except RedisError as err:
             logger.warning("no live API token yet: Redis at %s cannot be reached (%s)", redis_url, err)
+        else:
+            print(
+                f"live API token (generated; set BLUELIGHT_API_TOKEN to choose one): {token}"
+                if token
+                else "live API token: the one generated and printed before (Redis keeps only its digest; "
+                "`bluelight token create` makes others)",
+                file=sys.stderr,
+            )
     app.server.extensions[EXTENSION] = services
-    attach_api(
+    limiter = attach_api(
         app.server,
         settings.api_rate_limit,
         redis_url if redis_url.startswith(("redis://", "rediss://")) else "memory://",
     )
     attach_guard(app)
-    app.layout = shell(services)
+    attach_access(app.server, limiter, secret=settings.secret_key, attempts=settings.login_attempts)
+    app.layout = (lambda: shell(services, signed_in())) if settings.login else shell(services)
     attach(app)
     outlines = json.dumps(ccg_outlines(), separators=(",", ":"))
 
@@ -74,7 +81,13 @@ def create_app(settings: DashboardSettings, *, conn: Redis, redis_url: str, ds: 
     app.server.add_url_rule(CCG_URL, "bluelight_ccgs", ccgs)
     app.server.add_url_rule(BASEMAP_URL, "bluelight_basemap", services.basemap_response)
 
-    logger.info("dashboard for %s, Redis %s, tiles %s", ds.meta.label, redis_url, settings.tile_url or "off")
+    logger.info(
+        "dashboard for %s, Redis %s, tiles %s, sign-in %s",
+        ds.meta.label,
+        redis_url,
+        settings.tile_url or "off",
+        "on" if settings.login else "off (local)",
+    )
     return app
 
 

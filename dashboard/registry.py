@@ -19,6 +19,8 @@ from typing import Any, TypeVar
 from dash import ClientsideFunction, Dash
 from werkzeug.exceptions import BadRequest
 
+from dashboard.access import requiring
+
 __all__ = ["attach", "callback", "clientside", "refusing"]
 
 logger = logging.getLogger(__name__)
@@ -29,11 +31,15 @@ _SERVER: list[tuple[tuple[Any, ...], dict[str, Any], Callable[..., Any]]] = []
 _CLIENT: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
 
 
-def callback(*args: Any, **kwargs: Any) -> Callable[[F], F]:
-    """Record a server callback (same arguments as ``dash.callback``); return the function unchanged."""
+def callback(*args: Any, role: str | None = None, **kwargs: Any) -> Callable[[F], F]:
+    """Record a server callback (same arguments as ``dash.callback``); return the function unchanged.
+
+    With ``role``, a signed-in user must have that role when the dashboard needs a sign-in
+    (:func:`dashboard.access.requiring`).
+    """
 
     def record(fn: F) -> F:
-        _SERVER.append((args, kwargs, fn))
+        _SERVER.append((args, kwargs, fn if role is None else requiring(role, fn)))
         return fn
 
     return record

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import re
 import secrets
 import threading
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ from core.study.call_detail import CallDetail, parse_detail
 from core.study.idle import IdleFleet
 from core.study.rank_check import GapRelation, bundled_relation
 from dashboard.settings import DashboardSettings
+from workers import tokens
 from workers.live import LiveRecord, read_live
 from workers.queue import (
     Run,
@@ -68,7 +70,8 @@ __all__ = ["EXTENSION", "Services", "services", "user_message"]
 EXTENSION = "bluelight"
 """Key of the :class:`Services` in ``flask.Flask.extensions``."""
 TOKEN_KEY = "bluelight:live:token"
-"""Where a generated live API token is kept."""
+"""Where the digest of a generated live API token is kept."""
+_DIGEST = re.compile(r"^[0-9a-f]{64}$")
 
 
 def user_message(err: Exception, redis_url: str) -> str:
@@ -101,23 +104,32 @@ class Services:
     _results: dict[str, tuple[int, pd.DataFrame]] = field(default_factory=dict, repr=False)
     _calls: dict[tuple[date, str, tuple[str, ...]], pd.DataFrame] = field(default_factory=dict, repr=False)
     _first_sent: pd.Series | None = field(default=None, repr=False)
-    _token: str | None = field(default=None, repr=False)
+    _digest: str | None = field(default=None, repr=False)
     _basemap: tuple[bytes, bytes] | None = field(default=None, repr=False)
     _relations: dict[str, GapRelation] = field(default_factory=dict, repr=False)
 
-    def api_token(self) -> str:
-        """The live API's token: the configured one, else the one generated once and kept in this Redis.
+    def bootstrap_digest(self) -> str | None:
+        """The digest of the bootstrap admin token: the configured one's, else the generated one's kept in Redis.
 
-        Kept in Redis, so that every web process of one Redis (gunicorn's, a restarted one) accepts the same.
+        Redis keeps only the digest, so every web process of one Redis (gunicorn's, a restarted one) accepts the
+        same token and nobody reads it there. None: no token was generated yet (Redis was away at start-up).
         """
-        if self._token is None:
+        if self._digest is None:
             if self.settings.api_token:
-                self._token = self.settings.api_token
+                self._digest = tokens.digest(self.settings.api_token)
             else:
-                self.conn.set(TOKEN_KEY, secrets.token_urlsafe(24), nx=True)
-                stored = self.conn.get(TOKEN_KEY)
-                self._token = stored.decode() if isinstance(stored, bytes) else str(stored)
-        return self._token
+                raw = self.conn.get(TOKEN_KEY)
+                kept = raw.decode() if isinstance(raw, bytes) else raw
+                if kept is not None and not _DIGEST.match(kept):  # kept in plain text by 0.x: keep its digest
+                    self.conn.set(TOKEN_KEY, tokens.digest(kept))
+                    kept = tokens.digest(kept)
+                self._digest = kept
+        return self._digest
+
+    def new_bootstrap_token(self) -> str | None:
+        """A bootstrap token made now if this Redis has none: returned to be shown once (Redis keeps its digest)."""
+        token = secrets.token_urlsafe(24)
+        return token if self.conn.set(TOKEN_KEY, tokens.digest(token), nx=True) else None
 
     @cached_property
     def live_window(self) -> TimeWindow:

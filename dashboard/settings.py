@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from dataclasses import dataclass
 
 from workers.queue import DEFAULT_QUEUE
 
-__all__ = ["OSM_ATTRIBUTION", "OSM_TILES", "DashboardSettings"]
+__all__ = ["OSM_ATTRIBUTION", "OSM_TILES", "DashboardSettings", "is_loopback"]
 
 OSM_TILES = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
 """OpenStreetMap's standard tiles, the default for real users."""
@@ -34,13 +35,20 @@ class DashboardSettings:
     """The live API's token (``BLUELIGHT_API_TOKEN``); None: one is generated and printed once."""
     api_rate_limit: str = "200/second"
     """Requests one client address may make to the live API (``BLUELIGHT_API_RATE_LIMIT``, Flask-Limiter syntax)."""
+    login: bool = False
+    """Whether the pages need a signed-in user (:mod:`dashboard.access`): on when bound to anything but loopback."""
+    secret_key: str | None = None
+    """Signs the session cookies (``BLUELIGHT_SECRET_KEY``); None: one generated once and kept in Redis."""
+    login_attempts: str = "10/minute"
+    """Sign-in attempts one address may make (Flask-Limiter syntax)."""
 
     @classmethod
     def from_env(cls) -> DashboardSettings:
         """The settings from the environment (unset: the defaults).
 
         ``BLUELIGHT_TILE_URL`` (``off`` or empty: no tiles), ``BLUELIGHT_TILE_ATTRIBUTION``, ``BLUELIGHT_QUEUE``,
-        ``BLUELIGHT_API_TOKEN`` and ``BLUELIGHT_API_RATE_LIMIT``.
+        ``BLUELIGHT_API_TOKEN``, ``BLUELIGHT_API_RATE_LIMIT`` and ``BLUELIGHT_SECRET_KEY``. Sign-in is on with
+        ``BLUELIGHT_LOGIN=on``, or when ``BLUELIGHT_HOST`` (the Procfile's bind address) is not loopback.
         """
         tiles = os.environ.get("BLUELIGHT_TILE_URL", OSM_TILES).strip()
         return cls(
@@ -49,4 +57,17 @@ class DashboardSettings:
             queue=os.environ.get("BLUELIGHT_QUEUE", DEFAULT_QUEUE),
             api_token=os.environ.get("BLUELIGHT_API_TOKEN") or None,
             api_rate_limit=os.environ.get("BLUELIGHT_API_RATE_LIMIT", cls.api_rate_limit),
+            login=os.environ.get("BLUELIGHT_LOGIN", "").lower() in ("on", "1", "true", "yes")
+            or not is_loopback(os.environ.get("BLUELIGHT_HOST", "127.0.0.1")),
+            secret_key=os.environ.get("BLUELIGHT_SECRET_KEY") or None,
         )
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a bind address) reaches this machine only: ``localhost``, 127.0.0.0/8 or ``::1``."""
+    if host.strip().lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip().strip("[]")).is_loopback
+    except ValueError:
+        return False  # a name other than localhost may resolve to anything: treat it as not local

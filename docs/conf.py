@@ -46,7 +46,8 @@ nitpick_ignore_regex = [
     # other projects' types: offline, there is no inventory of theirs to resolve them against
     (
         r"py:.*",
-        r"(numpy|np|npt|pandas|pd|scipy|networkx|redis|rq|dash|dash_leaflet|flask|werkzeug|click|jsonschema|"
+        r"(numpy|np|npt|pandas|pd|scipy|networkx|redis|rq|dash|dash_leaflet|flask|flask_limiter|flask_login|werkzeug|"
+        r"click|jsonschema|"
         r"routingkit_cch|rk|pyproj|plotly|go|pa|pyarrow|fakeredis|selenium)\..*",
     ),
     (

@@ -5,8 +5,8 @@ A token is shown once, when it is created; Redis keeps only its SHA-256 digest. 
 
 - ``ingest``: post calls and vehicle statuses (a CAD's feed);
 - ``read``: read calls and their recommendations (a display, a report);
-- ``admin``: everything. The bootstrap token (``BLUELIGHT_API_TOKEN``, or the one ``serve`` generates and keeps) is
-  an admin token named ``bootstrap``.
+- ``admin``: everything. The bootstrap token (``BLUELIGHT_API_TOKEN``, or the one the app generates once per Redis
+  and prints, keeping only its digest) is an admin token named ``bootstrap``.
 
 Keys: ``bluelight:tokens`` (hash: name -> JSON of scope, digest, created, revoked) and ``bluelight:token-digests``
 (hash: digest -> name).
@@ -106,15 +106,15 @@ def revoke(conn: Redis, name: str) -> bool:
     return True
 
 
-def lookup(conn: Redis, token: str, bootstrap: str | None = None) -> Token | None:
-    """The stored token ``token`` is, or the bootstrap admin token; None for an unknown one.
+def lookup(conn: Redis, token: str, bootstrap_digest: str | None = None) -> Token | None:
+    """The stored token ``token`` is, or the bootstrap admin token (given by its digest); None for an unknown one.
 
-    Compared in constant time: the bootstrap token with ``hmac.compare_digest``, a stored one by its digest
-    (which an attacker cannot steer), then its stored digest again with ``hmac.compare_digest``.
+    Compared in constant time: digests with ``hmac.compare_digest``, the bootstrap one first; a stored one is found
+    by its digest (which an attacker cannot steer), then its stored digest is compared again.
     """
-    if bootstrap is not None and hmac.compare_digest(token.encode(), bootstrap.encode()):
-        return Token(BOOTSTRAP, "admin", 0.0)
     wanted = digest(token)
+    if bootstrap_digest is not None and hmac.compare_digest(wanted, bootstrap_digest):
+        return Token(BOOTSTRAP, "admin", 0.0)
     raw_name = conn.hget(_DIGESTS, wanted)
     if raw_name is None:
         return None

@@ -1,4 +1,4 @@
-"""``bluelight feed``: a recorded day played into the live API, as a CAD would send it; ``bluelight token``."""
+"""``bluelight feed``: a recorded day played into the live API, as a CAD would send it."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import json
 import sys
 from datetime import datetime
 from pathlib import Path
-from typing import Any
 
 import click
 
@@ -116,58 +115,3 @@ def feed(
         json_out.write_text(json.dumps(summary, indent=1))
     if report.unanswered or report.refused:
         raise SystemExit(1)
-
-
-@click.group()
-def token() -> None:
-    """The live API's tokens: create one with a scope (ingest, read, admin), list them, revoke one."""
-
-
-_redis_url = click.option(
-    "--url", default=None, help="The web app's Redis (default: REDIS_URL; serve prints its embedded one's)."
-)
-
-
-def _conn(url: str | None) -> Any:
-    from bluelight.options import chosen_redis_url
-    from workers.queue import connect
-
-    chosen = chosen_redis_url(url)
-    if chosen is None:
-        raise click.UsageError("give --url or set REDIS_URL: the tokens live in the web app's Redis")
-    return connect(chosen)
-
-
-@token.command("create")
-@click.option("--name", required=True, help="Who holds it (1-40 letters, digits, _ . -), e.g. CAD-1.")
-@click.option("--scope", type=click.Choice(["ingest", "read", "admin"]), required=True)
-@_redis_url
-def token_create(name: str, scope: str, url: str | None) -> None:
-    """Create a token; it is printed once (Redis keeps only its digest)."""
-    from workers import tokens
-
-    click.echo(tokens.create(_conn(url), name, scope))
-    click.echo(f"token {name} ({scope}) created; this is the only time it is shown", err=True)
-
-
-@token.command("list")
-@_redis_url
-def token_list(url: str | None) -> None:
-    """Every token's name, scope, creation time and whether it was revoked (never the token)."""
-    from workers import tokens
-
-    for t in tokens.tokens(_conn(url)):
-        when = datetime.fromtimestamp(t.created).astimezone().isoformat(timespec="seconds")
-        click.echo(f"{t.name:40s} {t.scope:7s} {when} {'revoked' if t.revoked else 'live'}")
-
-
-@token.command("revoke")
-@click.argument("name")
-@_redis_url
-def token_revoke(name: str, url: str | None) -> None:
-    """Revoke a token: every web process of that Redis refuses it from its next request."""
-    from workers import tokens
-
-    if not tokens.revoke(_conn(url), name):
-        raise click.ClickException(f"no live token named {name!r} (`bluelight token list`)")
-    click.echo(f"token {name} revoked")

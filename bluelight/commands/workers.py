@@ -181,7 +181,7 @@ def serve(
     from contextlib import ExitStack
 
     from dashboard.app import create_app
-    from dashboard.settings import DashboardSettings
+    from dashboard.settings import DashboardSettings, is_loopback
     from workers.embedded import private_redis, spawn_workers
     from workers.queue import connect
 
@@ -196,17 +196,13 @@ def serve(
         )
         os.kill(os.getpid(), signal.SIGTERM)
 
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        click.echo(
-            f"warning: --host {host}: the dashboard has no login; anyone who can reach this machine on "
-            f"port {port} can use it",
-            err=True,
-        )
     _port_free(host, port)
 
     if not logging.getLogger().isEnabledFor(logging.INFO):
         logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request unless -v
     settings = DashboardSettings.from_env()
+    if not is_loopback(host):
+        settings = dataclasses.replace(settings, login=True)
     if tiles is not None:
         settings = dataclasses.replace(
             settings, tile_url=None if tiles.lower() in ("", "off", "none") else tiles
@@ -224,6 +220,12 @@ def serve(
                 kept = f"keeping its data in {state_dir}" if state_dir else "keeping nothing across restarts"
                 click.echo(f"embedded Redis at {redis_url} with {n} worker(s), {kept}", err=True)
             app = create_app(settings, conn=connect(redis_url), redis_url=redis_url, ds=ds)
+            if settings.login:
+                click.echo(
+                    f"--host {host}: the pages need a sign-in. Add users with `bluelight user create NAME "
+                    f"--role dispatcher|trainer --url {redis_url}`",
+                    err=True,
+                )
             click.echo(f"Bluelight on http://{host}:{port}/ serving {ds.meta.label}; Ctrl-C stops", err=True)
             app.run(host=host, port=port, debug=False)
     except KeyboardInterrupt:

@@ -8,6 +8,7 @@ from urllib.parse import parse_qs
 from dash import Input, Output, State, html
 
 from dashboard import ids
+from dashboard.access import allows
 from dashboard.layout.experiments import experiments_page
 from dashboard.layout.live import live_page
 from dashboard.layout.replay import replay_page
@@ -38,6 +39,11 @@ def display_page(pathname: str | None, search: str | None) -> Any:
     if pathname == "/live":
         return live_page(s)
     if pathname == "/trainer":
+        if not allows("trainer"):
+            return html.Div(
+                [html.H2("Trainers only"), html.P("The trainer's page needs a trainer's sign-in.")],
+                className="experiments",
+            )
         return trainer_page(s, query.get("code", [None])[0])
     return html.Div(
         [html.H2("Page not found"), html.P(f"There is no page {pathname}.")], className="experiments"

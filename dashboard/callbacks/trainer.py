@@ -11,6 +11,7 @@ from redis.exceptions import RedisError
 from core.errors import BluelightError
 from core.live import training
 from dashboard import ids
+from dashboard.access import signed_in
 from dashboard.layout.review import seconds
 from dashboard.registry import callback
 from dashboard.services import services, user_message
@@ -27,7 +28,12 @@ __all__ = ["class_table", "export_class", "new_class_code", "share_session"]
     prevent_initial_call=True,
 )
 def share_session(raw: object, code: str | None, name: str | None) -> str:
-    """With a class code and a name, keep a copy of the trainee's session where the trainer sees it."""
+    """With a class code and a name, keep a copy of the trainee's session where the trainer sees it.
+
+    Signed in, a trainee is the user's own name whatever is typed: nobody writes over another trainee's answers.
+    """
+    who = signed_in()
+    name = who.name if who is not None else name
     if not code and not name:
         return ""
     s = services()
@@ -46,6 +52,7 @@ def share_session(raw: object, code: str | None, name: str | None) -> str:
     Output(ids.TRAINER_MESSAGE, "children"),
     Input(ids.TRAINER_NEW, "n_clicks"),
     prevent_initial_call=True,
+    role="trainer",
 )
 def new_class_code(_n: int) -> tuple[Any, str]:
     """A new class code to give the trainees."""
@@ -68,6 +75,7 @@ def _cell(x: float, fmt: str) -> str:
     Output(ids.TRAINER_TABLE, "children"),
     Input(ids.TRAINER_POLL, "n_intervals"),
     Input(ids.TRAINER_CODE, "value"),
+    role="trainer",
 )
 def class_table(_n: int | None, code: str | None) -> Any:
     """The class's trainees and their scores, best (least time lost) first."""
@@ -95,6 +103,7 @@ def class_table(_n: int | None, code: str | None) -> Any:
     Input(ids.TRAINER_EXPORT, "n_clicks"),
     State(ids.TRAINER_CODE, "value"),
     prevent_initial_call=True,
+    role="trainer",
 )
 def export_class(_n: int, code: str | None) -> Any:
     """Every answer of the class as CSV, one row per trainee and call."""

@@ -6,6 +6,7 @@ import dash_leaflet as dl
 from dash import dcc, html
 
 from dashboard import ids
+from dashboard.access import signed_in
 from dashboard.layout.map import base_map, point_layer, review_pane
 from dashboard.layout.replay import date_picker
 from dashboard.services import Services
@@ -15,6 +16,7 @@ __all__ = ["training_page"]
 
 def training_page(services: Services) -> html.Div:
     """Session controls and score on the left, the map in the middle, the question and its answer on the right."""
+    who = signed_in()
     overlays = [
         review_pane(
             [
@@ -55,7 +57,14 @@ def training_page(services: Services) -> html.Div:
                         className="muted",
                     ),
                     dcc.Input(id=ids.TRAIN_CLASS, placeholder="class code", maxLength=6, debounce=True),
-                    dcc.Input(id=ids.TRAIN_NAME, placeholder="your name", maxLength=40, debounce=True),
+                    dcc.Input(
+                        id=ids.TRAIN_NAME,
+                        placeholder="your name",
+                        maxLength=40,
+                        debounce=True,
+                        value=who.name if who else None,
+                        disabled=who is not None,  # signed in: the trainee is the user
+                    ),
                     html.Div(id=ids.TRAIN_SHARED, className="muted"),
                 ],
                 className="controls",

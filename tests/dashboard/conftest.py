@@ -27,7 +27,8 @@ from dashboard.settings import DashboardSettings
 from workers.embedded import private_redis, spawn_workers
 from workers.queue import connect, wait
 
-SETTINGS = DashboardSettings(tile_url=None, training_calls=3, poll_ms=200)
+SETTINGS = DashboardSettings(tile_url=None, training_calls=3, poll_ms=200, api_token="tests-bootstrap-token")
+"""The tests' app; its bootstrap token is set, since a generated one is shown only once (on stderr)."""
 
 
 @pytest.fixture(scope="session")
@@ -121,3 +122,19 @@ def find(component: Any, cls: type) -> list[Any]:
     elif children is not None and not isinstance(children, str | int | float):
         found += find(children, cls)
     return found
+
+
+def callback_request(cb_key: str, cb: dict[str, Any], values: list[Any]) -> dict[str, Any]:
+    """A well-formed request of the callback ``cb_key`` with these values for its inputs and state, in order."""
+    refs = [*cb["inputs"], *cb.get("state", [])]
+    filled = [{**r, "value": v} for r, v in zip(refs, values, strict=False)]
+    n_in = len(cb["inputs"])
+    return {
+        "output": cb_key,
+        "outputs": [{"id": o.component_id, "property": o.component_property} for o in cb["output"]]
+        if isinstance(cb["output"], list)
+        else {"id": cb["output"].component_id, "property": cb["output"].component_property},
+        "inputs": filled[:n_in],
+        "state": filled[n_in:],
+        "changedPropIds": [f"{r['id']}.{r['property']}" for r in cb["inputs"]],
+    }

@@ -208,7 +208,7 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
     from selenium.webdriver.support import expected_conditions as ec
     from selenium.webdriver.support.ui import WebDriverWait
 
-    token = app.server.extensions["bluelight"].api_token()
+    token = SETTINGS.api_token
     red = demo.incidents[demo.incidents["category"] == "red1"].iloc[served[:6]]
     with serve_in_thread(app) as url, browser() as driver:
         driver.get(url + "/live")

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from dash import Dash
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dashboard.guard import UPDATE_PATH, callback_problem
+from tests.dashboard.conftest import callback_request
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=12),
@@ -17,28 +16,12 @@ JSON = st.recursive(
 )
 
 
-def _request(cb_key: str, cb: dict[str, Any], values: list[Any]) -> dict[str, Any]:
-    """A well-formed request of the callback ``cb_key`` with these values for its inputs and state, in order."""
-    refs = [*cb["inputs"], *cb.get("state", [])]
-    filled = [{**r, "value": v} for r, v in zip(refs, values, strict=False)]
-    n_in = len(cb["inputs"])
-    return {
-        "output": cb_key,
-        "outputs": [{"id": o.component_id, "property": o.component_property} for o in cb["output"]]
-        if isinstance(cb["output"], list)
-        else {"id": cb["output"].component_id, "property": cb["output"].component_property},
-        "inputs": filled[:n_in],
-        "state": filled[n_in:],
-        "changedPropIds": [f"{r['id']}.{r['property']}" for r in cb["inputs"]],
-    }
-
-
 def test_the_bare_malformed_requests_are_400_with_the_field(app: Dash) -> None:
     client = app.server.test_client()
     key, cb = next(
         (k, cb) for k, cb in app.callback_map.items() if "callback" in cb and isinstance(cb["output"], list)
     )
-    multi = _request(key, cb, [None] * (len(cb["inputs"]) + len(cb.get("state", []))))
+    multi = callback_request(key, cb, [None] * (len(cb["inputs"]) + len(cb.get("state", []))))
     assert (
         client.post(UPDATE_PATH, json=multi).status_code < 400
     )  # the well-formed request itself is answered
@@ -63,7 +46,7 @@ def test_any_request_to_the_callback_endpoint_is_never_a_server_error(app: Dash,
     key = data.draw(st.sampled_from(sorted(app.callback_map)))
     cb = app.callback_map[key]
     n = len(cb["inputs"]) + len(cb.get("state", []))
-    well_formed = _request(key, cb, data.draw(st.lists(JSON, min_size=n, max_size=n)))
+    well_formed = callback_request(key, cb, data.draw(st.lists(JSON, min_size=n, max_size=n)))
     some_fields = st.fixed_dictionaries({}, optional={k: st.just(v) | JSON for k, v in well_formed.items()})
     body = data.draw(st.one_of(st.just(well_formed), JSON, some_fields))
     answer = client.post(UPDATE_PATH, json=body)

@@ -43,7 +43,7 @@ def _services(app: Dash) -> Services:
 @pytest.fixture
 def client(app: Dash) -> FlaskClient:
     c = app.server.test_client()
-    c.environ_base["HTTP_AUTHORIZATION"] = f"Bearer {_services(app).api_token()}"
+    c.environ_base["HTTP_AUTHORIZATION"] = f"Bearer {SETTINGS.api_token}"
     return c
 
 
@@ -256,7 +256,7 @@ def test_the_offline_basemap_is_served_compressed_and_cached(app: Dash) -> None:
 
 
 def test_bluelight_feed_plays_a_recorded_hour_and_reports_latencies(app: Dash, tmp_path: Path) -> None:
-    token = _services(app).api_token()
+    token = SETTINGS.api_token
     out = tmp_path / "feed.json"
     with serve_in_thread(app) as url:
         code, stdout, stderr = run(

@@ -10,6 +10,8 @@ from redis import Redis
 
 from core.errors import ConfigError
 from core.records.incidents import Dataset
+from dashboard.services import TOKEN_KEY, Services
+from dashboard.settings import DashboardSettings
 from tests.cli.runner import run
 from tests.conftest import api_status
 from workers import live, tokens
@@ -97,3 +99,28 @@ def test_a_token_revoked_is_refused_at_once_by_every_web_process(redis_url: str)
     code, listed, _ = run("token", "list", "--url", redis_url)
     assert "CAD-9" in listed and "revoked" in listed and token not in listed
     connect(redis_url).delete("bluelight:tokens", "bluelight:token-digests")
+
+
+def test_a_generated_bootstrap_token_is_shown_once_and_kept_as_its_digest(
+    redis_url: str, demo: Dataset
+) -> None:
+    """Made by the first web process of a Redis, known to the next, and never stored in plain text; one kept in
+    plain text by an older version is turned into its digest and still accepted."""
+    conn = connect(redis_url)
+    conn.delete(TOKEN_KEY)
+    first, second = (
+        Services(conn=conn, redis_url=redis_url, ds=demo, fingerprint="f", settings=DashboardSettings())
+        for _ in range(2)
+    )
+    token = first.new_bootstrap_token()
+    assert token is not None and second.new_bootstrap_token() is None  # one per Redis
+    assert token.encode() not in conn.get(TOKEN_KEY)
+    found = tokens.lookup(conn, token, second.bootstrap_digest())
+    assert found is not None and found.scope == "admin"
+    assert tokens.lookup(conn, token + "x", second.bootstrap_digest()) is None
+
+    conn.set(TOKEN_KEY, "an-old-plain-token")
+    older = Services(conn=conn, redis_url=redis_url, ds=demo, fingerprint="f", settings=DashboardSettings())
+    assert tokens.lookup(conn, "an-old-plain-token", older.bootstrap_digest()) is not None
+    assert conn.get(TOKEN_KEY) == tokens.digest("an-old-plain-token").encode()
+    conn.delete(TOKEN_KEY)

@@ -12,12 +12,14 @@ import sys
 import threading
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
+from redis import Redis
 
 from bluelight.feed import FeedReport, play, timeline
 from core.live import training
@@ -31,8 +33,9 @@ pytestmark = pytest.mark.slow  # real processes (run with BLUELIGHT_SLOW=1, as C
 
 
 @contextmanager
-def serving(state: Path, port: int) -> Iterator[tuple[subprocess.Popen[str], str, str]]:
-    """``bluelight serve`` on ``state``; yields the process, its embedded Redis URL and its (generated) API token."""
+def serving(state: Path, port: int) -> Iterator[tuple[subprocess.Popen[str], str, str | None]]:
+    """``bluelight serve`` on ``state``; yields the process, its embedded Redis URL and the API token it generated
+    (None: one generated before is still in use)."""
     cmd = ["serve", "--port", str(port), "--tiles", "off", "--workers", "1", "--state", str(state)]
     proc = subprocess.Popen([sys.executable, "-m", "bluelight", *cmd], stderr=subprocess.PIPE, text=True)
     try:
@@ -43,8 +46,9 @@ def serving(state: Path, port: int) -> Iterator[tuple[subprocess.Popen[str], str
             seen += proc.stderr.readline()
         url = re.search(r"embedded Redis at (redis://\S+) with", seen)
         token = re.search(r"live API token \(generated.*\): (\S+)", seen)
-        assert url and token and f"keeping its data in {state}" in seen, seen
-        yield proc, url.group(1), token.group(1)
+        assert url and f"keeping its data in {state}" in seen, seen
+        assert token or "the one generated and printed before" in seen, seen
+        yield proc, url.group(1), token.group(1) if token else None
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
@@ -62,6 +66,7 @@ def test_a_killed_serve_started_again_has_lost_nothing(tmp_path: Path, demo: Dat
     sent: list[int] = []
     reports: list[FeedReport] = []
     with serving(state, port) as (proc, url, token):
+        assert token is not None
         feed = threading.Thread(
             target=lambda: reports.append(
                 play(
@@ -93,15 +98,16 @@ def test_a_killed_serve_started_again_has_lost_nothing(tmp_path: Path, demo: Dat
         feed.join(timeout=240)
         assert not feed.is_alive() and reports, "the feed did not end"
         conn = connect(url2)
+        assert token2 is None and not _holds(conn, token)  # not generated again, and not kept in plain text
         after = {"sent": conn.hgetall(live._SENT), "class": sorted(classes.sessions_of(conn, code))}
         arrived = live.arrivals(conn, 10_000)
         ask = urllib.request.Request(
-            f"http://127.0.0.1:{port}/api/v1/calls/{first}", headers={"Authorization": f"Bearer {token2}"}
+            f"http://127.0.0.1:{port}/api/v1/calls/{first}", headers={"Authorization": f"Bearer {token}"}
         )
         with urllib.request.urlopen(ask) as answer:  # a call taken before the crash, read after it
             assert json.loads(answer.read())["call"]["incident_id"] == first
     report = reports[0]
-    assert token2 == token  # the generated token survived: the feed's posts after the restart were accepted
+    # the generated token survived (as its digest): the feed's posts after the restart were accepted
     assert not report.refused and not report.unanswered, (report.refused, report.unanswered)
     assert sorted(arrived) == sorted(calls), "every call stored, once"
     assert after == before and after["class"] == ["Ada"]
@@ -127,3 +133,19 @@ def test_a_state_folder_keeps_its_data_and_is_one_servers_at_a_time(
         assert connect(url).get("kept") == b"yes"
     with private_redis() as url:  # without a folder nothing is kept
         assert connect(url).get("kept") is None
+
+
+def _holds(conn: Redis, text: str) -> bool:
+    """Whether any string, hash, list, set or sorted set in Redis holds ``text`` (in a value or a hash field)."""
+    read: dict[Any, Callable[[Any], Any]] = {
+        b"string": lambda k: [conn.get(k)],
+        b"hash": lambda k: [*conn.hkeys(k), *conn.hvals(k)],
+        b"list": lambda k: conn.lrange(k, 0, -1),
+        b"set": lambda k: list(conn.smembers(k)),
+        b"zset": lambda k: conn.zrange(k, 0, -1),
+    }
+    for key in conn.scan_iter():
+        values = read.get(conn.type(key), lambda _k: [])(key)
+        if any(text.encode() in (v or b"") for v in [key, *values]):
+            return True
+    return False
