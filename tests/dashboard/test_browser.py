@@ -255,3 +255,39 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
         shot = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path) / "live.png"
         shot.parent.mkdir(parents=True, exist_ok=True)
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
+
+
+def test_a_trainer_signs_in_and_sees_the_class_page(redis_url: str, demo: Dataset) -> None:
+    """Off loopback (sign-in on): the browser is sent to the form, signs in, and the app runs on its session."""
+    import dataclasses
+
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from dashboard.app import create_app
+    from workers import users
+    from workers.queue import connect
+
+    conn = connect(redis_url)
+    name, password = f"trainer-{uuid.uuid4().hex[:6]}", "a long enough password"
+    users.create(conn, name, "trainer", password)
+    signed = create_app(dataclasses.replace(SETTINGS, login=True), conn=conn, redis_url=redis_url, ds=demo)
+    try:
+        with serve_in_thread(signed) as url, browser() as driver:
+            wait = WebDriverWait(driver, 60)
+            driver.get(url + "/trainer")
+            wait.until(ec.presence_of_element_located((By.ID, "password")))
+            assert "/login?next=%2Ftrainer" in driver.current_url
+            driver.find_element(By.ID, "name").send_keys(name)
+            driver.find_element(By.ID, "password").send_keys(password)
+            driver.find_element(By.CSS_SELECTOR, "button[type=submit]").click()
+            wait.until(
+                ec.element_to_be_clickable((By.ID, ids.TRAINER_NEW))
+            ).click()  # Dash runs on the session
+            wait.until(ec.text_to_be_present_in_element((By.ID, ids.TRAINER_MESSAGE), "created"))
+            assert f"{name} (trainer)" in driver.find_element(By.TAG_NAME, "header").text
+            driver.find_element(By.LINK_TEXT, "Sign out").click()
+            wait.until(ec.presence_of_element_located((By.ID, "password")))
+    finally:
+        users.remove(conn, name)
