@@ -180,4 +180,21 @@
       return { color: "#b0b0b0", weight: 1, opacity: 0.8 };
     }
   };
+
+  /* Clocks that count up (the live page's waiting calls and feed heartbeat): each shows its server-read age plus
+     the time since the browser first saw that reading (data-stamp changes when the server redraws it). The text is
+     the data-shown attribute, drawn by CSS: React owns the element's children, which a script must not touch. */
+  function tickAgeClocks() {
+    var now = Date.now();
+    document.querySelectorAll(".age-clock").forEach(function (el) {
+      if (el.dataset.seenStamp !== el.dataset.stamp) {
+        el.dataset.seenStamp = el.dataset.stamp;
+        el.dataset.seenAt = String(now);
+      }
+      var s = Math.max(0, Math.floor(parseFloat(el.dataset.age) + (now - parseFloat(el.dataset.seenAt)) / 1000));
+      var m = Math.floor(s / 60), text = m + ":" + String(s % 60).padStart(2, "0");
+      if (el.dataset.shown !== text) { el.dataset.shown = text; }
+    });
+  }
+  window.setInterval(tickAgeClocks, 1000);
 })();

@@ -86,6 +86,8 @@ def timeline(ds: Dataset, day: date, *, start_hour: float = 0.0, hours: float = 
             if pd.isna(t) or not begin <= t < end or not (np.isfinite(lat) and np.isfinite(lon)):
                 continue
             body = {"time": _iso(t), "status": status, "lat": float(lat), "lon": float(lon)}
+            if status != "available":  # the CAD says which call the vehicle was sent to
+                body["incident_id"] = str(row["incident_id"])
             out.append((t, 1, Message(t, f"/api/v1/vehicles/{row['vehicle_id']}/status", body)))
     out.sort(key=lambda m: (m[0], m[1]))
     return [m for _, _, m in out]

@@ -15,7 +15,7 @@ from typing import Any
 import pandas as pd
 
 from core.clock import LONDON_TZ
-from core.live.shadow import StatusUpdate
+from core.live.shadow import LiveCall, StatusUpdate
 from core.records.incidents import epoch_ns
 from core.study.call_detail import CallDetail, vehicle_of
 
@@ -27,6 +27,7 @@ __all__ = [
     "live_fleet_collection",
     "places_collection",
     "ready_flags",
+    "waiting_collection",
 ]
 
 CATEGORY_COLOUR = {
@@ -176,5 +177,25 @@ def places_collection(table: pd.DataFrame, kind: str) -> dict[str, Any]:
         [
             _point(float(la), float(lo), kind=kind, tooltip=str(n))
             for n, la, lo in zip(table["name"], table["lat"], table["lon"], strict=True)
+        ]
+    )
+
+
+def waiting_collection(calls: Iterable[LiveCall]) -> dict[str, Any]:
+    """Live calls still waiting for a vehicle, drawn as the replay draws its stack (``waiting``: a pulsing ring)."""
+    return _collection(
+        [
+            _point(
+                c.lat,
+                c.lon,
+                id=c.incident_id,
+                waiting=True,
+                ready=True,
+                colour=CATEGORY_COLOUR.get(c.category, "#555"),
+                tooltip=f"{c.incident_id} · {c.category} · called {c.call_time.tz_convert(LONDON_TZ):%H:%M:%S} · "
+                "waiting for a vehicle",
+            )
+            for c in calls
+            if math.isfinite(c.lat)
         ]
     )

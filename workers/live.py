@@ -5,9 +5,10 @@ incident ids in the order received), ``vehicle:<id>`` (sorted set: the
 vehicle's statuses scored by their time, so a call is evaluated with the fleet as it was at the call's time,
 whatever arrived since), ``reported`` (set: vehicles that ever reported), ``events`` (stream: call,
 recommendation, status and sent events, in order: a page asks for what came after the last one it saw), ``sent``
-(hash: incident id -> the vehicle the dispatcher marked sent), ``evaluations`` (hash: incident id -> how many
-times a worker evaluated it; 1 unless work was lost and redone), ``problems`` (list: the newest requests the API
-refused, for the live page).
+(hash: incident id -> the vehicle sent: the dispatcher's mark on the page, or the first status from the CAD that
+names the call), ``received`` (hash: incident id -> when it was received, epoch seconds), ``evaluations`` (hash:
+incident id -> how many times a worker evaluated it; 1 unless work was lost and redone), ``problems`` (list: the
+newest requests the API refused, for the live page).
 
 A call's recommendation is the one result of its run (:func:`workers.queue.submit_live_call`), so the run
 machinery's guarantees hold: a repeated submission is one run, a dead worker's job is run again, and the first
@@ -17,6 +18,7 @@ result stored is the one kept.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
@@ -37,6 +39,7 @@ __all__ = [
     "arrivals",
     "events_after",
     "last_event",
+    "last_event_age_s",
     "latest_statuses",
     "mark_sent",
     "problems",
@@ -45,14 +48,16 @@ __all__ = [
     "received",
     "record_problem",
     "reported_at",
+    "reporting",
     "store_call",
     "store_recommendation",
     "store_status",
 ]
 
 _PREFIX = "bluelight:live"
-_CALLS, _ARRIVALS, _REPORTED, _EVENTS, _SENT, _EVALUATIONS, _PROBLEMS = (
-    f"{_PREFIX}:{k}" for k in ("calls", "arrivals", "reported", "events", "sent", "evaluations", "problems")
+_CALLS, _ARRIVALS, _REPORTED, _EVENTS, _SENT, _EVALUATIONS, _PROBLEMS, _RECEIVED = (
+    f"{_PREFIX}:{k}"
+    for k in ("calls", "arrivals", "reported", "events", "sent", "evaluations", "problems", "received")
 )
 PROBLEMS_KEPT = 100
 """Refused requests kept for the live page."""
@@ -96,6 +101,7 @@ def store_call(conn: Redis, call: LiveCall) -> bool:
                     return False
                 pipe.multi()
                 pipe.hset(_CALLS, call.incident_id, body)
+                pipe.hset(_RECEIVED, call.incident_id, time.time())
                 pipe.rpush(_ARRIVALS, call.incident_id)
                 pipe.xadd(
                     _EVENTS, {"kind": "call", "id": call.incident_id}, maxlen=EVENTS_KEPT, approximate=True
@@ -128,17 +134,23 @@ def store_status(conn: Redis, update: StatusUpdate) -> bool:
     added, _ = pipe.execute()
     if added:
         conn.xadd(_EVENTS, {"kind": "status", "id": update.vehicle_id}, maxlen=EVENTS_KEPT, approximate=True)
+        if update.incident_id is not None and conn.hexists(_CALLS, update.incident_id):
+            sent = {"vehicle_id": update.vehicle_id, "at": update.time.isoformat(), "by": "CAD"}
+            if conn.hsetnx(_SENT, update.incident_id, json.dumps(sent)):  # a dispatcher's mark stays
+                conn.xadd(
+                    _EVENTS, {"kind": "sent", "id": update.incident_id}, maxlen=EVENTS_KEPT, approximate=True
+                )
     return bool(added)
 
 
-def _reporting(conn: Redis) -> list[str]:
+def reporting(conn: Redis) -> list[str]:
     """Every vehicle that ever reported, in id order."""
     return sorted(_text(v) for v in conn.smembers(_REPORTED))
 
 
 def reported_at(conn: Redis, when: pd.Timestamp) -> dict[str, Reported]:
     """Every vehicle that reported by ``when``: its latest status then, and its dispatches in the 12 h before."""
-    vehicles = _reporting(conn)
+    vehicles = reporting(conn)
     t = when.timestamp()
     pipe = conn.pipeline(transaction=False)
     for v in vehicles:
@@ -156,7 +168,7 @@ def reported_at(conn: Redis, when: pd.Timestamp) -> dict[str, Reported]:
 
 def latest_statuses(conn: Redis) -> list[StatusUpdate]:
     """Each reported vehicle's newest status (for the live map)."""
-    vehicles = _reporting(conn)
+    vehicles = reporting(conn)
     pipe = conn.pipeline(transaction=False)
     for v in vehicles:
         pipe.zrange(_vehicle_key(v), -1, -1)
@@ -217,6 +229,8 @@ class LiveRecord:
     detail: CallDetail | None
     sent: dict[str, str] | None
     evaluations: int
+    received_at: float | None = None
+    """When the call was received (epoch seconds); None for a call stored before this was kept."""
 
 
 def read_live(conn: Redis, calls: Mapping[str, str], *, detail: bool = True) -> dict[str, LiveRecord | None]:
@@ -232,12 +246,13 @@ def read_live(conn: Redis, calls: Mapping[str, str], *, detail: bool = True) -> 
             pipe.hget(key(run_id, "details"), incident_id)
         pipe.hget(_SENT, incident_id)
         pipe.hget(_EVALUATIONS, incident_id)
+        pipe.hget(_RECEIVED, incident_id)
     raw = pipe.execute()
-    width = 5 if detail else 4
+    width = 6 if detail else 5
     out: dict[str, LiveRecord | None] = {}
     for k, incident_id in enumerate(calls):
         call, result, *rest = raw[k * width : (k + 1) * width]
-        expl, sent, evaluations = rest if detail else (None, *rest)
+        expl, sent, evaluations, received_at = rest if detail else (None, *rest)
         out[incident_id] = (
             None
             if call is None
@@ -248,6 +263,7 @@ def read_live(conn: Redis, calls: Mapping[str, str], *, detail: bool = True) -> 
                 detail=None if expl is None or result is None else parse_detail(expl),
                 sent=None if sent is None else json.loads(sent),
                 evaluations=int(evaluations or 0),
+                received_at=None if received_at is None else float(received_at),
             )
         )
     return out
@@ -257,6 +273,15 @@ def last_event(conn: Redis) -> str | None:
     """The id of the newest event (None: none yet), where a page that has just drawn everything starts from."""
     newest = conn.xrevrange(_EVENTS, "+", "-", count=1)
     return _text(newest[0][0]) if newest else None
+
+
+def last_event_age_s(conn: Redis) -> float | None:
+    """Seconds since the newest event (call, status, recommendation, mark), by Redis's own clock; None: no event."""
+    newest = last_event(conn)
+    if newest is None:
+        return None
+    seconds, micros = conn.time()
+    return max(0.0, seconds + micros / 1e6 - int(newest.split("-")[0]) / 1000)
 
 
 def received(conn: Redis) -> int:

@@ -196,13 +196,19 @@ def serve(
         )
         os.kill(os.getpid(), signal.SIGTERM)
 
+    settings = DashboardSettings.from_env()
+    if not is_loopback(host):
+        settings = dataclasses.replace(settings, login=True)
+    if settings.login:
+        click.echo(
+            f"sign-in is on (--host {host}): add users with `bluelight user create NAME --role "
+            "dispatcher|trainer --url REDIS_URL` (the Redis this serve uses)",
+            err=True,
+        )
     _port_free(host, port)
 
     if not logging.getLogger().isEnabledFor(logging.INFO):
         logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request unless -v
-    settings = DashboardSettings.from_env()
-    if not is_loopback(host):
-        settings = dataclasses.replace(settings, login=True)
     if tiles is not None:
         settings = dataclasses.replace(
             settings, tile_url=None if tiles.lower() in ("", "off", "none") else tiles
@@ -220,12 +226,6 @@ def serve(
                 kept = f"keeping its data in {state_dir}" if state_dir else "keeping nothing across restarts"
                 click.echo(f"embedded Redis at {redis_url} with {n} worker(s), {kept}", err=True)
             app = create_app(settings, conn=connect(redis_url), redis_url=redis_url, ds=ds)
-            if settings.login:
-                click.echo(
-                    f"--host {host}: the pages need a sign-in. Add users with `bluelight user create NAME "
-                    f"--role dispatcher|trainer --url {redis_url}`",
-                    err=True,
-                )
             click.echo(f"Bluelight on http://{host}:{port}/ serving {ds.meta.label}; Ctrl-C stops", err=True)
             app.run(host=host, port=port, debug=False)
     except KeyboardInterrupt:

@@ -105,6 +105,11 @@ STATUS_SCHEMA: dict[str, Any] = {
         "time": _TIME,
         "status": {"type": "string", "enum": list(VEHICLE_STATUSES)},
         **_COORDS,
+        "incident_id": {
+            "type": "string",
+            "pattern": ID_PATTERN,
+            "description": "The call the vehicle was sent to, if any: a call named so is allocated (live page)",
+        },
     },
     "dependentRequired": _PAIRS,
     "if": {"properties": {"status": {"const": "available"}}, "required": ["status"]},
@@ -189,15 +194,20 @@ class StatusUpdate:
     status: str
     lat: float
     lon: float
+    incident_id: str | None = None
+    """The call the vehicle was sent to, when the CAD says (a call named so counts as allocated)."""
 
     def to_json(self) -> dict[str, Any]:
-        """Plain data, for the store."""
-        return {
+        """Plain data, for the store (no ``incident_id`` key when none was given, as before it existed)."""
+        out = {
             **asdict(self),
             "time": self.time.isoformat(),
             "lat": _finite(self.lat),
             "lon": _finite(self.lon),
         }
+        if self.incident_id is None:
+            del out["incident_id"]
+        return out
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> StatusUpdate:
@@ -208,6 +218,7 @@ class StatusUpdate:
             data["status"],
             _nan(data["lat"]),
             _nan(data["lon"]),
+            data.get("incident_id"),
         )
 
 
@@ -338,7 +349,7 @@ def parse_status(
     body = _check_schema(_STATUS, payload)
     when = _time(body["time"], "time", window, now)
     lat, lon, _ = _place(body, geography, required=body["status"] == "available")
-    return StatusUpdate(vehicle_id, when, body["status"], lat, lon)
+    return StatusUpdate(vehicle_id, when, body["status"], lat, lon, body.get("incident_id"))
 
 
 @dataclass(frozen=True)

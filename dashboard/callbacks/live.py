@@ -19,18 +19,29 @@ from redis.exceptions import RedisError
 from core.clock import LONDON_TZ
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure
-from dashboard.geojson import bidders_collection, live_fleet_collection
+from dashboard.geojson import bidders_collection, live_fleet_collection, waiting_collection
+from dashboard.layout.live import supervisor_panel, waiting_calls
 from dashboard.layout.review import bid_table, detail_viewport, live_cards, live_item, route_lines
 from dashboard.registry import callback, clientside
 from dashboard.services import services, user_message
 from workers import live
 
-__all__ = ["FIRST_SHOWN", "MAX_SHOWN", "live_poll", "mark_sent", "show_live_call"]
+__all__ = [
+    "FIRST_SHOWN",
+    "MAX_SHOWN",
+    "WAITING_AMONG",
+    "live_poll",
+    "mark_sent",
+    "show_live_call",
+    "supervisor_picture",
+]
 
 FIRST_SHOWN = 50
 """Calls a page opened mid-session lists at first (newest)."""
 MAX_SHOWN = 200
 """Calls a page lists before it starts again from the newest :data:`FIRST_SHOWN` (the browser stays light)."""
+WAITING_AMONG = 200
+"""The supervisor's strip looks for waiting calls among this many newest calls."""
 FLEET_EVERY_S = 2.0
 """The fleet layer is sent at most this often (every status moves it; 500 markers redrawn each poll would not
 leave the browser, nor the web process, time for the calls), seconds."""
@@ -121,6 +132,29 @@ def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
         raise
     except Exception as err:  # a lost Redis becomes a message, never a traceback
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url), no_update
+
+
+@callback(
+    Output(ids.LIVE_SUPERVISOR, "children"),
+    Output(ids.LIVE_WAITING_LAYER, "data"),
+    Input(ids.LIVE_SUPERVISOR_POLL, "n_intervals"),
+)
+def supervisor_picture(_n: int | None) -> tuple[Any, Any]:
+    """The supervisor's strip: the feed's heartbeat, an incomplete fleet, the waiting Category A calls, mapped."""
+    s = services()
+    try:
+        records = s.live(live.arrivals(s.conn, WAITING_AMONG), detail=False)
+        waiting = waiting_calls([r for r in records.values() if r is not None])
+        panel = supervisor_panel(
+            waiting,
+            reporting=len(set(live.reporting(s.conn)) & s.fleet_ids),
+            fleet=len(s.fleet_ids),
+            last_age_s=live.last_event_age_s(s.conn),
+            now=time.time(),
+        )
+    except RedisError as err:
+        return user_message(err, s.redis_url), no_update
+    return panel, waiting_collection(r.call for r in waiting)
 
 
 clientside(

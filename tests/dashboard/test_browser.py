@@ -240,6 +240,27 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
             return shown if set(posted) <= set(shown) else False
 
         seen = WebDriverWait(driver, 60).until(all_shown)
+        # the supervisor's strip: every posted red1 call waits, its clock counting up in the browser
+        strip = driver.find_element(By.ID, ids.LIVE_SUPERVISOR)
+        WebDriverWait(driver, 30).until(lambda d: all(i in strip.text for i in posted))
+        WebDriverWait(driver, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.call.waiting"))  # mapped
+        clock = f"#{ids.LIVE_SUPERVISOR} .waiting-call .age-clock"
+        before = driver.find_element(By.CSS_SELECTOR, clock).get_attribute("data-shown")
+        WebDriverWait(driver, 10).until(
+            lambda d: d.find_element(By.CSS_SELECTOR, clock).get_attribute("data-shown") != before
+        )
+        allocated, vehicle = next(iter(posted)), str(demo.vehicles["vehicle_id"].iloc[0])
+        status = {"time": red.iloc[0].call_time.isoformat(), "status": "dispatched", "incident_id": allocated}
+        request = urllib.request.Request(
+            url + f"/api/v1/vehicles/{vehicle}/status",
+            data=json.dumps(status).encode(),
+            method="POST",
+            headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"},
+        )
+        assert urllib.request.urlopen(request, timeout=10).status == 202
+        WebDriverWait(driver, 30).until(  # the CAD sent a vehicle: the call no longer waits
+            lambda d: allocated not in d.find_element(By.ID, ids.LIVE_SUPERVISOR).text
+        )
         latency = sorted(seen[i] - posted[i] for i in posted)
         print(
             f"live page: call shown with its recommendation {latency[0]:.0f}-{latency[-1]:.0f} ms after its POST"

@@ -12,23 +12,24 @@ from typing import Any
 
 import pandas as pd
 import pytest
-from dash import Dash, Patch, no_update
+from dash import Dash, Patch, html, no_update
 from dash.exceptions import PreventUpdate
 from flask.testing import FlaskClient
 from rq import Queue
 from rq.serializers import JSONSerializer
 
 from core.io.geography import load_geography
-from core.live.shadow import parse_call
+from core.live.shadow import LiveCall, parse_call
 from core.records.incidents import Dataset
 from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.live import live_poll, mark_sent, show_live_call
 from dashboard.headless import serve_in_thread
+from dashboard.layout.live import supervisor_panel, waiting_calls
 from dashboard.services import Services
 from tests.cli.runner import run
 from tests.conftest import demo_day
-from tests.dashboard.conftest import SETTINGS, serving, text, triggered, triggered_together
+from tests.dashboard.conftest import SETTINGS, find, serving, text, triggered, triggered_together
 from workers import live
 from workers.queue import connect
 
@@ -331,3 +332,82 @@ def test_a_live_job_run_again_after_its_result_was_stored_evaluates_nothing(
     assert again.return_value() == {"kept": False, "bidders": None, "seconds": 0.0}
     record = s.live([body["incident_id"]])[body["incident_id"]]
     assert record is not None and record.evaluations == 1
+
+
+def test_a_cad_status_naming_a_call_allocates_it_and_a_dispatchers_mark_stays(
+    client: FlaskClient, app: Dash, demo: Dataset
+) -> None:
+    conn = _services(app).conn
+    vehicle, other = (str(v) for v in demo.vehicles["vehicle_id"].iloc[:2])
+    by_cad, marked = a_call(demo, 5), a_call(demo, 6)
+    for body in (by_cad, marked):
+        assert client.post("/api/v1/calls", json=body).status_code == 202
+    live.mark_sent(conn, marked["incident_id"], other, pd.Timestamp.now(tz="UTC"))
+    for body in (by_cad, marked, {"incident_id": "T-never-received"}):
+        status = {"time": by_cad["call_time"], "status": "dispatched", "incident_id": body["incident_id"]}
+        assert client.post(f"/api/v1/vehicles/{vehicle}/status", json=status).status_code == 202
+    records = _services(app).live([by_cad["incident_id"], marked["incident_id"]], detail=False)
+    sent = records[by_cad["incident_id"]].sent
+    assert sent is not None and sent["vehicle_id"] == vehicle and sent["by"] == "CAD"
+    assert records[marked["incident_id"]].sent["vehicle_id"] == other  # the dispatcher's own mark is kept
+    assert records[by_cad["incident_id"]].received_at is not None
+    assert (
+        conn.hget("bluelight:live:sent", "T-never-received") is None
+    )  # a call never received is not made up
+
+
+def _record(category: str, received_at: float, vehicle: str | None, *, sent: bool = False) -> live.LiveRecord:
+    call = LiveCall(
+        f"S-{uuid.uuid4().hex[:8]}",
+        pd.Timestamp("2016-01-05 12:00", tz="UTC"),
+        51.5,
+        -0.1,
+        category,
+        None,
+        None,
+    )
+    return live.LiveRecord(
+        call=call,
+        ready=True,
+        recommendation=None if vehicle is None else {"vehicle_id": vehicle},
+        detail=None,
+        sent={"vehicle_id": "X", "at": "2016-01-05T12:01:00+00:00"} if sent else None,
+        evaluations=1,
+        received_at=received_at,
+    )
+
+
+def test_the_supervisor_sees_the_category_a_calls_waiting_longest_first_and_a_vehicle_wanted_twice() -> None:
+    now = 10_000.0
+    long_wait, short_wait = _record("red2", now - 300, "A1"), _record("red1", now - 30, "A1")
+    alone, green, allocated = (
+        _record("red1", now - 100, None),
+        _record("green2", now - 900, "A2"),
+        _record("red1", now - 600, "A3", sent=True),
+    )
+    panel = supervisor_panel(
+        waiting_calls([short_wait, green, long_wait, allocated, alone]),
+        reporting=16,
+        fleet=73,
+        last_age_s=4.0,
+        now=now,
+    )
+    beat, banner, waiting = panel
+    assert (
+        "Feed: last message" in text(beat)
+        and find(beat, html.Span)[0].to_plotly_json()["props"]["data-shown"] == "0:04"
+    )
+    assert "16 of 73 vehicles have reported" in text(banner)
+    lines = waiting.children[1:]
+    assert text(waiting.children[0]) == "Category A waiting: 3"
+    assert [line.children[1] for line in lines] == [
+        f" {r.call.incident_id} · waiting " for r in (long_wait, alone, short_wait)
+    ]
+    clocks = [line.children[2].to_plotly_json()["props"]["data-shown"] for line in lines]
+    assert clocks == ["5:00", "1:40", "0:30"]
+    flagged = [("also recommended for 1 other" in text(line)) for line in lines]
+    assert flagged == [True, False, True] and "no vehicle free" in text(lines[1])
+    quiet = supervisor_panel(
+        waiting_calls([allocated, green]), reporting=73, fleet=73, last_age_s=None, now=now
+    )
+    assert [text(c) for c in quiet] == ["Feed: no message yet", "No Category A call waiting"]  # no banner

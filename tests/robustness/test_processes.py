@@ -100,7 +100,7 @@ def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tm
             time.sleep(0.1)
 
 
-def test_serve_on_a_busy_port_says_so_before_starting_and_warns_about_an_open_host() -> None:
+def test_serve_on_a_busy_port_says_so_before_starting_and_that_an_open_host_needs_a_sign_in() -> None:
     import socket
 
     with socket.socket() as busy:
@@ -112,7 +112,8 @@ def test_serve_on_a_busy_port_says_so_before_starting_and_warns_about_an_open_ho
             [sys.executable, "-m", "bluelight", *cmd], capture_output=True, text=True, timeout=60
         )
     assert done.returncode == 1 and "Traceback" not in done.stderr
-    assert "has no login" in done.stderr and f"--port {port}: cannot listen on 0.0.0.0:{port}" in done.stderr
+    assert "sign-in is on (--host 0.0.0.0)" in done.stderr
+    assert f"--port {port}: cannot listen on 0.0.0.0:{port}" in done.stderr
     assert "Bluelight on http" not in done.stderr
 
 
