@@ -20,7 +20,7 @@ from core.clock import LONDON_TZ
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure
 from dashboard.geojson import bidders_collection, live_fleet_collection, waiting_collection
-from dashboard.layout.live import supervisor_panel, waiting_calls
+from dashboard.layout.live import DEFAULT_VIEW, SORTS, STATUSES, live_view, supervisor_panel, waiting_calls
 from dashboard.layout.review import bid_table, detail_viewport, live_cards, live_item, route_lines
 from dashboard.registry import callback, clientside
 from dashboard.services import services, user_message
@@ -68,6 +68,17 @@ def _problems(found: list[dict[str, Any]]) -> Any:
     )
 
 
+def _view(categories: Any, status: Any, area: Any, sort: Any) -> dict[str, Any]:
+    return {
+        "categories": sorted(c for c in categories if isinstance(c, str))
+        if isinstance(categories, list)
+        else [],
+        "status": status if status in STATUSES else "all",
+        "area": area if isinstance(area, str) and area else None,
+        "sort": sort if sort in SORTS else "newest",
+    }
+
+
 @callback(
     Output(ids.LIVE_LIST, "children"),
     Output(ids.LIVE_STATE, "data"),
@@ -76,28 +87,36 @@ def _problems(found: list[dict[str, Any]]) -> Any:
     Output(ids.LIVE_COUNTS, "children"),
     Output(ids.LIVE_PROBLEMS, "children"),
     Input(ids.LIVE_POLL, "n_intervals"),
+    Input(ids.LIVE_FILTER_CATEGORY, "value"),
+    Input(ids.LIVE_FILTER_STATUS, "value"),
+    Input(ids.LIVE_FILTER_AREA, "value"),
+    Input(ids.LIVE_SORT, "value"),
     State(ids.LIVE_STATE, "data"),
 )
-def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
-    """New calls prepended, changed ones redrawn, the fleet when it moved (module docstring)."""
+def live_poll(
+    _n: int | None,
+    categories: list[str] | None = None,
+    status: str | None = None,
+    area: str | None = None,
+    sort: str | None = None,
+    state: dict[str, Any] | None = None,
+) -> tuple[Any, ...]:
+    """New calls prepended, changed ones redrawn, the fleet when it moved (module docstring).
+
+    A view other than every call newest first (:data:`~dashboard.layout.live.DEFAULT_VIEW`) is drawn again whole,
+    from the newest :data:`MAX_SHOWN` calls, whenever a call arrives or changes.
+    """
     s = services()
     state = state or {"last": None, "shown": []}
+    view = _view(categories, status, area, sort)
+    default = view == DEFAULT_VIEW
     try:
-        if state["last"] is None or len(state["shown"]) > MAX_SHOWN:
-            # read before the calls (an event in between is seen next time); "0-0": no event yet
-            last = live.last_event(s.conn) or "0-0"
-            shown = live.arrivals(s.conn, FIRST_SHOWN)
-            records = s.live(shown, detail=False)
-            statuses = live.latest_statuses(s.conn)
-            items = [live_item(r) for r in records.values() if r is not None]
-            return (
-                items,
-                {"last": last, "shown": shown, "fleet_at": time.time(), "fleet_due": False},
-                [],
-                live_fleet_collection(statuses),
-                _counts(live.received(s.conn), statuses),
-                _problems(live.problems(s.conn)),
-            )
+        if (
+            state["last"] is None
+            or len(state["shown"]) > MAX_SHOWN
+            or state.get("view", DEFAULT_VIEW) != view
+        ):
+            return _draw(s, view)
         events = live.events_after(s.conn, state["last"])
         fleet_due = bool(state.get("fleet_due")) or any(kind == "status" for _, kind, _ in events)
         send_fleet = fleet_due and time.time() - float(state.get("fleet_at", 0.0)) >= FLEET_EVERY_S
@@ -105,6 +124,9 @@ def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
             raise PreventUpdate
         new = list(dict.fromkeys(i for _, kind, i in events if kind == "call"))
         changed = list(dict.fromkeys(i for _, kind, i in events if kind in ("recommendation", "sent")))
+        if not default and (new or changed):
+            drawn = _draw(s, view)
+            return (*drawn[:2], changed or no_update, *drawn[3:])
         refused = any(kind == "problem" for _, kind, _ in events)
         listed: list[str] = state["shown"]
         position = {iid: k for k, iid in enumerate(listed)}
@@ -126,12 +148,39 @@ def live_poll(_n: int | None, state: dict[str, Any] | None) -> tuple[Any, ...]:
             "shown": [*reversed(new), *listed],
             "fleet_at": time.time() if send_fleet else state.get("fleet_at", 0.0),
             "fleet_due": fleet_due and not send_fleet,
+            "view": view,
         }
         return patch if (new or redraw) else no_update, state, changed or no_update, fleet, counts, problems
     except PreventUpdate:
         raise
     except Exception as err:  # a lost Redis becomes a message, never a traceback
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url), no_update
+
+
+def _draw(s: Any, view: dict[str, Any]) -> tuple[Any, ...]:
+    """The whole list under ``view``, the fleet, the counts and the problems (a page's first poll, a new view)."""
+    last = live.last_event(s.conn) or "0-0"  # read before the calls (an event in between is seen next time)
+    newest = live.arrivals(s.conn, FIRST_SHOWN if view == DEFAULT_VIEW else MAX_SHOWN)
+    records = s.live(newest, detail=False)
+    listed = live_view([r for r in (records[i] for i in newest) if r is not None], view)
+    statuses = live.latest_statuses(s.conn)
+    items: list[Any] = [live_item(r) for r in listed]
+    if not items and view != DEFAULT_VIEW:
+        items = [html.P(f"No call of the newest {MAX_SHOWN} matches this view.", className="hint")]
+    return (
+        items,
+        {
+            "last": last,
+            "shown": [r.call.incident_id for r in listed],
+            "fleet_at": time.time(),
+            "fleet_due": False,
+            "view": view,
+        },
+        [],
+        live_fleet_collection(statuses),
+        _counts(live.received(s.conn), statuses),
+        _problems(live.problems(s.conn)),
+    )
 
 
 @callback(

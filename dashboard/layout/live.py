@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import dash_leaflet as dl
 from dash import dcc, html
 
+from core.io.geography import load_geography
 from dashboard import ids
 from dashboard.layout.map import base_map, point_layer, review_pane
 from dashboard.layout.review import bid_chart
@@ -14,10 +16,14 @@ from dashboard.services import Services
 from workers.live import LiveRecord
 
 __all__ = [
+    "DEFAULT_VIEW",
+    "SORTS",
+    "STATUSES",
     "SUPERVISOR_EVERY_MS",
     "WAITING_CATEGORIES",
     "age_clock",
     "live_page",
+    "live_view",
     "supervisor_panel",
     "waiting_calls",
 ]
@@ -26,6 +32,21 @@ SUPERVISOR_EVERY_MS = 2000
 """How often the supervisor's strip is read again (its clocks tick in the browser every second), milliseconds."""
 WAITING_CATEGORIES = ("red1", "red2")
 """Category A: the calls whose wait the supervisor watches."""
+STATUSES = {
+    "all": "any status",
+    "waiting": "no vehicle sent yet",
+    "recommending": "recommendation pending",
+    "sent": "a vehicle sent",
+}
+"""The live list's status filter: value -> label."""
+SORTS = {"newest": "newest first", "oldest": "waiting longest first", "category": "most urgent first"}
+"""The live list's orders: value -> label."""
+DEFAULT_VIEW: dict[str, Any] = {"categories": [], "status": "all", "area": None, "sort": "newest"}
+"""Every call, newest first: the view the page opens with (and the only one it patches instead of redrawing)."""
+_URGENCY = {
+    c: k
+    for k, c in enumerate(("red1", "C1", "red2", "C2", "green1", "green2", "C3", "green3", "green4", "C4"))
+}
 
 
 def live_page(services: Services) -> html.Div:
@@ -55,6 +76,7 @@ def live_page(services: Services) -> html.Div:
                     dcc.Markdown(intro, className="hint"),
                     html.Div(id=ids.LIVE_COUNTS, className="progress-text"),
                     html.Div(id=ids.LIVE_SUPERVISOR, className="supervisor"),
+                    _view_controls(services),
                     html.Div(id=ids.LIVE_PROBLEMS, className="problems"),
                     html.Div(id=ids.LIVE_LIST, className="call-list"),
                 ],
@@ -170,3 +192,61 @@ def supervisor_panel(
         html.Div([html.Strong(head), *(_waiting_line(r, now, shared) for r in waiting)], className="waiting")
     )
     return out
+
+
+def _view_controls(services: Services) -> html.Div:
+    """Filter the live list by category, status and area, and sort it."""
+    cats = [str(c) for c in services.ds.incidents["category"].astype(str).unique()]
+    cats.sort(key=lambda c: _URGENCY.get(c, 99))
+    geo = load_geography()
+    areas = sorted(zip(geo.ccg_names, geo.ccg_codes, strict=True))
+    return html.Div(
+        [
+            dcc.Dropdown(
+                id=ids.LIVE_FILTER_CATEGORY,
+                options=[{"label": c, "value": c} for c in cats],
+                multi=True,
+                placeholder="every category",
+            ),
+            dcc.Dropdown(
+                id=ids.LIVE_FILTER_STATUS,
+                options=[{"label": v, "value": k} for k, v in STATUSES.items()],
+                value="all",
+                clearable=False,
+            ),
+            dcc.Dropdown(
+                id=ids.LIVE_FILTER_AREA,
+                options=[{"label": name, "value": code} for name, code in areas],
+                placeholder="all London",
+            ),
+            dcc.Dropdown(
+                id=ids.LIVE_SORT,
+                options=[{"label": v, "value": k} for k, v in SORTS.items()],
+                value="newest",
+                clearable=False,
+            ),
+        ],
+        className="live-view",
+    )
+
+
+def live_view(records: list[LiveRecord], view: dict[str, Any]) -> list[LiveRecord]:
+    """The records (newest first) the live list shows under ``view`` (:data:`DEFAULT_VIEW`'s keys), in its order."""
+    cats, status, area = set(view.get("categories") or []), view.get("status") or "all", view.get("area")
+    keeps: dict[str, Callable[[LiveRecord], bool]] = {
+        "all": lambda r: True,
+        "waiting": lambda r: r.sent is None,
+        "recommending": lambda r: not r.ready,
+        "sent": lambda r: r.sent is not None,
+    }
+    keep = keeps[status]
+    shown = [
+        r
+        for r in records
+        if (not cats or r.call.category in cats) and (not area or r.call.ccg == area) and keep(r)
+    ]
+    if view.get("sort") == "oldest":
+        shown.reverse()
+    elif view.get("sort") == "category":
+        shown.sort(key=lambda r: _URGENCY.get(r.call.category, 99))  # stable: newest first within a category
+    return shown

@@ -243,7 +243,9 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
         # the supervisor's strip: every posted red1 call waits, its clock counting up in the browser
         strip = driver.find_element(By.ID, ids.LIVE_SUPERVISOR)
         WebDriverWait(driver, 30).until(lambda d: all(i in strip.text for i in posted))
-        WebDriverWait(driver, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.call.waiting"))  # mapped
+        WebDriverWait(driver, 30).until(
+            lambda d: d.find_elements(By.CSS_SELECTOR, "path.call.waiting")
+        )  # mapped
         clock = f"#{ids.LIVE_SUPERVISOR} .waiting-call .age-clock"
         before = driver.find_element(By.CSS_SELECTOR, clock).get_attribute("data-shown")
         WebDriverWait(driver, 10).until(

@@ -3,6 +3,7 @@ callbacks called directly."""
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 import time
@@ -25,7 +26,7 @@ from dashboard import ids
 from dashboard.app import create_app
 from dashboard.callbacks.live import live_poll, mark_sent, show_live_call
 from dashboard.headless import serve_in_thread
-from dashboard.layout.live import supervisor_panel, waiting_calls
+from dashboard.layout.live import DEFAULT_VIEW, live_view, supervisor_panel, waiting_calls
 from dashboard.services import Services
 from tests.cli.runner import run
 from tests.conftest import demo_day
@@ -191,20 +192,20 @@ def test_the_live_page_lists_new_calls_first_and_redraws_only_what_changed(
     app: Dash, client: FlaskClient, demo: Dataset, served: list[int]
 ) -> None:
     with serving(app):
-        items, state, _, fleet, counts, _ = live_poll(1, None)
+        items, state, _, fleet, counts, _ = live_poll(1, state=None)
         assert (
             isinstance(items, list) and "call(s) received" in counts and fleet["type"] == "FeatureCollection"
         )
         body = a_call(demo, served[2])
         client.post("/api/v1/calls", json=body)
         ready(client, body["incident_id"])
-        patch, state2, changed2, _, _, _ = live_poll(2, state)
+        patch, state2, changed2, _, _, _ = live_poll(2, state=state)
         assert isinstance(patch, Patch) and state2["shown"][0] == body["incident_id"]
         ops = patch.to_plotly_json()["operations"]
         assert [o["operation"] for o in ops] == ["Prepend"] and body["incident_id"] in str(ops[0]["params"])
         assert body["incident_id"] in changed2  # its recommendation came in the same poll
         with pytest.raises(PreventUpdate):
-            live_poll(3, state2)  # nothing new: nothing sent
+            live_poll(3, state=state2)  # nothing new: nothing sent
         with triggered(ids.LIVE_SELECTED, "data", body["incident_id"]):
             detail, table, routes, bidders, viewport, options, chart, style = show_live_call(
                 body["incident_id"], []
@@ -223,13 +224,13 @@ def test_the_live_page_lists_new_calls_first_and_redraws_only_what_changed(
         other = options[-1]["value"]
         said = mark_sent(1, body["incident_id"], other)
         assert f"Recorded: {other} sent" in said and f"the recommendation was {rec['vehicle_id']}" in said
-        patch3, state3, changed3, _, _, problems = live_poll(4, state2)
+        patch3, state3, changed3, _, _, problems = live_poll(4, state=state2)
         ops = patch3.to_plotly_json()["operations"]
         assert [o["operation"] for o in ops] == ["Assign"] and ops[0]["location"] == [0]
         assert changed3 == [body["incident_id"]] and state3["shown"] == state2["shown"]
         assert problems is no_update  # none refused meanwhile
         client.post("/api/v1/calls", json={**body, "category": "purple"})
-        *_, refused = live_poll(5, state3)
+        *_, refused = live_poll(5, state=state3)
         assert "Refused by the API" in text(refused) and "400 /api/v1/calls: category" in text(refused)
         with triggered(ids.LIVE_CHANGED, "data", changed3):
             again = show_live_call(body["incident_id"], changed3)
@@ -411,3 +412,52 @@ def test_the_supervisor_sees_the_category_a_calls_waiting_longest_first_and_a_ve
         waiting_calls([allocated, green]), reporting=73, fleet=73, last_age_s=None, now=now
     )
     assert [text(c) for c in quiet] == ["Feed: no message yet", "No Category A call waiting"]  # no banner
+
+
+def test_the_live_list_filters_by_category_status_and_area_and_sorts() -> None:
+    newest_first = [
+        _record("green2", 5.0, "A1"),
+        _record("red2", 4.0, "A2", sent=True),
+        _record("red1", 3.0, None),
+        _record("red1", 2.0, "A3"),
+    ]
+    newest_first[0] = dataclasses.replace(
+        newest_first[0], call=dataclasses.replace(newest_first[0].call, ccg="E1")
+    )
+    ids_of = lambda shown: [newest_first.index(r) for r in shown]  # noqa: E731
+    assert ids_of(live_view(newest_first, DEFAULT_VIEW)) == [0, 1, 2, 3]
+    assert ids_of(live_view(newest_first, {**DEFAULT_VIEW, "categories": ["red1"]})) == [2, 3]
+    assert ids_of(live_view(newest_first, {**DEFAULT_VIEW, "status": "sent"})) == [1]
+    assert ids_of(live_view(newest_first, {**DEFAULT_VIEW, "status": "waiting", "sort": "oldest"})) == [
+        3,
+        2,
+        0,
+    ]
+    assert ids_of(live_view(newest_first, {**DEFAULT_VIEW, "sort": "category"})) == [2, 3, 1, 0]
+    assert ids_of(live_view(newest_first, {**DEFAULT_VIEW, "area": "E1"})) == [0]
+
+
+def test_a_view_of_the_live_list_is_drawn_whole_and_kept_as_calls_arrive(
+    app: Dash, client: FlaskClient, demo: Dataset, served: list[int]
+) -> None:
+    red, green = a_call(demo, served[3]), a_call(demo, served[4], category="green2")
+    with serving(app):
+        items, state, *_ = live_poll(1, ["green2"], "all", None, "newest", state=None)
+        assert state["view"]["categories"] == ["green2"]
+        for body in (red, green):
+            assert client.post("/api/v1/calls", json=body).status_code == 202
+        items, state, *_ = live_poll(2, ["green2"], "all", None, "newest", state=state)
+        assert (
+            isinstance(items, list) and state["shown"][0] == green["incident_id"]
+        )  # drawn whole, not patched
+        assert red["incident_id"] not in state["shown"]
+        assert all("green2" in text(i) for i in items)
+        items, state, *_ = live_poll(3, ["green2"], "all", "no-such-area", "newest", state=state)
+        assert "No call of the newest 200 matches this view." in text(items)
+        items, state, *_ = live_poll(
+            4, None, None, None, None, state=state
+        )  # back to every call: a fresh draw
+        assert state["view"] == DEFAULT_VIEW and state["shown"][:2] == [
+            green["incident_id"],
+            red["incident_id"],
+        ]
