@@ -17,6 +17,7 @@ from core.study.call_detail import CallDetail, vehicle_of
 __all__ = [
     "bid_breakdown_figure",
     "comparison_figure",
+    "empty_figure",
     "engine_benchmark_figure",
     "experiment_figure",
     "observed_benchmark_figure",
@@ -31,6 +32,32 @@ AUCTION_COLOUR = "#2ca02c"
 """Green: the auction's winner."""
 CLOSED_LOOP_COLOUR = "#ff7f0e"
 """Orange: the closed-loop world's vehicles (SYNTHETIC), beside the record and the auction."""
+
+
+def empty_figure(message: str, *, height: int) -> dict[str, Any]:
+    """A chart with nothing to draw yet: the message where the data would be, and no bare axes."""
+    hidden = {"visible": False}
+    return {
+        "data": [],
+        "layout": {
+            "height": height,
+            "xaxis": hidden,
+            "yaxis": hidden,
+            "margin": {"l": 4, "r": 4, "t": 4, "b": 4},
+            "plot_bgcolor": "#fff",
+            "annotations": [
+                {
+                    "text": message,
+                    "showarrow": False,
+                    "xref": "paper",
+                    "yref": "paper",
+                    "x": 0.5,
+                    "y": 0.5,
+                    "font": {"size": 12, "color": "#777"},
+                }
+            ],
+        },
+    }
 
 
 def _overlay_layout(fig: go.Figure, title: str, synthetic: bool, *, width: int) -> None:
@@ -48,6 +75,10 @@ def experiment_figure(
     """
     historical, auction = names
     with_bidder = calls[calls["n_bidders"] > 0]
+    if with_bidder.empty:
+        return go.Figure(
+            empty_figure(f"{title}: no call had a bidder, so there is nothing to compare", height=200)
+        )
     hist = with_bidder["historical_travel_s"]
     auct = with_bidder["winner_travel_s"]
     fig = make_subplots(rows=1, cols=2, subplot_titles=("Box plot", "Distribution"), column_widths=[0.4, 0.6])
@@ -373,6 +404,10 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
             + " → %{x:.0f} s<extra></extra>",
         }
         for k, factor in enumerate(detail["factors"])
+        if detail["weights"][k] != 0  # a factor of weight 0 is computed, but does not count: not charted
+    ]
+    left_out = [
+        f.replace("_", " ") for f, w in zip(detail["factors"], detail["weights"], strict=True) if w == 0
     ]
     layout = {
         "barmode": "relative",
@@ -385,6 +420,20 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
             "font": {"size": 13},
         },
         "legend": {"orientation": "h", "y": -0.25},
+        "annotations": [
+            {
+                "text": f"not counted (weight 0): {', '.join(left_out)}",
+                "xref": "paper",
+                "yref": "paper",
+                "x": 0,
+                "y": 1.0,
+                "yanchor": "bottom",
+                "showarrow": False,
+                "font": {"size": 10, "color": "#888"},
+            }
+        ]
+        if left_out
+        else [],
         "yaxis": {"autorange": "reversed", "tickfont": {"size": 11}},
         "xaxis": {"gridcolor": "#eee", "zerolinecolor": "#ccc"},
         "plot_bgcolor": "#fff",

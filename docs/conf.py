@@ -157,6 +157,14 @@ def _performance_table() -> None:
     (GENERATED / "performance_table.md").write_text(text + "\n")
 
 
+def _glossary() -> None:
+    """The words the pages use, from the one table the pages' tooltips read (``dashboard/glossary.py``)."""
+    from dashboard.glossary import TERMS
+
+    rows = ["| term | meaning |", "|---|---|", *(f"| {t} | {m} |" for t, m in TERMS.items())]
+    (GENERATED / "glossary_table.md").write_text("\n".join(rows) + "\n")
+
+
 def _skip_foreign(app: object, what: str, name: str, obj: object, skip: bool, options: object) -> bool | None:
     """Skip what a module imported from another project (scipy's ``cKDTree``, say): it is theirs to document."""
     import types
@@ -175,3 +183,4 @@ def setup(app: Any) -> None:
     GENERATED.mkdir(exist_ok=True)
     _api_pages()
     _performance_table()
+    _glossary()

@@ -106,6 +106,15 @@ class Geography:
         out[inside] = self.raster[row[inside].astype(np.int64), col[inside].astype(np.int64)]
         return out
 
+    def name_of(self, code: str | None) -> str:
+        """A CCG's name as London writes it ("City and Hackney", "Kingston upon Thames").
+
+        None (a place outside them) reads "outside London's CCGs"; an unknown code stays as it is.
+        """
+        if code is None:
+            return "outside London's CCGs"
+        return self.ccg_names[self.ccg_codes.index(code)] if code in self.ccg_codes else code
+
     def ccg_of(self, lat: npt.ArrayLike, lon: npt.ArrayLike) -> list[str | None]:
         """The CCG code of each point, None outside London."""
         return [self.ccg_codes[i] if i >= 0 else None for i in self.ccg_index(lat, lon).tolist()]

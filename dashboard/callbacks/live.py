@@ -192,8 +192,10 @@ def supervisor_picture(_n: int | None) -> tuple[Any, Any]:
     """The supervisor's strip: the feed's heartbeat, an incomplete fleet, the waiting Category A calls, mapped."""
     s = services()
     try:
-        records = s.live(live.arrivals(s.conn, WAITING_AMONG), detail=False)
-        waiting = waiting_calls([r for r in records.values() if r is not None])
+        records = [
+            r for r in s.live(live.arrivals(s.conn, WAITING_AMONG), detail=False).values() if r is not None
+        ]
+        waiting = waiting_calls(records)
         panel = supervisor_panel(
             waiting,
             reporting=len(set(live.reporting(s.conn)) & s.fleet_ids),
@@ -203,7 +205,7 @@ def supervisor_picture(_n: int | None) -> tuple[Any, Any]:
         )
     except RedisError as err:
         return user_message(err, s.redis_url), no_update
-    return panel, waiting_collection(r.call for r in waiting)
+    return panel, waiting_collection(r.call for r in records if r.sent is None)  # every category on the map
 
 
 clientside(

@@ -16,6 +16,7 @@ from dash import Input, Output, State, ctx, html, no_update
 from redis.exceptions import RedisError
 
 from core.errors import BluelightError
+from core.io.geography import load_geography
 from core.live import training
 from core.study.call_detail import CallDetail
 from dashboard import ids
@@ -229,7 +230,7 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
         [
             html.H4(
                 f"Call {len(session['answers']) + 1} of {session['length']}: {detail['category']} at {when}, "
-                f"{(detail['ccg'] or '').replace('-', ' ').title()}"
+                f"{load_geography().name_of(detail['ccg'])}"
             ),
             html.P(
                 f"{len(options)} idle vehicles nearby. Pick one on the map or below, then Dispatch."

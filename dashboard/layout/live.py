@@ -10,7 +10,7 @@ from dash import dcc, html
 
 from core.io.geography import load_geography
 from dashboard import ids
-from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.layout.map import base_map, map_legend, point_layer, review_pane
 from dashboard.layout.review import bid_chart
 from dashboard.services import Services
 from workers.live import LiveRecord
@@ -82,7 +82,7 @@ def live_page(services: Services) -> html.Div:
                 ],
                 className="controls",
             ),
-            html.Div(base_map(ids.LIVE_MAP, services, overlays), className="map"),
+            html.Div([base_map(ids.LIVE_MAP, services, overlays), map_legend("live")], className="map"),
             html.Div(
                 [
                     html.Div("Select a call in the list.", id=ids.LIVE_DETAIL, className="detail"),

@@ -5,11 +5,28 @@ from __future__ import annotations
 from typing import Any
 
 import dash_leaflet as dl
+from dash import html
 
-from dashboard.geojson import places_collection
+from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
+from dashboard.geojson import (
+    CATEGORY_COLOUR,
+    LIVE_STATUS_COLOUR,
+    ROLE_COLOUR,
+    VEHICLE_COLOUR,
+    places_collection,
+)
 from dashboard.services import Services
 
-__all__ = ["BASEMAP_URL", "CCG_URL", "DATA_ATTRIBUTION", "base_map", "point_layer", "review_pane"]
+__all__ = [
+    "BASEMAP_URL",
+    "CCG_URL",
+    "DATA_ATTRIBUTION",
+    "LEGENDS",
+    "base_map",
+    "map_legend",
+    "point_layer",
+    "review_pane",
+]
 
 CCG_URL = "/bluelight/ccgs.geojson"
 """Where the app serves the CCG outlines (the browser caches them, so a page load does not carry 177 kB)."""
@@ -67,3 +84,54 @@ def base_map(map_id: str, services: Services, overlays: list[Any]) -> dl.Map:
     return dl.Map(
         layers, id=map_id, preferCanvas=False, style={"height": "100%", "minHeight": "520px"}, **LONDON_VIEW
     )
+
+
+_PLACES = [
+    ("dot", "#08306b", "LAS ambulance station"),
+    ("ring", "#c2185b", "type 1 emergency department"),
+    ("line", "#555", "CCG boundary"),
+]
+_CATEGORIES = [
+    ("dot", CATEGORY_COLOUR[c], c) for c in ("red1", "red2", "green1", "green2", "green3", "green4")
+]
+LEGENDS: dict[str, list[tuple[str, str, str]]] = {
+    "replay": [
+        *_CATEGORIES,
+        ("hollow", "#555", "call not evaluated yet"),
+        ("ring", "#d32f2f", "call waiting for a vehicle (at the clock)"),
+        ("dot", VEHICLE_COLOUR["idle"], "vehicle idle"),
+        ("dot", VEHICLE_COLOUR["busy"], "vehicle busy"),
+        ("line", HISTORICAL_COLOUR, "route of the vehicle sent (historical)"),
+        ("line", AUCTION_COLOUR, "route of the auction's choice"),
+        ("line", CLOSED_LOOP_COLOUR, "closed loop's first vehicle (SYNTHETIC)"),
+        *_PLACES,
+    ],
+    "live": [
+        *[("dot", colour, status.replace("_", " ")) for status, colour in LIVE_STATUS_COLOUR.items()],
+        ("ring", "#d32f2f", "call no vehicle was sent to yet"),
+        ("dot", ROLE_COLOUR["winner"], "recommended vehicle"),
+        ("dot", ROLE_COLOUR["bidder"], "other bidders"),
+        ("line", AUCTION_COLOUR, "route of the recommendation"),
+        *_PLACES,
+    ],
+    "training": [
+        ("dot", ROLE_COLOUR["bidder"], "idle vehicle you may send"),
+        ("dot", ROLE_COLOUR["chosen"], "your choice"),
+        ("dot", ROLE_COLOUR["winner"], "the auction's choice (after you answer)"),
+        ("line", HISTORICAL_COLOUR, "route of the vehicle sent (historical)"),
+        ("line", AUCTION_COLOUR, "route of the auction's choice"),
+        *_PLACES,
+    ],
+}
+"""What each page's map draws: (shape, colour, meaning)."""
+
+
+def map_legend(page: str) -> html.Details:
+    """The key to a page's map (:data:`LEGENDS`), folded in a corner of the map; open by default."""
+    rows = [
+        html.Div(
+            [html.Span(className=f"key {shape}", style={"--key": colour}), label], className="legend-row"
+        )
+        for shape, colour, label in LEGENDS[page]
+    ]
+    return html.Details([html.Summary("Legend"), *rows], open=True, className="map-legend")

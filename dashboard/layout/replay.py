@@ -7,9 +7,11 @@ from datetime import timedelta
 import dash_leaflet as dl
 from dash import dcc, html
 
+from core.io.geography import load_geography
 from core.records.geography import CCG_SECTOR, SECTORS
 from dashboard import ids
-from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.figures import empty_figure
+from dashboard.layout.map import base_map, map_legend, point_layer, review_pane
 from dashboard.layout.review import bid_chart
 from dashboard.services import Services
 
@@ -42,7 +44,8 @@ def world_options(synthetic: bool) -> list[dict[str, object]]:
 def area_options() -> list[dict[str, str]]:
     """All London, each LAS sector, then each CCG."""
     sectors = [{"label": f"{name} sector", "value": f"sector:{code}"} for code, name in SECTORS.items()]
-    ccgs = [{"label": c.replace("-", " ").title() + " CCG", "value": c} for c in sorted(CCG_SECTOR)]
+    geo = load_geography()
+    ccgs = [{"label": f"{geo.name_of(c)} CCG", "value": c} for c in sorted(CCG_SECTOR, key=geo.name_of)]
     return [{"label": "All London", "value": ""}, *sectors, *ccgs]
 
 
@@ -104,7 +107,7 @@ def _controls(services: Services, day: str | None) -> html.Div:
             html.Div("--:--:--", id=ids.CLOCK_TEXT, className="clock"),
             dcc.Graph(
                 id=ids.STACK_CHART,
-                figure={"data": [], "layout": {"height": 110}},
+                figure=empty_figure("Choose a day: its waiting calls are drawn here", height=110),
                 config={"displayModeBar": False, "staticPlot": False},
                 className="stack-chart",
             ),
@@ -157,7 +160,7 @@ def replay_page(services: Services, day: str | None = None) -> html.Div:
             dcc.Interval(id=ids.TICK, interval=250),
             dcc.Interval(id=ids.POLL, interval=services.settings.poll_ms),
             _controls(services, day),
-            html.Div(base_map(ids.MAP, services, overlays), className="map"),
+            html.Div([base_map(ids.MAP, services, overlays), map_legend("replay")], className="map"),
             _detail(),
         ],
         className="replay",

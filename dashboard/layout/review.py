@@ -12,12 +12,14 @@ from dash import dcc, html
 
 from core.clock import LONDON_TZ
 from core.closed_loop.replay_world import ClosedLoopWorld
+from core.io.geography import load_geography
 from core.records.categories import CATEGORY_A
 from core.records.kpis import ResponseSummary
 from core.study.call_detail import CallDetail, Journey, vehicle_of
 from core.study.calls import AuctionKPIs
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
+from dashboard.glossary import explain
 from workers.live import LiveRecord
 
 __all__ = [
@@ -128,7 +130,10 @@ def review_cards(detail: CallDetail) -> html.Div:
         verdict = "The auction chose the vehicle that was sent."
     return html.Div(
         [
-            html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+            html.H3(
+                f"{detail['incident_id']} · {detail['category']} · {load_geography().name_of(detail['ccg'])}",
+                title=explain(detail["category"]),
+            ),
             html.P(f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()} · {verdict}"),
             html.P(estimator_note(detail), className="estimator-note"),
             html.Div(
@@ -170,7 +175,10 @@ def live_cards(detail: CallDetail, sent: dict[str, str] | None) -> html.Div:
         )
     return html.Div(
         [
-            html.H3(f"{detail['incident_id']} · {detail['category']} · {detail['ccg'] or 'outside CCGs'}"),
+            html.H3(
+                f"{detail['incident_id']} · {detail['category']} · {load_geography().name_of(detail['ccg'])}",
+                title=explain(detail["category"]),
+            ),
             html.P(
                 f"{when} · {n} bidder(s) · mechanism {detail['mechanism'].upper()}"
                 + ("" if n else " · no idle vehicle in the neighbourhood")
@@ -208,7 +216,12 @@ def live_item(record: LiveRecord) -> html.Button:
     label = f"{call.call_time.tz_convert(LONDON_TZ):%H:%M:%S}  {call.category}  {call.incident_id}\n{status}"
     data: dict[str, Any] = {"data-incident": call.incident_id}
     return html.Button(
-        label, id={"type": ids.LIVE_ITEM, "index": call.incident_id}, n_clicks=0, className=css, **data
+        label,
+        id={"type": ids.LIVE_ITEM, "index": call.incident_id},
+        n_clicks=0,
+        className=css,
+        title=explain(call.category),
+        **data,
     )
 
 
@@ -345,22 +358,49 @@ def bid_chart(graph_id: str) -> dcc.Graph:
     )
 
 
-def bid_table(detail: CallDetail) -> dcc.Markdown:
-    """Every bidder with each factor's value (its own unit) and the bid, lowest first; the weights on top."""
+def bid_table(detail: CallDetail) -> dcc.Markdown | html.Div:
+    """Every bidder with each factor's value (its own unit) and the bid, lowest first; the weights on top.
+
+    A factor of weight 0 is marked "not counted", its values in italics; what each factor means folds out below.
+    """
     if not detail["bidders"]:
         return dcc.Markdown("No bids: no idle vehicle could be offered for this call.")
     winner = vehicle_of(detail["winner"])
-    head = ["Vehicle", "Type", *[f.replace("_", " ") for f in detail["factors"]], "Bid"]
+    counted = [w != 0 for w in detail["weights"]]
+    head = [
+        "Vehicle",
+        "Type",
+        *[
+            f.replace("_", " ") + ("" if c else " (not counted)")
+            for f, c in zip(detail["factors"], counted, strict=True)
+        ],
+        "Bid",
+    ]
     rows = [["*weight*", "", *[f"*{w:g}*" for w in detail["weights"]], ""]]
     for b in detail["bidders"]:
+        values = [
+            "–" if v is None else f"{v:,.1f}" if c else f"*{v:,.1f}*"  # a factor of weight 0: in italics
+            for v, c in zip(b["values"], counted, strict=True)
+        ]
         cells = [
             _md(b["vehicle_id"]),
             b["vehicle_type"],
-            *["–" if v is None else f"{v:,.1f}" for v in b["values"]],
+            *values,
             "cannot reach" if b["bid"] is None else f"{b['bid']:,.0f}",
         ]
         rows.append([f"**{c}**" if c else c for c in cells] if b["vehicle_id"] == winner else cells)
-    return dcc.Markdown(_table(head, rows), className="bid-table")
+    meaning = "\n".join(
+        f"- {explain(f) or f}" + ("" if c else " Weight 0 here: not counted.")
+        for f, c in zip(detail["factors"], counted, strict=True)
+    )
+    terms = "\n".join(f"- {explain(t)}" for t in ("bid", "weight", "AEU", "FRU"))
+    return html.Div(
+        [
+            dcc.Markdown(_table(head, rows)),
+            html.Details([html.Summary("What the factors mean"), dcc.Markdown(f"{meaning}\n{terms}")]),
+        ],
+        className="bid-table",
+    )
 
 
 def kpi_panel(
@@ -421,6 +461,7 @@ def call_list(calls: pd.DataFrame, results: pd.DataFrame, selected: str | None) 
                 id={"type": ids.CALL_ITEM, "index": iid},
                 n_clicks=0,
                 className=css,
+                title=explain(str(cat)),
                 **{"data-incident": iid},
             )
         )

@@ -7,7 +7,7 @@ from dash import dcc, html
 
 from dashboard import ids
 from dashboard.access import signed_in
-from dashboard.layout.map import base_map, point_layer, review_pane
+from dashboard.layout.map import base_map, map_legend, point_layer, review_pane
 from dashboard.layout.replay import date_picker
 from dashboard.services import Services
 
@@ -69,7 +69,7 @@ def training_page(services: Services) -> html.Div:
                 ],
                 className="controls",
             ),
-            html.Div(base_map(ids.TRAIN_MAP, services, overlays), className="map"),
+            html.Div([base_map(ids.TRAIN_MAP, services, overlays), map_legend("training")], className="map"),
             html.Div(
                 [
                     html.Div("Choose a day and start a session.", id=ids.TRAIN_PROMPT),

@@ -128,3 +128,15 @@ def test_malformed_choices_from_the_page_are_a_message(app: Dash) -> None:
     with serving(app), triggered(ids.EXP_RUN_BUTTON, "n_clicks"):
         assert "whole number" in submit_experiments(1, 0, ["1W-1C"], ["blue-light"], "ssi", "ten", None)[1]  # type: ignore[arg-type]
         assert "malformed" in submit_experiments(1, 0, [{"a": 1}], ["blue-light"], "ssi", 10, None)[1]  # type: ignore[list-item]
+
+
+def test_a_chart_with_nothing_to_draw_says_so_instead_of_bare_axes() -> None:
+    from dashboard.figures import empty_figure, experiment_figure
+
+    none_bid = pd.DataFrame(
+        {"n_bidders": [0, 0], "historical_travel_s": [300.0, 400.0], "winner_travel_s": [0.0, 0.0]}
+    )
+    fig = experiment_figure(none_bid, title="1M-nC", synthetic=True).to_plotly_json()
+    assert not fig["data"] and "no call had a bidder" in fig["layout"]["annotations"][0]["text"]
+    assert fig["layout"]["xaxis"]["visible"] is False and fig["layout"]["yaxis"]["visible"] is False
+    assert empty_figure("Choose a day", height=110)["layout"]["annotations"][0]["text"] == "Choose a day"

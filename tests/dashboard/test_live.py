@@ -211,7 +211,7 @@ def test_the_live_page_lists_new_calls_first_and_redraws_only_what_changed(
                 body["incident_id"], []
             )
         assert style == {"display": "block"} and len(chart["data"]) >= 1
-        assert "travel time" in table.children
+        assert "travel time" in text(table) and "What the factors mean" in text(table)
         shown = text(detail)
         rec = client.get(f"/api/v1/calls/{body['incident_id']}").get_json()["recommendation"]
         assert "Recommended" in shown and rec["vehicle_id"] in shown and "not marked yet" in shown

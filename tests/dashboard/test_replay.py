@@ -9,7 +9,7 @@ from dash import Dash, dcc, html, no_update
 from redis import Redis
 
 from core.io.geography import ccg_outlines
-from core.records.incidents import epoch_ns
+from core.records.incidents import Dataset, epoch_ns
 from core.study.calls import auction_kpis, category_a_gains
 from dashboard import ids
 from dashboard.app import create_app
@@ -21,7 +21,7 @@ from dashboard.callbacks.replay import (
     show_call,
     start_day,
 )
-from dashboard.layout.map import BASEMAP_URL, CCG_URL
+from dashboard.layout.map import BASEMAP_URL, CCG_URL, LEGENDS
 from dashboard.services import Services
 from tests.conftest import demo_day
 from tests.dashboard.conftest import SETTINGS, find, finish, serving, text
@@ -181,12 +181,16 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     assert lines[ids.WINNER_ROUTE].positions == detail["winner"]["route"]
     assert len(bidders["features"]) == len(detail["bidders"])
     assert [f["properties"]["status"] for f in bidders["features"]].count("winner") == 1
-    assert len(figure["data"]) == len(detail["factors"]) and chosen in figure["layout"]["title"]["text"]
+    counted = [k for k, w in enumerate(detail["weights"]) if w != 0]
+    assert 0 < len(counted) < len(detail["factors"])  # the study's weights: travel time alone counts
+    assert len(figure["data"]) == len(counted) and chosen in figure["layout"]["title"]["text"]
+    not_counted = figure["layout"]["annotations"][0]["text"]
+    assert not_counted.startswith("not counted (weight 0): ") and "coverage loss" in not_counted
     assert [sum(x) for x in zip(*(t["x"] for t in figure["data"]), strict=True)] == pytest.approx(
         [b["bid"] for b in detail["bidders"]], abs=0.5
     )  # the stacked bars add up to the bids
     assert [t["customdata"] for t in figure["data"]] == [
-        [b["values"][k] for b in detail["bidders"]] for k in range(len(detail["factors"]))
+        [b["values"][k] for b in detail["bidders"]] for k in counted
     ]  # each bar's hover shows the factor's own value beside its contribution
     k = detail["factors"].index("coverage_loss")
     coverage = [
@@ -199,9 +203,9 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
         v is not None and v > 0 for v in coverage
     )  # live coverage in the breakdown, whatever its weight
     assert style == {"display": "block"}
-    lines = (
-        table.children.splitlines()
-    )  # header, rule, weights, then one row per bidder, the winner first in bold
+    lines = table.children[
+        0
+    ].children.splitlines()  # header, rule, weights, then one row per bidder, the winner first in bold
     assert len(lines) == 3 + len(detail["bidders"]) and lines[3].startswith(
         f"| **{detail['winner']['vehicle_id']}**"
     )
@@ -301,3 +305,17 @@ def test_malformed_filters_from_the_page_are_a_message(app: Dash) -> None:
         assert run is None and "malformed" in message
         run, _, message, _ = start_day(DAY, AREA, [{"x": 1}])  # type: ignore[list-item]
     assert run is None and "malformed" in message
+
+
+def test_every_map_has_its_legend_and_every_word_its_explanation(app: Dash, demo: Dataset) -> None:
+    from core.dispatch.bids import FACTORS
+    from dashboard.glossary import TERMS
+
+    with serving(app):
+        for path, page in (("/", "replay"), ("/live", "live"), ("/training", "training")):
+            legends = [d for d in find(display_page(path, ""), html.Details) if d.className == "map-legend"]
+            assert len(legends) == 1, path
+            shown = text(legends[0])
+            assert "LAS ambulance station" in shown and all(label in shown for *_, label in LEGENDS[page])
+    words = {*demo.incidents["category"].astype(str).unique(), *FACTORS, "AEU", "FRU", "bid", "weight"}
+    assert words <= set(TERMS), words - set(TERMS)
