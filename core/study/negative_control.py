@@ -233,17 +233,15 @@ def control_of(ds: Dataset, engine: RoutingEngine) -> SyntheticWorld:
     return _as_control(world, plan_types=False)
 
 
-def beyond_bias(result: ExperimentResult, control: NegativeControl) -> dict[str, Any]:
+def beyond_bias(result: ExperimentResult, control: NegativeControl | ExperimentResult) -> dict[str, Any]:
     """The experiment's gain minus the control's, call by call over calls compared in both, with a bootstrap CI.
 
     What is left once the method's own bias on the same calls is taken away: an estimate of the part of the gain
     that is the modelled dispatcher's worse choices (SYNTHETIC; the two records' fleets also differ after each call).
+    ``control`` is the negative control, or its result alone.
     """
-    both = (
-        result.compared_gain()
-        .to_frame("gain")
-        .join(control.result.compared_gain().to_frame("bias"), how="inner")
-    )
+    bias = control.result if isinstance(control, NegativeControl) else control
+    both = result.compared_gain().to_frame("gain").join(bias.compared_gain().to_frame("bias"), how="inner")
     d = (both["gain"] - both["bias"]).to_numpy(float)
     return {
         "n": len(d),

@@ -20,8 +20,9 @@ from core.study.experiments import (
     experiment_calls,
     experiment_result,
 )
-from core.study.negative_control import TOLERANCE_S
+from core.study.negative_control import TOLERANCE_S, beyond_bias
 from core.study.rank_check import expected_real_gain
+from core.study.verdict import Estimate, Verdict, verdict
 from dashboard import ids
 from dashboard.figures import engine_benchmark_figure, experiment_figure
 from dashboard.registry import callback
@@ -168,12 +169,14 @@ def results_table(
     biases: list[str] | None = None,
     studies: list[str] | None = None,
     real: list[str] | None = None,
-) -> html.Table:
-    """One row per finished experiment, every sampled call counted (the LFB row labelled REAL DATA).
+    verdicts: list[Verdict] | None = None,
+) -> html.Div:
+    """Each finished experiment's verdict in one sentence, then every statistic behind a toggle.
 
-    The corrected estimator's figures. Per result, as text: ``biases``, its own bias on the same calls (the
-    negative control) and whether that passes; ``studies``, the study's method on the same calls; ``real``, the
-    expected real gain (the engine's error on real journeys carried in).
+    The table has one row per experiment, every sampled call counted (the LFB row labelled REAL DATA), with the
+    corrected estimator's figures. Per result, as text: ``biases``, its own bias on the same calls (the negative
+    control) and whether that passes; ``studies``, the study's method on the same calls; ``real``, the expected
+    real gain (the engine's error on real journeys carried in); ``verdicts``, :func:`core.study.verdict.verdict`.
     """
     head = [
         "Condition",
@@ -226,9 +229,22 @@ def results_table(
                 f"({_share(f['gain_historical_bidder']['share_of_gain'])})",
             ]
         )
-    return html.Table(
+    table = html.Table(
         [html.Tr([html.Th(h) for h in head]), *[html.Tr([html.Td(c) for c in row]) for row in rows]],
         className="kpi-table",
+    )
+    sentences = [
+        html.Li(
+            [html.Strong(f"{_condition_label(r)}, {r.engine}, {r.mechanism}: "), v.sentence],
+            className=f"verdict {v.kind}",
+        )
+        for r, v in zip(results, verdicts or [], strict=False)
+    ]
+    return html.Div(
+        [
+            html.Ul(sentences, className="verdicts"),
+            html.Details([html.Summary("Every statistic (n, CIs, the t-tests, the controls)"), table]),
+        ]
     )
 
 
@@ -285,13 +301,15 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         if str(done) == str(shown):
             return (no_update,) * 5
         complete = [(e, _result(s, e)) for e in runs["experiments"] if progress[e["run_id"]].complete]
-        biases = [_bias(s, e, progress) for e, r in complete if r.comparison.n > 0]
+        controls = [_control(s, e, progress) for e, r in complete if r.comparison.n > 0]
         studies = [_study(s, e, progress) for e, r in complete if r.comparison.n > 0]
         real = [_real_gain(s, e, r) for e, r in complete if r.comparison.n > 0]
         journeys = s.benchmark(runs["benchmark"]) if runs.get("benchmark") else None
     except RedisError as err:
         return no_update, no_update, no_update, no_update, user_message(err, s.redis_url)
     finished = [r for _, r in complete if r.comparison.n > 0]
+    biases = [_bias(c) for c in controls]
+    verdicts = [_verdict(r, c) for r, c in zip(finished, controls, strict=True)]
     empty = [
         f"{r.condition} {r.engine}: none of the {len(r.calls):,} calls had a bidder; nothing to compare"
         for _, r in complete
@@ -315,11 +333,12 @@ def poll_experiments(_n: int, runs: dict[str, Any] | None, shown: str | None) ->
         [*empty, *(f"{j}: {why}" for p in progress.values() for j, why in p.failures.items())]
     )
     total = sum(p.total for p in progress.values())
-    return str(done), str(max(total, 1)), results_table(finished, biases, studies, real), figures, failures
+    table = results_table(finished, biases, studies, real, verdicts)
+    return str(done), str(max(total, 1)), table, figures, failures
 
 
-def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
-    """The negative control's mean difference on the entry's calls, with its CI; or why there is none yet."""
+def _control(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> ExperimentResult | str:
+    """The negative control's result on the entry's calls; or, as text, why there is none (yet)."""
     control = entry.get("control_run_id")
     if control is None:
         return "–"  # real data: no truth to build a control from
@@ -328,9 +347,16 @@ def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
     calls = s.control_calls(control) if progress[control].complete else None
     if calls is None:
         return "running…"
-    c = experiment_result(
+    return experiment_result(
         calls, "negative control", engine=entry["engine"], mechanism=entry["mechanism"], seed=SEED
-    ).comparison
+    )
+
+
+def _bias(control: ExperimentResult | str) -> str:
+    """The negative control's mean difference with its CI, and whether it passes; or why there is none yet."""
+    if isinstance(control, str):
+        return control
+    c = control.comparison
     low, high = c.mean_difference_ci95_s
     verdict = (
         "passes"
@@ -338,6 +364,25 @@ def _bias(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:
         else f"FAILS (outside ±{TOLERANCE_S:g} s): the gain is not a finding"
     )
     return f"{_seconds(c.mean_difference_s)} ({_ci(c.mean_difference_ci95_s)}, n {c.n:,}): {verdict}"
+
+
+def _estimate(mean_s: float, ci95_s: Any, n: int) -> Estimate:
+    return Estimate(float(mean_s), (float(ci95_s[0]), float(ci95_s[1])), int(n))
+
+
+def _verdict(result: ExperimentResult, control: ExperimentResult | str) -> Verdict:
+    """The row's sentence: the gain, its control and what may be concluded (:mod:`core.study.verdict`)."""
+    c = result.comparison
+    gain = _estimate(c.mean_difference_s, c.mean_difference_ci95_s, c.n)
+    if isinstance(control, str):
+        return verdict(gain, None, None, real_data=result.condition == LFB_CONDITION)
+    b = control.comparison
+    beyond = beyond_bias(result, control)
+    return verdict(
+        gain,
+        _estimate(b.mean_difference_s, b.mean_difference_ci95_s, b.n),
+        _estimate(beyond["mean_s"], beyond["ci95_s"], beyond["n"]),
+    )
 
 
 def _study(s: Any, entry: dict[str, Any], progress: dict[str, Any]) -> str:

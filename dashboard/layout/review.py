@@ -420,12 +420,22 @@ def kpi_panel(
     table = _table(
         ["", "Historical", "Auction"],
         [
-            ["**Cat A mean**", seconds(h.mean_s), seconds(a.mean_s)],
-            ["**within 8 min**", share(h.within_target), share(a.within_target)],
-            ["**different vehicle**", share(kpis.share_different), ""],
+            ["**Cat A mean**", f"{seconds(h.mean_s)} (n {h.n:,})", f"{seconds(a.mean_s)} (n {a.n:,})"],
+            [
+                "**within 8 min**",
+                f"{share(h.within_target)} (n {h.n:,})",
+                f"{share(a.within_target)} (n {a.n:,})",
+            ],
+            ["**different vehicle**", f"{share(kpis.share_different)} (n {kpis.with_bidder:,})", ""],
         ],
     )
-    note = f"{kpis.calls:,} calls evaluated, {kpis.with_bidder:,} Category A compared (corrected estimator)"
+    left_out = kpis.category_a - kpis.with_bidder
+    note = (
+        f"{kpis.calls:,} calls evaluated; of their {kpis.category_a:,} Category A calls, {kpis.with_bidder:,} are "
+        f"compared (corrected estimator) and {left_out:,} left out: no idle vehicle could bid for them"
+    )
+    if 0 < kpis.with_bidder < 30:
+        note += f". **Few calls ({kpis.with_bidder}): read these shares as anecdotes, not rates**"
     if real_gain_s is not None:
         note += (
             f"; expected real gain {seconds(real_gain_s)} (the engine's error on LFB fire engines carried in)"

@@ -58,6 +58,15 @@ def test_conditions_run_in_the_workers_and_match_the_core(
     assert f"{c.mean_difference_s:,.0f} s (" in text(rows[1]) and f"n {c.n:,}): " in text(rows[1])
     passes = c.mean_difference_ci95_s[0] >= -20 and c.mean_difference_ci95_s[1] <= 20
     assert ("passes" in text(rows[1])) == passes and ("not a finding" in text(rows[1])) != passes
+    # each row leads with its verdict, the statistics behind a toggle
+    verdicts = find(table, html.Li)
+    assert len(verdicts) == 2 and " ".join(text(verdicts[0]).split()).startswith(
+        "1W-1C, blue-light, ssi: On 30 "
+    )
+    assert f"{c.mean_difference_s:,.0f} s (95% CI" in text(verdicts[0])  # the control, in the sentence
+    assert ("Not a finding" in text(verdicts[0])) == (not passes)
+    assert "A gain beyond the method's bias" not in text(verdicts[0]) or passes
+    assert find(table, html.Details) and rows[0] in find(find(table, html.Details)[0], html.Tr)
     # the study's method on the same calls, beside; the engine's error carried into the expected real gain
     study = CallEvaluator(services.ds, engine).evaluate_many(direct.calls["incident_id"].tolist())
     gain = (study["historical_travel_s"] - study["winner_travel_s"])[study["n_bidders"] > 0]
