@@ -29,6 +29,7 @@ from dashboard.geojson import bidders_collection, day_calls, fleet_collection, r
 from dashboard.layout.review import (
     bid_table,
     call_list,
+    day_summary,
     detail_viewport,
     kpi_panel,
     review_cards,
@@ -250,11 +251,24 @@ def day_so_far(
     moved = (last.get("run"), last.get("t"), last.get("world")) != (key["run"], key["t"], key["world"])
     fleet = fleet_collection((world.fleet if world else s.fleet()).at(now)) if moved else no_update
     study_so_far = None if study is None or not len(study) else auction_kpis(study[study["call_time"] <= now])
-    gains = category_a_gains(so_far) if len(so_far) else np.zeros(0)
-    real = float(s.engine_error("blue-light").expected(gains).mean()) if len(gains) else None
-    kpis: Any = kpi_panel(auction_kpis(so_far), study_so_far, real_gain_s=real)
+    relation = s.engine_error("blue-light")
+
+    def real_gain(of: pd.DataFrame) -> float | None:
+        gains = category_a_gains(of) if len(of) else np.zeros(0)
+        return float(relation.expected(gains).mean()) if len(gains) else None
+
+    clock_at = now.tz_convert(LONDON_TZ).strftime("%H:%M")
+    kpis: list[Any] = [
+        html.H4(f"So far (to {clock_at})"),
+        kpi_panel(auction_kpis(so_far), study_so_far, real_gain_s=real_gain(so_far))
+        if len(so_far)
+        else html.P(
+            "No evaluated call before the clock yet: press Play, or jump to a time.", className="muted"
+        ),
+    ]
     if world:
-        kpis = [kpis, world_kpi_panel(world.kpis(passed), world.config)]
+        kpis.append(world_kpi_panel(world.kpis(passed), world.config))
+    kpis += [html.H4("The whole day"), day_summary(results, study, real_gain(results), total=len(calls))]
     return kpis, call_list(latest, results, selected), fleet, key
 
 

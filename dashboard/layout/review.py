@@ -16,7 +16,8 @@ from core.io.geography import load_geography
 from core.records.categories import CATEGORY_A
 from core.records.kpis import ResponseSummary
 from core.study.call_detail import CallDetail, Journey, vehicle_of
-from core.study.calls import AuctionKPIs
+from core.study.calls import AuctionKPIs, auction_kpis, category_a_gains
+from core.study.stats import bootstrap_mean_ci
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, CLOSED_LOOP_COLOUR, HISTORICAL_COLOUR
 from dashboard.glossary import explain
@@ -26,6 +27,7 @@ __all__ = [
     "bid_chart",
     "bid_table",
     "call_list",
+    "day_summary",
     "detail_viewport",
     "kpi_panel",
     "live_cards",
@@ -447,6 +449,39 @@ def kpi_panel(
             "calls with a bidder, for reproduction only (the method docs say why it is no finding)."
         )
     return dcc.Markdown(f"{table}\n\n{note}", className="kpi-table")
+
+
+def day_summary(
+    results: pd.DataFrame, study: pd.DataFrame | None, real_gain_s: float | None, *, total: int
+) -> html.Div:
+    """The whole day (every call of the area and categories, whatever the clock): the KPIs and the gain with its CI.
+
+    A single day has no negative control of its own (the Experiments page measures the method's bias over a week
+    or more), so the gain is given with its CI and that caveat, never as a finding.
+    """
+    if not len(results):
+        return html.Div(f"None of the day's {total:,} calls is evaluated yet.", className="muted")
+    gains = category_a_gains(results)
+    low, high = bootstrap_mean_ci(gains) if len(gains) > 1 else (float("nan"), float("nan"))
+    gain = (
+        f"Per compared Category A call the auction's choice is {seconds(float(gains.mean()))} sooner "
+        f"(95% CI {seconds(low)} to {seconds(high)}, n {len(gains):,})"
+        if len(gains)
+        else "No Category A call had a bidder: nothing to compare"
+    )
+    caveat = (
+        " · no negative control for a single day: the method's own bias, measured on the Experiments page, "
+        "may be as large"
+    )
+    done = f"{len(results):,} of {total:,} calls evaluated" + (
+        "" if len(results) == total else " (still running)"
+    )
+    whole = kpi_panel(
+        auction_kpis(results),
+        None if study is None or not len(study) else auction_kpis(study),
+        real_gain_s=real_gain_s,
+    )
+    return html.Div([html.P(done, className="muted"), whole, html.P(gain + caveat, className="day-gain")])
 
 
 def call_list(calls: pd.DataFrame, results: pd.DataFrame, selected: str | None) -> html.Div:

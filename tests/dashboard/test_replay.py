@@ -140,7 +140,13 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
         study = auction_kpis(s.results(run["study_run_id"]))
         gain = f"a gain of {study.historical.mean_s - study.auction.mean_s:,.0f} s ("
         assert gain in text(kpis) and f"over {study.with_bidder:,} calls with a bidder" in text(kpis)
-        assert text(kpis).count("within 8 min") == 1  # one share within 8 minutes: the corrected estimator's
+        # one share within 8 minutes a panel (so far, the whole day): the corrected estimator's, not the study's
+        assert text(kpis).count("within 8 min") == 2 and "So far (to " in text(kpis)
+        whole = text(kpis).split("The whole day")[1]
+        assert f"{len(results):,} of {len(results):,} calls evaluated" in whole
+        gains = category_a_gains(results)
+        assert "sooner (95% CI " in whole and f"n {len(gains):,})" in whole
+        assert "no negative control for a single day" in whole
         items = find(listing, html.Button)
         assert len(items) == LIST_LENGTH
         listed = [b.id["index"] for b in items]
@@ -152,7 +158,10 @@ def test_kpis_list_and_fleet_follow_the_clock(app: Dash, day_run: dict) -> None:
         shown = [b.id["index"] for b in find(listing, html.Button)]
         before_noon = results[epoch_ns(results["call_time"]) // 10**9 <= noon]
         assert shown[0] == before_noon.sort_values("call_time")["incident_id"].iloc[-1]
-        assert f"{len(before_noon):,} calls evaluated" in text(kpis)
+        assert f"{len(before_noon):,} calls evaluated" in text(kpis).split("The whole day")[0]
+        assert f"{len(results):,} of {len(results):,} calls evaluated" in text(kpis)  # the whole day, still
+        kpis, *_ = day_so_far(4, run, {"t": run["start"]}, None, drawn, None)
+        assert "No evaluated call before the clock yet" in text(kpis)  # not "0 calls evaluated"
 
 
 def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: dict) -> None:  # type: ignore[type-arg]
