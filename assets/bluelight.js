@@ -103,6 +103,14 @@
         if (JSON.stringify(c) === before) { return [noUpdate(), noUpdate()]; }
         return [c, c.playing !== wasPlaying ? label(c) : noUpdate()];
       },
+      /* The replay's day and area as the URL's query (?date=&area=), so that the view can be shared. */
+      shareView: function (day, area) {
+        var q = new URLSearchParams();
+        if (day) { q.set("date", String(day).slice(0, 10)); }
+        if (area) { q.set("area", area); }
+        var search = q.toString() ? "?" + q.toString() : "";
+        return search === window.location.search ? noUpdate() : search;
+      },
       /* A call clicked on the map (a point: a cluster zooms in instead) or in the list (not a redraw of
          it); of several at once, the last. */
       selectCall: function (feature) {

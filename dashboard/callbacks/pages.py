@@ -11,7 +11,7 @@ from dashboard import ids
 from dashboard.access import allows
 from dashboard.layout.experiments import experiments_page
 from dashboard.layout.live import live_page
-from dashboard.layout.replay import replay_page
+from dashboard.layout.replay import area_options, replay_page
 from dashboard.layout.trainer import trainer_page
 from dashboard.layout.training import training_page
 from dashboard.registry import callback
@@ -24,14 +24,17 @@ __all__ = ["display_page"]
 def display_page(pathname: str | None, search: str | None) -> Any:
     """The page of a path.
 
-    ``/`` the replay (``?date=YYYY-MM-DD`` opens that day), ``/experiments``, ``/training``, ``/live``, and
+    ``/`` the replay (``?date=YYYY-MM-DD`` opens that day, ``&area=`` an area: a CCG such as ``haringey`` or a
+    sector such as ``sector:NE``), ``/experiments``, ``/training``, ``/live``, and
     ``/trainer`` (``?code=`` opens a class).
     """
     query = parse_qs((search or "").lstrip("?"))
     day = query.get("date", [None])[0]
     s = services()
     if pathname in (None, "", "/"):
-        return replay_page(s, day if day and _known_day(day) else None)
+        area = query.get("area", [""])[0]
+        known_area = area if area in {o["value"] for o in area_options()} else ""
+        return replay_page(s, day if day and _known_day(day) else None, known_area)
     if pathname == "/experiments":
         return experiments_page(s)
     if pathname == "/training":

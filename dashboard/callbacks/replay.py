@@ -26,11 +26,14 @@ from core.study.calls import auction_kpis, category_a_gains
 from dashboard import ids
 from dashboard.figures import bid_breakdown_figure, stack_sparkline
 from dashboard.geojson import bidders_collection, day_calls, fleet_collection, ready_flags
+from dashboard.layout.map import LONDON_VIEW
+from dashboard.layout.replay import area_outline
 from dashboard.layout.review import (
     bid_table,
     call_list,
     day_summary,
     detail_viewport,
+    fitting_viewport,
     kpi_panel,
     review_cards,
     route_lines,
@@ -41,7 +44,7 @@ from dashboard.layout.review import (
 from dashboard.registry import callback, clientside
 from dashboard.services import services, user_message
 
-__all__ = ["LIST_LENGTH", "day_so_far", "poll_progress", "show_call", "start_day"]
+__all__ = ["LIST_LENGTH", "day_so_far", "poll_progress", "show_area", "show_call", "start_day"]
 
 LIST_LENGTH = 15
 """Calls in the "latest calls" list."""
@@ -344,6 +347,34 @@ def show_call(
     )
 
 
+@callback(
+    Output(ids.AREA_LAYER, "data"),
+    Output(ids.MAP, "viewport", allow_duplicate=True),
+    Input(ids.CCG, "value"),
+    prevent_initial_call="initial_duplicate",
+)
+def show_area(area: str | None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Outline the chosen area and zoom the map to it (all London: no outline, the whole city)."""
+    outline = area_outline(area if isinstance(area, str) else "")
+    geometries = [f["geometry"] for f in outline["features"]]
+    polygons = [
+        p
+        for g in geometries
+        for p in (g["coordinates"] if g["type"] == "MultiPolygon" else [g["coordinates"]])
+    ]
+    points = [[lat, lon] for polygon in polygons for ring in polygon for lon, lat in ring]
+    if not points:
+        return outline, {**LONDON_VIEW, "transition": "setView"}
+    return outline, fitting_viewport(points, min_zoom=9)
+
+
+clientside(  # the URL follows the day and the area, so that a view can be shared
+    "shareView",
+    Output(ids.URL, "search"),
+    Input(ids.DATE, "date"),
+    Input(ids.CCG, "value"),
+    prevent_initial_call=True,
+)
 clientside(
     "clock",
     Output(ids.CLOCK, "data"),

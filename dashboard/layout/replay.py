@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from datetime import timedelta
+from typing import Any
 
 import dash_leaflet as dl
 from dash import dcc, html
 
-from core.io.geography import load_geography
+from core.io.geography import ccg_outlines, load_geography
 from core.records.geography import CCG_SECTOR, SECTORS
 from dashboard import ids
 from dashboard.figures import empty_figure
@@ -15,7 +16,7 @@ from dashboard.layout.map import base_map, map_legend, point_layer, review_pane
 from dashboard.layout.review import bid_chart
 from dashboard.services import Services
 
-__all__ = ["SPEEDS", "WORLDS", "area_options", "date_picker", "replay_page", "world_options"]
+__all__ = ["SPEEDS", "WORLDS", "area_options", "area_outline", "date_picker", "replay_page", "world_options"]
 
 SPEEDS = [1, 10, 60, 600, 3600]
 """Replay speeds offered (simulated seconds per real second); the slider's value is an index into this."""
@@ -39,6 +40,21 @@ def world_options(synthetic: bool) -> list[dict[str, object]]:
         for name, text in WORLDS.items()
     ]
     return [{"label": "The record (idle positions estimated)", "value": ""}, *worlds]
+
+
+def area_outline(area: str | None) -> dict[str, Any]:
+    """The chosen area's CCGs (a CCG, or every CCG of a sector) as GeoJSON; none for all London."""
+    outlines = ccg_outlines()
+    if not area:
+        wanted: set[str] = set()
+    elif area.startswith("sector:"):
+        wanted = {c for c, sector in CCG_SECTOR.items() if sector == area.removeprefix("sector:")}
+    else:
+        wanted = {area}
+    return {
+        "type": "FeatureCollection",
+        "features": [f for f in outlines["features"] if f["properties"]["ccg"] in wanted],
+    }
 
 
 def area_options() -> list[dict[str, str]]:
@@ -68,14 +84,14 @@ def date_picker(component_id: str, services: Services, day: str | None) -> dcc.D
     )
 
 
-def _controls(services: Services, day: str | None) -> html.Div:
+def _controls(services: Services, day: str | None, area: str) -> html.Div:
     categories = sorted(services.ds.incidents["category"].dropna().unique())
     return html.Div(
         [
             html.Label("Day"),
             date_picker(ids.DATE, services, day),
             html.Label("Area"),
-            dcc.Dropdown(id=ids.CCG, options=area_options(), value="", clearable=False),
+            dcc.Dropdown(id=ids.CCG, options=area_options(), value=area, clearable=False),
             html.Label("Categories"),
             dcc.Checklist(id=ids.CATEGORIES, options=categories, value=categories, inline=True),
             html.Label("Fleet on the map"),
@@ -134,9 +150,24 @@ def _detail() -> html.Div:
     )
 
 
-def replay_page(services: Services, day: str | None = None) -> html.Div:
-    """Controls on the left, the map in the middle, the selected call's review on the right."""
+def replay_page(services: Services, day: str | None = None, area: str = "") -> html.Div:
+    """Controls on the left, the map in the middle, the selected call's review on the right.
+
+    ``day`` and ``area`` (a value of :func:`area_options`) come from the URL (``/?date=…&area=…``), which follows
+    the page's choices, so a view can be shared.
+    """
     overlays = [
+        dl.GeoJSON(
+            id=ids.AREA_LAYER,
+            interactive=False,
+            style={
+                "color": "#08306b",
+                "weight": 3,
+                "fill": True,
+                "fillOpacity": 0.04,
+                "className": "area-outline",
+            },
+        ),
         point_layer(ids.FLEET_LAYER, "vehicleMarker"),
         point_layer(
             ids.CALLS_LAYER,
@@ -159,7 +190,7 @@ def replay_page(services: Services, day: str | None = None) -> html.Div:
             dcc.Store(id=ids.CLOCK, data={"t": None, "playing": False, "speed": SPEEDS[3], "wall": None}),
             dcc.Interval(id=ids.TICK, interval=250),
             dcc.Interval(id=ids.POLL, interval=services.settings.poll_ms),
-            _controls(services, day),
+            _controls(services, day, area),
             html.Div([base_map(ids.MAP, services, overlays), map_legend("replay")], className="map"),
             _detail(),
         ],

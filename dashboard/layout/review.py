@@ -29,6 +29,7 @@ __all__ = [
     "call_list",
     "day_summary",
     "detail_viewport",
+    "fitting_viewport",
     "kpi_panel",
     "live_cards",
     "live_item",
@@ -341,11 +342,18 @@ def detail_viewport(
     for journey in (detail["historical"], detail["winner"]):
         if journey is not None:
             points += journey["route"]
+    return fitting_viewport(points, width_px=width_px, height_px=height_px)
+
+
+def fitting_viewport(
+    points: Sequence[Sequence[float]], *, width_px: int = 700, height_px: int = 650, min_zoom: int = 10
+) -> dict[str, Any]:
+    """Centre and whole zoom level (``min_zoom`` to 15) at which every ``[lat, lon]`` fits a map this size."""
     lats, lons = [p[0] for p in points], [p[1] for p in points]
     y = [math.log(math.tan(math.pi / 4 + math.radians(la) / 2)) for la in (min(lats), max(lats))]
     fit_x = math.log2(width_px * 360 / (256 * max(max(lons) - min(lons), 1e-6)))
     fit_y = math.log2(height_px * 2 * math.pi / (256 * max(y[1] - y[0], 1e-9)))
-    zoom = int(min(max(math.floor(min(fit_x, fit_y) - 0.25), 10), 15))
+    zoom = int(min(max(math.floor(min(fit_x, fit_y) - 0.25), min_zoom), 15))
     centre = [(min(lats) + max(lats)) / 2, (min(lons) + max(lons)) / 2]
     return {"center": centre, "zoom": zoom, "transition": "setView"}
 

@@ -39,7 +39,9 @@ def shell(services: Services, who: User | None = None) -> html.Div:
     )
     return html.Div(
         [
-            dcc.Location(id=ids.URL),
+            dcc.Location(
+                id=ids.URL, refresh="callback-nav"
+            ),  # a callback may set ?date=&area= without a reload
             html.Header(
                 [
                     html.H1("Bluelight"),

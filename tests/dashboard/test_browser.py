@@ -314,3 +314,24 @@ def test_a_trainer_signs_in_and_sees_the_class_page(redis_url: str, demo: Datase
             wait.until(ec.presence_of_element_located((By.ID, "password")))
     finally:
         users.remove(conn, name)
+
+
+def test_an_area_from_the_url_is_outlined_and_the_url_follows_the_choice(app: Dash, tmp_path: Path) -> None:
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    with serve_in_thread(app) as url, browser() as driver:
+        wait = WebDriverWait(driver, 60)
+        driver.get(f"{url}/?date={demo_day(1)}&area=haringey")
+        wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.area-outline"))  # outlined, and zoomed to
+        assert "Haringey CCG" in driver.find_element(By.ID, ids.CCG).text
+        driver.find_element(By.ID, ids.CCG).click()
+        sector = "label.dash-dropdown-option:has(input[value='sector:NE'])"
+        option = wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, sector)))
+        driver.execute_script("arguments[0].scrollIntoView({block: 'center'}); arguments[0].click();", option)
+        wait.until(lambda d: "area=sector%3ANE" in d.current_url and f"date={demo_day(1)}" in d.current_url)
+        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "path.area-outline")) > 1)
+        shot = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path) / "replay-area.png"
+        shot.parent.mkdir(parents=True, exist_ok=True)
+        assert driver.save_screenshot(str(shot))

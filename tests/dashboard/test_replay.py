@@ -328,3 +328,20 @@ def test_every_map_has_its_legend_and_every_word_its_explanation(app: Dash, demo
             assert "LAS ambulance station" in shown and all(label in shown for *_, label in LEGENDS[page])
     words = {*demo.incidents["category"].astype(str).unique(), *FACTORS, "AEU", "FRU", "bid", "weight"}
     assert words <= set(TERMS), words - set(TERMS)
+
+
+def test_the_area_comes_from_the_url_and_is_outlined_and_zoomed_to(app: Dash) -> None:
+    from dashboard.callbacks.replay import show_area
+
+    with serving(app):
+        page = display_page("/", f"?date={demo_day(1)}&area=haringey")
+        assert next(d for d in find(page, dcc.Dropdown) if d.id == ids.CCG).value == "haringey"
+        unknown = display_page("/", "?area=atlantis")
+        assert next(d for d in find(unknown, dcc.Dropdown) if d.id == ids.CCG).value == ""
+    outline, view = show_area("haringey")
+    assert [f["properties"]["name"] for f in outline["features"]] == ["Haringey"]
+    assert view["zoom"] >= 11 and 51.55 < view["center"][0] < 51.62 and -0.18 < view["center"][1] < -0.04
+    sector, wide = show_area("sector:NE")
+    assert len(sector["features"]) > 1 and wide["zoom"] < view["zoom"]
+    london, whole = show_area("")
+    assert london["features"] == [] and whole["zoom"] == 10
