@@ -2,6 +2,8 @@
 (function () {
   "use strict";
   var SPEEDS = [1, 10, 60, 600, 3600];
+  /* The timeline follows the clock to the minute; a move of the timeline by more than this is the user's jump. */
+  var JUMP_SLACK_S = 90;
   var noUpdate = function () { return window.dash_clientside.no_update; };
 
   /* First index whose time is > t (times in call order). */
@@ -72,7 +74,7 @@
       /* The simulated clock: {t (epoch s), playing, speed, wall (ms of the last tick), day, and the clicks
          of play and step counted so far}. A busy browser merges a tick and clicks into one call (several
          triggers at once), so clicks are counted from n_clicks, not read from the first trigger: none is lost. */
-      clock: function (_tick, play, step, speedIndex, run, clock, dayCalls) {
+      clock: function (_tick, play, step, speedIndex, run, jump, clock, dayCalls) {
         var c = Object.assign({ t: null, playing: false, speed: 600, wall: null }, clock || {});
         var label = function (x) { return x.playing ? "❚❚ Pause" : "▶ Play"; };
         var now = Date.now();
@@ -91,6 +93,10 @@
           c.wall = now;
         }
         c.speed = SPEEDS[speedIndex] || c.speed;
+        var jumped = triggers().some(function (t) { return source(t) === "replay-jump"; });
+        if (jumped && typeof jump === "number" && Math.abs(jump - c.t) > JUMP_SLACK_S) {
+          c.t = Math.max(run.start, Math.min(run.end, jump));  /* the timeline dragged: the clock goes there */
+        }
         if ((play - (c.play || 0)) % 2 === 1) { c.playing = !c.playing; c.wall = now; }
         var times = (dayCalls && dayCalls.t) || [];
         for (var n = step - (c.step || 0); n > 0; n -= 1) {
@@ -129,12 +135,13 @@
       visibleCalls: function (clock, dayCalls, ready) {
         if (!dayCalls || !clock || clock.t === null) {
           shown = { day: null, count: -1, ready: null, sent: -1 };
-          return [{ type: "FeatureCollection", features: [] }, "--:--:--"];
+          return [{ type: "FeatureCollection", features: [] }, "--:--:--", noUpdate()];
         }
+        var minute = Math.floor(clock.t / 60) * 60;  /* the timeline follows the clock */
         var count = upperBound(dayCalls.t, clock.t);
         var sent = sentBy(dayCalls, clock.t);
         if (shown.day === dayCalls && shown.count === count && shown.ready === ready && shown.sent === sent) {
-          return [noUpdate(), shown.text];
+          return [noUpdate(), shown.text, minute];
         }
         var all = (shown.day === dayCalls && shown.ready === ready) ? made.features : features(dayCalls, ready);
         var passed = all.slice(0, count);
@@ -142,7 +149,14 @@
         var text = london(clock.t) + " · " + count.toLocaleString("en-GB") + " calls · " +
                    waiting.toLocaleString("en-GB") + " waiting";
         shown = { day: dayCalls, count: count, ready: ready, sent: sent, text: text };
-        return [{ type: "FeatureCollection", features: passed }, text];
+        return [{ type: "FeatureCollection", features: passed }, text, minute];
+      },
+      /* The timeline's span and its marks (every 3 hours, in London time) for the day's run. */
+      timeline: function (run) {
+        if (!run) { return [noUpdate(), noUpdate(), noUpdate()]; }
+        var marks = {};
+        for (var t = run.start; t <= run.end; t += 3 * 3600) { marks[t] = london(t).slice(0, 5); }
+        return [run.start, run.end, marks];
       }
     }
   });

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -413,8 +414,8 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
         "barmode": "relative",
         "autosize": False,
         "width": 480,
-        "height": 150 + 26 * len(bidders),
-        "margin": {"l": 175, "r": 10, "t": 40, "b": 40},
+        "height": 150 + 26 * len(bidders) + 14 * math.ceil(len(left_out) / 3),
+        "margin": {"l": 175, "r": 10, "t": 40 + 14 * math.ceil(len(left_out) / 3), "b": 40},
         "title": {
             "text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins",
             "font": {"size": 13},
@@ -422,7 +423,8 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
         "legend": {"orientation": "h", "y": -0.25},
         "annotations": [
             {
-                "text": f"not counted (weight 0): {', '.join(left_out)}",
+                "text": "not counted (weight 0): "
+                + "<br>".join(", ".join(left_out[k : k + 3]) for k in range(0, len(left_out), 3)),
                 "xref": "paper",
                 "yref": "paper",
                 "x": 0,

@@ -384,8 +384,16 @@ clientside(
     Input(ids.STEP, "n_clicks"),
     Input(ids.SPEED, "value"),
     Input(ids.RUN, "data"),
+    Input(ids.JUMP, "value"),
     State(ids.CLOCK, "data"),
     State(ids.DAY_CALLS, "data"),
+)
+clientside(  # the timeline spans the day, its marks every 3 hours in London time
+    "timeline",
+    Output(ids.JUMP, "min"),
+    Output(ids.JUMP, "max"),
+    Output(ids.JUMP, "marks"),
+    Input(ids.RUN, "data"),
 )
 clientside(  # in the browser: a selection costs no round trip before the one that fetches the call
     "selectCall",
@@ -398,6 +406,7 @@ clientside(
     "visibleCalls",
     Output(ids.CALLS_LAYER, "data"),
     Output(ids.CLOCK_TEXT, "children"),
+    Output(ids.JUMP, "value"),
     Input(ids.CLOCK, "data"),
     Input(ids.DAY_CALLS, "data"),
     Input(ids.READY, "data"),

@@ -121,6 +121,8 @@ def _controls(services: Services, day: str | None, area: str) -> html.Div:
                 allow_direct_input=False,
             ),
             html.Div("--:--:--", id=ids.CLOCK_TEXT, className="clock"),
+            html.Label("Jump to"),
+            dcc.Slider(id=ids.JUMP, min=0, max=1, step=60, value=0, marks=None, updatemode="mouseup"),
             dcc.Graph(
                 id=ids.STACK_CHART,
                 figure=empty_figure("Choose a day: its waiting calls are drawn here", height=110),

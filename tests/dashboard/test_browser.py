@@ -168,14 +168,17 @@ const call = (fn, triggers, ...args) => {
 };
 const run = {day: "2016-01-05", start: 1000, end: 90000};
 const day = {t: [1100, 1200, 1300]};
-const [fresh] = call("clock", [["replay-run.data", run]], 0, 0, 0, 3, run, null, day);
-const [playing] = call("clock", [["replay-play.n_clicks", 1]], 0, 1, 0, 3, run, fresh, day);
+const [fresh] = call("clock", [["replay-run.data", run]], 0, 0, 0, 3, run, null, null, day);
+const [playing] = call("clock", [["replay-play.n_clicks", 1]], 0, 1, 0, 3, run, null, fresh, day);
 return {
   pausedWithATick: call("clock", [["replay-tick.n_intervals", 9], ["replay-play.n_clicks", 2]],
-                        9, 2, 0, 3, run, playing, day),
-  tickWhilePaused: call("clock", [["replay-tick.n_intervals", 9]], 9, 0, 0, 3, run, fresh, day),
-  twoStepsAtOnce: call("clock", [["replay-step.n_clicks", 2]], 0, 0, 2, 3, run, fresh, day),
-  pastTheEnd: call("clock", [["replay-step.n_clicks", 9]], 0, 0, 9, 3, run, fresh, day),
+                        9, 2, 0, 3, run, null, playing, day),
+  tickWhilePaused: call("clock", [["replay-tick.n_intervals", 9]], 9, 0, 0, 3, run, null, fresh, day),
+  twoStepsAtOnce: call("clock", [["replay-step.n_clicks", 2]], 0, 0, 2, 3, run, null, fresh, day),
+  pastTheEnd: call("clock", [["replay-step.n_clicks", 9]], 0, 0, 9, 3, run, null, fresh, day),
+  jumped: call("clock", [["replay-jump.value", 50000]], 0, 0, 0, 3, run, 50000, fresh, day),
+  followed: call("clock", [["replay-jump.value", 960]], 0, 0, 0, 3, run, 960, fresh, day),
+  timeline: call("timeline", [["replay-run.data", run]], run),
   clickedDuringARedraw: call("selectCall", [['{"index":"A1","type":"replay-call-item"}.n_clicks', null],
                                             ['{"index":"B2","type":"replay-call-item"}.n_clicks', 1]], null),
 };
@@ -185,7 +188,8 @@ return {
 def test_the_replay_clock_loses_no_click_that_the_browser_merges_with_others() -> None:
     """A busy browser calls a callback once for several changes: a pause clicked on a tick is still a pause
     (seen in CI: the clock played on to the day's end), two steps are two, and a list click during a redraw
-    selects its call. The page's own script, run in Chromium."""
+    selects its call. The timeline moves the clock, and following it does not. The page's own script, run in
+    Chromium."""
     script = (Path(__file__).parents[2] / "assets" / "bluelight.js").read_text()
     with browser() as driver:
         driver.get("data:text/html,<html></html>")
@@ -197,6 +201,10 @@ def test_the_replay_clock_loses_no_click_that_the_browser_merges_with_others() -
     assert got["twoStepsAtOnce"][0]["t"] == 1200  # the second call of the day, not the first
     assert got["pastTheEnd"][0]["t"] == 1300  # the last call: a step past it stays there
     assert got["clickedDuringARedraw"] == "B2"
+    assert got["jumped"][0]["t"] == 50000  # the timeline dragged: the clock goes there
+    assert got["followed"] == ["no update", "no update"]  # the timeline following the clock moves nothing
+    start, end, marks = got["timeline"]
+    assert (start, end) == (1000, 90000) and list(marks)[:2] == ["1000", str(1000 + 3 * 3600)]
 
 
 def test_the_live_page_shows_each_call_with_its_recommendation(
