@@ -179,6 +179,11 @@
     vehicleMarker: function (feature, latlng) {
       var p = feature.properties;
       var big = p.status === "winner" || p.status === "bidder" || p.status === "chosen";
+      if (p.label) {  /* training: each vehicle named on the map */
+        return L.circleMarker(latlng, {
+          radius: 7, color: p.colour, weight: 3, fillColor: p.colour, fillOpacity: 0.5, className: "vehicle " + p.status
+        }).bindTooltip(p.label, { permanent: true, direction: "right", className: "vehicle-label", offset: [6, 0] });
+      }
       return L.circleMarker(latlng, {
         radius: big ? 7 : 4, color: p.colour, weight: big ? 3 : 1, fillColor: p.colour, fillOpacity: big ? 0.5 : 0.7,
         className: "vehicle " + p.status

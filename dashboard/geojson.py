@@ -145,16 +145,33 @@ ROLE_COLOUR = {"winner": "#2ca02c", "chosen": "#6a1b9a", "bidder": "#9e9ac8"}
 """Bidders on the map: the auction's winner green, the trainee's pick dark purple, the others light purple."""
 
 
+SPREAD_DEG = 0.00035
+"""How far apart (degrees, about 25-40 m) vehicles at one place are drawn when ``labelled``: each stays clickable."""
+
+
 def bidders_collection(
-    detail: CallDetail, *, reveal: bool = True, chosen: str | None = None
+    detail: CallDetail, *, reveal: bool = True, chosen: str | None = None, labelled: bool = False
 ) -> dict[str, Any]:
     """The idle vehicles that bid for a call.
 
     ``reveal=False`` (a training question) leaves the bids and the winner out; ``chosen`` marks a trainee's pick.
+    ``labelled`` (training) names each marker on the map and draws vehicles at one place (three at a station, say)
+    around it, so each can be told apart and picked.
     """
     winner = vehicle_of(detail["winner"])
     features = []
+    at_place: dict[tuple[float, float], int] = {}
     for b in detail["bidders"]:
+        where = (round(b["lat"], 5), round(b["lon"], 5))
+        at_place[where] = at_place.get(where, 0) + 1
+    nth: dict[tuple[float, float], int] = {}
+    for b in detail["bidders"]:
+        lat, lon = b["lat"], b["lon"]
+        where = (round(lat, 5), round(lon, 5))
+        if labelled and at_place[where] > 1:
+            k = nth[where] = nth.get(where, -1) + 1
+            angle = 2 * math.pi * k / at_place[where]
+            lat, lon = lat + SPREAD_DEG * math.sin(angle), lon + SPREAD_DEG * 1.6 * math.cos(angle)
         tip = f"{b['vehicle_id']} ({b['vehicle_type']})"
         role = (
             "winner"
@@ -165,9 +182,15 @@ def bidders_collection(
         )
         if reveal:
             tip += f" · bid {b['bid']:.0f}" if b["bid"] is not None else " · cannot reach"
-        features.append(
-            _point(b["lat"], b["lon"], id=b["vehicle_id"], status=role, tooltip=tip, colour=ROLE_COLOUR[role])
-        )
+        props: dict[str, Any] = {
+            "id": b["vehicle_id"],
+            "status": role,
+            "tooltip": tip,
+            "colour": ROLE_COLOUR[role],
+        }
+        if labelled:
+            props["label"] = b["vehicle_id"]
+        features.append(_point(lat, lon, **props))
     return _collection(features)
 
 

@@ -32,7 +32,7 @@ from core.errors import BluelightError
 from core.io import open_engine
 from core.io.geography import thames_outline
 from core.live.shadow import TimeWindow
-from core.records.geography import CCG_SECTOR
+from core.records.geography import area_ccgs
 from core.records.incidents import Dataset, first_sent
 from core.routing.basemap import basemap_geojson
 from core.study.call_detail import CallDetail, parse_detail
@@ -157,14 +157,6 @@ class Services:
             )
         return Response(plain, mimetype="application/geo+json", headers=headers)
 
-    def area_ccgs(self, area: str | None) -> list[str] | None:
-        """A CCG slug, or ``sector:NE`` for all CCGs of a sector, as a list of CCGs (None: all London)."""
-        if not area:
-            return None
-        if area.startswith("sector:"):
-            return sorted(c for c, s in CCG_SECTOR.items() if s == area.removeprefix("sector:"))
-        return [area]
-
     def calls(self, day: date, area: str | None, categories: list[str] | None) -> pd.DataFrame:
         """A day's calls in an area and categories, kept: every poll of a replay asks again.
 
@@ -173,7 +165,7 @@ class Services:
         wanted = (day, area or "", tuple(sorted(categories or [])))
         found = self._calls.get(wanted)
         if found is None:
-            found = self.ds.calls_on(day, ccgs=self.area_ccgs(area), categories=categories)
+            found = self.ds.calls_on(day, ccgs=area_ccgs(area), categories=categories)
             with self._lock:
                 if len(self._calls) > 16:
                     self._calls.clear()

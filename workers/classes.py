@@ -1,7 +1,9 @@
 """Training classes in Redis: a trainer's short code, and each trainee's session kept under it.
 
 Keys: ``bluelight:class:<code>`` (hash: trainee name -> the trainee's session as JSON, the latest one), with the
-code's creation time under the field ``""`` so that an empty class exists. Classes expire a week after their last
+code's creation time under the field ``""`` so that an empty class exists, and the trainer's plan (day, area,
+categories, number of calls, seed: :class:`core.live.training.ClassPlan`) under ``"~plan"``, a name no trainee can
+have. Classes expire a week after their last
 change. Sessions stay per browser tab (:mod:`core.live.training`); this is only the copy a trainer sees.
 """
 
@@ -17,12 +19,21 @@ from redis import Redis
 from core.errors import BluelightError, DataError
 from core.live import training
 
-__all__ = ["CODE_ALPHABET", "check_code", "check_trainee", "new_class", "save_session", "sessions_of"]
+__all__ = [
+    "CODE_ALPHABET",
+    "check_code",
+    "check_trainee",
+    "new_class",
+    "plan_of",
+    "save_session",
+    "sessions_of",
+]
 
 CODE_ALPHABET = "ABCDEFGHJKMNPQRSTUVWXYZ23456789"
 """Letters and digits that cannot be misread for one another (no I/1, O/0, L)."""
 _CODE = re.compile(f"^[{CODE_ALPHABET}]{{6}}$")
 _TRAINEE = re.compile(r"^[\w .'-]{1,40}$")
+_PLAN = "~plan"
 TTL_S = 7 * 24 * 3600
 """A class is forgotten a week after its last change, seconds."""
 
@@ -58,11 +69,16 @@ def check_trainee(name: object) -> str:
     return found
 
 
-def new_class(conn: Redis) -> str:
-    """A fresh class code (six characters of :data:`CODE_ALPHABET`; about 887 million of them)."""
+def new_class(conn: Redis, plan: training.ClassPlan | None = None) -> str:
+    """A fresh class code (six characters of :data:`CODE_ALPHABET`; about 887 million of them).
+
+    With the trainer's ``plan``, every trainee of the class answers the same calls in the same order.
+    """
     for _ in range(20):
         code = "".join(secrets.choice(CODE_ALPHABET) for _ in range(6))
         if conn.hsetnx(_key(code), "", str(time.time())):
+            if plan is not None:
+                conn.hset(_key(code), _PLAN, json.dumps(plan))
             conn.expire(_key(code), TTL_S)
             return code
     msg = "could not find a free class code; try again"
@@ -77,12 +93,23 @@ def save_session(conn: Redis, code: str, trainee: str, session: training.Session
     pipe.execute()
 
 
+def plan_of(conn: Redis, code: str) -> training.ClassPlan | None:
+    """The class's plan (a class made without one, or one whose stored plan no longer parses: None)."""
+    raw = conn.hget(_key(code), _PLAN)
+    if raw is None:
+        return None
+    try:
+        return training.parse_plan(json.loads(raw))
+    except (ValueError, DataError):
+        return None
+
+
 def sessions_of(conn: Redis, code: str) -> dict[str, training.Session]:
     """Each trainee's latest session in a class (a stored one that no longer parses is left out)."""
     out: dict[str, training.Session] = {}
     for raw_name, raw in conn.hgetall(_key(code)).items():
         name = raw_name.decode() if isinstance(raw_name, bytes) else str(raw_name)
-        if not name:
+        if not name or name == _PLAN:
             continue
         try:
             out[name] = training.parse_session(json.loads(raw))

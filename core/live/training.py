@@ -11,9 +11,9 @@ time minus the winner's.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from datetime import date
-from typing import TypedDict, cast
+from typing import NotRequired, TypedDict, cast
 
 import numpy as np
 import pandas as pd
@@ -25,16 +25,21 @@ from core.study.call_detail import CallDetail, vehicle_of
 
 __all__ = [
     "DRAW_PER_QUESTION",
+    "MAX_LENGTH",
     "MIN_CHOICES",
     "Answer",
+    "ClassPlan",
     "Session",
     "answer",
     "class_answers",
     "class_scores",
     "current_call",
+    "debrief",
     "draw_calls",
     "new_session",
+    "parse_plan",
     "parse_session",
+    "plan_calls",
     "score",
     "usable",
 ]
@@ -61,6 +66,8 @@ class Answer(TypedDict):
     historical_s: float | None
     lost_s: float
     matched_auction: bool
+    decision_s: NotRequired[float | None]
+    """Seconds from the question shown to the vehicle dispatched (None: not timed, as before answers were)."""
 
 
 class Session(TypedDict):
@@ -111,9 +118,75 @@ def parse_session(raw: object) -> Session:
     return cast(Session, raw)
 
 
-def draw_calls(ds: Dataset, day: date, n: int, seed: int) -> list[str]:
-    """``n`` Category A calls of ``day`` drawn with ``seed``, in call order."""
-    calls = ds.calls_on(day, categories=[c.value for c in CATEGORY_A])
+MAX_LENGTH = 30
+"""The most questions a class may ask."""
+
+
+class ClassPlan(TypedDict):
+    """What a trainer sets for a class: every trainee answers the same calls, in the same order.
+
+    ``area`` is a CCG slug or ``sector:NE`` ("" for all London); ``categories`` the calls asked about.
+    """
+
+    day: str
+    area: str
+    categories: list[str]
+    length: int
+    seed: int
+
+
+def parse_plan(raw: object) -> ClassPlan:
+    """A class plan as stored or sent by the page, checked.
+
+    Raises
+    ------
+    DataError
+        Naming the field that is missing or wrong.
+    """
+    if not isinstance(raw, dict):
+        msg = "the class plan is not an object"
+        raise DataError(msg)
+    try:
+        day = date.fromisoformat(str(raw["day"])[:10])
+    except (KeyError, ValueError) as err:
+        msg = "the class plan's day: a date (YYYY-MM-DD) is needed"
+        raise DataError(msg) from err
+    cats, length, seed = raw.get("categories"), raw.get("length"), raw.get("seed")
+    if not isinstance(cats, list) or not cats or not all(isinstance(c, str) for c in cats):
+        msg = "the class plan's categories: choose at least one"
+        raise DataError(msg)
+    if not isinstance(length, int) or isinstance(length, bool) or not 1 <= length <= MAX_LENGTH:
+        msg = f"the class plan's number of calls: 1 to {MAX_LENGTH}"
+        raise DataError(msg)
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        msg = "the class plan's seed: a whole number from 0"
+        raise DataError(msg)
+    area = raw.get("area") or ""
+    if not isinstance(area, str):
+        msg = "the class plan's area: a CCG or a sector"
+        raise DataError(msg)
+    return {"day": str(day), "area": area, "categories": sorted(cats), "length": length, "seed": seed}
+
+
+def plan_calls(ds: Dataset, plan: ClassPlan, ccgs: Collection[str] | None) -> list[str]:
+    """The calls a class's sessions ask about (``ccgs``: the plan's area), the same for every trainee."""
+    day = date.fromisoformat(plan["day"])
+    return draw_calls(
+        ds, day, DRAW_PER_QUESTION * plan["length"], plan["seed"], ccgs=ccgs, categories=plan["categories"]
+    )
+
+
+def draw_calls(
+    ds: Dataset,
+    day: date,
+    n: int,
+    seed: int,
+    *,
+    ccgs: Collection[str] | None = None,
+    categories: Collection[str] | None = None,
+) -> list[str]:
+    """``n`` calls of ``day`` (by default its Category A calls anywhere) drawn with ``seed``, in call order."""
+    calls = ds.calls_on(day, ccgs=ccgs, categories=categories or [c.value for c in CATEGORY_A])
     ids = calls["incident_id"].tolist()
     if len(ids) > n:
         picked = set(np.random.default_rng(seed).choice(len(ids), size=n, replace=False).tolist())
@@ -171,8 +244,11 @@ def _travel(detail: CallDetail, vehicle_id: str) -> float:
     raise DataError(msg)
 
 
-def answer(session: Session, detail: CallDetail, chosen: str) -> Session:
-    """The session with the trainee's choice for ``detail``'s call recorded and revealed."""
+def answer(session: Session, detail: CallDetail, chosen: str, decision_s: float | None = None) -> Session:
+    """The session with the trainee's choice for ``detail``'s call recorded and revealed.
+
+    ``decision_s``: how long the trainee took, from the question shown to the vehicle dispatched.
+    """
     winner, hist = detail["winner"], detail["historical"]
     if winner is None or winner["travel_s"] is None:
         msg = f"call {detail['incident_id']} has no auction winner to compare the choice with"
@@ -190,6 +266,7 @@ def answer(session: Session, detail: CallDetail, chosen: str) -> Session:
         "historical_s": None if hist is None else hist["travel_s"],
         "lost_s": chosen_s - winner["travel_s"],
         "matched_auction": chosen == winner["vehicle_id"],
+        "decision_s": None if decision_s is None else round(float(decision_s), 1),
     }
     return {**session, "answers": [*session["answers"], row], "revealed": detail["incident_id"]}
 
@@ -226,3 +303,47 @@ def class_answers(sessions: Mapping[str, Session]) -> pd.DataFrame:
         for a in s["answers"]
     ]
     return pd.DataFrame(rows, columns=["trainee", "session", *Answer.__annotations__])
+
+
+def debrief(sessions: Mapping[str, Session]) -> pd.DataFrame:
+    """The class call by call, in the order asked: each trainee's choice beside the auction's (the trainer's debrief).
+
+    Columns ``question, incident_id, call_time, category, trainee, chosen_vehicle, auction_vehicle,
+    historical_vehicle, against_auction_s, matched_auction, decision_s``; ``against_auction_s`` is the trainee's
+    vehicle's simulated travel time minus the auction's (SIMULATED: the engine's times, not observed drives).
+    """
+    rows = []
+    order: dict[str, int] = {}
+    for name, s in sorted(sessions.items()):
+        for a in s["answers"]:
+            order.setdefault(a["incident_id"], len(order))
+            rows.append(
+                {
+                    "incident_id": a["incident_id"],
+                    "call_time": a["call_time"],
+                    "category": a["category"],
+                    "trainee": name,
+                    "chosen_vehicle": a["chosen_vehicle"],
+                    "auction_vehicle": a["auction_vehicle"],
+                    "historical_vehicle": a["historical_vehicle"],
+                    "against_auction_s": a["lost_s"],
+                    "matched_auction": a["matched_auction"],
+                    "decision_s": a.get("decision_s"),
+                }
+            )
+    columns = [
+        "question",
+        "incident_id",
+        "call_time",
+        "category",
+        "trainee",
+        "chosen_vehicle",
+        "auction_vehicle",
+        "historical_vehicle",
+        "against_auction_s",
+        "matched_auction",
+        "decision_s",
+    ]
+    table = pd.DataFrame(rows, columns=[c for c in columns if c != "question"])
+    table.insert(0, "question", table["call_time"].rank(method="dense").astype("Int64") if len(table) else [])
+    return table.sort_values(["call_time", "trainee"], ignore_index=True)[columns]

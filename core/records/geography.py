@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from core.coords import on_distinct_points, to_bng
 
-__all__ = ["BOUNDARY_TOLERANCE_M", "CCG_SECTOR", "SECTORS", "Geography"]
+__all__ = ["BOUNDARY_TOLERANCE_M", "CCG_SECTOR", "SECTORS", "Geography", "area_ccgs"]
 
 SECTORS: dict[str, str] = {
     "NW": "North West",
@@ -74,6 +74,15 @@ CCG_SECTOR: dict[str, str] = {
 
 BOUNDARY_TOLERANCE_M = 500.0
 """Points outside every CCG polygon but this close to one belong to the nearest CCG."""
+
+
+def area_ccgs(area: str | None) -> list[str] | None:
+    """An area as pages name it: a CCG slug, or ``sector:NE`` for every CCG of a sector; None: all London."""
+    if not area:
+        return None
+    if area.startswith("sector:"):
+        return sorted(c for c, sector in CCG_SECTOR.items() if sector == area.removeprefix("sector:"))
+    return [area]
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,6 +7,7 @@ The session's calls are evaluated by the workers like any replay (one run, with 
 from __future__ import annotations
 
 import math
+import time
 import uuid
 from datetime import date
 from typing import Any
@@ -15,9 +16,11 @@ import pandas as pd
 from dash import Input, Output, State, ctx, html, no_update
 from redis.exceptions import RedisError
 
+from core.coords import haversine_m
 from core.errors import BluelightError
 from core.io.geography import load_geography
 from core.live import training
+from core.records.geography import area_ccgs
 from core.study.call_detail import CallDetail
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
@@ -25,6 +28,7 @@ from dashboard.geojson import bidders_collection
 from dashboard.layout.review import detail_viewport, route_lines, seconds
 from dashboard.registry import callback
 from dashboard.services import services, user_message
+from workers import classes
 
 __all__ = ["export_session", "pick_on_map", "show_question", "update_session"]
 
@@ -40,6 +44,8 @@ EMPTY = {"type": "FeatureCollection", "features": []}
     State(ids.TRAIN_DATE, "date"),
     State(ids.TRAIN_CHOICE, "value"),
     State(ids.TRAIN_SESSION, "data"),
+    State(ids.TRAIN_CLASS, "value"),
+    State(ids.TRAIN_ASKED, "data"),
     prevent_initial_call=True,
 )
 def update_session(
@@ -49,19 +55,35 @@ def update_session(
     day: str | None,
     choice: str | None,
     session: object,
+    code: str | None = None,
+    asked: object = None,
 ) -> tuple[Any, Any]:
-    """New session (restart), dispatch the chosen vehicle (reveal), or go on to the next call."""
+    """New session (restart), dispatch the chosen vehicle (reveal, timed from ``asked``), or go on to the next call.
+
+    In a class whose trainer set a plan, a new session asks the plan's calls (the same for every trainee, in the
+    same order); otherwise calls of the chosen day drawn at random.
+    """
     s = services()
     try:
-        if ctx.triggered_id == ids.TRAIN_START and day:
-            seed = uuid.uuid4().int % 2**32
-            the_day = date.fromisoformat(day[:10])
-            n = s.settings.training_calls
-            calls = training.draw_calls(
-                s.ds, the_day, training.DRAW_PER_QUESTION * n, seed
-            )  # some offer no choice
+        if ctx.triggered_id == ids.TRAIN_START and (day or code):
+            plan = classes.plan_of(s.conn, classes.check_code(s.conn, code)) if code else None
+            if plan is not None:
+                the_day, n, seed = date.fromisoformat(plan["day"]), plan["length"], plan["seed"]
+                calls = training.plan_calls(s.ds, plan, area_ccgs(plan["area"]))
+                said = f"Class {code}: the trainer's {n} calls of {the_day:%-d %b %Y}. Preparing them…"
+            elif day:
+                seed = uuid.uuid4().int % 2**32
+                the_day, n = date.fromisoformat(day[:10]), s.settings.training_calls
+                calls = training.draw_calls(
+                    s.ds, the_day, training.DRAW_PER_QUESTION * n, seed
+                )  # some offer no choice
+                said = "Preparing the calls…"
+            else:
+                return no_update, "Choose a day, or ask your trainer for a class with calls set."
+            if not calls:
+                return no_update, f"No call of {the_day} matches the class's area and categories."
             run = s.submit(calls, f"training {the_day}", detail=True)
-            return training.new_session(f"{seed:08x}", the_day, calls, run.run_id, n), "Preparing the calls…"
+            return training.new_session(f"{seed:08x}", the_day, calls, run.run_id, n), said
         if not session:
             return no_update, no_update
         session = training.parse_session(session)
@@ -74,7 +96,16 @@ def update_session(
             details = s.details(session["run_id"], session["calls"])
             current, _ = training.current_call(session, details)
             detail = details[current] if current else None
-            return (training.answer(session, detail, choice), no_update) if detail else (no_update, no_update)
+            took = (
+                time.time() - asked
+                if isinstance(asked, int | float) and not isinstance(asked, bool)
+                else None
+            )
+            if detail is None:
+                return no_update, no_update
+            return training.answer(
+                session, detail, choice, took if took is not None and took >= 0 else None
+            ), no_update
         if ctx.triggered_id == ids.TRAIN_NEXT:
             return {**session, "revealed": None}, no_update
     except (RedisError, BluelightError) as err:
@@ -100,7 +131,7 @@ def _score_text(session: training.Session) -> html.Div:
     return html.Div(
         [
             html.P(f"Session {session['id']}: {sc['answered']} of {session['length']} calls answered."),
-            html.P(f"Time lost against the auction: {sc['lost_s']:,.0f} s in all, {mean:,.0f} s per call."),
+            html.P(f"Against the auction (simulated): {sc['lost_s']:,.0f} s in all, {mean:,.0f} s per call."),
             html.P(f"Same vehicle as the auction: {sc['matched']:.0%}."),
         ]
     )
@@ -115,7 +146,7 @@ def _reveal(detail: CallDetail, row: training.Answer) -> html.Div:
         "You chose the auction's vehicle."
         if row["matched_auction"]
         else (
-            f"You lost {lost:,.0f} s against the auction."
+            f"{lost:,.0f} s slower than the auction's choice (simulated)."
             if math.isfinite(lost)
             else "Your vehicle cannot reach the call."
         )
@@ -158,9 +189,10 @@ def _screen(prompt: Any, **parts: Any) -> tuple[Any, ...]:
         "no_next": True,
         "viewport": no_update,
         "no_poll": False,
+        "asked": no_update,
         **parts,
     }
-    assert len(view) == 11, f"unknown part in {sorted(parts)}"
+    assert len(view) == 12, f"unknown part in {sorted(parts)}"
     return (prompt, *view.values())
 
 
@@ -177,6 +209,7 @@ def _screen(prompt: Any, **parts: Any) -> tuple[Any, ...]:
     Output(ids.TRAIN_NEXT, "disabled"),
     Output(ids.TRAIN_MAP, "viewport"),
     Output(ids.TRAIN_POLL, "disabled"),
+    Output(ids.TRAIN_ASKED, "data"),
     Input(ids.TRAIN_SESSION, "data"),
     Input(ids.TRAIN_POLL, "n_intervals"),
     prevent_initial_call="initial_duplicate",
@@ -202,13 +235,12 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
             options=no_update,
             choice=no_update,
             call=[incident],
-            vehicles=bidders_collection(detail, chosen=row["chosen_vehicle"]),
+            vehicles=bidders_collection(detail, chosen=row["chosen_vehicle"], labelled=True),
             routes=routes,
             reveal=_reveal(detail, row),
             score=score,
             no_next=False,
-            viewport=detail_viewport(detail),
-            no_poll=True,
+            no_poll=True,  # the map stays where the question put it
         )
     current, skipped = training.current_call(session, details)
     if current is None:
@@ -222,8 +254,14 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
     detail = details[current]
     assert detail is not None
     when = pd.Timestamp(detail["call_time"]).tz_convert("Europe/London").strftime("%H:%M:%S")
+    k = detail["factors"].index("travel_time")
+
+    def candidate(b: Any) -> str:
+        km = haversine_m(detail["lat"], detail["lon"], b["lat"], b["lon"]) / 1000
+        return f"{b['vehicle_id']} ({b['vehicle_type']}) · {float(km):.1f} km · {seconds(b['values'][k])} by the engine"
+
     options = [
-        {"label": f"{b['vehicle_id']} ({b['vehicle_type']})", "value": b["vehicle_id"]}
+        {"label": candidate(b), "value": b["vehicle_id"]}
         for b in sorted(detail["bidders"], key=lambda b: b["vehicle_id"])
     ]
     prompt = html.Div(
@@ -242,11 +280,12 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
         prompt,
         options=options,
         call=route_lines(detail)[:1],
-        vehicles=bidders_collection(detail, reveal=False),
+        vehicles=bidders_collection(detail, reveal=False, labelled=True),
         score=score,
         no_dispatch=False,
         viewport=detail_viewport({**detail, "historical": None, "winner": None}),
         no_poll=True,
+        asked=time.time(),
     )
 
 

@@ -9,7 +9,7 @@ import dash_leaflet as dl
 from dash import dcc, html
 
 from core.io.geography import ccg_outlines, load_geography
-from core.records.geography import CCG_SECTOR, SECTORS
+from core.records.geography import CCG_SECTOR, SECTORS, area_ccgs
 from dashboard import ids
 from dashboard.figures import empty_figure
 from dashboard.layout.map import base_map, map_legend, point_layer, review_pane
@@ -45,12 +45,7 @@ def world_options(synthetic: bool) -> list[dict[str, object]]:
 def area_outline(area: str | None) -> dict[str, Any]:
     """The chosen area's CCGs (a CCG, or every CCG of a sector) as GeoJSON; none for all London."""
     outlines = ccg_outlines()
-    if not area:
-        wanted: set[str] = set()
-    elif area.startswith("sector:"):
-        wanted = {c for c, sector in CCG_SECTOR.items() if sector == area.removeprefix("sector:")}
-    else:
-        wanted = {area}
+    wanted = set(area_ccgs(area) or [])
     return {
         "type": "FeatureCollection",
         "features": [f for f in outlines["features"] if f["properties"]["ccg"] in wanted],

@@ -30,6 +30,7 @@ def training_page(services: Services) -> html.Div:
     return html.Div(
         [
             dcc.Store(id=ids.TRAIN_SESSION, storage_type="session"),
+            dcc.Store(id=ids.TRAIN_ASKED),
             dcc.Interval(id=ids.TRAIN_POLL, interval=services.settings.poll_ms),
             dcc.Download(id=ids.TRAIN_DOWNLOAD),
             html.Div(
@@ -53,7 +54,8 @@ def training_page(services: Services) -> html.Div:
                     html.Div("No session yet.", id=ids.TRAIN_SCORE),
                     html.H3("Class (optional)"),
                     html.P(
-                        "With your trainer's code and your name, your scores appear on the trainer's page.",
+                        "With your trainer's code and your name, your scores appear on the trainer's page; a new "
+                        "session then asks the class's calls, the same for everyone, whatever day is chosen here.",
                         className="muted",
                     ),
                     dcc.Input(id=ids.TRAIN_CLASS, placeholder="class code", maxLength=6, debounce=True),

@@ -101,7 +101,11 @@ def test_a_dispatcher_cannot_read_the_class_and_writes_only_their_own_answers(
     _sign_in(dispatcher, people["dispatcher"])
     table, export = f"{ids.TRAINER_TABLE}.children", f"{ids.TRAINER_DOWNLOAD}.data"
     new_code = f"..{ids.TRAINER_CODE}.value...{ids.TRAINER_MESSAGE}.children.."
-    for output, values in ((table, [1, code]), (export, [1, code]), (new_code, [1])):
+    for output, values in (
+        (table, [1, code]),
+        (export, [1, code]),
+        (new_code, [1, None, None, None, None, None]),
+    ):
         assert _call(dispatcher, signed, output, values).status_code == 403, output
     assert "Someone Else" in _call(trainer, signed, table, [1, code]).get_data(as_text=True)
     page = _call(dispatcher, signed, f"{ids.PAGE}.children", ["/trainer", ""]).get_data(as_text=True)

@@ -65,3 +65,54 @@ def test_a_trainer_follows_a_class_and_exports_it(app: Dash) -> None:
         rows = pd.read_csv(io.StringIO(csv["content"]))
         assert csv["filename"] == f"bluelight-class-{code}.csv" and len(rows) == 3
         assert sorted(rows["trainee"]) == ["Dee", "Dee", "Eve"] and set(rows["session"]) == {"d", "e"}
+
+
+def test_a_class_set_by_its_trainer_asks_everyone_the_same_calls_and_is_debriefed(
+    app: Dash, workers: None
+) -> None:
+    from dashboard.callbacks.trainer import class_debrief, export_debrief
+    from dashboard.callbacks.training import show_question, update_session
+    from tests.conftest import demo_day
+    from tests.dashboard.conftest import finish
+    from workers import classes
+
+    day = str(demo_day(2))
+    s = app.server.extensions["bluelight"]
+    with serving(app):
+        code, said = new_class_code(1, day, "", ["red1", "red2"], 2, 1234)
+        assert f"2 calls of {day}, All London, red1, red2, seed 1234" in said
+        assert classes.plan_of(s.conn, code) == {
+            "day": day,
+            "area": "",
+            "categories": ["red1", "red2"],
+            "length": 2,
+            "seed": 1234,
+        }
+        sessions = []
+        for _ in ("Ann", "Ben"):
+            with triggered(ids.TRAIN_START, "n_clicks"):
+                started, message = update_session(1, 0, 0, str(demo_day(0)), None, None, code, None)
+            sessions.append(started)
+        assert "the trainer's 2 calls" in message
+        a, b = sessions
+        assert a["calls"] == b["calls"] and a["run_id"] == b["run_id"] and a["day"] == day  # the class's day
+        finish(app, a["run_id"])
+        answered = {}
+        for name, session, pick in (("Ann", a, 0), ("Ben", b, -1)):
+            prompt, options, *_, asked = show_question(session, None)
+            answered[name] = (text(prompt), options[pick]["value"])
+            with triggered(ids.TRAIN_DISPATCH, "n_clicks"):
+                done, _ = update_session(1, 1, 0, None, options[pick]["value"], session, code, asked - 3)
+            assert "your trainer sees your scores as" in share_session(done, code, name)
+        assert answered["Ann"][0] == answered["Ben"][0]  # the same first question for both
+        debrief = text(class_debrief(1, code))
+        assert "Call 1:" in debrief and "Ann" in debrief and "Ben" in debrief
+        assert "of 2 chose the auction's vehicle" in debrief and "decision times: median 3 s" in debrief
+        with triggered(ids.TRAINER_DEBRIEF_EXPORT, "n_clicks"):
+            page = export_debrief(1, code)
+        assert (
+            page["filename"] == f"bluelight-class-{code}-debrief.html" and "SYNTHETIC DATA" in page["content"]
+        )
+        assert all(v in page["content"] for _, v in answered.values()) and "<table" in page["content"]
+        assert "choose at least one" in new_class_code(1, day, "", [], 2, 1)[1]  # a plan the page got wrong
+        assert "1 to 30" in new_class_code(1, day, "", ["red1"], 99, 1)[1]

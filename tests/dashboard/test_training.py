@@ -37,11 +37,17 @@ def test_a_session_from_question_to_score_and_csv(app: Dash, workers: None) -> N
     assert questions >= 1
     with serving(app):
         for k in range(questions):
-            prompt, options, value, call, vehicles, routes, reveal, _, no_dispatch, no_next, _, _ = (
+            prompt, options, value, call, vehicles, routes, reveal, _, no_dispatch, no_next, _, _, asked = (
                 show_question(session, None)
             )
             assert f"Call {k + 1} of 3" in text(prompt) and value is None and routes == [] and reveal == ""
             assert not no_dispatch and no_next and len(options) >= 2 and len(call) == 1
+            assert (
+                " km · " in options[0]["label"] and "by the engine" in options[0]["label"]
+            )  # the candidates
+            labels = [f["properties"]["label"] for f in vehicles["features"]]  # each marker named on the map
+            places = {tuple(f["geometry"]["coordinates"]) for f in vehicles["features"]}
+            assert sorted(labels) == sorted(o["value"] for o in options) and len(places) == len(labels)
             tips = " ".join(f["properties"]["tooltip"] for f in vehicles["features"])
             assert "bid" not in tips and {f["properties"]["status"] for f in vehicles["features"]} == {
                 "bidder"
@@ -50,9 +56,10 @@ def test_a_session_from_question_to_score_and_csv(app: Dash, workers: None) -> N
             with triggered(ids.TRAIN_VEHICLES_LAYER, "clickData"):
                 assert pick_on_map({"properties": {"id": chosen}}) == chosen
             with triggered(ids.TRAIN_DISPATCH, "n_clicks"):
-                session, _ = update_session(1, 1, 0, DAY, chosen, session)
-            *_, reveal, score, no_dispatch, no_next, _, _ = show_question(session, None)
+                session, _ = update_session(1, 1, 0, DAY, chosen, session, None, asked - 7)
+            *_, reveal, score, no_dispatch, no_next, viewport, _, _ = show_question(session, None)
             row = session["answers"][-1]
+            assert 7 <= row["decision_s"] < 60 and viewport is no_update  # timed; the reveal keeps the zoom
             assert row["chosen_vehicle"] == chosen and row["lost_s"] >= 0  # the auction picks the fastest
             assert row["auction_vehicle"] in text(reveal) and f"{k + 1} of 3 calls answered" in text(score)
             assert "the corrected estimator" in text(

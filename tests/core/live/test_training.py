@@ -97,3 +97,63 @@ def test_whatever_the_browser_sends_back_is_a_session_or_our_error(raw: object) 
 def test_a_session_survives_its_round_trip_through_json() -> None:
     session = new_session("abc", date(2016, 1, 5), ["I1", "I2"], "r1", 2)
     assert parse_session(json.loads(json.dumps(session))) == session
+
+
+def test_a_class_plan_is_checked_and_draws_the_same_calls_every_time(demo: Dataset) -> None:
+    good = {"day": str(demo_day(1)), "area": "", "categories": ["red2", "red1"], "length": 3, "seed": 7}
+    plan = training.parse_plan(good)
+    assert plan["categories"] == ["red1", "red2"]
+    for bad, word in (
+        ({**good, "day": "soon"}, "day"),
+        ({**good, "categories": []}, "categories"),
+        ({**good, "length": 0}, "number of calls"),
+        ({**good, "length": True}, "number of calls"),
+        ({**good, "seed": -1}, "seed"),
+        ({**good, "area": 3}, "area"),
+        ("plan", "not an object"),
+    ):
+        with pytest.raises(DataError, match=word):
+            training.parse_plan(bad)
+    calls = training.plan_calls(demo, plan, None)
+    assert calls == training.plan_calls(demo, plan, None) and len(calls) == 3 * training.DRAW_PER_QUESTION
+    other = training.plan_calls(demo, {**plan, "seed": 8}, None)
+    assert other != calls
+    haringey = training.plan_calls(demo, plan, ["haringey"])
+    incidents = demo.incidents.set_index("incident_id")
+    assert set(incidents.loc[haringey, "ccg"]) == {"haringey"}
+
+
+def test_the_debrief_lists_each_call_with_every_trainees_choice_in_the_order_asked() -> None:
+    def answered(iid: str, at: str, chosen: str, lost: float, took: float | None) -> training.Answer:
+        return {
+            "incident_id": iid,
+            "call_time": at,
+            "category": "red1",
+            "chosen_vehicle": chosen,
+            "chosen_s": 100 + lost,
+            "auction_vehicle": "A",
+            "auction_s": 100.0,
+            "historical_vehicle": "H",
+            "historical_s": 150.0,
+            "lost_s": lost,
+            "matched_auction": chosen == "A",
+            "decision_s": took,
+        }
+
+    base = training.new_session("s", date(2016, 4, 5), ["I1", "I2"], "r", 2)
+    ann = {
+        **base,
+        "answers": [
+            answered("I1", "2016-04-05T08:00:00+00:00", "A", 0, 4.0),
+            answered("I2", "2016-04-05T09:00:00+00:00", "B", 30, 9.0),
+        ],
+    }
+    ben = {**base, "answers": [answered("I1", "2016-04-05T08:00:00+00:00", "C", 12, None)]}
+    table = training.debrief({"Ben": ben, "Ann": ann})
+    assert table["question"].tolist() == [1, 1, 2] and table["trainee"].tolist() == ["Ann", "Ben", "Ann"]
+    assert table["against_auction_s"].tolist() == [0, 12, 30] and table["decision_s"].isna().tolist() == [
+        False,
+        True,
+        False,
+    ]
+    assert training.debrief({}).empty
