@@ -343,3 +343,47 @@ def test_an_area_from_the_url_is_outlined_and_the_url_follows_the_choice(app: Da
         shot = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path) / "replay-area.png"
         shot.parent.mkdir(parents=True, exist_ok=True)
         assert driver.save_screenshot(str(shot))
+
+
+def test_two_trainees_of_a_class_get_the_same_calls_and_the_trainer_debriefs_them(
+    app: Dash, workers: None, tmp_path: Path
+) -> None:
+    """The trainer sets a class; two trainees (two tabs: a session lives in its tab) answer its first call; the
+    trainer's debrief shows both. Screenshots of a question and of the debrief are kept."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from dashboard.callbacks.trainer import new_class_code
+    from tests.dashboard.conftest import serving
+
+    artifacts = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path)
+    artifacts.mkdir(parents=True, exist_ok=True)
+    with serving(app):
+        code, _ = new_class_code(1, str(demo_day(3)), "", ["red1", "red2"], 2, 99)
+    with serve_in_thread(app) as url, browser() as driver:
+        wait = WebDriverWait(driver, 120)
+        prompts = {}
+        for k, name in enumerate(("Ann", "Ben")):
+            if k:
+                driver.switch_to.new_window("tab")
+            driver.get(url + "/training")
+            wait.until(ec.element_to_be_clickable((By.ID, ids.TRAIN_CLASS))).send_keys(code, Keys.TAB)
+            driver.find_element(By.ID, ids.TRAIN_NAME).send_keys(name, Keys.TAB)
+            driver.find_element(By.ID, ids.TRAIN_START).click()
+            wait.until(ec.text_to_be_present_in_element((By.ID, ids.TRAIN_PROMPT), "Call 1 of 2"))
+            prompts[name] = driver.find_element(By.ID, ids.TRAIN_PROMPT).text.splitlines()[0]
+            if k:
+                driver.save_screenshot(str(artifacts / "training-question.png"))
+            wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, f"#{ids.TRAIN_CHOICE} input"))
+            driver.find_elements(By.CSS_SELECTOR, f"#{ids.TRAIN_CHOICE} input")[k].click()
+            driver.find_element(By.ID, ids.TRAIN_DISPATCH).click()
+            wait.until(ec.text_to_be_present_in_element((By.ID, ids.TRAIN_REVEAL), "Auction"))
+            wait.until(ec.text_to_be_present_in_element((By.ID, ids.TRAIN_SHARED), f"as {name}"))
+        assert prompts["Ann"] == prompts["Ben"]  # the same call first, for both
+        driver.switch_to.new_window("tab")
+        driver.get(f"{url}/trainer?code={code}")
+        debrief = wait.until(ec.presence_of_element_located((By.ID, ids.TRAINER_DEBRIEF)))
+        wait.until(lambda d: "Ann" in debrief.text and "Ben" in debrief.text and "Call 1:" in debrief.text)
+        assert driver.save_screenshot(str(artifacts / "trainer-debrief.png"))
