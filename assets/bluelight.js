@@ -151,11 +151,11 @@
         shown = { day: dayCalls, count: count, ready: ready, sent: sent, text: text };
         return [{ type: "FeatureCollection", features: passed }, text, minute];
       },
-      /* The timeline's span and its marks (every 3 hours, in London time) for the day's run. */
+      /* The timeline's span and its marks (every 6 hours, in London time) for the day's run. */
       timeline: function (run) {
         if (!run) { return [noUpdate(), noUpdate(), noUpdate()]; }
         var marks = {};
-        for (var t = run.start; t <= run.end; t += 3 * 3600) { marks[t] = london(t).slice(0, 5); }
+        for (var t = run.start; t <= run.end; t += 6 * 3600) { marks[t] = london(t).slice(0, 5); }
         return [run.start, run.end, marks];
       }
     }

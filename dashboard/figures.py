@@ -341,7 +341,7 @@ def stack_sparkline(
             name="calls waiting",
         )
     )
-    title = f"calls waiting (peak {peak})"
+    title = f"waiting (peak {peak})"
     if reap_level is not None:
         fig.add_trace(
             go.Scatter(
@@ -357,14 +357,19 @@ def stack_sparkline(
         fig.update_layout(
             yaxis2={"overlaying": "y", "side": "right", "range": [0.5, 4.5], "dtick": 1, "showgrid": False}
         )
-        title += f" · REAP level up to {int(reap_level.max(initial=1))}"
+        title += f" · REAP ≤ {int(reap_level.max(initial=1))}"
     fig.update_layout(
         title={
             "text": title + (" · SYNTHETIC" if synthetic else ""),
-            "font": {"size": 12},
+            "font": {"size": 11},
         },
         height=110,
-        margin={"l": 28, "r": 6, "t": 24, "b": 20},
+        margin={
+            "l": 28,
+            "r": 28 if reap_level is not None else 6,
+            "t": 24,
+            "b": 20,
+        },  # room for the REAP axis
         template="plotly_white",
         showlegend=False,
     )
@@ -378,7 +383,7 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     ``detail`` is a call's explanation (:func:`core.study.call_detail.explain`). The winner's label is starred and the
     historical vehicle's is marked "(sent)" when it was among the bidders. A plain figure dict: building a
     ``go.Figure`` (with its validation and template) costs 20 ms, a seventh of the budget for showing a call; a
-    fixed size and left margin spare plotly.js a measuring pass.
+    fixed height and left margin spare plotly.js most of its measuring; the width follows the review column.
     """
     bidders = detail["bidders"]
     winner = vehicle_of(detail["winner"])
@@ -412,8 +417,7 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     ]
     layout = {
         "barmode": "relative",
-        "autosize": False,
-        "width": 480,
+        "autosize": True,  # as wide as the review column, whatever the screen (one measuring pass)
         "height": 150 + 26 * len(bidders) + 14 * math.ceil(len(left_out) / 3),
         "margin": {"l": 175, "r": 10, "t": 40 + 14 * math.ceil(len(left_out) / 3), "b": 40},
         "title": {

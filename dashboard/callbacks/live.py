@@ -21,7 +21,14 @@ from dashboard import ids
 from dashboard.figures import bid_breakdown_figure
 from dashboard.geojson import bidders_collection, live_fleet_collection, waiting_collection
 from dashboard.layout.live import DEFAULT_VIEW, SORTS, STATUSES, live_view, supervisor_panel, waiting_calls
-from dashboard.layout.review import bid_table, detail_viewport, live_cards, live_item, route_lines
+from dashboard.layout.review import (
+    bid_table,
+    detail_viewport,
+    live_cards,
+    live_item,
+    route_lines,
+    shown_chart,
+)
 from dashboard.registry import callback, clientside
 from dashboard.services import services, user_message
 from workers import live
@@ -261,8 +268,8 @@ def show_live_call(incident_id: str | None, changed: list[str] | None) -> tuple[
         bidders_collection(d),
         detail_viewport(d),
         vehicles,
-        bid_breakdown_figure(d),
-        {"display": "block" if d["bidders"] else "none"},
+        chart := bid_breakdown_figure(d),
+        shown_chart(chart, show=bool(d["bidders"])),
     )
 
 

@@ -37,6 +37,7 @@ from dashboard.layout.review import (
     kpi_panel,
     review_cards,
     route_lines,
+    shown_chart,
     world_card,
     world_kpi_panel,
     world_marker,
@@ -340,8 +341,8 @@ def show_call(
         cards,
         lines + sent,
         bidders_collection(detail),
-        bid_breakdown_figure(detail),
-        {"display": "block"},
+        chart := bid_breakdown_figure(detail),
+        shown_chart(chart),
         bid_table(detail),
         detail_viewport(detail, also=[m.center for m in sent]),
     )

@@ -127,11 +127,16 @@ LEGENDS: dict[str, list[tuple[str, str, str]]] = {
 
 
 def map_legend(page: str) -> html.Details:
-    """The key to a page's map (:data:`LEGENDS`), folded in a corner of the map; open by default."""
+    """The key to a page's map (:data:`LEGENDS`), in a corner of the map.
+
+    Folded, so that it hides nothing until asked for.
+    """
     rows = [
         html.Div(
             [html.Span(className=f"key {shape}", style={"--key": colour}), label], className="legend-row"
         )
         for shape, colour, label in LEGENDS[page]
     ]
-    return html.Details([html.Summary("Legend"), *rows], open=True, className="map-legend")
+    return html.Details(
+        [html.Summary("Legend: what the map shows"), *rows], open=False, className="map-legend"
+    )

@@ -81,8 +81,9 @@ def date_picker(component_id: str, services: Services, day: str | None) -> dcc.D
 
 def _controls(services: Services, day: str | None, area: str) -> html.Div:
     categories = sorted(services.ds.incidents["category"].dropna().unique())
-    return html.Div(
+    setup = html.Details(
         [
+            html.Summary("Day, area, categories, fleet"),
             html.Label("Day"),
             date_picker(ids.DATE, services, day),
             html.Label("Area"),
@@ -98,6 +99,13 @@ def _controls(services: Services, day: str | None, area: str) -> html.Div:
                 searchable=False,
             ),
             html.Div(id=ids.WORLD_TEXT, className="muted"),
+        ],
+        open=True,
+        className="setup",
+    )
+    return html.Div(
+        [
+            setup,  # folds away, on a small screen, to leave the clock and the figures room
             html.Div(
                 [
                     html.Button("▶ Play", id=ids.PLAY, n_clicks=0, className="button"),

@@ -36,6 +36,7 @@ __all__ = [
     "review_cards",
     "route_lines",
     "seconds",
+    "shown_chart",
     "world_card",
     "world_kpi_panel",
     "world_marker",
@@ -359,13 +360,25 @@ def fitting_viewport(
 
 
 def bid_chart(graph_id: str) -> dcc.Graph:
-    """Where a selected call's bid chart (:func:`dashboard.figures.bid_breakdown_figure`) goes, hidden until then."""
+    """Where a selected call's bid chart (:func:`dashboard.figures.bid_breakdown_figure`) goes, hidden until then.
+
+    Responsive: as wide as the review column on any screen, its height set with the figure (:func:`shown_chart`).
+    """
     return dcc.Graph(
         id=graph_id,
         figure={"data": [], "layout": {"height": 300}},
         config={"displayModeBar": False},
+        responsive=True,
         style={"display": "none"},
     )
+
+
+def shown_chart(figure: dict[str, Any], *, show: bool = True) -> dict[str, Any]:
+    """The bid chart's style for ``figure``: shown, as tall as the figure asks.
+
+    A responsive graph takes its container's height, so the height goes here.
+    """
+    return {"display": "block", "height": f"{figure['layout']['height']}px"} if show else {"display": "none"}
 
 
 def bid_table(detail: CallDetail) -> dcc.Markdown | html.Div:

@@ -204,7 +204,7 @@ def test_the_replay_clock_loses_no_click_that_the_browser_merges_with_others() -
     assert got["jumped"][0]["t"] == 50000  # the timeline dragged: the clock goes there
     assert got["followed"] == ["no update", "no update"]  # the timeline following the clock moves nothing
     start, end, marks = got["timeline"]
-    assert (start, end) == (1000, 90000) and list(marks)[:2] == ["1000", str(1000 + 3 * 3600)]
+    assert (start, end) == (1000, 90000) and list(marks)[:2] == ["1000", str(1000 + 6 * 3600)]
 
 
 def test_the_live_page_shows_each_call_with_its_recommendation(
@@ -387,3 +387,68 @@ def test_two_trainees_of_a_class_get_the_same_calls_and_the_trainer_debriefs_the
         debrief = wait.until(ec.presence_of_element_located((By.ID, ids.TRAINER_DEBRIEF)))
         wait.until(lambda d: "Ann" in debrief.text and "Ben" in debrief.text and "Call 1:" in debrief.text)
         assert driver.save_screenshot(str(artifacts / "trainer-debrief.png"))
+
+
+LAYOUT_JS = """
+const doc = document.documentElement, map = document.querySelector('.map');
+const clipped = [...document.querySelectorAll('.controls, .review, .experiments, .header')]
+  .filter(el => el.scrollWidth > el.clientWidth + 1).map(c => {
+    const r = c.getBoundingClientRect();  // what sticks out, outside any box of its own that hides or scrolls it
+    const out = [...c.querySelectorAll('*')].filter(el => {
+      if (el.getBoundingClientRect().right <= r.right + 1) return false;
+      for (let a = el.parentElement; a && a !== c; a = a.parentElement) {
+        if (getComputedStyle(a).overflowX !== 'visible') return false;
+      }
+      return true;
+    }).slice(0, 3).map(el => el.tagName + '.' + (typeof el.className === 'string' ? el.className : 'svg'));
+    const wide = [...c.querySelectorAll('*')].filter(el => el.scrollWidth > c.clientWidth + 1)
+      .slice(-3).map(el => el.tagName + '.' + (typeof el.className === 'string' ? el.className : 'svg') + '#' + el.id);
+    return c.className + ': ' + out.join(', ') + ' | wide: ' + wide.join(', ');
+  });
+return {scroll: doc.scrollWidth, inner: window.innerWidth, map: map ? map.getBoundingClientRect().width : null,
+        clipped: clipped};
+"""
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
+def test_every_page_fits_the_screen_with_no_sideways_scroll_and_the_map_at_least_half(
+    app: Dash, workers: None, size: tuple[int, int], tmp_path: Path
+) -> None:
+    """At 1280x720 and 1920x1080: no page scrolls sideways, no panel clips its content, a map keeps at least half
+    the width; a screenshot of each page is kept (``<page>-<width>.png``). The replay with a call selected."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    width, height = size
+    artifacts = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path)
+    artifacts.mkdir(parents=True, exist_ok=True)
+    pages = {
+        "replay": f"/?date={demo_day(1)}",
+        "experiments": "/experiments",
+        "training": "/training",
+        "live": "/live",
+        "trainer": "/trainer",
+    }
+    with serve_in_thread(app) as url, browser() as driver:
+        driver.execute_cdp_cmd(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+        )
+        wait = WebDriverWait(driver, 120)
+        for name, path in pages.items():
+            driver.get(url + path)
+            wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, f"#{ids.PAGE} > *"))
+            if name == "replay":
+                WebDriverWait(driver, 300).until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))
+                driver.find_element(By.ID, ids.STEP).click()
+                item = wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, ".call-item")))
+                item.click()
+                wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), "Historical"))
+            time.sleep(1.0)  # the layout settles (maps, charts)
+            got = driver.execute_script(LAYOUT_JS)
+            driver.save_screenshot(str(artifacts / f"{name}-{width}.png"))
+            assert got["scroll"] <= got["inner"], (name, got)
+            assert not got["clipped"], (name, got)
+            if got["map"] is not None:
+                assert got["map"] >= 0.5 * got["inner"] - 1, (name, got)

@@ -213,7 +213,7 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     assert any(
         v is not None and v > 0 for v in coverage
     )  # live coverage in the breakdown, whatever its weight
-    assert style == {"display": "block"}
+    assert style == {"display": "block", "height": f"{figure['layout']['height']}px"}
     lines = table.children[
         0
     ].children.splitlines()  # header, rule, weights, then one row per bidder, the winner first in bold
