@@ -109,11 +109,12 @@
         if (JSON.stringify(c) === before) { return [noUpdate(), noUpdate()]; }
         return [c, c.playing !== wasPlaying ? label(c) : noUpdate()];
       },
-      /* The replay's day and area as the URL's query (?date=&area=), so that the view can be shared. */
-      shareView: function (day, area) {
+      /* The replay's day, area and selected call as the URL's query (?date=&area=&call=): a view to share. */
+      shareView: function (day, area, call) {
         var q = new URLSearchParams();
         if (day) { q.set("date", String(day).slice(0, 10)); }
         if (area) { q.set("area", area); }
+        if (day && typeof call === "string" && call) { q.set("call", call); }
         var search = q.toString() ? "?" + q.toString() : "";
         return search === window.location.search ? noUpdate() : search;
       },

@@ -18,7 +18,15 @@ from werkzeug.serving import make_server
 from core.errors import ConfigError
 from workers.embedded import free_port
 
-__all__ = ["CHROMIUM_FLAGS", "LIVE_SEEN_JS", "LIVE_WATCH_JS", "browser", "chromium_paths", "serve_in_thread"]
+__all__ = [
+    "CHROMIUM_FLAGS",
+    "LIVE_SEEN_JS",
+    "LIVE_WATCH_JS",
+    "browser",
+    "chromium_paths",
+    "serve_in_thread",
+    "set_viewport",
+]
 
 CHROMIUM_FLAGS = [
     "--headless",
@@ -87,3 +95,11 @@ def browser() -> Iterator[Any]:
         yield driver
     finally:
         driver.quit()
+
+
+def set_viewport(driver: Any, width: int, height: int) -> None:
+    """Give the page exactly ``width`` x ``height`` CSS pixels (a window's size would include its frame)."""
+    driver.execute_cdp_cmd(
+        "Emulation.setDeviceMetricsOverride",
+        {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+    )

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 from urllib.parse import parse_qs
 
 from dash import Input, Output, State, html
 
+from core.live.shadow import ID_PATTERN
 from dashboard import ids
 from dashboard.access import allows
 from dashboard.layout.experiments import experiments_page
@@ -19,13 +21,15 @@ from dashboard.services import services
 
 __all__ = ["display_page"]
 
+ID = re.compile(ID_PATTERN)
+
 
 @callback(Output(ids.PAGE, "children"), Input(ids.URL, "pathname"), State(ids.URL, "search"))
 def display_page(pathname: str | None, search: str | None) -> Any:
     """The page of a path.
 
     ``/`` the replay (``?date=YYYY-MM-DD`` opens that day, ``&area=`` an area: a CCG such as ``haringey`` or a
-    sector such as ``sector:NE``), ``/experiments``, ``/training``, ``/live``, and
+    sector such as ``sector:NE``, ``&call=`` a call to review), ``/experiments``, ``/training``, ``/live``, and
     ``/trainer`` (``?code=`` opens a class).
     """
     query = parse_qs((search or "").lstrip("?"))
@@ -34,7 +38,11 @@ def display_page(pathname: str | None, search: str | None) -> Any:
     if pathname in (None, "", "/"):
         area = query.get("area", [""])[0]
         known_area = area if area in {o["value"] for o in area_options()} else ""
-        return replay_page(s, day if day and _known_day(day) else None, known_area)
+        call = query.get("call", [None])[0]
+        known_call = (
+            call if call and ID.match(call) else None
+        )  # shown once its evaluation is in, if it is the day's
+        return replay_page(s, day if day and _known_day(day) else None, known_area, known_call)
     if pathname == "/experiments":
         return experiments_page(s)
     if pathname == "/training":

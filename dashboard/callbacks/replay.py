@@ -369,11 +369,12 @@ def show_area(area: str | None) -> tuple[dict[str, Any], dict[str, Any]]:
     return outline, fitting_viewport(points, min_zoom=9)
 
 
-clientside(  # the URL follows the day and the area, so that a view can be shared
+clientside(  # the URL follows the day, the area and the selected call, so that a view can be shared
     "shareView",
     Output(ids.URL, "search"),
     Input(ids.DATE, "date"),
     Input(ids.CCG, "value"),
+    Input(ids.SELECTED, "data"),
     prevent_initial_call=True,
 )
 clientside(

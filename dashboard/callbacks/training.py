@@ -25,6 +25,7 @@ from core.study.call_detail import CallDetail
 from dashboard import ids
 from dashboard.figures import AUCTION_COLOUR, HISTORICAL_COLOUR
 from dashboard.geojson import bidders_collection
+from dashboard.glossary import explain
 from dashboard.layout.review import detail_viewport, route_lines, seconds
 from dashboard.registry import callback
 from dashboard.services import services, user_message
@@ -261,7 +262,7 @@ def show_question(raw: object, _n: int | None) -> tuple[Any, ...]:
         return f"{b['vehicle_id']} ({b['vehicle_type']}) · {float(km):.1f} km · {seconds(b['values'][k])} by the engine"
 
     options = [
-        {"label": candidate(b), "value": b["vehicle_id"]}
+        {"label": candidate(b), "value": b["vehicle_id"], "title": explain(b["vehicle_type"]) or ""}
         for b in sorted(detail["bidders"], key=lambda b: b["vehicle_id"])
     ]
     prompt = html.Div(

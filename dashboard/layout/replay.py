@@ -155,11 +155,13 @@ def _detail() -> html.Div:
     )
 
 
-def replay_page(services: Services, day: str | None = None, area: str = "") -> html.Div:
+def replay_page(
+    services: Services, day: str | None = None, area: str = "", call: str | None = None
+) -> html.Div:
     """Controls on the left, the map in the middle, the selected call's review on the right.
 
-    ``day`` and ``area`` (a value of :func:`area_options`) come from the URL (``/?date=…&area=…``), which follows
-    the page's choices, so a view can be shared.
+    ``day``, ``area`` (a value of :func:`area_options`) and the selected ``call`` come from the URL
+    (``/?date=…&area=…&call=…``), which follows the page's choices, so a view can be shared.
     """
     overlays = [
         dl.GeoJSON(
@@ -188,7 +190,7 @@ def replay_page(services: Services, day: str | None = None, area: str = "") -> h
             dcc.Store(id=ids.RUN),
             dcc.Store(id=ids.DAY_CALLS),
             dcc.Store(id=ids.READY),
-            dcc.Store(id=ids.SELECTED),
+            dcc.Store(id=ids.SELECTED, data=call),
             dcc.Store(id=ids.WORLD_RUN),
             dcc.Store(id=ids.WORLD_READY),
             dcc.Store(id=ids.VIEW_KEY),

@@ -92,6 +92,7 @@ def _card(
     return html.Div(
         [html.H4(title), dcc.Markdown(_table(["", ""], [[f"**{k}**", _md(v)] for k, v in rows]))],
         className=f"card {css}",
+        title=explain(str(journey["vehicle_type"])),  # what an AEU or an FRU is
     )
 
 

@@ -20,7 +20,14 @@ from dash import Dash
 
 from core.records.incidents import Dataset
 from dashboard import ids
-from dashboard.headless import LIVE_SEEN_JS, LIVE_WATCH_JS, browser, chromium_paths, serve_in_thread
+from dashboard.headless import (
+    LIVE_SEEN_JS,
+    LIVE_WATCH_JS,
+    browser,
+    chromium_paths,
+    serve_in_thread,
+    set_viewport,
+)
 from tests.conftest import demo_day
 from tests.dashboard.conftest import SETTINGS
 
@@ -179,6 +186,7 @@ return {
   jumped: call("clock", [["replay-jump.value", 50000]], 0, 0, 0, 3, run, 50000, fresh, day),
   followed: call("clock", [["replay-jump.value", 960]], 0, 0, 0, 3, run, 960, fresh, day),
   timeline: call("timeline", [["replay-run.data", run]], run),
+  shared: call("shareView", [["replay-selected.data", "I1"]], "2016-04-05", "sector:NE", "I1"),
   clickedDuringARedraw: call("selectCall", [['{"index":"A1","type":"replay-call-item"}.n_clicks', null],
                                             ['{"index":"B2","type":"replay-call-item"}.n_clicks', 1]], null),
 };
@@ -205,6 +213,7 @@ def test_the_replay_clock_loses_no_click_that_the_browser_merges_with_others() -
     assert got["followed"] == ["no update", "no update"]  # the timeline following the clock moves nothing
     start, end, marks = got["timeline"]
     assert (start, end) == (1000, 90000) and list(marks)[:2] == ["1000", str(1000 + 6 * 3600)]
+    assert got["shared"] == "?date=2016-04-05&area=sector%3ANE&call=I1"  # the view, as a URL to share
 
 
 def test_the_live_page_shows_each_call_with_its_recommendation(
@@ -219,6 +228,7 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
     token = SETTINGS.api_token
     red = demo.incidents[demo.incidents["category"] == "red1"].iloc[served[:6]]
     with serve_in_thread(app) as url, browser() as driver:
+        set_viewport(driver, 1280, 720)  # the supervisor's screen, as the screenshot shows it
         driver.get(url + "/live")
         WebDriverWait(driver, 120).until(ec.presence_of_element_located((By.ID, ids.LIVE_COUNTS)))
         WebDriverWait(driver, 60).until(lambda d: "received" in d.find_element(By.ID, ids.LIVE_COUNTS).text)
@@ -363,11 +373,13 @@ def test_two_trainees_of_a_class_get_the_same_calls_and_the_trainer_debriefs_the
     with serving(app):
         code, _ = new_class_code(1, str(demo_day(3)), "", ["red1", "red2"], 2, 99)
     with serve_in_thread(app) as url, browser() as driver:
+        set_viewport(driver, 1280, 720)
         wait = WebDriverWait(driver, 120)
         prompts = {}
         for k, name in enumerate(("Ann", "Ben")):
             if k:
                 driver.switch_to.new_window("tab")
+                set_viewport(driver, 1280, 720)
             driver.get(url + "/training")
             wait.until(ec.element_to_be_clickable((By.ID, ids.TRAIN_CLASS))).send_keys(code, Keys.TAB)
             driver.find_element(By.ID, ids.TRAIN_NAME).send_keys(name, Keys.TAB)
@@ -383,6 +395,7 @@ def test_two_trainees_of_a_class_get_the_same_calls_and_the_trainer_debriefs_the
             wait.until(ec.text_to_be_present_in_element((By.ID, ids.TRAIN_SHARED), f"as {name}"))
         assert prompts["Ann"] == prompts["Ben"]  # the same call first, for both
         driver.switch_to.new_window("tab")
+        set_viewport(driver, 1280, 720)
         driver.get(f"{url}/trainer?code={code}")
         debrief = wait.until(ec.presence_of_element_located((By.ID, ids.TRAINER_DEBRIEF)))
         wait.until(lambda d: "Ann" in debrief.text and "Ben" in debrief.text and "Call 1:" in debrief.text)
@@ -431,16 +444,15 @@ def test_every_page_fits_the_screen_with_no_sideways_scroll_and_the_map_at_least
         "trainer": "/trainer",
     }
     with serve_in_thread(app) as url, browser() as driver:
-        driver.execute_cdp_cmd(
-            "Emulation.setDeviceMetricsOverride",
-            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
-        )
+        set_viewport(driver, width, height)
         wait = WebDriverWait(driver, 120)
         for name, path in pages.items():
             driver.get(url + path)
             wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, f"#{ids.PAGE} > *"))
             if name == "replay":
-                WebDriverWait(driver, 300).until(ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓"))
+                WebDriverWait(driver, 300).until(
+                    ec.text_to_be_present_in_element((By.ID, ids.PROGRESS_TEXT), "✓")
+                )
                 driver.find_element(By.ID, ids.STEP).click()
                 item = wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, ".call-item")))
                 item.click()

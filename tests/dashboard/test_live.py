@@ -210,7 +210,10 @@ def test_the_live_page_lists_new_calls_first_and_redraws_only_what_changed(
             detail, table, routes, bidders, viewport, options, chart, style = show_live_call(
                 body["incident_id"], []
             )
-        assert style == {"display": "block", "height": f"{chart['layout']['height']}px"} and len(chart["data"]) >= 1
+        assert (
+            style == {"display": "block", "height": f"{chart['layout']['height']}px"}
+            and len(chart["data"]) >= 1
+        )
         assert "travel time" in text(table) and "What the factors mean" in text(table)
         shown = text(detail)
         rec = client.get(f"/api/v1/calls/{body['incident_id']}").get_json()["recommendation"]

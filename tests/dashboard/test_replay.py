@@ -338,6 +338,14 @@ def test_the_area_comes_from_the_url_and_is_outlined_and_zoomed_to(app: Dash) ->
     with serving(app):
         page = display_page("/", f"?date={demo_day(1)}&area=haringey")
         assert next(d for d in find(page, dcc.Dropdown) if d.id == ids.CCG).value == "haringey"
+        stores = {
+            c.id: getattr(c, "data", None)
+            for c in find(display_page("/", f"?date={demo_day(1)}&call=I1-2"), dcc.Store)
+        }
+        assert stores[ids.SELECTED] == "I1-2"  # the selected call from the URL
+        assert {c.id: getattr(c, "data", None) for c in find(display_page("/", "?call=<b>"), dcc.Store)}[
+            ids.SELECTED
+        ] is None
         unknown = display_page("/", "?area=atlantis")
         assert next(d for d in find(unknown, dcc.Dropdown) if d.id == ids.CCG).value == ""
     outline, view = show_area("haringey")
