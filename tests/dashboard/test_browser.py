@@ -85,6 +85,8 @@ def test_replay_a_day_and_review_a_call(app: Dash, workers: None, tmp_path: Path
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.WORLD_TEXT), "draws the closed-loop world"))
         wait.until(ec.text_to_be_present_in_element((By.ID, ids.DETAIL), "Closed loop (closest, SYNTHETIC)"))
         assert "SYNTHETIC DATA" in driver.find_element(By.TAG_NAME, "header").text
+        kpis = driver.find_element(By.ID, ids.KPIS).text  # the day so far, and the whole day with its CI
+        assert "So far (to" in kpis and "The whole day" in kpis and "(95% CI" in kpis
         folder = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path)
         folder.mkdir(parents=True, exist_ok=True)
         shot = folder / "replay.png"

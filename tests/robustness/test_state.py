@@ -110,7 +110,9 @@ def test_a_killed_serve_started_again_has_lost_nothing(tmp_path: Path, demo: Dat
     # the generated token survived (as its digest): the feed's posts after the restart were accepted
     assert not report.refused and not report.unanswered, (report.refused, report.unanswered)
     assert sorted(arrived) == sorted(calls), "every call stored, once"
-    assert after == before and after["class"] == ["Ada"]
+    # every "sent" kept (the dispatcher's mark, and the CAD's allocations before the crash; the feed adds more after)
+    assert before["sent"].items() <= after["sent"].items() and len(after["sent"]) > len(before["sent"])
+    assert after["class"] == before["class"] == ["Ada"]
 
 
 @pytest.mark.skipif(
