@@ -418,8 +418,13 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     layout = {
         "barmode": "relative",
         "autosize": True,  # as wide as the review column, whatever the screen (one measuring pass)
-        "height": 150 + 26 * len(bidders) + 14 * math.ceil(len(left_out) / 3),
-        "margin": {"l": 175, "r": 10, "t": 40 + 14 * math.ceil(len(left_out) / 3), "b": 40},
+        "height": 150 + 26 * len(bidders) + (16 + 14 * (1 + math.ceil(len(left_out) / 2))) * bool(left_out),
+        "margin": {
+            "l": 175,
+            "r": 10,
+            "t": 40 + (16 + 14 * (1 + math.ceil(len(left_out) / 2))) * bool(left_out),
+            "b": 40,
+        },
         "title": {
             "text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins",
             "font": {"size": 13},
@@ -427,11 +432,13 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
         "legend": {"orientation": "h", "y": -0.25},
         "annotations": [
             {
-                "text": "not counted (weight 0): "
-                + "<br>".join(", ".join(left_out[k : k + 3]) for k in range(0, len(left_out), 3)),
+                "text": "not counted (weight 0):<br>"
+                + "<br>".join(", ".join(left_out[k : k + 2]) for k in range(0, len(left_out), 2)),
                 "xref": "paper",
                 "yref": "paper",
-                "x": 0,
+                "x": 1.0,  # right-aligned, so a narrow chart lends it the labels' margin on the left
+                "xanchor": "right",
+                "align": "right",
                 "y": 1.0,
                 "yanchor": "bottom",
                 "showarrow": False,

@@ -345,8 +345,9 @@ def test_an_area_from_the_url_is_outlined_and_the_url_follows_the_choice(app: Da
         wait = WebDriverWait(driver, 60)
         driver.get(f"{url}/?date={demo_day(1)}&area=haringey")
         wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.area-outline"))  # outlined, and zoomed to
-        assert "Haringey CCG" in driver.find_element(By.ID, ids.CCG).text
-        driver.find_element(By.ID, ids.CCG).click()
+        area = wait.until(ec.element_to_be_clickable((By.ID, ids.CCG)))
+        assert "Haringey CCG" in area.text
+        area.click()
         sector = "label.dash-dropdown-option:has(input[value='sector:NE'])"
         option = wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, sector)))
         driver.execute_script("arguments[0].scrollIntoView({block: 'center'}); arguments[0].click();", option)

@@ -194,9 +194,7 @@ def test_a_selected_call_side_by_side_with_routes_and_bids(app: Dash, day_run: d
     assert 0 < len(counted) < len(detail["factors"])  # the study's weights: travel time alone counts
     assert len(figure["data"]) == len(counted) and chosen in figure["layout"]["title"]["text"]
     not_counted = figure["layout"]["annotations"][0]["text"]
-    assert not_counted.startswith("not counted (weight 0): ") and "coverage loss" in not_counted.replace(
-        "<br>", " "
-    )
+    assert not_counted.startswith("not counted (weight 0):<br>") and "coverage loss" in not_counted
     assert [sum(x) for x in zip(*(t["x"] for t in figure["data"]), strict=True)] == pytest.approx(
         [b["bid"] for b in detail["bidders"]], abs=0.5
     )  # the stacked bars add up to the bids
