@@ -295,6 +295,7 @@ def test_the_live_page_shows_each_call_with_its_recommendation(
             ec.text_to_be_present_in_element((By.ID, ids.LIVE_DETAIL), "Recommended")
         )
         WebDriverWait(driver, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, "path.route-winner"))
+        time.sleep(1)  # the map's zoom animation ends before the screenshot
         shot = Path(os.environ.get("BLUELIGHT_ARTIFACTS") or tmp_path) / "live.png"
         shot.parent.mkdir(parents=True, exist_ok=True)
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
