@@ -291,7 +291,7 @@ def world_kpi_panel(kpis: dict[str, tuple[ResponseSummary, ResponseSummary]], co
     """The record beside the closed-loop world on the calls the clock has passed: mean and share within target."""
 
     def cell(s: ResponseSummary) -> str:
-        return "–" if not s.n else f"{seconds(s.mean_s)}, {s.within_target:.0%}"
+        return "–" if not s.n else f"{seconds(s.mean_s)}, {s.within_target:.0%} (n {s.n:,})"
 
     rows = [[f"**{name}**", cell(rec), cell(closed)] for name, (rec, closed) in kpis.items()]
     table = _table(["mean, within target", "Record", f"Closed loop ({_md(config)})"], rows)

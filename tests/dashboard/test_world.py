@@ -52,7 +52,11 @@ def test_the_closed_loop_world_replays_beside_the_record(app: Dash, workers: Non
         rec, closed = world.kpis(passed)["Category A"]
         shown = text(kpis)
         assert f"Closed loop ({CONFIG})" in shown and "SYNTHETIC" in shown
-        assert f"{rec.mean_s:,.0f} s" in shown and f"{closed.mean_s:,.0f} s" in shown
+        assert (
+            f"{rec.mean_s:,.0f} s" in shown
+            and f"{closed.mean_s:,.0f} s" in shown
+            and f"(n {rec.n:,})" in shown
+        )
         # a call's review says which vehicle the world sent, and puts it on the map
         sent = r[r["incident_id"].isin(passed["incident_id"])].sort_values("dispatch_time")
         chosen = str(sent["incident_id"].iloc[-1])
