@@ -415,16 +415,12 @@ def bid_breakdown_figure(detail: CallDetail) -> dict[str, Any]:
     left_out = [
         f.replace("_", " ") for f, w in zip(detail["factors"], detail["weights"], strict=True) if w == 0
     ]
+    note_px = 16 + 14 * (1 + math.ceil(len(left_out) / 2)) if left_out else 0  # the not-counted lines' room
     layout = {
         "barmode": "relative",
         "autosize": True,  # as wide as the review column, whatever the screen (one measuring pass)
-        "height": 150 + 26 * len(bidders) + (16 + 14 * (1 + math.ceil(len(left_out) / 2))) * bool(left_out),
-        "margin": {
-            "l": 175,
-            "r": 10,
-            "t": 40 + (16 + 14 * (1 + math.ceil(len(left_out) / 2))) * bool(left_out),
-            "b": 40,
-        },
+        "height": 150 + 26 * len(bidders) + note_px,
+        "margin": {"l": 175, "r": 10, "t": 40 + note_px, "b": 40},
         "title": {
             "text": f"Bids for {detail['incident_id']}: seconds-equivalent, lowest wins",
             "font": {"size": 13},

@@ -305,6 +305,21 @@ def class_answers(sessions: Mapping[str, Session]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["trainee", "session", *Answer.__annotations__])
 
 
+_DEBRIEF_COLUMNS = [
+    "question",
+    "incident_id",
+    "call_time",
+    "category",
+    "trainee",
+    "chosen_vehicle",
+    "auction_vehicle",
+    "historical_vehicle",
+    "against_auction_s",
+    "matched_auction",
+    "decision_s",
+]
+
+
 def debrief(sessions: Mapping[str, Session]) -> pd.DataFrame:
     """The class call by call, in the order asked: each trainee's choice beside the auction's (the trainer's debrief).
 
@@ -312,38 +327,25 @@ def debrief(sessions: Mapping[str, Session]) -> pd.DataFrame:
     historical_vehicle, against_auction_s, matched_auction, decision_s``; ``against_auction_s`` is the trainee's
     vehicle's simulated travel time minus the auction's (SIMULATED: the engine's times, not observed drives).
     """
-    rows = []
-    order: dict[str, int] = {}
-    for name, s in sorted(sessions.items()):
-        for a in s["answers"]:
-            order.setdefault(a["incident_id"], len(order))
-            rows.append(
-                {
-                    "incident_id": a["incident_id"],
-                    "call_time": a["call_time"],
-                    "category": a["category"],
-                    "trainee": name,
-                    "chosen_vehicle": a["chosen_vehicle"],
-                    "auction_vehicle": a["auction_vehicle"],
-                    "historical_vehicle": a["historical_vehicle"],
-                    "against_auction_s": a["lost_s"],
-                    "matched_auction": a["matched_auction"],
-                    "decision_s": a.get("decision_s"),
-                }
-            )
-    columns = [
-        "question",
-        "incident_id",
-        "call_time",
-        "category",
-        "trainee",
-        "chosen_vehicle",
-        "auction_vehicle",
-        "historical_vehicle",
-        "against_auction_s",
-        "matched_auction",
-        "decision_s",
-    ]
-    table = pd.DataFrame(rows, columns=[c for c in columns if c != "question"])
-    table.insert(0, "question", table["call_time"].rank(method="dense").astype("Int64") if len(table) else [])
-    return table.sort_values(["call_time", "trainee"], ignore_index=True)[columns]
+    table = pd.DataFrame(
+        [
+            {
+                "incident_id": a["incident_id"],
+                "call_time": a["call_time"],
+                "category": a["category"],
+                "trainee": name,
+                "chosen_vehicle": a["chosen_vehicle"],
+                "auction_vehicle": a["auction_vehicle"],
+                "historical_vehicle": a["historical_vehicle"],
+                "against_auction_s": a["lost_s"],
+                "matched_auction": a["matched_auction"],
+                "decision_s": a.get("decision_s"),
+            }
+            for name, s in sessions.items()
+            for a in s["answers"]
+        ],
+        columns=_DEBRIEF_COLUMNS[1:],
+    )
+    # a class asks its calls in call order, so the question number is the call's rank in time
+    table.insert(0, "question", table["call_time"].rank(method="dense").astype("Int64"))
+    return table.sort_values(["call_time", "trainee"], ignore_index=True)

@@ -49,6 +49,10 @@ __all__ = ["LIST_LENGTH", "day_so_far", "poll_progress", "show_area", "show_call
 
 LIST_LENGTH = 15
 """Calls in the "latest calls" list."""
+WHOLE_DAY_KEPT = 64
+"""Whole-day summaries kept (by run and result count): its bootstrap CI costs about 25 ms, and a playing replay
+polls every second."""
+_WHOLE_DAY: dict[tuple[str, int, int, int], Any] = {}
 
 NO_WORKER = (
     "No worker is running, so nothing is being evaluated: start one with "
@@ -272,7 +276,15 @@ def day_so_far(
     ]
     if world:
         kpis.append(world_kpi_panel(world.kpis(passed), world.config))
-    kpis += [html.H4("The whole day"), day_summary(results, study, real_gain(results), total=len(calls))]
+    # the whole day changes only as results arrive, not with the clock: made once per result count, not per poll
+    whole_key = (run["run_id"], key["done"], key["study_done"], len(calls))
+    whole = _WHOLE_DAY.get(whole_key)
+    if whole is None:
+        whole = day_summary(results, study, real_gain(results), total=len(calls))
+        if len(_WHOLE_DAY) >= WHOLE_DAY_KEPT:
+            _WHOLE_DAY.clear()
+        _WHOLE_DAY[whole_key] = whole
+    kpis += [html.H4("The whole day"), whole]
     return kpis, call_list(latest, results, selected), fleet, key
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from datetime import timedelta
 from typing import Any
 
@@ -42,8 +43,12 @@ def world_options(synthetic: bool) -> list[dict[str, object]]:
     return [{"label": "The record (idle positions estimated)", "value": ""}, *worlds]
 
 
+@functools.lru_cache(maxsize=64)
 def area_outline(area: str | None) -> dict[str, Any]:
-    """The chosen area's CCGs (a CCG, or every CCG of a sector) as GeoJSON; none for all London."""
+    """The chosen area's CCGs (a CCG, or every CCG of a sector) as GeoJSON; none for all London.
+
+    Kept per area (a few dozen exist): the outlines file is read once for each, not on every choice.
+    """
     outlines = ccg_outlines()
     wanted = set(area_ccgs(area) or [])
     return {
