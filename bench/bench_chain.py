@@ -10,11 +10,16 @@ Each stage runs in its own process, so its peak memory is its own. ``--data`` ev
 speed is printed beside them (:mod:`speed_probe`: a fixed workload's time before and after, and the share of CPU time
 the hypervisor took during each stage), since it alone has changed these times by up to 3x.
 
+The one process evaluates what the workers do (the corrected estimator, London-wide bidders), and every call's
+result is checked to be the same both ways. The year through 2 workers, start-up included, is set beside the one
+process with its own imports, read and set-up included too (target: 1.6x), with the best speed-up the workers'
+start-up leaves: their first result's time plus half the one process's evaluation.
+
 Then (issue 36), unless ``--quick``: the controls' cost, ``experiment --condition 1M-nC --all`` on a generated
-January with its controls and with ``--no-bias`` (target: at most 2x), and a sweep, ``closed-loop-compare --seeds
-4`` (a week, closest and ssi) through 1 and through 2 workers (:mod:`bench_sweeps`; target: 2 workers at least 1.8x
-faster, identical results). The year through 2 workers, start-up included, is set beside the one process with its
-own read and set-up included too (target: 1.6x).
+January with its controls, twice (the first run simulates the control worlds and keeps them, the second reads them
+back), and with ``--no-bias`` (target: at most 2x); and a sweep, ``closed-loop-compare --seeds 4`` (a week, closest
+and ssi) through 1 and through 2 workers (:mod:`bench_sweeps`; target: 2 workers at least 1.8x faster, identical
+results).
 """
 
 from __future__ import annotations
@@ -53,15 +58,20 @@ def generate(out: Path, days: int, seed: int) -> dict[str, Any]:
     return {"seconds": seconds, "n": len(ds.incidents), "peak_mb": _peak_mb()}
 
 
+WORKERS_ESTIMATOR = {"estimator": "corrected", "neighbourhood": "london"}
+"""What :func:`workers.queue.submit_calls` evaluates by default: the one process evaluates the same, so that the two
+are compared on the same work and their results checked equal."""
+
+
 def evaluate(data: Path) -> dict[str, Any]:
-    """Stage 2: every Category A call in this process, from reading the data to the calls table."""
+    """Stage 2: every Category A call in this process, from its imports and reading the data to the calls table."""
+    t0 = time.perf_counter()
     from core.io import open_engine, read_dataset
     from core.study.calls import calls_fingerprint
     from core.study.evaluation import CallEvaluator
 
-    t0 = time.perf_counter()
     ds = read_dataset(data)
-    evaluator = CallEvaluator(ds, open_engine())
+    evaluator = CallEvaluator(ds, open_engine(), **WORKERS_ESTIMATOR)
     ids = _category_a(ds)
     t1 = time.perf_counter()
     calls = evaluator.evaluate_many(ids)
@@ -72,9 +82,28 @@ def evaluate(data: Path) -> dict[str, Any]:
         "n": len(calls),
         "peak_mb": _peak_mb(),
         "fingerprint": calls_fingerprint(calls),
+        "digest": _results_digest(calls),
         "label": ds.meta.label,
         "days": ds.incidents["call_time"].dt.normalize().nunique(),
     }
+
+
+def _results_digest(calls: Any) -> str:
+    """A digest of what each call's result says (vehicles, bidders, times to the microsecond), in incident order:
+    the same for the one process's calls table and the rows the workers stored."""
+    import hashlib
+
+    cols = ["incident_id", "historical_vehicle", "winner_vehicle", "n_bidders"]
+    frame = calls.sort_values("incident_id", kind="stable")
+    text = frame[cols].astype(str).agg("|".join, axis=1)
+    times = (
+        frame[["historical_travel_s", "winner_travel_s"]]
+        .astype(float)
+        .round(6)
+        .astype(str)
+        .agg("|".join, axis=1)
+    )
+    return hashlib.sha1("\n".join(text + "|" + times).encode()).hexdigest()[:16]
 
 
 def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
@@ -82,7 +111,7 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
     from core.io import read_dataset
     from workers.embedded import private_redis, spawn_workers
     from workers.queue import connect, submit_calls, wait
-    from workers.results import Progress, read_progress
+    from workers.results import Progress, read_progress, read_results
 
     ds = read_dataset(data)
     ids, fingerprint = _category_a(ds), ds.fingerprint()
@@ -96,22 +125,31 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
         conn = connect(url)
         t0 = time.perf_counter()
         with spawn_workers(url, n_workers, data_dir=data):
-            run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="chain")
+            run = submit_calls(
+                conn, dataset=fingerprint, incident_ids=ids, label="chain", **WORKERS_ESTIMATOR
+            )
             assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2, on_progress=note_first), read_progress(
                 conn, run.run_id
             )
             seconds = time.perf_counter() - t0
+        digest = _results_digest(read_results(conn, run.run_id))
     return {
         "seconds": seconds,
         "n": len(ids),
         "peak_mb": float("nan"),
         "first_s": first[0] if first else seconds,
         "jobs": len(run.job_ids),
+        "digest": digest,
     }
 
 
 def controls(month: Path) -> dict[str, Any]:
-    """Stage 4: the experiment on a generated January with its controls (the default) and without (--no-bias)."""
+    """Stage 4: the experiment on a generated January with its controls (the default) and without (--no-bias).
+
+    With them twice: first with no control world kept, then again, reading back the worlds the first run kept
+    (:mod:`core.simulation.synth.kept`), as every later experiment on the same data set does.
+    """
+    import os
     import subprocess
     import sys
 
@@ -121,7 +159,8 @@ def controls(month: Path) -> dict[str, Any]:
 
     write_dataset(generate_dataset(open_engine(), start=date(2016, 1, 1), days=31, seed=2016), month)
     seconds = {}
-    for name, extra in (("with", []), ("without", ["--no-bias"])):
+    env = {**os.environ, "BLUELIGHT_WORLDS": str(month.parent / "worlds")}
+    for name, extra in (("with", []), ("with, kept", []), ("without", ["--no-bias"])):
         cmd = [
             sys.executable,
             "-m",
@@ -134,9 +173,10 @@ def controls(month: Path) -> dict[str, Any]:
             str(month),
         ]
         t0 = time.perf_counter()
-        subprocess.run([*cmd, *extra, "--out", str(month.parent / name)], check=True, capture_output=True)
+        out = str(month.parent / name.replace(", ", "-"))
+        subprocess.run([*cmd, *extra, "--out", out], check=True, capture_output=True, env=env)
         seconds[name] = time.perf_counter() - t0
-    return {"with_s": seconds["with"], "without_s": seconds["without"]}
+    return {"with_s": seconds["with"], "kept_s": seconds["with, kept"], "without_s": seconds["without"]}
 
 
 def sweep() -> dict[str, Any]:
@@ -221,6 +261,7 @@ def main() -> None:
             many["seconds"] <= 75,
         ),
     ]
+    same = one["digest"] == many["digest"]
     speedup = one["seconds"] / many["seconds"]
     with_setup = (one["seconds"] + one["setup_s"]) / many["seconds"]
     extra: list[dict[str, Any]] = [
@@ -230,19 +271,42 @@ def main() -> None:
             "unit": "x",
             "target": ">= 1.6" if year else "",
             "met": with_setup >= 1.6 if year else None,
-        }
+        },
+        {
+            "what": "best speed-up the workers' start-up leaves (first result + half the evaluation)",
+            "measured": (one["seconds"] + one["setup_s"]) / (many["first_s"] + one["seconds"] / 2),
+            "unit": "x",
+        },
+        {
+            "what": "the same result for every call in one process and through the workers",
+            "measured": same,
+            "unit": "",
+            "met": same,
+        },
     ]
     if ctl:
-        ratio = ctl["with_s"] / ctl["without_s"]
+        ratio, kept = ctl["with_s"] / ctl["without_s"], ctl["kept_s"] / ctl["without_s"]
         extra += [
             {"what": "experiment 1M-nC --all with its controls", "measured": ctl["with_s"], "unit": "s"},
+            {
+                "what": "experiment 1M-nC --all with its controls, the control worlds kept by a run before",
+                "measured": ctl["kept_s"],
+                "unit": "s",
+            },
             {"what": "experiment 1M-nC --all --no-bias", "measured": ctl["without_s"], "unit": "s"},
             {
-                "what": "controls' cost: with over without",
+                "what": "controls' cost: with over without (the first run on a data set)",
                 "measured": ratio,
                 "unit": "x",
                 "target": "<= 2",
                 "met": ratio <= 2,
+            },
+            {
+                "what": "controls' cost: with over without (a later run, the control worlds read back)",
+                "measured": kept,
+                "unit": "x",
+                "target": "<= 2",
+                "met": kept <= 2,
             },
         ]
     if swept:

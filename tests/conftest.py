@@ -53,6 +53,8 @@ def demo_day(k: int) -> date:
 os.environ.setdefault("BLUELIGHT_STATE", "off")
 """The ``bluelight serve`` processes the tests start keep nothing in the user's data folder (tests of the state
 folder pass ``--state`` themselves)."""
+os.environ.setdefault("BLUELIGHT_WORLDS", "off")
+"""Nor do they keep control worlds in the user's cache folder (a test that keeps worlds names its own folder)."""
 
 SLOW = os.environ.get("BLUELIGHT_SLOW") == "1"
 """Run the tests marked slow (real worker processes, servers, a browser): ``.ci/run`` sets it, so CI skips none."""

@@ -32,7 +32,7 @@ from core.live.shadow import recommend, recommendation
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.simulation.sweep import run_item
-from core.simulation.synth import SyntheticWorld
+from core.simulation.synth.kept import RecordedWorld, worlds_folder
 from core.study import experiments
 from core.study.call_detail import explain
 from core.study.calls import CallEvaluation, calls_table
@@ -86,7 +86,7 @@ class _Warm:
     engine: RoutingEngine
     fingerprint: str
     evaluators: dict[str, CallEvaluator] = field(default_factory=dict)
-    control: SyntheticWorld | None = None
+    control: RecordedWorld | None = None
     """The negative control's world of this data set, generated on the first control job."""
     jobs_done: int = 0
 
@@ -220,13 +220,14 @@ def negative_control(
     warm = _warm_for(run_id, dataset)
     started = time.perf_counter()
     try:
-        warm.control = warm.control or control_of(warm.ds, warm.engine)
+        warm.control = warm.control or control_of(warm.ds, warm.engine, keep=worlds_folder())
         control = evaluate_control(
             warm.control,
             warm.engine,
             incident_ids,
             seed=0,
             score_positions=False,
+            oracle=False,
             profile=engine,
             mechanism=mechanism,
             estimator=estimator,

@@ -340,6 +340,7 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
     """The cheap positive control: one day of the data set's span, with a known error built in."""
     from core.errors import DataError
     from core.simulation.synth import generated_span
+    from core.simulation.synth.kept import worlds_folder
     from core.study.positive_control import CHEAP_ERROR, RECOVERY_RANGE, parse_error, run_positive_control
 
     try:
@@ -356,6 +357,7 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
         estimator=options["estimator"],
         neighbourhood=options["neighbourhood"],
         travel_error=span.get("travel_error"),
+        keep=worlds_folder(),
     )
     f = control.figures()
     low, high = f["recovery_ratio"]["ci95"]
@@ -388,10 +390,12 @@ def _method_bias(
 ) -> list[str]:
     """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
     from core.errors import DataError
+    from core.simulation.synth.kept import worlds_folder
     from core.study.negative_control import TOLERANCE_S, beyond_bias, bias_for
 
+    keep = worlds_folder()
     try:
-        control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, **options)
+        control = bias_for(ds, road, result.calls["incident_id"].tolist(), seed=seed, keep=keep, **options)
     except DataError as err:
         summary["method_bias_s"] = None
         return [f"method bias: not measured ({err})"]
@@ -424,7 +428,16 @@ def _method_bias(
         f"gain beyond the bias, call by call over {left['n']:,} calls compared in both: {left['mean_s']:,.1f} s "
         f"(95% CI {g0:,.1f} to {g1:,.1f}); a finding about synthetic data and its dispatcher model, not about LAS",
         verdict,
+        _kept_line(keep, control.world_kept),
     ]
+
+
+def _kept_line(keep: Path | None, kept: bool) -> str:
+    if keep is None:
+        return "control world: simulated for this run, not kept (BLUELIGHT_WORLDS=off)"
+    if kept:
+        return f"control world: read back from {keep}, where an earlier run on this data set kept it"
+    return f"control world: simulated and kept in {keep}; later experiments on this data set read it back"
 
 
 @click.command("benchmark-engines")

@@ -31,7 +31,8 @@ class TruePositions:
         moves: pd.DataFrame,
         epoch: pd.Timestamp,
     ) -> None:
-        self.index = {str(v): k for k, v in enumerate(vehicle_id)}
+        self.vehicle_id = [str(v) for v in vehicle_id]
+        self.index = {v: k for k, v in enumerate(self.vehicle_id)}
         self.station_lat, self.station_lon, self.epoch = station_lat, station_lon, epoch
         m = moves.sort_values(["vehicle", "start_s"], kind="stable")
         self._vehicle = m["vehicle"].to_numpy(np.int64)
@@ -44,6 +45,24 @@ class TruePositions:
         self._to_lon = m["to_lon"].to_numpy(float) if "to_lon" in m else station_lon[self._vehicle]
         self._first = np.searchsorted(self._vehicle, np.arange(len(vehicle_id) + 1))
         """Rows of vehicle k: ``_first[k]:_first[k + 1]``."""
+
+    def tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The vehicles with their stations, and the moves: all it is made of (with :attr:`epoch`), to be kept."""
+        fleet = pd.DataFrame(
+            {"vehicle_id": self.vehicle_id, "station_lat": self.station_lat, "station_lon": self.station_lon}
+        )
+        moves = pd.DataFrame(
+            {
+                "vehicle": self._vehicle,
+                "start_s": self._start,
+                "end_s": self._end,
+                "from_lat": self._from_lat,
+                "from_lon": self._from_lon,
+                "to_lat": self._to_lat,
+                "to_lon": self._to_lon,
+            }
+        )
+        return fleet, moves
 
     def at(self, vehicle_ids: Sequence[str], when: pd.Timestamp) -> tuple[FloatArray, FloatArray]:
         """(lat, lon) of each vehicle at ``when``, by the simulation's own model of an idle vehicle.

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from datetime import date
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,9 @@ from core.dispatch.policies import FastestPolicy
 from core.errors import DataError
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
-from core.simulation.synth import SyntheticWorld, generate_world, regenerate
+from core.simulation.synth import SyntheticWorld, generate_world, generated_span, regenerate
+from core.simulation.synth.generate import check_same_calls
+from core.simulation.synth.kept import RecordedWorld, kept_world
 from core.simulation.true_positions import TruePositions
 from core.study.evaluation import CallEvaluator
 from core.study.experiments import ExperimentResult, category_a_ids, distribution, experiment_result
@@ -96,6 +99,8 @@ class NegativeControl:
     idle_model: str
     position_errors: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)
     """Idle model -> :func:`idle_position_errors` at :data:`ERROR_TIMES` call times."""
+    world_kept: bool = False
+    """Whether the control world was read back from a kept copy (:mod:`core.simulation.synth.kept`)."""
 
     def figures(self) -> dict[str, Any]:
         """The result's figures (with the oracle's), the bias, its split by vehicle type and the position errors.
@@ -145,18 +150,21 @@ def _as_control(world: SyntheticWorld, *, plan_types: bool) -> SyntheticWorld:
 
 
 def evaluate_control(
-    world: SyntheticWorld,
+    world: SyntheticWorld | RecordedWorld,
     engine: RoutingEngine,
     incident_ids: list[str],
     *,
     seed: int,
     plan_types: bool = False,
     score_positions: bool = True,
+    oracle: bool = True,
     **options: Any,
 ) -> NegativeControl:
     """Evaluate the calls of a control world the study's way, with the oracle; ``options`` go to the evaluator.
 
-    ``score_positions`` also scores every idle model against the truth (:func:`idle_position_errors`).
+    ``score_positions`` also scores every idle model against the truth (:func:`idle_position_errors`). ``oracle``
+    False leaves out the winner's timing from its true position: a bias alone does not need it, and without it the
+    calls are evaluated as a batch (three times faster on a generated month).
 
     Raises
     ------
@@ -164,7 +172,7 @@ def evaluate_control(
         If no call had a bidder (nothing to compare).
     """
     ds = world.data
-    evaluator = CallEvaluator(ds, engine, truth=world.truth, **options)
+    evaluator = CallEvaluator(ds, engine, truth=world.truth if oracle else None, **options)
     result = experiment_result(
         evaluator.evaluate_many(incident_ids),
         CONTROL_CONDITION,
@@ -180,7 +188,8 @@ def evaluate_control(
         when = ds.incidents.set_index("incident_id").loc[incident_ids, "call_time"].sort_values()
         times = when.iloc[np.linspace(0, len(when) - 1, min(ERROR_TIMES, len(when))).astype(int)]
         errors = {m: idle_position_errors(ds, engine, world.truth, list(times), model=m) for m in IDLE_MODELS}
-    return NegativeControl(result, ds, plan_types, evaluator.idle.model, errors)
+    kept = isinstance(world, RecordedWorld) and world.kept
+    return NegativeControl(result, ds, plan_types, evaluator.idle.model, errors, world_kept=kept)
 
 
 def run_negative_control(
@@ -204,33 +213,50 @@ def run_negative_control(
 
 
 def bias_for(
-    ds: Dataset, engine: RoutingEngine, incident_ids: list[str], *, seed: int, **options: Any
+    ds: Dataset,
+    engine: RoutingEngine,
+    incident_ids: list[str],
+    *,
+    seed: int,
+    keep: Path | None = None,
+    **options: Any,
 ) -> NegativeControl:
     """The method's own bias on the very calls of an experiment on Bluelight's synthetic data ``ds``.
 
-    The data set's calls are generated again (:func:`core.simulation.synth.generate.regenerate`), dispatched by the
-    fastest-vehicle dispatcher, and the same calls evaluated with the same ``options``.
+    The data set's calls are generated again (:func:`control_of`, kept in ``keep``), dispatched by the
+    fastest-vehicle dispatcher, and the same calls evaluated with the same ``options`` (without the oracle, which
+    the bias does not need).
 
     Raises
     ------
     DataError
         If ``ds`` is not Bluelight's synthetic data, or its calls cannot be generated again.
     """
+    world = control_of(ds, engine, keep=keep)
     return evaluate_control(
-        control_of(ds, engine), engine, incident_ids, seed=seed, score_positions=False, **options
+        world, engine, incident_ids, seed=seed, score_positions=False, oracle=False, **options
     )
 
 
-def control_of(ds: Dataset, engine: RoutingEngine) -> SyntheticWorld:
+def control_of(ds: Dataset, engine: RoutingEngine, *, keep: Path | None = None) -> RecordedWorld:
     """The control world of Bluelight's synthetic data set ``ds``: its calls, the fastest vehicle of either type.
+
+    Simulated once per span and seed, and kept in ``keep`` (:func:`core.simulation.synth.kept.kept_world`); a kept
+    world is checked to hold ``ds``'s calls as one simulated now is.
 
     Raises
     ------
     DataError
         As :func:`core.simulation.synth.generate.regenerate`.
     """
-    world = regenerate(ds, engine, policy=FastestPolicy(engine), first_unit_any_type=True)
-    return _as_control(world, plan_types=False)
+
+    def make() -> SyntheticWorld:
+        world = regenerate(ds, engine, policy=FastestPolicy(engine), first_unit_any_type=True)
+        return _as_control(world, plan_types=False)
+
+    world = kept_world(keep, {"world": "negative-control", **generated_span(ds)}, make)
+    check_same_calls(ds, world.data)
+    return world
 
 
 def beyond_bias(result: ExperimentResult, control: NegativeControl | ExperimentResult) -> dict[str, Any]:

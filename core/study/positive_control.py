@@ -23,6 +23,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from datetime import date
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,7 @@ from core.errors import ConfigError, DataError
 from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.simulation.synth import SyntheticWorld, generate_world
+from core.simulation.synth.kept import kept_world
 from core.study.evaluation import CallEvaluator
 from core.study.experiments import category_a_ids
 from core.study.stats import BOOTSTRAP_RESAMPLES, bootstrap_mean_ci
@@ -179,11 +181,13 @@ def run_positive_control(
     estimator: str = "corrected",
     neighbourhood: str = "london",
     travel_error: str | None = None,
+    keep: Path | None = None,
 ) -> PositiveControl:
     """Simulate both worlds (module docstring) and run the estimator on each world's record.
 
     ``travel_error`` (:func:`core.simulation.synth.generate.generate_world`) makes both worlds' drives err as real
     journeys do around the engine's times: the true loss is then driven, the estimated one still timed by the engine.
+    ``keep``: where the two worlds are kept once simulated (:func:`core.simulation.synth.kept.kept_world`).
 
     Raises
     ------
@@ -191,20 +195,25 @@ def run_positive_control(
         When the days hold no Category A call.
     """
 
-    def world(policy: Any, delay_s: float) -> SyntheticWorld:
-        return generate_world(
-            engine,
-            start=start,
-            days=days,
-            seed=seed,
-            policy=policy,
-            first_unit_any_type=True,
-            dispatch_delay_s=delay_s,
-            travel_error=travel_error,
-        )
+    def world(policy: Any, delay_s: float, name: str) -> Dataset:
+        def make() -> SyntheticWorld:
+            return generate_world(
+                engine,
+                start=start,
+                days=days,
+                seed=seed,
+                policy=policy,
+                first_unit_any_type=True,
+                dispatch_delay_s=delay_s,
+                travel_error=travel_error,
+            )
+
+        span = {"start": start, "days": days, "seed": seed, "travel_error": travel_error}
+        return kept_world(keep, {"world": name, **span}, make).data
 
     policy = ErringPolicy(engine, error, seed=seed) if error.share > 0 else FastestPolicy(engine)
-    erring, fastest = world(policy, error.delay_s).data, world(FastestPolicy(engine), 0.0).data
+    erring = world(policy, error.delay_s, f"positive-control erring {error}")
+    fastest = world(FastestPolicy(engine), 0.0, "positive-control fastest")
     ids = category_a_ids(erring)
     if not ids:
         msg = f"{start} + {days} days: no Category A call to compare"

@@ -224,13 +224,21 @@ def test_the_negative_control_end_to_end(tmp_path: Path) -> None:
     assert "closer to the truth:" in stdout
 
 
-def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(tmp_path: Path) -> None:
-    out = tmp_path / "exp"
-    code, stdout, stderr = run(
-        "experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle", "--out", out
-    )
+def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out, worlds = tmp_path / "exp", tmp_path / "worlds"
+    monkeypatch.setenv("BLUELIGHT_WORLDS", str(worlds))
+    args = ("experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle")
+    code, stdout, stderr = run(*args, "--out", out)
     assert code == 0, stderr
+    assert f"control world: simulated and kept in {worlds}" in stdout
     summary = json.loads((out / "summary.json").read_text())
+    # run again, the control worlds are read back, and every figure is the same
+    code, again, stderr = run(*args, "--out", tmp_path / "again")
+    assert code == 0, stderr
+    assert f"control world: read back from {worlds}" in again
+    assert json.loads((tmp_path / "again" / "summary.json").read_text()) == summary
     assert summary["idle_model"] == "home-then-wait" and summary["method_bias_n"] > 0
     low, high = summary["method_bias_ci95_s"]
     assert low <= summary["method_bias_s"] <= high
