@@ -50,7 +50,7 @@ from workers.results import (
     lease_key,
     record_failure,
     renew_lease,
-    result_rows,
+    result_json,
     store_results,
 )
 
@@ -318,7 +318,7 @@ def evaluate_calls(
             msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
             _fail(run_id, msg)
             raise DataError(msg) from err
-        rows = result_rows(table)
+        rows = result_json(table)
         details = [explain(evaluator, e) for e in evaluations] if detail else None
         if job is not None:
             written += store_results(job.connection, run_id, rows, details)

@@ -12,6 +12,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from redis import Redis
 
@@ -33,7 +34,7 @@ __all__ = [
     "read_table_result",
     "record_failure",
     "renew_lease",
-    "result_rows",
+    "result_json",
     "store_results",
 ]
 
@@ -78,40 +79,66 @@ class Progress:
         return self.total > 0 and self.done >= self.total
 
 
-def result_rows(calls: pd.DataFrame) -> list[dict[str, Any]]:
-    """An evaluated calls table (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`) as the rows stored per call.
+def result_json(calls: pd.DataFrame) -> dict[str, str]:
+    """An evaluated calls table (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`) as the JSON stored per call.
 
-    Each row holds a call's fields as its evaluation has them (:data:`core.study.calls.CALL_COLUMNS`): plain
-    values, None where a text is missing, and the call time as its text.
+    Incident id -> the call's fields as its evaluation has them (:data:`core.study.calls.CALL_COLUMNS`): plain
+    values, null where a text is missing, the call time as its text; byte for byte ``json.dumps`` of that row as a
+    dict. Made a column at a time (numbers by one ``json.dumps`` of the column, texts by the C encoder ``json.dumps``
+    uses), not a dict and a ``json.dumps`` per call: a worker's share of the year is 220,000 calls.
     """
-    columns: dict[str, list[Any]] = {}
+    if calls.empty:
+        return {}
+    columns = []
     for name in calls.columns:
-        values = calls[name].tolist()
-        if name == "call_time":
-            columns[name] = [str(t) for t in values]
-        elif calls[name].dtype.kind in "biuf":
-            columns[name] = values
-        else:  # a missing text is NaN in a column of texts
-            columns[name] = [None if v is None or v != v else v for v in values]
-    return [dict(zip(columns, row, strict=True)) for row in zip(*columns.values(), strict=True)]
+        field = json.dumps(str(name)) + ": "
+        columns.append([field + v for v in _encoded(name, calls[name])])
+    rows = ["{" + ", ".join(row) + "}" for row in zip(*columns, strict=True)]
+    return dict(zip(calls["incident_id"].astype(str), rows, strict=True))
+
+
+def _encoded(name: str, column: pd.Series) -> list[str]:
+    """Each value of ``column`` as ``json.dumps`` writes it in a call's row."""
+    if name == "call_time":
+        return [f'"{t}"' for t in _times_text(column)]
+    if column.dtype.kind in "biuf":  # a number's (or a flag's) text never holds ", ": one dump, then split
+        return json.dumps(column.tolist())[1:-1].split(", ")
+    text = json.encoder.encode_basestring_ascii
+    # a missing text is NaN (or None) in a column of texts
+    return [
+        text(v) if isinstance(v, str) else "null" if v is None or v != v else json.dumps(v, default=str)
+        for v in column.tolist()
+    ]
+
+
+def _times_text(column: pd.Series) -> list[str]:
+    """``str`` of each time: in whole seconds of UTC (every call time Bluelight makes) by numpy at once."""
+    if isinstance(column.dtype, pd.DatetimeTZDtype) and str(column.dt.tz) == "UTC" and column.notna().all():
+        seconds = column.dt.tz_localize(None).to_numpy().astype("datetime64[s]")
+        if (seconds == column.dt.tz_localize(None).to_numpy()).all():
+            return [t.replace("T", " ") + "+00:00" for t in np.datetime_as_string(seconds).tolist()]
+    return [str(t) for t in column.tolist()]
 
 
 def store_results(
-    conn: Redis, run_id: str, rows: list[dict[str, Any]], details: list[CallDetail] | None = None
+    conn: Redis,
+    run_id: str,
+    rows: list[dict[str, Any]] | dict[str, str],
+    details: list[CallDetail] | None = None,
 ) -> int:
     """Write one result per call (idempotent: the field is the incident id); return how many were written.
 
-    A call's detail is written in the same transaction as its result, so a call with a result always has it.
+    ``rows``: dicts with their ``incident_id``, or incident id -> JSON already made (:func:`result_json`). A call's
+    detail is written in the same transaction as its result, so a call with a result always has it.
     """
-    if rows:
+    encoded = rows if isinstance(rows, dict) else {r["incident_id"]: json.dumps(r, default=str) for r in rows}
+    if encoded:
         pipe = conn.pipeline(transaction=True)
         if details:
             pipe.hset(key(run_id, "details"), mapping={d["incident_id"]: json.dumps(d) for d in details})
-        pipe.hset(
-            key(run_id, "results"), mapping={r["incident_id"]: json.dumps(r, default=str) for r in rows}
-        )
+        pipe.hset(key(run_id, "results"), mapping=encoded)  # type: ignore[arg-type]
         pipe.execute()
-    return len(rows)
+    return len(encoded)
 
 
 def read_detail(conn: Redis, run_id: str, incident_id: str) -> CallDetail | None:
