@@ -47,7 +47,7 @@ class TruePositions:
         """Rows of vehicle k: ``_first[k]:_first[k + 1]``."""
 
     def tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """The vehicles with their stations, and the moves: all it is made of (with :attr:`epoch`), to be kept."""
+        """The vehicles with their stations, and the moves: all it is made of (with its ``epoch``), to be kept."""
         fleet = pd.DataFrame(
             {"vehicle_id": self.vehicle_id, "station_lat": self.station_lat, "station_lon": self.station_lon}
         )
