@@ -164,7 +164,7 @@ def evaluate_control(
 
     ``score_positions`` also scores every idle model against the truth (:func:`idle_position_errors`). ``oracle``
     False leaves out the winner's timing from its true position: a bias alone does not need it, and without it the
-    calls are evaluated as a batch (three times faster on a generated month).
+    calls are evaluated as a batch (a generated month's experiment with its kept control worlds: 14.2 -> 11.4 s).
 
     Raises
     ------
