@@ -548,6 +548,7 @@ def negative_control_command(
 ) -> None:
     """SYNTHETIC: the gain an estimator reports when the dispatcher already sent the truly fastest vehicle."""
     from bluelight.export import write_json
+    from core.simulation.synth.kept import worlds_folder
     from core.study.negative_control import run_negative_control
 
     output_folder(out)
@@ -569,6 +570,7 @@ def negative_control_command(
         idle_model=idle_model,
         estimator=estimator,
         neighbourhood=neighbourhood,
+        keep=worlds_folder(),
     )
     f = control.figures()
     control.result.calls.to_parquet(out / "calls.parquet", index=False)
@@ -640,6 +642,7 @@ def positive_control_command(
 ) -> None:
     """SYNTHETIC: whether an estimator recovers a dispatcher's known error, against the truly fastest world."""
     from bluelight.export import write_json
+    from core.simulation.synth.kept import worlds_folder
     from core.study.positive_control import parse_error, run_positive_control
 
     error = parse_error(error_text)
@@ -662,6 +665,7 @@ def positive_control_command(
         estimator=estimator,
         neighbourhood=neighbourhood,
         travel_error="blue-light" if engine_error else None,
+        keep=worlds_folder(),
     )
     f = control.figures()
     control.calls.to_parquet(out / "calls.parquet", index=False)

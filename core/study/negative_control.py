@@ -199,14 +199,22 @@ def run_negative_control(
     days: int,
     seed: int,
     plan_types: bool = False,
+    keep: Path | None = None,
     **options: Any,
 ) -> NegativeControl:
     """Simulate ``days`` from ``start`` with the fastest-vehicle dispatcher, then evaluate every Category A call.
 
     The winner is also timed from its true position (the oracle), and every idle model is scored against the
-    truth; ``options`` go to the evaluator (``idle_model``, ``area_km2``, ``weights`` …).
+    truth; ``options`` go to the evaluator (``idle_model``, ``area_km2``, ``weights`` …). The world is simulated
+    once and kept in ``keep`` (:func:`core.simulation.synth.kept.kept_world`).
     """
-    world = control_world(engine, start=start, days=days, seed=seed, plan_types=plan_types)
+
+    def make() -> SyntheticWorld:
+        return control_world(engine, start=start, days=days, seed=seed, plan_types=plan_types)
+
+    which = "the plan's types" if plan_types else "either type"
+    key = {"world": f"negative-control, {which}", "start": start, "days": days, "seed": seed}
+    world = kept_world(keep, key, make)
     return evaluate_control(
         world, engine, category_a_ids(world.data), seed=seed, plan_types=plan_types, **options
     )

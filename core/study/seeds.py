@@ -22,6 +22,7 @@ from scipy import stats
 from core.routing.engine import RoutingEngine
 from core.simulation.sweep import Item, Mapper, Result, in_process
 from core.simulation.synth import generate_dataset
+from core.simulation.synth.kept import worlds_folder
 from core.study.evaluation import CallEvaluator
 from core.study.experiments import CONDITIONS, Condition, run_experiment
 from core.study.negative_control import beyond_bias, bias_for, run_negative_control
@@ -142,6 +143,7 @@ def simulate_negative_control(engine: RoutingEngine, item: Item) -> Result:
         idle_model=item["idle_model"],
         estimator=item["estimator"],
         neighbourhood=item["neighbourhood"],
+        keep=worlds_folder(),
     )
     return {"seed": int(item["seed"]), "label": control.data.meta.label, **control.figures()}
 
@@ -157,6 +159,7 @@ def simulate_positive_control(engine: RoutingEngine, item: Item) -> Result:
         estimator=item["estimator"],
         neighbourhood=item["neighbourhood"],
         travel_error=item["travel_error"],
+        keep=worlds_folder(),
     )
     return {"seed": int(item["seed"]), **control.figures()}
 

@@ -13,9 +13,12 @@ from tests.cli.runner import run
 DAY = ("--start", "2016-01-05", "--days", "1")
 
 
-def test_the_negative_control_of_the_corrected_estimator_passes(tmp_path: Path) -> None:
+def test_the_negative_control_of_the_corrected_estimator_passes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The truly fastest dispatcher's record: the corrected estimator's bias lies within ±20 s; the study's does
-    not come near (docs/method/estimator.md)."""
+    not come near (docs/method/estimator.md). The world is simulated once: the second estimator reads it back."""
+    monkeypatch.setenv("BLUELIGHT_WORLDS", str(tmp_path / "worlds"))
     biases = {}
     for estimator, neighbourhood in (("corrected", "london"), ("study", "study")):
         out = tmp_path / estimator
@@ -28,6 +31,11 @@ def test_the_negative_control_of_the_corrected_estimator_passes(tmp_path: Path) 
         assert f"estimator: {estimator}, neighbourhood: {neighbourhood}" in stdout
         biases[estimator] = summary
     corrected, study = biases["corrected"], biases["study"]
+    assert len(list((tmp_path / "worlds").glob("*/truth.json"))) == 1
+    monkeypatch.setenv("BLUELIGHT_WORLDS", "off")  # simulated again, the figures are the same
+    code, _, stderr = run("negative-control", *DAY, "--out", tmp_path / "again")
+    assert code == 0, stderr
+    assert json.loads((tmp_path / "again" / "summary.json").read_text()) == corrected
     low, high = corrected["method_bias_ci95_s"]
     assert -20 <= low <= high <= 20, (low, high)
     assert corrected["n_with_bidders"] == corrected["calls"]  # no call dropped for want of a bidder
