@@ -114,8 +114,9 @@ def _encoded(name: str, column: pd.Series) -> list[str]:
 def _times_text(column: pd.Series) -> list[str]:
     """``str`` of each time: in whole seconds of UTC (every call time Bluelight makes) by numpy at once."""
     if isinstance(column.dtype, pd.DatetimeTZDtype) and str(column.dt.tz) == "UTC" and column.notna().all():
-        seconds = column.dt.tz_localize(None).to_numpy().astype("datetime64[s]")
-        if (seconds == column.dt.tz_localize(None).to_numpy()).all():
+        exact = column.dt.tz_localize(None).to_numpy()
+        seconds = exact.astype("datetime64[s]")
+        if (seconds == exact).all():
             return [t.replace("T", " ") + "+00:00" for t in np.datetime_as_string(seconds).tolist()]
     return [str(t) for t in column.tolist()]
 
@@ -136,7 +137,7 @@ def store_results(
         pipe = conn.pipeline(transaction=True)
         if details:
             pipe.hset(key(run_id, "details"), mapping={d["incident_id"]: json.dumps(d) for d in details})
-        pipe.hset(key(run_id, "results"), mapping=encoded)  # type: ignore[arg-type]
+        pipe.hset(key(run_id, "results"), mapping=encoded)  # type: ignore[arg-type]  # redis wants a dict of its own key type
         pipe.execute()
     return len(encoded)
 
