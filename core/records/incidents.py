@@ -41,6 +41,7 @@ __all__ = [
     "first_arrived",
     "first_row_of",
     "first_sent",
+    "incident_codes",
 ]
 
 
@@ -85,15 +86,27 @@ def first_row_of(values: npt.ArrayLike, among: npt.ArrayLike) -> npt.NDArray[np.
     return position[np.where((v_codes >= 0) & (v_codes < len(first)), v_codes, len(first))]
 
 
-def first_sent(responses: pd.DataFrame) -> pd.DataFrame:
+def incident_codes(responses: pd.DataFrame) -> npt.NDArray[np.int64]:
+    """A number for each response's incident, equal where the ids are (-1: none): what grouping by id needs.
+
+    One factorisation, which the functions below share: grouping by the id strings themselves (a groupby, or
+    ``duplicated``) cost the evaluator's set-up on a year 1.6 s of 6.5.
+    """
+    codes, _ = pd.factorize(responses["incident_id"], use_na_sentinel=True)
+    return np.asarray(codes, dtype=np.int64)
+
+
+def first_sent(responses: pd.DataFrame, codes: npt.NDArray[np.int64] | None = None) -> pd.DataFrame:
     """Each incident's first vehicle sent (the *historical vehicle*), one row per incident, in dispatch order.
 
     The earliest dispatch; among vehicles dispatched in the same second (an FRU and an AEU together, say), the one
     the record marks ``first_responder``, then the first to arrive. Sorting by time alone would let the vehicle id
-    break the tie.
+    break the tie. ``codes``: the responses' :func:`incident_codes`, if known (any numbering equal where the ids
+    are).
     """
     not_flagged, arrival = _tie_breaks(responses)
-    return _first_of_each(responses, np.lexsort((arrival, not_flagged, epoch_ns(responses["dispatch_time"]))))
+    order = np.lexsort((arrival, not_flagged, epoch_ns(responses["dispatch_time"])))
+    return _first_of_each(responses, order, codes)
 
 
 def _tie_breaks(responses: pd.DataFrame) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
@@ -104,24 +117,36 @@ def _tie_breaks(responses: pd.DataFrame) -> tuple[npt.NDArray[np.bool_], npt.NDA
     return not_flagged, arrival
 
 
-def _first_of_each(responses: pd.DataFrame, order: npt.NDArray[np.int64]) -> pd.DataFrame:
-    """Each incident's first response in ``order`` (a stable sort, as ``sort_values`` would give)."""
-    ordered = responses.iloc[order]
-    return ordered[~ordered["incident_id"].duplicated(keep="first").to_numpy()]
+def _first_of_each(
+    responses: pd.DataFrame, order: npt.NDArray[np.int64], codes: npt.NDArray[np.int64] | None
+) -> pd.DataFrame:
+    """Each incident's first response in ``order`` (a stable sort, as ``sort_values`` would give).
+
+    Responses without an incident id count as one incident, as ``duplicated`` counts missing values.
+    """
+    codes = incident_codes(responses) if codes is None else codes
+    _, first = np.unique(codes[order], return_index=True)
+    return responses.iloc[order[np.sort(first)]]
 
 
-def first_allocation(responses: pd.DataFrame) -> npt.NDArray[np.bool_]:
+def first_allocation(
+    responses: pd.DataFrame, codes: npt.NDArray[np.int64] | None = None
+) -> npt.NDArray[np.bool_]:
     """Which responses belong to their incident's *first allocation*: sent in the second of its first dispatch.
 
     Most Category A plans send a car and an ambulance in the same second; together they are the dispatcher's first
     decision, and whichever arrives first is the response that stopped the clock (:func:`first_arrived`).
+    ``codes`` as for :func:`first_sent`; a response without an incident (code -1) belongs to none.
     """
+    codes = incident_codes(responses) if codes is None else codes
     second = epoch_ns(responses["dispatch_time"]) // 10**9
-    first = pd.Series(second).groupby(as_text(responses["incident_id"])).transform("min").to_numpy()
-    return np.asarray(second == first, dtype=bool)
+    has = codes >= 0
+    first = np.full(int(codes.max(initial=0)) + 1, np.iinfo(np.int64).max, dtype=np.int64)  # never empty
+    np.minimum.at(first, codes[has], second[has])
+    return np.asarray(has & (second == first[np.maximum(codes, 0)]), dtype=bool)
 
 
-def first_arrived(responses: pd.DataFrame) -> pd.DataFrame:
+def first_arrived(responses: pd.DataFrame, codes: npt.NDArray[np.int64] | None = None) -> pd.DataFrame:
     """Each incident's first allocation's first arrival (the *historical vehicle* of the corrected estimator).
 
     Of the vehicles sent in the incident's first dispatch second (:func:`first_allocation`), the one that arrived
@@ -142,7 +167,7 @@ def first_arrived(responses: pd.DataFrame) -> pd.DataFrame:
     not_flagged, arrival = _tie_breaks(responses)
     second = epoch_ns(responses["dispatch_time"]) // 10**9
     return _first_of_each(
-        responses, np.lexsort((not_flagged, arrival, second))
+        responses, np.lexsort((not_flagged, arrival, second)), codes
     )  # then arrival; ties: flagged
 
 

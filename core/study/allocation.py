@@ -41,7 +41,10 @@ class FirstAllocation:
         fleet_row = first_row_of(as_text(responses["vehicle_id"]), fleet)
         lat, lon = responses["dispatch_lat"].to_numpy(float), responses["dispatch_lon"].to_numpy(float)
         rows = np.flatnonzero(
-            first_allocation(responses) & (incident_row >= 0) & (fleet_row >= 0) & np.isfinite(lat + lon)
+            first_allocation(responses, incident_row)
+            & (incident_row >= 0)
+            & (fleet_row >= 0)
+            & np.isfinite(lat + lon)
         )
         rows = rows[np.argsort(incident_row[rows], kind="stable")]
         self._ptr = np.searchsorted(incident_row[rows], np.arange(n_incidents + 1))

@@ -263,14 +263,18 @@ class CallEvaluator:
         r = ds.responses[[c for c in needed if c in ds.responses]].sort_values("dispatch_time", kind="stable")
         r = r.reset_index(drop=True)  # labels are positions: first_sent's rows are then positions in r
         kept = ["incident_id", "vehicle_id", "dispatch_time", "arrival_time", "dispatch_lat", "dispatch_lon"]
-        first = first_arrived(r) if estimator == "corrected" else first_sent(r)
+        # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
+        incident_of = first_row_of(as_text(r["incident_id"]), incident_ids)
+        codes = incident_of.copy()  # grouped by incident; one not in the table (unvalidated data) by its id
+        unknown = codes < 0
+        if unknown.any():
+            codes[unknown] = len(inc) + pd.factorize(r["incident_id"][unknown], use_na_sentinel=False)[0]
+        first = first_arrived(r, codes) if estimator == "corrected" else first_sent(r, codes)
         self.first = first[kept].set_index("incident_id")
         """Each call's historical vehicle, where and when it was sent and when it arrived
         (:func:`~core.records.incidents.first_sent`, or the corrected estimator's
         :func:`~core.records.incidents.first_arrived`)."""
         f = self.first
-        # every response's incident row, once: the rest is arithmetic on rows, not lookups of id strings
-        incident_of = first_row_of(as_text(r["incident_id"]), incident_ids)
         first_incident = incident_of[first.index.to_numpy()]
         self._first_of = np.full(len(inc) + 1, -1, dtype=np.int64)
         """Incident row -> its historical vehicle's row of :attr:`first`, -1 where none was sent (the last: spare)."""
