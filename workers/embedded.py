@@ -31,7 +31,7 @@ from redis.exceptions import ConnectionError as RedisConnectionError
 
 from core.errors import BluelightError
 
-__all__ = ["StateInUse", "free_port", "private_redis", "spawn_workers", "web_process"]
+__all__ = ["StateInUse", "die_with_parent", "free_port", "private_redis", "spawn_workers", "web_process"]
 
 logger = logging.getLogger(__name__)
 
@@ -46,8 +46,11 @@ def free_port() -> int:
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> Callable[[], None] | None:
-    """A ``preexec_fn`` that makes the child get SIGTERM when this process dies (Linux; None elsewhere)."""
+def die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child get SIGTERM when this process dies (Linux; None elsewhere).
+
+    Also what a forked worker of a pool calls first (:func:`workers.worker.run_worker`).
+    """
     if not sys.platform.startswith("linux"):
         return None
     parent = os.getpid()
@@ -148,7 +151,7 @@ def _own_redis_server(
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent(),
+            preexec_fn=die_with_parent(),
             pass_fds=keep_fds,
         )
         try:
@@ -227,15 +230,25 @@ def private_redis(
 
 @contextmanager
 def spawn_workers(
-    url: str, n: int, *, data_dir: Path | None = None, queues: list[str] | None = None
+    url: str,
+    n: int,
+    *,
+    data_dir: Path | None = None,
+    queues: list[str] | None = None,
+    pool: bool = False,
 ) -> Iterator[list[subprocess.Popen[bytes]]]:
-    """Start ``n`` worker processes (``python -m bluelight worker``); stop them all when the context ends."""
+    """Start ``n`` worker processes (``python -m bluelight worker``); stop them all when the context ends.
+
+    ``pool``: one ``bluelight worker --processes n`` instead, whose workers share one read of the data set.
+    """
     cmd = [sys.executable, "-m", "bluelight", "worker", "--url", url]
     if data_dir is not None:
         cmd += ["--data", str(data_dir)]
     for q in queues or []:
         cmd += ["--queue", q]
-    procs = [subprocess.Popen(cmd, preexec_fn=_die_with_parent()) for _ in range(n)]
+    if pool and n > 1:
+        cmd, n = [*cmd, "--processes", str(n)], 1
+    procs = [subprocess.Popen(cmd, preexec_fn=die_with_parent()) for _ in range(n)]
     try:
         yield procs
     finally:
@@ -271,7 +284,7 @@ def web_process(
         env={**os.environ, **(env or {})},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        preexec_fn=_die_with_parent(),
+        preexec_fn=die_with_parent(),
     )
     try:
         deadline = time.monotonic() + timeout_s

@@ -63,6 +63,7 @@ __all__ = [
     "lfb_experiment",
     "live_call",
     "negative_control",
+    "prepare_default",
     "serve",
     "sweep_item",
 ]
@@ -94,6 +95,8 @@ class _Warm:
 _WARM: _Warm | None = None
 _LIVE = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, True)
 """The evaluator of live calls, which is also the replay's (details on): the study's engine, mechanism, weights."""
+_DEFAULT = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, False, "corrected", "london")
+"""The evaluator of a run :func:`workers.queue.submit_calls` submits with its defaults (an experiment, a year)."""
 
 
 def serve(data_dir: Path | None = None) -> str:
@@ -106,6 +109,14 @@ def serve(data_dir: Path | None = None) -> str:
         "serving %s (%s) after %.1f s", ds.meta.label, _WARM.fingerprint, time.perf_counter() - started
     )
     return _WARM.fingerprint
+
+
+def prepare_default() -> None:
+    """Set up now the evaluator that a default run's jobs ask for (:data:`_DEFAULT`), not on the first such job.
+
+    A pool of workers calls it before it forks them, so that they share the set-up instead of each making it.
+    """
+    _evaluator(_warm(), "", *_DEFAULT)
 
 
 def _warm() -> _Warm:

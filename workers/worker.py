@@ -4,14 +4,22 @@ A :class:`rq.SimpleWorker` runs jobs in its own process rather than a fork per j
 :mod:`workers.jobs` (data, routing engine, idle-fleet routes) carries from one job to the next. A worker that dies
 mid-job leaves the job to rq's abandoned-job handling (retried while retries are left) and to
 :func:`workers.queue.reconcile`.
+
+With ``processes`` above one, the process loads the data set and builds the default evaluation's set-up once,
+then forks that many workers, which share it copy-on-write (:func:`run_worker`): on a host with several cores,
+one read and one set-up instead of one each, and one copy of the data set in memory.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import logging
+import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
@@ -23,9 +31,10 @@ from rq.exceptions import StopRequested
 from rq.serializers import JSONSerializer
 
 from workers import jobs
+from workers.embedded import die_with_parent
 from workers.queue import DEFAULT_QUEUE, RedisUnavailable, connect
 
-__all__ = ["MAINTENANCE_INTERVAL_S", "run_worker"]
+__all__ = ["MAINTENANCE_INTERVAL_S", "RESTART_DELAY_S", "run_worker"]
 
 logger = logging.getLogger(__name__)
 
@@ -33,25 +42,44 @@ MAINTENANCE_INTERVAL_S = 15
 """How often a worker looks for jobs abandoned by dead workers (rq's default is 10 minutes), seconds."""
 BURST_WAIT_S = 20.0
 """How long a burst worker waits for Redis before it gives up (a long-running worker waits as long as it takes)."""
+RESTART_DELAY_S = 1.0
+"""How long a pool waits before it forks a new worker in place of one that died (not one told to stop)."""
+_STOP_SIGNALS = {signal.SIGTERM, signal.SIGINT}
 
 
 def run_worker(
-    url: str, *, queues: list[str] | None = None, data_dir: Path | None = None, burst: bool = False
+    url: str,
+    *,
+    queues: list[str] | None = None,
+    data_dir: Path | None = None,
+    burst: bool = False,
+    processes: int = 1,
 ) -> None:
-    """Serve the data set and work the queues (``burst``: until they are empty).
+    """Serve the data set and work the queues (``burst``: until they are empty) with ``processes`` workers.
 
     If Redis goes away (restarted, unreachable), rq's worker quits; this loop waits for Redis to come back and
     starts a fresh rq worker in the same process, so the warm data set, engine and routes are kept. A stop
     request (SIGTERM, Ctrl-C) ends it. A burst worker waits at most :data:`BURST_WAIT_S` for Redis.
+
+    With ``processes`` above one, the data set is read and the default evaluation set up here, once, before the
+    workers are forked (:func:`_pool`).
 
     Raises
     ------
     RedisUnavailable
         For a burst worker whose Redis cannot be reached within :data:`BURST_WAIT_S`.
     """
-    stop = threading.Event()
     fingerprint = jobs.serve(data_dir)
     names = queues or [DEFAULT_QUEUE]
+    if processes > 1:
+        jobs.prepare_default()
+        _pool(processes, lambda stop: _work(url, names, fingerprint, burst, stop), burst=burst)
+    else:
+        _work(url, names, fingerprint, burst, threading.Event())
+
+
+def _work(url: str, names: list[str], fingerprint: str, burst: bool, stop: threading.Event) -> None:
+    """Work the queues until ``stop`` is set (or, ``burst``, they are empty), reconnecting when Redis goes away."""
     while True:
         _stop_on_signals(stop)  # between rq workers (waiting for Redis) the stop request is ours to keep
         conn = _connect_when_up(url, stop, give_up_s=BURST_WAIT_S if burst else None)
@@ -80,6 +108,87 @@ def run_worker(
         logger.warning("rq worker stopped (Redis lost?); reconnecting to %s", url)
 
 
+def _pool(n: int, work: Callable[[threading.Event], None], *, burst: bool) -> None:
+    """Fork ``n`` processes that each run ``work(stop)``, and wait; one SIGTERM or SIGINT here stops them all.
+
+    The workers share this process's memory as it was at the fork (the data set, the engine, the evaluator set up),
+    copy-on-write. Each is in a process group of its own, so a Ctrl-C reaches only this process, which passes it on
+    as one SIGTERM each (rq takes a second signal as "stop now, abandon the job"); each also gets SIGTERM if this
+    process dies. A worker that dies unasked is replaced after :data:`RESTART_DELAY_S` (not in burst mode, where
+    its queue may simply be empty). The stop signals are blocked across each fork, so one that comes as a worker
+    starts is held until the worker's own handler can take it, never run by this process's handler in its copy.
+
+    Raises
+    ------
+    SystemExit
+        Non-zero, in burst mode, when a worker failed.
+    """
+    stop = threading.Event()
+    children: dict[int, int] = {}
+    arm = die_with_parent()
+
+    def start(slot: int) -> None:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        pid = os.fork()
+        if pid == 0:  # the worker: its own stop request and group, gone with its parent
+            children.clear()  # its copy names its elder siblings, which are not its to stop
+            code = 1
+            try:
+                stop_worker = threading.Event()
+                _stop_on_signals(stop_worker)
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # one already sent is taken now
+                os.setpgid(0, 0)
+                if arm is not None:
+                    arm()
+                work(stop_worker)
+                code = 0
+            except SystemExit as done:
+                code = done.code if isinstance(done.code, int) else 1
+            except BaseException:
+                logger.exception("worker %d of the pool failed", slot)
+            finally:
+                logging.shutdown()
+                os._exit(code)
+        children[pid] = slot
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+
+    def forward(signum: int, _frame: FrameType | None) -> None:
+        if not stop.is_set():
+            logger.warning("%s received; stopping %d worker(s)", signal.Signals(signum).name, len(children))
+            stop.set()
+            for pid in list(children):
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGTERM)
+
+    previous = {sig: signal.signal(sig, forward) for sig in _STOP_SIGNALS}
+    gc.freeze()  # the collector would otherwise write to every shared object it visits, copying its page
+    failed = 0
+    try:
+        for slot in range(n):
+            start(slot)
+        logger.info("a pool of %d workers: %s", n, ", ".join(map(str, children)))
+        while children:
+            pid, status = os.wait()
+            if pid not in children:
+                continue
+            slot, code = children.pop(pid), os.waitstatus_to_exitcode(status)
+            if code == 0 or stop.is_set():
+                continue
+            if burst:
+                failed += 1
+                continue
+            logger.warning(
+                "worker %d (pid %d) stopped with %d; a new one in %g s", slot, pid, code, RESTART_DELAY_S
+            )
+            if not stop.wait(RESTART_DELAY_S):
+                start(slot)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if failed:
+        raise SystemExit(1)
+
+
 class _Worker(SimpleWorker):
     """rq's worker, whose stop request (SIGTERM, SIGINT) is also ours.
 
@@ -88,6 +197,16 @@ class _Worker(SimpleWorker):
     """
 
     stop_event: threading.Event
+
+    def _install_signal_handlers(self) -> None:
+        """Install rq's handlers, keeping a stop requested before them (while rq was setting up), not losing it.
+
+        A SIGTERM between our handler's and rq's (a pool's workers stopped as they start, say) would otherwise
+        leave rq working on with our stop request unseen: rq's loop ends at once on its own flag.
+        """
+        super()._install_signal_handlers()  # type: ignore[no-untyped-call]
+        if self.stop_event.is_set():
+            self._stop_requested = True
 
     def request_stop(self, signum: int, frame: FrameType | None) -> None:
         """The warm stop of rq, with an idle worker's stop raised as SystemExit, which no ``except Exception`` takes.

@@ -23,9 +23,18 @@ from bluelight.options import (
 @click.option("--url", default=None, help="Redis URL (default: REDIS_URL).")
 @click.option("--queue", "queues", multiple=True, help="Queue to work (repeatable; default: dispatch).")
 @click.option("--burst", is_flag=True, help="Stop when the queues are empty.")
+@click.option(
+    "--processes",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Workers forked after the data set is read, sharing it (one read, one set-up, one copy in memory).",
+)
 @data_option
-def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path | None) -> None:
-    """Start an RQ worker that serves one data set (kept warm for every job)."""
+def worker(
+    url: str | None, queues: tuple[str, ...], burst: bool, processes: int, data_dir: Path | None
+) -> None:
+    """Start an RQ worker that serves one data set (kept warm for every job), or a pool of them."""
     from workers.worker import run_worker
 
     redis_url = chosen_redis_url(url)
@@ -33,7 +42,7 @@ def worker(url: str | None, queues: tuple[str, ...], burst: bool, data_dir: Path
         raise click.UsageError(
             "give --url or set REDIS_URL (a worker needs a Redis it shares with the submitter)"
         )
-    run_worker(redis_url, queues=list(queues) or None, data_dir=data_dir, burst=burst)
+    run_worker(redis_url, queues=list(queues) or None, data_dir=data_dir, burst=burst, processes=processes)
 
 
 @click.command()
