@@ -13,7 +13,9 @@ the hypervisor took during each stage), since it alone has changed these times b
 The one process evaluates what the workers do (the corrected estimator, London-wide bidders), and every call's
 result is checked to be the same both ways. The year through 2 workers, start-up included, is set beside the one
 process with its own imports, read and set-up included too (target: 1.6x), with the best speed-up the workers'
-start-up leaves: their first result's time plus half the one process's evaluation.
+start-up leaves: their first result's time plus half the one process's evaluation. The same calls go through a pool
+too (``bluelight worker --processes N``: one read and set-up, then N forked workers), with the memory of each way's
+workers at the end (proportional set size: pages shared by the pool's workers counted once).
 
 Then (issue 36), unless ``--quick``: the controls' cost, ``experiment --condition 1M-nC --all`` on a generated
 January with its controls, twice (the first run simulates the control worlds and keeps them, the second reads them
@@ -106,8 +108,28 @@ def _results_digest(calls: Any) -> str:
     return hashlib.sha1("\n".join(text + "|" + times).encode()).hexdigest()[:16]
 
 
-def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
-    """Stage 3: the same calls through ``n_workers`` real rq workers on a private Redis, start-up included."""
+def _pss_mb(pids: list[int]) -> float:
+    """The memory of processes ``pids`` and their children, shared pages split between their sharers (Linux's
+    proportional set size, MB); NaN where /proc cannot tell."""
+    seen, todo, total = set(), list(pids), 0.0
+    while todo:
+        pid = todo.pop()
+        if pid in seen:
+            continue
+        seen.add(pid)
+        try:
+            rollup = Path(f"/proc/{pid}/smaps_rollup").read_text()
+            todo += [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        except OSError:
+            return float("nan")
+        total += next(int(line.split()[1]) for line in rollup.splitlines() if line.startswith("Pss:")) / 1024
+    return total
+
+
+def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str, Any]:
+    """Stage 3: the same calls through ``n_workers`` real rq workers on a private Redis, start-up included.
+
+    ``pool``: one ``bluelight worker --processes n_workers``, whose workers are forked after its one read."""
     from core.io import read_dataset
     from workers.embedded import private_redis, spawn_workers
     from workers.queue import connect, submit_calls, wait
@@ -124,7 +146,7 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
     with private_redis() as url:
         conn = connect(url)
         t0 = time.perf_counter()
-        with spawn_workers(url, n_workers, data_dir=data):
+        with spawn_workers(url, n_workers, data_dir=data, pool=pool) as procs:
             run = submit_calls(
                 conn, dataset=fingerprint, incident_ids=ids, label="chain", **WORKERS_ESTIMATOR
             )
@@ -132,11 +154,13 @@ def through_workers(data: Path, n_workers: int) -> dict[str, Any]:
                 conn, run.run_id
             )
             seconds = time.perf_counter() - t0
+            memory = _pss_mb([p.pid for p in procs])
         digest = _results_digest(read_results(conn, run.run_id))
     return {
         "seconds": seconds,
         "n": len(ids),
         "peak_mb": float("nan"),
+        "pss_mb": memory,
         "first_s": first[0] if first else seconds,
         "jobs": len(run.job_ids),
         "digest": digest,
@@ -222,6 +246,7 @@ def main() -> None:
         gen = None if args.data else _in_child(generate, data, args.days, args.seed)
         one = _in_child(evaluate, data)
         many = _in_child(through_workers, data, args.workers)
+        pooled = _in_child(through_workers, data, args.workers, True)
         ctl = None if args.quick else _in_child(controls, Path(tmp) / "month" / "data")
         swept = None if args.quick else _in_child(sweep)
     probe_after = probe_s()
@@ -260,25 +285,47 @@ def main() -> None:
             "<= 75 s" if year else "",
             many["seconds"] <= 75,
         ),
+        (
+            f"evaluate, a pool of {args.workers} workers (worker --processes {args.workers}, start-up included)",
+            pooled,
+            "calls",
+            "<= 75 s" if year else "",
+            pooled["seconds"] <= 75,
+        ),
     ]
-    same = one["digest"] == many["digest"]
+    same = one["digest"] == many["digest"] == pooled["digest"]
     speedup = one["seconds"] / many["seconds"]
-    with_setup = (one["seconds"] + one["setup_s"]) / many["seconds"]
-    extra: list[dict[str, Any]] = [
-        {
-            "what": f"{args.workers} workers' speed-up over one process, both with their start-up",
-            "measured": with_setup,
-            "unit": "x",
-            "target": ">= 1.6" if year else "",
-            "met": with_setup >= 1.6 if year else None,
-        },
+    one_s = one["seconds"] + one["setup_s"]
+    with_setup = one_s / many["seconds"]
+    extra: list[dict[str, Any]] = []
+    for what, m in ((f"{args.workers} workers'", many), (f"a pool of {args.workers} workers'", pooled)):
+        extra += [
+            {
+                "what": f"{what} speed-up over one process, both with their start-up",
+                "measured": one_s / m["seconds"],
+                "unit": "x",
+                "target": ">= 1.6" if year else "",
+                "met": one_s / m["seconds"] >= 1.6 if year else None,
+            },
+            {
+                "what": f"{what} first result, after they were started",
+                "measured": m["first_s"],
+                "unit": "s",
+            },
+            {
+                "what": f"{what} memory at the end (proportional set size, summed)",
+                "measured": m["pss_mb"],
+                "unit": "MB",
+            },
+        ]
+    extra += [
         {
             "what": "best speed-up the workers' start-up leaves (first result + half the evaluation)",
-            "measured": (one["seconds"] + one["setup_s"]) / (many["first_s"] + one["seconds"] / 2),
+            "measured": one_s / (many["first_s"] + one["seconds"] / 2),
             "unit": "x",
         },
         {
-            "what": "the same result for every call in one process and through the workers",
+            "what": "the same result for every call in one process, through the workers and through the pool",
             "measured": same,
             "unit": "",
             "met": same,
