@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -52,16 +54,21 @@ def until(check: Callable[[], bool], timeout_s: float = 60.0) -> None:
         time.sleep(0.1)
 
 
+@contextmanager
+def pool_of_two(redis_url: str) -> Iterator[tuple[subprocess.Popen[bytes], set[int]]]:
+    """``bluelight worker --processes 2``, once both its workers are forked: the pool's process and theirs."""
+    with spawn_workers(redis_url, 2, pool=True) as procs:
+        assert len(procs) == 1  # one process: the pool
+        until(lambda: len(children_of(procs[0].pid)) == 2)
+        yield procs[0], children_of(procs[0].pid)
+
+
 def test_a_pool_of_two_forked_workers_gives_the_cores_results(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str, engine: RoutingEngine
 ) -> None:
     ids = demo.incidents["incident_id"].tolist()[:240]
     run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="pool", chunk_size=20)
-    with spawn_workers(redis_url, 2, pool=True) as procs:
-        assert len(procs) == 1  # one process: the pool
-        pool = procs[0].pid
-        until(lambda: len(children_of(pool)) == 2)
-        workers = children_of(pool)
+    with pool_of_two(redis_url) as (_, workers):
         assert wait(conn, run.run_id, timeout_s=120)
         assert {w.pid for w in Worker.all(connection=conn)} == workers  # the forks work, the pool does not
     got = read_results(conn, run.run_id).set_index("incident_id")
@@ -76,10 +83,7 @@ def test_a_pool_of_two_forked_workers_gives_the_cores_results(
 
 
 def test_one_sigterm_stops_the_pool_and_every_worker_of_it(redis_url: str) -> None:
-    with spawn_workers(redis_url, 2, pool=True) as procs:
-        pool = procs[0]
-        until(lambda: len(children_of(pool.pid)) == 2)
-        workers = children_of(pool.pid)
+    with pool_of_two(redis_url) as (pool, workers):
         pool.send_signal(signal.SIGTERM)
         assert pool.wait(timeout=30) == 0
     assert not any(alive(w) for w in workers)
@@ -88,14 +92,11 @@ def test_one_sigterm_stops_the_pool_and_every_worker_of_it(redis_url: str) -> No
 def test_a_worker_that_dies_is_replaced_and_the_run_still_completes(
     conn: Redis, redis_url: str, demo: Dataset, fingerprint: str
 ) -> None:
-    with spawn_workers(redis_url, 2, pool=True) as procs:
-        pool = procs[0].pid
-        until(lambda: len(children_of(pool)) == 2)
-        first = children_of(pool)
+    with pool_of_two(redis_url) as (pool, first):
         victim = min(first)
         os.kill(victim, signal.SIGKILL)
-        until(lambda: len(children_of(pool)) == 2 and victim not in children_of(pool))
-        assert len(children_of(pool) & first) == 1  # the other one worked on
+        until(lambda: len(children_of(pool.pid)) == 2 and victim not in children_of(pool.pid))
+        assert len(children_of(pool.pid) & first) == 1  # the other one worked on
         ids = demo.incidents["incident_id"].tolist()[300:360]
         run = submit_calls(conn, dataset=fingerprint, incident_ids=ids, label="replaced", chunk_size=20)
         assert wait(conn, run.run_id, timeout_s=120)
@@ -103,10 +104,7 @@ def test_a_worker_that_dies_is_replaced_and_the_run_still_completes(
 
 
 def test_the_workers_do_not_outlive_a_pool_killed_outright(redis_url: str) -> None:
-    with spawn_workers(redis_url, 2, pool=True) as procs:
-        pool = procs[0]
-        until(lambda: len(children_of(pool.pid)) == 2)
-        workers = children_of(pool.pid)
+    with pool_of_two(redis_url) as (pool, workers):
         pool.send_signal(signal.SIGKILL)
         pool.wait()
         until(lambda: not any(alive(w) for w in workers), timeout_s=30)
