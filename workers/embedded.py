@@ -49,7 +49,7 @@ _PR_SET_PDEATHSIG = 1
 def die_with_parent() -> Callable[[], None] | None:
     """A ``preexec_fn`` that makes the child get SIGTERM when this process dies (Linux; None elsewhere).
 
-    Also what a forked worker of a pool calls first (:func:`workers.worker.run_worker`).
+    A pool's forked workers call it too, to the same end (:func:`workers.worker.run_worker`).
     """
     if not sys.platform.startswith("linux"):
         return None
