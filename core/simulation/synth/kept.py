@@ -86,17 +86,15 @@ def kept_world(
     ``folder`` None: make it, keep nothing. A kept copy that cannot be read (cut short, edited) is made again.
     Writing fails quietly: a full disk costs the next run the simulation again, never this run its result.
     """
-    if folder is None:
-        world = make()
-        return RecordedWorld(world.data, world.truth)
-    where = folder / world_key(**key)
-    if (where / "truth.json").is_file():
+    where = None if folder is None else folder / world_key(**key)
+    if where is not None and (where / "truth.json").is_file():
         try:
             return _read(where)
         except (BluelightError, OSError, ValueError, KeyError):
             shutil.rmtree(where, ignore_errors=True)
     world = make()
-    _keep(world, where, key)
+    if where is not None:
+        _keep(world, where, key)
     return RecordedWorld(world.data, world.truth)
 
 
