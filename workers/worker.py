@@ -224,9 +224,19 @@ class _Worker(SimpleWorker):
 
 
 def _stop_on_signals(stop: threading.Event) -> None:
-    """Make SIGTERM and SIGINT set ``stop`` (rq installs its own handlers while it works)."""
+    """Make SIGTERM and SIGINT set ``stop`` (rq installs its own handlers while it works).
+
+    Only in this process: rq's scheduler process, forked as the worker starts, inherits the handler until it
+    installs its own, and a stop sent it then would set a ``stop`` no one there reads, leaving it, and the worker
+    waiting for it, running on. There the signal does what it does by default.
+    """
+    owner = os.getpid()
 
     def handle(signum: int, _frame: FrameType | None) -> None:
+        if os.getpid() != owner:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         logger.warning("%s received", signal.Signals(signum).name)
         stop.set()
 

@@ -56,10 +56,14 @@ def until(check: Callable[[], bool], timeout_s: float = 60.0) -> None:
 
 @contextmanager
 def pool_of_two(redis_url: str) -> Iterator[tuple[subprocess.Popen[bytes], set[int]]]:
-    """``bluelight worker --processes 2``, once both its workers are forked: the pool's process and theirs."""
+    """``bluelight worker --processes 2``, once both its workers work (rq lists them): the pool's process and theirs.
+
+    Not sooner: a stop sent in a worker's first moments, while rq starts its scheduler process, can still be missed
+    on a loaded machine (the closing note of 24 Dec says what is known of it)."""
     with spawn_workers(redis_url, 2, pool=True) as procs:
         assert len(procs) == 1  # one process: the pool
-        until(lambda: len(children_of(procs[0].pid)) == 2)
+        conn = Redis.from_url(redis_url)
+        until(lambda: len(children_of(procs[0].pid)) == 2 and len(Worker.all(connection=conn)) == 2)
         yield procs[0], children_of(procs[0].pid)
 
 
