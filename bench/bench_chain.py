@@ -131,12 +131,17 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
 
     ``pool``: one ``bluelight worker --processes n_workers``, whose workers are forked after its one read."""
     from core.io import read_dataset
+    from core.study.span import known
     from workers.embedded import private_redis, spawn_workers
     from workers.queue import connect, submit_calls, wait
     from workers.results import Progress, read_progress, read_results
 
     ds = read_dataset(data)
-    ids, fingerprint = _category_a(ds), ds.fingerprint()
+    ids, fingerprint = (
+        _category_a(ds),
+        known(data, ds)[0].fingerprint,
+    )  # stamped: a worker need not read it all
+    call_times = ds.incidents.set_index("incident_id")["call_time"].loc[ids].tolist()
     first: list[float] = []
 
     def note_first(progress: Progress) -> None:
@@ -148,7 +153,12 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
         t0 = time.perf_counter()
         with spawn_workers(url, n_workers, data_dir=data, pool=pool) as procs:
             run = submit_calls(
-                conn, dataset=fingerprint, incident_ids=ids, label="chain", **WORKERS_ESTIMATOR
+                conn,
+                dataset=fingerprint,
+                incident_ids=ids,
+                label="chain",
+                call_times=call_times,
+                **WORKERS_ESTIMATOR,
             )
             assert wait(conn, run.run_id, timeout_s=7200, poll_s=0.2, on_progress=note_first), read_progress(
                 conn, run.run_id

@@ -55,6 +55,8 @@ os.environ.setdefault("BLUELIGHT_STATE", "off")
 folder pass ``--state`` themselves)."""
 os.environ.setdefault("BLUELIGHT_WORLDS", "off")
 """Nor do they keep control worlds in the user's cache folder (a test that keeps worlds names its own folder)."""
+os.environ.setdefault("BLUELIGHT_STAMPS", "off")
+"""Nor stamps of the folders they read (:mod:`core.io.stamp`): a test of stamps names its own folder."""
 
 SLOW = os.environ.get("BLUELIGHT_SLOW") == "1"
 """Run the tests marked slow (real worker processes, servers, a browser): ``.ci/run`` sets it, so CI skips none."""

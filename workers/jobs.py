@@ -37,8 +37,9 @@ from core.study import experiments
 from core.study.call_detail import explain
 from core.study.calls import CallEvaluation, calls_table
 from core.study.evaluation import CallEvaluator
-from core.study.idle import DEFAULT_AREA_KM2
+from core.study.idle import DEFAULT_AREA_KM2, IdleFleet
 from core.study.negative_control import control_of, evaluate_control
+from core.study.span import Known, is_local, known, read_span
 from workers import live
 from workers.results import (
     BENCHMARK_KEY,
@@ -83,13 +84,27 @@ logger = logging.getLogger(__name__)
 class _Warm:
     """What one worker process keeps between jobs."""
 
-    ds: Dataset
+    folder: Path
+    known: Known
     engine: RoutingEngine
-    fingerprint: str
+    whole: Dataset | None = None
+    """The data set, read whole when a job first needs it (or at start, when the folder had no stamp)."""
     evaluators: dict[str, CallEvaluator] = field(default_factory=dict)
+    span: tuple[str, CallEvaluator] | None = None
+    """The evaluator of the last span evaluated on its own (:func:`_span_evaluator`), by its parameters and span."""
     control: RecordedWorld | None = None
     """The negative control's world of this data set, generated on the first control job."""
     jobs_done: int = 0
+
+    @property
+    def fingerprint(self) -> str:
+        return self.known.fingerprint
+
+    @property
+    def ds(self) -> Dataset:
+        if self.whole is None:
+            self.whole = read_dataset(self.folder)
+        return self.whole
 
 
 _WARM: _Warm | None = None
@@ -100,13 +115,22 @@ _DEFAULT = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, False,
 
 
 def serve(data_dir: Path | None = None) -> str:
-    """Load the data set and network for this process (once) and return the data set's fingerprint."""
+    """Set this process up to serve a data set (once) and return its fingerprint.
+
+    Where the folder's stamp is valid (:func:`core.study.span.known`), nothing more is read until a job needs it,
+    and a job for a span of the record reads only that span; otherwise the data set is read (and stamped) now.
+    """
     global _WARM
     started = time.perf_counter()
-    ds = read_dataset(data_dir or bundled_demo_path())
-    _WARM = _Warm(ds=ds, engine=open_engine(), fingerprint=ds.fingerprint())
+    folder = data_dir or bundled_demo_path()
+    facts, ds = known(folder)
+    _WARM = _Warm(folder=folder, known=facts, engine=open_engine(), whole=ds)
     logger.info(
-        "serving %s (%s) after %.1f s", ds.meta.label, _WARM.fingerprint, time.perf_counter() - started
+        "serving %s (%s) after %.1f s%s",
+        facts.label,
+        facts.fingerprint,
+        time.perf_counter() - started,
+        "" if ds is not None else ", its stamp read",
     )
     return _WARM.fingerprint
 
@@ -130,7 +154,9 @@ def _warm_for(run_id: str, dataset: str) -> _Warm:
     """The process's warm state, if it serves ``dataset``; otherwise the job fails (for good) saying so."""
     warm = _warm()
     if dataset != warm.fingerprint:
-        msg = f"this worker serves data set {warm.fingerprint} ({warm.ds.meta.label}), the job asks for {dataset}"
+        msg = (
+            f"this worker serves data set {warm.fingerprint} ({warm.known.label}), the job asks for {dataset}"
+        )
         _fail(run_id, msg)
         raise DataError(msg)
     return warm
@@ -296,8 +322,13 @@ def evaluate_calls(
     detail: bool = False,
     estimator: str = "study",
     neighbourhood: str = "study",
+    span: list[str] | None = None,
 ) -> dict[str, Any]:
     """Evaluate calls and store one result per call under the run; return a small summary.
+
+    ``span``: the first and last call times of ``incident_ids`` (ISO 8601): where the evaluation allows it
+    (:func:`core.study.span.is_local`) and this worker has not read the whole data set, it reads only the record
+    around that span.
 
     ``estimator`` and ``neighbourhood`` (:mod:`core.study.evaluation`) default to the study's, as a job queued before
     they existed was evaluated; :func:`workers.queue.submit_calls` asks for the corrected estimator.
@@ -307,9 +338,9 @@ def evaluate_calls(
     breakdown a reviewer reads is real; experiments over a year leave both out.
     """
     warm = _warm_for(run_id, dataset)
-    evaluator = _evaluator(
-        warm, run_id, engine, mechanism, weights, area_km2, detail, estimator, neighbourhood
-    )
+    options = (engine, mechanism, weights, area_km2, detail, estimator, neighbourhood)
+    local = span is not None and warm.whole is None and is_local(weights or {}, coverage=detail)
+    evaluator = _span_evaluator(warm, run_id, span, *options) if local else _evaluator(warm, run_id, *options)
     started = time.perf_counter()
     job = get_current_job()
     written = 0
@@ -326,7 +357,9 @@ def evaluate_calls(
             else:
                 table = evaluator.evaluate_many(batch)
         except KeyError as err:
-            msg = f"incident {err.args[0]!r} is not in data set {warm.ds.meta.label}"
+            msg = f"incident {err.args[0]!r} is not in data set {evaluator.ds.meta.label}" + (
+                f" from {span[0]} to {span[1]}" if local and span else ""
+            )
             _fail(run_id, msg)
             raise DataError(msg) from err
         rows = result_json(table)
@@ -340,6 +373,7 @@ def evaluate_calls(
         "calls": written,
         "seconds": round(time.perf_counter() - started, 3),
         "worker_jobs": warm.jobs_done,
+        "read": "span" if local else "whole",
     }
 
 
@@ -358,30 +392,89 @@ def _evaluator(
 
     Those of one neighbourhood share the idle fleet (London-wide, only staffed vehicles are in it).
     """
-    options = (engine, mechanism, sorted((weights or {}).items()), area_km2, detail, estimator, neighbourhood)
-    params = "|".join(map(str, options))
+    params = _params(engine, mechanism, weights, area_km2, detail, estimator, neighbourhood)
     evaluator = warm.evaluators.get(params)
     if evaluator is None:
         shared_idle = next(
             (e.idle for e in warm.evaluators.values() if e.neighbourhood == neighbourhood), None
         )
-        try:
-            evaluator = warm.evaluators[params] = CallEvaluator(
-                warm.ds,
-                warm.engine,
-                profile=engine,
-                mechanism=mechanism,
-                weights=weights,
-                area_km2=area_km2,
-                idle=shared_idle,
-                coverage=True if detail else None,
-                estimator=estimator,
-                neighbourhood=neighbourhood,
-            )
-        except BluelightError as err:  # bad parameters fail the same way every time: no retries
-            _fail(run_id, str(err))
-            raise
+        evaluator = warm.evaluators[params] = _new_evaluator(
+            run_id,
+            warm.ds,
+            warm.engine,
+            shared_idle,
+            engine,
+            mechanism,
+            weights,
+            area_km2,
+            detail,
+            estimator,
+            neighbourhood,
+        )
     return evaluator
+
+
+def _span_evaluator(warm: _Warm, run_id: str, span: list[str] | None, *options: Any) -> CallEvaluator:
+    """An evaluator of the record around ``span`` alone (:func:`core.study.span.read_span`).
+
+    Kept for the next job of the same span and parameters (a retry); one at a time, so memory holds one span.
+    """
+    assert span is not None
+    params = f"{_params(*options)}|{span[0]}|{span[1]}"
+    if warm.span is None or warm.span[0] != params:
+        warm.span = None  # the last span's memory is freed before the next is read
+        lo, hi = (pd.Timestamp(t) for t in span)
+        view = read_span(warm.folder, lo, hi, warm.known)
+        warm.span = params, _new_evaluator(run_id, view, warm.engine, None, *options)
+    return warm.span[1]
+
+
+def _params(
+    engine: str,
+    mechanism: str,
+    weights: dict[str, float] | None,
+    area_km2: float,
+    detail: bool,
+    estimator: str,
+    neighbourhood: str,
+) -> str:
+    return "|".join(
+        map(
+            str,
+            (engine, mechanism, sorted((weights or {}).items()), area_km2, detail, estimator, neighbourhood),
+        )
+    )
+
+
+def _new_evaluator(
+    run_id: str,
+    ds: Dataset,
+    routing: RoutingEngine,
+    idle: IdleFleet | None,
+    engine: str,
+    mechanism: str,
+    weights: dict[str, float] | None,
+    area_km2: float,
+    detail: bool,
+    estimator: str,
+    neighbourhood: str,
+) -> CallEvaluator:
+    try:
+        return CallEvaluator(
+            ds,
+            routing,
+            profile=engine,
+            mechanism=mechanism,
+            weights=weights,
+            area_km2=area_km2,
+            idle=idle,
+            coverage=True if detail else None,
+            estimator=estimator,
+            neighbourhood=neighbourhood,
+        )
+    except BluelightError as err:  # bad parameters fail the same way every time: no retries
+        _fail(run_id, str(err))
+        raise
 
 
 def live_call(run_id: str, dataset: str, incident_id: str) -> dict[str, Any]:

@@ -10,13 +10,16 @@ call. :func:`reconcile` re-enqueues the chunks that have neither results nor a l
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+import pandas as pd
 from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import ResponseError
@@ -54,6 +57,7 @@ __all__ = [
     "MAX_PLAIN_CHUNK_SIZE",
     "PLAIN_CHUNK_SIZE",
     "PLAIN_JOBS",
+    "SPAN_DAYS",
     "STRANDED_S",
     "RedisUnavailable",
     "Run",
@@ -89,6 +93,10 @@ each, bench/bench_workers.py)."""
 MAX_PLAIN_CHUNK_SIZE = 10_000
 """The most calls per job without details: a few seconds of work (results are stored every
 :data:`workers.jobs.BATCH_CALLS` calls as it goes)."""
+SPAN_DAYS = 28
+"""Days of calls per job of a run submitted with its call times (:func:`submit_calls`): each job's worker reads a
+margin of record on each side of its span (a day or two, :mod:`core.study.span`), so a year in 13 spans reads
+about an eighth more than the year; in spans of a fortnight, a quarter more."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
 RESULT_TTL_S = 7 * 24 * 3600
@@ -181,13 +189,21 @@ def submit_calls(
     detail: bool = False,
     estimator: str = "corrected",
     neighbourhood: str = "london",
+    call_times: Sequence[pd.Timestamp] | None = None,
 ) -> Run:
     """Submit the evaluation of ``incident_ids`` (a day, an experiment) in chunks; idempotent for equal inputs.
 
     ``detail`` also stores each call's routes and bid breakdown (:func:`workers.results.read_detail`).
     ``estimator`` and ``neighbourhood``: :mod:`core.study.evaluation`'s (the corrected estimator by default).
-    ``chunk_size``: calls per job (default: :func:`chunk_size_for`).
+    ``chunk_size``: calls per job (default: :func:`chunk_size_for`). ``call_times``: the calls' times, in the
+    order of ``incident_ids``; a run without details is then cut into spans of time of about :data:`SPAN_DAYS`
+    each instead, and each job carries its span, so that a worker reads only the record around it
+    (:func:`workers.jobs.evaluate_calls`).
     """
+    spans: list[list[str]] | None = None
+    if call_times is not None and not detail:
+        incident_ids, chunks, spans = _by_span(incident_ids, call_times)
+        chunk_size = max(map(len, chunks), default=1)
     chunk_size = chunk_size or chunk_size_for(len(incident_ids), detail=detail)
     weights = (
         dict(weights) if weights is not None else read_weights("study")
@@ -205,8 +221,36 @@ def submit_calls(
         "estimator": estimator,
         "neighbourhood": neighbourhood,
     }
-    chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
+    if spans is None:
+        chunks = [incident_ids[i : i + chunk_size] for i in range(0, len(incident_ids), chunk_size)]
+    else:
+        params["spans"] = spans
     return _submit(conn, params, chunks, label, queue)
+
+
+def _by_span(
+    incident_ids: list[str], call_times: Sequence[pd.Timestamp]
+) -> tuple[list[str], list[list[str]], list[list[str]]]:
+    """The calls in time order, cut into spans of about :data:`SPAN_DAYS` days (as many calls each).
+
+    Returns the ordered ids, the chunks, and each chunk's first and last call times (ISO 8601).
+    """
+    if len(call_times) != len(incident_ids):
+        msg = f"{len(call_times)} call times for {len(incident_ids)} calls"
+        raise ConfigError(msg)
+    times = pd.DatetimeIndex(pd.to_datetime(list(call_times), utc=True))
+    order = np.argsort(times.asi8, kind="stable")
+    ids, times = [incident_ids[k] for k in order], times[order]
+    days = (times[-1] - times[0]) / pd.Timedelta(days=1) if len(times) else 0.0
+    n_jobs = max(1, min(len(ids), round(days / SPAN_DAYS)))
+    cuts = [
+        (a, b)
+        for a, b in itertools.pairwise(np.linspace(0, len(ids), n_jobs + 1).round().astype(int))
+        if b > a
+    ]
+    chunks = [ids[a:b] for a, b in cuts]
+    spans = [[times[a].isoformat(), times[b - 1].isoformat()] for a, b in cuts]
+    return ids, chunks, spans
 
 
 def chunk_size_for(n_calls: int, *, detail: bool = False) -> int:
@@ -341,7 +385,7 @@ def _submit(conn: Redis, params: dict[str, Any], chunks: list[list[str]], label:
     return Run(run_id, list(meta["job_ids"]), reconcile(conn, run_id))
 
 
-def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict[str, Any]]:
+def _job(run_id: str, meta: dict[str, Any], k: int, chunk: list[str]) -> tuple[str, dict[str, Any]]:
     """The job function and its keyword arguments (plain JSON) for one chunk of a run."""
     if meta.get("job") == "benchmark_engines":
         return "workers.jobs.benchmark_engines", {
@@ -399,13 +443,14 @@ def _job(run_id: str, meta: dict[str, Any], chunk: list[str]) -> tuple[str, dict
             "estimator", "study"
         ),  # a run recorded before the corrected estimator: the study's
         "neighbourhood": meta.get("neighbourhood", "study"),
+        **({"span": meta["spans"][k]} if "spans" in meta else {}),
     }
 
 
 def _enqueue(conn: Redis, run_id: str, k: int, meta: dict[str, Any], chunk: list[str]) -> bool:
     job_id = f"{run_id}-c{k:05d}"
     try:
-        function, kwargs = _job(run_id, meta, chunk)
+        function, kwargs = _job(run_id, meta, k, chunk)
         _queue(conn, meta["queue"]).enqueue_call(
             function,
             kwargs=kwargs,

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import asdict
 from datetime import date
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +29,7 @@ from core.coords import to_wgs84
 from core.errors import ConfigError, DataError
 from core.io._tables import read_table
 from core.io.geography import load_geography
+from core.io.span import SPAN_TABLES, file_source, parsed_source, span_rows
 from core.records.geography import Geography
 from core.records.incidents import (
     CATEGORY_VALUES,
@@ -41,6 +43,7 @@ from core.records.incidents import (
 from core.records.validation import ProblemLog, check_dataset
 
 __all__ = [
+    "ROW_GROUP_ROWS",
     "bundled_demo_path",
     "bundled_demo_start",
     "find_table",
@@ -50,6 +53,10 @@ __all__ = [
     "write_dataset",
 ]
 
+ROW_GROUP_ROWS = 16_384
+"""Rows per Parquet row group written: a span's read (:mod:`core.io.span`) decodes only the groups it needs, and a
+year's responses in groups of 16,384 are about three days each (pyarrow's default of a million rows is half a
+year)."""
 _SUFFIXES = (".parquet", ".csv", ".csv.gz")
 _TRUE = {"1", "true", "yes", "y", "t"}
 _FALSE = {"0", "false", "no", "n", "f"}
@@ -314,8 +321,17 @@ def _read_meta(folder: Path) -> DatasetMeta:
         raise DataError(msg) from err
 
 
-def read_dataset(folder: Path, *, geography: Geography | None = None, max_problems: int = 50) -> Dataset:
+def read_dataset(
+    folder: Path,
+    *,
+    geography: Geography | None = None,
+    max_problems: int = 50,
+    span: tuple[pd.Timestamp, pd.Timestamp] | None = None,
+) -> Dataset:
     """Read and validate a data set folder (module docstring); the error lists up to ``max_problems``.
+
+    ``span``: only the rows of a span of time (:mod:`core.io.span`), each value parsed, but not checked across rows
+    and tables; a row an error names is the span's. Only for a data set already read whole, and checked then.
 
     Raises
     ------
@@ -337,7 +353,17 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
             del paths[table]  # left out: the data set has none
     log = ProblemLog({t: p.name for t, p in paths.items() if p is not None}, show=max_problems)
     raws: dict[str, pd.DataFrame] = {}
+    sources = (
+        {t: file_source(p, t) for t, p in paths.items() if t in SPAN_TABLES and p is not None}
+        if span is not None
+        else {}
+    )
+    decoded = all(s is not None for s in sources.values())  # only the span's rows decoded (else parsed first)
+    if span is not None and decoded and {"incidents", "responses"} <= set(sources):
+        raws = {t: rows.to_pandas() for t, rows in span_rows(cast(dict[str, Any], sources), *span).items()}
     for table, path in paths.items():
+        if table in raws:
+            continue
         if path is None:
             log.file_problem(
                 table,
@@ -351,6 +377,10 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
             log.file_problem(table, f"cannot be read: {err}")
     log.raise_if_any(str(folder))
     tables = {table: parse_table(log, table, raw, OPTIONAL_TABLES.get(table)) for table, raw in raws.items()}
+    if span is not None and not decoded and {"incidents", "responses"} <= set(tables):
+        parsed = {t: parsed_source(f, t) for t, f in tables.items() if t in SPAN_TABLES}
+        for table, rows in span_rows(parsed, *span).items():
+            tables[table] = tables[table].iloc[rows["__row"].to_numpy()].reset_index(drop=True)
     for table in ("incidents", "vehicles", "stations", "hospitals"):  # responses may be empty: calls only
         if tables[table].empty:
             log.file_problem(table, f"has a header but no rows: a data set needs its {table}")
@@ -358,7 +388,8 @@ def read_dataset(folder: Path, *, geography: Geography | None = None, max_proble
         log.raise_if_any(str(folder))
     _fill_ccg(log, geo, "incidents", tables["incidents"])
     _fill_ccg(log, geo, "stations", tables["stations"])
-    check_dataset(log, tables, geo)
+    if span is None:  # a span's responses answer incidents outside it: its references are not all inside
+        check_dataset(log, tables, geo)
     log.raise_if_any(str(folder))
     return Dataset(meta=_read_meta(folder), **tables)
 
@@ -397,7 +428,7 @@ def write_dataset(ds: Dataset, folder: Path, *, fmt: str = "parquet") -> None:
                         if not _is_bool(fixed[name])
                         else fixed[name].astype("boolean")
                     )
-            fixed.to_parquet(folder / f"{table}.parquet", index=False)
+            fixed.to_parquet(folder / f"{table}.parquet", index=False, row_group_size=ROW_GROUP_ROWS)
         else:
             _for_csv(frame).to_csv(folder / f"{table}.csv", index=False)
     meta = asdict(ds.meta)

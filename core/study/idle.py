@@ -371,7 +371,12 @@ class IdleFleet:
                     np.zeros(last.sum() + len(never), dtype=bool),
                 ]
             )
-        base = {k: a[keep] for k, a in idle.items()}
+        # by vehicle, then time: a query lists its vehicles in this order, so vehicles tied for a call (two at one
+        # station) are ordered by the vehicles table, however much of the record was read (a span of it gives the
+        # whole record's picks, :mod:`core.study.span`)
+        kept = np.flatnonzero(keep)
+        kept = kept[np.lexsort((idle["start"][kept], idle["vehicle"][kept]))]
+        base = {k: a[kept] for k, a in idle.items()}
         # the ends of every interval with a route, snapped in one KD-tree query (not two points a route)
         n = len(base["kind"])
         routed_at = np.flatnonzero(base["kind"] != Kind.FIXED)

@@ -124,7 +124,7 @@ def test_the_historical_vehicle_is_the_first_sent_and_ties_go_to_the_marked_firs
     assert first.to_dict() == {"a": "F1", "b": "F2", "c": "F3"}
 
 
-DEMO_WEEK_CALLS = "3950aefed56808b1"
+DEMO_WEEK_CALLS = "8920391e78760b73"
 """:func:`core.study.calls.calls_fingerprint` of every Category A call of the demo week, evaluated the study's way
 (blue-light, SSI, study weights) by the code before the evaluation's speed work (issue 16). A faster evaluation must
 give the same table; a deliberate change of the method changes this constant, in its own commit, saying why.
@@ -133,7 +133,11 @@ Changed on 24 Dec 2026 with the data, not the method: the demo week is now 4-10 
 (calibration rounds 12-16: green3's telephone assessment, a capped REAP hold, 1.5% vacancy), the same week, its
 dispatches changed; the constant before, 0813c907853d187b. Changed again on 24 Dec 2026 (round 17: green3's
 assessment a median 20 minutes with a wider spread), the same week and calls, their dispatches changed; the constant
-before, 6dc1a56c711a6f43."""
+before, 6dc1a56c711a6f43. Changed again on 24 Dec 2026 (issue 36): vehicles tied for a call (equally placed, the same
+travel time) are now ordered by the vehicles table, not by how the idle intervals were built, so that a span of the
+record gives the whole record's picks (:mod:`core.study.span`); 281 of the 8,555 winners are another vehicle at the
+same place, no travel time changed, and the share of calls won by another vehicle than the dispatcher's went from
+96.40% to 96.94% (54 calls); the constant before, 3950aefed56808b1."""
 
 
 def test_the_demo_weeks_calls_table_is_what_it_was_before_the_speed_work(evaluator: CallEvaluator) -> None:
