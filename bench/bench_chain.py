@@ -92,20 +92,16 @@ def evaluate(data: Path) -> dict[str, Any]:
 
 def _results_digest(calls: Any) -> str:
     """A digest of what each call's result says (vehicles, bidders, times to the microsecond), in incident order:
-    the same for the one process's calls table and the rows the workers stored."""
+    the same for the one process's calls table and the rows the workers stored (each value hashed as its text)."""
     import hashlib
 
-    cols = ["incident_id", "historical_vehicle", "winner_vehicle", "n_bidders"]
+    import pandas as pd
+
     frame = calls.sort_values("incident_id", kind="stable")
-    text = frame[cols].astype(str).agg("|".join, axis=1)
-    times = (
-        frame[["historical_travel_s", "winner_travel_s"]]
-        .astype(float)
-        .round(6)
-        .astype(str)
-        .agg("|".join, axis=1)
-    )
-    return hashlib.sha1("\n".join(text + "|" + times).encode()).hexdigest()[:16]
+    text = frame[["incident_id", "historical_vehicle", "winner_vehicle", "n_bidders"]].astype(str)
+    times = frame[["historical_travel_s", "winner_travel_s"]].astype(float).round(6).astype(str)
+    hashed = pd.util.hash_pandas_object(pd.concat([text, times], axis=1), index=False)
+    return hashlib.sha1(hashed.to_numpy().tobytes()).hexdigest()[:16]
 
 
 def _pss_mb(pids: list[int]) -> float:

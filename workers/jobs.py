@@ -8,6 +8,7 @@ parameters.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import threading
@@ -107,10 +108,61 @@ class _Warm:
         return self.whole
 
 
+@dataclass(frozen=True)
+class _Options:
+    """What a job asks its evaluator for (:func:`evaluate_calls`' parameters)."""
+
+    engine: str
+    mechanism: str
+    weights: dict[str, float] | None
+    area_km2: float
+    detail: bool
+    estimator: str = "study"
+    neighbourhood: str = "study"
+
+    @property
+    def key(self) -> str:
+        """The options as text: evaluators are kept by it."""
+        weights = sorted((self.weights or {}).items())
+        fields = (
+            self.engine,
+            self.mechanism,
+            weights,
+            self.area_km2,
+            self.detail,
+            self.estimator,
+            self.neighbourhood,
+        )
+        return "|".join(map(str, fields))
+
+    def evaluator(
+        self, run_id: str, ds: Dataset, routing: RoutingEngine, idle: IdleFleet | None
+    ) -> CallEvaluator:
+        """A new evaluator of ``ds``; options it refuses fail the job for good (they would fail every time)."""
+        try:
+            return CallEvaluator(
+                ds,
+                routing,
+                profile=self.engine,
+                mechanism=self.mechanism,
+                weights=self.weights,
+                area_km2=self.area_km2,
+                idle=idle,
+                coverage=True if self.detail else None,
+                estimator=self.estimator,
+                neighbourhood=self.neighbourhood,
+            )
+        except BluelightError as err:
+            _fail(run_id, str(err))
+            raise
+
+
 _WARM: _Warm | None = None
-_LIVE = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, True)
+_LIVE = _Options("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, True)
 """The evaluator of live calls, which is also the replay's (details on): the study's engine, mechanism, weights."""
-_DEFAULT = ("blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, False, "corrected", "london")
+_DEFAULT = _Options(
+    "blue-light", "ssi", read_weights("study"), DEFAULT_AREA_KM2, False, "corrected", "london"
+)
 """The evaluator of a run :func:`workers.queue.submit_calls` submits with its defaults (an experiment, a year)."""
 
 
@@ -140,7 +192,7 @@ def prepare_default() -> None:
 
     A pool of workers calls it before it forks them, so that they share the set-up instead of each making it.
     """
-    _evaluator(_warm(), "", *_DEFAULT)
+    _evaluator(_warm(), "", _DEFAULT)
 
 
 def _warm() -> _Warm:
@@ -338,9 +390,13 @@ def evaluate_calls(
     breakdown a reviewer reads is real; experiments over a year leave both out.
     """
     warm = _warm_for(run_id, dataset)
-    options = (engine, mechanism, weights, area_km2, detail, estimator, neighbourhood)
+    options = _Options(engine, mechanism, weights, area_km2, detail, estimator, neighbourhood)
     local = span is not None and warm.whole is None and is_local(weights or {}, coverage=detail)
-    evaluator = _span_evaluator(warm, run_id, span, *options) if local else _evaluator(warm, run_id, *options)
+    evaluator = (
+        _span_evaluator(warm, run_id, span, incident_ids, options)
+        if local and span is not None
+        else _evaluator(warm, run_id, options)
+    )
     started = time.perf_counter()
     job = get_current_job()
     written = 0
@@ -377,104 +433,37 @@ def evaluate_calls(
     }
 
 
-def _evaluator(
-    warm: _Warm,
-    run_id: str,
-    engine: str,
-    mechanism: str,
-    weights: dict[str, float] | None,
-    area_km2: float,
-    detail: bool,
-    estimator: str = "study",
-    neighbourhood: str = "study",
-) -> CallEvaluator:
-    """The process's evaluator for these parameters, built on first use.
+def _evaluator(warm: _Warm, run_id: str, options: _Options) -> CallEvaluator:
+    """The process's evaluator of the whole data set for these options, built on first use.
 
     Those of one neighbourhood share the idle fleet (London-wide, only staffed vehicles are in it).
     """
-    params = _params(engine, mechanism, weights, area_km2, detail, estimator, neighbourhood)
-    evaluator = warm.evaluators.get(params)
+    evaluator = warm.evaluators.get(options.key)
     if evaluator is None:
         shared_idle = next(
-            (e.idle for e in warm.evaluators.values() if e.neighbourhood == neighbourhood), None
+            (e.idle for e in warm.evaluators.values() if e.neighbourhood == options.neighbourhood), None
         )
-        evaluator = warm.evaluators[params] = _new_evaluator(
-            run_id,
-            warm.ds,
-            warm.engine,
-            shared_idle,
-            engine,
-            mechanism,
-            weights,
-            area_km2,
-            detail,
-            estimator,
-            neighbourhood,
+        evaluator = warm.evaluators[options.key] = options.evaluator(
+            run_id, warm.ds, warm.engine, shared_idle
         )
     return evaluator
 
 
-def _span_evaluator(warm: _Warm, run_id: str, span: list[str] | None, *options: Any) -> CallEvaluator:
-    """An evaluator of the record around ``span`` alone (:func:`core.study.span.read_span`).
+def _span_evaluator(
+    warm: _Warm, run_id: str, span: list[str], incident_ids: list[str], options: _Options
+) -> CallEvaluator:
+    """An evaluator of ``incident_ids`` from the record around ``span`` alone (:func:`core.study.span.read_span`).
 
-    Kept for the next job of the same span and parameters (a retry); one at a time, so memory holds one span.
+    Kept for the next job of the same calls and options (a retry); one at a time, so memory holds one span.
     """
-    assert span is not None
-    params = f"{_params(*options)}|{span[0]}|{span[1]}"
-    if warm.span is None or warm.span[0] != params:
+    calls = hashlib.sha1("\n".join(incident_ids).encode()).hexdigest()
+    key = f"{options.key}|{span[0]}|{span[1]}|{calls}"
+    if warm.span is None or warm.span[0] != key:
         warm.span = None  # the last span's memory is freed before the next is read
         lo, hi = (pd.Timestamp(t) for t in span)
-        view = read_span(warm.folder, lo, hi, warm.known)
-        warm.span = params, _new_evaluator(run_id, view, warm.engine, None, *options)
+        view = read_span(warm.folder, lo, hi, warm.known, incident_ids)
+        warm.span = key, options.evaluator(run_id, view, warm.engine, None)
     return warm.span[1]
-
-
-def _params(
-    engine: str,
-    mechanism: str,
-    weights: dict[str, float] | None,
-    area_km2: float,
-    detail: bool,
-    estimator: str,
-    neighbourhood: str,
-) -> str:
-    return "|".join(
-        map(
-            str,
-            (engine, mechanism, sorted((weights or {}).items()), area_km2, detail, estimator, neighbourhood),
-        )
-    )
-
-
-def _new_evaluator(
-    run_id: str,
-    ds: Dataset,
-    routing: RoutingEngine,
-    idle: IdleFleet | None,
-    engine: str,
-    mechanism: str,
-    weights: dict[str, float] | None,
-    area_km2: float,
-    detail: bool,
-    estimator: str,
-    neighbourhood: str,
-) -> CallEvaluator:
-    try:
-        return CallEvaluator(
-            ds,
-            routing,
-            profile=engine,
-            mechanism=mechanism,
-            weights=weights,
-            area_km2=area_km2,
-            idle=idle,
-            coverage=True if detail else None,
-            estimator=estimator,
-            neighbourhood=neighbourhood,
-        )
-    except BluelightError as err:  # bad parameters fail the same way every time: no retries
-        _fail(run_id, str(err))
-        raise
 
 
 def live_call(run_id: str, dataset: str, incident_id: str) -> dict[str, Any]:
@@ -500,7 +489,7 @@ def live_call(run_id: str, dataset: str, incident_id: str) -> dict[str, Any]:
         _fail(run_id, msg)
         raise DataError(msg)
     started = time.perf_counter()
-    evaluator = _evaluator(warm, run_id, *_LIVE)
+    evaluator = _evaluator(warm, run_id, _LIVE)
     detail = recommend(evaluator, call, live.reported_at(conn, call.call_time))
     rec = recommendation(detail, pd.Timestamp.now(tz="UTC"))
     kept = live.store_recommendation(conn, run_id, call, detail, rec)

@@ -327,11 +327,13 @@ def read_dataset(
     geography: Geography | None = None,
     max_problems: int = 50,
     span: tuple[pd.Timestamp, pd.Timestamp] | None = None,
+    calls: list[str] | None = None,
 ) -> Dataset:
     """Read and validate a data set folder (module docstring); the error lists up to ``max_problems``.
 
     ``span``: only the rows of a span of time (:mod:`core.io.span`), each value parsed, but not checked across rows
     and tables; a row an error names is the span's. Only for a data set already read whole, and checked then.
+    ``calls``: with ``span``, only these of its incidents.
 
     Raises
     ------
@@ -360,7 +362,9 @@ def read_dataset(
     )
     decoded = all(s is not None for s in sources.values())  # only the span's rows decoded (else parsed first)
     if span is not None and decoded and {"incidents", "responses"} <= set(sources):
-        raws = {t: rows.to_pandas() for t, rows in span_rows(cast(dict[str, Any], sources), *span).items()}
+        raws = {
+            t: rows.to_pandas() for t, rows in span_rows(cast(dict[str, Any], sources), *span, calls).items()
+        }
     for table, path in paths.items():
         if table in raws:
             continue
@@ -379,10 +383,10 @@ def read_dataset(
     tables = {table: parse_table(log, table, raw, OPTIONAL_TABLES.get(table)) for table, raw in raws.items()}
     if span is not None and not decoded and {"incidents", "responses"} <= set(tables):
         parsed = {t: parsed_source(f, t) for t, f in tables.items() if t in SPAN_TABLES}
-        for table, rows in span_rows(parsed, *span).items():
+        for table, rows in span_rows(parsed, *span, calls).items():
             tables[table] = tables[table].iloc[rows["__row"].to_numpy()].reset_index(drop=True)
     for table in ("incidents", "vehicles", "stations", "hospitals"):  # responses may be empty: calls only
-        if tables[table].empty:
+        if tables[table].empty and not (span is not None and table in SPAN_TABLES):  # a span may hold no call
             log.file_problem(table, f"has a header but no rows: a data set needs its {table}")
     if any(p.row is None for p in log.problems):  # a missing column or table: the checks below cannot run
         log.raise_if_any(str(folder))

@@ -56,18 +56,23 @@ def parsed_source(frame: pd.DataFrame, table: str) -> pads.Dataset:
     return pads.dataset(pa.Table.from_pandas(pd.DataFrame(columns), preserve_index=False))
 
 
-def span_rows(sources: dict[str, pads.Dataset], lo: pd.Timestamp, hi: pd.Timestamp) -> dict[str, pa.Table]:
+def span_rows(
+    sources: dict[str, pads.Dataset], lo: pd.Timestamp, hi: pd.Timestamp, calls: list[str] | None = None
+) -> dict[str, pa.Table]:
     """The rows of each of ``sources`` (tables of :data:`SPAN_TABLES`) that ``[lo, hi]`` needs, in file order.
 
-    A source made by :func:`parsed_source` gives its rows' positions (column ``__row``), a file's source the rows.
+    ``calls``: only these of its incidents (a worker's job: every response under way is still read). A source made
+    by :func:`parsed_source` gives its rows' positions (column ``__row``), a file's source the rows.
     """
     t_lo, t_hi = (pa.scalar(pd.Timestamp(t).value, pa.timestamp("ns", "UTC")) for t in (lo, hi))
-    time = pc.field
+    field = pc.field
     chosen = {
-        "incidents": (time("call_time") >= t_lo) & (time("call_time") <= t_hi),
-        "responses": (time("dispatch_time") <= t_hi)
-        & ((time("clear_time") >= t_lo) | time("clear_time").is_null()),
-        "shifts": (time("start_time") <= t_hi) & (time("end_time") >= t_lo),
+        "incidents": (field("call_time") >= t_lo) & (field("call_time") <= t_hi),
+        "responses": (field("dispatch_time") <= t_hi)
+        & ((field("clear_time") >= t_lo) | field("clear_time").is_null()),
+        "shifts": (field("start_time") <= t_hi) & (field("end_time") >= t_lo),
     }
     chosen["breaks"] = chosen["shifts"]
+    if calls is not None:
+        chosen["incidents"] &= field("incident_id").isin(pa.array(calls, pa.string()))
     return {table: source.to_table(filter=chosen[table]) for table, source in sources.items()}

@@ -104,8 +104,13 @@ def is_local(weights: dict[str, float], *, coverage: bool, idle_model: str = DEF
     )
 
 
-def read_span(folder: Path, lo: pd.Timestamp, hi: pd.Timestamp, known: Known) -> Dataset:
-    """The record that calls from ``lo`` to ``hi`` need: the margins more on each side (:mod:`core.io.span`)."""
-    return read_dataset(
-        folder, span=(lo - pd.Timedelta(seconds=known.before_s), hi + pd.Timedelta(seconds=known.after_s))
-    )
+def read_span(
+    folder: Path, lo: pd.Timestamp, hi: pd.Timestamp, known: Known, calls: list[str] | None = None
+) -> Dataset:
+    """The record that calls from ``lo`` to ``hi`` need: the margins more on each side (:mod:`core.io.span`).
+
+    ``calls``: of the incidents, only these (the calls to evaluate): less to read and to set up, the same
+    evaluation (the idle fleet is made of the responses, all of which are read).
+    """
+    before, after = pd.Timedelta(seconds=known.before_s), pd.Timedelta(seconds=known.after_s)
+    return read_dataset(folder, span=(lo - before, hi + after), calls=calls)

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from core.io.dataset import bundled_demo_path, read_dataset, write_dataset
 from core.records.categories import CATEGORY_A
@@ -33,7 +35,7 @@ def _by_spans(
 ) -> pd.DataFrame:
     tables = []
     for day in days:
-        view = read_span(folder, day.iloc[0], day.iloc[-1], facts)
+        view = read_span(folder, day.iloc[0], day.iloc[-1], facts, day.index.tolist())
         tables.append(CallEvaluator(view, engine, **WAYS[way]).evaluate_many(day.index.tolist()))
     return pd.concat(tables).sort_values("incident_id", kind="stable").reset_index(drop=True)
 
@@ -67,15 +69,28 @@ def test_the_margins_cover_the_longest_shift_and_dispatch_lag(demo: Dataset) -> 
     assert after == max(before, lag)
 
 
-def test_a_span_from_csv_holds_what_the_same_span_from_parquet_does(demo: Dataset, tmp_path: Path) -> None:
-    write_dataset(demo, tmp_path / "csv", fmt="csv")
-    lo = demo.incidents["call_time"].min() + pd.Timedelta(days=2)
-    span = (lo, lo + pd.Timedelta(hours=30))
-    from_parquet = read_dataset(bundled_demo_path(), span=span)
-    from_csv = read_dataset(tmp_path / "csv", span=span)
-    assert 0 < len(from_parquet.incidents) < len(demo.incidents)
-    assert 0 < len(from_parquet.responses) < len(demo.responses)
-    assert from_csv.fingerprint() == from_parquet.fingerprint()
+@pytest.fixture(scope="module")
+def demo_csv(demo: Dataset, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("span") / "csv"
+    write_dataset(demo, folder, fmt="csv")
+    return folder
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(start_h=st.integers(-48, 24 * 8), length_h=st.integers(0, 72))
+def test_a_span_holds_what_its_rule_says_read_from_parquet_or_csv(
+    demo: Dataset, demo_csv: Path, start_h: int, length_h: int
+) -> None:
+    lo = demo.incidents["call_time"].min().floor("D") + pd.Timedelta(hours=start_h)
+    hi = lo + pd.Timedelta(hours=length_h)
+    from_parquet = read_dataset(bundled_demo_path(), span=(lo, hi))
+    inc, resp = from_parquet.incidents, from_parquet.responses
+    assert inc["call_time"].between(lo, hi).all()
+    assert len(inc) == demo.incidents["call_time"].between(lo, hi).sum()
+    under_way = (demo.responses["dispatch_time"] <= hi) & (demo.responses["clear_time"] >= lo)
+    assert len(resp) == under_way.sum() and ((resp["dispatch_time"] <= hi) & (resp["clear_time"] >= lo)).all()
+    assert len(from_parquet.vehicles) == len(demo.vehicles)  # the small tables whole
+    assert read_dataset(demo_csv, span=(lo, hi)).fingerprint() == from_parquet.fingerprint()
 
 
 def test_a_stamp_stands_for_the_folder_until_one_of_its_files_changes(
