@@ -10,6 +10,7 @@ trusts a file's time). Stamps are kept in ``BLUELIGHT_STAMPS`` (``off``: nowhere
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -61,13 +62,19 @@ def read_stamp(folder: Path) -> dict[str, Any] | None:
 def write_stamp(folder: Path, state: dict[str, list[int]], facts: dict[str, Any]) -> bool:
     """Stamp ``facts`` on ``folder`` as it was in ``state`` (taken before it was read).
 
-    False where it has changed since, or stamps are kept nowhere. Written whole or not at all.
+    False where it has changed since, stamps are kept nowhere, or they cannot be written there (a read-only cache
+    costs a whole read next time, never a failure). Written whole or not at all.
     """
     path = _path(folder)
     if path is None or folder_state(folder) != state:
         return False
-    path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_suffix(f".{os.getpid()}.tmp")
-    partial.write_text(json.dumps({"folder": str(folder.resolve()), "state": state, "facts": facts}))
-    partial.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial.write_text(json.dumps({"folder": str(folder.resolve()), "state": state, "facts": facts}))
+        partial.replace(path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            partial.unlink(missing_ok=True)
+        return False
     return True

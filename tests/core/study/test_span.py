@@ -109,6 +109,10 @@ def test_a_stamp_stands_for_the_folder_until_one_of_its_files_changes(
     assert read is not None  # a file written since: read whole again
     monkeypatch.setenv("BLUELIGHT_STAMPS", "off")
     assert known(folder)[1] is not None
+    (tmp_path / "a-file").write_text("")
+    monkeypatch.setenv("BLUELIGHT_STAMPS", str(tmp_path / "a-file" / "stamps"))  # cannot be made: no failure
+    facts, read = known(folder)
+    assert read is not None and facts.fingerprint == first.fingerprint
 
 
 def test_only_evaluations_that_look_no_further_than_the_margins_are_local() -> None:
