@@ -133,10 +133,8 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
     from workers.results import Progress, read_progress, read_results
 
     ds = read_dataset(data)
-    ids, fingerprint = (
-        _category_a(ds),
-        known(data, ds)[0].fingerprint,
-    )  # stamped: a worker need not read it all
+    ids = _category_a(ds)
+    fingerprint = known(data, ds)[0].fingerprint  # and stamped: a worker then reads only its spans
     call_times = ds.incidents.set_index("incident_id")["call_time"].loc[ids].tolist()
     first: list[float] = []
 

@@ -245,14 +245,9 @@ def serve(
 
 def state_folder(state: str | None) -> Path | None:
     """``--state``: a folder, ``off`` (None), or by default ``BLUELIGHT_STATE`` or the user's data folder's."""
-    import os
+    from core.folders import user_folder
 
-    chosen = state or os.environ.get("BLUELIGHT_STATE")
-    if chosen is not None:
-        return None if chosen.lower() in ("off", "none", "") else Path(chosen).expanduser()
-    from platformdirs import user_data_path
-
-    return user_data_path("bluelight") / "redis"
+    return user_folder("BLUELIGHT_STATE", "redis", kind="data", chosen=state)
 
 
 def _port_free(host: str, port: int) -> None:

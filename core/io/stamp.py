@@ -17,17 +17,14 @@ import os
 from pathlib import Path
 from typing import Any
 
+from core.folders import user_folder
+
 __all__ = ["folder_state", "read_stamp", "stamps_folder", "write_stamp"]
 
 
 def stamps_folder() -> Path | None:
     """Where stamps are kept: ``BLUELIGHT_STAMPS`` (``off``: nowhere), or by default the user's cache folder's."""
-    chosen = os.environ.get("BLUELIGHT_STAMPS")
-    if chosen is not None:
-        return None if chosen.lower() in ("off", "none", "") else Path(chosen).expanduser()
-    from platformdirs import user_cache_path
-
-    return user_cache_path("bluelight") / "stamps"
+    return user_folder("BLUELIGHT_STAMPS", "stamps")
 
 
 def folder_state(folder: Path) -> dict[str, list[int]]:

@@ -28,6 +28,7 @@ from typing import Any
 import pandas as pd
 
 from core.errors import BluelightError
+from core.folders import user_folder
 from core.io.dataset import read_dataset, write_dataset
 from core.records.incidents import Dataset
 from core.simulation.synth.generate import SyntheticWorld
@@ -51,12 +52,7 @@ class RecordedWorld:
 
 def worlds_folder() -> Path | None:
     """Where worlds are kept: ``BLUELIGHT_WORLDS`` (``off``: nowhere), or by default the user's cache folder's."""
-    chosen = os.environ.get("BLUELIGHT_WORLDS")
-    if chosen is not None:
-        return None if chosen.lower() in ("off", "none", "") else Path(chosen).expanduser()
-    from platformdirs import user_cache_path
-
-    return user_cache_path("bluelight") / "worlds"
+    return user_folder("BLUELIGHT_WORLDS", "worlds")
 
 
 @lru_cache(maxsize=4)
