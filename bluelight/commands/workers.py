@@ -245,7 +245,7 @@ def serve(
 
 def state_folder(state: str | None) -> Path | None:
     """``--state``: a folder, ``off`` (None), or by default ``BLUELIGHT_STATE`` or the user's data folder's."""
-    from core.folders import user_folder
+    from core.io.folders import user_folder
 
     return user_folder("BLUELIGHT_STATE", "redis", kind="data", chosen=state)
 

@@ -17,7 +17,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from core.folders import user_folder
+from core.io.folders import user_folder
 
 __all__ = ["folder_state", "read_stamp", "stamps_folder", "write_stamp"]
 

@@ -28,8 +28,8 @@ from typing import Any
 import pandas as pd
 
 from core.errors import BluelightError
-from core.folders import user_folder
 from core.io.dataset import read_dataset, write_dataset
+from core.io.folders import user_folder
 from core.records.incidents import Dataset
 from core.simulation.synth.generate import SyntheticWorld
 from core.simulation.true_positions import TruePositions
