@@ -251,9 +251,14 @@ class NetworkRouter:
         An int hour of week is looked up directly: the simulation's hot path, one dict lookup instead of a band
         search per query.
         """
-        by_hour: dict[int, _Queries] = self._local.__dict__.setdefault("by_hour", {})
-        if type(depart) is int and depart in by_hour:
-            return by_hour[depart]
+        local = self._local.__dict__
+        by_hour: dict[int, _Queries] | None = local.get("by_hour")
+        if by_hour is None:
+            by_hour = local["by_hour"] = {}
+        elif type(depart) is int:
+            q = by_hour.get(depart)
+            if q is not None:
+                return q
         band = self._band(depart)
         mine: dict[int, _Queries] = self._local.__dict__.setdefault("queries", {})
         q = mine.get(id(band))

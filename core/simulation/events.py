@@ -84,8 +84,9 @@ from core.simulation.model import (
     SimulationResult,
 )
 from core.simulation.move_up import book_relocation, relocate
+from core.simulation.schedule import fixed_events
 from core.simulation.state import FleetState
-from core.simulation.waiting import divert_for, on_welfare
+from core.simulation.waiting import StackArrays, divert_for, on_welfare, stack_arrays, with_row, without_row
 
 __all__ = ["simulate"]
 
@@ -158,6 +159,10 @@ class _Simulation:
             VehicleType.ANY: np.ones(len(fleet), dtype=bool),
         }
         """Which vehicles are of each requested type (``VehicleType.ANY``: all)."""
+        self.vtype_of: list[int] = fleet.vtype.tolist()
+        self.is_aeu: list[bool] = (fleet.vtype == VehicleType.AEU).tolist()
+        """Each vehicle's type and whether it is an ambulance, as plain Python values: asked at every dispatch, and
+        comparing a NumPy integer with the enum took 8 us, 6% of a year."""
         self.call_pts = engine.snap(calls.lat, calls.lon)
         self.call_pt = functools.lru_cache(maxsize=8192)(self.call_pts.__getitem__)
         """One call's snapped point: kept for the calls in hand (each is asked for several times, and building the
@@ -191,12 +196,12 @@ class _Simulation:
         """The civilian router's speed band of each hour of week: its times change only from band to band."""
         horizon_s = float(max(calls.t_s.max(initial=0), fleet.shift_end_s.max(initial=0)))
         self.horizon_s = horizon_s
-        self._hour_of_week = self._hours(epoch, horizon_s)
+        self._hour_of_week: list[int] = self._hours(epoch, horizon_s).tolist()
         self.events: list[tuple[float, int, int, int]] = []
         self.seq = 0
         self.queue: list[tuple[int, float, int]] = []
         """The stack: (priority, ready time, call), one entry per AEU still wanted."""
-        self.stack_arrays: tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray] | None = None
+        self.stack_arrays: StackArrays | None = None
         """The stack as arrays (calls, priority, ready time, lat, lon) while it is unchanged."""
         n = len(fleet)
         self.job_seq = np.full(n, -1, dtype=np.int64)
@@ -232,7 +237,7 @@ class _Simulation:
 
     def hour(self, t: float) -> int:
         """Hour of week, London time, at ``t`` seconds after the epoch."""
-        return int(self._hour_of_week[int(t // 3600)])
+        return self._hour_of_week[int(t // 3600)]
 
     def push(self, t: float, kind: Event, arg: int) -> int:
         self.seq += 1
@@ -240,50 +245,59 @@ class _Simulation:
         return self.seq
 
     def run(self) -> SimulationResult:
-        f = self.fleet
-        for s in range(len(f.shift_start_s)):
-            if f.shift_vacant is not None and f.shift_vacant[s]:
-                self.push(float(f.shift_start_s[s]), Event.VACANCY, s)
-                continue
-            self.push(float(f.shift_start_s[s]), Event.SHIFT_START, int(f.shift_vehicle[s]))
-            self.push(float(f.shift_end_s[s]), Event.SHIFT_END, int(f.shift_vehicle[s]))
-            if f.break_due_s is not None and np.isfinite(f.break_due_s[s]):
-                self.push(float(f.break_due_s[s]), Event.BREAK, int(f.shift_vehicle[s]))
         c = self.calls
-        for i in range(len(c)):
-            self.push(float(c.t_s[i] + c.ready_s[i]), Event.CALL, i)
+        fixed = fixed_events(self.fleet, self.calls, first_seq=self.seq + 1)
+        self.seq += fixed.count
         if self.batch is not None and len(c):
             self.push(float(c.t_s[0]) + self.batch.every_s, Event.EPOCH, -1)
         if self.reap.active and len(c):
             self.push(float(c.t_s[0]), Event.REAP, -1)
         done = 0
-        while self.events:
-            t, kind, seq, arg = heapq.heappop(self.events)
-            if kind == Event.CALL:
+        events = self.events
+        coming = next(fixed.rows, None)
+        pop = heapq.heappop
+        CALL, CLEAR, SHIFT_START, SHIFT_END = Event.CALL, Event.CLEAR, Event.SHIFT_START, Event.SHIFT_END
+        WELFARE, BREAK, EPOCH, RELOCATE, REAP, VACANCY = (
+            Event.WELFARE,
+            Event.BREAK,
+            Event.EPOCH,
+            Event.RELOCATE,
+            Event.REAP,
+            Event.VACANCY,
+        )
+        while True:  # the earlier of the fixed schedule's next event and the heap's: one order, as one heap
+            if events and (coming is None or events[0] < coming):
+                t, kind, seq, arg = pop(events)
+            elif coming is not None:
+                t, kind, seq, arg = coming
+                coming = next(fixed.rows, None)
+            else:
+                break
+            if kind == CALL:
                 self.on_call(arg, t)
                 done += 1
                 if self.progress is not None and done % 1000 == 0:
                     self.progress(1000)
-            elif kind == Event.CLEAR:
+            elif kind == CLEAR:
                 if seq == self.job_seq[arg]:
                     self.on_clear(arg, t)
-            elif kind == Event.SHIFT_START:
+            elif kind == SHIFT_START:
                 self.on_shift_start(arg, t)
-            elif kind == Event.SHIFT_END:
+            elif kind == SHIFT_END:
                 self.on_shift_end(arg)
-            elif kind == Event.WELFARE:
+            elif kind == WELFARE:
                 on_welfare(self, arg, t)
-            elif kind == Event.BREAK:
+            elif kind == BREAK:
                 on_break_due(self, arg, t)
-            elif kind == Event.EPOCH:
+            elif kind == EPOCH:
                 auction_stack(self, t)
                 if self.batch is not None and t < self.horizon_s:
                     self.push(t + self.batch.every_s, Event.EPOCH, -1)
-            elif kind == Event.RELOCATE:
+            elif kind == RELOCATE:
                 relocate(self, t)
-            elif kind == Event.REAP:
+            elif kind == REAP:
                 on_review(self, t)
-            elif kind == Event.VACANCY:
+            elif kind == VACANCY:
                 on_vacancy(self, arg, t)
             else:
                 on_break_end(self, arg, t)
@@ -365,9 +379,12 @@ class _Simulation:
 
     def wait(self, call: int, t: float) -> None:
         """Put an AEU request of ``call`` on the stack (in its old place if it was there before)."""
-        ready = float(self.calls.t_s[call] + self.calls.ready_s[call])
-        self.queue.append((int(self.priority[call]), ready, call))
-        self.stack_arrays = None
+        c = self.calls
+        ready = float(c.t_s[call] + c.ready_s[call])
+        priority = int(self.priority[call])
+        self.queue.append((priority, ready, call))
+        if self.stack_arrays is not None:  # one more row, not the whole stack again
+            self.stack_arrays = with_row(self.stack_arrays, (call, priority, ready, c.lat[call], c.lon[call]))
         r = self.rules
         if self.priority[call] >= r.welfare_from:
             waited = t - ready
@@ -396,9 +413,7 @@ class _Simulation:
             self.go_home(v, t)
             start_break(self, v, t, max(t, st.t1[v]))
             return
-        if (
-            self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU
-        ):  # on its way home unless the epoch sends it
+        if self.batch is not None and self.is_aeu[v]:  # on its way home unless the epoch sends it
             self.after_job(v, t)
             auction_stack(self, t)
             return
@@ -428,22 +443,14 @@ class _Simulation:
         """Offer a vehicle just free at ``where`` the stack (rule 2 of :mod:`core.dispatch.stack`); whether taken."""
         if not self.queue:
             return False
-        if self.batch is not None and self.fleet.vtype[v] == VehicleType.AEU:
+        if self.batch is not None and self.is_aeu[v]:
             auction_stack(self, t)
             return bool(self.state.busy[v])
-        c = self.calls
-        if self.stack_arrays is None:  # the stack as arrays, rebuilt only when it changed
-            calls = np.array([q[2] for q in self.queue], dtype=np.int64)
-            self.stack_arrays = (
-                calls,
-                np.array([q[0] for q in self.queue], dtype=np.int64),
-                np.array([q[1] for q in self.queue]),
-                c.lat[calls],
-                c.lon[calls],
-            )
+        if self.stack_arrays is None:  # made again only when changed other than by a row
+            self.stack_arrays = stack_arrays(self.queue, self.calls)
         calls, priority, ready, lat, lon = self.stack_arrays
         d = haversine_m(float(where.lat[0]), float(where.lon[0]), lat, lon)
-        is_aeu = self.fleet.vtype[v] == VehicleType.AEU
+        is_aeu = self.is_aeu[v]
         hold = self.reap.holds(self.reap_level)
         eligible = None
         if hold <= int(priority.max()):  # REAP holds the rest, each for at most hold_max_s
@@ -459,7 +466,7 @@ class _Simulation:
         call = int(calls[pick])
         if is_aeu:
             self.queue.pop(pick)
-            self.stack_arrays = None
+            self.stack_arrays = without_row(self.stack_arrays, pick)
         self.dispatch(v, call, t, where, at_station=at_station, decided_by=DecidedBy.STACK)
         return True
 
@@ -537,7 +544,7 @@ class _Simulation:
             at_station=at_station,
             decided_by=DecidedBy.POLICY,
         )
-        return int(f.vtype[v])
+        return self.vtype_of[v]
 
     def located(self, vehicles: IntArray, lat: FloatArray, lon: FloatArray, arrived: BoolArray) -> Snapped:
         """Vehicles' positions on the road network, with no off-road leg.
@@ -584,7 +591,7 @@ class _Simulation:
         bids: int = -1,
     ) -> None:
         """Send vehicle ``v`` from ``start`` (where it really is) and book its whole job until clear."""
-        c, f, st, cyc = self.calls, self.fleet, self.state, self.cycle
+        c, st, cyc = self.calls, self.state, self.cycle
         hour = self.hour(t)
         router = self.blue if c.urgent[call] else self.civilian
         target = self.call_pt(call)
@@ -595,7 +602,7 @@ class _Simulation:
         self.driving_s += drive - max(st.t1[v] - t, 0.0)  # sent on from its way home: the rest is not driven
         book_relocation(self, t)
         arrival = t + mobilise + drive
-        is_aeu = f.vtype[v] == VehicleType.AEU
+        is_aeu = self.is_aeu[v]
         hospital = None
         if is_aeu and c.convey[call] and not self.conveyed[call]:
             self.conveyed[call] = True
@@ -622,7 +629,7 @@ class _Simulation:
             Dispatched(
                 call=call,
                 vehicle=v,
-                vtype=int(f.vtype[v]),
+                vtype=self.vtype_of[v],
                 dispatch_s=t,
                 dispatch_lat=float(start.lat[0]),
                 dispatch_lon=float(start.lon[0]),

@@ -2,22 +2,28 @@
 
 The rules themselves are :mod:`core.dispatch.stack`'s; these are the events that apply them, functions of the
 running simulation (``core.simulation.events._Simulation``). Offering a freed vehicle the stack (rule 2) stays
-with the loop, which does it at every clear.
+with the loop, which does it at every clear, with the stack as arrays made here.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
+import numpy as np
+import numpy.typing as npt
+
+from core.arrays import FloatArray, IntArray
 from core.coords import haversine_m
 from core.dispatch.policy import VehicleType
-from core.simulation.model import DecidedBy, Event
+from core.simulation.model import Calls, DecidedBy, Event
 from core.simulation.state import progress_home
 
 if TYPE_CHECKING:
     from core.simulation.events import _Simulation
 
-__all__ = ["divert_for", "on_welfare", "stand_down"]
+__all__ = ["StackArrays", "divert_for", "on_welfare", "stack_arrays", "stand_down", "with_row", "without_row"]
+
+_T = TypeVar("_T", bound=np.generic)
 
 
 def on_welfare(sim: _Simulation, call: int, t: float) -> None:
@@ -99,3 +105,42 @@ def stand_down(sim: _Simulation, v: int, t: float, lat: float, lon: float) -> No
     st.t0[v] = st.t1[v] = t
     sim.diverted += 1
     sim.wait(call, t)
+
+
+StackArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]
+"""The stack as arrays, a row per entry of the queue in its order: calls, priority, ready time, lat, lon.
+
+Made again from the queue only when it changed otherwise than by a row added or taken (a year's stack changes at
+almost every offer, and making the arrays anew each time cost a tenth of the simulation)."""
+
+
+def stack_arrays(queue: list[tuple[int, float, int]], c: Calls) -> StackArrays:
+    """The queue's (priority, ready time, call) entries as ``StackArrays``."""
+    priority, ready, ids = zip(*queue, strict=True)
+    calls = np.array(ids, dtype=np.int64)
+    return calls, np.array(priority, dtype=np.int64), np.array(ready, dtype=float), c.lat[calls], c.lon[calls]
+
+
+def with_row(stack: StackArrays, row: tuple[int, int, float, float, float]) -> StackArrays:
+    """The stack's arrays with a row more at the end."""
+    calls, priority, ready, lat, lon = stack
+    c, p, r, y, x = row
+    return _put(calls, c), _put(priority, p), _put(ready, r), _put(lat, y), _put(lon, x)
+
+
+def without_row(stack: StackArrays, k: int) -> StackArrays:
+    """The stack's arrays without row ``k``."""
+    calls, priority, ready, lat, lon = stack
+    return _cut(calls, k), _cut(priority, k), _cut(ready, k), _cut(lat, k), _cut(lon, k)
+
+
+def _cut(a: npt.NDArray[_T], k: int) -> npt.NDArray[_T]:
+    return np.concatenate((a[:k], a[k + 1 :]))
+
+
+def _put(a: npt.NDArray[_T], x: float) -> npt.NDArray[_T]:
+    """``a`` with ``x`` after its end (a third of ``np.append``'s cost, which the stack paid at every wait)."""
+    out = np.empty(len(a) + 1, dtype=a.dtype)
+    out[:-1] = a
+    out[-1] = x
+    return out

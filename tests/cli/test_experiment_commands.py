@@ -272,12 +272,19 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(
     assert code == 2 and "--oracle needs synthetic data" in stderr
 
 
-def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) -> None:
-    from core.study.sensitivity import SENSITIVITY_COLUMNS, settings
-
-    out = tmp_path / "sens"
+@pytest.fixture(scope="module")
+def sensitivity_here(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """``sensitivity --days 1`` in this process, run once for the tests that read it (about 30 s)."""
+    out = tmp_path_factory.mktemp("sensitivity") / "here"
     code, stdout, stderr = run("sensitivity", "--days", "1", "--out", out)
     assert code == 0, stderr
+    return out, stdout
+
+
+def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(sensitivity_here: tuple[Path, str]) -> None:
+    from core.study.sensitivity import SENSITIVITY_COLUMNS, settings
+
+    out, stdout = sensitivity_here
     table = pd.read_csv(out / "sensitivity.csv")
     sweep = settings()
     assert list(table.columns) == list(SENSITIVITY_COLUMNS) and len(table) == len(sweep)
@@ -302,13 +309,13 @@ def test_the_sensitivity_sweep_changes_one_assumption_at_a_time(tmp_path: Path) 
 
 
 @pytest.mark.slow
-def test_the_sensitivity_sweep_on_embedded_workers_writes_the_in_process_table(tmp_path: Path) -> None:
-    tables = []
-    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
-        code, _, stderr = run("sensitivity", "--days", "1", *extra, "--out", tmp_path / where)
-        assert code == 0, stderr
-        tables.append(pd.read_csv(tmp_path / where / "sensitivity.csv"))
-    assert tables[0].equals(tables[1]) and len(tables[0]) > 10
+def test_the_sensitivity_sweep_on_embedded_workers_writes_the_in_process_table(
+    tmp_path: Path, sensitivity_here: tuple[Path, str]
+) -> None:
+    code, _, stderr = run("sensitivity", "--days", "1", "--workers", "2", "--out", tmp_path / "workers")
+    assert code == 0, stderr
+    here = pd.read_csv(sensitivity_here[0] / "sensitivity.csv")
+    assert pd.read_csv(tmp_path / "workers" / "sensitivity.csv").equals(here) and len(here) > 10
 
 
 @pytest.mark.slow
@@ -335,44 +342,57 @@ def test_an_experiment_over_generated_worlds_gives_each_worlds_figures_and_their
     assert code == 2 and "--seeds generates its own worlds" in stderr
 
 
-def test_closed_loop_compare_command(tmp_path: Path) -> None:
-    code, stdout, stderr = run(
-        "closed-loop-compare",
-        "--seeds",
-        "2",
-        "--cases",
-        "surge",
-        "--configs",
-        "closest,ssi/60s+compliance",
-        "--out",
-        tmp_path,
-    )
+COMPARE = (
+    "closed-loop-compare",
+    "--seeds",
+    "2",
+    "--cases",
+    "surge",
+    "--configs",
+    "closest,ssi/60s+compliance",
+)
+
+
+@pytest.fixture(scope="module")
+def compare_here(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """:data:`COMPARE` in this process, run once for the tests that read it."""
+    out = tmp_path_factory.mktemp("compare") / "here"
+    code, stdout, stderr = run(*COMPARE, "--out", out)
     assert code == 0, stderr
+    return out, stdout
+
+
+def test_closed_loop_compare_command(compare_here: tuple[Path, str]) -> None:
+    out, stdout = compare_here
     assert "surge (1 Jan)" in stdout and "historical (value)" in stdout and "ssi/60s+compliance" in stdout
-    table = pd.read_csv(tmp_path / "comparison.csv")
+    table = pd.read_csv(out / "comparison.csv")
     assert len(table) == 2 * len(KPIS) and set(table["n_seeds"]) == {2}
     assert (table.groupby("kpi")["historical"].nunique() == 1).all()  # both compared with the same record
     assert ((table["ci_low"] <= table["effect"]) & (table["effect"] <= table["ci_high"])).all()
     per = table.drop_duplicates("config").set_index("config")
     assert per.at["closest", "relocations"] == 0 == per.at["closest", "epochs"]
     assert per.at["ssi/60s+compliance", "relocations"] > 0 < per.at["ssi/60s+compliance", "epochs"]
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["synthetic"] and summary["configs"] == ["closest", "ssi/60s+compliance"]
-    assert (tmp_path / "figure.html").exists()
-    code, _, stderr = run("closed-loop-compare", "--cases", "monday", "--out", tmp_path / "x")
+    assert (out / "figure.html").exists()
+    code, _, stderr = run("closed-loop-compare", "--cases", "monday", "--out", out / "x")
     assert code == 1 and "--cases: unknown monday (cases: week, surge, heatwave)" in stderr
 
 
 @pytest.mark.slow
-def test_closed_loop_compare_on_embedded_workers_writes_the_in_process_table(tmp_path: Path) -> None:
-    args = ["closed-loop-compare", "--seeds", "2", "--cases", "surge", "--configs", "closest,ssi"]
-    tables = []
-    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
-        code, _, stderr = run(*args, *extra, "--out", tmp_path / where)
-        assert code == 0, stderr
-        tables.append(pd.read_csv(tmp_path / where / "comparison.csv").drop(columns="simulate_s"))
+def test_closed_loop_compare_on_embedded_workers_writes_the_in_process_table(
+    tmp_path: Path, compare_here: tuple[Path, str]
+) -> None:
+    code, _, stderr = run(*COMPARE, "--workers", "2", "--out", tmp_path / "workers")
+    assert code == 0, stderr
+    tables = [
+        pd.read_csv(d / "comparison.csv").drop(columns="simulate_s")
+        for d in (compare_here[0], tmp_path / "workers")
+    ]
     assert tables[0].equals(tables[1]) and len(tables[0]) == 2 * len(KPIS)
-    code, _, stderr = run(*args, "--workers", "2", "--url", "redis://127.0.0.1:1/0", "--out", tmp_path / "x")
+    code, _, stderr = run(
+        *COMPARE, "--workers", "2", "--url", "redis://127.0.0.1:1/0", "--out", tmp_path / "x"
+    )
     assert code == 2 and "give one" in stderr
 
 
