@@ -161,8 +161,8 @@ class _Simulation:
         """Which vehicles are of each requested type (``VehicleType.ANY``: all)."""
         self.vtype_of: list[int] = fleet.vtype.tolist()
         self.is_aeu: list[bool] = (fleet.vtype == VehicleType.AEU).tolist()
-        """Each vehicle's type and whether it is an ambulance, as plain Python values: asked at every dispatch, and
-        comparing a NumPy integer with the enum took 8 us, 6% of a year."""
+        """Each vehicle's type and whether it is an ambulance, as plain Python values: asked at every dispatch, where
+        comparing a NumPy integer with the enum took about 8 us (line profiler, 3 generated days)."""
         self.call_pts = engine.snap(calls.lat, calls.lon)
         self.call_pt = functools.lru_cache(maxsize=8192)(self.call_pts.__getitem__)
         """One call's snapped point: kept for the calls in hand (each is asked for several times, and building the
