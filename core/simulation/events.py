@@ -386,7 +386,7 @@ class _Simulation:
         if self.stack_arrays is not None:  # one more row, not the whole stack again
             self.stack_arrays = with_row(self.stack_arrays, (call, priority, ready, c.lat[call], c.lon[call]))
         r = self.rules
-        if self.priority[call] >= r.welfare_from:
+        if priority >= r.welfare_from:
             waited = t - ready
             due = ready + (r.welfare_after_s if waited < r.welfare_after_s else waited + r.welfare_every_s)
             if due != self.welfare_at[call]:
