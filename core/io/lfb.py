@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -116,15 +117,19 @@ def _optional_column(df: pd.DataFrame, ours: str) -> pd.Series | None:
 
 def _call_times(df: pd.DataFrame, path: Path) -> pd.Series:
     if "call_time_local" in df.columns:
-        text = df["call_time_local"].astype(str).str.strip()
-        naive = pd.to_datetime(text, format="ISO8601", errors="coerce")
+        column, text = "call_time_local", df["call_time_local"].astype(str).str.strip()
+        options: dict[str, Any] = {"format": "ISO8601"}
     elif {"DateOfCall", "TimeOfCall"} <= set(df.columns):
         text = df["DateOfCall"].astype(str).str.strip() + " " + df["TimeOfCall"].astype(str).str.strip()
-        naive = pd.to_datetime(text, format="mixed", dayfirst=True, errors="coerce")
+        column, options = "DateOfCall and TimeOfCall", {"format": "mixed", "dayfirst": True}
     else:
         msg = f"{path.name}: needs a column 'call_time_local', or 'DateOfCall' and 'TimeOfCall'"
         raise DataError(msg)
-    naive = pd.Series(naive, index=df.index)
+    try:
+        naive = pd.Series(pd.to_datetime(text, errors="coerce", **options), index=df.index)
+    except ValueError as err:  # pandas refuses a column whose times carry different offsets (or some none)
+        msg = f"{path.name}, {column}: the call times mix time zones (give all of them local, or all with an offset)"
+        raise DataError(msg) from err
     if naive.dt.tz is not None:  # an offset in the text: already absolute
         return naive.dt.tz_convert("UTC")
     local = naive.dt.tz_localize(LONDON_TZ, ambiguous=np.zeros(len(naive), bool), nonexistent="shift_forward")

@@ -158,6 +158,16 @@ _CELLS = st.one_of(
 )
 
 
+def test_call_times_in_different_time_zones_get_our_error(tmp_path: Path) -> None:
+    """Found by the property test below: pandas refused the column with its own ValueError."""
+    path = tmp_path / "zones.csv"
+    row = "1,{},530000,180000,Soho,Soho,300"
+    lines = [SHARED, row.format("2016-01-05T10:00:00+01:00"), row.format("2016-01-05T11:00:00")]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=r"zones\.csv, call_time_local: the call times mix time zones"):
+        read_lfb_records(path, STATIONS)
+
+
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     datastore=st.booleans(),
