@@ -18,10 +18,11 @@ too (``bluelight worker --processes N``: one read and set-up, then N forked work
 workers at the end (proportional set size: pages shared by the pool's workers counted once).
 
 Then (issue 36), unless ``--quick``: the controls' cost, ``experiment --condition 1M-nC --all`` on a generated
-January with its controls, twice (the first run simulates the control worlds and keeps them, the second reads them
-back), and with ``--no-bias`` (target: at most 2x); and a sweep, ``closed-loop-compare --seeds 4`` (a week, closest
-and ssi) through 1 and through 2 workers (:mod:`bench_sweeps`; target: 2 workers at least 1.8x faster, identical
-results).
+January with its controls (the first run on a data set whose control worlds no run kept, the first after a
+``generate`` that made them beside the data set, a later run that reads them back) and with ``--no-bias`` (target:
+at most 2x), with what making them beside costs ``generate``; and a sweep, ``closed-loop-compare --seeds 4`` (a
+week, closest and ssi) through 1 and through 2 workers (:mod:`bench_sweeps`; target: 2 workers at least 1.8x
+faster, identical results).
 """
 
 from __future__ import annotations
@@ -172,39 +173,40 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
 
 
 def controls(month: Path) -> dict[str, Any]:
-    """Stage 4: the experiment on a generated January with its controls (the default) and without (--no-bias).
+    """Stage 4: a generated January, then the experiment on it with its controls (the default) and without.
 
-    With them twice: first with no control world kept, then again, reading back the worlds the first run kept
-    (:mod:`core.simulation.synth.kept`), as every later experiment on the same data set does.
+    The month is generated twice through ``bluelight generate``, with ``--no-controls`` and with its control worlds
+    made beside it (:mod:`bluelight.ahead`), each with a worlds folder of its own. The experiment runs with its
+    controls on the first, whose worlds no run kept (made beside the evaluation), on the second (made by
+    ``generate``), on the first again (kept by its first run), and with ``--no-bias``.
     """
     import os
     import subprocess
     import sys
 
-    from core.io import open_engine
-    from core.io.dataset import write_dataset
-    from core.simulation.synth import generate_dataset
-
-    write_dataset(generate_dataset(open_engine(), start=date(2016, 1, 1), days=31, seed=2016), month)
-    seconds = {}
-    env = {**os.environ, "BLUELIGHT_WORLDS": str(month.parent / "worlds")}
-    for name, extra in (("with", []), ("with, kept", []), ("without", ["--no-bias"])):
-        cmd = [
-            sys.executable,
-            "-m",
-            "bluelight",
-            "experiment",
-            "--condition",
-            "1M-nC",
-            "--all",
-            "--data",
-            str(month),
-        ]
+    def bluelight(worlds: str, *args: str | Path) -> float:
+        env = {**os.environ, "BLUELIGHT_WORLDS": str(month / worlds)}
         t0 = time.perf_counter()
-        out = str(month.parent / name.replace(", ", "-"))
-        subprocess.run([*cmd, *extra, "--out", out], check=True, capture_output=True, env=env)
-        seconds[name] = time.perf_counter() - t0
-    return {"with_s": seconds["with"], "kept_s": seconds["with, kept"], "without_s": seconds["without"]}
+        cmd = [sys.executable, "-m", "bluelight", *map(str, args)]
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
+        return time.perf_counter() - t0
+
+    january = ("--start", "2016-01-01", "--days", "31")
+    only, beside = month / "data", month / "data-beside"
+    seconds = {
+        "generate": bluelight("none", "generate", *january, "--out", only, "--no-controls"),
+        "generate, beside": bluelight("by-generate", "generate", *january, "--out", beside),
+    }
+    experiment = ("experiment", "--condition", "1M-nC", "--all")
+    for name, worlds, data, extra in (
+        ("first", "by-experiment", only, []),
+        ("after generate", "by-generate", beside, []),
+        ("kept", "by-experiment", only, []),
+        ("without", "none", only, ["--no-bias"]),
+    ):
+        out = month / "out" / name.replace(" ", "-")
+        seconds[name] = bluelight(worlds, *experiment, "--data", data, *extra, "--out", out)
+    return seconds
 
 
 def sweep() -> dict[str, Any]:
@@ -251,7 +253,7 @@ def main() -> None:
         one = _in_child(evaluate, data)
         many = _in_child(through_workers, data, args.workers)
         pooled = _in_child(through_workers, data, args.workers, True)
-        ctl = None if args.quick else _in_child(controls, Path(tmp) / "month" / "data")
+        ctl = None if args.quick else _in_child(controls, Path(tmp) / "month")
         swept = None if args.quick else _in_child(sweep)
     probe_after = probe_s()
     year = one["days"] >= 365
@@ -336,30 +338,55 @@ def main() -> None:
         },
     ]
     if ctl:
-        ratio, kept = ctl["with_s"] / ctl["without_s"], ctl["kept_s"] / ctl["without_s"]
+        without = ctl["without"]
         extra += [
-            {"what": "experiment 1M-nC --all with its controls", "measured": ctl["with_s"], "unit": "s"},
             {
-                "what": "experiment 1M-nC --all with its controls, the control worlds kept by a run before",
-                "measured": ctl["kept_s"],
+                "what": "generate a month, the data set only (--no-controls)",
+                "measured": ctl["generate"],
                 "unit": "s",
             },
-            {"what": "experiment 1M-nC --all --no-bias", "measured": ctl["without_s"], "unit": "s"},
             {
-                "what": "controls' cost: with over without (the first run on a data set)",
-                "measured": ratio,
-                "unit": "x",
-                "target": "<= 2",
-                "met": ratio <= 2,
+                "what": "generate a month with its control worlds beside it (the default)",
+                "measured": ctl["generate, beside"],
+                "unit": "s",
             },
             {
-                "what": "controls' cost: with over without (a later run, the control worlds read back)",
-                "measured": kept,
+                "what": "generate: with the control worlds over without",
+                "measured": ctl["generate, beside"] / ctl["generate"],
                 "unit": "x",
-                "target": "<= 2",
-                "met": kept <= 2,
             },
+            {
+                "what": "experiment 1M-nC --all with its controls, no world kept (made beside the evaluation)",
+                "measured": ctl["first"],
+                "unit": "s",
+            },
+            {
+                "what": "experiment 1M-nC --all with its controls, the first run after generate made its worlds",
+                "measured": ctl["after generate"],
+                "unit": "s",
+            },
+            {
+                "what": "experiment 1M-nC --all with its controls, the control worlds kept by a run before",
+                "measured": ctl["kept"],
+                "unit": "s",
+            },
+            {"what": "experiment 1M-nC --all --no-bias", "measured": without, "unit": "s"},
         ]
+        for name, when in (
+            ("first", "the first run on a data set whose control worlds no run kept"),
+            ("after generate", "the first run on a data set generated with them"),
+            ("kept", "a later run, the control worlds read back"),
+        ):
+            ratio = ctl[name] / without
+            extra.append(
+                {
+                    "what": f"controls' cost: with over without ({when})",
+                    "measured": ratio,
+                    "unit": "x",
+                    "target": "<= 2",
+                    "met": ratio <= 2,
+                }
+            )
     if swept:
         fold = swept["one_s"] / swept["two_s"]
         extra += [

@@ -12,6 +12,7 @@ dies (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of ``bluelight serve`` or `
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 import os
 import shutil
@@ -49,18 +50,19 @@ _PR_SET_PDEATHSIG = 1
 def die_with_parent() -> Callable[[], None] | None:
     """A ``preexec_fn`` that makes the child get SIGTERM when this process dies (Linux; None elsewhere).
 
-    A pool's forked workers call it too, to the same end (:func:`workers.worker.run_worker`).
+    A pool's forked workers call it too, to the same end (:func:`workers.worker.run_worker`), and so does a
+    spawned process at its start (:mod:`bluelight.beside`): it pickles, being a partial of a module's function.
     """
     if not sys.platform.startswith("linux"):
         return None
-    parent = os.getpid()
+    return functools.partial(_arm, os.getpid())
 
-    def arm() -> None:  # runs in the child, between fork and exec
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-        if os.getppid() != parent:  # the parent died before the request took effect
-            os._exit(1)
 
-    return arm
+def _arm(parent: int) -> None:
+    """In the child (between fork and exec, or first thing): SIGTERM when ``parent`` dies."""
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
 
 
 def _wait_for(url: str, timeout_s: float = 10.0, alive: subprocess.Popen[bytes] | None = None) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import ExitStack
 from datetime import datetime, timedelta
 from pathlib import Path
 
@@ -59,6 +60,13 @@ from bluelight.options import (
     help="Draw each blue-light drive from the real journeys' spread around the engine's time (the blue-light "
     "profile's, fitted to LFB fire engines of 2009) instead of mean-one lognormal noise.",
 )
+@click.option(
+    "--controls/--no-controls",
+    default=True,
+    show_default=True,
+    help="Also simulate, beside the data set on a second core, the worlds experiment's controls read (kept in "
+    "BLUELIGHT_WORLDS), so that the first experiment on it reads them back instead.",
+)
 def generate(
     year: int,
     out: Path,
@@ -70,15 +78,19 @@ def generate(
     scenario: str | None,
     median_week: bool,
     engine_error: bool,
+    controls: bool,
 ) -> None:
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
 
+    from bluelight.ahead import worlds_beside
     from core.errors import ConfigError
     from core.io import open_engine
     from core.io.dataset import write_dataset
     from core.simulation.synth import generate_dataset, read_synth_config
     from core.simulation.synth.demo_week import median_week as choose_week
+    from core.simulation.synth.generate import span_of
+    from core.simulation.synth.kept import worlds_folder
 
     if (start is None) != (days is None):
         raise click.UsageError("give --start and --days together (or neither, for the whole --year)")
@@ -100,22 +112,33 @@ def generate(
             f"{week.category_a:,} Category A calls; the year's {len(weeks)} weeks: median {week.median:,.0f}, "
             f"{min(weeks):,}-{max(weeks):,}. Chosen by volume, not by waits"
         )
-    engine = open_engine()
-    expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
-    with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
-        ds = generate_dataset(
-            engine,
-            start=first,
-            days=n_days,
-            seed=seed,
-            progress=bar.update,
-            scenario=scenario,
-            travel_error="blue-light" if engine_error else None,
+    travel_error = "blue-light" if engine_error else None
+    span = span_of(start=first, days=n_days, seed=seed, scenario=scenario, travel_error=travel_error)
+    keep = worlds_folder()
+    with ExitStack() as stack:
+        twin, why = worlds_beside(stack, span, keep) if controls else (None, "--no-controls")
+        engine = open_engine()
+        expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
+        with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
+            ds = generate_dataset(engine, **span, progress=bar.update)
+        write_dataset(ds, out, fmt=fmt)
+        click.echo(
+            f"wrote {len(ds.incidents):,} incidents and {len(ds.responses):,} responses to {out} (SYNTHETIC, seed "
+            f"{seed})"
         )
-    write_dataset(ds, out, fmt=fmt)
-    click.echo(
-        f"wrote {len(ds.incidents):,} incidents and {len(ds.responses):,} responses to {out} (SYNTHETIC, seed {seed})"
-    )
+        if twin is not None:
+            click.echo("control worlds: finishing beside it ...", err=True)
+            why = "" if twin.wait() else "their process failed: its error is above"
+    if not why:
+        click.echo(
+            f"control worlds: simulated beside it and kept in {keep}; experiment's controls read them back"
+        )
+    elif why.startswith("kept already"):
+        click.echo(f"control worlds: {why}")
+    else:
+        click.echo(
+            f"control worlds: not made ({why}); the first experiment with its controls on it simulates them"
+        )
 
 
 def _folder(positional: Path | None, option: Path | None, *, required: bool) -> Path | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -186,37 +187,41 @@ def experiment(
         raise click.UsageError(
             f"--oracle needs synthetic data (where the truth is known); {ds.meta.label} is not"
         )
-    road = road_engine(None)
-    out = output_folder(out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}")
-    evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
-    result = run_experiment(
-        evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed, engine=engine
-    )
-    result.calls.to_parquet(out / "calls.parquet", index=False)
-    summary = {
-        "data": ds.meta.label,
-        "synthetic": ds.meta.synthetic,
-        "condition": condition,
-        "engine": engine,
-        "mechanism": mechanism,
-        "weights": w,
-        "area_km2": area_km2,
-        "idle_model": idle_model,
-        "estimator": estimator,
-        "neighbourhood": neighbourhood,
-        "seed": seed,
-        **result.figures(),
-    }
-    study_lines = _study_method(ds, road, result, seed, options, summary)
-    real_lines = _expected_real_gain(road, result, engine, seed, summary)
-    bias_lines = (
-        [
-            *_method_bias(ds, road, result, seed, options, summary),
-            *_positive_control(ds, road, options, summary),
-        ]
-        if bias and ds.meta.synthetic
-        else []
-    )
+    controls = bias and ds.meta.synthetic
+    with ExitStack() as stack:
+        twin = _worlds_beside(stack, ds) if controls else None
+        road = road_engine(None)
+        out = output_folder(
+            out or Path("out") / "experiments" / f"{condition}_{engine}_{mechanism}_seed{seed}"
+        )
+        evaluator = CallEvaluator(ds, road, truth=truth_of(ds, road) if oracle else None, **options)
+        result = run_experiment(
+            evaluator, CONDITIONS[condition], sample=None if all_calls else sample, seed=seed, engine=engine
+        )
+        result.calls.to_parquet(out / "calls.parquet", index=False)
+        summary = {
+            "data": ds.meta.label,
+            "synthetic": ds.meta.synthetic,
+            "condition": condition,
+            "engine": engine,
+            "mechanism": mechanism,
+            "weights": w,
+            "area_km2": area_km2,
+            "idle_model": idle_model,
+            "estimator": estimator,
+            "neighbourhood": neighbourhood,
+            "seed": seed,
+            **result.figures(),
+        }
+        study_lines = _study_method(ds, road, result, seed, options, summary)
+        real_lines = _expected_real_gain(road, result, engine, seed, summary)
+        positive = _positive_control(ds, road, options, summary) if controls else []  # while the twin works
+        beside = twin is not None and twin.wait()  # its world kept, the negative control reads it back
+        bias_lines = (
+            [*_method_bias(ds, road, result, seed, options, summary, beside=beside), *positive]
+            if controls
+            else []
+        )
     write_json(out / "summary.json", summary)
     fig = experiment_figure(
         result.calls,
@@ -294,6 +299,24 @@ def _over_seeds(
     click.echo(f"wrote {out / 'seeds.csv'}, {out / 'summary.json'}")
 
 
+def _worlds_beside(stack: ExitStack, ds: Any) -> Any:
+    """The negative control's world made beside the evaluation, on a second core (:mod:`bluelight.ahead`).
+
+    Only for Bluelight's own synthetic data whose control world no run kept yet (else None). The positive
+    control's day is made here meanwhile.
+    """
+    from bluelight.ahead import worlds_beside
+    from core.errors import DataError
+    from core.simulation.synth import generated_span
+    from core.simulation.synth.kept import worlds_folder
+
+    try:
+        span = generated_span(ds)
+    except DataError:
+        return None  # no world to make: the controls say why
+    return worlds_beside(stack, span, worlds_folder(), positive=False)[0]
+
+
 def _study_method(
     ds: Any, road: Any, result: Any, seed: int, options: dict[str, Any], summary: dict[str, Any]
 ) -> list[str]:
@@ -341,7 +364,13 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
     from core.errors import DataError
     from core.simulation.synth import generated_span
     from core.simulation.synth.kept import worlds_folder
-    from core.study.positive_control import CHEAP_ERROR, RECOVERY_RANGE, parse_error, run_positive_control
+    from core.study.positive_control import (
+        CHEAP_DAYS,
+        CHEAP_ERROR,
+        RECOVERY_RANGE,
+        cheap_of,
+        run_positive_control,
+    )
 
     try:
         span = generated_span(ds)
@@ -350,13 +379,9 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
         return [f"positive control: not run ({err})"]
     control = run_positive_control(
         road,
-        start=span["start"],
-        days=1,
-        seed=span["seed"],
-        error=parse_error(CHEAP_ERROR),
+        **cheap_of(span),
         estimator=options["estimator"],
         neighbourhood=options["neighbourhood"],
-        travel_error=span.get("travel_error"),
         keep=worlds_folder(),
     )
     f = control.figures()
@@ -366,7 +391,7 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
     summary["positive_control_recovery"] = {
         "error": CHEAP_ERROR,
         "start": str(span["start"]),
-        "days": 1,
+        "days": CHEAP_DAYS,
         **{k: f[k] for k in ("n", "true_loss_s", "estimated_loss_s", "recovery_ratio")},
         "measurable": measurable,
         "passes": passes,
@@ -386,7 +411,14 @@ def _positive_control(ds: Any, road: Any, options: dict[str, Any], summary: dict
 
 
 def _method_bias(
-    ds: Any, road: Any, result: Any, seed: int, options: dict[str, Any], summary: dict[str, Any]
+    ds: Any,
+    road: Any,
+    result: Any,
+    seed: int,
+    options: dict[str, Any],
+    summary: dict[str, Any],
+    *,
+    beside: bool = False,
 ) -> list[str]:
     """Run the negative control on the experiment's calls; add its figures to ``summary``; the lines to print."""
     from core.errors import DataError
@@ -428,15 +460,19 @@ def _method_bias(
         f"gain beyond the bias, call by call over {left['n']:,} calls compared in both: {left['mean_s']:,.1f} s "
         f"(95% CI {g0:,.1f} to {g1:,.1f}); a finding about synthetic data and its dispatcher model, not about LAS",
         verdict,
-        _kept_line(keep, control.world_kept),
+        _kept_line(keep, control.world_kept, beside),
     ]
 
 
-def _kept_line(keep: Path | None, kept: bool) -> str:
+def _kept_line(keep: Path | None, kept: bool, beside: bool) -> str:
+    if beside and kept:  # kept by the process beside (one that could not keep it leaves it to this one)
+        return f"control world: simulated beside the evaluation, on a second core, and kept in {keep}"
     if keep is None:
         return "control world: simulated for this run, not kept (BLUELIGHT_WORLDS=off)"
     if kept:
-        return f"control world: read back from {keep}, where an earlier run on this data set kept it"
+        return (
+            f"control world: read back from {keep}, where generate or an earlier run on this data set kept it"
+        )
     return f"control world: simulated and kept in {keep}; later experiments on this data set read it back"
 
 

@@ -21,6 +21,7 @@ what it should do: it measures the choice of vehicle, not the time to choose. SY
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import date
 from pathlib import Path
@@ -42,12 +43,16 @@ from core.study.experiments import category_a_ids
 from core.study.stats import BOOTSTRAP_RESAMPLES, bootstrap_mean_ci
 
 __all__ = [
+    "CHEAP_DAYS",
     "CHEAP_ERROR",
     "RECOVERY_RANGE",
     "DispatchError",
     "ErringPolicy",
     "PositiveControl",
+    "cheap_of",
+    "erring_policy",
     "parse_error",
+    "positive_worlds",
     "run_positive_control",
 ]
 
@@ -55,6 +60,8 @@ RECOVERY_RANGE = (0.8, 1.2)
 """A positive control passes when its recovery ratio lies in this range."""
 CHEAP_ERROR = "kth:2:0.3"
 """The error ``experiment`` builds into one day of its own synthetic data set (its cheap positive control)."""
+CHEAP_DAYS = 1
+"""The days of the cheap positive control: the data set's first."""
 
 _ERROR = re.compile(r"^(?:kth:(?P<k>\d+):(?P<share>[0-9.]+)|delay:(?P<delay>[0-9.]+))$")
 
@@ -171,6 +178,57 @@ def response_s(ds: Dataset, incident_ids: list[str]) -> npt.NDArray[np.float64]:
     return np.asarray(seconds.to_numpy(float))
 
 
+def cheap_of(span: Mapping[str, Any]) -> dict[str, Any]:
+    """The cheap positive control's arguments for the data set generated from ``span`` (its first day, CHEAP_ERROR).
+
+    For :func:`run_positive_control` and :func:`positive_worlds`, as ``experiment`` runs it by default.
+    """
+    return {
+        "start": span["start"],
+        "days": CHEAP_DAYS,
+        "seed": span["seed"],
+        "error": parse_error(CHEAP_ERROR),
+        "travel_error": span.get("travel_error"),
+    }
+
+
+def erring_policy(engine: RoutingEngine, error: DispatchError, *, seed: int) -> ErringPolicy | FastestPolicy:
+    """The erring world's dispatcher: the fastest vehicle, but for the calls ``error`` strikes."""
+    return ErringPolicy(engine, error, seed=seed) if error.share > 0 else FastestPolicy(engine)
+
+
+def positive_worlds(
+    engine: RoutingEngine,
+    *,
+    start: date,
+    days: int,
+    seed: int,
+    error: DispatchError,
+    travel_error: str | None = None,
+    keep: Path | None = None,
+) -> tuple[Dataset, Dataset]:
+    """The erring and the truly fastest world's records, each simulated once and kept in ``keep``."""
+
+    def world(policy: Any, delay_s: float, name: str) -> Dataset:
+        def make() -> SyntheticWorld:
+            return generate_world(
+                engine,
+                start=start,
+                days=days,
+                seed=seed,
+                policy=policy,
+                first_unit_any_type=True,
+                dispatch_delay_s=delay_s,
+                travel_error=travel_error,
+            )
+
+        span = {"start": start, "days": days, "seed": seed, "travel_error": travel_error}
+        return kept_world(keep, {"world": name, **span}, make).data
+
+    erring = world(erring_policy(engine, error, seed=seed), error.delay_s, f"positive-control erring {error}")
+    return erring, world(FastestPolicy(engine), 0.0, "positive-control fastest")
+
+
 def run_positive_control(
     engine: RoutingEngine,
     *,
@@ -194,26 +252,10 @@ def run_positive_control(
     DataError
         When the days hold no Category A call.
     """
-
-    def world(policy: Any, delay_s: float, name: str) -> Dataset:
-        def make() -> SyntheticWorld:
-            return generate_world(
-                engine,
-                start=start,
-                days=days,
-                seed=seed,
-                policy=policy,
-                first_unit_any_type=True,
-                dispatch_delay_s=delay_s,
-                travel_error=travel_error,
-            )
-
-        span = {"start": start, "days": days, "seed": seed, "travel_error": travel_error}
-        return kept_world(keep, {"world": name, **span}, make).data
-
-    policy = ErringPolicy(engine, error, seed=seed) if error.share > 0 else FastestPolicy(engine)
-    erring = world(policy, error.delay_s, f"positive-control erring {error}")
-    fastest = world(FastestPolicy(engine), 0.0, "positive-control fastest")
+    policy = erring_policy(engine, error, seed=seed)
+    erring, fastest = positive_worlds(
+        engine, start=start, days=days, seed=seed, error=error, travel_error=travel_error, keep=keep
+    )
     ids = category_a_ids(erring)
     if not ids:
         msg = f"{start} + {days} days: no Category A call to compare"

@@ -8,9 +8,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from core.io import bundled_demo_path, read_dataset
+from bluelight.beside import spare_core
+from core.io import bundled_demo_path, open_engine, read_dataset
 from core.records.calibration import waiting_calls_by_hour
 from core.records.kpis import response_times, summarise
+from core.simulation.synth import generated_span
+from core.simulation.synth.kept import is_kept
+from core.study.negative_control import control_key, control_of
+from core.study.positive_control import cheap_of, positive_worlds
 from tests.cli.runner import run
 from tests.conftest import DATA
 
@@ -28,6 +33,31 @@ def test_generate_validate_and_report(tmp_path: Path) -> None:
     code, stdout, _ = run("calibrate-report", "--data", out)
     assert code == 0
     assert "Category A within 8 min" in stdout and "65.0%" in stdout and "responses per incident" in stdout
+
+
+@pytest.mark.skipif(not spare_core(), reason="the control worlds are made beside only with a second core")
+def test_generate_makes_the_control_worlds_beside_the_data_set(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The worlds experiment's controls read, kept under the very keys they look for: none is simulated again."""
+    worlds = tmp_path / "worlds"
+    monkeypatch.setenv("BLUELIGHT_WORLDS", str(worlds))
+    day = ("generate", "--start", "2016-01-05", "--days", "1", "--seed", "3")
+    code, stdout, stderr = run(*day, "--out", tmp_path / "day")
+    assert code == 0, stderr
+    assert f"control worlds: simulated beside it and kept in {worlds}" in stdout
+    kept = sorted(worlds.iterdir())
+    assert len(kept) == 3  # the negative control's world, the positive control's pair
+    ds, engine = read_dataset(tmp_path / "day"), open_engine()
+    span = generated_span(ds)
+    assert is_kept(worlds, control_key(span)) and control_of(ds, engine, keep=worlds).kept
+    positive_worlds(engine, **cheap_of(span), keep=worlds)  # read back, not made again
+    assert sorted(worlds.iterdir()) == kept
+    code, stdout, stderr = run(*day, "--out", tmp_path / "again")
+    assert code == 0 and f"control worlds: kept already in {worlds}" in stdout, stderr
+    code, stdout, stderr = run(*day, "--seed", "4", "--out", tmp_path / "other", "--no-controls")
+    assert code == 0 and "control worlds: not made (--no-controls)" in stdout, stderr
+    assert sorted(worlds.iterdir()) == kept
 
 
 def test_generate_needs_start_and_days_together(tmp_path: Path) -> None:

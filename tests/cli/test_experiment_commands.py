@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
+from bluelight.beside import spare_core
 from core.closed_loop.comparison import KPIS
 from core.io import bundled_demo_path, read_dataset, write_dataset
 from core.records.categories import CATEGORY_A
@@ -232,7 +233,8 @@ def test_a_synthetic_experiment_shows_the_methods_bias_on_the_same_calls(
     args = ("experiment", "--condition", "1W-1C", "--sample", "40", "--seed", "4", "--oracle")
     code, stdout, stderr = run(*args, "--out", out)
     assert code == 0, stderr
-    assert f"control world: simulated and kept in {worlds}" in stdout
+    beside = "beside the evaluation, on a second core, " if spare_core() else ""  # bluelight.ahead
+    assert f"control world: simulated {beside}and kept in {worlds}" in stdout
     summary = json.loads((out / "summary.json").read_text())
     # run again, the control worlds are read back, and every figure is the same
     code, again, stderr = run(*args, "--out", tmp_path / "again")

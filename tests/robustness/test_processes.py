@@ -100,6 +100,41 @@ def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tm
             time.sleep(0.1)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
+def test_the_control_worlds_beside_generate_do_not_outlive_a_kill_9_of_it(tmp_path: Path) -> None:
+    """``generate``'s process beside it (bluelight.beside) stops when ``generate`` is killed, half a world kept none."""
+    env = {**os.environ, "BLUELIGHT_WORLDS": str(tmp_path / "worlds")}
+    cmd = [
+        sys.executable,
+        "-m",
+        "bluelight",
+        "generate",
+        "--start",
+        "2016-01-04",
+        "--days",
+        "7",
+        "--out",
+        "week",
+    ]
+    with subprocess.Popen(cmd, stderr=subprocess.DEVNULL, cwd=tmp_path, env=env) as proc:
+        deadline, beside = time.monotonic() + 60, []
+        while not beside:  # the process beside, not multiprocessing's resource tracker
+            assert time.monotonic() < deadline and proc.poll() is None
+            beside = [
+                c for c in _children(proc.pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()
+            ]
+            time.sleep(0.1)
+        time.sleep(3)  # into its simulation
+        children = _children(proc.pid)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(c) for c in children):
+            assert time.monotonic() < deadline, [c for c in children if _alive(c)]
+            time.sleep(0.1)
+    assert not list((tmp_path / "worlds").glob("*/truth.json"))  # nothing half made is taken for a world
+
+
 def test_serve_on_a_busy_port_says_so_before_starting_and_that_an_open_host_needs_a_sign_in() -> None:
     import socket
 

@@ -50,6 +50,7 @@ __all__ = [
     "generate_world",
     "generated_span",
     "regenerate",
+    "span_of",
     "truth_of",
 ]
 
@@ -389,9 +390,24 @@ def generated_span(ds: Dataset) -> dict[str, Any]:
     except ValueError as err:
         msg = f"{ds.meta.label}: dataset.json's start {extra['start']!r} or days {extra['days']!r} is unreadable"
         raise DataError(msg) from err
-    scenario = str(extra["scenario"]) if extra.get("scenario") else None
-    span = {"start": start, "days": days, "seed": int(ds.meta.seed), "scenario": scenario}
-    return span | ({"travel_error": str(extra["travel_error"])} if extra.get("travel_error") else {})
+    return span_of(
+        start=start,
+        days=days,
+        seed=int(ds.meta.seed),
+        scenario=str(extra["scenario"]) if extra.get("scenario") else None,
+        travel_error=str(extra["travel_error"]) if extra.get("travel_error") else None,
+    )
+
+
+def span_of(
+    *, start: date, days: int, seed: int, scenario: str | None = None, travel_error: str | None = None
+) -> dict[str, Any]:
+    """What :func:`generated_span` reads back from a data set generated with these arguments.
+
+    Known before the data set is: the worlds kept under it can be made beside it (:mod:`core.study.ahead`).
+    """
+    span = {"start": start, "days": days, "seed": seed, "scenario": scenario}
+    return span | ({"travel_error": travel_error} if travel_error else {})
 
 
 def regenerate(ds: Dataset, engine: RoutingEngine, **kwargs: Any) -> SyntheticWorld:

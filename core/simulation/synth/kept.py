@@ -34,7 +34,15 @@ from core.records.incidents import Dataset
 from core.simulation.synth.generate import SyntheticWorld
 from core.simulation.true_positions import TruePositions
 
-__all__ = ["KEPT_FORMAT", "RecordedWorld", "code_digest", "kept_world", "world_key", "worlds_folder"]
+__all__ = [
+    "KEPT_FORMAT",
+    "RecordedWorld",
+    "code_digest",
+    "is_kept",
+    "kept_world",
+    "world_key",
+    "worlds_folder",
+]
 
 KEPT_FORMAT = 1
 """The layout of a kept world's folder; a new one makes every world again."""
@@ -74,6 +82,11 @@ def world_key(**parts: Any) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:20]
 
 
+def is_kept(folder: Path | None, key: Mapping[str, Any]) -> bool:
+    """Whether the world of ``key`` is kept in ``folder`` (made by this code), so that reading it costs no run."""
+    return folder is not None and (folder / world_key(**key) / "truth.json").is_file()
+
+
 def kept_world(
     folder: Path | None, key: Mapping[str, Any], make: Callable[[], SyntheticWorld]
 ) -> RecordedWorld:
@@ -83,7 +96,7 @@ def kept_world(
     Writing fails quietly: a full disk costs the next run the simulation again, never this run its result.
     """
     where = None if folder is None else folder / world_key(**key)
-    if where is not None and (where / "truth.json").is_file():
+    if where is not None and is_kept(folder, key):
         try:
             return _read(where)
         except (BluelightError, OSError, ValueError, KeyError):

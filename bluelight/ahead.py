@@ -1,0 +1,45 @@
+"""The control worlds of a synthetic data set, made beside a command (:mod:`core.study.ahead` says why).
+
+``generate`` makes them while it simulates the data set; ``experiment`` while it evaluates, when no earlier run
+kept them. Either way on a second core, in a process of its own (:mod:`bluelight.beside`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+from bluelight.beside import Beside, beside, spare_core
+
+__all__ = ["make_control_worlds", "worlds_beside"]
+
+
+def worlds_beside(
+    stack: ExitStack, span: Mapping[str, Any], keep: Path | None, *, positive: bool = True
+) -> tuple[Beside | None, str]:
+    """Start making ``span``'s control worlds in ``keep``, stopped with ``stack``; else None and why not.
+
+    ``positive``: the positive control's too (:func:`core.study.ahead.make_control_worlds`).
+    Not when there is nowhere to keep them, no second core, or they are kept already (the negative control's
+    world, that is: the positive control's day costs little).
+    """
+    from core.simulation.synth.kept import is_kept
+    from core.study.negative_control import control_key
+
+    if keep is None:
+        return None, "BLUELIGHT_WORLDS=off"
+    if not spare_core():
+        return None, "one core only"
+    if is_kept(keep, control_key(span)):
+        return None, f"kept already in {keep}"
+    return stack.enter_context(beside(make_control_worlds, dict(span), keep, positive)), ""
+
+
+def make_control_worlds(span: dict[str, Any], keep: Path, positive: bool) -> None:
+    """The control worlds of the data set made from ``span``, in ``keep`` (the process beside's work)."""
+    from core.io import open_engine
+    from core.study.ahead import make_control_worlds as make
+
+    make(open_engine(), span, keep, positive=positive)
