@@ -204,12 +204,7 @@ def experiment(
             "synthetic": ds.meta.synthetic,
             "condition": condition,
             "engine": engine,
-            "mechanism": mechanism,
-            "weights": w,
-            "area_km2": area_km2,
-            "idle_model": idle_model,
-            "estimator": estimator,
-            "neighbourhood": neighbourhood,
+            **{k: v for k, v in options.items() if k != "profile"},
             "seed": seed,
             **result.figures(),
         }

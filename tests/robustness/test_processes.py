@@ -71,6 +71,16 @@ def _alive(pid: int) -> bool:
     return state != "Z"  # a zombie has exited; only its parent's reaper is missing
 
 
+def _kill_9_leaves_none(proc: subprocess.Popen[str] | subprocess.Popen[bytes], children: list[int]) -> None:
+    """``kill -9`` of ``proc``; then none of ``children`` may be alive 10 s later."""
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(c) for c in children):
+        assert time.monotonic() < deadline, [c for c in children if _alive(c)]
+        time.sleep(0.1)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
 @pytest.mark.parametrize(
     "command",
@@ -92,12 +102,7 @@ def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tm
             seen += proc.stderr.readline()
         children = _children(proc.pid)
         assert len(children) >= 2, children  # redis-server (or fakeredis in-process) and the worker
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        deadline = time.monotonic() + 10
-        while any(_alive(c) for c in children):
-            assert time.monotonic() < deadline, [c for c in children if _alive(c)]
-            time.sleep(0.1)
+        _kill_9_leaves_none(proc, children)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
@@ -126,12 +131,7 @@ def test_the_control_worlds_beside_generate_do_not_outlive_a_kill_9_of_it(tmp_pa
             time.sleep(0.1)
         time.sleep(3)  # into its simulation
         children = _children(proc.pid)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        deadline = time.monotonic() + 10
-        while any(_alive(c) for c in children):
-            assert time.monotonic() < deadline, [c for c in children if _alive(c)]
-            time.sleep(0.1)
+        _kill_9_leaves_none(proc, children)
     assert not list((tmp_path / "worlds").glob("*/truth.json"))  # nothing half made is taken for a world
 
 
