@@ -13,28 +13,33 @@ from typing import Any
 
 from bluelight.beside import Beside, beside, spare_core
 
-__all__ = ["make_control_worlds", "worlds_beside"]
+__all__ = ["make_control_worlds", "not_made", "worlds_beside"]
 
 
 def worlds_beside(
     stack: ExitStack, span: Mapping[str, Any], keep: Path | None, *, positive: bool = True
 ) -> tuple[Beside | None, str]:
-    """Start making ``span``'s control worlds in ``keep``, stopped with ``stack``; else None and why not.
+    """Start making ``span``'s control worlds in ``keep``, stopped with ``stack``; else None and what became of them.
 
-    ``positive``: the positive control's too (:func:`core.study.ahead.make_control_worlds`).
     Not when there is nowhere to keep them, no second core, or they are kept already (the negative control's
-    world, that is: the positive control's day costs little).
+    world, that is: the positive control's day costs little). ``positive``: the positive control's too
+    (:func:`core.study.ahead.make_control_worlds`).
     """
     from core.simulation.synth.kept import is_kept
     from core.study.negative_control import control_key
 
     if keep is None:
-        return None, "BLUELIGHT_WORLDS=off"
+        return None, not_made("BLUELIGHT_WORLDS=off")
     if not spare_core():
-        return None, "one core only"
+        return None, not_made("one core only")
     if is_kept(keep, control_key(span)):
         return None, f"kept already in {keep}"
     return stack.enter_context(beside(make_control_worlds, dict(span), keep, positive)), ""
+
+
+def not_made(why: str) -> str:
+    """What became of control worlds that were not made ahead."""
+    return f"not made ({why}); the first experiment with its controls on this data set simulates them"
 
 
 def make_control_worlds(span: dict[str, Any], keep: Path, positive: bool) -> None:

@@ -83,7 +83,7 @@ def generate(
     """Generate a synthetic London data set (SYNTHETIC, calibrated to published 2016 figures)."""
     from datetime import date
 
-    from bluelight.ahead import worlds_beside
+    from bluelight.ahead import not_made, worlds_beside
     from core.errors import ConfigError
     from core.io import open_engine
     from core.io.dataset import write_dataset
@@ -116,7 +116,7 @@ def generate(
     span = span_of(start=first, days=n_days, seed=seed, scenario=scenario, travel_error=travel_error)
     keep = worlds_folder()
     with ExitStack() as stack:
-        twin, why = worlds_beside(stack, span, keep) if controls else (None, "--no-controls")
+        twin, fate = worlds_beside(stack, span, keep) if controls else (None, not_made("--no-controls"))
         engine = open_engine()
         expected = int(config.demand.incidents_per_day * config.demand.factor * n_days)
         with click.progressbar(length=expected, label=f"simulating {n_days} days", file=sys.stderr) as bar:
@@ -128,17 +128,12 @@ def generate(
         )
         if twin is not None:
             click.echo("control worlds: finishing beside it ...", err=True)
-            why = "" if twin.wait() else "their process failed: its error is above"
-    if not why:
-        click.echo(
-            f"control worlds: simulated beside it and kept in {keep}; experiment's controls read them back"
-        )
-    elif why.startswith("kept already"):
-        click.echo(f"control worlds: {why}")
-    else:
-        click.echo(
-            f"control worlds: not made ({why}); the first experiment with its controls on it simulates them"
-        )
+            fate = (
+                f"simulated beside it and kept in {keep}; experiment's controls read them back"
+                if twin.wait()
+                else not_made("their process failed: its error is above")
+            )
+    click.echo(f"control worlds: {fate}")
 
 
 def _folder(positional: Path | None, option: Path | None, *, required: bool) -> Path | None:

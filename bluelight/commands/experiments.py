@@ -5,7 +5,7 @@ from __future__ import annotations
 from contextlib import ExitStack
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -27,6 +27,9 @@ from bluelight.options import (
 )
 from core.dispatch.mechanisms import ONE_CALL_MECHANISMS, ONE_CALL_NOTE
 from core.study.experiments import CONDITIONS
+
+if TYPE_CHECKING:
+    from bluelight.beside import Beside
 
 
 @click.command()
@@ -294,7 +297,7 @@ def _over_seeds(
     click.echo(f"wrote {out / 'seeds.csv'}, {out / 'summary.json'}")
 
 
-def _worlds_beside(stack: ExitStack, ds: Any) -> Any:
+def _worlds_beside(stack: ExitStack, ds: Any) -> Beside | None:
     """The negative control's world made beside the evaluation, on a second core (:mod:`bluelight.ahead`).
 
     Only for Bluelight's own synthetic data whose control world no run kept yet (else None). The positive
