@@ -29,6 +29,9 @@ from core.simulation.synth import generate_dataset
 from results import write_result
 from speed_probe import probe_s
 
+OWN_PYTHON = "the simulation's own Python (events, stack, dispatch)"
+"""The profile's part that routing, snapping and distances made free would leave: what bounds the year's time."""
+
 
 def _tottime(stats: pstats.Stats, match: str) -> float:
     """Own seconds of every function whose name contains ``match`` (the routing engine's compiled queries)."""
@@ -54,7 +57,7 @@ def breakdown(engine: RoutingEngine, days: int) -> dict[str, float]:
         "snapping positions to the road": _cumulative(stats, "core/routing/network.py", "_nearest_each"),
         "straight-line distances (haversine)": _cumulative(stats, "core/coords.py", "haversine_m"),
     }
-    parts["the simulation's own Python (events, stack, dispatch)"] = simulation - sum(parts.values())
+    parts[OWN_PYTHON] = simulation - sum(parts.values())
     parts["calls, fleet and record tables (before and after)"] = total - simulation
     parts["total"] = total
     return parts
@@ -84,10 +87,11 @@ def main() -> None:
     n = len(ds.incidents)
     print(f"bench_generate: {days} days from {start}, seed {args.seed}, written to {out}")
     print(f"  engine load            {t1 - t0:8.1f} s")
+    full_year = days >= 365
+    verdict = ("met" if t2 - t1 <= 150 else "MISSED") if full_year else "not judged (not a whole year)"
     print(
         f"  generate (simulate)    {t2 - t1:8.1f} s   {n:,} incidents, {len(ds.responses):,} responses, "
-        f"{n / (t2 - t1):,.0f} incidents/s   target (full year) <= 150 s: "
-        f"{'met' if days < 365 or t2 - t1 <= 150 else 'MISSED'}"
+        f"{n / (t2 - t1):,.0f} incidents/s   target (full year) <= 150 s: {verdict}"
     )
     print(f"  write Parquet          {t3 - t2:8.1f} s")
     print(f"  read + validate        {t4 - t3:8.1f} s   ({len(back.incidents):,} incidents back, 0 problems)")
@@ -95,7 +99,6 @@ def main() -> None:
     print(f"  peak memory            {peak:8.0f} MB")
     probe = probe_s()
     print(f"  speed probe            {probe:8.2f} s   (bench/speed_probe.py; lower is faster)")
-    full_year = days >= 365
     parts = breakdown(engine, args.profile_days) if args.profile_days else {}
     if parts:
         print(
@@ -103,6 +106,15 @@ def main() -> None:
         )
         for label, seconds in parts.items():
             print(f"    {label:54s} {seconds:7.2f} s {seconds / parts['total']:6.1%}")
+        own = parts[OWN_PYTHON] / parts["total"] * (t2 - t1)
+        print(
+            f"  the simulation's own Python alone, at that share of this run's {t2 - t1:.0f} s: {own:.0f} s"
+            + (
+                f" ({'within' if own <= 150 else 'more than'} the year's 150 s by itself)"
+                if full_year
+                else ""
+            )
+        )
     write_result(
         "generate",
         "The synthetic world: generating a span in one process (simulation included)",

@@ -57,6 +57,7 @@ __all__ = [
     "MAX_PLAIN_CHUNK_SIZE",
     "PLAIN_CHUNK_SIZE",
     "PLAIN_JOBS",
+    "SPANS_SHARED_BY",
     "SPAN_DAYS",
     "STRANDED_S",
     "RedisUnavailable",
@@ -94,9 +95,12 @@ MAX_PLAIN_CHUNK_SIZE = 10_000
 """The most calls per job without details: a few seconds of work (results are stored every
 :data:`workers.jobs.BATCH_CALLS` calls as it goes)."""
 SPAN_DAYS = 28
-"""Days of calls per job of a run submitted with its call times (:func:`submit_calls`): each job's worker reads a
-margin of record on each side of its span (a day or two, :mod:`core.study.span`), so a year in 13 spans reads
-about an eighth more than the year; in spans of a fortnight, a quarter more."""
+"""Days of calls per job of a run submitted with its call times (:func:`submit_calls`), about: each job's worker
+reads a margin of record on each side of its span (a day or two, :mod:`core.study.span`), so a year in 12 spans
+reads about an eighth more than the year; in spans of a fortnight, a quarter more."""
+SPANS_SHARED_BY = 4
+"""A run of more spans than this has a multiple of this many, so that 1, 2 or 4 workers share them evenly: a year
+in 13 spans of four weeks left one of 2 workers a seventh span while the other stood idle; in 12, each has 6."""
 JOB_TIMEOUT_S = 600
 """Longest a chunk may run, seconds."""
 RESULT_TTL_S = 7 * 24 * 3600
@@ -231,9 +235,10 @@ def submit_calls(
 def _by_span(
     incident_ids: list[str], call_times: Sequence[pd.Timestamp]
 ) -> tuple[list[str], list[list[str]], list[list[str]]]:
-    """The calls in time order, cut into spans of about :data:`SPAN_DAYS` days (as many calls each).
+    """The calls in time order, cut into spans of about :data:`SPAN_DAYS` days, as many calls each.
 
-    Returns the ordered ids, the chunks, and each chunk's first and last call times (ISO 8601).
+    A multiple of :data:`SPANS_SHARED_BY` spans when more. Returns the ordered ids, the chunks, and each
+    chunk's first and last call times (ISO 8601).
     """
     if len(call_times) != len(incident_ids):
         msg = f"{len(call_times)} call times for {len(incident_ids)} calls"
@@ -242,7 +247,10 @@ def _by_span(
     order = np.argsort(times.asi8, kind="stable")
     ids, times = [incident_ids[k] for k in order], times[order]
     days = (times[-1] - times[0]) / pd.Timedelta(days=1) if len(times) else 0.0
-    n_jobs = max(1, min(len(ids), round(days / SPAN_DAYS)))
+    n_jobs = round(days / SPAN_DAYS)
+    if n_jobs > SPANS_SHARED_BY:
+        n_jobs = SPANS_SHARED_BY * round(n_jobs / SPANS_SHARED_BY)
+    n_jobs = max(1, min(len(ids), n_jobs))
     cuts = [
         (a, b)
         for a, b in itertools.pairwise(np.linspace(0, len(ids), n_jobs + 1).round().astype(int))

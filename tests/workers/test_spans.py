@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pandas as pd
@@ -20,7 +21,7 @@ from core.study.evaluation import CallEvaluator
 from core.study.span import known
 from workers.embedded import spawn_workers
 from workers.queue import submit_calls, wait
-from workers.results import read_results
+from workers.results import key, read_results
 
 
 @pytest.mark.slow
@@ -68,3 +69,17 @@ def test_call_times_must_match_the_calls(conn: Redis) -> None:
             label="bad",
             call_times=[pd.Timestamp("2016-01-01", tz="UTC")] * 2,
         )
+
+
+@pytest.mark.parametrize(("days", "spans"), [(366, 12), (730, 24), (140, 4), (84, 3)])
+def test_a_long_run_has_spans_that_two_or_four_workers_share_evenly(
+    conn: Redis, days: int, spans: int
+) -> None:
+    """13 spans of four weeks for a year left one of 2 workers a seventh span while the other stood idle."""
+    start = pd.Timestamp("2016-01-01", tz="UTC")
+    times = [start + pd.Timedelta(hours=6 * k) for k in range(4 * days)]
+    ids = [f"c{k}" for k in range(len(times))]
+    run = submit_calls(conn, dataset="x", incident_ids=ids, label="year", call_times=times)
+    assert len(run.job_ids) == spans
+    sizes = [len(json.loads(c)) for c in conn.hgetall(key(run.run_id, "chunks")).values()]
+    assert sum(sizes) == len(ids) and max(sizes) - min(sizes) <= 1
