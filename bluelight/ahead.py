@@ -11,9 +11,18 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
-from bluelight.beside import Beside, beside, spare_core
+from bluelight.beside import Beside, beside, free_memory_mb, spare_core
 
-__all__ = ["make_control_worlds", "not_made", "worlds_beside"]
+__all__ = ["make_control_worlds", "not_made", "world_mb", "worlds_beside"]
+
+
+def world_mb(days: int) -> float:
+    """About the most memory a process simulating ``days`` days holds, MB: 420 plus 5.3 a day.
+
+    Fitted to what was measured: 575 MB for a month and 2.36 GB for the year (the peak of ``generate`` and of the
+    process beside it, 25 Dec 2026).
+    """
+    return 420 + 5.3 * days
 
 
 def worlds_beside(
@@ -22,8 +31,8 @@ def worlds_beside(
     """Start making ``span``'s control worlds in ``keep``, stopped with ``stack``; else None and what became of them.
 
     Not when there is nowhere to keep them, no second core, or they are kept already (the negative control's
-    world, that is: the positive control's day costs little). ``positive``: the positive control's too
-    (:func:`core.study.ahead.make_control_worlds`).
+    world, that is: the positive control's day costs little), nor when the command and they would not fit in the
+    memory free at once. ``positive``: the positive control's too (:func:`core.study.ahead.make_control_worlds`).
     """
     from core.simulation.synth.kept import is_kept
     from core.study.negative_control import control_key
@@ -34,6 +43,11 @@ def worlds_beside(
         return None, not_made("one core only")
     if is_kept(keep, control_key(span)):
         return None, f"kept already in {keep}"
+    need, free = 2 * world_mb(int(span["days"])), free_memory_mb()
+    if free is not None and free < need:  # both processes at once, not one after the other: swapping is worse
+        return None, not_made(
+            f"{free / 1024:.1f} GB of memory free, and both at once need about {need / 1024:.1f} GB"
+        )
     return stack.enter_context(beside(make_control_worlds, dict(span), keep, positive)), ""
 
 

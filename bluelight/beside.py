@@ -18,7 +18,7 @@ from typing import Any
 
 from workers.embedded import die_with_parent
 
-__all__ = ["Beside", "beside", "spare_core"]
+__all__ = ["Beside", "beside", "free_memory_mb", "spare_core"]
 
 
 def spare_core() -> bool:
@@ -26,6 +26,16 @@ def spare_core() -> bool:
     return (
         len(os.sched_getaffinity(0)) >= 2 if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1) >= 2
     )
+
+
+def free_memory_mb() -> float | None:
+    """Memory the system can give without swapping (Linux's MemAvailable), in MB; None where it does not say."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            line = next(line for line in meminfo if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration):
+        return None
+    return int(line.split()[1]) / 1024
 
 
 class Beside:

@@ -60,6 +60,22 @@ def test_generate_makes_the_control_worlds_beside_the_data_set(
     assert sorted(worlds.iterdir()) == kept
 
 
+@pytest.mark.skipif(not spare_core(), reason="the control worlds are made beside only with a second core")
+def test_generate_leaves_the_control_worlds_out_when_memory_is_short(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two processes that swap are slower than one after the other: the first experiment makes the worlds then."""
+    import bluelight.ahead
+
+    worlds = tmp_path / "worlds"
+    monkeypatch.setenv("BLUELIGHT_WORLDS", str(worlds))
+    monkeypatch.setattr(bluelight.ahead, "free_memory_mb", lambda: 600.0)
+    code, stdout, stderr = run("generate", "--start", "2016-01-05", "--days", "1", "--out", tmp_path / "day")
+    assert code == 0, stderr
+    assert "control worlds: not made (0.6 GB of memory free, and both at once need about 0.8 GB)" in stdout
+    assert not worlds.exists() or not any(worlds.iterdir())
+
+
 def test_generate_needs_start_and_days_together(tmp_path: Path) -> None:
     code, _, stderr = run("generate", "--start", "2016-01-05", "--out", tmp_path / "x")
     assert code == 2 and "give --start and --days together" in stderr
