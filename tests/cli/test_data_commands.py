@@ -35,13 +35,22 @@ def test_generate_validate_and_report(tmp_path: Path) -> None:
     assert "Category A within 8 min" in stdout and "65.0%" in stdout and "responses per incident" in stdout
 
 
-@pytest.mark.skipif(not spare_core(), reason="the control worlds are made beside only with a second core")
-def test_generate_makes_the_control_worlds_beside_the_data_set(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+beside_only = pytest.mark.skipif(
+    not spare_core(), reason="the control worlds are made beside only with a second core"
+)
+
+
+@pytest.fixture
+def worlds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A worlds folder of the test's own (``BLUELIGHT_WORLDS``), not yet made."""
+    folder = tmp_path / "worlds"
+    monkeypatch.setenv("BLUELIGHT_WORLDS", str(folder))
+    return folder
+
+
+@beside_only
+def test_generate_makes_the_control_worlds_beside_the_data_set(tmp_path: Path, worlds: Path) -> None:
     """The worlds experiment's controls read, kept under the very keys they look for: none is simulated again."""
-    worlds = tmp_path / "worlds"
-    monkeypatch.setenv("BLUELIGHT_WORLDS", str(worlds))
     day = ("generate", "--start", "2016-01-05", "--days", "1", "--seed", "3")
     code, stdout, stderr = run(*day, "--out", tmp_path / "day")
     assert code == 0, stderr
@@ -60,15 +69,13 @@ def test_generate_makes_the_control_worlds_beside_the_data_set(
     assert sorted(worlds.iterdir()) == kept
 
 
-@pytest.mark.skipif(not spare_core(), reason="the control worlds are made beside only with a second core")
+@beside_only
 def test_generate_leaves_the_control_worlds_out_when_memory_is_short(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, worlds: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Two processes that swap are slower than one after the other: the first experiment makes the worlds then."""
     import bluelight.ahead
 
-    worlds = tmp_path / "worlds"
-    monkeypatch.setenv("BLUELIGHT_WORLDS", str(worlds))
     monkeypatch.setattr(bluelight.ahead, "free_memory_mb", lambda: 600.0)
     code, stdout, stderr = run("generate", "--start", "2016-01-05", "--days", "1", "--out", tmp_path / "day")
     assert code == 0, stderr
