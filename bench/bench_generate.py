@@ -107,13 +107,11 @@ def main() -> None:
         for label, seconds in parts.items():
             print(f"    {label:54s} {seconds:7.2f} s {seconds / parts['total']:6.1%}")
         own = parts[OWN_PYTHON] / parts["total"] * (t2 - t1)
+        against = (
+            f" ({'within' if own <= 150 else 'more than'} the year's 150 s by itself)" if full_year else ""
+        )
         print(
-            f"  the simulation's own Python alone, at that share of this run's {t2 - t1:.0f} s: {own:.0f} s"
-            + (
-                f" ({'within' if own <= 150 else 'more than'} the year's 150 s by itself)"
-                if full_year
-                else ""
-            )
+            f"  the simulation's own Python alone, at that share of this run's {t2 - t1:.0f} s: {own:.0f} s{against}"
         )
     write_result(
         "generate",

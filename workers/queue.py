@@ -97,7 +97,7 @@ MAX_PLAIN_CHUNK_SIZE = 10_000
 SPAN_DAYS = 28
 """Days of calls per job of a run submitted with its call times (:func:`submit_calls`), about: each job's worker
 reads a margin of record on each side of its span (a day or two, :mod:`core.study.span`), so a year in 12 spans
-reads about an eighth more than the year; in spans of a fortnight, a quarter more."""
+reads about a tenth more than the year; in spans of a fortnight, a quarter more."""
 SPANS_SHARED_BY = 4
 """A run of more spans than this has a multiple of this many, so that 1, 2 or 4 workers share them evenly: a year
 in 13 spans of four weeks left one of 2 workers a seventh span while the other stood idle; in 12, each has 6."""
@@ -247,10 +247,7 @@ def _by_span(
     order = np.argsort(times.asi8, kind="stable")
     ids, times = [incident_ids[k] for k in order], times[order]
     days = (times[-1] - times[0]) / pd.Timedelta(days=1) if len(times) else 0.0
-    n_jobs = round(days / SPAN_DAYS)
-    if n_jobs > SPANS_SHARED_BY:
-        n_jobs = SPANS_SHARED_BY * round(n_jobs / SPANS_SHARED_BY)
-    n_jobs = max(1, min(len(ids), n_jobs))
+    n_jobs = max(1, min(len(ids), _shared_evenly(round(days / SPAN_DAYS))))
     cuts = [
         (a, b)
         for a, b in itertools.pairwise(np.linspace(0, len(ids), n_jobs + 1).round().astype(int))
@@ -259,6 +256,11 @@ def _by_span(
     chunks = [ids[a:b] for a, b in cuts]
     spans = [[times[a].isoformat(), times[b - 1].isoformat()] for a, b in cuts]
     return ids, chunks, spans
+
+
+def _shared_evenly(n_spans: int) -> int:
+    """``n_spans``, or the nearest multiple of :data:`SPANS_SHARED_BY` when more than that."""
+    return n_spans if n_spans <= SPANS_SHARED_BY else SPANS_SHARED_BY * round(n_spans / SPANS_SHARED_BY)
 
 
 def chunk_size_for(n_calls: int, *, detail: bool = False) -> int:
