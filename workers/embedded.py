@@ -155,6 +155,7 @@ def _own_redis_server(
             stderr=subprocess.DEVNULL,
             preexec_fn=die_with_parent(),
             pass_fds=keep_fds,
+            start_new_session=True,  # a terminal's Ctrl-C is for us: we stop the server last, after our workers
         )
         try:
             _wait_for(url, alive=proc)

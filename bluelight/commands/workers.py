@@ -236,11 +236,12 @@ def serve(
                 click.echo(f"embedded Redis at {redis_url} with {n} worker(s), {kept}", err=True)
             app = create_app(settings, conn=connect(redis_url), redis_url=redis_url, ds=ds)
             click.echo(f"Bluelight on http://{host}:{port}/ serving {ds.meta.label}; Ctrl-C stops", err=True)
-            app.run(host=host, port=port, debug=False)
+            app.run(host=host, port=port, debug=False)  # returns on Ctrl-C: the web server catches it
     except KeyboardInterrupt:
-        click.echo("stopped", err=True)
+        pass  # SIGTERM (``stop``), or Ctrl-C before the web server runs
     finally:
         signal.signal(signal.SIGTERM, previous)
+    click.echo("stopped", err=True)  # the workers and the embedded Redis too
 
 
 def state_folder(state: str | None) -> Path | None:

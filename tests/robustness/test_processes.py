@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -180,6 +181,40 @@ def test_serve_stops_with_a_message_when_its_embedded_redis_dies(tmp_path: Path)
         assert proc.wait(timeout=15) is not None
         rest = proc.stderr.read()
     assert "the embedded Redis stopped unexpectedly" in rest and "Traceback" not in rest
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_serve_and_everything_it_started_without_a_false_alarm(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C signals the whole foreground group: the embedded Redis must not take it as its own stop
+    and have ``serve`` report it died (and lost every result) while serve was stopping it anyway."""
+    port = free_port()
+    cmd = [sys.executable, "-m", "bluelight", "serve", "--workers", "1", "--port", str(port)]
+    cmd += ["--tiles", "off", "--state", str(tmp_path / "state")]
+    with subprocess.Popen(
+        cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path, start_new_session=True
+    ) as proc:
+        assert proc.stderr is not None
+        deadline, seen = time.monotonic() + 60, ""
+        while "Bluelight on http" not in seen:
+            assert time.monotonic() < deadline and proc.poll() is None, seen
+            seen += proc.stderr.readline()
+        while True:  # serving pages, its workers up
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline and proc.poll() is None
+                time.sleep(0.2)
+        time.sleep(2)
+        children = _children(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the shell's job is its own process group
+        assert proc.wait(timeout=30) is not None
+        rest = proc.stderr.read()
+    assert "stopped" in rest and "unexpectedly" not in rest and "Traceback" not in rest, rest
+    deadline = time.monotonic() + 10
+    while any(_alive(c) for c in children):
+        assert time.monotonic() < deadline, [c for c in children if _alive(c)]
+        time.sleep(0.1)
 
 
 def test_an_idle_workers_stop_is_not_lost_in_code_that_catches_every_error() -> None:
