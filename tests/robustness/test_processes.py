@@ -76,10 +76,25 @@ def _kill_9_leaves_none(proc: subprocess.Popen[str] | subprocess.Popen[bytes], c
     """``kill -9`` of ``proc``; then none of ``children`` may be alive 10 s later."""
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    _none_alive_soon(children)
+
+
+def _none_alive_soon(children: list[int]) -> None:
+    """None of ``children`` may be alive 10 s from now."""
     deadline = time.monotonic() + 10
     while any(_alive(c) for c in children):
         assert time.monotonic() < deadline, [c for c in children if _alive(c)]
         time.sleep(0.1)
+
+
+def _stderr_until(proc: subprocess.Popen[str], text: str) -> float:
+    """Read ``proc``'s stderr until ``text`` (within 60 s, while it runs); the deadline, for what waits next."""
+    assert proc.stderr is not None
+    deadline, seen = time.monotonic() + 60, ""
+    while text not in seen:
+        assert time.monotonic() < deadline and proc.poll() is None, seen
+        seen += proc.stderr.readline()
+    return deadline
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signals are Linux's")
@@ -96,11 +111,7 @@ def test_nothing_outlives_a_kill_9_of_its_embedded_parent(command: list[str], tm
     with subprocess.Popen(
         [sys.executable, "-m", "bluelight", *command], stderr=subprocess.PIPE, text=True, cwd=tmp_path
     ) as proc:
-        assert proc.stderr is not None
-        deadline, seen = time.monotonic() + 60, ""
-        while "embedded Redis at" not in seen:
-            assert time.monotonic() < deadline and proc.poll() is None, seen
-            seen += proc.stderr.readline()
+        _stderr_until(proc, "embedded Redis at")
         children = _children(proc.pid)
         assert len(children) >= 2, children  # redis-server (or fakeredis in-process) and the worker
         _kill_9_leaves_none(proc, children)
@@ -168,11 +179,7 @@ def test_serve_stops_with_a_message_when_its_embedded_redis_dies(tmp_path: Path)
         "off",
     ]
     with subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path) as proc:
-        assert proc.stderr is not None
-        deadline, seen = time.monotonic() + 60, ""
-        while "Bluelight on http" not in seen:
-            assert time.monotonic() < deadline and proc.poll() is None, seen
-            seen += proc.stderr.readline()
+        _stderr_until(proc, "Bluelight on http")
         redis = [c for c in _children(proc.pid) if "redis-server" in Path(f"/proc/{c}/cmdline").read_text()]
         if not redis:
             proc.terminate()
@@ -193,11 +200,7 @@ def test_ctrl_c_stops_serve_and_everything_it_started_without_a_false_alarm(tmp_
     with subprocess.Popen(
         cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path, start_new_session=True
     ) as proc:
-        assert proc.stderr is not None
-        deadline, seen = time.monotonic() + 60, ""
-        while "Bluelight on http" not in seen:
-            assert time.monotonic() < deadline and proc.poll() is None, seen
-            seen += proc.stderr.readline()
+        deadline = _stderr_until(proc, "Bluelight on http")
         while True:  # serving pages, its workers up
             try:
                 urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).close()
@@ -211,10 +214,7 @@ def test_ctrl_c_stops_serve_and_everything_it_started_without_a_false_alarm(tmp_
         assert proc.wait(timeout=30) is not None
         rest = proc.stderr.read()
     assert "stopped" in rest and "unexpectedly" not in rest and "Traceback" not in rest, rest
-    deadline = time.monotonic() + 10
-    while any(_alive(c) for c in children):
-        assert time.monotonic() < deadline, [c for c in children if _alive(c)]
-        time.sleep(0.1)
+    _none_alive_soon(children)
 
 
 def test_an_idle_workers_stop_is_not_lost_in_code_that_catches_every_error() -> None:
