@@ -34,12 +34,10 @@ from core.records.incidents import Dataset
 from core.routing.engine import RoutingEngine
 from core.simulation.sweep import run_item
 from core.simulation.synth.kept import RecordedWorld, worlds_folder
-from core.study import experiments
 from core.study.call_detail import explain
 from core.study.calls import CallEvaluation, calls_table
-from core.study.evaluation import CallEvaluator
+from core.study.evaluation import ROWS_AT_ONCE, CallEvaluator
 from core.study.idle import DEFAULT_AREA_KM2, IdleFleet
-from core.study.negative_control import control_of, evaluate_control
 from core.study.span import Known, is_local, known, read_span
 from workers import live
 from workers.results import (
@@ -73,10 +71,11 @@ __all__ = [
 LEASE_EVERY = 10
 """Calls with details between renewals of a running job's lease (:data:`workers.results.LEASE_S`), each batch
 stored as it is done."""
-BATCH_CALLS = 5_000
+BATCH_CALLS = ROWS_AT_ONCE
 """The same for calls without details: evaluated together (:meth:`core.study.evaluation.CallEvaluator.evaluate_many`,
-1-3 s for 5,000 of the year) and stored at once, so a year's job of 4,396 calls is one batch. Batches of 500 cost
-a worker's share of the year 3% and 11% more CPU (two runs side by side, 61,500 calls)."""
+which builds this many rows at a time anyway) and stored at once, so a year's span of 36,600 calls is two batches.
+Batches of 5,000 cost 3% more CPU (one span of the year, four runs each in turn: 2.27 s against 2.20 s), and
+batches of 500 another 3-11%."""
 
 logger = logging.getLogger(__name__)
 
@@ -216,6 +215,9 @@ def _warm_for(run_id: str, dataset: str) -> _Warm:
 
 def benchmark_engines(run_id: str, dataset: str, journeys: int = 2000, seed: int = 0) -> dict[str, Any]:
     """The engine benchmark on this worker's data set, stored as the run's one result."""
+    # here, not at the top: it imports scipy.stats, which would add 0.4 s to every worker's start
+    from core.study import experiments
+
     warm = _warm_for(run_id, dataset)
     started = time.perf_counter()
     result = experiments.benchmark_engines(warm.ds, warm.engine, n=journeys, seed=seed)
@@ -306,6 +308,8 @@ def negative_control(
 
     Fails for good, saying why, on data that is not Bluelight's synthetic data.
     """
+    from core.study.negative_control import control_of, evaluate_control  # as in benchmark_engines
+
     warm = _warm_for(run_id, dataset)
     started = time.perf_counter()
     try:
@@ -337,6 +341,8 @@ def lfb_experiment(
 
     Only the bundled records are read: a job names no file (payloads carry ids and plain data).
     """
+    from core.study import experiments  # as in benchmark_engines
+
     warm = _warm_for(run_id, dataset)
     started = time.perf_counter()
     records = read_lfb_records(*bundled_lfb_paths())

@@ -92,8 +92,8 @@ PLAIN_JOBS = 100
 workers evenly: a year in 100 jobs instead of 880 of 500 calls saves 780 jobs' RQ and Redis overhead (about 11 ms
 each, bench/bench_workers.py)."""
 MAX_PLAIN_CHUNK_SIZE = 10_000
-"""The most calls per job without details: a few seconds of work (results are stored every
-:data:`workers.jobs.BATCH_CALLS` calls as it goes)."""
+"""The most calls per job without details: a few seconds of work, stored at once (a longer job, a span, stores
+every :data:`workers.jobs.BATCH_CALLS` calls as it goes)."""
 SPAN_DAYS = 28
 """Days of calls per job of a run submitted with its call times (:func:`submit_calls`), about: each job's worker
 reads a margin of record on each side of its span (a day or two, :mod:`core.study.span`), so a year in 12 spans

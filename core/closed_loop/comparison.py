@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from core.clock import LONDON_TZ
 from core.closed_loop.loop import LOWER_GROUPS, demand_surface, group_summaries
@@ -246,6 +245,9 @@ def _ci(x: Sequence[float]) -> tuple[float, float, float]:
     m = float(np.mean(x))
     if len(x) < 2:
         return m, float("nan"), float("nan")
+    # here, not at the top: every worker imports this module, and scipy.stats would add 0.4 s to its start
+    from scipy import stats
+
     half = float(stats.t.ppf(0.975, len(x) - 1) * np.std(x, ddof=1) / np.sqrt(len(x)))
     return m, m - half, m + half
 

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from core.arrays import FloatArray
 from core.errors import ConfigError
@@ -210,6 +209,9 @@ def distribution_scores(
     lo80, hi80, lo50, hi50, median = (_at_level(q, levels, a) for a in (0.1, 0.9, 0.25, 0.75, 0.5))
     pit = _cdf_at(q, levels, y)
     sample = _at_level(q, levels, np.random.default_rng(seed).random(len(y)))
+    # here, not at the top: every worker imports this module, and scipy.stats would add 0.4 s to its start
+    from scipy import stats
+
     return {
         "crps_s": float(crps.mean()),
         "median_mae_s": float(np.abs(median - y).mean()),
@@ -227,6 +229,8 @@ def point_scores(predicted_s: FloatArray, observed_s: FloatArray) -> dict[str, A
     p, y = np.asarray(predicted_s, dtype=float), np.asarray(observed_s, dtype=float)
     hit = p == y
     pit = np.where(y > p, 1.0, np.where(hit, 0.5, 0.0))
+    from scipy import stats  # as in distribution_scores
+
     return {
         "crps_s": float(np.abs(p - y).mean()),
         "coverage_80": float(hit.mean()),

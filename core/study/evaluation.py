@@ -69,7 +69,7 @@ from core.study.idle import (
     shift_bounds,
 )
 
-__all__ = ["ESTIMATORS", "LONDON_M", "NEIGHBOURHOODS", "CallEvaluator", "check_estimator"]
+__all__ = ["ESTIMATORS", "LONDON_M", "NEIGHBOURHOODS", "ROWS_AT_ONCE", "CallEvaluator", "check_estimator"]
 
 ESTIMATORS = ("corrected", "study")
 """Who the historical side is and when the auction is held (module docstring); ``study`` reproduces the study."""
