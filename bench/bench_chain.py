@@ -13,9 +13,11 @@ the hypervisor took during each stage), since it alone has changed these times b
 The one process evaluates what the workers do (the corrected estimator, London-wide bidders), and every call's
 result is checked to be the same both ways. The year through 2 workers, start-up included, is set beside the one
 process with its own imports, read and set-up included too (target: 1.6x), with the best speed-up the workers'
-start-up leaves: their first result's time plus half the one process's evaluation. The same calls go through a pool
-too (``bluelight worker --processes N``: one read and set-up, then N forked workers), with the memory of each way's
-workers at the end (proportional set size: pages shared by the pool's workers counted once).
+start-up leaves: their first result's time plus half the one process's evaluation, and the most the machine's two
+cores give at all, before and after (:func:`speed_probe.two_cores`: two probes at once against one). The same
+calls go through a pool too (``bluelight worker --processes N``: one read and set-up, then N forked workers), with
+the memory of each way's workers at the end (proportional set size: pages shared by the pool's workers counted
+once).
 
 Then (issue 36), unless ``--quick``: the controls' cost, ``experiment --condition 1M-nC --all`` on a generated
 January with its controls (the first run on a data set whose control worlds no run kept, the first after a
@@ -30,15 +32,15 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import resource
+import sys
 import tempfile
 import time
 from datetime import date, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from core.records.categories import CATEGORY_A
 from results import commit, write_result
-from speed_probe import Steal, probe_s
+from speed_probe import Steal, probe_s, two_cores
 
 START = date(2016, 1, 1)
 
@@ -68,7 +70,10 @@ are compared on the same work and their results checked equal."""
 
 def evaluate(data: Path) -> dict[str, Any]:
     """Stage 2: every Category A call in this process, from its imports and reading the data to the calls table."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    assert "core" not in sys.modules, (
+        "the one process's clock starts before its imports: none may be loaded yet"
+    )
     from core.io import open_engine, read_dataset
     from core.study.calls import calls_fingerprint
     from core.study.evaluation import CallEvaluator
@@ -82,6 +87,7 @@ def evaluate(data: Path) -> dict[str, Any]:
     return {
         "seconds": t2 - t1,
         "setup_s": t1 - t0,
+        "cpu_s": time.process_time() - cpu0,
         "n": len(calls),
         "peak_mb": _peak_mb(),
         "fingerprint": calls_fingerprint(calls),
@@ -145,7 +151,8 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
 
     with private_redis() as url:
         conn = connect(url)
-        t0 = time.perf_counter()
+        t0, cpu0, redis0 = time.perf_counter(), _cpu_s(resource.RUSAGE_CHILDREN), _redis_cpu_s(conn)
+        own0 = time.process_time()
         with spawn_workers(url, n_workers, data_dir=data, pool=pool) as procs:
             run = submit_calls(
                 conn,
@@ -159,7 +166,11 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
                 conn, run.run_id
             )
             seconds = time.perf_counter() - t0
+            own, redis_s = time.process_time() - own0, _redis_cpu_s(conn) - redis0
             memory = _pss_mb([p.pid for p in procs])
+        workers_s = (
+            _cpu_s(resource.RUSAGE_CHILDREN) - cpu0
+        )  # the workers', now that they have been waited for
         digest = _results_digest(read_results(conn, run.run_id))
     return {
         "seconds": seconds,
@@ -169,7 +180,19 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
         "first_s": first[0] if first else seconds,
         "jobs": len(run.job_ids),
         "digest": digest,
+        "cpu_s": workers_s + redis_s + own,
     }
+
+
+def _cpu_s(who: int) -> float:
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _redis_cpu_s(conn: Any) -> float:
+    """CPU seconds the Redis server has used since it started (its INFO's)."""
+    info = conn.info("cpu")
+    return float(info["used_cpu_user"]) + float(info["used_cpu_sys"])
 
 
 def controls(month: Path) -> dict[str, Any]:
@@ -222,6 +245,8 @@ def sweep() -> dict[str, Any]:
 
 
 def _category_a(ds: Any) -> list[str]:
+    from core.records.categories import CATEGORY_A
+
     inc = ds.incidents.sort_values("call_time", kind="stable")
     return inc.loc[inc["category"].isin([c.value for c in CATEGORY_A]), "incident_id"].astype(str).tolist()
 
@@ -246,7 +271,7 @@ def main() -> None:
     )
     ap.add_argument("--quick", action="store_true", help="leave out the controls' and the sweep's stages")
     args = ap.parse_args()
-    probe_before = probe_s()
+    probe_before, cores_before = probe_s(), two_cores()
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data or args.out or Path(tmp) / "data"
         gen = None if args.data else _in_child(generate, data, args.days, args.seed)
@@ -255,7 +280,7 @@ def main() -> None:
         pooled = _in_child(through_workers, data, args.workers, True)
         ctl = None if args.quick else _in_child(controls, Path(tmp) / "month")
         swept = None if args.quick else _in_child(sweep)
-    probe_after = probe_s()
+    probe_after, cores_after = probe_s(), two_cores()
     year = one["days"] >= 365
     span = (
         f"{args.data}: {one['label']}"
@@ -267,7 +292,7 @@ def main() -> None:
     )
     print(
         f"machine speed (bench/speed_probe.py, lower is faster): {probe_before:.2f} s before, "
-        f"{probe_after:.2f} s after"
+        f"{probe_after:.2f} s after; two cores at once did x{cores_before:.2f} and x{cores_after:.2f} the work of one"
     )
     rows = (
         [
@@ -303,9 +328,20 @@ def main() -> None:
     speedup = one["seconds"] / many["seconds"]
     one_s = one["seconds"] + one["setup_s"]
     with_setup = one_s / many["seconds"]
-    extra: list[dict[str, Any]] = []
+    extra: list[dict[str, Any]] = [
+        {
+            "what": "the one process's CPU time, from its imports to the calls table",
+            "measured": one["cpu_s"],
+            "unit": "s",
+        }
+    ]
     for what, m in ((f"{args.workers} workers'", many), (f"a pool of {args.workers} workers'", pooled)):
         extra += [
+            {
+                "what": f"{what} CPU time over the one process's (workers, Redis, submitting and waiting)",
+                "measured": m["cpu_s"] / one["cpu_s"],
+                "unit": "x",
+            },
             {
                 "what": f"{what} speed-up over one process, both with their start-up",
                 "measured": one_s / m["seconds"],
@@ -325,6 +361,11 @@ def main() -> None:
             },
         ]
     extra += [
+        {
+            "what": "the most two cores gave at all: two speed probes at once over one (the mean of before and after)",
+            "measured": (cores_before + cores_after) / 2,
+            "unit": "x",
+        },
         {
             "what": "best speed-up the workers' start-up leaves (first result + half the evaluation)",
             "measured": one_s / (many["first_s"] + one["seconds"] / 2),

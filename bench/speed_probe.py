@@ -11,21 +11,26 @@ machine's speed beside them. Two measures:
   best of three runs is reported: slower runs are the machine being slow, never the probe doing more.
 - :class:`Steal`, the share of the CPU time this machine's processes wanted while a stage ran that the hypervisor
   gave to others (stolen over stolen and used: an idle core steals nothing).
+- :func:`two_cores`, how much more work the machine's two cores do at once than one: the ceiling of any speed-up
+  from two workers. Two probes at once have taken from 1.0x to 1.5x as long as one alone here (2026-12-25), the
+  same hour, no steal counted: the second core is a share of the host's, not always a whole one.
 
     python bench/speed_probe.py
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.synchronize import Barrier
+from typing import TYPE_CHECKING
 
-import numpy as np
-import pandas as pd
+if TYPE_CHECKING:  # the probe's own modules are imported where it runs: a benchmark that imports this module
+    # times its stages from their own imports on (bench_chain's one process), which must not find them loaded
+    from core.routing.engine import RoutingEngine
 
-from core.io import open_engine
-from core.routing.engine import RoutingEngine
-
-__all__ = ["Steal", "probe_s"]
+__all__ = ["Steal", "probe_s", "two_cores"]
 
 SWEEPS = 4_000
 """Times 51 random nodes are put on the road and 50 of them routed to the other in one sweep (about 1.3 s in all)."""
@@ -34,6 +39,9 @@ STRINGS = 1_000_000
 
 
 def _work(engine: RoutingEngine, rng_seed: int = 0) -> float:
+    import numpy as np
+    import pandas as pd
+
     rng = np.random.default_rng(rng_seed)
     net, router = engine.net, engine.router("blue-light")
     nodes = rng.integers(0, len(net.node_lat), size=(SWEEPS, 51))
@@ -76,8 +84,42 @@ def _cpu_jiffies() -> tuple[int, int] | None:
 
 def probe_s(engine: RoutingEngine | None = None) -> float:
     """Seconds the fixed work takes here now: the best of three runs (lower is a faster machine)."""
+    from core.io import open_engine
+
     engine = engine or open_engine()
     return min(_work(engine) for _ in range(3))
+
+
+def two_cores(engine: RoutingEngine | None = None) -> float:
+    """The work two processes do at once over one's, now: 2 x one probe's time / two probes' at once (2.0: two
+    whole cores). Each its best of three rounds; a round at once ends when the slower of the two ends."""
+    alone = probe_s(engine)
+    barrier = mp.get_context("spawn").Barrier(2)
+    with ProcessPoolExecutor(
+        2, mp_context=mp.get_context("spawn"), initializer=_ready, initargs=(barrier,)
+    ) as pool:
+        together = min(max(pool.map(_at_once, range(2))) for _ in range(3))
+    return 2 * alone / together
+
+
+_BARRIER: Barrier | None = None
+"""In a process of :func:`two_cores`: where its round waits for the other process's."""
+
+
+def _ready(barrier: Barrier) -> None:
+    global _BARRIER
+    _BARRIER = barrier
+
+
+def _at_once(_: int) -> float:
+    """One run of the fixed work, started when the other process's starts (each task waits at the barrier, so the
+    two of a round run in the two processes)."""
+    from core.io import open_engine
+
+    engine = open_engine()
+    assert _BARRIER is not None
+    _BARRIER.wait()
+    return _work(engine)
 
 
 if __name__ == "__main__":
@@ -85,5 +127,6 @@ if __name__ == "__main__":
     seconds = probe_s()
     print(
         f"speed probe: {seconds:.2f} s (the best of three runs of the same fixed work; lower is faster); "
-        f"the hypervisor took {steal.share():.0%} of the CPU time it wanted meanwhile"
+        f"the hypervisor took {steal.share():.0%} of the CPU time it wanted meanwhile; "
+        f"two at once did {two_cores():.2f}x the work of one"
     )
