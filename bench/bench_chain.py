@@ -343,6 +343,11 @@ def main() -> None:
                 "unit": "x",
             },
             {
+                "what": f"{what} use of the {args.workers} cores (that CPU time over {args.workers} x their seconds)",
+                "measured": m["cpu_s"] / (args.workers * m["seconds"]),
+                "unit": "",
+            },
+            {
                 "what": f"{what} speed-up over one process, both with their start-up",
                 "measured": one_s / m["seconds"],
                 "unit": "x",
