@@ -12,8 +12,8 @@ machine's speed beside them. Two measures:
 - :class:`Steal`, the share of the CPU time this machine's processes wanted while a stage ran that the hypervisor
   gave to others (stolen over stolen and used: an idle core steals nothing).
 - :func:`two_cores`, how much more work the machine's two cores do at once than one: the ceiling of any speed-up
-  from two workers. Two probes at once have taken from 1.0x to 1.5x as long as one alone here (2026-12-25), the
-  same hour, no steal counted: the second core is a share of the host's, not always a whole one.
+  from two workers at the hour it is measured. It gave 1.30x to 1.82x here on 2026-12-25, changing within minutes
+  and with no steal counted: the second core is a share of the host's, not always a whole one.
 
     python bench/speed_probe.py
 """
@@ -93,11 +93,9 @@ def probe_s(engine: RoutingEngine | None = None) -> float:
 def two_cores(engine: RoutingEngine | None = None) -> float:
     """The work two processes do at once over one's, now: 2 x one probe's time / two probes' at once (2.0: two
     whole cores). Each its best of three rounds; a round at once ends when the slower of the two ends."""
-    alone = probe_s(engine)
-    barrier = mp.get_context("spawn").Barrier(2)
-    with ProcessPoolExecutor(
-        2, mp_context=mp.get_context("spawn"), initializer=_ready, initargs=(barrier,)
-    ) as pool:
+    alone, spawn = probe_s(engine), mp.get_context("spawn")
+    barrier = spawn.Barrier(2)
+    with ProcessPoolExecutor(2, mp_context=spawn, initializer=_ready, initargs=(barrier,)) as pool:
         together = min(max(pool.map(_at_once, range(2))) for _ in range(3))
     return 2 * alone / together
 
