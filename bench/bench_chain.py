@@ -168,9 +168,8 @@ def through_workers(data: Path, n_workers: int, pool: bool = False) -> dict[str,
             seconds = time.perf_counter() - t0
             own, redis_s = time.process_time() - own0, _redis_cpu_s(conn) - redis0
             memory = _pss_mb([p.pid for p in procs])
-        workers_s = (
-            _cpu_s(resource.RUSAGE_CHILDREN) - cpu0
-        )  # the workers', now that they have been waited for
+        # the workers' CPU time, now that they have been waited for
+        workers_s = _cpu_s(resource.RUSAGE_CHILDREN) - cpu0
         digest = _results_digest(read_results(conn, run.run_id))
     return {
         "seconds": seconds,
