@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,27 @@ def test_core_imports_without_web_or_redis() -> None:
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_a_worker_evaluates_calls_without_importing_what_only_other_jobs_need(tmp_path: Path) -> None:
+    """A worker's start is part of every run's time: ``bluelight worker`` and a default run's job import neither
+    scipy.stats (0.4 s) nor the experiments and controls, which only their own jobs import."""
+    code = (
+        "import sys\n"
+        "import bluelight.cli, workers.worker\n"
+        "from workers import jobs\n"
+        "fingerprint = jobs.serve()\n"
+        "ids = jobs._warm().ds.incidents['incident_id'].astype(str).tolist()[:300]\n"
+        "done = jobs.evaluate_calls('t', fingerprint, ids, estimator='corrected', neighbourhood='london')\n"
+        "assert done['read'] == 'whole', done\n"
+        "heavy = ('scipy.stats', 'core.study.experiments', 'core.study.negative_control')\n"
+        "print([m for m in heavy if m in sys.modules])\n"
+    )
+    env = {**os.environ, "BLUELIGHT_STAMPS": str(tmp_path / "stamps")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, timeout=120, capture_output=True, text=True, env=env
+    )
+    assert out.stdout.strip() == "[]"
 
 
 LAYERS = ("base", "records", "routing", "io", "dispatch", "simulation", "study", "closed_loop", "live")

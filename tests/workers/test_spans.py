@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -86,24 +83,3 @@ def test_a_long_run_has_spans_that_two_or_four_workers_share_evenly(
     assert len(run.job_ids) == spans
     sizes = [len(json.loads(c)) for c in conn.hgetall(key(run.run_id, "chunks")).values()]
     assert sum(sizes) == len(ids) and max(sizes) - min(sizes) <= 1
-
-
-def test_a_worker_evaluates_calls_without_importing_what_only_other_jobs_need(tmp_path: Path) -> None:
-    """A worker's start is part of every run's time: ``bluelight worker`` and a default run's job import neither
-    scipy.stats (0.4 s) nor the experiments and controls, which only their own jobs import."""
-    code = (
-        "import sys\n"
-        "import bluelight.cli, workers.worker\n"
-        "from workers import jobs\n"
-        "fingerprint = jobs.serve()\n"
-        "ids = jobs._warm().ds.incidents['incident_id'].astype(str).tolist()[:300]\n"
-        "done = jobs.evaluate_calls('t', fingerprint, ids, estimator='corrected', neighbourhood='london')\n"
-        "assert done['read'] == 'whole', done\n"
-        "heavy = ('scipy.stats', 'core.study.experiments', 'core.study.negative_control')\n"
-        "print([m for m in heavy if m in sys.modules])\n"
-    )
-    env = {**os.environ, "BLUELIGHT_STAMPS": str(tmp_path / "stamps")}
-    out = subprocess.run(
-        [sys.executable, "-c", code], check=True, timeout=120, capture_output=True, text=True, env=env
-    )
-    assert out.stdout.strip() == "[]"
