@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from core.closed_loop.comparison import KPIS
 from core.io import bundled_demo_path, read_dataset, write_dataset
 from core.records.categories import CATEGORY_A
 from core.records.kpis import response_times
+from core.routing.engine import RoutingEngine
 from tests.cli.runner import run
 
 SUMMARY_KEYS = {
@@ -321,25 +323,35 @@ def test_the_sensitivity_sweep_on_embedded_workers_writes_the_in_process_table(
 
 
 @pytest.mark.slow
-def test_an_experiment_over_generated_worlds_gives_each_worlds_figures_and_their_mean(tmp_path: Path) -> None:
-    """Two worlds, in this process and on two embedded workers: the same table either way."""
+def test_an_experiment_over_generated_worlds_gives_each_worlds_figures_and_their_mean(
+    tmp_path: Path, engine: RoutingEngine
+) -> None:
+    """Two worlds on two embedded workers; the second, made again in this process, gives the worker's row exactly.
+
+    One world here, not both (the command once ran here too): a world is a week simulated twice, its own and its
+    negative control's, 24 s. The command's in-process path is :func:`core.simulation.sweep.in_process`, which
+    every sweep command shares and which the sensitivity, closed-loop and control tests run through the CLI.
+    """
+    from core.study.seeds import SEED_COLUMNS, experiment_items, simulate_experiment
+
     args = ["experiment", "--condition", "1W-nC", "--seeds", "2", "--start", "2016-02-01"]
-    tables = []
-    for where, extra in (("here", []), ("workers", ["--workers", "2"])):
-        code, stdout, stderr = run(*args, *extra, "--out", tmp_path / where)
-        assert code == 0, stderr
-        tables.append(pd.read_csv(tmp_path / where / "seeds.csv"))
-    here, there = tables
-    assert here.equals(there) and list(here["seed"]) == [1, 2]
-    assert (here["calls"] > 5000).all() and here[
-        "calls"
-    ].nunique() == 2  # two draws of the world, not one twice
-    assert (here["study_method_s"] > 100).all()  # the study's method's bias, as on one world
-    summary = json.loads((tmp_path / "here" / "summary.json").read_text())
+    code, stdout, stderr = run(*args, "--workers", "2", "--out", tmp_path / "workers")
+    assert code == 0, stderr
+    there = pd.read_csv(tmp_path / "workers" / "seeds.csv")
+    summary = json.loads((tmp_path / "workers" / "summary.json").read_text())
+    assert list(there["seed"]) == [1, 2] and [r["seed"] for r in summary["rows"]] == [1, 2]
+    # two draws of the world, not one twice
+    assert (there["calls"] > 5000).all() and there["calls"].nunique() == 2
+    assert (there["study_method_s"] > 100).all()  # the study's method's bias, as on one world
     gain = summary["over_seeds"]["gain_s"]
     assert gain["n"] == 2 and gain["ci95_s"][0] <= gain["mean_s"] <= gain["ci95_s"][1]
-    assert gain["mean_s"] == pytest.approx(here["gain_s"].mean())
+    assert gain["mean_s"] == pytest.approx(there["gain_s"].mean())
     assert "SYNTHETIC" in stdout and "gain beyond the bias" in stdout
+    names = ("profile", "mechanism", "weights", "area_km2", "idle_model", "estimator", "neighbourhood")
+    options = {k: summary[k] for k in names}  # the command's, as its summary has them
+    item = experiment_items("1W-nC", date(2016, 2, 1), 2, options)[1]
+    here = simulate_experiment(engine, item)
+    assert {c: here[c] for c in SEED_COLUMNS} == summary["rows"][1]  # the worker's row, every float exactly
     code, _, stderr = run(*args, "--data", tmp_path, "--out", tmp_path / "x")
     assert code == 2 and "--seeds generates its own worlds" in stderr
 
