@@ -12,7 +12,7 @@ machine's speed beside them. Two measures:
 - :class:`Steal`, the share of the CPU time this machine's processes wanted while a stage ran that the hypervisor
   gave to others (stolen over stolen and used: an idle core steals nothing).
 - :func:`two_cores`, how much more work the machine's two cores do at once than one: the ceiling of any speed-up
-  from two workers at the hour it is measured. It gave 1.30x to 1.82x here on 2026-12-25, changing within minutes
+  from two workers at the hour it is measured. It gave 1.14x to 1.98x here on 2026-12-25, changing within minutes
   and with no steal counted: the second core is a share of the host's, not always a whole one.
 
     python bench/speed_probe.py
